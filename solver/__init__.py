@@ -1,0 +1,33 @@
+"""trackviz solver: vertical vehicle–track vibration after Koro, Abe, Ishida & Suzuki (2004).
+
+Koro K., Abe K., Ishida M., Suzuki T., "Timoshenko beam finite element for vehicle–track
+vibration analysis and its application to jointed railway track", Proc. IMechE Part F 218
+(2004) 159–172. The solver never imports a visualisation package.
+"""
+
+from .params import Contact, Discretisation, RailSection, RunControl, Scenario, Track, Wheels
+from .presets import PRESETS, kmh, koro_table1, koro_table2
+from .result import Result
+from .simulation import CancelToken, Simulation, simulate
+from .stepper import ContactSolveError, Stepper, StepState
+
+__all__ = [
+    "PRESETS",
+    "CancelToken",
+    "Contact",
+    "ContactSolveError",
+    "Discretisation",
+    "RailSection",
+    "Result",
+    "RunControl",
+    "Scenario",
+    "Simulation",
+    "StepState",
+    "Stepper",
+    "Track",
+    "Wheels",
+    "kmh",
+    "koro_table1",
+    "koro_table2",
+    "simulate",
+]

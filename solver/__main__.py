@@ -1,0 +1,39 @@
+"""``python -m solver [preset] [--out FILE.npz]``: run a preset and print a summary."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .presets import PRESETS
+from .simulation import Simulation
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m solver", description=__doc__)
+    ap.add_argument("preset", nargs="?", default="koro-table2", choices=sorted(PRESETS))
+    ap.add_argument("--out", type=Path, default=None, help="save the result as .npz")
+    args = ap.parse_args(argv)
+    sc = PRESETS[args.preset]()
+    sim = Simulation(sc)
+    res = sim.run()
+    pk = res.peak()
+    w = sc.wheels
+    print(f"scenario      {sc.name}: {sc.discretisation.element}, {sc.discretisation.elements_per_span}/span, "
+          f"dt = {sc.discretisation.dt:.3g} s, {w.speed * 3.6:g} km/h, {sc.n_steps} steps")
+    print(f"model         {sim.model.mesh.n_dof} DOFs, half-bandwidth {sim.model.step_factor.bandwidth}")
+    print(f"static load   {sim.model.wheel_weight[0] / 1e3:.2f} kN per wheel")
+    print(f"peak force    {pk['force'] / 1e3:.2f} kN at t = {pk['time']:.4f} s, x = {pk['position']:.3f} m")
+    print(f"min force     {res.contact_force[:, 0].min() / 1e3:.2f} kN")
+    print(f"max rail u    {res.rail_u_under_wheel.max() * 1e3:.3f} mm under the wheel")
+    print(f"status        {res.status} {res.message}")
+    print(f"solver time   {res.elapsed:.2f} s ({sc.n_steps / res.elapsed:.0f} steps/s)")
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        print(f"saved         {res.save(args.out)}")
+    return 0 if res.status == "finished" else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,335 @@
+"""Validated input parameters (MODEL.md §1, §9). SI units; u points down.
+
+Each dataclass checks its own fields on construction; :class:`Scenario` checks the
+combinations (wheels on the supported part of the rail for the whole run, …). Every
+``ValueError`` names the parameter and the allowed range.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .validation import (
+    check_choice,
+    check_int,
+    check_nonnegative,
+    check_positive,
+    check_range,
+    per_item_array,
+)
+
+ELEMENT_CHOICES = ("tim7-hat", "tim7", "hermite")
+CONTACT_LAWS = ("hertz", "linear")
+START_CHOICES = ("static", "rest")
+MAX_ELEMENTS_PER_SPAN = 32
+
+PerSleeper = float | Sequence[float]
+
+
+@dataclass(frozen=True)
+class RailSection:
+    """Rail as a Rayleigh–Timoshenko beam. Defaults: Koro et al. (2004) Table 1 (JIS 50 kg N)."""
+
+    E: float = 206e9  #: Young's modulus [Pa]
+    G: float = 77.3e9  #: shear modulus [Pa]
+    shear_coefficient: float = 0.34  #: Timoshenko shear coefficient K [-]
+    density: float = 7880.0  #: rho [kg/m^3]
+    area: float = 64.05e-4  #: A [m^2]
+    second_moment: float = 1960e-8  #: I [m^4]
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            check_positive(f"rail.{f.name}", getattr(self, f.name))
+
+    @property
+    def EI(self) -> float:
+        return self.E * self.second_moment
+
+    @property
+    def GAK(self) -> float:
+        return self.G * self.area * self.shear_coefficient
+
+    @property
+    def rhoA(self) -> float:
+        return self.density * self.area
+
+    @property
+    def rhoI(self) -> float:
+        return self.density * self.second_moment
+
+
+@dataclass(frozen=True)
+class Track:
+    """Discretely supported track: railpads, sleepers, sleeper supports (per sleeper).
+
+    Scalars apply to every sleeper; a sequence gives one value per sleeper, so a hanging
+    sleeper (``support_stiffness[j] ≈ 0``) or a stiff one can be modelled. An infinite
+    ``support_stiffness`` fixes that sleeper to the ground (the railpad then acts on rigid
+    ground and the sleeper mass is irrelevant).
+    """
+
+    n_sleepers: int = 21
+    span: float = 0.58  #: sleeper spacing [m]
+    overhang: float = 0.29  #: rail beyond each end sleeper [m]
+    pad_stiffness: PerSleeper = 60e6  #: k_s [N/m]
+    pad_damping: PerSleeper = 98e3  #: eta_s [N s/m]
+    sleeper_mass: PerSleeper = 80.0  #: m_s [kg]
+    support_stiffness: PerSleeper = 60e6  #: k_b [N/m] (inf: sleeper fixed)
+    support_damping: PerSleeper = 42e3  #: eta_b [N s/m]
+
+    def __post_init__(self) -> None:
+        check_int("track.n_sleepers", self.n_sleepers, low=2)
+        check_positive("track.span", self.span)
+        check_nonnegative("track.overhang", self.overhang)
+        self.pad_stiffness_array()
+        self.pad_damping_array()
+        self.sleeper_mass_array()
+        self.support_stiffness_array()
+        self.support_damping_array()
+
+    def _array(self, name: str, positive: bool = False, allow_inf: bool = False) -> np.ndarray:
+        return per_item_array(
+            f"track.{name}", getattr(self, name), self.n_sleepers, positive=positive, allow_inf=allow_inf
+        )
+
+    def pad_stiffness_array(self) -> np.ndarray:
+        return self._array("pad_stiffness", positive=True)
+
+    def pad_damping_array(self) -> np.ndarray:
+        return self._array("pad_damping")
+
+    def sleeper_mass_array(self) -> np.ndarray:
+        return self._array("sleeper_mass")
+
+    def support_stiffness_array(self) -> np.ndarray:
+        return self._array("support_stiffness", allow_inf=True)
+
+    def support_damping_array(self) -> np.ndarray:
+        return self._array("support_damping")
+
+    @property
+    def length(self) -> float:
+        """Rail length [m]."""
+        return 2 * self.overhang + (self.n_sleepers - 1) * self.span
+
+    @property
+    def sleeper_positions(self) -> np.ndarray:
+        return self.overhang + self.span * np.arange(self.n_sleepers)
+
+
+@dataclass(frozen=True)
+class Wheels:
+    """Unsprung wheel masses moving at a common speed.
+
+    ``positions`` are the wheels' x at t = 0 (from the rail's left end, m); ``mass`` and
+    ``load`` (the static load P_b from the car body) may be scalars or one per wheel.
+    ``initial_lift`` lifts the wheels above the rail at t = 0 (only with ``start="rest"``).
+    Defaults: Koro et al. (2004) Table 2.
+    """
+
+    positions: tuple[float, ...] = (2.03,)
+    speed: float = 50 / 3.6  #: c [m/s]
+    mass: float | Sequence[float] = 697.5  #: m_b [kg]
+    load: float | Sequence[float] = 56_050.0  #: P_b [N]
+    initial_lift: float = 0.0  #: [m], upwards
+
+    def __post_init__(self) -> None:
+        pos = np.atleast_1d(np.asarray(self.positions, dtype=float))
+        if pos.ndim != 1 or pos.size < 1:
+            raise ValueError("wheels.positions must be a non-empty sequence of x values [m]")
+        object.__setattr__(self, "positions", tuple(float(p) for p in pos))
+        for i, p in enumerate(pos):
+            check_range(f"wheels.positions[{i}]", p)
+        check_range("wheels.speed", self.speed, low=0.0, high=400 / 3.6 * 1.0000001)
+        per_item_array("wheels.mass", self.mass, self.n, positive=True)
+        per_item_array("wheels.load", self.load, self.n)
+        check_nonnegative("wheels.initial_lift", self.initial_lift)
+
+    @property
+    def n(self) -> int:
+        return len(self.positions)
+
+    def mass_array(self) -> np.ndarray:
+        return per_item_array("wheels.mass", self.mass, self.n, positive=True)
+
+    def load_array(self) -> np.ndarray:
+        return per_item_array("wheels.load", self.load, self.n)
+
+
+@dataclass(frozen=True)
+class Contact:
+    """Wheel–rail contact law (MODEL.md §7).
+
+    ``law="hertz"``: P = k_c δ^{3/2} for δ > 0, else 0 (``stiffness`` in N/m^1.5).
+    ``law="linear"``: P = k_c δ, bilateral (the paper's verification case; N/m).
+    ``irregularity``: optional ``(x, r)`` table of the rail-surface height r(x) [m] (positive
+    = raised), linearly interpolated and zero outside; it adds to the compression δ.
+    Default k_c: Jenkins et al. (1974), G = 3.86 R^-0.115 1e-8 m/N^(2/3) for R = 0.43 m.
+    """
+
+    law: str = "hertz"
+    stiffness: float = (3.86 * 0.43**-0.115 * 1e-8) ** -1.5
+    irregularity: tuple[tuple[float, ...], tuple[float, ...]] | None = None
+
+    def __post_init__(self) -> None:
+        check_choice("contact.law", self.law, CONTACT_LAWS)
+        check_positive("contact.stiffness", self.stiffness)
+        if self.irregularity is not None:
+            x, r = (np.asarray(a, dtype=float) for a in self.irregularity)
+            if x.ndim != 1 or x.shape != r.shape or x.size < 2:
+                raise ValueError("contact.irregularity must be two equal-length sequences (x, r) of >= 2 values")
+            if not (np.all(np.isfinite(x)) and np.all(np.isfinite(r))):
+                raise ValueError("contact.irregularity contains NaN or inf")
+            if np.any(np.diff(x) <= 0):
+                raise ValueError("contact.irregularity x values must be strictly increasing")
+            object.__setattr__(self, "irregularity", (tuple(x.tolist()), tuple(r.tolist())))
+
+    def irregularity_at(self, x: np.ndarray) -> np.ndarray:
+        if self.irregularity is None:
+            return np.zeros_like(np.asarray(x, dtype=float))
+        xs, rs = self.irregularity
+        return np.interp(x, xs, rs, left=0.0, right=0.0)
+
+
+@dataclass(frozen=True)
+class Discretisation:
+    """Element formulation (MODEL.md §5), elements per sleeper span and time step."""
+
+    element: str = "tim7-hat"
+    elements_per_span: int = 3
+    dt: float = 1 / 16000  #: Δt [s]
+
+    def __post_init__(self) -> None:
+        check_choice("discretisation.element", self.element, ELEMENT_CHOICES)
+        check_int("discretisation.elements_per_span", self.elements_per_span, low=1, high=MAX_ELEMENTS_PER_SPAN)
+        check_range("discretisation.dt", self.dt, low=0.0, high=1e-2, low_open=True)
+
+    @property
+    def base_element(self) -> str:
+        return "hermite" if self.element == "hermite" else "tim7"
+
+    @property
+    def moving_hat(self) -> bool:
+        return self.element == "tim7-hat"
+
+
+@dataclass(frozen=True)
+class RunControl:
+    """How long to run, what to record, how to start.
+
+    Give either ``duration`` [s] or ``end_position`` (x of the first wheel at the end, m).
+    ``output_every`` records every k-th step; the rail profile is sampled at
+    ``grid_points_per_span`` points per span (or at ``x_grid`` if given).
+    """
+
+    duration: float | None = None
+    end_position: float | None = 9.57
+    output_every: int = 1
+    start: str = "static"
+    grid_points_per_span: int = 8
+    x_grid: tuple[float, ...] | None = None
+    gravity: float = 9.81
+
+    def __post_init__(self) -> None:
+        if (self.duration is None) == (self.end_position is None):
+            raise ValueError("run: give exactly one of run.duration [s] or run.end_position [m]")
+        if self.duration is not None:
+            check_range("run.duration", self.duration, low=0.0, low_open=True)
+        if self.end_position is not None:
+            check_range("run.end_position", self.end_position)
+        check_int("run.output_every", self.output_every, low=1)
+        check_choice("run.start", self.start, START_CHOICES)
+        check_int("run.grid_points_per_span", self.grid_points_per_span, low=1, high=256)
+        check_nonnegative("run.gravity", self.gravity)
+        if self.x_grid is not None:
+            g = np.asarray(self.x_grid, dtype=float)
+            if g.ndim != 1 or g.size < 1 or not np.all(np.isfinite(g)):
+                raise ValueError("run.x_grid must be a non-empty sequence of finite x values [m]")
+            object.__setattr__(self, "x_grid", tuple(g.tolist()))
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything a run needs. Cross-checks the parts against each other."""
+
+    rail: RailSection = field(default_factory=RailSection)
+    track: Track = field(default_factory=Track)
+    wheels: Wheels = field(default_factory=Wheels)
+    contact: Contact = field(default_factory=Contact)
+    discretisation: Discretisation = field(default_factory=Discretisation)
+    run: RunControl = field(default_factory=RunControl)
+    name: str = "scenario"
+
+    def __post_init__(self) -> None:
+        a = self.track.sleeper_positions
+        lo, hi = a[0], a[-1]
+        start = np.asarray(self.wheels.positions)
+        end = start + self.wheels.speed * self.duration
+        for i, (s, e) in enumerate(zip(start, end, strict=True)):
+            if not (lo <= s <= hi):
+                raise ValueError(
+                    f"wheels.positions[{i}]={s:g} m is outside the supported rail: allowed [{lo:g}, {hi:g}] m "
+                    "(first to last sleeper)"
+                )
+            if not (lo <= e <= hi + 1e-12):
+                raise ValueError(
+                    f"wheel {i} would reach x={e:g} m, beyond the last sleeper at {hi:g} m: "
+                    "shorten run.duration / run.end_position or add sleepers"
+                )
+        if self.discretisation.moving_hat and self.wheels.n > 1:
+            gaps = np.diff(np.sort(start))
+            if np.any(gaps < self.track.span * (1 - 1e-12)):
+                raise ValueError(
+                    f"wheels.positions: wheels closer than one sleeper span ({self.track.span:g} m) are not "
+                    "supported by the moving-hat element (one hat per span); space them further apart"
+                )
+        if self.run.start == "static" and self.wheels.initial_lift > 0:
+            raise ValueError("wheels.initial_lift > 0 needs run.start='rest' (a lifted wheel has no static state)")
+        if self.n_steps > 50_000_000:
+            raise ValueError(f"run: {self.n_steps} steps is too many (allowed up to 50,000,000)")
+
+    @property
+    def duration(self) -> float:
+        if self.run.duration is not None:
+            return float(self.run.duration)
+        if self.wheels.speed <= 0:
+            raise ValueError("run.end_position needs wheels.speed > 0; give run.duration for a standing wheel")
+        d = (float(self.run.end_position) - self.wheels.positions[0]) / self.wheels.speed
+        if d <= 0:
+            raise ValueError(
+                f"run.end_position={self.run.end_position:g} m must be ahead of the first wheel "
+                f"(at {self.wheels.positions[0]:g} m)"
+            )
+        return d
+
+    @property
+    def n_steps(self) -> int:
+        return max(1, math.ceil(self.duration / self.discretisation.dt - 1e-9))
+
+    def replace(self, **parts: object) -> Scenario:
+        """A copy with some parts replaced, e.g. ``replace(wheels=..., name=...)``."""
+        return dataclasses.replace(self, **parts)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Scenario:
+        def tup(v: object) -> object:
+            return tuple(tup(x) for x in v) if isinstance(v, list | tuple) else v
+
+        parts = {
+            "rail": RailSection,
+            "track": Track,
+            "wheels": Wheels,
+            "contact": Contact,
+            "discretisation": Discretisation,
+            "run": RunControl,
+        }
+        kw: dict = {k: c(**{f: tup(v) for f, v in d.get(k, {}).items()}) for k, c in parts.items()}
+        return cls(**kw, name=d.get("name", "scenario"))

@@ -1,0 +1,82 @@
+"""The paper's two parameter sets (Koro et al. 2004, Tables 1 and 2) as scenarios.
+
+Values the paper does not give, and why each default was chosen:
+
+* Section 3 span: 0.58 m, the authors' own Section 4 (JIS) track.
+* Section 3 sleepers: the reference is an infinite beam on periodic discrete Voigt
+  supports, so the railpads act on rigid ground (``support_stiffness = inf``); 45 sleepers
+  keep the wheel at least 5 spans from either rail end during the 5000 steps.
+* Section 3 wheel: mass and load of Table 2 (697.5 kg, 56 050 N); speed 100 km/h (the
+  speed of the prototype measurements quoted in MODEL.md §4).
+* Rail overhang beyond the end sleepers: half a span.
+* Hertz constant for R = 0.43 m: Jenkins et al. (1974), G = 3.86 R^-0.115 × 1e-8 m/N^(2/3),
+  k_c = G^-3/2 ≈ 1.14e11 N/m^1.5 (a widely used empirical fit for worn wheel/rail profiles).
+* Section 4 passage: from sleeper 3 to sleeper 16 of 21 (away from the free rail ends).
+"""
+
+from __future__ import annotations
+
+import math
+
+from .params import Contact, Discretisation, RailSection, RunControl, Scenario, Track, Wheels
+
+SPAN = 0.58
+#: Jenkins et al. (1974) Hertz constant for a 0.43 m wheel [N/m^1.5]
+HERTZ_K_JENKINS = (3.86 * 0.43**-0.115 * 1e-8) ** -1.5
+
+
+def kmh(v: float) -> float:
+    """km/h -> m/s."""
+    return v / 3.6
+
+
+def koro_table1(elements_per_span: int = 3, element: str = "tim7-hat", speed_kmh: float = 100.0) -> Scenario:
+    """Section 3, the fictitious-response study: one wheel, linear contact k_c = 2000 MN/m."""
+    n_sleepers = 45
+    track = Track(
+        n_sleepers=n_sleepers,
+        span=SPAN,
+        overhang=SPAN / 2,
+        pad_stiffness=110e6,
+        pad_damping=100e3,
+        sleeper_mass=0.0,
+        support_stiffness=math.inf,
+        support_damping=0.0,
+    )
+    start = track.sleeper_positions[5]
+    return Scenario(
+        rail=RailSection(),
+        track=track,
+        wheels=Wheels(positions=(float(start),), speed=kmh(speed_kmh), mass=697.5, load=56_050.0),
+        contact=Contact(law="linear", stiffness=2000e6),
+        discretisation=Discretisation(element=element, elements_per_span=elements_per_span, dt=1 / 8000),
+        run=RunControl(duration=5000 / 8000, end_position=None),
+        name="koro-table1",
+    )
+
+
+def koro_table2(elements_per_span: int = 3, element: str = "tim7-hat", speed_kmh: float = 50.0) -> Scenario:
+    """Section 4's continuous track and wheel (JIS 50 kg N, Table 2), Hertz contact."""
+    track = Track(
+        n_sleepers=21,
+        span=SPAN,
+        overhang=SPAN / 2,
+        pad_stiffness=60e6,
+        pad_damping=98e3,
+        sleeper_mass=80.0,
+        support_stiffness=60e6,
+        support_damping=42e3,
+    )
+    a = track.sleeper_positions
+    return Scenario(
+        rail=RailSection(),
+        track=track,
+        wheels=Wheels(positions=(float(a[3]),), speed=kmh(speed_kmh), mass=697.5, load=56_050.0),
+        contact=Contact(law="hertz", stiffness=HERTZ_K_JENKINS),
+        discretisation=Discretisation(element=element, elements_per_span=elements_per_span, dt=1 / 16000),
+        run=RunControl(end_position=float(a[16])),
+        name="koro-table2",
+    )
+
+
+PRESETS = {"koro-table1": koro_table1, "koro-table2": koro_table2}

@@ -1,0 +1,117 @@
+"""Recorded histories of a run, with ``.npz`` save/load."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .params import Scenario
+
+#: per-row arrays, their trailing dimension ("wheel", "sleeper", "grid" or "")
+ROW_FIELDS = {
+    "step": "",
+    "time": "",
+    "wheel_x": "wheel",
+    "contact_force": "wheel",
+    "compression": "wheel",
+    "wheel_u": "wheel",
+    "rail_u_under_wheel": "wheel",
+    "sleeper_u": "sleeper",
+    "pad_force": "sleeper",
+    "support_force": "sleeper",
+    "rail_u": "grid",
+    "rail_psi": "grid",
+}
+
+
+@dataclass
+class Result:
+    """Histories at the recorded steps (every ``run.output_every``-th step, step 0 included).
+
+    Shapes: ``(n_rows,)`` for step/time; ``(n_rows, n_wheels)`` for wheel_x, contact_force
+    (P(δ) at the step's end, N), compression δ (m), wheel_u (m, down), rail_u_under_wheel
+    (m); ``(n_rows, n_sleepers)`` for sleeper_u (m), pad_force and support_force (step
+    forces of the Voigt units, N, positive in compression); ``(n_rows, n_grid)`` for rail_u
+    (deflection, m) and rail_psi (rotation, rad) on ``x_grid``.
+    ``status`` is "finished", "cancelled" or "failed" (then ``message`` says why).
+    """
+
+    scenario: Scenario
+    x_grid: np.ndarray
+    sleeper_x: np.ndarray
+    step: np.ndarray
+    time: np.ndarray
+    wheel_x: np.ndarray
+    contact_force: np.ndarray
+    compression: np.ndarray
+    wheel_u: np.ndarray
+    rail_u_under_wheel: np.ndarray
+    sleeper_u: np.ndarray
+    pad_force: np.ndarray
+    support_force: np.ndarray
+    rail_u: np.ndarray
+    rail_psi: np.ndarray
+    status: str = "finished"
+    message: str = ""
+    elapsed: float = 0.0  #: wall-clock solver time [s]
+    extra: dict = field(default_factory=dict)
+
+    @classmethod
+    def allocate(cls, scenario: Scenario, x_grid: np.ndarray, sleeper_x: np.ndarray, n_rows: int) -> Result:
+        nw, ns, ng = scenario.wheels.n, len(sleeper_x), len(x_grid)
+        dims = {"": (), "wheel": (nw,), "sleeper": (ns,), "grid": (ng,)}
+        arrays = {
+            k: np.zeros((n_rows, *dims[d]), dtype=int if k == "step" else float) for k, d in ROW_FIELDS.items()
+        }
+        return cls(scenario=scenario, x_grid=x_grid, sleeper_x=sleeper_x, **arrays)
+
+    @property
+    def n_rows(self) -> int:
+        return len(self.step)
+
+    def rows(self, start: int, stop: int) -> Result:
+        """A view of rows [start, stop) (used for streamed chunks)."""
+        return dataclasses.replace(self, **{k: getattr(self, k)[start:stop] for k in ROW_FIELDS})
+
+    def peak(self, wheel: int = 0) -> dict[str, float]:
+        """The largest contact force of a wheel, with its time and position."""
+        i = int(np.argmax(self.contact_force[:, wheel]))
+        return {
+            "force": float(self.contact_force[i, wheel]),
+            "time": float(self.time[i]),
+            "position": float(self.wheel_x[i, wheel]),
+        }
+
+    def save(self, path: str | Path) -> Path:
+        path = Path(path)
+        meta = {
+            "scenario": self.scenario.to_dict(),
+            "status": self.status,
+            "message": self.message,
+            "elapsed": self.elapsed,
+        }
+        np.savez_compressed(
+            path,
+            meta=np.array(json.dumps(meta)),
+            x_grid=self.x_grid,
+            sleeper_x=self.sleeper_x,
+            **{k: getattr(self, k) for k in ROW_FIELDS},
+        )
+        return path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
+
+    @classmethod
+    def load(cls, path: str | Path) -> Result:
+        with np.load(path, allow_pickle=False) as f:
+            meta = json.loads(str(f["meta"]))
+            arrays = {k: f[k] for k in (*ROW_FIELDS, "x_grid", "sleeper_x")}
+        return cls(
+            scenario=Scenario.from_dict(meta["scenario"]),
+            status=meta["status"],
+            message=meta["message"],
+            elapsed=meta["elapsed"],
+            **arrays,
+        )

@@ -1,0 +1,110 @@
+"""Running a scenario: recording, streaming to observers, cancellation.
+
+``Simulation(scenario).run()`` returns a :class:`Result`. Observers watch a run while it
+computes in two ways, neither of which drives the solver:
+
+* ``run(on_chunk=f, chunk_rows=k)`` calls ``f(chunk)`` with each block of k recorded rows
+  (a :class:`Result` view) — for columnar logging;
+* ``for state in Simulation(sc).iter_steps(): ...`` yields every step's
+  :class:`StepState` — break out of the loop to stop.
+
+``cancel`` is any object with ``is_set()`` (e.g. ``threading.Event``); a cancelled run
+returns the rows recorded so far with ``status == "cancelled"``. A solver failure (contact
+iteration not converging, non-finite state) returns ``status == "failed"`` and a message.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from typing import Protocol
+
+import numpy as np
+
+from .model import TrackModel
+from .params import Scenario
+from .result import Result
+from .stepper import ContactSolveError, Stepper, StepState
+
+
+class CancelToken(Protocol):
+    def is_set(self) -> bool: ...
+
+
+class Simulation:
+    """One run of ``scenario`` (the model is assembled and factorised on construction)."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.scenario = scenario
+        self.model = TrackModel(scenario)
+
+    @property
+    def n_steps(self) -> int:
+        return self.scenario.n_steps
+
+    def iter_steps(self) -> Iterator[StepState]:
+        """Every step's state, step 0 (the start) first."""
+        stepper = Stepper(self.model)
+        yield stepper.state
+        for _ in range(self.n_steps):
+            yield stepper.step()
+
+    def run(
+        self,
+        *,
+        on_chunk: Callable[[Result], object] | None = None,
+        chunk_rows: int = 256,
+        cancel: CancelToken | None = None,
+    ) -> Result:
+        t0 = time.perf_counter()
+        sc, model = self.scenario, self.model
+        every = sc.run.output_every
+        n_rows = self.n_steps // every + 1
+        res = Result.allocate(sc, model.sampler.x, model.mesh.sleeper_x.copy(), n_rows)
+        stepper = Stepper(model)
+        row, sent = 0, 0
+        self._record(res, row, stepper)
+        row += 1
+        try:
+            for m in range(1, self.n_steps + 1):
+                if cancel is not None and cancel.is_set():
+                    res.status, res.message = "cancelled", f"cancelled at step {m - 1} of {self.n_steps}"
+                    break
+                stepper.step()
+                if m % every == 0:
+                    self._record(res, row, stepper)
+                    row += 1
+                    if on_chunk is not None and row - sent >= chunk_rows:
+                        on_chunk(res.rows(sent, row))
+                        sent = row
+        except (ContactSolveError, FloatingPointError, np.linalg.LinAlgError) as err:
+            res.status, res.message = "failed", str(err)
+        res = res.rows(0, row)
+        if on_chunk is not None and row > sent:
+            on_chunk(res.rows(sent, row))
+        res.elapsed = time.perf_counter() - t0
+        res.extra["newton_iterations"] = stepper.newton_iterations
+        return res
+
+    def _record(self, res: Result, row: int, st: Stepper) -> None:
+        m, s = self.model, st.state
+        res.step[row] = s.step
+        res.time[row] = s.time
+        res.wheel_x[row] = s.wheel_x
+        res.contact_force[row] = s.contact_force
+        res.compression[row] = s.compression
+        res.wheel_u[row] = s.wheel_u
+        res.rail_u_under_wheel[row] = s.rail_u_under_wheel
+        res.sleeper_u[row] = m.sleeper_displacement(st.y)
+        pad_new, pad_old = m.pad_deflection(st.y), m.pad_deflection(st.y_prev)
+        res.pad_force[row] = pad = m.voigt(m.k_pad, m.c_pad, pad_new, pad_old)
+        s_new, s_old = m.sleeper_displacement(st.y), m.sleeper_displacement(st.y_prev)
+        fixed = m.mesh.sleeper_dof < 0
+        res.support_force[row] = np.where(fixed, pad, m.voigt(m.k_sup, m.c_sup, s_new, s_old))
+        res.rail_u[row] = m.sampler.deflection(st.y, st.loads, s.hat_amplitude, m.mesh.sleeper_x)
+        res.rail_psi[row] = m.sampler.rotation(st.y)
+
+
+def simulate(scenario: Scenario, **kwargs: object) -> Result:
+    """Shorthand for ``Simulation(scenario).run(**kwargs)``."""
+    return Simulation(scenario).run(**kwargs)  # type: ignore[arg-type]

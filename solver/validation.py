@@ -1,0 +1,72 @@
+"""Input checks that raise ValueError naming the parameter and its allowed range."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+
+def check_range(
+    name: str,
+    value: float,
+    *,
+    low: float = -math.inf,
+    high: float = math.inf,
+    low_open: bool = False,
+    high_open: bool = False,
+    allow_inf: bool = False,
+) -> float:
+    """Return float(value) or raise ``ValueError("<name>=... must be in ...")``."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}={value!r} is not a number") from None
+    lo_ok = v > low if low_open else v >= low
+    hi_ok = v < high if high_open else v <= high
+    finite_ok = math.isfinite(v) or (allow_inf and v == math.inf)
+    if not (lo_ok and hi_ok and finite_ok):
+        lb = "(" if low_open else "["
+        hb = ")" if high_open else "]"
+        raise ValueError(f"{name}={value!r} is out of range: allowed {lb}{low:g}, {high:g}{hb}")
+    return v
+
+
+def check_positive(name: str, value: float, *, allow_inf: bool = False) -> float:
+    return check_range(name, value, low=0.0, low_open=True, allow_inf=allow_inf)
+
+
+def check_nonnegative(name: str, value: float, *, allow_inf: bool = False) -> float:
+    return check_range(name, value, low=0.0, allow_inf=allow_inf)
+
+
+def check_int(name: str, value: int, *, low: int, high: int | None = None) -> int:
+    if isinstance(value, bool) or not float(value).is_integer():
+        raise ValueError(f"{name}={value!r} must be an integer")
+    v = int(value)
+    if v < low or (high is not None and v > high):
+        hi = "∞" if high is None else str(high)
+        raise ValueError(f"{name}={value!r} is out of range: allowed integers {low}..{hi}")
+    return v
+
+
+def check_choice(name: str, value: str, choices: Sequence[str]) -> str:
+    if value not in choices:
+        raise ValueError(f"{name}={value!r} is not one of {', '.join(map(repr, choices))}")
+    return value
+
+
+def per_item_array(
+    name: str, value: float | Sequence[float], n: int, *, positive: bool = False, allow_inf: bool = False
+) -> np.ndarray:
+    """A scalar broadcast to ``n`` items, or a sequence of exactly ``n`` values, each checked."""
+    arr = np.atleast_1d(np.asarray(value, dtype=float))
+    if arr.size == 1:
+        arr = np.full(n, arr[0])
+    if arr.shape != (n,):
+        raise ValueError(f"{name} must be a scalar or a sequence of {n} values, got {arr.size}")
+    check = check_positive if positive else check_nonnegative
+    for i, v in enumerate(arr):
+        check(f"{name}[{i}]", v, allow_inf=allow_inf)
+    return arr
