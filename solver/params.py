@@ -269,13 +269,14 @@ class Scenario:
         a = self.track.sleeper_positions
         lo, hi = a[0], a[-1]
         start = np.asarray(self.wheels.positions)
-        end = start + self.wheels.speed * self.duration
-        for i, (s, e) in enumerate(zip(start, end, strict=True)):
+        for i, s in enumerate(start):
             if not (lo <= s <= hi):
                 raise ValueError(
                     f"wheels.positions[{i}]={s:g} m is outside the supported rail: allowed [{lo:g}, {hi:g}] m "
                     "(first to last sleeper)"
                 )
+        end = start + self.wheels.speed * self.duration
+        for i, e in enumerate(end):
             if not (lo <= e <= hi + 1e-12):
                 raise ValueError(
                     f"wheel {i} would reach x={e:g} m, beyond the last sleeper at {hi:g} m: "

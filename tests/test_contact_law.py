@@ -1,0 +1,55 @@
+"""Contact laws: the step force is the discrete gradient of the contact energy (MODEL.md §7)."""
+
+import numpy as np
+import pytest
+
+from solver.contact import HertzContact, LinearContact
+
+K = 1.14e11
+LAWS = [HertzContact(K), LinearContact(2e9)]
+#: (new, old) compressions: in contact, contact made, contact lost, no contact, equal, tiny
+PAIRS = [(8e-5, 6e-5), (5e-5, -2e-5), (-1e-5, 4e-5), (-1e-5, -3e-5), (7e-5, 7e-5), (1e-9, 6e-5)]
+
+
+def one(v: float) -> np.ndarray:
+    return np.array([v])
+
+
+def step_force(law, a: float, b: float, c: float) -> tuple[float, float]:
+    pbar, dpbar, _, _ = law.step_force(one(a), one(b), one(c))
+    return float(pbar[0]), float(dpbar[0])
+
+
+@pytest.mark.parametrize("law", LAWS)
+@pytest.mark.parametrize("c", [0.0, 2e-10])
+def test_step_force_is_the_discrete_gradient_of_the_series_energy(law, c):
+    """P̄ (d_M - d_M-1) = Ψ(d_M) - Ψ(d_M-1), with d = δ + C P(δ), Ψ = Φ(δ) + C P(δ)²/2."""
+
+    def psi(d: float) -> float:
+        p = float(law.force(one(d))[0])
+        return float(law.energy(one(d))[0]) + 0.5 * c * p * p
+
+    def total(d: float) -> float:
+        return d + c * float(law.force(one(d))[0])
+
+    for a, b in PAIRS:
+        if a != b:
+            pbar, _ = step_force(law, a, b, c)
+            assert pbar * (total(a) - total(b)) == pytest.approx(psi(a) - psi(b), rel=1e-12, abs=1e-18)
+
+
+@pytest.mark.parametrize("law", LAWS)
+def test_step_force_derivative_matches_finite_differences(law):
+    for a, b in PAIRS:
+        for c in (0.0, 3e-10):
+            if abs(a) < 1e-8:
+                continue
+            h = 1e-6 * abs(a)
+            fd = (step_force(law, a + h, b, c)[0] - step_force(law, a - h, b, c)[0]) / (2 * h)
+            assert step_force(law, a, b, c)[1] == pytest.approx(fd, rel=1e-5, abs=1e-3)
+
+
+def test_equal_compressions_give_the_hertz_force():
+    law = HertzContact(K)
+    assert step_force(law, 7e-5, 7e-5, 1e-10)[0] == pytest.approx(K * 7e-5**1.5, rel=1e-14)
+    assert law.inverse_force(law.force(one(7e-5)))[0] == pytest.approx(7e-5, rel=1e-14)

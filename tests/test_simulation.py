@@ -1,0 +1,61 @@
+"""Running, recording, streaming and saving (issue 2 §6)."""
+
+import threading
+
+import numpy as np
+from conftest import run_for
+
+from solver import Result, Simulation, simulate
+from solver.result import ROW_FIELDS
+
+
+def test_streamed_chunks_reassemble_the_result(table2_short):
+    chunks = []
+    res = Simulation(table2_short).run(on_chunk=chunks.append, chunk_rows=37)
+    assert sum(c.n_rows for c in chunks) == res.n_rows
+    for name in ROW_FIELDS:
+        np.testing.assert_array_equal(np.concatenate([getattr(c, name) for c in chunks]), getattr(res, name))
+
+
+def test_iter_steps_equals_run(table2_short):
+    res = simulate(table2_short)
+    forces = np.array([s.contact_force[0] for s in Simulation(table2_short).iter_steps()])
+    np.testing.assert_array_equal(forces, res.contact_force[:, 0])
+
+
+def test_decimation_records_every_kth_step(table2_short):
+    full = simulate(table2_short)
+    dec = simulate(table2_short.replace(run=run_for(0.02, output_every=7)))
+    np.testing.assert_array_equal(dec.step, np.arange(0, table2_short.n_steps + 1, 7))
+    np.testing.assert_array_equal(dec.contact_force, full.contact_force[::7])
+
+
+def test_cancellation_stops_the_run_and_keeps_what_was_computed(table2_short):
+    cancel = threading.Event()
+
+    def on_chunk(chunk):
+        if chunk.step[-1] >= 100:
+            cancel.set()
+
+    res = Simulation(table2_short).run(on_chunk=on_chunk, chunk_rows=50, cancel=cancel)
+    assert res.status == "cancelled"
+    assert 100 <= res.step[-1] < table2_short.n_steps
+    assert np.all(np.diff(res.step) == 1)
+
+
+def test_npz_round_trip(tmp_path, table2_short):
+    res = simulate(table2_short)
+    path = res.save(tmp_path / "run.npz")
+    back = Result.load(path)
+    assert back.scenario == table2_short
+    assert back.status == "finished"
+    for name in (*ROW_FIELDS, "x_grid", "sleeper_x"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(res, name))
+
+
+def test_rail_profile_passes_through_the_wheel_contact_point(table2_short):
+    """u(x) on the grid, evaluated at the wheel (with the hat), equals the deflection under the wheel."""
+    x = table2_short.wheels.positions[0]
+    sc = table2_short.replace(run=run_for(0.005, x_grid=(x - 0.1, x, x + 0.1)))
+    res = simulate(sc)
+    np.testing.assert_allclose(res.rail_u[0, 1], res.rail_u_under_wheel[0, 0], rtol=1e-12)
