@@ -34,8 +34,9 @@ def assemble_rail(mesh: RailMesh, rail: RailSection) -> tuple[sp.csr_matrix, sp.
     lengths = mesh.element_length
     # elements share a handful of lengths: compute each distinct one once
     uniq, inverse = np.unique(np.round(lengths, 12), return_inverse=True)
-    for i, h in enumerate(uniq):
-        k, m = element_matrices(mesh.element, float(h), rail.EI, rail.GAK, rail.rhoA, rail.rhoI)
+    for i in range(len(uniq)):
+        h = float(lengths[inverse == i][0])  # an actual length of the group, not the rounded key
+        k, m = element_matrices(mesh.element, h, rail.EI, rail.GAK, rail.rhoA, rail.rhoI)
         ks[inverse == i] = k
         ms[inverse == i] = m
     rows = np.repeat(mesh.elem_dofs, nd, axis=1).ravel()

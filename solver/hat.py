@@ -39,7 +39,7 @@ class PointLoad:
     q_idx: np.ndarray
     q_val: np.ndarray
     compliance: float
-    span: int
+    segment: int  #: hat segment index (``RailMesh.segment_bounds``)
     x_c: float
 
     @property
@@ -66,48 +66,51 @@ def deflection_row(mesh: RailMesh, x: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 class HatBuilder:
-    """Builds :class:`PointLoad` for wheels on ``mesh``; ``with_hat`` selects `tim7-hat`."""
+    """Builds :class:`PointLoad` for wheels on ``mesh``; ``with_hat`` selects `tim7-hat`.
 
-    #: x_c closer than this fraction of a span to a sleeper counts as on the sleeper
+    The hat of a wheel spans the segment holding it: the sleeper span, or the overhang
+    between the last sleeper and a free rail end (used at a rail joint).
+    """
+
+    #: x_c closer than this fraction of a segment to its end counts as on the sleeper
     ON_SLEEPER = 1e-12
 
     def __init__(self, mesh: RailMesh, GAK: float, with_hat: bool) -> None:
         self.mesh = mesh
         self.GAK = GAK
         self.with_hat = with_hat
-        n_e = mesh.elements_per_span
-        self._span_elems = mesh.span_first_element[:, None] + np.arange(n_e)[None, :]
-        # unique DOFs of each span and the local index of every element DOF in it
-        self._span_dofs = []
-        self._span_local = []
-        for elems in self._span_elems:
-            d = mesh.elem_dofs[elems]
+        # per segment: its unique DOFs, the local index of every element DOF, and
+        # ∫ B dx over one (full) element of that segment
+        self._seg_dofs, self._seg_local, self._full, self._h = [], [], [], []
+        el = mesh.element
+        for first, count in zip(mesh.segment_first_element, mesh.segment_n_elements, strict=True):
+            d = mesh.elem_dofs[first : first + count]
             uniq, inv = np.unique(d, return_inverse=True)
-            self._span_dofs.append(uniq)
-            self._span_local.append(inv.reshape(d.shape))
-        h = mesh.element_length[mesh.span_first_element[0]]
-        self._h = float(h)
-        self._full = mesh.element.shear_strain_integral(0.0, self._h, self._h)
+            self._seg_dofs.append(uniq)
+            self._seg_local.append(inv.reshape(d.shape))
+            h = float(mesh.element_length[first])
+            self._h.append(h)
+            self._full.append(el.shear_strain_integral(0.0, h, h))
 
     def at(self, x: float) -> PointLoad:
         mesh = self.mesh
         n_idx, n_val = deflection_row(mesh, x)
-        j = mesh.span_of(x)
-        a, b = mesh.sleeper_x[j], mesh.sleeper_x[j + 1]
+        j = mesh.segment_of(x)
+        a, b = mesh.segment_bounds[j]
         L0 = b - a
         x_c = float(x - a)
         empty_i, empty_v = np.empty(0, dtype=int), np.empty(0)
         if not self.with_hat or x_c <= self.ON_SLEEPER * L0 or L0 - x_c <= self.ON_SLEEPER * L0:
             return PointLoad(x, n_idx, n_val, empty_i, empty_v, 0.0, j, x_c)
-        h = self._h
-        n_e = mesh.elements_per_span
+        h, full = self._h[j], self._full[j]
+        n_e = int(mesh.segment_n_elements[j])
         k = min(int(x_c // h), n_e - 1)  # element holding the wheel
         xi = x_c - k * h
         wl, wr = 1.0 / x_c, -1.0 / (L0 - x_c)
         coef = np.where(np.arange(n_e) < k, wl, wr)
-        vals = coef[:, None] * self._full[None, :]
-        part = self.mesh.element.shear_strain_integral(0.0, xi, h)
-        vals[k] = wl * part + wr * (self._full - part)
-        q = np.bincount(self._span_local[j].ravel(), weights=vals.ravel(), minlength=len(self._span_dofs[j]))
+        vals = coef[:, None] * full[None, :]
+        part = mesh.element.shear_strain_integral(0.0, xi, h)
+        vals[k] = wl * part + wr * (full - part)
+        q = np.bincount(self._seg_local[j].ravel(), weights=vals.ravel(), minlength=len(self._seg_dofs[j]))
         k_hh = self.GAK * (wl - wr)
-        return PointLoad(x, n_idx, n_val, self._span_dofs[j], self.GAK * q, 1.0 / k_hh, j, x_c)
+        return PointLoad(x, n_idx, n_val, self._seg_dofs[j], self.GAK * q, 1.0 / k_hh, j, x_c)

@@ -1,7 +1,8 @@
 """Rail mesh and DOF numbering (MODEL.md §3): double slope nodes at sleepers.
 
 Nodes run left to right. Every sleeper span holds ``n_e`` equal elements; each overhang
-gets as many elements as keeps the element length at most span/n_e. DOFs are numbered node
+gets as many equal elements as keeps their length at most span/n_e. The hat segments
+(``hat.py``) are the intervals between consecutive sleepers and rail ends. DOFs are numbered node
 by node (with each elastic sleeper's DOF right after its rail node and a TIM7 element's
 mid-node rotation after its left node), which keeps the half-bandwidth below ten.
 
@@ -33,6 +34,10 @@ class RailMesh:
     span_first_element: np.ndarray  #: (n_s - 1,) first element of each sleeper span
     elements_per_span: int
     n_dof: int
+    #: (n_seg, 2) hat segments: the intervals between consecutive sleepers / rail ends
+    segment_bounds: np.ndarray
+    segment_first_element: np.ndarray  #: (n_seg,)
+    segment_n_elements: np.ndarray  #: (n_seg,)
 
     @property
     def n_elements(self) -> int:
@@ -48,34 +53,53 @@ class RailMesh:
         e = np.clip(np.searchsorted(self.node_x, x, side="right") - 1, 0, self.n_elements - 1)
         return e, x - self.node_x[e]
 
-    def span_of(self, x: float) -> int:
-        """Index j of the sleeper span [a_j, a_j+1) holding x (the last span includes its end)."""
-        j = int(np.searchsorted(self.sleeper_x, x, side="right") - 1)
-        return min(max(j, 0), len(self.sleeper_x) - 2)
+    def segment_of(self, x: float) -> int:
+        """Index of the hat segment [x0, x1) holding x (the last segment includes its end)."""
+        j = int(np.searchsorted(self.segment_bounds[:, 0], x, side="right") - 1)
+        return min(max(j, 0), len(self.segment_bounds) - 1)
 
 
-def _node_positions(track: Track, n_e: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    a = track.sleeper_positions
-    h = track.span / n_e
-    n_oh = math.ceil(track.overhang / h - 1e-9) if track.overhang > 0 else 0
-    left = np.linspace(0.0, a[0], n_oh + 1)[:-1] if n_oh else np.empty(0)
-    spans = (a[:-1, None] + h * np.arange(n_e)[None, :]).ravel()
-    right = np.linspace(a[-1], track.length, n_oh + 1) if n_oh else np.array([a[-1]])
+def _node_positions(
+    x_start: float, x_end: float, a: np.ndarray, n_e: int, h: float
+) -> tuple[np.ndarray, np.ndarray, list[tuple[float, float, int, int]]]:
+    """Nodes of a rail on [x_start, x_end] with sleepers at ``a``: n_e elements per span,
+    overhangs with elements no longer than h. Returns nodes, sleeper nodes, hat segments."""
+    oh_l, oh_r = a[0] - x_start, x_end - a[-1]
+    n_l = math.ceil(oh_l / h - 1e-9) if oh_l > 1e-12 else 0
+    n_r = math.ceil(oh_r / h - 1e-9) if oh_r > 1e-12 else 0
+    left = np.linspace(x_start, a[0], n_l + 1)[:-1] if n_l else np.empty(0)
+    spans = (a[:-1, None] + np.diff(a)[:, None] / n_e * np.arange(n_e)[None, :]).ravel()
+    right = np.linspace(a[-1], x_end, n_r + 1) if n_r else np.array([a[-1]])
     x = np.concatenate([left, spans, right])
-    sleeper_node = n_oh + n_e * np.arange(track.n_sleepers)
-    span_first = n_oh + n_e * np.arange(track.n_sleepers - 1)
+    sleeper_node = n_l + n_e * np.arange(len(a))
     x[sleeper_node] = a  # exact positions, no round-off
-    return x, sleeper_node, span_first
+    segments = [(x_start, float(a[0]), 0, n_l)] if n_l else []
+    segments += [(float(a[j]), float(a[j + 1]), n_l + n_e * j, n_e) for j in range(len(a) - 1)]
+    if n_r:
+        segments.append((float(a[-1]), x_end, n_l + n_e * (len(a) - 1), n_r))
+    return x, sleeper_node, segments
 
 
 def build_mesh(track: Track, element: str, elements_per_span: int) -> RailMesh:
     """Mesh the rail of ``track`` with ``element`` ("tim7" or "hermite")."""
+    return build_rail_mesh(
+        0.0, track.length, track.sleeper_positions, np.isfinite(track.support_stiffness_array()),
+        element, elements_per_span, track.span / elements_per_span,
+    )
+
+
+def build_rail_mesh(
+    x_start: float, x_end: float, sleeper_x: np.ndarray, elastic: np.ndarray, element: str,
+    elements_per_span: int, max_overhang_element: float,
+) -> RailMesh:
+    """Mesh one rail on [x_start, x_end] over sleepers ``sleeper_x`` (``elastic[j]`` False
+    for a sleeper fixed to the ground, which gets no DOF)."""
     el = ELEMENTS[element]
-    x, sleeper_node, span_first = _node_positions(track, elements_per_span)
+    a = np.asarray(sleeper_x, dtype=float)
+    x, sleeper_node, segments = _node_positions(x_start, x_end, a, elements_per_span, max_overhang_element)
     n_nodes = len(x)
     sleeper_at = np.full(n_nodes, -1)
-    sleeper_at[sleeper_node] = np.arange(track.n_sleepers)
-    elastic = np.isfinite(track.support_stiffness_array())
+    sleeper_at[sleeper_node] = np.arange(len(a))
 
     nxt = 0
 
@@ -85,7 +109,7 @@ def build_mesh(track: Track, element: str, elements_per_span: int) -> RailMesh:
         return nxt - 1
 
     u = np.empty(n_nodes, dtype=int)
-    sleeper_dof = np.full(track.n_sleepers, -1)
+    sleeper_dof = np.full(len(a), -1)
     # per node: slope DOF seen by the element on its left / right, rotation DOF(s)
     th_left = np.empty(n_nodes, dtype=int)
     th_right = np.empty(n_nodes, dtype=int)
@@ -116,10 +140,13 @@ def build_mesh(track: Track, element: str, elements_per_span: int) -> RailMesh:
         node_x=x,
         elem_dofs=np.stack(cols, axis=1),
         u_dof=u,
-        sleeper_x=track.sleeper_positions,
+        sleeper_x=a,
         sleeper_node=sleeper_node,
         sleeper_dof=sleeper_dof,
-        span_first_element=span_first,
+        span_first_element=sleeper_node[:-1].copy(),
         elements_per_span=elements_per_span,
         n_dof=nxt,
+        segment_bounds=np.array([sg[:2] for sg in segments], dtype=float).reshape(-1, 2),
+        segment_first_element=np.array([sg[2] for sg in segments], dtype=int),
+        segment_n_elements=np.array([sg[3] for sg in segments], dtype=int),
     )

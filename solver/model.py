@@ -48,12 +48,13 @@ class Sampler:
         spsi = sp.coo_matrix((npsi.ravel(), (np.repeat(rows, dp.shape[1]), dp.ravel())), shape=shape).tocsr()
         return cls(np.asarray(x, dtype=float), su, spsi)
 
-    def deflection(self, y: np.ndarray, hats: list[PointLoad], hat_amplitudes: np.ndarray,
-                   sleeper_x: np.ndarray) -> np.ndarray:
+    def deflection(
+        self, y: np.ndarray, hats: list[PointLoad], hat_amplitudes: np.ndarray, segment_bounds: np.ndarray
+    ) -> np.ndarray:
         u = self.su @ y
         for load, amp in zip(hats, hat_amplitudes, strict=True):
             if load.has_hat:
-                a, b = sleeper_x[load.span], sleeper_x[load.span + 1]
+                a, b = segment_bounds[load.segment]
                 u += amp * load.hat_shape(self.x, b - a, a)
         return u
 

@@ -101,7 +101,7 @@ class Simulation:
         s_new, s_old = m.sleeper_displacement(st.y), m.sleeper_displacement(st.y_prev)
         fixed = m.mesh.sleeper_dof < 0
         res.support_force[row] = np.where(fixed, pad, m.voigt(m.k_sup, m.c_sup, s_new, s_old))
-        res.rail_u[row] = m.sampler.deflection(st.y, st.loads, s.hat_amplitude, m.mesh.sleeper_x)
+        res.rail_u[row] = m.sampler.deflection(st.y, st.loads, s.hat_amplitude, m.mesh.segment_bounds)
         res.rail_psi[row] = m.sampler.rotation(st.y)
 
 

@@ -373,7 +373,7 @@ def dense_hat_coupling(mesh: RailMesh, x_load: float) -> tuple[np.ndarray, float
     (U = e_i) is evaluated through the mesh on a fine grid whose breakpoints are all nodes and the load
     point, 16 cells per piece, 4-point Gauss per cell; w' = 1/x_c left of the load, −1/(L0 − x_c) right.
     k_hh = GAK ∫ w'² = GAK (1/x_c + 1/(L0 − x_c))."""
-    j = mesh.span_of(x_load)
+    j = int(np.searchsorted(mesh.sleeper_x, x_load, side="right") - 1)  # the sleeper span holding the load
     a0, a1 = mesh.sleeper_x[j], mesh.sleeper_x[j + 1]
     x_c, L0 = x_load - a0, a1 - a0
     brk = np.unique(np.concatenate([mesh.node_x[(mesh.node_x >= a0) & (mesh.node_x <= a1)], [x_load]]))
