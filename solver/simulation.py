@@ -11,11 +11,18 @@ computes in two ways, neither of which drives the solver:
 ``cancel`` is any object with ``is_set()`` (e.g. ``threading.Event``); a cancelled run
 returns the rows recorded so far with ``status == "cancelled"``. A solver failure (contact
 iteration not converging, non-finite state) returns ``status == "failed"`` and a message.
+
+``engine="fast"`` (the default) steps with the compiled kernel (``fast_stepper.py``, numba),
+many steps per call; ``engine="reference"`` uses the plain :class:`Stepper` one step at a
+time. Both give the same histories to round-off; the fast engine checks ``cancel`` between
+kernel calls (every few milliseconds) rather than before every step. Without numba the fast
+engine falls back to the reference one (with a warning).
 """
 
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable, Iterator
 from typing import Protocol
 
@@ -31,11 +38,32 @@ class CancelToken(Protocol):
     def is_set(self) -> bool: ...
 
 
-class Simulation:
-    """One run of ``scenario`` (the model is assembled and factorised on construction)."""
+ENGINES = ("fast", "reference")
 
-    def __init__(self, scenario: Scenario) -> None:
+
+def fast_engine_available() -> bool:
+    """True when the compiled kernel can be used (numba importable)."""
+    try:
+        import numba  # noqa: F401
+    except ImportError:  # pragma: no cover - numba is a dependency
+        return False
+    return True
+
+
+class Simulation:
+    """One run of ``scenario`` (the model is assembled and factorised on construction).
+
+    ``engine``: "fast" (compiled kernel, default) or "reference" (plain :class:`Stepper`).
+    """
+
+    def __init__(self, scenario: Scenario, engine: str = "fast") -> None:
+        if engine not in ENGINES:
+            raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
+        if engine == "fast" and not fast_engine_available():  # pragma: no cover
+            warnings.warn("numba is not installed: using the reference engine", RuntimeWarning, stacklevel=2)
+            engine = "reference"
         self.scenario = scenario
+        self.engine = engine
         self.model = TrackModel(scenario)
 
     @property
@@ -44,10 +72,26 @@ class Simulation:
 
     def iter_steps(self) -> Iterator[StepState]:
         """Every step's state, step 0 (the start) first."""
+        if self.engine == "fast":
+            yield from self._iter_fast()
+            return
         stepper = Stepper(self.model)
         yield stepper.state
         for _ in range(self.n_steps):
             yield stepper.step()
+
+    def _iter_fast(self) -> Iterator[StepState]:
+        from .fast_stepper import FastStepper, chunk_states
+
+        fs = FastStepper(self.model)
+        yield fs.state
+        block = 16
+        while fs.step_index < self.n_steps:
+            ch = fs.advance(min(block, self.n_steps - fs.step_index))
+            yield from chunk_states(self.model, ch)
+            if ch.error is not None:
+                raise ch.error
+            block = min(2 * block, 1024)
 
     def run(
         self,
@@ -61,6 +105,8 @@ class Simulation:
         every = sc.run.output_every
         n_rows = self.n_steps // every + 1
         res = Result.allocate(sc, model.sampler.x, model.mesh.sleeper_x.copy(), n_rows)
+        if self.engine == "fast":
+            return self._run_fast(res, t0, on_chunk, chunk_rows, cancel)
         stepper = Stepper(model)
         row, sent = 0, 0
         self._record(res, row, stepper)
@@ -86,6 +132,42 @@ class Simulation:
         res.extra["newton_iterations"] = stepper.newton_iterations
         return res
 
+    def _run_fast(
+        self, res: Result, t0: float, on_chunk: Callable[[Result], object] | None, chunk_rows: int,
+        cancel: CancelToken | None,
+    ) -> Result:
+        """``run`` with the compiled kernel: the same rows, chunks, cancellation and failures."""
+        from .fast_stepper import FastStepper, record_chunk
+
+        model, every, n_steps = self.model, self.scenario.run.output_every, self.n_steps
+        fs = FastStepper(model)
+        self._record(res, 0, fs.reference_start)
+        row, sent = 1, 0
+        n = model.mesh.n_dof
+        # steps per kernel call: a few ms of work, and rail states buffered for at most ~16 MB
+        max_steps = max(1, FastStepper.CALL_WORK // max(n, 1))
+        max_rows = max(1, FastStepper.BUFFER_VALUES // max(n, 1))
+        while fs.step_index < n_steps:
+            if cancel is not None and cancel.is_set():
+                res.status, res.message = "cancelled", f"cancelled at step {fs.step_index} of {n_steps}"
+                break
+            rows = max_rows if on_chunk is None else min(max_rows, chunk_rows - (row - sent))
+            target = min(n_steps, (fs.step_index // every + rows) * every, fs.step_index + max_steps)
+            ch = fs.advance(target - fs.step_index, every=every, record_y=True)
+            row = record_chunk(model, res, row, ch)
+            if on_chunk is not None and row - sent >= chunk_rows:
+                on_chunk(res.rows(sent, row))
+                sent = row
+            if ch.error is not None:
+                res.status, res.message = "failed", str(ch.error)
+                break
+        res = res.rows(0, row)
+        if on_chunk is not None and row > sent:
+            on_chunk(res.rows(sent, row))
+        res.elapsed = time.perf_counter() - t0
+        res.extra["newton_iterations"] = fs.newton_iterations
+        return res
+
     def _record(self, res: Result, row: int, st: Stepper) -> None:
         m, s = self.model, st.state
         res.step[row] = s.step
@@ -105,6 +187,6 @@ class Simulation:
         res.rail_psi[row] = m.sampler.rotation(st.y)
 
 
-def simulate(scenario: Scenario, **kwargs: object) -> Result:
-    """Shorthand for ``Simulation(scenario).run(**kwargs)``."""
-    return Simulation(scenario).run(**kwargs)  # type: ignore[arg-type]
+def simulate(scenario: Scenario, engine: str = "fast", **kwargs: object) -> Result:
+    """Shorthand for ``Simulation(scenario, engine).run(**kwargs)``."""
+    return Simulation(scenario, engine).run(**kwargs)  # type: ignore[arg-type]
