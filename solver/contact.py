@@ -48,17 +48,123 @@ class ContactLaw:
         raise NotImplementedError
 
     def step_force(
-        self, a: np.ndarray, b: np.ndarray, compliance: np.ndarray
+        self, a: np.ndarray, b: np.ndarray, compliance: np.ndarray, edge: EdgeGeometry | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """P̄, ∂P̄/∂a, P(a), P'(a) with the series compliance C (module docstring)."""
+        """P̄, ∂P̄/∂a, P(a), P'(a) with the series compliance C (module docstring).
+
+        With ``edge`` the kinematic variable is s = g(δ) (``EdgeGeometry``) instead of δ, and
+        P̄ = (Ψ(a) - Ψ(b)) / (h(a) - h(b)) with h = g + C P: the vertical step force of a
+        contact at a rail edge, still the discrete gradient of the contact energy.
+        """
         dphi, ddphi, dp, ddp = self.quotients(a, b)
         pa, pb = self.force(a), self.force(b)
         dpa = self.force_derivative(a)
         c = compliance
-        denom = 1.0 + c * dp
+        if edge is None:
+            dgeo, ddgeo = 1.0, 0.0
+        else:
+            dgeo, ddgeo = edge.quotient(a, b)
+        denom = dgeo + c * dp
         pbar = (dphi + 0.5 * c * (pa + pb) * dp) / denom
-        dpbar = (ddphi + 0.5 * c * dpa * dp + c * ddp * (0.5 * (pa + pb) - pbar)) / denom
+        dpbar = (ddphi + 0.5 * c * dpa * dp + c * ddp * (0.5 * (pa + pb) - pbar) - pbar * ddgeo) / denom
         return pbar, dpbar, pa, dpa
+
+
+class EdgeGeometry:
+    """Contact of a wheel (radius R) with a rail edge a horizontal distance dx from its centre.
+
+    The compression is δ = R - |v| with |v|² = dx² + (R - s)², s = u_b - u_E (wheel minus
+    edge displacement, both down), i.e. s = g(δ) = R - √((R - δ)² - dx²). dx = 0 gives
+    g(δ) = δ, the ordinary contact. ``quotient`` returns (g(a) - g(b))/(a - b) and its
+    a-derivative, in a form that does not cancel.
+    """
+
+    def __init__(self, radius: np.ndarray, dx: np.ndarray) -> None:
+        self.R = np.asarray(radius, dtype=float)
+        self.dx2 = np.asarray(dx, dtype=float) ** 2
+
+    def kinematic(self, d: np.ndarray) -> np.ndarray:
+        """s = g(δ) = δ + dx² / ((R - δ) + √((R - δ)² - dx²)) (exact for dx = 0)."""
+        r = self.R - d
+        return d + self.dx2 / (r + np.sqrt(r * r - self.dx2))
+
+    def compression(self, s: np.ndarray) -> np.ndarray:
+        """δ = g⁻¹(s) = s - dx² / ((R - s) + √(dx² + (R - s)²))."""
+        r = self.R - s
+        return s - self.dx2 / (r + np.sqrt(self.dx2 + r * r))
+
+    def derivative(self, d: np.ndarray) -> np.ndarray:
+        r = self.R - d
+        return r / np.sqrt(r * r - self.dx2)
+
+    def quotient(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(g(a) - g(b))/(a - b) = 1 + dx² (1 + (2R - a - b)/(r_a + r_b)) / (D_a D_b), D = (R - δ) + r."""
+        ra, rb = np.sqrt((self.R - a) ** 2 - self.dx2), np.sqrt((self.R - b) ** 2 - self.dx2)
+        da, db = (self.R - a) + ra, (self.R - b) + rb
+        q = 1.0 + self.dx2 * (1.0 + (2 * self.R - a - b) / (ra + rb)) / (da * db)
+        dq = (-q + (self.R - a) / ra * (2 * self.R - a - b) / (ra + rb)) / (ra + rb)
+        return q, dq
+
+
+class PowerLawContact(ContactLaw):
+    """P = c δ^α for δ > 0 (per-contact arrays c, α): the modified Hertz law of a rail joint.
+
+    Difference quotients of x^p are written as b^(p-1) expm1(p L)/expm1(L), L = ln(a/b),
+    which does not cancel as a -> b; their derivatives use the second-order limit there.
+    """
+
+    def __init__(self, coefficient: np.ndarray, exponent: np.ndarray) -> None:
+        super().__init__(1.0)
+        self.c = np.asarray(coefficient, dtype=float)
+        self.alpha = np.asarray(exponent, dtype=float)
+
+    def force(self, d: np.ndarray) -> np.ndarray:
+        return self.c * np.maximum(d, 0.0) ** self.alpha
+
+    def force_derivative(self, d: np.ndarray) -> np.ndarray:
+        return self.c * self.alpha * np.maximum(d, 0.0) ** (self.alpha - 1.0)
+
+    def energy(self, d: np.ndarray) -> np.ndarray:
+        return self.c * np.maximum(d, 0.0) ** (self.alpha + 1.0) / (self.alpha + 1.0)
+
+    def inverse_force(self, p: np.ndarray) -> np.ndarray:
+        return (np.maximum(p, 0.0) / self.c) ** (1.0 / self.alpha)
+
+    @staticmethod
+    def _power_quotient(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(a^p - b^p)/(a - b) for a, b >= 0 (x^p := 0 for x <= 0) and its a-derivative."""
+        a = np.asarray(a, dtype=float)
+        b = np.asarray(b, dtype=float)
+        ap, bp = np.maximum(a, 0.0), np.maximum(b, 0.0)
+        hi, lo = np.maximum(ap, bp), np.minimum(ap, bp)
+        out = np.zeros(np.broadcast(a, b, p).shape)
+        dout = np.zeros_like(out)
+        both = lo > 0
+        pb = np.broadcast_to(p, out.shape)
+        if np.any(both):
+            L = np.log(hi[both] / lo[both])
+            pp = pb[both]
+            ratio = np.where(L > 1e-12, np.expm1(pp * L) / np.where(L > 1e-12, np.expm1(L), 1.0), pp)
+            out[both] = lo[both] ** (pp - 1) * ratio
+            aa, bb = ap[both], bp[both]
+            near = np.abs(aa - bb) <= 1e-6 * hi[both]
+            exact = (pp * aa ** (pp - 1) * (aa - bb) - (aa**pp - bb**pp)) / np.where(near, 1.0, (aa - bb) ** 2)
+            dout[both] = np.where(near, 0.5 * pp * (pp - 1) * aa ** (pp - 2), exact)
+        one = (hi > 0) & ~both  # only one of a, b in contact
+        if np.any(one):
+            den = a[one] - b[one]
+            pp = pb[one]
+            out[one] = np.where(ap[one] > 0, ap[one] ** pp, -(bp[one] ** pp)) / den
+            dout[one] = np.where(
+                ap[one] > 0, (pp * ap[one] ** (pp - 1) * den - ap[one] ** pp) / den**2, bp[one] ** pp / den**2
+            )
+        return out, dout
+
+    def quotients(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, ...]:
+        q1, dq1 = self._power_quotient(a, b, self.alpha + 1.0)
+        q0, dq0 = self._power_quotient(a, b, self.alpha)
+        k = self.c / (self.alpha + 1.0)
+        return k * q1, k * dq1, self.c * q0, self.c * dq0
 
 
 class LinearContact(ContactLaw):

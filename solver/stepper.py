@@ -27,10 +27,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .model import TrackModel, tdot
-
-
-class ContactSolveError(RuntimeError):
-    """Newton iteration of the contact did not converge."""
+from .step_algebra import ContactSolveError, condensed_increment, solve_compressions  # noqa: F401 (re-export)
 
 
 @dataclass
@@ -57,8 +54,6 @@ class Stepper:
     :class:`ContactSolveError` (or ``FloatingPointError`` for a non-finite state) and
     leaves the previous state untouched.
     """
-
-    NEWTON_MAX_ITER = 60
 
     def __init__(self, model: TrackModel, start: str | None = None) -> None:
         self.model = model
@@ -153,40 +148,16 @@ class Stepper:
         t_new = (self.step_index + 1) * dt
         x = m.wheel_positions(t_new)
         loads = m.loads_at(x)
-        hats = [ld for ld in loads if ld.has_hat]
-        nw, nh = len(loads), len(hats)
-        n = m.mesh.n_dof
         y, w = self.y, self.w
-
-        rhs = dt * (m.matrices.mass @ w) - (0.5 * dt * dt) * (m.matrices.stiffness @ y)
-        cols = np.zeros((n, 1 + nw + nh), order="F")
-        for h, ld in enumerate(hats):
-            rhs[ld.q_idx] += (0.5 * dt * dt * ld.compliance * (ld.q_val @ y[ld.q_idx])) * ld.q_val
-            cols[ld.q_idx, 1 + nw + h] = ld.q_val
-        cols[:, 0] = rhs
-        for i, ld in enumerate(loads):
-            cols[ld.n_idx, 1 + i] = ld.n_val
-        z = m.step_factor.solve(cols)
-        u = z[:, : 1 + nw]
-        hat_of = {id(ld): h for h, ld in enumerate(hats)}
-        for i, ld in enumerate(loads):  # A0⁻¹ T_i = A0⁻¹ N_i - C_i A0⁻¹ q_i
-            if ld.has_hat:
-                u[:, 1 + i] -= ld.compliance * z[:, 1 + nw + hat_of[id(ld)]]
-        if nh:  # Woodbury: A_M = A0 - Σ (Δt²/4) C_h q_h q_hᵀ
-            yq = z[:, 1 + nw :]
-            qy = np.array([ld.q_val @ yq[ld.q_idx] for ld in hats])  # (nh, nh)
-            cap = np.diag([4.0 / (dt * dt * ld.compliance) for ld in hats]) - qy
-            qu = np.array([ld.q_val @ u[ld.q_idx] for ld in hats])  # (nh, 1 + nw)
-            u = u + yq @ np.linalg.solve(cap, qu)
-        dy0, zt = u[:, 0], u[:, 1:]
-        tz = np.array([tdot(ld, zt) for ld in loads]).reshape(nw, nw)  # T_iᵀ A_M⁻¹ T_j
+        dy0, zt, tz = condensed_increment(m.step_factor, m.matrices.mass, m.matrices.stiffness, dt, y, w, loads)
         ty = np.array([tdot(ld, y + dy0) for ld in loads])
         half = 0.5 * dt * dt
         mb, W = m.wheel_mass, m.wheel_weight
         r0 = self.wheel_u + dt * self.wheel_v + half * W / mb - ty + m.irregularity(x)
         s = half * tz + np.diag(half / mb)
         compliance = np.array([ld.compliance for ld in loads])
-        delta, pbar = self._solve_contact(r0, s, compliance)
+        delta, pbar, iters = solve_compressions(m.law, self.compression, r0, s, compliance, step=self.step_index + 1)
+        self.newton_iterations += iters
 
         y_new = y + dy0 + half * (zt @ pbar)
         if not np.all(np.isfinite(y_new)):
@@ -202,39 +173,6 @@ class Stepper:
         self.step_index += 1
         self.state = self._state(x)
         return self.state
-
-    def _solve_contact(self, r0: np.ndarray, s: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Newton on g(δ) = δ + C P(δ) + S P̄(δ; δ_old) - r0 = 0 (with backtracking)."""
-        law = self.model.law
-        old = self.compression
-        delta = old.copy()
-        scale = np.abs(r0) + np.abs(old) + 1e-9
-        tol = 8 * np.finfo(float).eps * scale
-
-        def residual(d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-            pbar, dpbar, pa, dpa = law.step_force(d, old, c)
-            return d + c * pa + s @ pbar - r0, pbar, dpbar, dpa
-
-        g, pbar, dpbar, dpa = residual(delta)
-        for it in range(self.NEWTON_MAX_ITER):
-            jac = np.diag(1.0 + c * dpa) + s * dpbar[None, :]
-            step = -np.linalg.solve(jac, g)
-            lam = 1.0
-            gn = np.linalg.norm(g)
-            while True:
-                trial = delta + lam * step
-                g_t, pbar_t, dpbar_t, dpa_t = residual(trial)
-                if np.linalg.norm(g_t) < gn or lam < 1e-6 or np.all(np.abs(lam * step) <= tol):
-                    break
-                lam *= 0.5
-            delta, g, pbar, dpbar, dpa = trial, g_t, pbar_t, dpbar_t, dpa_t
-            if np.all(np.abs(lam * step) <= tol) or np.all(np.abs(g) <= tol):
-                self.newton_iterations += it + 1
-                return delta, pbar
-        raise ContactSolveError(
-            f"contact Newton iteration did not converge at step {self.step_index + 1} "
-            f"(residual {np.abs(g).max():.3g} m); try a smaller discretisation.dt"
-        )
 
     # ------------------------------------------------------------------ energy
     def energy(self) -> float:

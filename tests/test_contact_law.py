@@ -53,3 +53,35 @@ def test_equal_compressions_give_the_hertz_force():
     law = HertzContact(K)
     assert step_force(law, 7e-5, 7e-5, 1e-10)[0] == pytest.approx(K * 7e-5**1.5, rel=1e-14)
     assert law.inverse_force(law.force(one(7e-5)))[0] == pytest.approx(7e-5, rel=1e-14)
+
+
+def test_power_law_with_hertz_exponent_equals_hertz():
+    from solver.contact import PowerLawContact
+
+    hz, pw = HertzContact(K), PowerLawContact(np.array([K]), np.array([1.5]))
+    for a, b in PAIRS:
+        for c in (0.0, 2e-10):
+            np.testing.assert_allclose(pw.step_force(one(a), one(b), one(c))[0], hz.step_force(one(a), one(b), one(c))[0],
+                                       rtol=1e-12, atol=1e-9)
+
+
+@pytest.mark.parametrize("alpha", [1.2, 1.5, 1.8])
+@pytest.mark.parametrize("dx", [0.0, 0.004, 0.007])
+def test_edge_step_force_is_the_discrete_gradient_in_the_kinematic_variable(alpha, dx):
+    """At a rail edge the kinematic variable is s = R - √((R-δ)² - dx²); P̄ Δs = ΔΦ exactly, and
+    ∂P̄/∂δ_M matches finite differences."""
+    from solver.contact import EdgeGeometry, PowerLawContact
+
+    law = PowerLawContact(np.array([3e10]), np.array([alpha]))
+    geo = EdgeGeometry(np.array([0.43]), np.array([dx]))
+    for a, b in PAIRS:
+        if a == b:
+            continue
+        pbar, dpbar, _, _ = law.step_force(one(a), one(b), one(0.0), geo)
+        ds = geo.kinematic(one(a)) - geo.kinematic(one(b))
+        dphi = law.energy(one(a)) - law.energy(one(b))
+        assert pbar[0] * ds[0] == pytest.approx(dphi[0], rel=1e-11, abs=1e-18)
+        if abs(a) > 1e-8:
+            h = 1e-6 * abs(a)
+            fd = (law.step_force(one(a + h), one(b), one(0.0), geo)[0] - law.step_force(one(a - h), one(b), one(0.0), geo)[0]) / (2 * h)
+            assert dpbar[0] == pytest.approx(fd[0], rel=1e-4, abs=1e-2)
