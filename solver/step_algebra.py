@@ -6,12 +6,14 @@
 2. ``solve_compressions``: Newton with backtracking on the contact compressions δ of
    h(δ) + S P̄(δ; δ_old) = r0, with h(δ) = g(δ) + C P(δ) (g = identity, or the rail-edge
    geometry).
+3. ``static_displacement``: the static deflection under the wheel loads, with the hats.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
 from .banded import BandedCholesky
 from .contact import ContactLaw, EdgeGeometry
@@ -108,3 +110,28 @@ def solve_compressions(
         f"contact Newton iteration did not converge at step {step} "
         f"(residual {np.abs(g).max():.3g} m); try a smaller discretisation.dt"
     )
+
+
+def static_displacement(stiffness: sp.spmatrix, loads: list[PointLoad], forces: np.ndarray) -> np.ndarray:
+    """y with K̃ y = Σ T_i F_i: the bordered system [[K, Q], [Qᵀ, diag(k_hh)]] [y; Δu] = [Σ N F; F]."""
+    hats = [ld for ld in loads if ld.has_hat]
+    n = stiffness.shape[0]
+    nh = len(hats)
+    k = sp.csc_matrix(stiffness)
+    if nh:
+        rows = np.concatenate([ld.q_idx for ld in hats])
+        cols = np.concatenate([np.full(ld.q_idx.size, i) for i, ld in enumerate(hats)])
+        q = sp.coo_matrix((np.concatenate([ld.q_val for ld in hats]), (rows, cols)), shape=(n, nh))
+        khh = sp.diags([1.0 / ld.compliance for ld in hats])
+        k = sp.bmat([[k, q], [q.T, khh]], format="csc")
+    rhs = np.zeros(n + nh)
+    hi = 0
+    for ld, f in zip(loads, forces, strict=True):
+        np.add.at(rhs, ld.n_idx, ld.n_val * f)
+        if ld.has_hat:
+            rhs[n + hi] = f
+            hi += 1
+    sol = spla.spsolve(k, rhs)
+    if not np.all(np.isfinite(sol)):
+        raise np.linalg.LinAlgError("static equilibrium has no solution: is the track supported?")
+    return sol[:n].copy()

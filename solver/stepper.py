@@ -23,11 +23,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from .model import TrackModel, tdot
-from .step_algebra import ContactSolveError, condensed_increment, solve_compressions  # noqa: F401 (re-export)
+from .step_algebra import ContactSolveError, condensed_increment, solve_compressions, static_displacement  # noqa: F401 (re-export)
 
 
 @dataclass
@@ -85,30 +83,10 @@ class Stepper:
 
     # ------------------------------------------------------------------ start
     def _static_start(self, x: np.ndarray) -> None:
-        """K̃ y = Σ T_i W_i with every wheel carrying its weight and load (bordered system)."""
+        """K̃ y = Σ T_i W_i with every wheel carrying its weight and load."""
         m = self.model
         W = m.wheel_weight
-        hats = [ld for ld in self.loads if ld.has_hat]
-        n = m.mesh.n_dof
-        nh = len(hats)
-        k = m.matrices.stiffness
-        if nh:
-            rows = np.concatenate([ld.q_idx for ld in hats])
-            cols = np.concatenate([np.full(ld.q_idx.size, i) for i, ld in enumerate(hats)])
-            q = sp.coo_matrix((np.concatenate([ld.q_val for ld in hats]), (rows, cols)), shape=(n, nh))
-            khh = sp.diags([1.0 / ld.compliance for ld in hats])
-            k = sp.bmat([[k, q], [q.T, khh]], format="csc")
-        rhs = np.zeros(n + nh)
-        hi = 0
-        for ld, wi in zip(self.loads, W, strict=True):
-            np.add.at(rhs, ld.n_idx, ld.n_val * wi)
-            if ld.has_hat:
-                rhs[n + hi] = wi
-                hi += 1
-        sol = spla.spsolve(sp.csc_matrix(k), rhs)
-        if not np.all(np.isfinite(sol)):
-            raise np.linalg.LinAlgError("static equilibrium has no solution: is the track supported?")
-        self.y = sol[:n].copy()
+        self.y = static_displacement(m.matrices.stiffness, self.loads, W)
         delta = m.law.inverse_force(W)
         self.compression[:] = delta
         self.step_force[:] = W
