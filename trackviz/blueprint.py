@@ -1,0 +1,103 @@
+"""Default viewer layouts stored in every recording (``RecordingFile(..., blueprint=...)``).
+
+* :func:`run_blueprint`: one run — 3D track on the left; contact force, displacements under the
+  wheel and railpad forces on the right; the deflection profile and the event log below.
+* :func:`compare_blueprint`: several runs under ``/runs/<label>`` — every run's contact force on one
+  plot, each run's difference to the finest run on a second, all profiles overlaid, one 3D tab per run.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import rerun.blueprint as rrb
+
+from solver import Scenario
+
+from .entities import Paths
+
+
+def _eye(scenario: Scenario) -> rrb.EyeControls3D:
+    L = scenario.track.length
+    xc = scenario.wheels.positions[0] + 0.5 * scenario.wheels.speed * scenario.duration
+    xc = min(max(xc, 0.0), L)
+    return rrb.EyeControls3D(position=[xc - 0.25 * L, -0.55 * L, 0.25 * L], look_target=[xc, 0, -0.2], eye_up=[0, 0, 1])
+
+
+def _view3d(paths: Paths, scenario: Scenario, exaggeration: float, name: str | None = None) -> rrb.Spatial3DView:
+    return rrb.Spatial3DView(
+        name=name or f"Track 3D (vertical × {exaggeration:g})",
+        origin=paths.root,
+        contents=[f"{paths.track}/**", f"{paths.wheels}/**"],
+        eye_controls=_eye(scenario),
+        line_grid=rrb.LineGrid3D(visible=False),
+    )
+
+
+def _profile_bounds(scenario: Scenario) -> rrb.VisualBounds2D:
+    L = scenario.track.length
+    return rrb.VisualBounds2D(x_range=[-0.2, L + 0.2], y_range=[-0.6, 2.0])
+
+
+def _series(name: str, contents: Sequence[str] | str, legend: bool = True) -> rrb.TimeSeriesView:
+    return rrb.TimeSeriesView(
+        name=name,
+        contents=list(contents) if not isinstance(contents, str) else contents,
+        axis_y=rrb.ScalarAxis(zoom_lock=False),
+        plot_legend=rrb.PlotLegend(visible=legend),
+    )
+
+
+def run_blueprint(scenario: Scenario, exaggeration: float, paths: Paths | None = None) -> rrb.Blueprint:
+    P = paths or Paths()
+    right = rrb.Vertical(
+        _series("Contact force [kN]", P.series("contact_force")),
+        _series("Wheel and rail under the wheel [mm, down +]",
+                [P.series("wheel_u"), P.series("rail_u_under_wheel")]),
+        _series("Railpad forces [kN]", P.series("pad_force"), legend=False),
+        row_shares=[3, 2, 2],
+    )
+    bottom = rrb.Horizontal(
+        rrb.Spatial2DView(name="Rail deflection profile (x [m], u [mm] down)", origin=P.profile,
+                          visual_bounds=_profile_bounds(scenario)),
+        rrb.TextLogView(name="Events", origin=P.events),
+        column_shares=[3, 2],
+    )
+    return rrb.Blueprint(
+        rrb.Vertical(
+            rrb.Horizontal(_view3d(P, scenario, exaggeration), right, column_shares=[3, 2]),
+            bottom,
+            row_shares=[3, 1],
+        ),
+        rrb.TimePanel(timeline="sim_time", state="collapsed"),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        collapse_panels=False,
+    )
+
+
+def compare_blueprint(
+    runs: Sequence[tuple[str, Scenario]], reference: str | None, exaggeration: float
+) -> rrb.Blueprint:
+    """``runs``: ``(label, scenario)`` in logging order; ``reference``: label of the finest run."""
+    paths = {label: Paths(f"/runs/{label}") for label, _ in runs}
+    forces = _series("Contact force, all runs [kN]", [p.series("contact_force") for p in paths.values()])
+    views: list = [forces]
+    if reference is not None:
+        diffs = [p.diff_contact_force for label, p in paths.items() if label != reference]
+        if diffs:
+            views.append(_series(f"Contact force minus the finest run ({reference}) [kN]", diffs))
+    sc0 = runs[0][1]
+    profile = rrb.Spatial2DView(name="Rail deflection profile, all runs (x [m], u [mm] down)", origin="/runs",
+                                contents=[f"{p.profile}/**" for p in paths.values()],
+                                visual_bounds=_profile_bounds(sc0))
+    tabs = rrb.Tabs(*[_view3d(paths[label], sc, exaggeration, name=f"3D {label}") for label, sc in runs])
+    below = rrb.Horizontal(profile, tabs, column_shares=[1, 1])
+    displ = _series("Rail under the wheel, all runs [mm]", [p.series("rail_u_under_wheel") for p in paths.values()])
+    return rrb.Blueprint(
+        rrb.Vertical(*views, displ, below, row_shares=[*[3, 3, 2, 3][:len(views)], 2, 3]),
+        rrb.TimePanel(timeline="sim_time", state="collapsed"),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        collapse_panels=False,
+    )

@@ -1,0 +1,184 @@
+"""The entity tree of a trackviz recording, and the scene's fixed geometry.
+
+Every run logs the same tree under a prefix ``P``: ``""`` for ``trackviz run`` and
+``/runs/<label>`` for each run of ``trackviz compare``. Units: metres in the 3D scene,
+kN for forces, mm for displacements in the plots. The solver's vertical coordinate ``u``
+points **down**; the 3D scene is z-up, so a displacement ``u`` is drawn at
+``z = z_rest − exaggeration · u`` (the factor is stored in the recording properties and shown
+as a label in the scene)::
+
+    P/                                  ViewCoordinates RIGHT_HAND_Z_UP (static)
+    P/track/rail_undeformed             LineStrips3D, static: the rail at rest (z = 0)
+    P/track/rail                        LineStrips3D: deflected rail, one strip per rail (z = −e·u)
+    P/track/sleepers                    Boxes3D: static size/colour, centres move (z = −0.30 m − e·u_s)
+    P/track/railpads                    LineStrips3D: one zig-zag spring per sleeper, rail → sleeper
+    P/track/supports                    LineStrips3D: one zig-zag spring per sleeper, sleeper → ground
+    P/track/ground                      Boxes3D, static
+    P/track/exaggeration                Points3D, static: a label "vertical displacements × e"
+    P/track/joint/...                   reserved for the jointed track (joint bar, bolts)
+    P/wheels/<i>/body                   Cylinders3D (static) moved by Transform3D (z = R − e·u_wheel)
+    P/wheels/<i>/contact_point          Points3D on the deflected rail under wheel i
+    P/series/contact_force              Scalars [kN], one series per wheel
+    P/series/wheel_u                    Scalars [mm], wheel displacement (down positive)
+    P/series/rail_u_under_wheel         Scalars [mm], rail deflection under each wheel
+    P/series/compression                Scalars [µm], Hertz compression δ per wheel
+    P/series/sleeper_u                  Scalars [mm], one series per sleeper
+    P/series/pad_force                  Scalars [kN], railpad force per sleeper (compression positive)
+    P/series/support_force              Scalars [kN], support force per sleeper
+    P/profile/rail_u                    LineStrips2D: rail deflection along x, (x [m], u [mm]), y down
+    P/profile/sleepers                  Points2D, static: sleeper positions on the profile
+    P/profile/wheels                    Points2D: wheel positions on the profile
+    P/events                            TextLog: wheel passes sleeper j, contact lost / re-established,
+                                        run start and end (later: wheel crosses the joint gap)
+    /runs/<label>/diff/contact_force    (compare only) Scalars [kN]: this run minus the finest run
+
+The jointed track will add ``P/track/joint/bar``, ``P/track/joint/bolts`` and
+``P/series/contact_force_per_rail`` (one series per wheel and rail) without changing the paths above;
+its two rails become two strips of ``P/track/rail``.
+
+Timelines: ``step`` (sequence), ``sim_time`` (duration), ``wheel_x_mm`` (sequence: x of wheel 0 in
+mm, so a user can scrub by where the wheel is). Scalars are logged at every recorded step; the 3D
+geometry and the profile every ``geometry_every``-th recorded step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+# --- fixed scene geometry [m] (for drawing only; the model has no heights) -----------------------
+RAIL_RADIUS = 0.025
+PAD_TOP = -0.06  #: rail foot below the rail's line
+SLEEPER_Z = -0.30  #: sleeper centre at rest
+SLEEPER_HALF = (0.11, 0.5, 0.09)  #: half sizes x, y, z
+GROUND_Z = -0.60
+WHEEL_RADIUS = 0.43
+WHEEL_WIDTH = 0.14
+SPRING_COILS = 3
+SPRING_AMPLITUDE = 0.035
+
+# --- colours -----------------------------------------------------------------------------------------
+GREY = (160, 160, 160)
+RAIL = (40, 60, 220)
+SLEEPER = (150, 110, 70)
+PAD = (60, 170, 90)
+SUPPORT = (200, 150, 40)
+GROUND = (90, 90, 90)
+WHEEL = (200, 40, 40)
+CONTACT = (255, 200, 0)
+#: one colour per run in a comparison (and per wheel in a single run)
+PALETTE = (
+    (230, 60, 60),
+    (40, 110, 230),
+    (30, 170, 80),
+    (240, 150, 20),
+    (150, 70, 200),
+    (20, 180, 190),
+    (120, 120, 120),
+    (200, 80, 150),
+)
+
+
+def palette(i: int) -> tuple[int, int, int]:
+    return PALETTE[i % len(PALETTE)]
+
+
+@dataclass(frozen=True)
+class Paths:
+    """Entity paths of one run, under ``prefix`` ("" or "/runs/<label>")."""
+
+    prefix: str = ""
+
+    def __post_init__(self) -> None:
+        if self.prefix and (not self.prefix.startswith("/") or self.prefix.endswith("/")):
+            raise ValueError(f"prefix must be '' or '/a/b' (no trailing slash), got {self.prefix!r}")
+
+    def _p(self, rel: str) -> str:
+        return f"{self.prefix}/{rel}"
+
+    @property
+    def root(self) -> str:
+        return self.prefix or "/"
+
+    @property
+    def track(self) -> str:
+        return self._p("track")
+
+    @property
+    def rail_undeformed(self) -> str:
+        return self._p("track/rail_undeformed")
+
+    @property
+    def rail(self) -> str:
+        return self._p("track/rail")
+
+    @property
+    def sleepers(self) -> str:
+        return self._p("track/sleepers")
+
+    @property
+    def railpads(self) -> str:
+        return self._p("track/railpads")
+
+    @property
+    def supports(self) -> str:
+        return self._p("track/supports")
+
+    @property
+    def ground(self) -> str:
+        return self._p("track/ground")
+
+    @property
+    def exaggeration_label(self) -> str:
+        return self._p("track/exaggeration")
+
+    @property
+    def wheels(self) -> str:
+        return self._p("wheels")
+
+    def wheel_body(self, i: int) -> str:
+        return self._p(f"wheels/{i}/body")
+
+    def contact_point(self, i: int) -> str:
+        return self._p(f"wheels/{i}/contact_point")
+
+    def series(self, name: str) -> str:
+        """``name`` is one of :data:`SERIES`."""
+        return self._p(f"series/{name}")
+
+    @property
+    def profile(self) -> str:
+        return self._p("profile")
+
+    @property
+    def profile_rail(self) -> str:
+        return self._p("profile/rail_u")
+
+    @property
+    def profile_sleepers(self) -> str:
+        return self._p("profile/sleepers")
+
+    @property
+    def profile_wheels(self) -> str:
+        return self._p("profile/wheels")
+
+    @property
+    def events(self) -> str:
+        return self._p("events")
+
+    @property
+    def diff_contact_force(self) -> str:
+        return self._p("diff/contact_force")
+
+
+#: time series logged per run: name -> (Result field, scale from SI, unit, per "wheel" or "sleeper")
+SERIES: dict[str, tuple[str, float, str, str]] = {
+    "contact_force": ("contact_force", 1e-3, "kN", "wheel"),
+    "wheel_u": ("wheel_u", 1e3, "mm", "wheel"),
+    "rail_u_under_wheel": ("rail_u_under_wheel", 1e3, "mm", "wheel"),
+    "compression": ("compression", 1e6, "µm", "wheel"),
+    "sleeper_u": ("sleeper_u", 1e3, "mm", "sleeper"),
+    "pad_force": ("pad_force", 1e-3, "kN", "sleeper"),
+    "support_force": ("support_force", 1e-3, "kN", "sleeper"),
+}
+
+TIMELINES = ("step", "sim_time", "wheel_x_mm")

@@ -1,0 +1,32 @@
+"""``--csv``: per-step histories as a plain CSV file for people who plot in their own tools.
+
+Columns: ``step, time_s``, then per wheel i: ``w{i}_x_m, w{i}_contact_force_N, w{i}_wheel_u_m,
+w{i}_rail_u_m`` (displacements positive down). The continuous track has a single rail, so the
+contact force per rail equals the force per wheel; the jointed track will add
+``w{i}_contact_force_rail{r}_N`` columns.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from solver import Result
+
+
+def csv_columns(res: Result) -> tuple[list[str], np.ndarray]:
+    names, cols = ["step", "time_s"], [res.step.astype(float), res.time]
+    for i in range(res.wheel_x.shape[1]):
+        names += [f"w{i}_x_m", f"w{i}_contact_force_N", f"w{i}_wheel_u_m", f"w{i}_rail_u_m"]
+        cols += [res.wheel_x[:, i], res.contact_force[:, i], res.wheel_u[:, i], res.rail_u_under_wheel[:, i]]
+    return names, np.column_stack(cols)
+
+
+def write_csv(res: Result, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    names, data = csv_columns(res)
+    fmt = ["%d"] + ["%.17g"] * (len(names) - 1)
+    np.savetxt(path, data, delimiter=",", header=",".join(names), comments="", fmt=fmt)
+    return path

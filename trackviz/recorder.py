@@ -1,0 +1,372 @@
+"""Logging a run into a Rerun recording: the static scene once, then columnar chunks.
+
+:class:`RunLogger` is the ``on_chunk`` observer of :meth:`solver.Simulation.run`: each block of
+recorded rows becomes one ``send_columns`` call per entity (see :mod:`trackviz.entities` for the
+tree). :class:`RecordingFile` owns the stream and its ``.rrd`` file: it writes to a hidden
+temporary name and renames it to the final name only after the footer is written, so a partial
+file never sits under the final name, whatever stops the run.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import secrets
+from collections.abc import Sequence
+from pathlib import Path
+from types import TracebackType
+
+import numpy as np
+import pyarrow as pa
+import rerun as rr
+import rerun.blueprint as rrb
+from rerun.components import LineStrip2DBatch, LineStrip3DBatch
+from rerun.encodings import Vec2DBatch, Vec3DBatch
+
+from solver import Result, Scenario
+
+from . import entities as E
+from .events import EventDetector
+
+APPLICATION_ID = "trackviz"
+DEFAULT_EXAGGERATION = 200.0
+DEFAULT_GEOMETRY_EVERY = 4
+
+
+def partial_path(path: Path) -> Path:
+    """The temporary name a recording is written under until it is complete."""
+    return path.with_name(f".{path.stem}.partial{path.suffix or '.rrd'}")
+
+
+class RecordingFile:
+    """A :class:`rerun.RecordingStream` writing to ``path`` (via a temporary name), optionally
+    teed to a live viewer at ``grpc_url``.
+
+    Use as a context manager; :meth:`close` (also called on any exception, including
+    ``KeyboardInterrupt``) writes the footer and renames the file into place.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        name: str,
+        blueprint: rrb.Blueprint | None = None,
+        grpc_url: str | None = None,
+        recording_id: str | None = None,
+    ) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.tmp_path = partial_path(self.path)
+        self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id or f"{name}-{secrets.token_hex(4)}")
+        self.rec.set_log_time_enabled(False)
+        sinks: list = [rr.FileSink(str(self.tmp_path))]
+        if grpc_url is not None:
+            sinks.append(rr.GrpcSink(grpc_url))
+        self.rec.set_sinks(*sinks)
+        self.rec.send_recording_name(name)
+        if blueprint is not None:
+            self.rec.send_blueprint(blueprint, make_active=True, make_default=True)
+        self._closed = False
+
+    def close(self) -> Path:
+        if not self._closed:
+            self._closed = True
+            self.rec.disconnect()
+            os.replace(self.tmp_path, self.path)
+        return self.path
+
+    def __enter__(self) -> RecordingFile:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
+
+
+# --- recording properties ---------------------------------------------------------------------------
+def _property_value(v: object) -> object:
+    if isinstance(v, bool | int | float | str):
+        return v
+    if v is None:
+        return "none"
+    return json.dumps(v)
+
+
+def send_properties(rec: rr.RecordingStream, name: str, values: dict[str, object]) -> None:
+    """One recording property (``/__properties/<name>``) with scalar or JSON-string fields."""
+    rec.send_property(name, rr.AnyValues(**{k: _property_value(v) for k, v in values.items()}))
+
+
+def send_scenario_properties(rec: rr.RecordingStream, scenario: Scenario, base: str = "scenario") -> None:
+    """The whole scenario: ``<base>/<part>`` per dataclass part and ``<base>`` with its name and JSON."""
+    d = scenario.to_dict()
+    send_properties(rec, base, {"name": scenario.name, "n_steps": scenario.n_steps, "json": json.dumps(d)})
+    for part, fields in d.items():
+        if isinstance(fields, dict):
+            send_properties(rec, f"{base}/{part}", fields)
+
+
+def result_summary(res: Result) -> dict[str, object]:
+    pk = res.peak() if res.n_rows else {"force": float("nan"), "time": float("nan"), "position": float("nan")}
+    return {
+        "status": res.status,
+        "message": res.message,
+        "rows": res.n_rows,
+        "last_step": int(res.step[-1]) if res.n_rows else -1,
+        "n_steps": res.scenario.n_steps,
+        "peak_force_N": pk["force"],
+        "peak_time_s": pk["time"],
+        "peak_position_m": pk["position"],
+        "solver_elapsed_s": res.elapsed,
+    }
+
+
+# --- geometry helpers ------------------------------------------------------------------------------
+def _springs(x: np.ndarray, z_top: np.ndarray, z_bot: np.ndarray) -> np.ndarray:
+    """Zig-zag springs in the x–z plane: x (ns,), z_top/z_bot (G, ns) -> (G*ns, 2*coils+2, 3)."""
+    n = 2 * E.SPRING_COILS + 2
+    t = np.linspace(0.0, 1.0, n)
+    wiggle = np.zeros(n)
+    wiggle[1:-1] = E.SPRING_AMPLITUDE * np.where(np.arange(n - 2) % 2 == 0, 1.0, -1.0)
+    G, ns = z_top.shape
+    out = np.empty((G, ns, n, 3))
+    out[..., 0] = x[None, :, None] + wiggle
+    out[..., 1] = 0.0
+    out[..., 2] = z_top[..., None] + (z_bot - z_top)[..., None] * t
+    return out.reshape(G * ns, n, 3)
+
+
+class _ArrowBatch:
+    """A ready-made arrow array that ``rr.ComponentColumn`` accepts as its component batch."""
+
+    def __init__(self, array: pa.Array) -> None:
+        self._array = array
+
+    def as_arrow_array(self) -> pa.Array:
+        return self._array
+
+
+def strips_column(strips: np.ndarray, per_row: int = 1) -> rr.ComponentColumn:
+    """A LineStrips3D/2D ``strips`` column from equal-length strips ``(S, n, 3|2)``, ``per_row`` strips a row.
+
+    Same arrow data as ``rr.LineStrips3D.columns(strips=...)``, whose numpy path computes the
+    offsets strip by strip in Python (most of the logging time for many springs); here they are
+    one ``arange``.
+    """
+    S, n, d = strips.shape
+    batch, dtype, desc = (
+        (Vec3DBatch, LineStrip3DBatch._ARROW_DATATYPE, rr.LineStrips3D.descriptor_strips())
+        if d == 3
+        else (Vec2DBatch, LineStrip2DBatch._ARROW_DATATYPE, rr.LineStrips2D.descriptor_strips())
+    )
+    points = batch(np.ascontiguousarray(strips, dtype=np.float32).reshape(-1, d)).as_arrow_array()
+    arr = pa.ListArray.from_arrays(np.arange(0, S * n + 1, n, dtype=np.int32), points, type=dtype)
+    return rr.ComponentColumn(desc, _ArrowBatch(arr), lengths=np.full(S // per_row, per_row))
+
+
+def _interp_columns(x_grid: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Indices and weights so that ``u[:, i0]*(1-w) + u[:, i1]*w`` interpolates rows of u at x."""
+    i1 = np.clip(np.searchsorted(x_grid, x), 1, len(x_grid) - 1) if len(x_grid) > 1 else np.zeros(len(x), int)
+    i0 = np.maximum(i1 - 1, 0)
+    span = x_grid[i1] - x_grid[i0]
+    w = np.where(span > 0, (x - x_grid[i0]) / np.where(span > 0, span, 1.0), 0.0)
+    return i0, i1, np.clip(w, 0.0, 1.0)
+
+
+class RunLogger:
+    """Logs one run into ``rec`` under ``paths``; pass :meth:`on_chunk` to ``Simulation.run``.
+
+    Parameters
+    ----------
+    exaggeration : vertical scale of displacements in the 3D scene (z = −exaggeration·u).
+    geometry_every : log 3D geometry and the profile at every k-th recorded row (scalars: every row).
+    colour : colour of this run's series (comparison); per-wheel palette colours if None.
+    label : series name prefix (comparison).
+    reference : ``(time (n,), contact_force (n, nw))`` of the finest run: also log this run's
+        difference to it under ``paths.diff_contact_force``.
+    """
+
+    def __init__(
+        self,
+        rec: rr.RecordingStream,
+        scenario: Scenario,
+        paths: E.Paths | None = None,
+        *,
+        exaggeration: float = DEFAULT_EXAGGERATION,
+        geometry_every: int = DEFAULT_GEOMETRY_EVERY,
+        colour: Sequence[int] | None = None,
+        label: str | None = None,
+        reference: tuple[np.ndarray, np.ndarray] | None = None,
+        reference_label: str = "reference",
+    ) -> None:
+        if not (np.isfinite(exaggeration) and exaggeration > 0):
+            raise ValueError(f"exaggeration must be a positive number, got {exaggeration!r}")
+        if int(geometry_every) != geometry_every or geometry_every < 1:
+            raise ValueError(f"geometry_every must be an integer >= 1, got {geometry_every!r}")
+        self.rec, self.scenario = rec, scenario
+        self.paths = paths or E.Paths()
+        self.exaggeration = float(exaggeration)
+        self.geometry_every = int(geometry_every)
+        self.colour = tuple(colour) if colour is not None else None
+        self.label = label
+        self.reference = reference
+        self.reference_label = reference_label
+        self.events = EventDetector(scenario.track.sleeper_positions, contact_events=scenario.contact.law == "hertz")
+        self.rows_logged = 0
+        self._static_done = False
+
+    # -- static scene ----------------------------------------------------------------------------------
+    def _series_style(self, name: str, unit: str, per: str, n: int) -> rr.SeriesLines:
+        if per == "wheel":
+            wheel = [f" wheel {i}" if n > 1 or not self.label else "" for i in range(n)]
+            names = [f"{self.label or ''}{wheel[i]} [{unit}]".strip() for i in range(n)]
+            colours = [self.colour or E.palette(i) for i in range(n)]
+        else:
+            names = [f"sleeper {j} [{unit}]" for j in range(n)]
+            c = np.linspace(0.0, 1.0, n) if n > 1 else np.zeros(1)
+            colours = [(int(40 + 200 * a), int(80 + 60 * (1 - a)), int(230 - 200 * a)) for a in c]
+        return rr.SeriesLines(names=names, colors=colours, widths=1.5 if per == "wheel" else 1.0)
+
+    def log_static(self, x_grid: np.ndarray, sleeper_x: np.ndarray) -> None:
+        rec, P, sc, e = self.rec, self.paths, self.scenario, self.exaggeration
+        nw, ns = sc.wheels.n, len(sleeper_x)
+        rec.log(P.root, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        rec.log(P.rail_undeformed, rr.LineStrips3D([np.c_[x_grid, 0 * x_grid, 0 * x_grid]], colors=[E.GREY],
+                                                   radii=E.RAIL_RADIUS * 0.4), static=True)
+        rec.log(P.rail, rr.LineStrips3D.from_fields(colors=[E.RAIL], radii=E.RAIL_RADIUS), static=True)
+        rec.log(P.sleepers, rr.Boxes3D(half_sizes=[E.SLEEPER_HALF] * ns, centers=np.c_[
+            sleeper_x, 0 * sleeper_x, np.full(ns, E.SLEEPER_Z)], colors=[E.SLEEPER], fill_mode="solid"),
+            static=True)
+        rec.log(P.railpads, rr.LineStrips3D.from_fields(colors=[E.PAD], radii=0.008), static=True)
+        rec.log(P.supports, rr.LineStrips3D.from_fields(colors=[E.SUPPORT], radii=0.008), static=True)
+        L = float(x_grid[-1] - x_grid[0]) if len(x_grid) else sc.track.length
+        rec.log(P.ground, rr.Boxes3D(half_sizes=[[L / 2 + 0.3, 0.8, 0.02]],
+                                     centers=[[float(x_grid[0]) + L / 2, 0.0, E.GROUND_Z - 0.02]],
+                                     colors=[E.GROUND], fill_mode="solid"), static=True)
+        rec.log(P.exaggeration_label, rr.Points3D([[float(x_grid[0]), 0.0, 0.9]], radii=0.001,
+                                                  labels=[f"vertical displacements × {e:g}"], show_labels=True),
+                static=True)
+        for i in range(nw):
+            rec.log(P.wheel_body(i), rr.Cylinders3D(
+                lengths=[E.WHEEL_WIDTH], radii=[E.WHEEL_RADIUS], centers=[[0.0, 0.0, 0.0]],
+                rotation_axis_angles=[rr.RotationAxisAngle(axis=[1, 0, 0], degrees=90)],
+                colors=[self.colour or E.WHEEL], fill_mode="solid"), static=True)
+            rec.log(P.contact_point(i), rr.Points3D.from_fields(colors=[E.CONTACT], radii=0.04), static=True)
+        for name, (_, _, unit, per) in E.SERIES.items():
+            rec.log(P.series(name), self._series_style(name, unit, per, nw if per == "wheel" else ns), static=True)
+        if self.reference is not None:
+            names = [f"{self.label or 'run'} − {self.reference_label}" + (f" wheel {i}" if nw > 1 else "") + " [kN]"
+                     for i in range(nw)]
+            rec.log(P.diff_contact_force, rr.SeriesLines(names=names, colors=[self.colour or E.palette(i)
+                                                                              for i in range(nw)], widths=1.5),
+                    static=True)
+        rec.log(P.profile_rail, rr.LineStrips2D.from_fields(colors=[self.colour or E.RAIL], radii=0.01), static=True)
+        rec.log(P.profile_sleepers, rr.Points2D(np.c_[sleeper_x, np.zeros(ns)], colors=[E.SLEEPER], radii=0.04),
+                static=True)
+        rec.log(P.profile_wheels, rr.Points2D.from_fields(colors=[E.WHEEL], radii=0.06), static=True)
+        self._sx = np.asarray(sleeper_x, dtype=float)
+        self._interp = _interp_columns(np.asarray(x_grid, dtype=float), self._sx)
+        self._static_done = True
+
+    # -- per chunk --------------------------------------------------------------------------------------
+    @staticmethod
+    def _indexes(chunk: Result, mask: np.ndarray | slice = slice(None)) -> list[rr.TimeColumn]:
+        return [
+            rr.TimeColumn("step", sequence=chunk.step[mask]),
+            rr.TimeColumn("sim_time", duration=chunk.time[mask]),
+            rr.TimeColumn("wheel_x_mm", sequence=np.rint(chunk.wheel_x[mask, 0] * 1e3).astype(np.int64)),
+        ]
+
+    def _send_scalars(self, path: str, idx: list[rr.TimeColumn], values: np.ndarray) -> None:
+        n, k = values.shape
+        self.rec.send_columns(path, indexes=idx,
+                              columns=rr.Scalars.columns(scalars=values.reshape(-1)).partition(np.full(n, k)))
+
+    def on_chunk(self, chunk: Result) -> None:
+        if chunk.n_rows == 0:
+            return
+        if not self._static_done:
+            self.log_static(chunk.x_grid, chunk.sleeper_x)
+        _rec, P, _e = self.rec, self.paths, self.exaggeration
+        idx = self._indexes(chunk)
+        for name, (field, scale, _, _) in E.SERIES.items():
+            self._send_scalars(P.series(name), idx, getattr(chunk, field) * scale)
+        if self.reference is not None:
+            t_ref, f_ref = self.reference
+            diff = np.stack([chunk.contact_force[:, i] - np.interp(chunk.time, t_ref, f_ref[:, i])
+                             for i in range(chunk.contact_force.shape[1])], axis=1)
+            self._send_scalars(P.diff_contact_force, idx, diff * 1e-3)
+        evs = self.events.feed(chunk)
+        if evs:
+            self._send_events(evs)
+        rows = chunk.step // self.scenario.run.output_every
+        mask = rows % self.geometry_every == 0
+        if np.any(mask):
+            self._send_geometry(chunk, mask)
+        self.rows_logged += chunk.n_rows
+
+    def _send_geometry(self, chunk: Result, mask: np.ndarray) -> None:
+        rec, P, e = self.rec, self.paths, self.exaggeration
+        idx = self._indexes(chunk, mask)
+        u = chunk.rail_u[mask]  # (G, ng)
+        G, ng = u.shape
+        x = chunk.x_grid
+        ns, nw = len(self._sx), chunk.wheel_x.shape[1]
+        strips = np.empty((G, ng, 3))
+        strips[..., 0], strips[..., 1], strips[..., 2] = x, 0.0, -e * u
+        rec.send_columns(P.rail, indexes=idx, columns=[strips_column(strips)])
+        us = chunk.sleeper_u[mask]
+        centres = np.empty((G, ns, 3))
+        centres[..., 0], centres[..., 1], centres[..., 2] = self._sx, 0.0, E.SLEEPER_Z - e * us
+        rec.send_columns(P.sleepers, indexes=idx,
+                         columns=rr.Boxes3D.columns(centers=centres.reshape(-1, 3)).partition(np.full(G, ns)))
+        i0, i1, w = self._interp
+        u_at_sleeper = u[:, i0] * (1 - w) + u[:, i1] * w
+        half_z = E.SLEEPER_HALF[2]
+        pads = _springs(self._sx, E.PAD_TOP - e * u_at_sleeper, E.SLEEPER_Z + half_z - e * us)
+        rec.send_columns(P.railpads, indexes=idx, columns=[strips_column(pads, ns)])
+        sup = _springs(self._sx, E.SLEEPER_Z - half_z - e * us, np.full_like(us, E.GROUND_Z))
+        rec.send_columns(P.supports, indexes=idx, columns=[strips_column(sup, ns)])
+        wx, wu, ru = chunk.wheel_x[mask], chunk.wheel_u[mask], chunk.rail_u_under_wheel[mask]
+        for i in range(nw):
+            rec.send_columns(P.wheel_body(i), indexes=idx, columns=rr.Transform3D.columns(
+                translation=np.c_[wx[:, i], np.zeros(G), E.WHEEL_RADIUS - e * wu[:, i]]))
+            rec.send_columns(P.contact_point(i), indexes=idx, columns=rr.Points3D.columns(
+                positions=np.c_[wx[:, i], np.zeros(G), -e * ru[:, i]]))
+        prof = np.empty((G, ng, 2))
+        prof[..., 0], prof[..., 1] = x, u * 1e3
+        rec.send_columns(P.profile_rail, indexes=idx, columns=[strips_column(prof)])
+        pw = np.stack([wx, ru * 1e3], axis=-1).reshape(-1, 2)
+        rec.send_columns(P.profile_wheels, indexes=idx,
+                         columns=rr.Points2D.columns(positions=pw).partition(np.full(G, nw)))
+
+    def _send_events(self, evs: Sequence) -> None:
+        idx = [
+            rr.TimeColumn("step", sequence=[ev.step for ev in evs]),
+            rr.TimeColumn("sim_time", duration=[ev.time for ev in evs]),
+            rr.TimeColumn("wheel_x_mm", sequence=[round(ev.wheel_x * 1e3) for ev in evs]),
+        ]
+        self.rec.send_columns(self.paths.events, indexes=idx,
+                              columns=rr.TextLog.columns(text=[ev.text for ev in evs], level=[ev.level for ev in evs]))
+
+    def log_text(self, step: int, time: float, wheel_x: float, text: str, level: str = "INFO") -> None:
+        from .events import Event
+
+        self._send_events([Event(step, time, wheel_x, text, level)])
+
+    def start(self) -> None:
+        sc = self.scenario
+        d = sc.discretisation
+        self.log_text(0, 0.0, sc.wheels.positions[0],
+                      f"start: {sc.name}, {d.element} {d.elements_per_span}/span, dt = {d.dt:.4g} s, "
+                      f"{sc.wheels.speed * 3.6:g} km/h, {sc.n_steps} steps")
+
+    def finish(self, res: Result) -> None:
+        """Log the end-of-run event (finished / cancelled / failed)."""
+        if res.n_rows == 0:
+            return
+        level = {"finished": "INFO", "cancelled": "WARN"}.get(res.status, "ERROR")
+        text = f"run {res.status}" + (f": {res.message}" if res.message else "")
+        self.log_text(int(res.step[-1]), float(res.time[-1]), float(res.wheel_x[-1, 0]), text, level)

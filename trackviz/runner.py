@@ -1,0 +1,96 @@
+"""One run of a scenario, streamed into a ``.rrd`` (and optionally a live viewer).
+
+:func:`record_run` is the library entry point behind ``trackviz run``::
+
+    from solver import koro_table2
+    from trackviz import record_run
+    out = record_run(koro_table2(), "recordings/koro-table2.rrd")
+    out.result.peak(), out.path
+"""
+
+from __future__ import annotations
+
+import platform
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+
+import rerun as rr
+
+from solver import Result, Scenario, Simulation
+
+from . import __version__
+from .blueprint import run_blueprint
+from .recorder import (
+    DEFAULT_EXAGGERATION,
+    DEFAULT_GEOMETRY_EVERY,
+    RecordingFile,
+    RunLogger,
+    result_summary,
+    send_properties,
+    send_scenario_properties,
+)
+
+
+@dataclass
+class RunOutcome:
+    result: Result
+    path: Path
+    wall_time: float  #: solver + logging, wall clock [s]
+
+
+def tool_properties(kind: str, exaggeration: float, geometry_every: int, command: str | None) -> dict[str, object]:
+    return {
+        "kind": kind,
+        "trackviz_version": __version__,
+        "rerun_sdk_version": rr.__version__,
+        "python": platform.python_version(),
+        "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+        "command": command if command is not None else " ".join(["trackviz", *sys.argv[1:]]),
+        "exaggeration": float(exaggeration),
+        "geometry_every": int(geometry_every),
+        "units": "3D scene m (z = -exaggeration*u); forces kN; displacements mm (down positive)",
+    }
+
+
+def record_run(
+    scenario: Scenario,
+    path: str | Path,
+    *,
+    exaggeration: float = DEFAULT_EXAGGERATION,
+    geometry_every: int = DEFAULT_GEOMETRY_EVERY,
+    chunk_rows: int = 1024,
+    grpc_url: str | None = None,
+    cancel: threading.Event | None = None,
+    on_progress: Callable[[int], None] | None = None,
+    command: str | None = None,
+) -> RunOutcome:
+    """Run ``scenario`` and log it to ``path``; always leaves a complete file (status in properties)."""
+    t0 = time.perf_counter()
+    sim = Simulation(scenario)
+    with RecordingFile(path, name=scenario.name, blueprint=run_blueprint(scenario, exaggeration),
+                       grpc_url=grpc_url) as rf:
+        send_properties(rf.rec, "trackviz", tool_properties("run", exaggeration, geometry_every, command))
+        send_scenario_properties(rf.rec, scenario)
+        logger = RunLogger(rf.rec, scenario, exaggeration=exaggeration, geometry_every=geometry_every)
+        logger.start()
+
+        def on_chunk(chunk: Result) -> None:
+            logger.on_chunk(chunk)
+            if on_progress is not None:
+                on_progress(int(chunk.step[-1]))
+
+        res: Result | None = None
+        try:
+            res = sim.run(on_chunk=on_chunk, chunk_rows=chunk_rows, cancel=cancel)
+        finally:
+            if res is not None:
+                logger.finish(res)
+                send_properties(rf.rec, "result", result_summary(res))
+            else:  # interrupted by an exception (e.g. KeyboardInterrupt): still a complete file
+                send_properties(rf.rec, "result", {"status": "interrupted", "rows": logger.rows_logged})
+    return RunOutcome(res, rf.path, time.perf_counter() - t0)

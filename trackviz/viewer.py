@@ -1,0 +1,108 @@
+"""Live viewers for a run: ``--serve`` (web viewer on 127.0.0.1) and ``--spawn`` (native window).
+
+Both start the ``rerun`` CLI that ships with rerun-sdk as a child process and tee the recording to
+it over gRPC (the file is written as well). ``--serve`` uses the CLI rather than
+``rr.serve_grpc``/``rr.serve_web_viewer`` because those bind 0.0.0.0; the CLI takes
+``--bind 127.0.0.1``.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import time
+from pathlib import Path
+from urllib.parse import quote
+
+
+class ViewerError(RuntimeError):
+    """The viewer could not be started (one-line message)."""
+
+
+def rerun_executable() -> str:
+    """The ``rerun`` binary of the installed rerun-sdk (not the Python wrapper script)."""
+    spec = importlib.util.find_spec("rerun_cli")
+    if spec is not None and spec.origin is not None:
+        exe = Path(spec.origin).parent / "rerun"
+        if exe.exists():
+            return str(exe)
+    found = shutil.which("rerun")
+    if found is None:
+        raise ViewerError("cannot find the rerun viewer executable (is rerun-sdk installed in this environment?)")
+    return found
+
+
+def _wait_for_port(port: int, proc: subprocess.Popen, timeout: float = 20.0) -> None:
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        if proc.poll() is not None:
+            raise ViewerError(f"the rerun viewer exited with code {proc.returncode} before listening on {port}")
+        with socket.socket() as s:
+            s.settimeout(0.2)
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.1)
+    raise ViewerError(f"the rerun viewer did not listen on 127.0.0.1:{port} within {timeout:g} s")
+
+
+def _port_free(port: int) -> bool:
+    with socket.socket() as s:
+        return s.connect_ex(("127.0.0.1", port)) != 0
+
+
+class Viewer:
+    """A ``rerun`` child process; ``grpc_url`` is where to send data, ``web_url`` (serve only) to open."""
+
+    def __init__(self, proc: subprocess.Popen, grpc_url: str, web_url: str | None) -> None:
+        self.proc, self.grpc_url, self.web_url = proc, grpc_url, web_url
+
+    @classmethod
+    def serve(cls, web_port: int = 9090, grpc_port: int = 9876, memory_limit: str = "1GiB") -> Viewer:
+        for p in (web_port, grpc_port):
+            if not _port_free(p):
+                raise ViewerError(f"port {p} on 127.0.0.1 is in use (choose another with --web-port / --grpc-port)")
+        cmd = [rerun_executable(), "--serve-web", "--bind", "127.0.0.1", "--web-viewer-port", str(web_port),
+               "--port", str(grpc_port), "--server-memory-limit", memory_limit]
+        proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                start_new_session=True)
+        grpc = f"rerun+http://127.0.0.1:{grpc_port}/proxy"
+        try:
+            _wait_for_port(grpc_port, proc)
+            _wait_for_port(web_port, proc)
+        except ViewerError:
+            cls(proc, grpc, None).stop()
+            raise
+        return cls(proc, grpc, f"http://127.0.0.1:{web_port}/?url={quote(grpc, safe='')}")
+
+    @classmethod
+    def spawn(cls, grpc_port: int = 9876) -> Viewer:
+        if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            raise ViewerError("--spawn needs a display (DISPLAY / WAYLAND_DISPLAY unset): use --serve instead")
+        grpc = f"rerun+http://127.0.0.1:{grpc_port}/proxy"
+        if not _port_free(grpc_port):  # a viewer is already running there: reuse it
+            return cls(None, grpc, None)  # type: ignore[arg-type]
+        proc = subprocess.Popen([rerun_executable(), "--port", str(grpc_port)], stdin=subprocess.DEVNULL,
+                                start_new_session=True)
+        _wait_for_port(grpc_port, proc)
+        return cls(proc, grpc, None)
+
+    def wait(self) -> None:
+        """Block until the viewer exits or Ctrl-C."""
+        if self.proc is None:
+            return
+        try:
+            self.proc.wait()
+        except KeyboardInterrupt:
+            pass
+
+    def stop(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGTERM)
+            try:
+                self.proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
