@@ -100,12 +100,17 @@ def send_properties(rec: rr.RecordingStream, name: str, values: dict[str, object
 
 
 def send_scenario_properties(rec: rr.RecordingStream, scenario: Scenario, base: str = "scenario") -> None:
-    """The whole scenario: ``<base>/<part>`` per dataclass part and ``<base>`` with its name and JSON."""
+    """The whole scenario: ``<base>/<part>`` per dataclass part and ``<base>`` with its name and JSON.
+
+    Part fields are stored as JSON text: ``rr.AnyValues`` fixes a field's arrow type the first time
+    a name is logged in a process, and a field such as ``pad_stiffness`` may be a number in one
+    scenario and a per-sleeper list in the next.
+    """
     d = scenario.to_dict()
     send_properties(rec, base, {"name": scenario.name, "n_steps": scenario.n_steps, "json": json.dumps(d)})
     for part, fields in d.items():
         if isinstance(fields, dict):
-            send_properties(rec, f"{base}/{part}", fields)
+            send_properties(rec, f"{base}/{part}", {k: json.dumps(v) for k, v in fields.items()})
 
 
 def result_summary(res: Result) -> dict[str, object]:

@@ -9,8 +9,9 @@ top starts from a preset instead of the dataclass defaults, ``name = "..."`` nam
     [track]
     pad_stiffness = 30e6
     [run]
-    duration = 0.1
-    end_position = nan   # 'nan' or a missing key keeps the preset's value; use duration OR end_position
+    duration = 0.1       # giving duration clears the preset's end_position (and vice versa)
+
+TOML has no null: write ``nan`` to unset a field (``x_grid = nan``).
 
 Every problem becomes a :class:`ScenarioError` with a one-line message (the CLI prints it and
 exits with code 2).
@@ -74,7 +75,7 @@ def _merge(base: dict, extra: dict) -> dict:
         if isinstance(v, dict) and isinstance(out.get(k), dict):
             out[k] = _merge(out[k], v)
         elif isinstance(v, float) and math.isnan(v):
-            continue
+            out[k] = None
         else:
             out[k] = v
     return out
@@ -114,6 +115,9 @@ def load(source: str | None) -> Scenario:
     base = preset(base_name).to_dict() if base_name is not None else Scenario().to_dict()
     if "name" not in d:
         d["name"] = path.stem
+    run = d.get("run", {})
+    if isinstance(run, dict) and ("duration" in run) != ("end_position" in run):
+        run.setdefault("end_position" if "duration" in run else "duration", float("nan"))
     return _from_dict(_merge(base, d))
 
 

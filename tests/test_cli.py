@@ -1,0 +1,197 @@
+"""The ``trackviz`` command: run, compare, info, demo on short scenarios; bad arguments exit 2."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rerun as rr
+
+from solver import Discretisation, RunControl, koro_table1, koro_table2, simulate
+from trackviz.cli import main
+from trackviz.readback import entity_paths, properties, read_scalars
+from trackviz.recorder import partial_path
+
+BIN = Path(sys.executable).parent
+RERUN, TRACKVIZ = str(BIN / "rerun"), str(BIN / "trackviz")
+DT2 = 1 / 16000  # koro-table2 time step
+
+
+@pytest.fixture(autouse=True)
+def strict():
+    rr.set_strict_mode(True)
+    yield
+    rr.set_strict_mode(False)
+
+
+def verify(path: Path) -> None:
+    r = subprocess.run([RERUN, "rrd", "verify", str(path)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+
+
+def test_run_writes_recording_csv_and_summary(tmp_path, capsys):
+    out, csv = tmp_path / "r.rrd", tmp_path / "r.csv"
+    code = main(["run", "koro-table2", "--duration", "0.01", "-o", str(out), "--csv", str(csv), "-q"])
+    assert code == 0
+    text = capsys.readouterr().out
+    assert "status      finished" in text and "peak force" in text and str(out) in text
+    verify(out)
+    ref = simulate(koro_table2().replace(run=RunControl(duration=0.01, end_position=None)))
+    data = np.loadtxt(csv, delimiter=",", skiprows=1)
+    header = csv.read_text().splitlines()[0].split(",")
+    assert header == ["step", "time_s", "w0_x_m", "w0_contact_force_N", "w0_wheel_u_m", "w0_rail_u_m"]
+    assert data.shape == (161, 6)  # steps 0..160
+    np.testing.assert_allclose(data[:, 1], np.arange(161) * DT2, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(data[:, 3], ref.contact_force[:, 0], rtol=1e-15)
+    np.testing.assert_allclose(data[:, 5], ref.rail_u_under_wheel[:, 0], rtol=1e-15)
+
+
+def test_run_default_name_from_parameters_and_overrides(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code = main(["run", "--element", "tim7", "--elements-per-span", "2", "--speed", "80", "--duration", "0.005",
+                 "--exaggeration", "300", "--geometry-every", "2", "-q"])
+    assert code == 0
+    path = tmp_path / "recordings" / "koro-table2_tim7_e2_v80_t0.005.rrd"
+    assert sorted(p.name for p in (tmp_path / "recordings").iterdir()) == [path.name]
+    props = properties(path)
+    assert json.loads(props["scenario/discretisation"]["element"]) == "tim7"
+    assert json.loads(props["scenario/discretisation"]["elements_per_span"]) == 2
+    assert json.loads(props["scenario/wheels"]["speed"]) == pytest.approx(80 / 3.6, rel=1e-12)
+    assert props["trackviz"]["exaggeration"] == 300.0 and props["trackviz"]["geometry_every"] == 2
+    assert "--element tim7" in props["trackviz"]["command"]
+    steps, _ = read_scalars(path, "/series/contact_force")
+    assert len(steps) == 81  # 0.005 s / (1/16000 s) + 1
+
+
+def test_run_toml_scenario_with_preset_and_set(tmp_path, capsys):
+    f = tmp_path / "soft-pads.toml"
+    f.write_text('preset = "koro-table2"\n[track]\npad_stiffness = 30e6\n[run]\nduration = 0.004\nend_position = nan\n')
+    out = tmp_path / "soft.rrd"
+    assert main(["run", str(f), "--set", "wheels.load=40000", "-o", str(out), "-q"]) == 0
+    props = properties(out)
+    assert props["recording"]["name"] == "soft-pads"
+    assert json.loads(props["scenario/track"]["pad_stiffness"]) == 30e6
+    assert json.loads(props["scenario/track"]["n_sleepers"]) == 21  # from the preset
+    assert json.loads(props["scenario/wheels"]["load"]) == 40000
+
+
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        (["run", "--speed", "-5"], "--speed"),
+        (["run", "--element", "cubic"], "--element"),
+        (["run", "no-such-preset"], "unknown preset"),
+        (["run", "--elements-per-span", "99", "--duration", "0.01"], "elements_per_span"),
+        (["run", "--set", "track.nope=1"], "nope"),
+        (["run", "--set", "oops"], "part.field=value"),
+        (["run", "--gap", "1.5"], "--gap"),
+        (["run", "--duration", "0.1", "--length", "1"], "--length"),
+        (["run", "--length", "100"], "beyond the last sleeper"),
+        (["run", "missing.toml"], "missing.toml"),
+        (["run", "-o", "x.txt"], ".rrd"),
+        (["compare", "--elements", "tim7,cubic", "--duration", "0.01"], "cubic"),
+        (["compare", "--reference-mesh", "many"], "--reference-mesh"),
+        (["info", "nowhere.rrd"], "no such file"),
+        (["demo", "--only", "nothing"], "nothing"),
+        (["fly"], "invalid choice"),
+        ([], "required"),
+    ],
+)
+def test_bad_arguments_exit_2_with_one_line(argv, words, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1, err
+    assert words in err and "Traceback" not in err
+    assert not (tmp_path / "recordings").exists()  # nothing written
+
+
+def test_bad_toml_and_non_rrd_file_exit_2(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[track\n")
+    assert main(["run", str(bad)]) == 2
+    junk = tmp_path / "junk.rrd"
+    junk.write_bytes(b"not a recording")
+    assert main(["info", str(junk)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 2 and "invalid TOML" in lines[0] and "not a readable" in lines[1]
+
+
+def test_compare_logs_each_run_and_its_difference_to_the_finest(tmp_path, capsys):
+    out = tmp_path / "cmp.rrd"
+    code = main(["compare", "koro-table1", "--elements", "tim7-hat,tim7", "--meshes", "2",
+                 "--reference-mesh", "6", "--duration", "0.01", "-o", str(out), "-q"])
+    assert code == 0
+    verify(out)
+    labels = ["tim7-hat-e2", "tim7-e2", "tim7-hat-e6"]
+    paths = entity_paths(out)
+    for lab in labels:
+        assert f"/runs/{lab}/series/contact_force" in paths
+    assert "/runs/tim7-hat-e6/diff/contact_force" not in paths  # the reference has no difference
+    base = koro_table1().replace(run=RunControl(duration=0.01, end_position=None))
+    ref = simulate(base.replace(discretisation=Discretisation("tim7-hat", 6, 1 / 8000)))
+    tim7 = simulate(base.replace(discretisation=Discretisation("tim7", 2, 1 / 8000)))
+    steps, F = read_scalars(out, "/runs/tim7-e2/series/contact_force")
+    np.testing.assert_allclose(F[:, 0] * 1e3, tim7.contact_force[:, 0], rtol=1e-12)
+    steps, D = read_scalars(out, "/runs/tim7-e2/diff/contact_force")
+    np.testing.assert_array_equal(steps, np.arange(81))
+    np.testing.assert_allclose(D[:, 0] * 1e3, tim7.contact_force[:, 0] - ref.contact_force[:, 0], atol=1e-6)
+    props = properties(out)
+    assert json.loads(props["trackviz"]["runs"]) == ["tim7-hat-e6", "tim7-hat-e2", "tim7-e2"]  # reference first
+    assert props["runs/tim7-e2/result"]["reference"] == "tim7-hat-e6"
+    text = capsys.readouterr().out
+    assert "tim7-e2" in text and "(itself)" in text
+
+
+def test_info_prints_how_the_file_was_made(tmp_path, capsys):
+    out = tmp_path / "i.rrd"
+    assert main(["run", "--duration", "0.003", "--exaggeration", "123", "-o", str(out), "-q"]) == 0
+    capsys.readouterr()
+    assert main(["info", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "koro-table2" in text and "exaggeration" in text and "123" in text
+    assert "blueprint     stored; footer yes" in text and "Contact force [kN]" in text
+    assert main(["info", str(out), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["properties"]["result"]["status"] == "finished"
+
+
+def test_demo_writes_the_teaching_set(tmp_path, capsys):
+    code = main(["demo", "--out-dir", str(tmp_path), "--duration", "0.004", "-q"])
+    assert code == 0
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == ["demo-fictitious-response.rrd", "demo-koro-table2.rrd", "demo-mesh-convergence.rrd",
+                     "demo-speeds.rrd"]
+    for p in tmp_path.iterdir():
+        verify(p)
+    assert "/runs/hermite-e3/diff/contact_force" in entity_paths(tmp_path / "demo-fictitious-response.rrd")
+    assert "joint" in capsys.readouterr().out  # says what is not there yet
+
+
+def test_ctrl_c_stops_the_run_and_leaves_a_complete_file(tmp_path):
+    out = tmp_path / "long.rrd"
+    # a standing wheel for 20 s (320 000 steps): far longer than the test waits
+    proc = subprocess.Popen([TRACKVIZ, "run", "--speed", "0", "--duration", "20", "-o", str(out), "-q"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    t_end = time.monotonic() + 30
+    while not partial_path(out).exists() and time.monotonic() < t_end:
+        time.sleep(0.05)
+    time.sleep(0.5)
+    assert proc.poll() is None, proc.communicate()
+    assert not out.exists()  # still running: only the partial file
+    os.kill(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err
+    assert out.is_file() and not partial_path(out).exists()
+    verify(out)
+    props = properties(out)
+    assert props["result"]["status"] == "cancelled"
+    steps, _ = read_scalars(out, "/series/contact_force")
+    assert 0 < len(steps) < 320_001 and steps[-1] == props["result"]["last_step"]

@@ -1,0 +1,211 @@
+"""Recordings read back equal the solver's results (rerun.chunk.RrdReader, strict mode)."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rerun as rr
+
+from solver import Result, RunControl, Scenario, koro_table2, simulate
+from trackviz.events import EventDetector
+from trackviz.readback import (
+    blueprint_view_names,
+    has_footer,
+    properties,
+    read_component,
+    read_scalars,
+    scenario_dict,
+)
+from trackviz.recorder import partial_path
+from trackviz.runner import record_run
+
+RERUN = str(Path(sys.executable).with_name("rerun"))
+EXAG = 250.0
+DT = 1 / 16000
+V = 50 / 3.6  # koro-table2 speed [m/s]
+SPAN, OVERHANG, N_SLEEPERS = 0.58, 0.29, 21  # koro-table2 track (paper Table 2)
+
+
+@pytest.fixture(autouse=True)
+def strict():
+    rr.set_strict_mode(True)
+    yield
+    rr.set_strict_mode(False)
+
+
+def flat(arr, depth: int, width: int) -> np.ndarray:
+    """Row-major values of a nested arrow list array, reshaped to (rows, -1, width)."""
+    rows = len(arr)
+    for _ in range(depth):
+        arr = arr.flatten()
+    return np.asarray(arr).reshape(rows, -1, width)
+
+
+def short(duration: float = 0.05, **run) -> Scenario:
+    return koro_table2().replace(run=RunControl(duration=duration, end_position=None, **run))
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory) -> tuple[Scenario, Path, Result]:
+    """0.05 s of koro-table2 recorded with geometry every 4th row, and an independent solver run."""
+    rr.set_strict_mode(True)
+    sc = short(0.05)
+    path = tmp_path_factory.mktemp("rec") / "run.rrd"
+    out = record_run(sc, path, exaggeration=EXAG, geometry_every=4, chunk_rows=128)
+    assert out.result.status == "finished"
+    rr.set_strict_mode(False)
+    return sc, path, simulate(sc)
+
+
+def test_contact_force_at_every_step_equals_the_solver(recorded):
+    _, path, ref = recorded
+    steps, F = read_scalars(path, "/series/contact_force")
+    n = round(0.05 / DT) + 1  # steps 0..800
+    np.testing.assert_array_equal(steps, np.arange(n))
+    assert F.shape == (n, 1)
+    np.testing.assert_allclose(F[:, 0] * 1e3, ref.contact_force[:, 0], rtol=1e-12)  # logged in kN
+
+
+def test_timelines_step_time_and_wheel_position(recorded):
+    _, path, _ = recorded
+    t_ns, _ = read_scalars(path, "/series/contact_force", index="sim_time")
+    n = round(0.05 / DT) + 1
+    expected_ns = np.rint(np.arange(n) * DT * 1e9)
+    np.testing.assert_allclose(t_ns.astype("int64"), expected_ns, atol=1)
+    x_mm, _ = read_scalars(path, "/series/contact_force", index="wheel_x_mm")
+    x0 = OVERHANG + 3 * SPAN  # the wheel starts over sleeper 3
+    np.testing.assert_array_equal(np.sort(x_mm), np.rint((x0 + V * np.arange(n) * DT) * 1e3))
+
+
+def test_sleeper_boxes_move_with_the_solver_displacements(recorded):
+    _, path, ref = recorded
+    steps, centres = read_component(path, "/track/sleepers", "Boxes3D:centers")
+    np.testing.assert_array_equal(steps, np.arange(0, 801, 4))  # every 4th recorded row
+    c = flat(centres, 2, 3)  # (rows, 21, 3)
+    assert c.shape == (len(steps), N_SLEEPERS, 3)
+    np.testing.assert_allclose(c[0, :, 0], OVERHANG + SPAN * np.arange(N_SLEEPERS), atol=1e-6)
+    # z-up scene, u down: a sleeper at rest sits at z = -0.30 m and moves to -0.30 - EXAG * u
+    np.testing.assert_allclose(c[:, :, 2] + 0.30, -EXAG * ref.sleeper_u[steps], atol=2e-6)
+    assert np.max(np.abs(ref.sleeper_u)) > 1e-4  # the check is not vacuous: sleepers move > 0.1 mm
+
+
+def test_rail_strip_is_the_exaggerated_deflection(recorded):
+    _, path, ref = recorded
+    steps, strips = read_component(path, "/track/rail", "LineStrips3D:strips")
+    pts = flat(strips, 3, 3)
+    np.testing.assert_allclose(pts[:, :, 0], np.broadcast_to(ref.x_grid, pts[:, :, 0].shape), atol=1e-5)
+    np.testing.assert_allclose(pts[:, :, 2], -EXAG * ref.rail_u[steps], atol=2e-6)
+    _, wheel = read_component(path, "/wheels/0/body", "Transform3D:translation")
+    tr = flat(wheel, 2, 3)[:, 0, :]
+    np.testing.assert_allclose(tr[:, 0], ref.wheel_x[steps, 0], atol=1e-6)
+
+
+def test_other_series_in_display_units(recorded):
+    _, path, ref = recorded
+    _, pad = read_scalars(path, "/series/pad_force")
+    np.testing.assert_allclose(pad * 1e3, ref.pad_force, rtol=1e-12, atol=1e-9)
+    _, wu = read_scalars(path, "/series/wheel_u")
+    np.testing.assert_allclose(wu * 1e-3, ref.wheel_u, rtol=1e-12)
+
+
+def test_blueprint_properties_and_verify(recorded):
+    sc, path, _ = recorded
+    views = blueprint_view_names(path)
+    assert "Contact force [kN]" in views and "Events" in views
+    assert any(v.startswith("Track 3D (vertical × 250") for v in views)
+    props = properties(path)
+    assert props["recording"]["name"] == "koro-table2"
+    assert props["trackviz"]["exaggeration"] == EXAG
+    assert props["trackviz"]["geometry_every"] == 4
+    assert json.loads(props["scenario/discretisation"]["element"]) == "tim7-hat"
+    assert json.loads(props["scenario/track"]["n_sleepers"]) == N_SLEEPERS
+    assert props["result"]["status"] == "finished"
+    assert Scenario.from_dict(scenario_dict(path)) == sc  # the file says how it was made
+    assert has_footer(path)
+    r = subprocess.run([RERUN, "rrd", "verify", str(path)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+
+
+def test_events_sleeper_passage_at_the_right_step(recorded):
+    _, path, _ = recorded
+    steps, text = read_component(path, "/events", "TextLog:text")
+    texts = [t[0] for t in text.to_pylist()]
+    x4 = OVERHANG + 4 * SPAN
+    k = math.ceil((x4 - (OVERHANG + 3 * SPAN)) / (V * DT) - 1e-9)  # first step with the wheel past sleeper 4
+    passes = [(s, t) for s, t in zip(steps, texts, strict=True) if "passes sleeper" in t]
+    assert passes == [(k, "wheel 0 passes sleeper 4 (x = 2.610 m)")]
+    assert texts[0].startswith("start: koro-table2") and texts[-1] == "run finished"
+
+
+def _fake_chunk(compression: list[float], x: list[float]) -> Result:
+    sx = np.array([1.0, 2.0, 3.0])
+    sc = koro_table2()
+    res = Result.allocate(sc, np.linspace(0, 4, 5), sx, len(compression))
+    res.step[:] = np.arange(len(compression))
+    res.compression[:, 0] = compression
+    res.wheel_x[:, 0] = x
+    return res
+
+
+def test_event_detector_contact_lost_and_back_across_chunks():
+    full = _fake_chunk([1e-5, 1e-5, -1e-6, -1e-6, 2e-6, 3e-6], [1.5, 1.6, 1.7, 2.1, 2.2, 3.4])
+    det = EventDetector(np.array([1.0, 2.0, 3.0]))
+    evs = det.feed(full.rows(0, 3)) + det.feed(full.rows(3, 6))  # boundary between steps 2 and 3
+    got = [(e.step, e.text, e.level) for e in evs]
+    assert got == [
+        (2, "wheel 0: contact lost", "WARN"),
+        (3, "wheel 0 passes sleeper 1 (x = 2.000 m)", "INFO"),
+        (4, "wheel 0: contact re-established", "INFO"),
+        (5, "wheel 0 passes sleeper 2 (x = 3.000 m)", "INFO"),
+    ]
+
+
+def test_cancelled_run_leaves_a_complete_file_under_the_final_name(tmp_path):
+    sc = short(0.1)
+    path = tmp_path / "cancelled.rrd"
+    cancel = threading.Event()
+    seen = []
+
+    def progress(step: int) -> None:
+        seen.append(step)
+        cancel.set()  # stop after the first chunk
+
+    out = record_run(sc, path, cancel=cancel, on_progress=progress, chunk_rows=64)
+    assert out.result.status == "cancelled"
+    assert path.is_file() and not partial_path(path).exists()
+    assert list(tmp_path.iterdir()) == [path]
+    assert has_footer(path)
+    steps, F = read_scalars(path, "/series/contact_force")
+    assert 64 <= len(steps) < round(0.1 / DT) + 1  # some rows, not all
+    np.testing.assert_allclose(F[:, 0] * 1e3, simulate(sc).contact_force[: len(steps), 0], rtol=1e-12)
+    assert properties(path)["result"]["status"] == "cancelled"
+    assert subprocess.run([RERUN, "rrd", "verify", str(path)], capture_output=True).returncode == 0
+
+
+def test_keyboard_interrupt_inside_the_run_still_writes_the_footer(tmp_path):
+    path = tmp_path / "interrupted.rrd"
+
+    def progress(step: int) -> None:
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        record_run(short(0.05), path, on_progress=progress, chunk_rows=64)
+    assert path.is_file() and not partial_path(path).exists()
+    assert has_footer(path)
+    assert properties(path)["result"]["status"] == "interrupted"
+    assert len(read_scalars(path, "/series/contact_force")[0]) >= 64
+
+
+def test_properties_are_json_decodable_for_sequences(tmp_path):
+    sc = short(0.005)
+    sc = sc.replace(track=sc.track.__class__(**{**sc.track.__dict__, "pad_stiffness": tuple([70e6] * N_SLEEPERS)}))
+    path = tmp_path / "seq.rrd"
+    record_run(sc, path)
+    assert json.loads(properties(path)["scenario/track"]["pad_stiffness"]) == [70e6] * N_SLEEPERS
