@@ -26,6 +26,9 @@ ROW_FIELDS = {
     "rail_u": "grid",
     "rail_psi": "grid",
 }
+#: per-row arrays only some models have (None otherwise): the jointed track's contact force on
+#: each rail (n_rows, n_wheels, 2: upper, lower) and the joint bar's deflection (n_rows, n_bar)
+OPTIONAL_ROW_FIELDS = ("rail_contact_force", "bar_u")
 
 
 @dataclass
@@ -38,6 +41,8 @@ class Result:
     forces of the Voigt units, N, positive in compression); ``(n_rows, n_grid)`` for rail_u
     (deflection, m) and rail_psi (rotation, rad) on ``x_grid``.
     ``status`` is "finished", "cancelled" or "failed" (then ``message`` says why).
+    A jointed track adds ``rail_contact_force``, ``bar_x``/``bar_u`` and ``extra["joint"]``
+    (the joint's parameters); ``contact_force`` is then the sum over both rails.
     """
 
     scenario: Scenario
@@ -55,6 +60,9 @@ class Result:
     support_force: np.ndarray
     rail_u: np.ndarray
     rail_psi: np.ndarray
+    rail_contact_force: np.ndarray | None = None
+    bar_x: np.ndarray | None = None
+    bar_u: np.ndarray | None = None
     status: str = "finished"
     message: str = ""
     elapsed: float = 0.0  #: wall-clock solver time [s]
@@ -75,7 +83,8 @@ class Result:
 
     def rows(self, start: int, stop: int) -> Result:
         """A view of rows [start, stop) (used for streamed chunks)."""
-        return dataclasses.replace(self, **{k: getattr(self, k)[start:stop] for k in ROW_FIELDS})
+        fields = [*ROW_FIELDS, *(k for k in OPTIONAL_ROW_FIELDS if getattr(self, k) is not None)]
+        return dataclasses.replace(self, **{k: getattr(self, k)[start:stop] for k in fields})
 
     def peak(self, wheel: int = 0) -> dict[str, float]:
         """The largest contact force of a wheel, with its time and position."""
@@ -93,13 +102,16 @@ class Result:
             "status": self.status,
             "message": self.message,
             "elapsed": self.elapsed,
+            "joint": self.extra.get("joint"),
         }
+        optional = {k: getattr(self, k) for k in (*OPTIONAL_ROW_FIELDS, "bar_x") if getattr(self, k) is not None}
         np.savez_compressed(
             path,
             meta=np.array(json.dumps(meta)),
             x_grid=self.x_grid,
             sleeper_x=self.sleeper_x,
             **{k: getattr(self, k) for k in ROW_FIELDS},
+            **optional,
         )
         return path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
 
@@ -108,7 +120,10 @@ class Result:
         with np.load(path, allow_pickle=False) as f:
             meta = json.loads(str(f["meta"]))
             arrays = {k: f[k] for k in (*ROW_FIELDS, "x_grid", "sleeper_x")}
+            arrays |= {k: f[k] for k in (*OPTIONAL_ROW_FIELDS, "bar_x") if k in f.files}
+        extra = {"joint": meta["joint"]} if meta.get("joint") else {}
         return cls(
+            extra=extra,
             scenario=Scenario.from_dict(meta["scenario"]),
             status=meta["status"],
             message=meta["message"],

@@ -51,7 +51,7 @@ def condensed_increment(
         cols[ld.q_idx, 1 + nl + h] = ld.q_val
     cols[:, 0] = rhs
     for i, ld in enumerate(loads):
-        cols[ld.n_idx, 1 + i] = ld.n_val
+        np.add.at(cols[:, 1 + i], ld.n_idx, ld.n_val)  # sums repeated DOFs
     z = factor.solve(cols)
     u = z[:, : 1 + nl]
     hat_of = {id(ld): h for h, ld in enumerate(hats)}

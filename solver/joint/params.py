@@ -1,0 +1,260 @@
+"""Parameters of a rail joint, with documented defaults (MODEL.md §8–9).
+
+Defaults the paper does not give, and why:
+
+* Joint bar (two JIS 50N fishplates as one beam): steel E = 206 GPa, G = 77.3 GPa, K = 0.34
+  (as the rail), length 0.54 m (a 4-bolt bar, JIS E 1102 class length), second moment
+  I_rail/3 (the paper: the rail's I is about three times that of the two bars together),
+  area 50 cm² (two bars of about 13 kg each over 0.54 m: 2 × 13 / (7880 × 0.54) m²).
+* Bolts: 4 tie springs at ±65 mm and ±195 mm from the joint centre (a 130 mm pitch), each
+  1 GN/m (a stiff bolted fishing-surface contact; no value in the paper — vary it).
+* Joint position: suspended (midway between the two sleepers at the track's middle),
+  Japanese practice.
+* κ(s), α(s): ``solver/data/edge_contact_default.csv`` (an assumption, see that file). The
+  law is P = κ k_c δ_ref^{3/2} (δ/δ_ref)^α with δ_ref the static Hertz compression under the
+  wheel load, so κ is the stiffness factor at the static load and P is unit-consistent for any α.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from ..params import RunControl, Scenario, Wheels
+from ..presets import koro_table2
+from ..validation import check_choice, check_int, check_nonnegative, check_positive, check_range
+
+LOCATIONS = ("suspended", "supported")
+MAX_GAP = 0.05
+
+
+@dataclass(frozen=True)
+class EdgeContactTable:
+    """κ(s), α(s) of the modified Hertz law; s [m] from the rail edge (negative: over the gap).
+
+    Linear interpolation; κ = 1, α = 3/2 beyond the last point; no contact below the first.
+    """
+
+    s: tuple[float, ...]
+    kappa: tuple[float, ...]
+    alpha: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        s, k, a = (np.asarray(v, dtype=float) for v in (self.s, self.kappa, self.alpha))
+        if not (s.ndim == k.ndim == a.ndim == 1 and s.size == k.size == a.size >= 2):
+            raise ValueError("joint.edge_table: s, kappa and alpha must be equal-length sequences of >= 2 values")
+        for name, v in (("s", s), ("kappa", k), ("alpha", a)):
+            if not np.all(np.isfinite(v)):
+                raise ValueError(f"joint.edge_table.{name} contains NaN or inf")
+        if np.any(np.diff(s) <= 0):
+            raise ValueError("joint.edge_table.s must be strictly increasing (sorted, no repeats)")
+        if np.any(k <= 0):
+            raise ValueError("joint.edge_table.kappa must be > 0 everywhere")
+        if np.any((a < 1.0) | (a > 3.0)):
+            raise ValueError("joint.edge_table.alpha is out of range: allowed [1, 3]")
+        if s[0] >= 0:
+            raise ValueError("joint.edge_table.s must start below 0 (over the gap)")
+        for name, v in (("s", s), ("kappa", k), ("alpha", a)):
+            object.__setattr__(self, name, tuple(v.tolist()))
+
+    @property
+    def s_min(self) -> float:
+        return self.s[0]
+
+    def at(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """κ(s), α(s) (κ = 1, α = 1.5 beyond the table's end)."""
+        k = np.interp(s, self.s, self.kappa, right=1.0)
+        a = np.interp(s, self.s, self.alpha, right=1.5)
+        return k, a
+
+    @classmethod
+    def from_csv(cls, text: str) -> EdgeContactTable:
+        """Columns s_mm, kappa, alpha (lines starting with # are comments)."""
+        rows = [r for r in csv.reader(io.StringIO(text)) if r and not r[0].lstrip().startswith("#")]
+        head = [h.strip() for h in rows[0]]
+        if head != ["s_mm", "kappa", "alpha"]:
+            raise ValueError(f"joint.edge_table: CSV header must be s_mm,kappa,alpha, got {','.join(head)}")
+        try:
+            data = np.array([[float(v) for v in r] for r in rows[1:]])
+        except ValueError as err:
+            raise ValueError(f"joint.edge_table: not a number in the CSV ({err})") from None
+        return cls(tuple(data[:, 0] * 1e-3), tuple(data[:, 1]), tuple(data[:, 2]))
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> EdgeContactTable:
+        """A CSV (s_mm,kappa,alpha) or TOML file (arrays s_mm, kappa, alpha)."""
+        p = Path(path)
+        if p.suffix.lower() == ".toml":
+            d = tomllib.loads(p.read_text())
+            try:
+                return cls(tuple(np.asarray(d["s_mm"], float) * 1e-3), tuple(d["kappa"]), tuple(d["alpha"]))
+            except KeyError as err:
+                raise ValueError(f"joint.edge_table: TOML file lacks the array {err}") from None
+        return cls.from_csv(p.read_text())
+
+    @classmethod
+    def default(cls) -> EdgeContactTable:
+        text = resources.files("solver").joinpath("data/edge_contact_default.csv").read_text()
+        return cls.from_csv(text)
+
+
+@dataclass(frozen=True)
+class JointBar:
+    """The two fishplates as one Timoshenko beam (defaults: module docstring)."""
+
+    length: float = 0.54
+    E: float = 206e9
+    G: float = 77.3e9
+    shear_coefficient: float = 0.34
+    density: float = 7880.0
+    area: float = 50e-4
+    second_moment: float = 1960e-8 / 3
+    elements: int = 8
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            if f.name == "elements":
+                check_int("joint.bar.elements", self.elements, low=2, high=64)
+            else:
+                check_positive(f"joint.bar.{f.name}", getattr(self, f.name))
+
+
+@dataclass(frozen=True)
+class Bolts:
+    """Tie springs between the joint bar and the rails: offsets from the joint centre [m]."""
+
+    offsets: tuple[float, ...] = (-0.195, -0.065, 0.065, 0.195)
+    stiffness: float = 1e9  #: per bolt [N/m]
+
+    def __post_init__(self) -> None:
+        off = np.asarray(self.offsets, dtype=float)
+        if off.ndim != 1 or off.size < 2 or not np.all(np.isfinite(off)):
+            raise ValueError("joint.bolts.offsets must be >= 2 finite offsets [m]")
+        if not (np.any(off < 0) and np.any(off > 0)):
+            raise ValueError("joint.bolts.offsets need at least one bolt on each side of the joint (< 0 and > 0)")
+        object.__setattr__(self, "offsets", tuple(off.tolist()))
+        check_positive("joint.bolts.stiffness", self.stiffness)
+
+
+@dataclass(frozen=True)
+class RailJoint:
+    """A rail joint: gap, position, joint bar, bolts and rail-end geometry.
+
+    ``height_mismatch``: the lower (entered) rail's surface above the upper one's at the
+    joint [m] (> 0: a step up, < 0: a step down). ``dip_depth``/``dip_length``: a cosine dip of
+    the rail surface centred on the joint (a dipped joint). ``position``: x of the joint
+    centre; ``None`` puts it midway between the two middle sleepers (suspended) or over the
+    middle sleeper (supported).
+    """
+
+    gap: float = 0.006
+    location: str = "suspended"
+    position: float | None = None
+    bar: JointBar = field(default_factory=JointBar)
+    bolts: Bolts = field(default_factory=Bolts)
+    height_mismatch: float = 0.0
+    dip_depth: float = 0.0
+    dip_length: float = 0.0
+    wheel_radius: float = 0.43
+    edge_table: EdgeContactTable = field(default_factory=EdgeContactTable.default)
+
+    def __post_init__(self) -> None:
+        check_range("joint.gap", self.gap, low=0.0, high=MAX_GAP)
+        check_choice("joint.location", self.location, LOCATIONS)
+        if self.position is not None:
+            check_range("joint.position", self.position)
+        check_range("joint.height_mismatch", self.height_mismatch, low=-0.005, high=0.005)
+        check_range("joint.dip_depth", self.dip_depth, low=0.0, high=0.01)
+        check_nonnegative("joint.dip_length", self.dip_length)
+        if self.dip_depth > 0 and self.dip_length <= self.gap:
+            raise ValueError("joint.dip_length must exceed the gap when joint.dip_depth > 0")
+        check_range("joint.wheel_radius", self.wheel_radius, low=0.1, high=1.0)
+        if self.gap > -2 * self.edge_table.s_min:
+            raise ValueError(
+                f"joint.gap={self.gap:g} m is larger than the wheel can span with this edge table "
+                f"(contact reaches {-self.edge_table.s_min * 1e3:g} mm over the gap): allowed "
+                f"[0, {-2 * self.edge_table.s_min:g}] m"
+            )
+        off = np.abs(np.asarray(self.bolts.offsets))
+        if np.any(off >= self.bar.length / 2):
+            raise ValueError(
+                f"joint.bar.length={self.bar.length:g} m is shorter than the bolt pattern "
+                f"(outermost bolt at {off.max():g} m from the centre): allowed > {2 * off.max():g} m"
+            )
+        if np.any(off <= self.gap / 2):
+            raise ValueError(
+                f"joint.bolts.offsets: every bolt must lie on a rail, beyond half the gap ({self.gap / 2:g} m)"
+            )
+
+    def surface_offset(self, x: np.ndarray, on_lower: bool, centre: float) -> np.ndarray:
+        """Rail-surface height added to the contact compression at x (dip, and the step on the lower rail)."""
+        x = np.asarray(x, dtype=float)
+        r = np.zeros_like(x)
+        if self.dip_depth > 0:
+            inside = np.abs(x - centre) < self.dip_length / 2
+            r = np.where(inside, -0.5 * self.dip_depth * (1 + np.cos(2 * np.pi * (x - centre) / self.dip_length)), 0.0)
+        return r + (self.height_mismatch if on_lower else 0.0)
+
+
+@dataclass(frozen=True)
+class JointScenario:
+    """A continuous-track :class:`Scenario` (track, wheels, contact, mesh, run) plus a joint."""
+
+    base: Scenario = field(default_factory=lambda: jointed_table2().base)
+    joint: RailJoint = field(default_factory=RailJoint)
+
+    def __post_init__(self) -> None:
+        a = self.base.track.sleeper_positions
+        xj = self.joint_centre
+        if not (a[1] < xj < a[-2]):
+            raise ValueError(f"joint.position={xj:g} m must lie between the second and the second-last sleeper")
+        if self.joint.location == "supported" and not np.any(np.isclose(a, xj, atol=1e-9)):
+            raise ValueError("joint.position must be over a sleeper for a supported joint")
+        if self.joint.location == "suspended":
+            near = np.min(np.abs(a - xj))
+            if near < self.joint.gap / 2 + 1e-3:
+                raise ValueError("joint.position: a suspended joint's rail ends must not sit on a sleeper")
+
+    @property
+    def name(self) -> str:
+        return self.base.name
+
+    @property
+    def n_steps(self) -> int:
+        return self.base.n_steps
+
+    @property
+    def joint_centre(self) -> float:
+        if self.joint.position is not None:
+            return float(self.joint.position)
+        a = self.base.track.sleeper_positions
+        mid = (len(a) - 1) // 2
+        return float(a[mid] if self.joint.location == "supported" else 0.5 * (a[mid] + a[mid + 1]))
+
+    def replace(self, **parts: object) -> JointScenario:
+        return dataclasses.replace(self, **parts)
+
+
+def jointed_table2(
+    speed_kmh: float = 50.0, gap_mm: float = 6.0, elements_per_span: int = 3, element: str = "tim7-hat"
+) -> JointScenario:
+    """Section 4: the Table 2 track with a suspended joint in the middle; the wheel starts 4 spans
+    before the joint and runs to 3 spans past it."""
+    base = koro_table2(elements_per_span=elements_per_span, element=element, speed_kmh=speed_kmh)
+    a = base.track.sleeper_positions
+    mid = (len(a) - 1) // 2
+    xj = 0.5 * (a[mid] + a[mid + 1])
+    span = base.track.span
+    base = base.replace(
+        wheels=Wheels(positions=(xj - 4 * span,), speed=speed_kmh / 3.6, mass=697.5, load=56_050.0),
+        run=RunControl(end_position=xj + 3 * span),
+        name=f"joint-{speed_kmh:g}kmh-{gap_mm:g}mm",
+    )
+    return JointScenario(base=base, joint=RailJoint(gap=gap_mm * 1e-3))
