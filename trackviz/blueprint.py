@@ -14,14 +14,15 @@ import rerun.blueprint as rrb
 
 from solver import Scenario
 
-from .entities import Paths
+from .entities import Paths, profile_m_per_mm
 
 
 def _eye(scenario: Scenario) -> rrb.EyeControls3D:
+    """Looking at the middle of the wheel's path from the side, a few metres away."""
     L = scenario.track.length
     xc = scenario.wheels.positions[0] + 0.5 * scenario.wheels.speed * scenario.duration
     xc = min(max(xc, 0.0), L)
-    return rrb.EyeControls3D(position=[xc - 0.25 * L, -0.55 * L, 0.25 * L], look_target=[xc, 0, -0.2], eye_up=[0, 0, 1])
+    return rrb.EyeControls3D(position=[xc - 2.5, -5.5, 1.6], look_target=[xc, 0, -0.25], eye_up=[0, 0, 1])
 
 
 def _view3d(paths: Paths, scenario: Scenario, exaggeration: float, name: str | None = None) -> rrb.Spatial3DView:
@@ -35,8 +36,12 @@ def _view3d(paths: Paths, scenario: Scenario, exaggeration: float, name: str | N
 
 
 def _profile_bounds(scenario: Scenario) -> rrb.VisualBounds2D:
-    L = scenario.track.length
-    return rrb.VisualBounds2D(x_range=[-0.2, L + 0.2], y_range=[-0.6, 2.0])
+    L, k = scenario.track.length, profile_m_per_mm(scenario.track.length)
+    return rrb.VisualBounds2D(x_range=[-0.2, L + 0.2], y_range=[-0.4 * k, 1.6 * k])
+
+
+def _profile_name(scenario: Scenario, what: str) -> str:
+    return f"{what} (x [m]; u down, 1 mm = {profile_m_per_mm(scenario.track.length):g} m)"
 
 
 def _series(name: str, contents: Sequence[str] | str, legend: bool = True) -> rrb.TimeSeriesView:
@@ -58,7 +63,7 @@ def run_blueprint(scenario: Scenario, exaggeration: float, paths: Paths | None =
         row_shares=[3, 2, 2],
     )
     bottom = rrb.Horizontal(
-        rrb.Spatial2DView(name="Rail deflection profile (x [m], u [mm] down)", origin=P.profile,
+        rrb.Spatial2DView(name=_profile_name(scenario, "Rail deflection profile"), origin=P.profile,
                           visual_bounds=_profile_bounds(scenario)),
         rrb.TextLogView(name="Events", origin=P.events),
         column_shares=[3, 2],
@@ -88,7 +93,7 @@ def compare_blueprint(
         if diffs:
             views.append(_series(f"Contact force minus the finest run ({reference}) [kN]", diffs))
     sc0 = runs[0][1]
-    profile = rrb.Spatial2DView(name="Rail deflection profile, all runs (x [m], u [mm] down)", origin="/runs",
+    profile = rrb.Spatial2DView(name=_profile_name(sc0, "Rail deflection, all runs"), origin="/runs",
                                 contents=[f"{p.profile}/**" for p in paths.values()],
                                 visual_bounds=_profile_bounds(sc0))
     tabs = rrb.Tabs(*[_view3d(paths[label], sc, exaggeration, name=f"3D {label}") for label, sc in runs])

@@ -23,7 +23,7 @@ import numpy as np
 from solver import Discretisation, Result, Scenario, Simulation, kmh
 
 from .blueprint import compare_blueprint
-from .entities import Paths, palette
+from .entities import Paths, palette, profile_m_per_mm
 from .recorder import (
     DEFAULT_EXAGGERATION,
     DEFAULT_GEOMETRY_EVERY,
@@ -121,6 +121,7 @@ def record_compare(
     with RecordingFile(path, name=name, blueprint=bp, grpc_url=grpc_url) as rf:
         props = tool_properties("compare", exaggeration, geometry_every, command)
         props["runs"] = [r.label for r in runs]
+        props["profile_m_per_mm"] = profile_m_per_mm(runs[0].scenario.track.length) if runs else 1.0
         props["references"] = {r.label: r.reference for r in runs}
         send_properties(rf.rec, "trackviz", props)
         for k, run in enumerate(runs):

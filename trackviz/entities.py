@@ -25,7 +25,8 @@ as a label in the scene)::
     P/series/sleeper_u                  Scalars [mm], one series per sleeper
     P/series/pad_force                  Scalars [kN], railpad force per sleeper (compression positive)
     P/series/support_force              Scalars [kN], support force per sleeper
-    P/profile/rail_u                    LineStrips2D: rail deflection along x, (x [m], u [mm]), y down
+    P/profile/rail_u                    LineStrips2D: rail deflection along x: (x [m], u [mm] · s), y down,
+                                        s = profile_m_per_mm(scenario) (stored as a property)
     P/profile/sleepers                  Points2D, static: sleeper positions on the profile
     P/profile/wheels                    Points2D: wheel positions on the profile
     P/events                            TextLog: wheel passes sleeper j, contact lost / re-established,
@@ -44,6 +45,8 @@ geometry and the profile every ``geometry_every``-th recorded step.
 from __future__ import annotations
 
 from dataclasses import dataclass
+
+import numpy as np
 
 # --- fixed scene geometry [m] (for drawing only; the model has no heights) -----------------------
 RAIL_RADIUS = 0.025
@@ -76,6 +79,16 @@ PALETTE = (
     (120, 120, 120),
     (200, 80, 150),
 )
+
+
+def profile_m_per_mm(track_length: float) -> float:
+    """Vertical scale of the 2D profile: 1 mm of deflection is drawn as this many metres.
+
+    A 1-2-5 number near L/8, so a 1 mm dip fills a quarter of a view as wide as the track.
+    """
+    target = max(track_length, 1e-3) / 8
+    exp = 10.0 ** np.floor(np.log10(target))
+    return float(min((m * exp for m in (1, 2, 5, 10)), key=lambda v: abs(np.log(v / target))))
 
 
 def palette(i: int) -> tuple[int, int, int]:
@@ -170,15 +183,15 @@ class Paths:
         return self._p("diff/contact_force")
 
 
-#: time series logged per run: name -> (Result field, scale from SI, unit, per "wheel" or "sleeper")
-SERIES: dict[str, tuple[str, float, str, str]] = {
-    "contact_force": ("contact_force", 1e-3, "kN", "wheel"),
-    "wheel_u": ("wheel_u", 1e3, "mm", "wheel"),
-    "rail_u_under_wheel": ("rail_u_under_wheel", 1e3, "mm", "wheel"),
-    "compression": ("compression", 1e6, "µm", "wheel"),
-    "sleeper_u": ("sleeper_u", 1e3, "mm", "sleeper"),
-    "pad_force": ("pad_force", 1e-3, "kN", "sleeper"),
-    "support_force": ("support_force", 1e-3, "kN", "sleeper"),
+#: time series logged per run: name -> (Result field, scale from SI, unit, "wheel" or "sleeper", legend label)
+SERIES: dict[str, tuple[str, float, str, str, str]] = {
+    "contact_force": ("contact_force", 1e-3, "kN", "wheel", "contact force"),
+    "wheel_u": ("wheel_u", 1e3, "mm", "wheel", "wheel u"),
+    "rail_u_under_wheel": ("rail_u_under_wheel", 1e3, "mm", "wheel", "rail u under the wheel"),
+    "compression": ("compression", 1e6, "µm", "wheel", "compression δ"),
+    "sleeper_u": ("sleeper_u", 1e3, "mm", "sleeper", "sleeper"),
+    "pad_force": ("pad_force", 1e-3, "kN", "sleeper", "railpad"),
+    "support_force": ("support_force", 1e-3, "kN", "sleeper", "support"),
 }
 
 TIMELINES = ("step", "sim_time", "wheel_x_mm")

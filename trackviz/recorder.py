@@ -220,16 +220,22 @@ class RunLogger:
         self.reference_label = reference_label
         self.events = EventDetector(scenario.track.sleeper_positions, contact_events=scenario.contact.law == "hertz")
         self.rows_logged = 0
+        self.profile_scale = E.profile_m_per_mm(scenario.track.length)
         self._static_done = False
 
     # -- static scene ----------------------------------------------------------------------------------
-    def _series_style(self, name: str, unit: str, per: str, n: int) -> rr.SeriesLines:
+    def _series_style(self, name: str, n: int) -> rr.SeriesLines:
+        _, _, unit, per, quantity = E.SERIES[name]
         if per == "wheel":
-            wheel = [f" wheel {i}" if n > 1 or not self.label else "" for i in range(n)]
-            names = [f"{self.label or ''}{wheel[i]} [{unit}]".strip() for i in range(n)]
+            # "wheel 0: rail u under the wheel [mm]"; comparison: "tim7-e3: ..." ("tim7-e3 wheel 1: ..." if several)
+            who = [" ".join(filter(None, [self.label, f"wheel {i}" if n > 1 or not self.label else ""]))
+                   for i in range(n)]
+            names = [f"{w}: {quantity} [{unit}]" for w in who]
             colours = [self.colour or E.palette(i) for i in range(n)]
+            if name == "rail_u_under_wheel" and self.colour is None:  # tell it from the wheel on one plot
+                colours = [tuple(int(0.4 * c + 0.6 * r) for c, r in zip(col, E.RAIL, strict=True)) for col in colours]
         else:
-            names = [f"sleeper {j} [{unit}]" for j in range(n)]
+            names = [f"{quantity} {j} [{unit}]" for j in range(n)]
             c = np.linspace(0.0, 1.0, n) if n > 1 else np.zeros(1)
             colours = [(int(40 + 200 * a), int(80 + 60 * (1 - a)), int(230 - 200 * a)) for a in c]
         return rr.SeriesLines(names=names, colors=colours, widths=1.5 if per == "wheel" else 1.0)
@@ -250,7 +256,7 @@ class RunLogger:
         rec.log(P.ground, rr.Boxes3D(half_sizes=[[L / 2 + 0.3, 0.8, 0.02]],
                                      centers=[[float(x_grid[0]) + L / 2, 0.0, E.GROUND_Z - 0.02]],
                                      colors=[E.GROUND], fill_mode="solid"), static=True)
-        rec.log(P.exaggeration_label, rr.Points3D([[float(x_grid[0]), 0.0, 0.9]], radii=0.001,
+        rec.log(P.exaggeration_label, rr.Points3D([[float(x_grid[0]) + L / 2, 0.0, 1.0]], radii=0.001,
                                                   labels=[f"vertical displacements × {e:g}"], show_labels=True),
                 static=True)
         for i in range(nw):
@@ -259,15 +265,15 @@ class RunLogger:
                 rotation_axis_angles=[rr.RotationAxisAngle(axis=[1, 0, 0], degrees=90)],
                 colors=[self.colour or E.WHEEL], fill_mode="solid"), static=True)
             rec.log(P.contact_point(i), rr.Points3D.from_fields(colors=[E.CONTACT], radii=0.04), static=True)
-        for name, (_, _, unit, per) in E.SERIES.items():
-            rec.log(P.series(name), self._series_style(name, unit, per, nw if per == "wheel" else ns), static=True)
+        for name, spec in E.SERIES.items():
+            rec.log(P.series(name), self._series_style(name, nw if spec[3] == "wheel" else ns), static=True)
         if self.reference is not None:
             names = [f"{self.label or 'run'} − {self.reference_label}" + (f" wheel {i}" if nw > 1 else "") + " [kN]"
                      for i in range(nw)]
             rec.log(P.diff_contact_force, rr.SeriesLines(names=names, colors=[self.colour or E.palette(i)
                                                                               for i in range(nw)], widths=1.5),
                     static=True)
-        rec.log(P.profile_rail, rr.LineStrips2D.from_fields(colors=[self.colour or E.RAIL], radii=0.01), static=True)
+        rec.log(P.profile_rail, rr.LineStrips2D.from_fields(colors=[self.colour or E.RAIL], radii=0.02), static=True)
         rec.log(P.profile_sleepers, rr.Points2D(np.c_[sleeper_x, np.zeros(ns)], colors=[E.SLEEPER], radii=0.04),
                 static=True)
         rec.log(P.profile_wheels, rr.Points2D.from_fields(colors=[E.WHEEL], radii=0.06), static=True)
@@ -296,7 +302,7 @@ class RunLogger:
             self.log_static(chunk.x_grid, chunk.sleeper_x)
         _rec, P, _e = self.rec, self.paths, self.exaggeration
         idx = self._indexes(chunk)
-        for name, (field, scale, _, _) in E.SERIES.items():
+        for name, (field, scale, *_) in E.SERIES.items():
             self._send_scalars(P.series(name), idx, getattr(chunk, field) * scale)
         if self.reference is not None:
             t_ref, f_ref = self.reference
@@ -341,9 +347,9 @@ class RunLogger:
             rec.send_columns(P.contact_point(i), indexes=idx, columns=rr.Points3D.columns(
                 positions=np.c_[wx[:, i], np.zeros(G), -e * ru[:, i]]))
         prof = np.empty((G, ng, 2))
-        prof[..., 0], prof[..., 1] = x, u * 1e3
+        prof[..., 0], prof[..., 1] = x, u * (1e3 * self.profile_scale)
         rec.send_columns(P.profile_rail, indexes=idx, columns=[strips_column(prof)])
-        pw = np.stack([wx, ru * 1e3], axis=-1).reshape(-1, 2)
+        pw = np.stack([wx, ru * (1e3 * self.profile_scale)], axis=-1).reshape(-1, 2)
         rec.send_columns(P.profile_wheels, indexes=idx,
                          columns=rr.Points2D.columns(positions=pw).partition(np.full(G, nw)))
 

@@ -25,6 +25,7 @@ from solver import Result, Scenario, Simulation
 
 from . import __version__
 from .blueprint import run_blueprint
+from .entities import profile_m_per_mm
 from .recorder import (
     DEFAULT_EXAGGERATION,
     DEFAULT_GEOMETRY_EVERY,
@@ -53,7 +54,8 @@ def tool_properties(kind: str, exaggeration: float, geometry_every: int, command
         "command": command if command is not None else " ".join(["trackviz", *sys.argv[1:]]),
         "exaggeration": float(exaggeration),
         "geometry_every": int(geometry_every),
-        "units": "3D scene m (z = -exaggeration*u); forces kN; displacements mm (down positive)",
+        "units": "3D scene m (z = -exaggeration*u); forces kN; displacements mm (down positive); "
+        "profile y = u [mm] * profile_m_per_mm",
     }
 
 
@@ -74,7 +76,9 @@ def record_run(
     sim = Simulation(scenario)
     with RecordingFile(path, name=scenario.name, blueprint=run_blueprint(scenario, exaggeration),
                        grpc_url=grpc_url) as rf:
-        send_properties(rf.rec, "trackviz", tool_properties("run", exaggeration, geometry_every, command))
+        props = tool_properties("run", exaggeration, geometry_every, command)
+        props["profile_m_per_mm"] = profile_m_per_mm(scenario.track.length)
+        send_properties(rf.rec, "trackviz", props)
         send_scenario_properties(rf.rec, scenario)
         logger = RunLogger(rf.rec, scenario, exaggeration=exaggeration, geometry_every=geometry_every)
         logger.start()
