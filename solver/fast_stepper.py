@@ -27,6 +27,7 @@ import scipy.sparse as sp
 from scipy.linalg import lapack
 
 from . import kernel as K
+from .contact import HertzContact, LinearContact
 from .elements import gauss_legendre
 from .model import TrackModel, tdot
 from .result import Result
@@ -75,7 +76,14 @@ class FastStepper:
     #: bound on the recorded rail states of one call [float64 values]
     BUFFER_VALUES = 2_000_000
 
+    @staticmethod
+    def supports(model: object) -> bool:
+        """The kernel covers the continuous track (:class:`TrackModel`) with Hertz or linear contact."""
+        return type(model) is TrackModel and type(model.law) in (HertzContact, LinearContact)
+
     def __init__(self, model: TrackModel, start: str | None = None) -> None:
+        if not self.supports(model):
+            raise NotImplementedError("the fast path covers TrackModel with Hertz or linear contact only")
         self.model = m = model
         sc = m.scenario
         self.reference_start = ref = Stepper(model, start)
@@ -111,20 +119,24 @@ class FastStepper:
     # ------------------------------------------------------------------ setup
     def _setup_matrices(self, dt: float) -> None:
         mats = self.model.matrices
-        mm, kk = sp.csr_matrix(mats.mass), sp.csr_matrix(mats.stiffness)
-        one_m, one_k = mm.copy(), kk.copy()
-        one_m.data[:] = 1.0
-        one_k.data[:] = 1.0
-        pat = (one_m + one_k).tocsr()
-        pat.sort_indices()
-        rows = np.repeat(np.arange(pat.shape[0]), np.diff(pat.indptr))
-        cols = pat.indices
-        self._indptr = pat.indptr.astype(np.int64)
-        self._indices = cols.astype(np.int64)
-        self._am = dt * np.asarray(mm[rows, cols]).ravel()
-        self._ak = (0.5 * dt * dt) * np.asarray(kk[rows, cols]).ravel()
-        self._cb = self.model.step_factor._cb  # LAPACK upper band factor of A0
-        self._cbt = np.ascontiguousarray(self._cb.T)
+        half = 0.5 * dt * dt
+        kk = sp.csr_matrix(mats.stiffness, copy=True)
+        kk.sort_indices()
+        self._indptr = kk.indptr.astype(np.int64)
+        self._indices = kk.indices.astype(np.int64)
+        self._ak = half * kk.data
+        cc = sp.coo_matrix(mats.damping)
+        nz = cc.data != 0.0
+        self._c_row, self._c_col = cc.row[nz].astype(np.int64), cc.col[nz].astype(np.int64)
+        self._c_val = half * cc.data[nz]
+        self._cb = cb = self.model.step_factor._cb  # LAPACK upper band factor of A0: cb[b + i - j, j] = U[i, j]
+        b, n = cb.shape[0] - 1, cb.shape[1]
+        self._dinv = 1.0 / cb[b]
+        self._lo = np.ascontiguousarray(cb[:b].T)  # lo[j, k] = U[j - b + k, j]
+        up = np.zeros((n, b))
+        for k in range(b):  # up[i, k] = U[i, i + 1 + k]
+            up[: n - 1 - k, k] = cb[b - 1 - k, 1 + k :]
+        self._up = up
 
     def _setup_spans(self) -> None:
         """Segment-local DOF bases (hat segments: sleeper spans and overhangs, ``RailMesh``)."""
@@ -315,7 +327,8 @@ class FastStepper:
             while off < kk:
                 res = K.run_steps(
                     kk - off, m.dt, self._law, self._kc,
-                    self._indptr, self._indices, self._am, self._ak, self._cbt,
+                    self._indptr, self._indices, self._ak, self._c_row, self._c_col, self._c_val,
+                    self._lo, self._up, self._dinv,
                     self.y, self.w, self.y_prev, self.wheel_u, self.wheel_v, self.compression, self.step_force,
                     ld.span[off:], ld.nloc[off:], ld.qloc[off:], ld.cmpl[off:], ld.irr[off:],
                     self._sdofs, self._sdn, self._span_slot, self._zpool, self._zlo, self._zhi,
@@ -436,7 +449,8 @@ def record_chunk(model: TrackModel, res: Result, row: int, ch: Chunk) -> int:
     res.pad_force[sl] = pad
     res.support_force[sl] = np.where(fixed[None, :], pad, model.voigt(model.k_sup, model.c_sup, s_new, s_old))
     samp = model.sampler
-    u = np.asarray((samp.su @ y.T).T)
+    yt = np.ascontiguousarray(y.T)
+    u = np.asarray(samp.su @ yt).T.copy()
     xg = samp.x
     amp = ch.field("hat_amplitude")
     sb = mesh.segment_bounds
@@ -444,16 +458,20 @@ def record_chunk(model: TrackModel, res: Result, row: int, ch: Chunk) -> int:
         rr = np.nonzero(ch.has_hat[:, i])[0]
         if rr.size == 0:
             continue
-        a = sb[ch.span[rr, i], 0]
-        span_len = sb[ch.span[rr, i], 1] - a
-        xc = ch.x_c[rr, i]
-        s = xg[None, :] - a[:, None]
-        left = (s >= 0) & (s <= xc[:, None])
-        right = (s > xc[:, None]) & (s <= span_len[:, None])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            wv = np.where(left, s / xc[:, None], np.where(right, (span_len[:, None] - s) / (span_len - xc)[:, None],
-                                                          0.0))
-        u[rr] += amp[rr, i][:, None] * wv
+        for seg in np.unique(ch.span[rr, i]):  # hat_shape on the grid points of its segment only
+            r2 = rr[ch.span[rr, i] == seg]
+            a, b = sb[seg]
+            g0, g1 = np.searchsorted(xg, a, side="left"), np.searchsorted(xg, b, side="right")
+            if g1 <= g0:
+                continue
+            span_len = b - a
+            xc = ch.x_c[r2, i][:, None]
+            s = xg[None, g0:g1] - a
+            left = (s >= 0) & (s <= xc)
+            right = (s > xc) & (s <= span_len)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                wv = np.where(left, s / xc, np.where(right, (span_len - s) / (span_len - xc), 0.0))
+            u[r2, g0:g1] += amp[r2, i][:, None] * wv
     res.rail_u[sl] = u
-    res.rail_psi[sl] = np.asarray((samp.spsi @ y.T).T)
+    res.rail_psi[sl] = np.asarray(samp.spsi @ yt).T
     return row + nr

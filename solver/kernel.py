@@ -3,8 +3,10 @@
 ``run_steps`` advances the state of :class:`~solver.fast_stepper.FastStepper` by many steps
 per call with the same arithmetic as :meth:`solver.stepper.Stepper.step` (MODEL.md §6–7):
 
-* rhs = Δt M w − Δt²/2 K y + Σ_h Δt²/2 C_h (q_hᵀ y) q_h — one fused CSR pass;
-* z = A0⁻¹ rhs — forward/back substitution on LAPACK's ``dpbtrf`` factor (upper band);
+* z = A0⁻¹ rhs for rhs = Δt M w − Δt²/2 K y + Σ_h Δt²/2 C_h (q_hᵀ y) q_h, computed as
+  z = Δt w − A0⁻¹ (Δt²/2 K (y + Δt/2 w) + Δt²/2 C w − hat terms) (the same thing, as
+  A0 = M + Δt²/4 K + Δt/2 C): one CSR pass with K and the few damper entries, then
+  forward/back substitution on LAPACK's ``dpbtrf`` factor (upper band);
 * the small matrices Tᵀ A0⁻¹ T, Tᵀ A0⁻¹ q, qᵀ A0⁻¹ q of the wheels' load vectors T = N − C q
   and hat couplings q, which live on the DOFs of one sleeper span each, come from the cached
   columns Z_s = A0⁻¹ E_s of that span (E_s: unit vectors of the span's DOFs, computed once
@@ -40,34 +42,47 @@ REC_FIELDS = ("contact_force", "step_force", "compression", "wheel_u", "wheel_v"
 
 
 @njit(cache=True)
-def band_solve(cbt, r, out):
-    """Solve UᵀU x = r with cbt[j, b + i - j] = U[i, j] (i <= j), the transposed LAPACK upper band."""
-    n, b1 = cbt.shape
-    b = b1 - 1
-    for j in range(n):  # Uᵀ g = r
+def band_solve(lo, up, dinv, r, out):
+    """Solve UᵀU x = r for the upper band Cholesky factor U of half-bandwidth b (LAPACK dpbtrf).
+
+    ``lo[j, k] = U[j - b + k, j]`` (row j of Uᵀ left of the diagonal), ``up[i, k] = U[i, i + 1 + k]``
+    (row i of U right of the diagonal), ``dinv = 1 / diag(U)``; fixed-length inner loops.
+    """
+    n, b = lo.shape
+    for j in range(min(b, n)):  # Uᵀ g = r
         s = r[j]
-        i0 = j - b if j > b else 0
-        for i in range(i0, j):
-            s -= cbt[j, b + i - j] * out[i]
-        out[j] = s / cbt[j, b]
-    for j in range(n - 1, -1, -1):  # U x = g, column by column
-        xj = out[j] / cbt[j, b]
-        out[j] = xj
-        i0 = j - b if j > b else 0
-        for i in range(i0, j):
-            out[i] -= cbt[j, b + i - j] * xj
+        for i in range(j):
+            s -= lo[j, b - j + i] * out[i]
+        out[j] = s * dinv[j]
+    for j in range(b, n):
+        s = 0.0
+        base = j - b
+        for k in range(b):
+            s += lo[j, k] * out[base + k]
+        out[j] = (r[j] - s) * dinv[j]
+    last = n - 1 - b if n - 1 - b >= -1 else -1
+    for i in range(n - 1, last, -1):  # U x = g
+        s = out[i]
+        for k in range(n - 1 - i):
+            s -= up[i, k] * out[i + 1 + k]
+        out[i] = s * dinv[i]
+    for i in range(n - 1 - b, -1, -1):
+        s = 0.0
+        base = i + 1
+        for k in range(b):
+            s += up[i, k] * out[base + k]
+        out[i] = (out[i] - s) * dinv[i]
 
 
 @njit(cache=True)
-def rhs_matvec(indptr, indices, am, ak, w, y, out):
-    """out = am·w − ak·y for two matrices sharing one CSR pattern."""
+def neg_matvec(indptr, indices, vals, v, out):
+    """out = −A v for a CSR matrix A."""
     n = indptr.size - 1
     for i in range(n):
         s = 0.0
         for p in range(indptr[i], indptr[i + 1]):
-            j = indices[p]
-            s += am[p] * w[j] - ak[p] * y[j]
-        out[i] = s
+            s += vals[p] * v[indices[p]]
+        out[i] = -s
 
 
 @njit(cache=True)
@@ -244,7 +259,7 @@ def solve_contact(law, kc, old, r0, s, c, delta, pbar_out, jac, rhs1):
 # ---------------------------------------------------------------- the step loop
 @njit(cache=True)
 def run_steps(n_steps, dt, law, kc,
-              indptr, indices, am, ak, cbt,
+              indptr, indices, ak, c_row, c_col, c_val, lo_f, up_f, dinv,
               y, w, y_prev, wu, wv, comp, sforce,
               span, nloc, qloc, cmpl, irr,
               sdofs, sdn, span_slot, zpool, zlo, zhi,
@@ -260,7 +275,8 @@ def run_steps(n_steps, dt, law, kc,
     """
     n = y.size
     nw = wu.size
-    b1 = cbt.shape[1]
+    b1 = lo_f.shape[1] + 1
+    v = np.empty(n)
     dmax = sdofs.shape[1]
     half = 0.5 * dt * dt
     tl = np.zeros((nw, dmax))
@@ -289,8 +305,13 @@ def run_steps(n_steps, dt, law, kc,
         for i in range(nw):
             if span_slot[span[m, i]] < 0:
                 return m, MISS, rows, span[m, i], 0.0
-        # ---- right-hand side and A0⁻¹ rhs
-        rhs_matvec(indptr, indices, am, ak, w, y, rhs)
+        # ---- z = A0⁻¹ rhs with rhs = Δt M w − Δt²/2 K̃ y, written (A0 = M + Δt²/4 K + Δt/2 C) as
+        # z = Δt w − A0⁻¹ (Δt²/2 K (y + Δt/2 w) + Δt²/2 C w − hat terms): one matvec, with K
+        for r in range(n):
+            v[r] = y[r] + (0.5 * dt) * w[r]
+        neg_matvec(indptr, indices, ak, v, rhs)
+        for p in range(c_row.size):
+            rhs[c_row[p]] -= c_val[p] * w[c_col[p]]
         nh = 0
         for i in range(nw):
             s_i = span[m, i]
@@ -309,7 +330,9 @@ def run_steps(n_steps, dt, law, kc,
                 f = half * c * qy
                 for a in range(d_i):
                     rhs[sdofs[s_i, a]] += f * ql[i, a]
-        band_solve(cbt, rhs, z)
+        band_solve(lo_f, up_f, dinv, rhs, z)
+        for r in range(n):
+            z[r] += dt * w[r]
         for i in range(nw):
             s_i = span[m, i]
             a1 = 0.0
@@ -412,8 +435,6 @@ def run_steps(n_steps, dt, law, kc,
             for a in range(sdn[s_i]):
                 cl[i, a] = half * pbar[i] * tl[i, a] + beta[i] * ql[i, a]
         if cost <= 2 * n * b1:
-            for r in range(n):
-                dy[r] = z[r]
             for i in range(nw):
                 s_i = span[m, i]
                 sl = span_slot[s_i]
@@ -423,18 +444,24 @@ def run_steps(n_steps, dt, law, kc,
                     acc = 0.0
                     for a in range(d_i):
                         acc += zpool[sl, rr, a] * cl[i, a]
-                    dy[lo + rr] += acc
+                    z[lo + rr] += acc
         else:  # long windows: one more banded solve is cheaper
+            for r in range(n):
+                rhs[r] = 0.0
             for i in range(nw):
                 s_i = span[m, i]
                 for a in range(sdn[s_i]):
                     rhs[sdofs[s_i, a]] += cl[i, a]
-            band_solve(cbt, rhs, dy)
+            band_solve(lo_f, up_f, dinv, rhs, dy)
+            for r in range(n):
+                z[r] += dy[r]
+        finite = True
         for r in range(n):
-            if not np.isfinite(y[r] + dy[r]):
-                return m, NONFINITE, rows, step0 + m + 1, 0.0
+            finite &= np.isfinite(y[r] + z[r])
+        if not finite:
+            return m, NONFINITE, rows, step0 + m + 1, 0.0
         for r in range(n):
-            yn = y[r] + dy[r]
+            yn = y[r] + z[r]
             w[r] = 2.0 * (yn - y[r]) / dt - w[r]
             y_prev[r] = y[r]
             y[r] = yn

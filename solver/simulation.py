@@ -15,8 +15,8 @@ iteration not converging, non-finite state) returns ``status == "failed"`` and a
 ``engine="fast"`` (the default) steps with the compiled kernel (``fast_stepper.py``, numba),
 many steps per call; ``engine="reference"`` uses the plain :class:`Stepper` one step at a
 time. Both give the same histories to round-off; the fast engine checks ``cancel`` between
-kernel calls (every few milliseconds) rather than before every step. Without numba the fast
-engine falls back to the reference one (with a warning).
+kernel calls (every few milliseconds) rather than before every step. Without numba, or for a
+model the kernel does not cover (``FastStepper.supports``), the reference engine is used.
 """
 
 from __future__ import annotations
@@ -63,8 +63,13 @@ class Simulation:
             warnings.warn("numba is not installed: using the reference engine", RuntimeWarning, stacklevel=2)
             engine = "reference"
         self.scenario = scenario
-        self.engine = engine
         self.model = TrackModel(scenario)
+        if engine == "fast":
+            from .fast_stepper import FastStepper
+
+            if not FastStepper.supports(self.model):  # pragma: no cover - other models
+                engine = "reference"
+        self.engine = engine  #: the engine actually used
 
     @property
     def n_steps(self) -> int:

@@ -1,0 +1,344 @@
+"""trackviz benchmark (issue 5): run by hand, not part of the test suite.
+
+    .venv/bin/python benchmarks/bench.py            # the whole table (a few minutes)
+    .venv/bin/python benchmarks/bench.py --quick    # fewer steps, smaller cases
+    .venv/bin/python benchmarks/bench.py --json out.json
+
+For every case, on the same model in the same run:
+
+* ``fast``   — the compiled kernel (``FastStepper.advance``: stepping only, no recording),
+  µs per step and steps per second;
+* ``ref``    — the plain reference ``Stepper.step`` (numpy), µs per step;
+* ``naive``  — a naive stepper written here: every step it assembles the whole step matrix
+  A_M = M + Δt²/4 K̃_M + Δt/2 C (hats included) and solves it with
+  ``scipy.sparse.linalg.spsolve`` for the right-hand side and the wheels' load vectors, then
+  the same contact Newton; checked against the reference on its first steps;
+* ``floor``  — one pre-factorised banded solve of a system of the same size and bandwidth per
+  step: LAPACK ``dpbtrs`` (SPD band, the factor the solver uses) and ``dgbtrs`` (general
+  band LU) through ``scipy.linalg.lapack``, one right-hand side;
+* ratios naive/fast (speed-up) and fast/floor (pbtrs), and the peak traced memory
+  (``tracemalloc``) of a decimated ``Simulation.run``.
+
+Then: memory against the number of steps (decimated output), the first-run JIT time (a
+fresh process with an empty numba cache) and the time to load the cached kernel, and the
+default passage (paper Table 2) end to end with both engines.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+import tracemalloc
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from scipy.linalg import lapack
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from solver import RunControl, Simulation, Track, Wheels, koro_table2  # noqa: E402
+from solver.fast_stepper import FastStepper  # noqa: E402
+from solver.model import TrackModel, tdot  # noqa: E402
+from solver.step_algebra import solve_compressions  # noqa: E402
+from solver.stepper import Stepper  # noqa: E402
+
+
+# ---------------------------------------------------------------------- scenarios
+def continuous(n_sleepers: int, n_e: int, n_wheels: int = 1, steps: int = 1000, spacing_spans: float = 2.0,
+               output_every: int = 1):
+    """A koro_table2-like scenario (Table 2 track, Hertz, 50 km/h, Δt = 1/16000 s)."""
+    base = koro_table2(n_e)
+    t = base.track
+    track = Track(n_sleepers=n_sleepers, span=t.span, overhang=t.overhang, pad_stiffness=t.pad_stiffness,
+                  pad_damping=t.pad_damping, sleeper_mass=t.sleeper_mass, support_stiffness=t.support_stiffness,
+                  support_damping=t.support_damping)
+    a = track.sleeper_positions
+    start = a[max(1, min(n_sleepers // 4, n_sleepers - 6))] + 0.37 * t.span  # off a node
+    if n_wheels > 1:
+        start = a[1] + 0.37 * t.span
+    pos = tuple(float(start + i * spacing_spans * t.span) for i in range(n_wheels))
+    w = base.wheels
+    return base.replace(
+        track=track,
+        wheels=Wheels(positions=pos, speed=w.speed, mass=w.mass, load=w.load),
+        run=RunControl(duration=steps * base.discretisation.dt, end_position=None, output_every=output_every),
+        name=f"bench-{n_sleepers}x{n_e}-{n_wheels}w",
+    )
+
+
+def jointed_case():
+    """>>> JOINTED SCENARIO <<< (issue 5 target: the jointed default passage at 50 km/h in < 0.5 s).
+
+    The jointed track (``solver.joint``, another engineer's) has its own stepper
+    (``JointStepper``, numpy, one step at a time); the compiled kernel does not cover it yet.
+    Returns the default jointed scenario, or None where it does not exist. When the fast path
+    covers it, time that engine here as well.
+    """
+    try:
+        from solver.joint import JointSimulation, jointed_table2
+    except ImportError:
+        return None
+    return jointed_table2(), JointSimulation
+
+
+# ---------------------------------------------------------------------- the naive baseline
+class NaiveStepper(Stepper):
+    """The reference step with the factorisation + Woodbury replaced by assembling A_M and spsolve."""
+
+    def step(self):
+        m = self.model
+        dt = m.dt
+        t_new = (self.step_index + 1) * dt
+        x = m.wheel_positions(t_new)
+        loads = m.loads_at(x)
+        n = m.mesh.n_dof
+        y, w = self.y, self.w
+        mats = m.matrices
+        k_tilde = mats.stiffness
+        for ld in loads:  # K̃ = K - Σ C q qᵀ
+            if ld.has_hat:
+                qv = sp.csr_matrix((ld.q_val, (ld.q_idx, np.zeros(ld.q_idx.size, dtype=int))), shape=(n, 1))
+                k_tilde = k_tilde - ld.compliance * (qv @ qv.T)
+        a_m = (mats.mass + (dt * dt / 4) * k_tilde + (dt / 2) * mats.damping).tocsc()
+        rhs = dt * (mats.mass @ w) - (0.5 * dt * dt) * (k_tilde @ y)
+        nw = len(loads)
+        cols = np.zeros((n, 1 + nw))
+        cols[:, 0] = rhs
+        for i, ld in enumerate(loads):
+            np.add.at(cols[:, 1 + i], ld.n_idx, ld.n_val)
+            if ld.has_hat:
+                np.add.at(cols[:, 1 + i], ld.q_idx, -ld.compliance * ld.q_val)
+        u = spla.spsolve(a_m, cols)
+        u = u.reshape(n, 1 + nw)
+        dy0, zt = u[:, 0], u[:, 1:]
+        tz = np.array([tdot(ld, zt) for ld in loads]).reshape(nw, nw)
+        ty = np.array([tdot(ld, y + dy0) for ld in loads])
+        half = 0.5 * dt * dt
+        mb, wt = m.wheel_mass, m.wheel_weight
+        r0 = self.wheel_u + dt * self.wheel_v + half * wt / mb - ty + m.irregularity(x)
+        s = half * tz + np.diag(half / mb)
+        delta, pbar, iters = solve_compressions(m.law, self.compression, r0, s,
+                                                np.array([ld.compliance for ld in loads]), step=self.step_index + 1)
+        self.newton_iterations += iters
+        y_new = y + dy0 + half * (zt @ pbar)
+        self.w = 2.0 * (y_new - y) / dt - w
+        self.y_prev, self.y = y, y_new
+        acc = (wt - pbar) / mb
+        self.wheel_u = self.wheel_u + dt * self.wheel_v + half * acc
+        self.wheel_v = self.wheel_v + dt * acc
+        self.compression, self.step_force, self.loads = delta, pbar, loads
+        self.step_index += 1
+        self.state = self._state(x)
+        return self.state
+
+
+# ---------------------------------------------------------------------- timers
+def time_per_call(f, n: int) -> float:
+    t0 = time.perf_counter()
+    for _ in range(n):
+        f()
+    return (time.perf_counter() - t0) / n
+
+
+def floor_times(model: TrackModel, reps: int) -> tuple[float, float]:
+    """Seconds per pre-factorised banded solve, one rhs: dpbtrs and dgbtrs."""
+    cb = model.step_factor._cb
+    n = cb.shape[1]
+    rhs = np.random.default_rng(0).standard_normal(n)
+    lapack.dpbtrs(cb, rhs, lower=0)
+    t_pb = min(time_per_call(lambda: lapack.dpbtrs(cb, rhs, lower=0), reps) for _ in range(3))
+    # general band LU of the same matrix (kl = ku = bandwidth)
+    b = model.step_factor.bandwidth
+    a0 = (model.matrices.mass + (model.dt**2 / 4) * model.matrices.stiffness
+          + (model.dt / 2) * model.matrices.damping).tocoo()
+    ab = np.zeros((3 * b + 1, n), order="F")
+    ab[2 * b + a0.row - a0.col, a0.col] = a0.data
+    lub, piv, info = lapack.dgbtrf(ab, b, b)
+    assert info == 0
+    t_gb = min(time_per_call(lambda: lapack.dgbtrs(lub, b, b, rhs, piv), reps) for _ in range(3))
+    return t_pb, t_gb
+
+
+def bench_case(sc, fast_steps: int, ref_steps: int, naive_steps: int, check: bool = True) -> dict:
+    model = TrackModel(sc)
+    n = model.mesh.n_dof
+    out = {"case": sc.name, "n_dof": n, "bandwidth": model.step_factor.bandwidth, "wheels": sc.wheels.n}
+    t0 = time.perf_counter()
+    fs = FastStepper(model)
+    out["setup_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    ch = fs.advance(fast_steps, every=fast_steps + 1)
+    t_fast = (time.perf_counter() - t0) / fast_steps
+    assert ch.error is None, ch.error
+    out.update(fast_us=1e6 * t_fast, steps_per_s=1.0 / t_fast, span_solves=fs.span_solves,
+               window_rows=fs.window_rows)
+    ref = Stepper(model)
+    ref.step()
+    out["ref_us"] = 1e6 * time_per_call(ref.step, ref_steps)
+    naive = NaiveStepper(model)
+    if check:  # the naive stepper is the same scheme: compare with the reference on a few steps
+        r2 = Stepper(model)
+        for _ in range(3):
+            a, b = naive.step(), r2.step()
+        out["naive_check"] = float(np.max(np.abs(a.contact_force - b.contact_force)) / np.max(np.abs(b.contact_force)))
+    out["naive_us"] = 1e6 * time_per_call(naive.step, naive_steps)
+    reps = int(np.clip(2e7 / n, 20, 20000))
+    t_pb, t_gb = floor_times(model, reps)
+    out.update(floor_pbtrs_us=1e6 * t_pb, floor_gbtrs_us=1e6 * t_gb)
+    out["speedup_vs_naive"] = out["naive_us"] / out["fast_us"]
+    out["fast_over_floor"] = out["fast_us"] / out["floor_pbtrs_us"]
+    # peak traced memory of a full decimated run of this case (separate: tracemalloc slows Python)
+    sc_mem = sc.replace(run=RunControl(duration=fast_steps * sc.discretisation.dt, end_position=None,
+                                       output_every=50))
+    sim = Simulation(sc_mem)
+    tracemalloc.start()
+    sim.run()
+    out["peak_mem_mb"] = tracemalloc.get_traced_memory()[1] / 2**20
+    tracemalloc.stop()
+    return out
+
+
+def memory_vs_steps(steps_list: list[int], every: int) -> list[tuple[int, float]]:
+    rows = []
+    for steps in steps_list:
+        sc = continuous(101, 3, steps=steps, output_every=every)
+        sim = Simulation(sc)
+        tracemalloc.start()
+        res = sim.run()
+        peak = tracemalloc.get_traced_memory()[1] / 2**20
+        tracemalloc.stop()
+        rows.append((steps, peak, res.n_rows))
+    return rows
+
+
+JIT_SNIPPET = """
+import time
+t0 = time.perf_counter()
+from solver import koro_table2, RunControl, Simulation
+sc = koro_table2().replace(run=RunControl(duration=20 / 16000, end_position=None))
+t1 = time.perf_counter()
+Simulation(sc).run()
+t2 = time.perf_counter()
+print(t1 - t0, t2 - t1)
+"""
+
+
+def jit_times() -> tuple[float, float]:
+    """(cold: compile into an empty cache, warm: load the cache) seconds of a 20-step run."""
+    with tempfile.TemporaryDirectory() as d:
+        env = dict(os.environ, NUMBA_CACHE_DIR=d)
+        res = []
+        for _ in range(2):
+            p = subprocess.run([sys.executable, "-c", JIT_SNIPPET], env=env, cwd=ROOT, capture_output=True,
+                               text=True, check=True)
+            res.append(float(p.stdout.split()[1]))
+    return res[0], res[1]
+
+
+def default_passage() -> dict:
+    sc = koro_table2()
+    out = {"steps": sc.n_steps}
+    for engine in ("fast", "reference"):
+        res = Simulation(sc, engine=engine).run()
+        out[engine + "_s"] = res.elapsed
+    return out
+
+
+# ---------------------------------------------------------------------- main
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="fewer steps and no 2001-sleeper cases")
+    ap.add_argument("--json", type=Path, help="also write the results as JSON")
+    args = ap.parse_args()
+    q = args.quick
+    import numba
+    import scipy
+
+    print(f"trackviz benchmark — python {sys.version.split()[0]}, numpy {np.__version__}, scipy {scipy.__version__}, "
+          f"numba {numba.__version__}, {os.cpu_count()} cores")
+    print("scenario: Table 2 track (Hertz, 50 km/h, dt = 1/16000 s), tim7-hat; times per step\n")
+
+    # warm the kernel (the compile time is measured separately below)
+    Simulation(continuous(21, 3, steps=10)).run()
+
+    cases = []
+    sleepers = [21, 101, 501] if q else [21, 101, 501, 2001]
+    for ns in sleepers:
+        for ne in (1, 3, 8):
+            cases.append((continuous(ns, ne, steps=10), ns, ne, 1))
+    for nw in (4, 16):
+        cases.append((continuous(101, 3, n_wheels=nw, steps=10), 101, 3, nw))
+    results = []
+    hdr = (f"{'sleepers':>8} {'el/span':>7} {'wheels':>6} {'DOFs':>6} {'fast us':>9} {'steps/s':>9} {'ref us':>9} "
+           f"{'naive us':>10} {'pbtrs us':>9} {'gbtrs us':>9} {'naive/fast':>10} {'fast/floor':>10} {'peak MB':>8}")
+    print(hdr)
+    print("-" * len(hdr))
+    for sc0, ns, ne, nw in cases:
+        n = TrackModel(sc0).mesh.n_dof
+        fast_steps = int(np.clip(3e7 / n, 400, 4000)) // (4 if q else 1)
+        ref_steps = int(np.clip(1e6 / n, 10, 400)) // (2 if q else 1)
+        naive_steps = int(np.clip(3e5 / n, 4, 200)) // (2 if q else 1)
+        sc = continuous(ns, ne, n_wheels=nw, steps=fast_steps + 2)
+        r = bench_case(sc, fast_steps, max(ref_steps, 3), max(naive_steps, 3))
+        r.update(sleepers=ns, el_per_span=ne)
+        results.append(r)
+        print(f"{ns:>8} {ne:>7} {nw:>6} {r['n_dof']:>6} {r['fast_us']:>9.1f} {r['steps_per_s']:>9.0f} "
+              f"{r['ref_us']:>9.0f} {r['naive_us']:>10.0f} {r['floor_pbtrs_us']:>9.1f} {r['floor_gbtrs_us']:>9.1f} "
+              f"{r['speedup_vs_naive']:>10.0f} {r['fast_over_floor']:>10.2f} {r['peak_mem_mb']:>8.1f}", flush=True)
+    jc = jointed_case()
+    if jc is None:
+        print(f"{'jointed':>8}  (jointed default scenario not available: see jointed_case() in this file)")
+    else:
+        sc_j, sim_cls = jc
+        res = sim_cls(sc_j).run()
+        print(f"{'jointed':>8}  default passage {sc_j.name}: {sc_j.n_steps} steps in {res.elapsed:.2f} s "
+              f"({1e6 * res.elapsed / sc_j.n_steps:.0f} us/step, JointStepper — not on the fast path yet; "
+              f"target < 0.5 s) [{res.status}]")
+        results.append({"case": "jointed-default", "steps": sc_j.n_steps, "elapsed_s": res.elapsed})
+
+    by = {(r["sleepers"], r["el_per_span"], r["wheels"]): r for r in results if "sleepers" in r}
+    print("\ntargets (issue 5 §2):")
+    r = by[(101, 3, 1)]
+    print(f"  naive/fast at 101 sleepers, 3 el/span:      {r['speedup_vs_naive']:.0f}x   (target >= 50x)")
+    worst = max((x for x in results if "fast_over_floor" in x), key=lambda x: x["fast_over_floor"])
+    print(f"  fast/floor (pbtrs), worst case:             {worst['fast_over_floor']:.2f}  ({worst['case']}; "
+          f"target <= 3)")
+    if (2001, 3, 1) in by:
+        for ne in (1, 3, 8):
+            g = by[(2001, ne, 1)]["fast_us"] / by[(101, ne, 1)]["fast_us"]
+            dofs = by[(2001, ne, 1)]["n_dof"] / by[(101, ne, 1)]["n_dof"]
+            print(f"  2001 vs 101 sleepers, {ne} el/span:          {g:.1f}x time for {dofs:.1f}x DOFs (target <= 25x)")
+    g = by[(101, 3, 16)]["fast_us"] / by[(101, 3, 1)]["fast_us"]
+    print(f"  16 wheels vs 1 wheel (101 sleepers, 3 el):  {g:.2f}x   (target <= 4x; wheels 2 spans apart)")
+
+    every = 100
+    steps_list = [2000, 8000, 32000] if not q else [2000, 8000]
+    mem = memory_vs_steps(steps_list, every)
+    print(f"\nmemory vs steps (101 sleepers, 3 el/span, output every {every} steps, tracemalloc peak):")
+    for steps, peak, rows in mem:
+        print(f"  {steps:>6} steps: {peak:6.2f} MB  ({rows} rows recorded)")
+
+    cold, warm = jit_times()
+    print(f"\nJIT: first run with an empty numba cache {cold:.1f} s (compile), later runs {warm:.2f} s "
+          "(cached kernel load + 20 steps)")
+
+    dp = default_passage()
+    print(f"\ndefault passage (koro_table2: 21 sleepers, 3 el/span, {dp['steps']} steps, recording every step): "
+          f"fast {dp['fast_s']:.3f} s, reference {dp['reference_s']:.2f} s "
+          f"({dp['reference_s'] / dp['fast_s']:.0f}x)")
+    if args.json:
+        args.json.write_text(json.dumps({"cases": results, "memory": mem, "jit": [cold, warm],
+                                         "default_passage": dp}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
