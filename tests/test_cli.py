@@ -195,3 +195,35 @@ def test_ctrl_c_stops_the_run_and_leaves_a_complete_file(tmp_path):
     assert props["result"]["status"] == "cancelled"
     steps, _ = read_scalars(out, "/series/contact_force")
     assert 0 < len(steps) < 320_001 and steps[-1] == props["result"]["last_step"]
+
+
+def test_serve_binds_localhost_prints_the_url_and_stops_on_ctrl_c(tmp_path):
+    import socket
+    import urllib.request
+
+    with socket.socket() as s1, socket.socket() as s2:  # two free ports
+        s1.bind(("127.0.0.1", 0))
+        s2.bind(("127.0.0.1", 0))
+        web, grpc = s1.getsockname()[1], s2.getsockname()[1]
+    out = tmp_path / "served.rrd"
+    proc = subprocess.Popen([TRACKVIZ, "run", "--duration", "0.01", "--serve", "--web-port", str(web),
+                             "--grpc-port", str(grpc), "-o", str(out), "-q"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        url = None
+        t_end = time.monotonic() + 30
+        while url is None and time.monotonic() < t_end:
+            line = proc.stderr.readline()
+            if line.startswith("serving at "):
+                url = line.split()[2]
+        assert url == f"http://127.0.0.1:{web}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc}%2Fproxy"
+        with urllib.request.urlopen(url, timeout=10) as r:
+            assert r.status == 200
+        assert out.is_file()  # the run is finished and its file complete while it serves
+        verify(out)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=30)
+    assert proc.returncode == 0
+    with socket.socket() as s:
+        assert s.connect_ex(("127.0.0.1", web)) != 0  # the viewer was stopped with us

@@ -153,9 +153,14 @@ def _out_path(a: argparse.Namespace, stem: str) -> Path:
     return out
 
 
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 @contextmanager
 def _ctrl_c_cancels() -> Iterator[threading.Event]:
-    """First Ctrl-C sets the event (the run stops at the next step); a second one raises."""
+    """First Ctrl-C (or SIGTERM) sets the event: the run stops at the next step and the file is
+    completed; a second one raises ``KeyboardInterrupt`` (the file is still completed)."""
     cancel = threading.Event()
     if threading.current_thread() is not threading.main_thread():
         yield cancel
@@ -167,11 +172,12 @@ def _ctrl_c_cancels() -> Iterator[threading.Event]:
         cancel.set()
         print("\ntrackviz: stopping (Ctrl-C again to abort at once)", file=sys.stderr)
 
-    old = signal.signal(signal.SIGINT, handler)
+    old = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield cancel
     finally:
-        signal.signal(signal.SIGINT, old)
+        for sig, h in old.items():
+            signal.signal(sig, h)
 
 
 def _viewer(a: argparse.Namespace) -> Viewer | None:
@@ -203,8 +209,13 @@ def _finish_viewer(v: Viewer | None, serve: bool) -> None:
         return
     if serve:
         print(f"serving at {v.web_url} — Ctrl-C to stop", file=sys.stderr, flush=True)
-        v.wait()
-        v.stop()
+        old = {sig: signal.signal(sig, _raise_interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            v.wait()
+        finally:
+            v.stop()
+            for sig, h in old.items():
+                signal.signal(sig, h)
 
 
 def _command_line(argv: Sequence[str] | None) -> str:
@@ -217,6 +228,14 @@ def cmd_run(a: argparse.Namespace, command: str) -> int:
     sc = S.apply(S.load(a.scenario), ov)
     out = _out_path(a, S.output_name(sc, ov))
     viewer = _viewer(a)
+    try:
+        return _run_with(a, sc, out, command, viewer)
+    finally:
+        if viewer is not None and a.serve:
+            viewer.stop()
+
+
+def _run_with(a: argparse.Namespace, sc, out: Path, command: str, viewer: Viewer | None) -> int:
     bar = Progress(sc.n_steps, sc.name, enabled=False if a.quiet else None)
     try:
         with _ctrl_c_cancels() as cancel:
@@ -297,11 +316,15 @@ def cmd_compare(a: argparse.Namespace, command: str) -> int:
     stem = "_".join(["compare", base.name, *ov.name_parts()])
     out = _out_path(a, stem)
     viewer = _viewer(a)
-    outcome = _compare_into(runs, out, stem, a, command, viewer)
-    _print_compare(outcome)
-    print(f"run time    {outcome.wall_time:.2f} s")
-    print(f"recording   {outcome.path} ({_size(outcome.path)}); open with: rerun {outcome.path}")
-    _finish_viewer(viewer, a.serve)
+    try:
+        outcome = _compare_into(runs, out, stem, a, command, viewer)
+        _print_compare(outcome)
+        print(f"run time    {outcome.wall_time:.2f} s")
+        print(f"recording   {outcome.path} ({_size(outcome.path)}); open with: rerun {outcome.path}")
+        _finish_viewer(viewer, a.serve)
+    finally:
+        if viewer is not None and a.serve:
+            viewer.stop()
     return {"finished": EXIT_OK, "cancelled": EXIT_INTERRUPTED}.get(outcome.status, EXIT_FAILED)
 
 

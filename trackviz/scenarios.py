@@ -136,7 +136,7 @@ def _parse_setting(s: str) -> tuple[list[str], object]:
 def apply(sc: Scenario, ov: Overrides) -> Scenario:
     """``sc`` with the overrides applied (validated by the solver's constructors)."""
     if ov.gap_mm is not None and "joint" not in sc.to_dict():
-        raise ScenarioError("--gap: this solver has no jointed track yet (continuous rail only)")
+        raise ScenarioError("--gap: the jointed track is not wired into trackviz yet (continuous rail only)")
     if ov.duration is not None and ov.length is not None:
         raise ScenarioError("give at most one of --duration and --length")
     d = sc.to_dict()
