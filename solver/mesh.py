@@ -13,6 +13,7 @@ Hermite node DOFs: ``u, u', psi, psi'`` (smooth everywhere).
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -60,24 +61,29 @@ class RailMesh:
 
 
 def _node_positions(
-    x_start: float, x_end: float, a: np.ndarray, n_e: int, h: float
+    x_start: float, x_end: float, points: np.ndarray, h: float
 ) -> tuple[np.ndarray, np.ndarray, list[tuple[float, float, int, int]]]:
-    """Nodes of a rail on [x_start, x_end] with sleepers at ``a``: n_e elements per span,
-    overhangs with elements no longer than h. Returns nodes, sleeper nodes, hat segments."""
-    oh_l, oh_r = a[0] - x_start, x_end - a[-1]
-    n_l = math.ceil(oh_l / h - 1e-9) if oh_l > 1e-12 else 0
-    n_r = math.ceil(oh_r / h - 1e-9) if oh_r > 1e-12 else 0
-    left = np.linspace(x_start, a[0], n_l + 1)[:-1] if n_l else np.empty(0)
-    spans = (a[:-1, None] + np.diff(a)[:, None] / n_e * np.arange(n_e)[None, :]).ravel()
-    right = np.linspace(a[-1], x_end, n_r + 1) if n_r else np.array([a[-1]])
-    x = np.concatenate([left, spans, right])
-    sleeper_node = n_l + n_e * np.arange(len(a))
-    x[sleeper_node] = a  # exact positions, no round-off
-    segments = [(x_start, float(a[0]), 0, n_l)] if n_l else []
-    segments += [(float(a[j]), float(a[j + 1]), n_l + n_e * j, n_e) for j in range(len(a) - 1)]
-    if n_r:
-        segments.append((float(a[-1]), x_end, n_l + n_e * (len(a) - 1), n_r))
-    return x, sleeper_node, segments
+    """Nodes of a rail on [x_start, x_end] with support points ``points`` (sorted): each
+    interval between consecutive points or rail ends gets ceil(length/h) equal elements
+    (exactly n_e in a sleeper span with h = span/n_e). Returns nodes, point nodes, segments."""
+    bounds = [x_start, *points.tolist(), x_end]
+    nodes: list[np.ndarray] = []
+    point_node = []
+    segments = []
+    first = 0
+    for k, (lo, hi) in enumerate(itertools.pairwise(bounds)):
+        if k > 0:
+            point_node.append(first)
+        if hi - lo <= 1e-12:
+            continue
+        n = max(1, math.ceil((hi - lo) / h - 1e-9))
+        nodes.append(np.linspace(lo, hi, n + 1)[:-1])
+        segments.append((float(lo), float(hi), first, n))
+        first += n
+    x = np.concatenate([*nodes, [x_end]])
+    pn = np.array(point_node, dtype=int)
+    x[pn] = points  # exact positions, no round-off
+    return x, pn, segments
 
 
 def build_mesh(track: Track, element: str, elements_per_span: int) -> RailMesh:
@@ -90,16 +96,23 @@ def build_mesh(track: Track, element: str, elements_per_span: int) -> RailMesh:
 
 def build_rail_mesh(
     x_start: float, x_end: float, sleeper_x: np.ndarray, elastic: np.ndarray, element: str,
-    elements_per_span: int, max_overhang_element: float,
+    elements_per_span: int, max_element: float, breaks: np.ndarray | None = None,
 ) -> RailMesh:
     """Mesh one rail on [x_start, x_end] over sleepers ``sleeper_x`` (``elastic[j]`` False
-    for a sleeper fixed to the ground, which gets no DOF)."""
+    for a sleeper fixed to the ground, which gets no DOF). ``breaks`` are extra points where
+    a concentrated force acts (bolts of a joint bar): they get a node, a double slope (TIM7)
+    and a hat-segment boundary, like a sleeper without a railpad."""
     el = ELEMENTS[element]
     a = np.asarray(sleeper_x, dtype=float)
-    x, sleeper_node, segments = _node_positions(x_start, x_end, a, elements_per_span, max_overhang_element)
+    brk = np.empty(0) if breaks is None else np.asarray(breaks, dtype=float)
+    points = np.sort(np.concatenate([a, brk]))
+    x, point_node, segments = _node_positions(x_start, x_end, points, max_element)
+    sleeper_node = point_node[np.searchsorted(points, a)]
     n_nodes = len(x)
     sleeper_at = np.full(n_nodes, -1)
     sleeper_at[sleeper_node] = np.arange(len(a))
+    support = np.zeros(n_nodes, dtype=bool)
+    support[point_node] = True
 
     nxt = 0
 
@@ -118,7 +131,7 @@ def build_rail_mesh(
     psi_mid = np.empty(max(n_nodes - 1, 0), dtype=int)
     for k in range(n_nodes):
         u[k] = new()
-        double = element == "tim7" and sleeper_at[k] >= 0 and 0 < k < n_nodes - 1
+        double = element == "tim7" and support[k] and 0 < k < n_nodes - 1
         th_left[k] = new()
         th_right[k] = new() if double else th_left[k]
         psi[k] = new()

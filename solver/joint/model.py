@@ -3,7 +3,9 @@
 Global unknowns, numbered to keep the band narrow: ``[upper rail | joint sleeper (a
 supported joint only) | joint bar | lower rail]``, each rail with its own sleepers' DOFs.
 The upper rail (the one the wheel leaves) ends at x_J - g/2, the lower one starts at
-x_J + g/2; both ends are free. Each bolt is a tie spring k (u_rail(x_b) - u_bar(x_b))²/2.
+x_J + g/2; both ends are free. Each bolt is a tie spring k (u_rail(x_b) - u_bar(x_b))²/2
+at a node of both meshes; on the rails the bolt nodes end the hat segments, so the spring
+sees the whole rail deflection (a hat spanning a bolt would bypass its spring).
 For a supported joint the sleeper under the gap carries both rail ends through one half of
 its railpad each.
 """
@@ -76,15 +78,18 @@ class JointModel:
         lower_s = np.nonzero(a > xj + 1e-9)[0]
         self.joint_sleeper = int(np.argmin(np.abs(a - xj))) if jt.location == "supported" else -1
 
-        def rail_mesh(x0: float, x1: float, idx: np.ndarray) -> RailMesh:
-            return build_rail_mesh(x0, x1, a[idx], elastic[idx], d.base_element, d.elements_per_span, h_max)
+        bolts_x = xj + np.asarray(jt.bolts.offsets)
 
-        mesh_u = rail_mesh(0.0, self.edges[0], upper_s)
-        mesh_l = rail_mesh(self.edges[1], track.length, lower_s)
+        def rail_mesh(x0: float, x1: float, idx: np.ndarray, brk: np.ndarray) -> RailMesh:
+            return build_rail_mesh(x0, x1, a[idx], elastic[idx], d.base_element, d.elements_per_span, h_max, brk)
+
+        # the bolts are nodes with a double slope and hat-segment ends (their forces are point loads)
+        mesh_u = rail_mesh(0.0, self.edges[0], upper_s, bolts_x[bolts_x < xj])
+        mesh_l = rail_mesh(self.edges[1], track.length, lower_s, bolts_x[bolts_x > xj])
         bar = jt.bar
         b0, b1 = xj - bar.length / 2, xj + bar.length / 2
         mesh_b = build_rail_mesh(b0, b1, np.array([b0, b1]), np.array([False, False]), d.base_element,
-                                 bar.elements, bar.length / bar.elements)
+                                 bar.elements, bar.length / bar.elements, bolts_x)
         off_js = mesh_u.n_dof
         n_js = 1 if self.joint_sleeper >= 0 and elastic[self.joint_sleeper] else 0
         self.joint_sleeper_dof = off_js if n_js else -1
