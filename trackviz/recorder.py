@@ -30,7 +30,7 @@ from .events import EventDetector
 
 APPLICATION_ID = "trackviz"
 DEFAULT_EXAGGERATION = 200.0
-DEFAULT_GEOMETRY_EVERY = 4
+DEFAULT_GEOMETRY_EVERY = 8  #: 0.5 ms at the default Δt; ≈ 7 mm of wheel travel at 50 km/h
 
 
 def partial_path(path: Path) -> Path:
@@ -151,6 +151,9 @@ class _ArrowBatch:
 
     def as_arrow_array(self) -> pa.Array:
         return self._array
+
+
+_SCALARS = rr.Scalars.descriptor_scalars()
 
 
 def strips_column(strips: np.ndarray, per_row: int = 1) -> rr.ComponentColumn:
@@ -291,9 +294,11 @@ class RunLogger:
         ]
 
     def _send_scalars(self, path: str, idx: list[rr.TimeColumn], values: np.ndarray) -> None:
+        """``values (n, k)``: k series (same as ``rr.Scalars.columns(...).partition``, built directly)."""
         n, k = values.shape
-        self.rec.send_columns(path, indexes=idx,
-                              columns=rr.Scalars.columns(scalars=values.reshape(-1)).partition(np.full(n, k)))
+        flat = pa.array(np.ascontiguousarray(values, dtype=np.float64).reshape(-1), type=pa.float64())
+        col = rr.ComponentColumn(_SCALARS, _ArrowBatch(flat), lengths=np.full(n, k))
+        self.rec.send_columns(path, indexes=idx, columns=[col])
 
     def on_chunk(self, chunk: Result) -> None:
         if chunk.n_rows == 0:
@@ -381,3 +386,4 @@ class RunLogger:
         level = {"finished": "INFO", "cancelled": "WARN"}.get(res.status, "ERROR")
         text = f"run {res.status}" + (f": {res.message}" if res.message else "")
         self.log_text(int(res.step[-1]), float(res.time[-1]), float(res.wheel_x[-1, 0]), text, level)
+

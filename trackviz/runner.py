@@ -71,7 +71,11 @@ def record_run(
     on_progress: Callable[[int], None] | None = None,
     command: str | None = None,
 ) -> RunOutcome:
-    """Run ``scenario`` and log it to ``path``; always leaves a complete file (status in properties)."""
+    """Run ``scenario`` and log it to ``path``; always leaves a complete file (status in properties).
+
+    ``on_progress(step)`` is called after each logged chunk. Logging runs on the solver's thread:
+    a worker thread was measured to be no faster (the GIL is the bottleneck on both sides).
+    """
     t0 = time.perf_counter()
     sim = Simulation(scenario)
     with RecordingFile(path, name=scenario.name, blueprint=run_blueprint(scenario, exaggeration),
