@@ -26,9 +26,15 @@ default passage (paper Table 2) end to end with both engines.
 
 from __future__ import annotations
 
+# ruff: noqa: E402  (the BLAS thread count must be set before numpy is imported)
+import os
+
+# single-threaded BLAS: the solver is single-threaded, and the floor is one LAPACK solve per step
+for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
 import argparse
 import json
-import os
 import subprocess
 import sys
 import tempfile
@@ -44,11 +50,12 @@ from scipy.linalg import lapack
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from solver import RunControl, Simulation, Track, Wheels, koro_table2  # noqa: E402
-from solver.fast_stepper import FastStepper  # noqa: E402
-from solver.model import TrackModel, tdot  # noqa: E402
-from solver.step_algebra import solve_compressions  # noqa: E402
-from solver.stepper import Stepper  # noqa: E402
+from solver import RunControl, Simulation, Track, Wheels, koro_table2
+from solver.fast_stepper import FastStepper
+from solver.model import TrackModel, tdot
+from solver.result import ROW_FIELDS
+from solver.step_algebra import solve_compressions
+from solver.stepper import Stepper
 
 
 # ---------------------------------------------------------------------- scenarios
@@ -215,7 +222,8 @@ def memory_vs_steps(steps_list: list[int], every: int) -> list[tuple[int, float]
         res = sim.run()
         peak = tracemalloc.get_traced_memory()[1] / 2**20
         tracemalloc.stop()
-        rows.append((steps, peak, res.n_rows))
+        out_mb = sum(getattr(res, k).nbytes for k in ROW_FIELDS) / 2**20
+        rows.append((steps, peak, res.n_rows, out_mb))
     return rows
 
 
@@ -298,7 +306,12 @@ def main() -> int:
         print(f"{'jointed':>8}  (jointed default scenario not available: see jointed_case() in this file)")
     else:
         sc_j, sim_cls = jc
-        res = sim_cls(sc_j).run()
+        try:
+            res = sim_cls(sc_j).run()
+        except Exception as err:  # the jointed code is someone else's work in progress
+            res = None
+            print(f"{'jointed':>8}  default jointed passage could not run: {type(err).__name__}: {err}")
+    if jc is not None and res is not None:
         print(f"{'jointed':>8}  default passage {sc_j.name}: {sc_j.n_steps} steps in {res.elapsed:.2f} s "
               f"({1e6 * res.elapsed / sc_j.n_steps:.0f} us/step, JointStepper — not on the fast path yet; "
               f"target < 0.5 s) [{res.status}]")
@@ -323,8 +336,9 @@ def main() -> int:
     steps_list = [2000, 8000, 32000] if not q else [2000, 8000]
     mem = memory_vs_steps(steps_list, every)
     print(f"\nmemory vs steps (101 sleepers, 3 el/span, output every {every} steps, tracemalloc peak):")
-    for steps, peak, rows in mem:
-        print(f"  {steps:>6} steps: {peak:6.2f} MB  ({rows} rows recorded)")
+    for steps, peak, rows, out_mb in mem:
+        print(f"  {steps:>6} steps: peak {peak:6.2f} MB, of which the Result's own {rows} rows {out_mb:5.2f} MB "
+              f"-> working memory {peak - out_mb:5.2f} MB")
 
     cold, warm = jit_times()
     print(f"\nJIT: first run with an empty numba cache {cold:.1f} s (compile), later runs {warm:.2f} s "

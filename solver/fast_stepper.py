@@ -87,7 +87,7 @@ class FastStepper:
         self.model = m = model
         sc = m.scenario
         self.reference_start = ref = Stepper(model, start)
-        self.y, self.w, self.y_prev = ref.y.copy(), ref.w.copy(), ref.y_prev.copy()
+        self.y, self.w, self.y_prev = (np.where(np.abs(v) >= K.TINY, v, 0.0) for v in (ref.y, ref.w, ref.y_prev))
         self.wheel_u, self.wheel_v = ref.wheel_u.copy(), ref.wheel_v.copy()
         self.compression, self.step_force = ref.compression.copy(), ref.step_force.copy()
         self.step_index = 0

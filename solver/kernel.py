@@ -33,12 +33,20 @@ NONFINITE = 3  #: non-finite rail state
 SINGULAR = 4  #: singular small matrix (Woodbury capacitance or Newton Jacobian)
 
 LINEAR, HERTZ = 0, 1
+#: state values below this magnitude are flushed to zero: far from the wheels on a long track the
+#: solution decays into subnormal numbers, whose arithmetic is ~100x slower on x86
+TINY = 1e-250
 NEWTON_MAX_ITER = 60
 _EPS = float(np.finfo(np.float64).eps)
 
 #: fields of the per-step wheel record ``wrec[row, field, wheel]``
 REC_FIELDS = ("contact_force", "step_force", "compression", "wheel_u", "wheel_v", "rail_u_under_wheel",
               "hat_amplitude")
+
+
+@njit(cache=True, inline="always")
+def _flush(x):
+    return x if abs(x) >= TINY else 0.0
 
 
 @njit(cache=True)
@@ -53,25 +61,25 @@ def band_solve(lo, up, dinv, r, out):
         s = r[j]
         for i in range(j):
             s -= lo[j, b - j + i] * out[i]
-        out[j] = s * dinv[j]
+        out[j] = _flush(s * dinv[j])
     for j in range(b, n):
         s = 0.0
         base = j - b
         for k in range(b):
             s += lo[j, k] * out[base + k]
-        out[j] = (r[j] - s) * dinv[j]
+        out[j] = _flush((r[j] - s) * dinv[j])
     last = n - 1 - b if n - 1 - b >= -1 else -1
     for i in range(n - 1, last, -1):  # U x = g
         s = out[i]
         for k in range(n - 1 - i):
             s -= up[i, k] * out[i + 1 + k]
-        out[i] = s * dinv[i]
+        out[i] = _flush(s * dinv[i])
     for i in range(n - 1 - b, -1, -1):
         s = 0.0
         base = i + 1
         for k in range(b):
             s += up[i, k] * out[base + k]
-        out[i] = (out[i] - s) * dinv[i]
+        out[i] = _flush((out[i] - s) * dinv[i])
 
 
 @njit(cache=True)
@@ -461,8 +469,8 @@ def run_steps(n_steps, dt, law, kc,
         if not finite:
             return m, NONFINITE, rows, step0 + m + 1, 0.0
         for r in range(n):
-            yn = y[r] + z[r]
-            w[r] = 2.0 * (yn - y[r]) / dt - w[r]
+            yn = _flush(y[r] + z[r])
+            w[r] = _flush(2.0 * (yn - y[r]) / dt - w[r])
             y_prev[r] = y[r]
             y[r] = yn
         for i in range(nw):
