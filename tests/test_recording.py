@@ -209,3 +209,24 @@ def test_properties_are_json_decodable_for_sequences(tmp_path):
     path = tmp_path / "seq.rrd"
     record_run(sc, path)
     assert json.loads(properties(path)["scenario/track"]["pad_stiffness"]) == [70e6] * N_SLEEPERS
+
+
+def test_rail_coloured_by_deflection_is_reddest_under_the_wheel(tmp_path):
+    sc = short(0.01)
+    path = tmp_path / "colour.rrd"
+    record_run(sc, path, colour_by="deflection", geometry_every=16)
+    ref = simulate(sc)
+    steps, colours = read_component(path, "/track/rail", "LineStrips3D:colors")
+    np.testing.assert_array_equal(steps, np.arange(0, 161, 16))
+    c = np.asarray(colours.flatten()).reshape(len(steps), -1)  # one colour per segment
+    assert c.shape[1] == len(ref.x_grid) - 1
+    red = (c >> 24) & 0xFF
+    for row, step in enumerate(steps):
+        seg = int(np.argmin(np.abs(0.5 * (ref.x_grid[1:] + ref.x_grid[:-1]) - ref.wheel_x[step, 0])))
+        assert red[row].max() - red[row, seg] <= 8  # the segment under the wheel is (nearly) the reddest
+    props = properties(path)
+    assert props["rail_colour"]["quantity"] == "deflection" and props["rail_colour"]["unit"] == "mm"
+    # full scale: 1.25 x the largest segment deflection of the first chunk (here: the whole run), in mm
+    u = ref.rail_u[steps]
+    assert props["rail_colour"]["full_scale"] == pytest.approx(1.25e3 * np.max(np.abs(0.5 * (u[:, 1:] + u[:, :-1]))),
+                                                               rel=1e-9)

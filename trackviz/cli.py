@@ -114,6 +114,8 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="run one scenario into an .rrd recording")
     _add_scenario_args(run)
     run.add_argument("--csv", type=Path, metavar="FILE", help="also write the per-step histories as CSV")
+    run.add_argument("--colour-by", choices=("none", "deflection", "moment", "shear"), default="none",
+                     help="colour the 3D rail by deflection, bending moment or shear force")
     cmp_ = sub.add_parser("compare", help="run several formulations / meshes / speeds into one recording")
     _add_scenario_args(cmp_, discretisation=False)
     cmp_.add_argument("--elements", type=_csv_list(str), default=["tim7-hat", "tim7", "hermite"],
@@ -241,7 +243,7 @@ def _run_with(a: argparse.Namespace, sc, out: Path, command: str, viewer: Viewer
         with _ctrl_c_cancels() as cancel:
             o = record_run(sc, out, exaggeration=a.exaggeration, geometry_every=a.geometry_every,
                            grpc_url=viewer.grpc_url if viewer else None, cancel=cancel, on_progress=bar.update,
-                           command=command)
+                           command=command, colour_by=a.colour_by)
     finally:
         bar.close()
     res = o.result

@@ -9,7 +9,8 @@ as a label in the scene)::
 
     P/                                  ViewCoordinates RIGHT_HAND_Z_UP (static)
     P/track/rail_undeformed             LineStrips3D, static: the rail at rest (z = 0)
-    P/track/rail                        LineStrips3D: deflected rail, one strip per rail (z = −e·u)
+    P/track/rail                        LineStrips3D: deflected rail, one strip per rail (z = −e·u); with
+                                        --colour-by: two-point segments coloured by u, M or Q
     P/track/sleepers                    Boxes3D: static size/colour, centres move (z = −0.30 m − e·u_s)
     P/track/railpads                    LineStrips3D: one zig-zag spring per sleeper, rail → sleeper
     P/track/supports                    LineStrips3D: one zig-zag spring per sleeper, sleeper → ground

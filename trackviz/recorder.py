@@ -174,6 +174,37 @@ def strips_column(strips: np.ndarray, per_row: int = 1) -> rr.ComponentColumn:
     return rr.ComponentColumn(desc, _ArrowBatch(arr), lengths=np.full(S // per_row, per_row))
 
 
+#: rail colouring: name -> (unit, scale from SI) of the quantity shown
+COLOUR_BY = {"none": ("", 1.0), "deflection": ("mm", 1e3), "moment": ("kN m", 1e-3), "shear": ("kN", 1e-3)}
+
+
+def rail_quantity(kind: str, x: np.ndarray, u: np.ndarray, psi: np.ndarray, EI: float, GAK: float) -> np.ndarray:
+    """Deflection u, bending moment M = EI ψ′ or shear force Q = GAK (u′ − ψ) on the grid, rows (G, ng).
+
+    Derivatives are central differences on the output grid (u down, so the signs follow MODEL.md §2).
+    """
+    if kind == "deflection":
+        return u
+    if kind == "moment":
+        return EI * np.gradient(psi, x, axis=1)
+    if kind == "shear":
+        return GAK * (np.gradient(u, x, axis=1) - psi)
+    raise ValueError(f"colour_by must be one of {', '.join(COLOUR_BY)}, got {kind!r}")
+
+
+def diverging_rgba(t: np.ndarray) -> np.ndarray:
+    """Blue (−1) – grey (0) – red (+1) as packed 0xRRGGBBAA uint32; t clipped to [−1, 1] and
+    shown as sign(t)·√|t| so that the small hogging moments away from the wheel stay visible."""
+    t = np.clip(t, -1.0, 1.0)
+    t = np.sign(t) * np.sqrt(np.abs(t))
+    neg, pos = np.clip(-t, 0, 1), np.clip(t, 0, 1)
+    grey = np.array([150.0, 150.0, 150.0])
+    c = grey + neg[..., None] * (np.array([30.0, 90.0, 255.0]) - grey) + pos[..., None] * (
+        np.array([255.0, 40.0, 30.0]) - grey)
+    c = c.round().astype(np.uint32)
+    return (c[..., 0] << 24) | (c[..., 1] << 16) | (c[..., 2] << 8) | np.uint32(255)
+
+
 def _interp_columns(x_grid: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Indices and weights so that ``u[:, i0]*(1-w) + u[:, i1]*w`` interpolates rows of u at x."""
     i1 = np.clip(np.searchsorted(x_grid, x), 1, len(x_grid) - 1) if len(x_grid) > 1 else np.zeros(len(x), int)
@@ -208,9 +239,12 @@ class RunLogger:
         label: str | None = None,
         reference: tuple[np.ndarray, np.ndarray] | None = None,
         reference_label: str = "reference",
+        colour_by: str = "none",
     ) -> None:
         if not (np.isfinite(exaggeration) and exaggeration > 0):
             raise ValueError(f"exaggeration must be a positive number, got {exaggeration!r}")
+        if colour_by not in COLOUR_BY:
+            raise ValueError(f"colour_by must be one of {', '.join(COLOUR_BY)}, got {colour_by!r}")
         if int(geometry_every) != geometry_every or geometry_every < 1:
             raise ValueError(f"geometry_every must be an integer >= 1, got {geometry_every!r}")
         self.rec, self.scenario = rec, scenario
@@ -221,6 +255,8 @@ class RunLogger:
         self.label = label
         self.reference = reference
         self.reference_label = reference_label
+        self.colour_by = colour_by
+        self.colour_scale: float | None = None  #: |value| drawn fully red/blue, fixed on the first chunk
         self.events = EventDetector(scenario.track.sleeper_positions, contact_events=scenario.contact.law == "hertz")
         self.rows_logged = 0
         self.profile_scale = E.profile_m_per_mm(scenario.track.length)
@@ -249,7 +285,9 @@ class RunLogger:
         rec.log(P.root, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         rec.log(P.rail_undeformed, rr.LineStrips3D([np.c_[x_grid, 0 * x_grid, 0 * x_grid]], colors=[E.GREY],
                                                    radii=E.RAIL_RADIUS * 0.4), static=True)
-        rec.log(P.rail, rr.LineStrips3D.from_fields(colors=[E.RAIL], radii=E.RAIL_RADIUS), static=True)
+        # static components shadow temporal ones in Rerun: no static colour when colours change per step
+        rec.log(P.rail, rr.LineStrips3D.from_fields(colors=[E.RAIL] if self.colour_by == "none" else None,
+                                                    radii=E.RAIL_RADIUS), static=True)
         rec.log(P.sleepers, rr.Boxes3D(half_sizes=[E.SLEEPER_HALF] * ns, centers=np.c_[
             sleeper_x, 0 * sleeper_x, np.full(ns, E.SLEEPER_Z)], colors=[E.SLEEPER], fill_mode="solid"),
             static=True)
@@ -332,7 +370,10 @@ class RunLogger:
         ns, nw = len(self._sx), chunk.wheel_x.shape[1]
         strips = np.empty((G, ng, 3))
         strips[..., 0], strips[..., 1], strips[..., 2] = x, 0.0, -e * u
-        rec.send_columns(P.rail, indexes=idx, columns=[strips_column(strips)])
+        if self.colour_by == "none":
+            rec.send_columns(P.rail, indexes=idx, columns=[strips_column(strips)])
+        else:
+            self._send_coloured_rail(chunk, mask, idx, strips)
         us = chunk.sleeper_u[mask]
         centres = np.empty((G, ns, 3))
         centres[..., 0], centres[..., 1], centres[..., 2] = self._sx, 0.0, E.SLEEPER_Z - e * us
@@ -357,6 +398,24 @@ class RunLogger:
         pw = np.stack([wx, ru * (1e3 * self.profile_scale)], axis=-1).reshape(-1, 2)
         rec.send_columns(P.profile_wheels, indexes=idx,
                          columns=rr.Points2D.columns(positions=pw).partition(np.full(G, nw)))
+
+    def _send_coloured_rail(self, chunk: Result, mask: np.ndarray, idx: list, strips: np.ndarray) -> None:
+        """The rail as ng−1 two-point segments a row, each coloured by the quantity at its middle."""
+        rail = self.scenario.rail
+        q = rail_quantity(self.colour_by, chunk.x_grid, chunk.rail_u[mask], chunk.rail_psi[mask], rail.EI, rail.GAK)
+        mid = 0.5 * (q[:, 1:] + q[:, :-1])
+        if self.colour_scale is None:
+            peak = float(np.max(np.abs(mid))) if mid.size else 0.0
+            self.colour_scale = 1.25 * peak if peak > 0 else 1.0
+            unit, scale = COLOUR_BY[self.colour_by]
+            send_properties(self.rec, f"{self.paths.prefix.strip('/') + '/' if self.paths.prefix else ''}rail_colour",
+                            {"quantity": self.colour_by, "unit": unit, "full_scale": self.colour_scale * scale})
+        G, ng, _ = strips.shape
+        seg = np.stack([strips[:, :-1], strips[:, 1:]], axis=2).reshape(G * (ng - 1), 2, 3)
+        colours = diverging_rgba(mid / self.colour_scale).reshape(-1)
+        col = rr.ComponentColumn(rr.LineStrips3D.descriptor_colors(), _ArrowBatch(pa.array(colours, pa.uint32())),
+                                 lengths=np.full(G, ng - 1))
+        self.rec.send_columns(self.paths.rail, indexes=idx, columns=[strips_column(seg, ng - 1), col])
 
     def _send_events(self, evs: Sequence) -> None:
         idx = [

@@ -70,6 +70,7 @@ def record_run(
     cancel: threading.Event | None = None,
     on_progress: Callable[[int], None] | None = None,
     command: str | None = None,
+    colour_by: str = "none",
 ) -> RunOutcome:
     """Run ``scenario`` and log it to ``path``; always leaves a complete file (status in properties).
 
@@ -82,9 +83,11 @@ def record_run(
                        grpc_url=grpc_url) as rf:
         props = tool_properties("run", exaggeration, geometry_every, command)
         props["profile_m_per_mm"] = profile_m_per_mm(scenario.track.length)
+        props["colour_by"] = colour_by
         send_properties(rf.rec, "trackviz", props)
         send_scenario_properties(rf.rec, scenario)
-        logger = RunLogger(rf.rec, scenario, exaggeration=exaggeration, geometry_every=geometry_every)
+        logger = RunLogger(rf.rec, scenario, exaggeration=exaggeration, geometry_every=geometry_every,
+                           colour_by=colour_by)
         logger.start()
 
         def on_chunk(chunk: Result) -> None:
