@@ -117,11 +117,15 @@ def test_bad_toml_and_non_rrd_file_exit_2(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text("[track\n")
     assert main(["run", str(bad)]) == 2
+    typo = tmp_path / "typo.toml"
+    typo.write_text("[trak]\nspan = 0.6\n")
+    assert main(["run", str(typo)]) == 2
     junk = tmp_path / "junk.rrd"
     junk.write_bytes(b"not a recording")
     assert main(["info", str(junk)]) == 2
     lines = capsys.readouterr().err.strip().splitlines()
-    assert len(lines) == 2 and "invalid TOML" in lines[0] and "not a readable" in lines[1]
+    assert len(lines) == 3 and "invalid TOML" in lines[0] and "unknown key(s) trak" in lines[1]
+    assert "not a readable" in lines[2]
 
 
 def test_compare_logs_each_run_and_its_difference_to_the_finest(tmp_path, capsys):
@@ -227,3 +231,12 @@ def test_serve_binds_localhost_prints_the_url_and_stops_on_ctrl_c(tmp_path):
     assert proc.returncode == 0
     with socket.socket() as s:
         assert s.connect_ex(("127.0.0.1", web)) != 0  # the viewer was stopped with us
+
+
+def test_spawn_without_a_display_is_a_usage_error(monkeypatch, capsys, tmp_path):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    assert main(["run", "--spawn", "--duration", "0.01", "-o", str(tmp_path / "s.rrd")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "display" in err[0] and "--serve" in err[0]
+    assert not (tmp_path / "s.rrd").exists()

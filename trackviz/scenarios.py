@@ -64,6 +64,8 @@ class Overrides:
             parts.append(f"t{self.duration:g}")
         if self.length is not None:
             parts.append(f"l{self.length:g}")
+        if self.output_every is not None:
+            parts.append(f"every{self.output_every}")
         if self.settings:
             parts.append("custom")
         return parts
@@ -111,6 +113,10 @@ def load(source: str | None) -> Scenario:
         raise ScenarioError(f"cannot read scenario file {source}: {err.strerror}") from None
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError(f"{source}: invalid TOML: {err}") from None
+    known = set(Scenario().to_dict())
+    unknown = sorted(set(d) - known - {"preset"})
+    if unknown:
+        raise ScenarioError(f"{source}: unknown key(s) {', '.join(unknown)} (allowed: preset, {', '.join(sorted(known))})")
     base_name = d.pop("preset", None)
     base = preset(base_name).to_dict() if base_name is not None else Scenario().to_dict()
     if "name" not in d:
