@@ -116,7 +116,8 @@ def load(source: str | None) -> Scenario:
     known = set(Scenario().to_dict())
     unknown = sorted(set(d) - known - {"preset"})
     if unknown:
-        raise ScenarioError(f"{source}: unknown key(s) {', '.join(unknown)} (allowed: preset, {', '.join(sorted(known))})")
+        allowed = ", ".join(["preset", *sorted(known)])
+        raise ScenarioError(f"{source}: unknown key(s) {', '.join(unknown)} (allowed: {allowed})")
     base_name = d.pop("preset", None)
     base = preset(base_name).to_dict() if base_name is not None else Scenario().to_dict()
     if "name" not in d:
