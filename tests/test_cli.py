@@ -233,6 +233,12 @@ def test_serve_binds_localhost_prints_the_url_and_stops_on_ctrl_c(tmp_path):
         assert s.connect_ex(("127.0.0.1", web)) != 0  # the viewer was stopped with us
 
 
+def test_rerun_off_is_a_usage_error(monkeypatch, capsys, tmp_path):
+    monkeypatch.setenv("RERUN", "off")
+    assert main(["run", "--duration", "0.01", "-o", str(tmp_path / "off.rrd")]) == 2
+    assert "RERUN=off" in capsys.readouterr().err and not list(tmp_path.iterdir())
+
+
 def test_spawn_without_a_display_is_a_usage_error(monkeypatch, capsys, tmp_path):
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)

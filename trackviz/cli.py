@@ -399,6 +399,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     command = _command_line(argv)
     try:
         a = build_parser().parse_args(argv)
+        if a.command != "info" and os.environ.get("RERUN", "").strip().lower() in ("off", "0", "false", "no"):
+            raise UsageError("trackviz: RERUN=off in the environment disables all Rerun logging: unset it")
         if a.command == "run":
             return cmd_run(a, command)
         if a.command == "compare":
