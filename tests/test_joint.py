@@ -1,0 +1,179 @@
+"""Jointed track (issue 3): geometry, equilibrium, the closed-joint limit, trends, bad input.
+
+Oracles: circle-over-edge geometry of rigid rails; Newton's third law and the mirror symmetry
+of a symmetric suspended joint; the continuous-rail solver of issue 2 as the g -> 0 limit.
+"""
+
+import numpy as np
+import pytest
+
+from solver import RunControl, Wheels, simulate
+from solver.joint import Bolts, EdgeContactTable, JointBar, RailJoint, jointed_table2, simulate_joint
+from solver.joint.model import LOWER, UPPER, JointModel
+from solver.joint.stepper import JointStepper
+
+R = 0.43
+W = 697.5 * 9.81 + 56_050.0
+
+
+def standing(sc, x: float, duration: float, **run):
+    return sc.replace(base=sc.base.replace(
+        wheels=Wheels(positions=(x,), speed=0.0), run=RunControl(duration=duration, end_position=None, **run)))
+
+
+def rigid_rail_stepper(gap_mm: float) -> JointStepper:
+    """A stepper at rest (y = 0: rails undeformed) with the wheel at the joint centre."""
+    sc = jointed_table2(gap_mm=gap_mm)
+    sc = sc.replace(joint=RailJoint(gap=gap_mm * 1e-3))
+    return JointStepper(JointModel(standing(sc, sc.joint_centre, 1e-3, start="rest")))
+
+
+@pytest.mark.parametrize("gap_mm", [3.0, 6.0, 14.0, 20.0])
+def test_wheel_centre_dips_by_the_circle_over_the_gap(gap_mm):
+    """On rigid rails a wheel touching both edges at mid-gap has its centre R - √(R² - (g/2)²)
+    below its height on the rail (the two edge compressions are zero there), and both contacts
+    are edge contacts."""
+    g = gap_mm * 1e-3
+    st = rigid_rail_stepper(gap_mm)
+    xj = st.model.centre
+    dip = R - np.sqrt(R**2 - (g / 2) ** 2)
+    st.wheel_u[:] = dip
+    chans = st._channels(np.array([xj]))
+    assert sorted((c.rail, c.mode) for c in chans) == [(UPPER, "edge"), (LOWER, "edge")]
+    for c in chans:
+        assert abs(st._kinematic_compression(c)) < 1e-15
+    st.wheel_u[:] = dip + 1e-5  # pressed 10 µm further: compression 10 µm × cos(angle)
+    cos = np.sqrt(R**2 - (g / 2) ** 2) / R
+    for c in st._channels(np.array([xj])):
+        assert st._kinematic_compression(c) == pytest.approx(1e-5 * cos, rel=1e-3)
+
+
+def test_contact_switches_to_the_edge_where_the_edge_test_says():
+    """Rail end tilted by θ (u grows towards the end): the contact stays on the rail surface
+    (plane) until the wheel centre is θR past the edge, then moves to the edge (a·v > 0)."""
+    st = rigid_rail_stepper(6.0)
+    m = st.model
+    part = m.rails[UPPER]
+    theta = 2e-3
+    t_idx, t_val = part.row(m.edges[UPPER], derivative=True)
+    st.y[t_idx[np.argmax(t_val)]] = theta  # slope DOF of the end node
+    modes = {}
+    for past in (-1e-3, 0.5 * theta * R, 1.5 * theta * R):
+        ch = [c for c in st._channels(np.array([m.edges[UPPER] + past])) if c.rail == UPPER]
+        modes[past] = ch[0].mode
+    assert modes == {-1e-3: "normal", 0.5 * theta * R: "plane", 1.5 * theta * R: "edge"}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("location", ["suspended", "supported"])
+def test_standing_wheel_over_the_gap_is_in_equilibrium_and_symmetric(location):
+    """A wheel left at rest at mid-gap settles: the supports carry its weight and load, the two
+    rails' forces add up to it, and the symmetric joint shares it equally (mirror symmetry)."""
+    sc = jointed_table2(gap_mm=6).replace(joint=RailJoint(gap=0.006, location=location))
+    res = simulate_joint(standing(sc, sc.joint_centre, 0.4, start="rest", output_every=20))
+    f = res.rail_contact_force[-1, 0]
+    assert res.support_force[-1].sum() == pytest.approx(W, rel=2e-3)
+    assert f.sum() == pytest.approx(W, rel=2e-3)
+    assert f[UPPER] == pytest.approx(f[LOWER], rel=1e-4)
+    np.testing.assert_allclose(res.rail_contact_force[:, 0].sum(axis=1), res.contact_force[:, 0], rtol=1e-12)
+
+
+def dense_splice(length: float = 0.5, n_bolts: int = 26) -> RailJoint:
+    """g = 0 and a massless bar with the rail's own section, bolted about every 2 cm over 0.5 m
+    (an even count keeps every bolt off the joint centre)."""
+    offs = tuple(np.linspace(-length / 2 + 0.01, length / 2 - 0.01, n_bolts))
+    bar = JointBar(E=206e9, G=77.3e9, area=64.05e-4, second_moment=1960e-8, density=1e-3, length=length, elements=32)
+    return RailJoint(gap=0.0, bar=bar, bolts=Bolts(offsets=offs, stiffness=1e11))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("speed", [50.0, 150.0])
+def test_closed_stiff_joint_reproduces_the_continuous_rail(speed):
+    """g -> 0 with a dense splice of the rail's own section: the contact force follows the
+    continuous-rail solver. Tolerance: the splice's static stiffness at the joint differs from
+    the continuous rail by 3.5 % (bolt forces shear the rail ends), and the κ table splits the
+    patch over the closed joint only approximately; so RMS <= 2 % of W over the run, <= 3 % a
+    span away from the joint, and no impact: the peak stays within 10 % of the continuous one."""
+    sc = jointed_table2(speed_kmh=speed, gap_mm=0).replace(joint=dense_splice())
+    rj, rc = simulate_joint(sc), simulate(sc.base)
+    d = rj.contact_force[:, 0] - rc.contact_force[:, 0]
+    far = np.abs(rj.wheel_x[:, 0] - sc.joint_centre) > sc.base.track.span
+    assert np.sqrt(np.mean(d**2)) < 0.02 * W
+    assert np.max(np.abs(d[far])) < 0.03 * W
+    assert rj.contact_force.max() < 1.10 * rc.contact_force.max()
+
+
+def test_rails_share_the_load_and_the_wheel_changes_rails_smoothly():
+    """Passing the joint the force moves from the upper to the lower rail: first only the upper
+    carries, then both (two-point contact), then only the lower; neither force jumps. Bound: the
+    P1 ringing after the transfer (about ±15 kN at 2.5 kHz) changes a force by at most
+    2π·15 kN·2.5 kHz·Δt ≈ 15 kN per step; a jump from a wrong load vector was 47 kN (0.75 W)."""
+    res = simulate_joint(jointed_table2(speed_kmh=100, gap_mm=6))
+    f = res.rail_contact_force[:, 0]
+    both = (f[:, 0] > 0) & (f[:, 1] > 0)
+    first_both, last_both = np.argmax(both), len(both) - 1 - np.argmax(both[::-1])
+    assert both.any()
+    assert np.all(f[:first_both, 1] == 0) and np.all(f[last_both + 1 :, 0] == 0)
+    assert np.max(np.abs(np.diff(f, axis=0))) < 0.3 * W
+
+
+def test_a_step_up_to_the_lower_rail_increases_the_impact():
+    """A 1 mm step up at the joint (the lower rail higher) must raise the lower rail's peak force."""
+    sc = jointed_table2(speed_kmh=100, gap_mm=6)
+    flat = simulate_joint(sc).rail_contact_force[:, 0, LOWER].max()
+    step = simulate_joint(sc.replace(joint=RailJoint(gap=0.006, height_mismatch=1e-3)))
+    assert step.rail_contact_force[:, 0, LOWER].max() > 1.3 * flat
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason=(
+    "open question: with the assumed κ/α table and joint defaults the lower rail's peak force is nearly "
+    "gap-independent (50 km/h: 74.1, 74.9, 74.6 kN for 3, 6, 14 mm), unlike the paper's Section 4"))
+def test_peak_force_on_the_lower_rail_grows_with_the_gap():
+    """The paper's conclusion: at a fixed speed the impact on the lower rail grows with the gap."""
+    peaks = [simulate_joint(jointed_table2(speed_kmh=50, gap_mm=g)).rail_contact_force[:, 0, LOWER].max()
+             for g in (3.0, 6.0, 14.0)]
+    assert peaks[0] < peaks[1] < peaks[2]
+
+
+def test_edge_table_files(tmp_path):
+    csv = tmp_path / "t.csv"
+    csv.write_text("# comment\ns_mm,kappa,alpha\n-20,0.5,1.3\n0,0.8,1.4\n10,1,1.5\n")
+    toml = tmp_path / "t.toml"
+    toml.write_text("s_mm = [-20, 0, 10]\nkappa = [0.5, 0.8, 1.0]\nalpha = [1.3, 1.4, 1.5]\n")
+    a, b = EdgeContactTable.from_file(csv), EdgeContactTable.from_file(toml)
+    assert a == b
+    k, al = a.at(np.array([-0.01, 0.02]))
+    np.testing.assert_allclose(k, [0.65, 1.0])
+    np.testing.assert_allclose(al, [1.35, 1.5])
+    d = EdgeContactTable.default()
+    assert d.at(np.array([0.05]))[0][0] == 1.0 and d.s_min == pytest.approx(-0.045)
+
+
+BAD = [
+    (lambda: RailJoint(gap=-0.001), "joint.gap"),
+    (lambda: RailJoint(gap=0.06), "joint.gap"),
+    (lambda: RailJoint(gap=0.03, edge_table=EdgeContactTable((-0.01, 0.01), (1, 1), (1.5, 1.5))), "joint.gap"),
+    (lambda: RailJoint(bar=JointBar(length=0.3)), "joint.bar.length"),
+    (lambda: RailJoint(gap=0.02, bolts=Bolts(offsets=(-0.005, 0.1))), "joint.bolts.offsets"),
+    (lambda: EdgeContactTable((0.01, -0.01), (1, 1), (1.5, 1.5)), "joint.edge_table.s"),
+    (lambda: EdgeContactTable((-0.01, 0.01), (-0.5, 1), (1.5, 1.5)), "joint.edge_table.kappa"),
+    (lambda: EdgeContactTable((-0.01, 0.01), (np.nan, 1), (1.5, 1.5)), "joint.edge_table.kappa"),
+    (lambda: EdgeContactTable((-0.01, 0.01), (1, 1), (1.5, 9.0)), "joint.edge_table.alpha"),
+    (lambda: RailJoint(location="welded"), "joint.location"),
+    (lambda: RailJoint(height_mismatch=0.02), "joint.height_mismatch"),
+    (lambda: RailJoint(dip_depth=0.002, dip_length=0.0), "joint.dip_length"),
+    (lambda: jointed_table2().replace(joint=RailJoint(location="supported", position=6.3)), "joint.position"),
+]
+
+
+@pytest.mark.parametrize(("make", "name"), BAD, ids=[n for _, n in BAD])
+def test_bad_joint_input_names_the_parameter(make, name):
+    with pytest.raises(ValueError, match=name.replace(".", r"\.")):
+        make()
+
+
+def test_static_start_needs_the_wheel_away_from_the_joint():
+    sc = jointed_table2()
+    with pytest.raises(ValueError, match=r"run\.start"):
+        simulate_joint(standing(sc, sc.joint_centre, 1e-3))
