@@ -1,0 +1,176 @@
+"""The rail-joint impact study (paper Section 4): a grid of speeds × gaps.
+
+``run_study`` runs every case in parallel: on the local process pool (one worker per core)
+by default, or on a Dask cluster (``dask.distributed``) when ``scheduler`` gives its address.
+Each case reports the peak contact force on the lower rail, its ratio to the static wheel
+load, the time and wheel position (relative to the joint centre) of the peak, and when the
+upper rail is unloaded (the last instant it carries the wheel).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..result import Result
+from ..validation import check_range
+from .model import LOWER, UPPER
+from .params import JointScenario, RailJoint, jointed_table2
+from .simulation import simulate_joint
+
+PAPER_SPEEDS_KMH = (50.0, 150.0)
+PAPER_GAPS_MM = (3.0, 6.0, 14.0)
+
+
+@dataclass(frozen=True)
+class StudyRow:
+    speed_kmh: float
+    gap_mm: float
+    peak_force_lower_kN: float
+    peak_ratio: float  #: peak / static wheel load (m_b g + P_b)
+    peak_time_s: float
+    peak_position_mm: float  #: wheel position at the peak, from the joint centre
+    upper_unloading_time_s: float  #: last time the upper rail carries the wheel (NaN if never loaded)
+    upper_unloading_position_mm: float
+    status: str
+    solver_time_s: float
+
+
+def summarise(scenario: JointScenario, res: Result) -> StudyRow:
+    """The study's table row of one run."""
+    f = res.rail_contact_force[:, 0]
+    wheels = scenario.base.wheels
+    static = float(wheels.mass_array()[0] * scenario.base.run.gravity + wheels.load_array()[0])
+    i = int(np.argmax(f[:, LOWER]))
+    loaded = np.nonzero(f[:, UPPER] > 0)[0]
+    j = int(loaded[-1]) if loaded.size else -1
+    x = (res.wheel_x[:, 0] - scenario.joint_centre) * 1e3
+    return StudyRow(
+        speed_kmh=scenario.base.wheels.speed * 3.6,
+        gap_mm=scenario.joint.gap * 1e3,
+        peak_force_lower_kN=float(f[i, LOWER]) / 1e3,
+        peak_ratio=float(f[i, LOWER]) / static,
+        peak_time_s=float(res.time[i]),
+        peak_position_mm=float(x[i]),
+        upper_unloading_time_s=float(res.time[j]) if j >= 0 else math.nan,
+        upper_unloading_position_mm=float(x[j]) if j >= 0 else math.nan,
+        status=res.status,
+        solver_time_s=res.elapsed,
+    )
+
+
+def run_case(scenario: JointScenario) -> tuple[StudyRow, Result]:
+    """One case (top-level so that process pools and Dask workers can pickle it)."""
+    res = simulate_joint(scenario)
+    return summarise(scenario, res), res
+
+
+@dataclass
+class StudyResult:
+    rows: list[StudyRow]
+    results: list[Result] = field(repr=False)
+    scenarios: list[JointScenario] = field(repr=False)
+    wall_time_s: float = 0.0
+    engine: str = ""
+
+    def table(self) -> str:
+        head = (f"{'speed':>7} {'gap':>6} {'peak lower':>11} {'ratio':>6} {'t peak':>8} {'x peak':>8} "
+                f"{'upper off':>9} {'x off':>7}  status")
+        units = f"{'km/h':>7} {'mm':>6} {'kN':>11} {'':>6} {'s':>8} {'mm':>8} {'s':>9} {'mm':>7}"
+        lines = [head, units]
+        for r in self.rows:
+            lines.append(
+                f"{r.speed_kmh:7.1f} {r.gap_mm:6.1f} {r.peak_force_lower_kN:11.2f} {r.peak_ratio:6.3f} "
+                f"{r.peak_time_s:8.4f} {r.peak_position_mm:8.1f} {r.upper_unloading_time_s:9.4f} "
+                f"{r.upper_unloading_position_mm:7.1f}  {r.status}"
+            )
+        return "\n".join(lines)
+
+    def to_csv(self, path: str | Path) -> Path:
+        path = Path(path)
+        with path.open("w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(asdict(self.rows[0])))
+            w.writeheader()
+            for r in self.rows:
+                w.writerow(asdict(r))
+        return path
+
+
+def study_cases(
+    speeds_kmh: Sequence[float] = PAPER_SPEEDS_KMH,
+    gaps_mm: Sequence[float] = PAPER_GAPS_MM,
+    make: Callable[[float, float], JointScenario] | None = None,
+) -> list[JointScenario]:
+    """The grid's scenarios; ``make(speed_kmh, gap_mm)`` defaults to :func:`jointed_table2`."""
+    if not speeds_kmh or not gaps_mm:
+        raise ValueError("study: give at least one speed and one gap")
+    for v in speeds_kmh:
+        check_range("study.speeds_kmh", v, low=0.0, high=400.0, low_open=True)
+    out = []
+    for v in speeds_kmh:
+        for g in gaps_mm:
+            check_range("study.gaps_mm", g, low=0.0, high=50.0)
+            if make is not None:
+                out.append(make(v, g))
+            else:
+                sc = jointed_table2(speed_kmh=v, gap_mm=g)
+                out.append(sc.replace(joint=RailJoint(gap=g * 1e-3)))
+    return out
+
+
+def run_study(
+    scenarios: Sequence[JointScenario],
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    on_done: Callable[[StudyRow], object] | None = None,
+) -> StudyResult:
+    """Run ``scenarios`` in parallel: a Dask cluster at ``scheduler`` (e.g. "tcp://host:8786"),
+    else a local process pool of ``workers`` processes (default: one per core; 1 runs inline)."""
+    import time
+
+    t0 = time.perf_counter()
+    scenarios = list(scenarios)
+    if scheduler is not None:
+        try:
+            from dask.distributed import Client, as_completed
+        except ImportError as err:  # pragma: no cover - depends on the install
+            raise RuntimeError("a Dask scheduler needs `pip install distributed` (the project's dask extra)") from err
+        with Client(scheduler, timeout="10s") as client:
+            futures = client.map(run_case, scenarios, pure=False)
+            index = {f.key: k for k, f in enumerate(futures)}
+            done: list[tuple[StudyRow, Result] | None] = [None] * len(scenarios)
+            for fut in as_completed(futures):
+                done[index[fut.key]] = out = fut.result()
+                if on_done is not None:
+                    on_done(out[0])
+        pairs = [d for d in done if d is not None]
+        engine = f"dask ({scheduler})"
+    else:
+        n = workers or os.cpu_count() or 1
+        if n <= 1 or len(scenarios) == 1:
+            pairs = []
+            for sc in scenarios:
+                pairs.append(run_case(sc))
+                if on_done is not None:
+                    on_done(pairs[-1][0])
+            engine = "inline"
+        else:
+            with ProcessPoolExecutor(max_workers=min(n, len(scenarios))) as ex:
+                pairs = []
+                for out in ex.map(run_case, scenarios):
+                    pairs.append(out)
+                    if on_done is not None:
+                        on_done(out[0])
+            engine = f"process pool ({min(n, len(scenarios))} workers)"
+    return StudyResult(
+        rows=[p[0] for p in pairs], results=[p[1] for p in pairs], scenarios=scenarios,
+        wall_time_s=time.perf_counter() - t0, engine=engine,
+    )
