@@ -113,26 +113,10 @@ class Simulation:
         if self.engine == "fast":
             return self._run_fast(res, t0, on_chunk, chunk_rows, cancel)
         stepper = Stepper(model)
-        row, sent = 0, 0
-        self._record(res, row, stepper)
-        row += 1
-        try:
-            for m in range(1, self.n_steps + 1):
-                if cancel is not None and cancel.is_set():
-                    res.status, res.message = "cancelled", f"cancelled at step {m - 1} of {self.n_steps}"
-                    break
-                stepper.step()
-                if m % every == 0:
-                    self._record(res, row, stepper)
-                    row += 1
-                    if on_chunk is not None and row - sent >= chunk_rows:
-                        on_chunk(res.rows(sent, row))
-                        sent = row
-        except (ContactSolveError, FloatingPointError, np.linalg.LinAlgError) as err:
-            res.status, res.message = "failed", str(err)
-        res = res.rows(0, row)
-        if on_chunk is not None and row > sent:
-            on_chunk(res.rows(sent, row))
+        res = record_steps(
+            res, self.n_steps, every, stepper.step, lambda row: self._record(res, row, stepper),
+            on_chunk=on_chunk, chunk_rows=chunk_rows, cancel=cancel,
+        )
         res.elapsed = time.perf_counter() - t0
         res.extra["newton_iterations"] = stepper.newton_iterations
         return res
@@ -166,9 +150,7 @@ class Simulation:
             if ch.error is not None:
                 res.status, res.message = "failed", str(ch.error)
                 break
-        res = res.rows(0, row)
-        if on_chunk is not None and row > sent:
-            on_chunk(res.rows(sent, row))
+        res = finish_rows(res, row, sent, on_chunk)
         res.elapsed = time.perf_counter() - t0
         res.extra["newton_iterations"] = fs.newton_iterations
         return res
@@ -195,3 +177,47 @@ class Simulation:
 def simulate(scenario: Scenario, engine: str = "fast", **kwargs: object) -> Result:
     """Shorthand for ``Simulation(scenario, engine).run(**kwargs)``."""
     return Simulation(scenario, engine).run(**kwargs)  # type: ignore[arg-type]
+
+
+#: what a step may raise that ends a run as "failed" (with its message) instead of an exception
+STEP_ERRORS = (ContactSolveError, FloatingPointError, np.linalg.LinAlgError)
+
+
+def record_steps(
+    res: Result,
+    n_steps: int,
+    every: int,
+    step: Callable[[], object],
+    record: Callable[[int], None],
+    *,
+    on_chunk: Callable[[Result], object] | None,
+    chunk_rows: int,
+    cancel: CancelToken | None,
+) -> Result:
+    """Record row 0, then call ``step()`` n_steps times, recording every ``every``-th step and
+    handing each block of ``chunk_rows`` rows to ``on_chunk``; stop on ``cancel`` or a failure."""
+    record(0)
+    row, sent = 1, 0
+    try:
+        for m in range(1, n_steps + 1):
+            if cancel is not None and cancel.is_set():
+                res.status, res.message = "cancelled", f"cancelled at step {m - 1} of {n_steps}"
+                break
+            step()
+            if m % every == 0:
+                record(row)
+                row += 1
+                if on_chunk is not None and row - sent >= chunk_rows:
+                    on_chunk(res.rows(sent, row))
+                    sent = row
+    except STEP_ERRORS as err:
+        res.status, res.message = "failed", str(err)
+    return finish_rows(res, row, sent, on_chunk)
+
+
+def finish_rows(res: Result, row: int, sent: int, on_chunk: Callable[[Result], object] | None) -> Result:
+    """The first ``row`` rows of ``res``, after handing the unsent ones to ``on_chunk``."""
+    res = res.rows(0, row)
+    if on_chunk is not None and row > sent:
+        on_chunk(res.rows(sent, row))
+    return res

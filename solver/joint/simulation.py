@@ -10,8 +10,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..result import Result
-from ..simulation import CancelToken
-from ..step_algebra import ContactSolveError
+from ..simulation import CancelToken, record_steps
 from .model import JointModel
 from .params import JointScenario
 from .stepper import JointStepper
@@ -39,34 +38,16 @@ class JointSimulation:
         sc, m = self.scenario, self.model
         every = sc.base.run.output_every
         n_rows = self.n_steps // every + 1
-        ns = sc.base.track.n_sleepers
         res = Result.allocate(sc.base, m.grid, sc.base.track.sleeper_positions.copy(), n_rows)
         res.rail_contact_force = np.zeros((n_rows, sc.base.wheels.n, 2))
         res.bar_x = m.bar_grid
         res.bar_u = np.zeros((n_rows, len(m.bar_grid)))
         res.extra["joint"] = dataclasses.asdict(sc.joint) | {"centre": m.centre}
-        assert res.sleeper_u.shape[1] == ns
         st = JointStepper(m)
-        row, sent = 0, 0
-        self._record(res, row, st)
-        row += 1
-        try:
-            for k in range(1, self.n_steps + 1):
-                if cancel is not None and cancel.is_set():
-                    res.status, res.message = "cancelled", f"cancelled at step {k - 1} of {self.n_steps}"
-                    break
-                st.step()
-                if k % every == 0:
-                    self._record(res, row, st)
-                    row += 1
-                    if on_chunk is not None and row - sent >= chunk_rows:
-                        on_chunk(res.rows(sent, row))
-                        sent = row
-        except (ContactSolveError, FloatingPointError, np.linalg.LinAlgError) as err:
-            res.status, res.message = "failed", str(err)
-        res = res.rows(0, row)
-        if on_chunk is not None and row > sent:
-            on_chunk(res.rows(sent, row))
+        res = record_steps(
+            res, self.n_steps, every, st.step, lambda row: self._record(res, row, st),
+            on_chunk=on_chunk, chunk_rows=chunk_rows, cancel=cancel,
+        )
         res.elapsed = time.perf_counter() - t0
         res.extra["newton_iterations"] = st.newton_iterations
         return res
