@@ -61,8 +61,9 @@ def test_power_law_with_hertz_exponent_equals_hertz():
     hz, pw = HertzContact(K), PowerLawContact(np.array([K]), np.array([1.5]))
     for a, b in PAIRS:
         for c in (0.0, 2e-10):
-            np.testing.assert_allclose(pw.step_force(one(a), one(b), one(c))[0], hz.step_force(one(a), one(b), one(c))[0],
-                                       rtol=1e-12, atol=1e-9)
+            p_power = pw.step_force(one(a), one(b), one(c))[0]
+            p_hertz = hz.step_force(one(a), one(b), one(c))[0]
+            np.testing.assert_allclose(p_power, p_hertz, rtol=1e-12, atol=1e-9)
 
 
 @pytest.mark.parametrize("alpha", [1.2, 1.5, 1.8])
@@ -83,5 +84,7 @@ def test_edge_step_force_is_the_discrete_gradient_in_the_kinematic_variable(alph
         assert pbar[0] * ds[0] == pytest.approx(dphi[0], rel=1e-11, abs=1e-18)
         if abs(a) > 1e-8:
             h = 1e-6 * abs(a)
-            fd = (law.step_force(one(a + h), one(b), one(0.0), geo)[0] - law.step_force(one(a - h), one(b), one(0.0), geo)[0]) / (2 * h)
+            up = law.step_force(one(a + h), one(b), one(0.0), geo)[0]
+            down = law.step_force(one(a - h), one(b), one(0.0), geo)[0]
+            fd = (up - down) / (2 * h)
             assert dpbar[0] == pytest.approx(fd[0], rel=1e-4, abs=1e-2)
