@@ -177,3 +177,15 @@ def test_static_start_needs_the_wheel_away_from_the_joint():
     sc = jointed_table2()
     with pytest.raises(ValueError, match=r"run\.start"):
         simulate_joint(standing(sc, sc.joint_centre, 1e-3))
+
+
+def test_a_dipped_joint_raises_the_force_by_the_wheels_centripetal_demand():
+    """A cosine dip of depth D and length ℓ has curvature 2π²D/ℓ² at its bottom; a wheel following
+    it at speed c needs m_b c² 2π²D/ℓ² more than its weight there (29 kN at 50 km/h for 1 mm over
+    0.3 m). The rail's own deflection absorbs part of it, so assert at least half of that rise."""
+    c, depth, length = 50 / 3.6, 1e-3, 0.3
+    sc = jointed_table2(speed_kmh=50, gap_mm=6)
+    flat = simulate_joint(sc).rail_contact_force[:, 0, LOWER].max()
+    dipped = simulate_joint(sc.replace(joint=RailJoint(gap=0.006, dip_depth=depth, dip_length=length)))
+    demand = 697.5 * c**2 * 2 * np.pi**2 * depth / length**2
+    assert dipped.rail_contact_force[:, 0, LOWER].max() - flat > 0.5 * demand
