@@ -117,6 +117,7 @@ def test_rails_share_the_load_and_the_wheel_changes_rails_smoothly():
     assert np.max(np.abs(np.diff(f, axis=0))) < 0.3 * W
 
 
+@pytest.mark.slow
 def test_a_step_up_to_the_lower_rail_increases_the_impact():
     """A 1 mm step up at the joint (the lower rail higher) must raise the lower rail's peak force."""
     sc = jointed_table2(speed_kmh=100, gap_mm=6)
@@ -179,6 +180,7 @@ def test_static_start_needs_the_wheel_away_from_the_joint():
         simulate_joint(standing(sc, sc.joint_centre, 1e-3))
 
 
+@pytest.mark.slow
 def test_a_dipped_joint_raises_the_force_by_the_wheels_centripetal_demand():
     """A cosine dip of depth D and length ℓ has curvature 2π²D/ℓ² at its bottom; a wheel following
     it at speed c needs m_b c² 2π²D/ℓ² more than its weight there (29 kN at 50 km/h for 1 mm over
