@@ -53,10 +53,15 @@ def _series(name: str, contents: Sequence[str] | str, legend: bool = True) -> rr
     )
 
 
-def run_blueprint(scenario: Scenario, exaggeration: float, paths: Paths | None = None) -> rrb.Blueprint:
+def run_blueprint(scenario: Scenario, exaggeration: float, paths: Paths | None = None,
+                  jointed: bool = False) -> rrb.Blueprint:
+    """``jointed``: the force plot also shows the contact force on each rail (``contact_force_per_rail``)."""
     P = paths or Paths()
+    force = (_series("Contact force: total and per rail [kN]",
+                     [P.series("contact_force"), P.series("contact_force_per_rail")])
+             if jointed else _series("Contact force [kN]", P.series("contact_force")))
     right = rrb.Vertical(
-        _series("Contact force [kN]", P.series("contact_force")),
+        force,
         _series("Wheel and rail under the wheel [mm, down +]",
                 [P.series("wheel_u"), P.series("rail_u_under_wheel")]),
         _series("Railpad forces [kN]", P.series("pad_force"), legend=False),

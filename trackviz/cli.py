@@ -1,4 +1,4 @@
-"""The ``trackviz`` command: ``run``, ``compare``, ``info``, ``demo``.
+"""The ``trackviz`` command: ``run``, ``compare``, ``study``, ``info``, ``demo``.
 
 Exit codes: 0 finished, 1 the solver failed, 2 bad arguments (one-line message, no traceback),
 130 stopped with Ctrl-C (the recording is still complete and under its final name).
@@ -18,6 +18,8 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
+from solver import Scenario
+
 from . import scenarios as S
 from .compare import CompareRun, plan, record_compare
 from .demo import CASES, PENDING, output_path, shorten
@@ -25,6 +27,8 @@ from .export import write_csv
 from .progress import Progress
 from .recorder import DEFAULT_EXAGGERATION, DEFAULT_GEOMETRY_EVERY
 from .runner import record_run
+from .study import cmd_study
+from .study import configure_parser as study_configure_parser
 from .viewer import Viewer, ViewerError
 
 DEFAULT_DIR = Path("recordings")
@@ -84,7 +88,9 @@ def _add_scenario_args(p: argparse.ArgumentParser, discretisation: bool = True) 
     p.add_argument("scenario", nargs="?", default=None,
                    help="a preset (koro-table1, koro-table2) or a .toml scenario file")
     p.add_argument("--speed", type=_nonneg_float, metavar="KMH", help="wheel speed [km/h]")
-    p.add_argument("--gap", type=_nonneg_float, metavar="MM", help="rail-joint gap [mm] (jointed track only)")
+    p.add_argument("--gap", type=_nonneg_float, metavar="MM",
+                   help="rail-joint gap [mm]: a continuous scenario becomes a jointed track (joint in the middle)")
+    _add_joint_args(p)
     if discretisation:
         p.add_argument("--element", choices=("tim7-hat", "tim7", "hermite"), help="rail element formulation")
         p.add_argument("--elements-per-span", type=_positive_int, metavar="N", help="elements per sleeper span")
@@ -108,6 +114,15 @@ def _add_scenario_args(p: argparse.ArgumentParser, discretisation: bool = True) 
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
 
 
+def _add_joint_args(p: argparse.ArgumentParser) -> None:
+    j = p.add_argument_group("rail joint (a jointed scenario: koro-joint, a TOML [joint] table, or --gap)")
+    j.add_argument("--joint-location", choices=("suspended", "supported"), help="joint between / over sleepers")
+    j.add_argument("--step-mm", type=float, metavar="MM", help="lower rail end higher by MM (< 0: a step down)")
+    j.add_argument("--dip-mm", type=_nonneg_float, metavar="MM", help="dipped joint: depth [mm]")
+    j.add_argument("--dip-length-mm", type=_nonneg_float, metavar="MM", help="dipped joint: length [mm]")
+    j.add_argument("--edge-table", metavar="FILE", help="κ(s), α(s) table for contact at the rail ends (CSV/TOML)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="trackviz", description="Railway-track vibration (Koro et al. 2004) recorded for Rerun.")
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -128,6 +143,8 @@ def build_parser() -> argparse.ArgumentParser:
     info = sub.add_parser("info", help="print how a recording was made")
     info.add_argument("file", type=Path)
     info.add_argument("--json", action="store_true", help="print the properties as JSON")
+    study = sub.add_parser("study", help="rail-joint impact study: speeds x gaps in parallel (table, CSV, PNG, .rrd)")
+    study_configure_parser(study)
     demo = sub.add_parser("demo", help="regenerate the teaching set of recordings")
     demo.add_argument("--out-dir", type=Path, default=DEFAULT_DIR)
     demo.add_argument("--only", type=_csv_list(str), default=None,
@@ -142,6 +159,8 @@ def _overrides(a: argparse.Namespace) -> S.Overrides:
     return S.Overrides(
         speed_kmh=a.speed, element=getattr(a, "element", None), elements_per_span=getattr(a, "elements_per_span", None),
         dt=a.dt, duration=a.duration, length=a.length, output_every=a.output_every, gap_mm=a.gap,
+        joint_location=a.joint_location, step_mm=a.step_mm, dip_mm=a.dip_mm, dip_length_mm=a.dip_length_mm,
+        edge_table=a.edge_table,
         settings=tuple(a.settings),
     )
 
@@ -201,9 +220,16 @@ def _size(p: Path) -> str:
 
 
 def _describe(sc) -> str:
-    d = sc.discretisation
-    return (f"{sc.name}: {d.element} {d.elements_per_span}/span, dt = {d.dt:.4g} s, "
-            f"{sc.wheels.speed * 3.6:g} km/h, {sc.n_steps} steps")
+    base = getattr(sc, "base", sc)  # a JointScenario's continuous part
+    d = base.discretisation
+    text = (f"{sc.name}: {d.element} {d.elements_per_span}/span, dt = {d.dt:.4g} s, "
+            f"{base.wheels.speed * 3.6:g} km/h, {sc.n_steps} steps")
+    if base is not sc:
+        j = sc.joint
+        text += (f"; joint at x = {sc.joint_centre:.3f} m, gap {j.gap * 1e3:g} mm, {j.location}"
+                 + (f", step {j.height_mismatch * 1e3:g} mm" if j.height_mismatch else "")
+                 + (f", dip {j.dip_depth * 1e3:g} mm over {j.dip_length * 1e3:g} mm" if j.dip_depth else ""))
+    return text
 
 
 def _finish_viewer(v: Viewer | None, serve: bool) -> None:
@@ -252,6 +278,13 @@ def _run_with(a: argparse.Namespace, sc, out: Path, command: str, viewer: Viewer
     if res.n_rows:
         pk = res.peak()
         print(f"peak force  {pk['force'] / 1e3:.2f} kN at t = {pk['time']:.4f} s, x = {pk['position']:.3f} m")
+        if res.rail_contact_force is not None:
+            xj = res.extra["joint"]["centre"]
+            for r, rail in enumerate(("upper", "lower")):
+                f = res.rail_contact_force[:, 0, r]
+                i = int(f.argmax())
+                print(f"  {rail} rail  {f[i] / 1e3:.2f} kN at t = {res.time[i]:.4f} s, "
+                      f"{(res.wheel_x[i, 0] - xj) * 1e3:+.1f} mm from the joint")
     steps = int(res.step[-1]) if res.n_rows else 0
     print(f"run time    {o.wall_time:.2f} s with recording, solver {res.elapsed:.2f} s "
           f"({steps / max(o.wall_time, 1e-9):.0f} steps/s)")
@@ -308,6 +341,8 @@ def _compare_into(runs: list[CompareRun], out: Path, name: str, a: argparse.Name
 def cmd_compare(a: argparse.Namespace, command: str) -> int:
     ov = _overrides(a)
     base = S.apply(S.load(a.scenario if a.scenario is not None else "koro-table1"), ov)
+    if not isinstance(base, Scenario):
+        raise UsageError("trackviz compare: a jointed scenario: compare speeds and gaps with `trackviz study`")
     for el in a.elements:
         if el not in ("tim7-hat", "tim7", "hermite"):
             raise UsageError(f"trackviz compare: --elements: unknown formulation {el!r} (tim7-hat, tim7, hermite)")
@@ -405,6 +440,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return cmd_run(a, command)
         if a.command == "compare":
             return cmd_compare(a, command)
+        if a.command == "study":
+            return cmd_study(a, command)
         if a.command == "info":
             return cmd_info(a)
         return cmd_demo(a, command)

@@ -2,8 +2,9 @@
 
 Columns: ``step, time_s``, then per wheel i: ``w{i}_x_m, w{i}_contact_force_N, w{i}_wheel_u_m,
 w{i}_rail_u_m`` (displacements positive down). The continuous track has a single rail, so the
-contact force per rail equals the force per wheel; the jointed track will add
-``w{i}_contact_force_rail{r}_N`` columns.
+contact force per rail equals the force per wheel; a jointed track adds
+``w{i}_contact_force_upper_N, w{i}_contact_force_lower_N`` (the rail the wheel leaves / enters;
+their sum is ``w{i}_contact_force_N``).
 """
 
 from __future__ import annotations
@@ -20,6 +21,9 @@ def csv_columns(res: Result) -> tuple[list[str], np.ndarray]:
     for i in range(res.wheel_x.shape[1]):
         names += [f"w{i}_x_m", f"w{i}_contact_force_N", f"w{i}_wheel_u_m", f"w{i}_rail_u_m"]
         cols += [res.wheel_x[:, i], res.contact_force[:, i], res.wheel_u[:, i], res.rail_u_under_wheel[:, i]]
+        if res.rail_contact_force is not None:
+            names += [f"w{i}_contact_force_upper_N", f"w{i}_contact_force_lower_N"]
+            cols += [res.rail_contact_force[:, i, 0], res.rail_contact_force[:, i, 1]]
     return names, np.column_stack(cols)
 
 

@@ -156,12 +156,13 @@ class _ArrowBatch:
 _SCALARS = rr.Scalars.descriptor_scalars()
 
 
-def strips_column(strips: np.ndarray, per_row: int = 1) -> rr.ComponentColumn:
+def strips_column(strips: np.ndarray, per_row: int = 1, pieces: Sequence[int] | None = None) -> rr.ComponentColumn:
     """A LineStrips3D/2D ``strips`` column from equal-length strips ``(S, n, 3|2)``, ``per_row`` strips a row.
 
     Same arrow data as ``rr.LineStrips3D.columns(strips=...)``, whose numpy path computes the
     offsets strip by strip in Python (most of the logging time for many springs); here they are
-    one ``arange``.
+    one ``arange``. ``pieces``: split each of the S rows into consecutive strips of these lengths
+    (summing to n), all in the same row (the jointed track's two rails); ``per_row`` is then ignored.
     """
     S, n, d = strips.shape
     batch, dtype, desc = (
@@ -170,6 +171,12 @@ def strips_column(strips: np.ndarray, per_row: int = 1) -> rr.ComponentColumn:
         else (Vec2DBatch, LineStrip2DBatch._ARROW_DATATYPE, rr.LineStrips2D.descriptor_strips())
     )
     points = batch(np.ascontiguousarray(strips, dtype=np.float32).reshape(-1, d)).as_arrow_array()
+    if pieces is not None:
+        if sum(pieces) != n:
+            raise ValueError(f"pieces {tuple(pieces)} must add up to the strip length {n}")
+        offsets = np.concatenate([[0], np.cumsum(np.tile(np.asarray(pieces, dtype=np.int64), S))]).astype(np.int32)
+        arr = pa.ListArray.from_arrays(offsets, points, type=dtype)
+        return rr.ComponentColumn(desc, _ArrowBatch(arr), lengths=np.full(S, len(pieces)))
     arr = pa.ListArray.from_arrays(np.arange(0, S * n + 1, n, dtype=np.int32), points, type=dtype)
     return rr.ComponentColumn(desc, _ArrowBatch(arr), lengths=np.full(S // per_row, per_row))
 
@@ -260,6 +267,8 @@ class RunLogger:
         self.events = EventDetector(scenario.track.sleeper_positions, contact_events=scenario.contact.law == "hertz")
         self.rows_logged = 0
         self.profile_scale = E.profile_m_per_mm(scenario.track.length)
+        #: lengths of the rail pieces along x_grid (None: one continuous rail); a jointed track sets two
+        self.rail_pieces: tuple[int, ...] | None = None
         self._static_done = False
 
     # -- static scene ----------------------------------------------------------------------------------
@@ -283,8 +292,9 @@ class RunLogger:
         rec, P, sc, e = self.rec, self.paths, self.scenario, self.exaggeration
         nw, ns = sc.wheels.n, len(sleeper_x)
         rec.log(P.root, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        rec.log(P.rail_undeformed, rr.LineStrips3D([np.c_[x_grid, 0 * x_grid, 0 * x_grid]], colors=[E.GREY],
-                                                   radii=E.RAIL_RADIUS * 0.4), static=True)
+        cuts = np.cumsum(self.rail_pieces)[:-1] if self.rail_pieces else []
+        rec.log(P.rail_undeformed, rr.LineStrips3D([np.c_[x, 0 * x, 0 * x] for x in np.split(x_grid, cuts)],
+                                                   colors=[E.GREY], radii=E.RAIL_RADIUS * 0.4), static=True)
         # static components shadow temporal ones in Rerun: no static colour when colours change per step
         rec.log(P.rail, rr.LineStrips3D.from_fields(colors=[E.RAIL] if self.colour_by == "none" else None,
                                                     radii=E.RAIL_RADIUS), static=True)
@@ -371,7 +381,7 @@ class RunLogger:
         strips = np.empty((G, ng, 3))
         strips[..., 0], strips[..., 1], strips[..., 2] = x, 0.0, -e * u
         if self.colour_by == "none":
-            rec.send_columns(P.rail, indexes=idx, columns=[strips_column(strips)])
+            rec.send_columns(P.rail, indexes=idx, columns=[strips_column(strips, pieces=self.rail_pieces)])
         else:
             self._send_coloured_rail(chunk, mask, idx, strips)
         us = chunk.sleeper_u[mask]
@@ -394,7 +404,7 @@ class RunLogger:
                 positions=np.c_[wx[:, i], np.zeros(G), -e * ru[:, i]]))
         prof = np.empty((G, ng, 2))
         prof[..., 0], prof[..., 1] = x, u * (1e3 * self.profile_scale)
-        rec.send_columns(P.profile_rail, indexes=idx, columns=[strips_column(prof)])
+        rec.send_columns(P.profile_rail, indexes=idx, columns=[strips_column(prof, pieces=self.rail_pieces)])
         pw = np.stack([wx, ru * (1e3 * self.profile_scale)], axis=-1).reshape(-1, 2)
         rec.send_columns(P.profile_wheels, indexes=idx,
                          columns=rr.Points2D.columns(positions=pw).partition(np.full(G, nw)))
@@ -402,20 +412,27 @@ class RunLogger:
     def _send_coloured_rail(self, chunk: Result, mask: np.ndarray, idx: list, strips: np.ndarray) -> None:
         """The rail as ng−1 two-point segments a row, each coloured by the quantity at its middle."""
         rail = self.scenario.rail
-        q = rail_quantity(self.colour_by, chunk.x_grid, chunk.rail_u[mask], chunk.rail_psi[mask], rail.EI, rail.GAK)
-        mid = 0.5 * (q[:, 1:] + q[:, :-1])
+        cuts = np.cumsum(self.rail_pieces)[:-1] if self.rail_pieces else []
+        # per rail piece (derivatives never across a joint gap); segments bridging a gap are dropped
+        q = np.concatenate([rail_quantity(self.colour_by, x, u, psi, rail.EI, rail.GAK) for x, u, psi in zip(
+            np.split(chunk.x_grid, cuts), np.split(chunk.rail_u[mask], cuts, axis=1),
+            np.split(chunk.rail_psi[mask], cuts, axis=1), strict=True)], axis=1)
+        keep = np.ones(q.shape[1] - 1, dtype=bool)
+        keep[np.asarray(cuts, dtype=int) - 1] = False
+        mid = 0.5 * (q[:, 1:] + q[:, :-1])[:, keep]
         if self.colour_scale is None:
             peak = float(np.max(np.abs(mid))) if mid.size else 0.0
             self.colour_scale = 1.25 * peak if peak > 0 else 1.0
             unit, scale = COLOUR_BY[self.colour_by]
             send_properties(self.rec, f"{self.paths.prefix.strip('/') + '/' if self.paths.prefix else ''}rail_colour",
                             {"quantity": self.colour_by, "unit": unit, "full_scale": self.colour_scale * scale})
-        G, ng, _ = strips.shape
-        seg = np.stack([strips[:, :-1], strips[:, 1:]], axis=2).reshape(G * (ng - 1), 2, 3)
+        G = strips.shape[0]
+        nseg = int(keep.sum())
+        seg = np.stack([strips[:, :-1], strips[:, 1:]], axis=2)[:, keep].reshape(G * nseg, 2, 3)
         colours = diverging_rgba(mid / self.colour_scale).reshape(-1)
         col = rr.ComponentColumn(rr.LineStrips3D.descriptor_colors(), _ArrowBatch(pa.array(colours, pa.uint32())),
-                                 lengths=np.full(G, ng - 1))
-        self.rec.send_columns(self.paths.rail, indexes=idx, columns=[strips_column(seg, ng - 1), col])
+                                 lengths=np.full(G, nseg))
+        self.rec.send_columns(self.paths.rail, indexes=idx, columns=[strips_column(seg, nseg), col])
 
     def _send_events(self, evs: Sequence) -> None:
         idx = [

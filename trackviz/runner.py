@@ -6,6 +6,9 @@
     from trackviz import record_run
     out = record_run(koro_table2(), "recordings/koro-table2.rrd")
     out.result.peak(), out.path
+
+A :class:`solver.joint.JointScenario` is run with :class:`solver.joint.JointSimulation` and logged
+with the joint's entities (:mod:`trackviz.joint`).
 """
 
 from __future__ import annotations
@@ -22,10 +25,12 @@ from pathlib import Path
 import rerun as rr
 
 from solver import Result, Scenario, Simulation
+from solver.joint import JointScenario, JointSimulation
 
 from . import __version__
 from .blueprint import run_blueprint
 from .entities import profile_m_per_mm
+from .joint import JointRunLogger, send_joint_properties
 from .recorder import (
     DEFAULT_EXAGGERATION,
     DEFAULT_GEOMETRY_EVERY,
@@ -60,7 +65,7 @@ def tool_properties(kind: str, exaggeration: float, geometry_every: int, command
 
 
 def record_run(
-    scenario: Scenario,
+    scenario: Scenario | JointScenario,
     path: str | Path,
     *,
     exaggeration: float = DEFAULT_EXAGGERATION,
@@ -78,16 +83,21 @@ def record_run(
     a worker thread was measured to be no faster (the GIL is the bottleneck on both sides).
     """
     t0 = time.perf_counter()
-    sim = Simulation(scenario)
-    with RecordingFile(path, name=scenario.name, blueprint=run_blueprint(scenario, exaggeration),
+    jointed = isinstance(scenario, JointScenario)
+    base = scenario.base if jointed else scenario
+    sim = JointSimulation(scenario) if jointed else Simulation(scenario)
+    with RecordingFile(path, name=scenario.name, blueprint=run_blueprint(base, exaggeration, jointed=jointed),
                        grpc_url=grpc_url) as rf:
         props = tool_properties("run", exaggeration, geometry_every, command)
-        props["profile_m_per_mm"] = profile_m_per_mm(scenario.track.length)
+        props["profile_m_per_mm"] = profile_m_per_mm(base.track.length)
         props["colour_by"] = colour_by
+        props["track"] = "jointed" if jointed else "continuous"
         send_properties(rf.rec, "trackviz", props)
-        send_scenario_properties(rf.rec, scenario)
-        logger = RunLogger(rf.rec, scenario, exaggeration=exaggeration, geometry_every=geometry_every,
-                           colour_by=colour_by)
+        send_scenario_properties(rf.rec, base)
+        if jointed:
+            send_joint_properties(rf.rec, scenario)
+        logger = (JointRunLogger if jointed else RunLogger)(rf.rec, scenario, exaggeration=exaggeration,
+                                                            geometry_every=geometry_every, colour_by=colour_by)
         logger.start()
 
         def on_chunk(chunk: Result) -> None:

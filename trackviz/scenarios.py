@@ -13,20 +13,54 @@ top starts from a preset instead of the dataclass defaults, ``name = "..."`` nam
 
 TOML has no null: write ``nan`` to unset a field (``x_grid = nan``).
 
+A ``[joint]`` table (or ``preset = "koro-joint"``) makes it a jointed track
+(:class:`solver.joint.JointScenario`, SI units as everywhere in the file)::
+
+    preset = "koro-joint"          # the Table 2 track with a suspended joint in the middle (paper §4)
+    [joint]
+    gap = 0.010                    # [m]
+    location = "supported"         # or "suspended"
+    height_mismatch = 0.001        # lower rail 1 mm higher (a step up)
+    edge_table = "kappa.csv"       # κ/α table: CSV s_mm,kappa,alpha or TOML (relative to this file)
+    [joint.bar]
+    length = 0.6
+    [joint.bolts]
+    stiffness = 5e8
+
+``--gap MM`` on a continuous scenario puts the default joint (:class:`solver.joint.RailJoint`) at
+the track's middle; ``--joint-location``, ``--step-mm``, ``--dip-mm``/``--dip-length-mm`` and
+``--edge-table`` change a jointed scenario's joint; ``--set joint.gap=0.01`` /
+``--set joint.bar.length=0.6`` set any joint field.
+
 Every problem becomes a :class:`ScenarioError` with a one-line message (the CLI prints it and
 exits with code 2).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 from solver import PRESETS, Discretisation, RunControl, Scenario, kmh
+from solver.joint import JointScenario, RailJoint, jointed_table2
+
+from .joint import edge_table, joint_from_dict
 
 DEFAULT_PRESET = "koro-table2"
+
+
+def koro_joint() -> JointScenario:
+    """Paper §4 jointed track: :func:`solver.joint.jointed_table2` (50 km/h, 6 mm gap), named ``koro-joint``."""
+    sc = jointed_table2()
+    return sc.replace(base=sc.base.replace(name="koro-joint"))
+
+
+#: presets with a rail joint (JointScenario)
+JOINT_PRESETS = {"koro-joint": koro_joint}
+ALL_PRESETS = {**PRESETS, **JOINT_PRESETS}
 
 
 class ScenarioError(ValueError):
@@ -45,7 +79,19 @@ class Overrides:
     length: float | None = None  #: distance the first wheel travels [m]
     output_every: int | None = None
     gap_mm: float | None = None
+    joint_location: str | None = None  #: "suspended" or "supported"
+    step_mm: float | None = None  #: height mismatch of the lower rail end [mm] (> 0: step up)
+    dip_mm: float | None = None  #: dipped joint: depth [mm]
+    dip_length_mm: float | None = None  #: dipped joint: length [mm]
+    edge_table: str | None = None  #: κ/α table file (CSV or TOML)
     settings: tuple[str, ...] = ()  #: "part.field=value" (TOML value syntax)
+
+    @property
+    def joint_options(self) -> dict[str, object]:
+        """The joint overrides given (other than the gap), by option name."""
+        opts = {"--joint-location": self.joint_location, "--step-mm": self.step_mm, "--dip-mm": self.dip_mm,
+                "--dip-length-mm": self.dip_length_mm, "--edge-table": self.edge_table}
+        return {k: v for k, v in opts.items() if v is not None}
 
     def name_parts(self) -> list[str]:
         """Short tags for the output file name, in a fixed order."""
@@ -58,6 +104,16 @@ class Overrides:
             parts.append(f"v{self.speed_kmh:g}")
         if self.gap_mm is not None:
             parts.append(f"gap{self.gap_mm:g}")
+        if self.joint_location is not None:
+            parts.append(self.joint_location)
+        if self.step_mm is not None:
+            parts.append(f"step{self.step_mm:g}")
+        if self.dip_mm is not None:
+            parts.append(f"dip{self.dip_mm:g}")
+        if self.dip_length_mm is not None:
+            parts.append(f"diplen{self.dip_length_mm:g}")
+        if self.edge_table is not None:
+            parts.append(f"edge-{Path(self.edge_table).stem}")
         if self.dt is not None:
             parts.append(f"dt{self.dt:.3g}")
         if self.duration is not None:
@@ -92,17 +148,27 @@ def _from_dict(d: dict) -> Scenario:
         raise ScenarioError(str(err).splitlines()[0]) from None
 
 
-def preset(name: str) -> Scenario:
-    if name not in PRESETS:
-        raise ScenarioError(f"unknown preset {name!r}: choose one of {', '.join(sorted(PRESETS))} or a .toml file")
-    return PRESETS[name]()
+def preset(name: str) -> Scenario | JointScenario:
+    if name not in ALL_PRESETS:
+        raise ScenarioError(f"unknown preset {name!r}: choose one of {', '.join(sorted(ALL_PRESETS))} "
+                            "or a .toml file")
+    return ALL_PRESETS[name]()
 
 
-def load(source: str | None) -> Scenario:
-    """A preset name, or a path to a ``.toml`` scenario file (None: the default preset)."""
+def _joint(base: Scenario, joint: RailJoint) -> JointScenario:
+    try:
+        return JointScenario(base=base, joint=joint)
+    except ValueError as err:
+        raise ScenarioError(str(err).splitlines()[0]) from None
+
+
+def load(source: str | None) -> Scenario | JointScenario:
+    """A preset name, or a path to a ``.toml`` scenario file (None: the default preset).
+
+    A jointed preset or a ``[joint]`` table gives a :class:`~solver.joint.JointScenario`."""
     if source is None:
         return preset(DEFAULT_PRESET)
-    if source in PRESETS:
+    if source in ALL_PRESETS:
         return preset(source)
     path = Path(source)
     if path.suffix.lower() != ".toml":
@@ -114,24 +180,38 @@ def load(source: str | None) -> Scenario:
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError(f"{source}: invalid TOML: {err}") from None
     known = set(Scenario().to_dict())
-    unknown = sorted(set(d) - known - {"preset"})
+    unknown = sorted(set(d) - known - {"preset", "joint"})
     if unknown:
-        allowed = ", ".join(["preset", *sorted(known)])
+        allowed = ", ".join(["joint", "preset", *sorted(known)])
         raise ScenarioError(f"{source}: unknown key(s) {', '.join(unknown)} (allowed: {allowed})")
     base_name = d.pop("preset", None)
-    base = preset(base_name).to_dict() if base_name is not None else Scenario().to_dict()
+    joint_table = d.pop("joint", None)
+    start = preset(base_name) if base_name is not None else Scenario()
+    base_joint = start.joint if isinstance(start, JointScenario) else None
+    start = start.base if isinstance(start, JointScenario) else start
+    base = start.to_dict()
     if "name" not in d:
         d["name"] = path.stem
     run = d.get("run", {})
     if isinstance(run, dict) and ("duration" in run) != ("end_position" in run):
         run.setdefault("end_position" if "duration" in run else "duration", float("nan"))
-    return _from_dict(_merge(base, d))
+    sc = _from_dict(_merge(base, d))
+    if joint_table is None and base_joint is None:
+        return sc
+    if joint_table is not None and not isinstance(joint_table, dict):
+        raise ScenarioError(f"{source}: joint must be a table ([joint])")
+    try:
+        joint = joint_from_dict({k: (None if isinstance(v, float) and math.isnan(v) else v)
+                                 for k, v in (joint_table or {}).items()}, base_joint, root=path.parent)
+    except (TypeError, ValueError) as err:
+        raise ScenarioError(f"{source}: {str(err).splitlines()[0]}".replace("__init__() ", "")) from None
+    return _joint(sc, joint)
 
 
-def _parse_setting(s: str) -> tuple[list[str], object]:
+def _parse_setting(s: str, max_keys: int = 2) -> tuple[list[str], object]:
     key, sep, value = s.partition("=")
     keys = key.strip().split(".")
-    if not sep or len(keys) != 2 or not all(keys):
+    if not sep or not 2 <= len(keys) <= max_keys or not all(keys):
         raise ScenarioError(f"--set {s!r}: expected part.field=value, e.g. track.pad_stiffness=80e6")
     try:
         v = tomllib.loads(f"v = {value.strip()}")["v"]
@@ -140,10 +220,59 @@ def _parse_setting(s: str) -> tuple[list[str], object]:
     return keys, v
 
 
-def apply(sc: Scenario, ov: Overrides) -> Scenario:
-    """``sc`` with the overrides applied (validated by the solver's constructors)."""
-    if ov.gap_mm is not None and "joint" not in sc.to_dict():
-        raise ScenarioError("--gap: the jointed track is not wired into trackviz yet (continuous rail only)")
+def apply(sc: Scenario | JointScenario, ov: Overrides) -> Scenario | JointScenario:
+    """``sc`` with the overrides applied (validated by the solver's constructors).
+
+    ``--gap`` turns a continuous scenario into a jointed one (the default joint, at the middle);
+    the other joint options need a jointed scenario."""
+    joint_settings = tuple(s for s in ov.settings if s.strip().startswith("joint."))
+    base_ov = dataclasses.replace(ov, settings=tuple(s for s in ov.settings if s not in joint_settings))
+    if isinstance(sc, JointScenario):
+        base, joint = _apply(sc.base, base_ov), sc.joint
+    else:
+        base = _apply(sc, base_ov)
+        if ov.gap_mm is None:
+            if ov.joint_options or joint_settings:
+                opt = next(iter(ov.joint_options), None) or f"--set {joint_settings[0]}"
+                raise ScenarioError(f"{opt} needs a jointed track: give --gap MM or the koro-joint preset")
+            return base
+        joint = RailJoint()
+    return _joint(base, _apply_joint(joint, ov, joint_settings))
+
+
+def _apply_joint(joint: RailJoint, ov: Overrides, settings: tuple[str, ...]) -> RailJoint:
+    changes: dict[str, object] = {}
+    if ov.gap_mm is not None:
+        changes["gap"] = ov.gap_mm * 1e-3
+    if ov.joint_location is not None:
+        changes["location"] = ov.joint_location
+    if ov.step_mm is not None:
+        changes["height_mismatch"] = ov.step_mm * 1e-3
+    if ov.dip_mm is not None:
+        changes["dip_depth"] = ov.dip_mm * 1e-3
+    if ov.dip_length_mm is not None:
+        changes["dip_length"] = ov.dip_length_mm * 1e-3
+    try:
+        if ov.edge_table is not None:
+            changes["edge_table"] = edge_table(ov.edge_table)
+        d: dict[str, object] = {}
+        for s in settings:
+            keys, v = _parse_setting(s, max_keys=3)
+            if len(keys) == 3 and keys[1] not in ("bar", "bolts"):
+                raise ScenarioError(f"--set {s!r}: only joint.bar.FIELD and joint.bolts.FIELD have three parts")
+            if len(keys) == 3:
+                d.setdefault(keys[1], {})[keys[2]] = v  # type: ignore[index]
+            else:
+                d[keys[1]] = None if isinstance(v, float) and math.isnan(v) else v
+        joint = joint_from_dict(d, joint) if d else joint
+        return dataclasses.replace(joint, **changes)
+    except (TypeError, ValueError) as err:
+        if isinstance(err, ScenarioError):
+            raise
+        raise ScenarioError(str(err).splitlines()[0].replace("__init__() ", "")) from None
+
+
+def _apply(sc: Scenario, ov: Overrides) -> Scenario:
     if ov.duration is not None and ov.length is not None:
         raise ScenarioError("give at most one of --duration and --length")
     d = sc.to_dict()
@@ -165,8 +294,6 @@ def apply(sc: Scenario, ov: Overrides) -> Scenario:
         if ov.output_every is not None:
             run["output_every"] = ov.output_every
         d["run"] = RunControl(**run).__dict__.copy()
-        if ov.gap_mm is not None:
-            d["joint"]["gap"] = ov.gap_mm * 1e-3
     except ValueError as err:
         raise ScenarioError(str(err).splitlines()[0]) from None
     for s in ov.settings:
@@ -179,7 +306,7 @@ def apply(sc: Scenario, ov: Overrides) -> Scenario:
     return _from_dict(d)
 
 
-def output_name(sc: Scenario, ov: Overrides) -> str:
+def output_name(sc: Scenario | JointScenario, ov: Overrides) -> str:
     """File stem from the scenario name and the overrides, e.g. ``koro-table2_tim7_e8_v100``."""
     stem = "_".join([sc.name, *ov.name_parts()])
     return "".join(c if c.isalnum() or c in "-_." else "-" for c in stem)

@@ -1,0 +1,363 @@
+"""``trackviz study``: the rail-joint impact study (paper §4) — speeds × gaps, in parallel.
+
+The grid runs with :func:`solver.joint.run_study` (local process pool, or a Dask cluster at
+``--scheduler``); then it writes, into ``--out-dir`` (default ``recordings/``):
+
+* ``<name>.csv`` — one row per case (:class:`solver.joint.StudyRow`): peak contact force on the
+  lower rail, its ratio to the static wheel load, its time and wheel position relative to the joint
+  centre, the upper rail's unloading time and position, status, solver time;
+* ``<name>.png`` — peak force on the lower rail vs speed (one line per gap), and the contact force on
+  each rail around the joint vs the wheel position relative to the joint (one panel per speed);
+* ``<name>.rrd`` — every run under ``/runs/<label>/…`` (label ``v150-g14``: speed km/h, gap mm;
+  the tree of :mod:`trackviz.entities` and :mod:`trackviz.joint`), the table as a text document at
+  ``/study/table``, and a blueprint that overlays all runs' per-rail forces against the wheel
+  position (timeline ``wheel_x_mm``: every run has the same track, so the curves line up at the joint).
+
+The table goes to stdout; progress (one line per finished case) to stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from solver import Result, kmh
+from solver.joint import PAPER_GAPS_MM, PAPER_SPEEDS_KMH, JointScenario, RailJoint, StudyResult, run_study
+from solver.joint.study import study_cases
+
+from . import scenarios as S
+from .blueprint import _series, _view3d
+from .entities import Paths, palette
+from .joint import LOWER, UPPER, JointRunLogger, send_joint_properties
+from .recorder import (
+    DEFAULT_EXAGGERATION,
+    DEFAULT_GEOMETRY_EVERY,
+    RecordingFile,
+    result_summary,
+    send_properties,
+    send_scenario_properties,
+)
+
+DEFAULT_BASE = "koro-joint"
+WINDOW_MM = (-400.0, 800.0)  #: wheel position from the joint centre shown in the force histories
+
+
+def label(speed_kmh: float, gap_mm: float) -> str:
+    """``v150-g14``: the run's name in the recording (``/runs/<label>``)."""
+    return f"v{speed_kmh:g}-g{gap_mm:g}"
+
+
+# --- planning ---------------------------------------------------------------------------------------------
+def as_jointed(sc) -> JointScenario:
+    """A jointed scenario as is; a continuous one with the default joint in its middle."""
+    if isinstance(sc, JointScenario):
+        return sc
+    try:
+        return JointScenario(base=sc, joint=RailJoint())
+    except ValueError as err:
+        raise S.ScenarioError(str(err).splitlines()[0]) from None
+
+
+def grid_case(base: JointScenario, speed_kmh: float, gap_mm: float) -> JointScenario:
+    """``base`` at this speed and gap (everything else, joint included, unchanged)."""
+    b = base.base
+    return base.replace(
+        base=b.replace(wheels=dataclasses.replace(b.wheels, speed=kmh(speed_kmh)),
+                       name=f"{b.name}:{label(speed_kmh, gap_mm)}"),
+        joint=dataclasses.replace(base.joint, gap=gap_mm * 1e-3),
+    )
+
+
+def plan(base: JointScenario, speeds_kmh: Sequence[float], gaps_mm: Sequence[float]) -> list[tuple[str, JointScenario]]:
+    """``(label, scenario)`` of every case, speed-major (the order of :func:`solver.joint.study_cases`)."""
+    for name, vals in (("--speeds", speeds_kmh), ("--gaps", gaps_mm)):
+        if len({f"{v:g}" for v in vals}) != len(vals):
+            raise S.ScenarioError(f"trackviz study: {name}: repeated value in {','.join(f'{v:g}' for v in vals)}")
+    try:
+        cases = study_cases(speeds_kmh, gaps_mm, make=lambda v, g: grid_case(base, v, g))
+    except ValueError as err:
+        raise S.ScenarioError(f"trackviz study: {str(err).splitlines()[0]}") from None
+    labels = [label(v, g) for v in speeds_kmh for g in gaps_mm]
+    return list(zip(labels, cases, strict=True))
+
+
+# --- outputs ------------------------------------------------------------------------------------------
+def study_blueprint(runs: Sequence[tuple[str, JointScenario]], exaggeration: float) -> rrb.Blueprint:
+    paths = {lab: Paths(f"/runs/{lab}") for lab, _ in runs}
+    xj = runs[0][1].joint_centre if runs else 0.0
+    around = rrb.TimeAxis(view_range=rrb.TimeRange(
+        start=rrb.TimeRangeBoundary.absolute(seq=round(xj * 1e3 + WINDOW_MM[0])),
+        end=rrb.TimeRangeBoundary.absolute(seq=round(xj * 1e3 + WINDOW_MM[1]))))
+    per_rail = rrb.TimeSeriesView(name="Contact force per rail, all runs [kN] (lighter: upper rail)",
+                                  contents=[p.series("contact_force_per_rail") for p in paths.values()],
+                                  axis_x=around, axis_y=rrb.ScalarAxis(zoom_lock=False),
+                                  plot_legend=rrb.PlotLegend(visible=True))
+    total = rrb.TimeSeriesView(name="Total contact force, all runs [kN]",
+                               contents=[p.series("contact_force") for p in paths.values()], axis_x=around,
+                               axis_y=rrb.ScalarAxis(zoom_lock=False), plot_legend=rrb.PlotLegend(visible=True))
+    wheel = _series("Wheel displacement, all runs [mm, down +]", [p.series("wheel_u") for p in paths.values()])
+    table = rrb.TextDocumentView(name="Study table", origin="/study/table")
+    events = rrb.TextLogView(name="Events, all runs", origin="/runs", contents=[p.events for p in paths.values()])
+    tabs = rrb.Tabs(*[_view3d(paths[lab], sc.base, exaggeration, name=f"3D {lab}") for lab, sc in runs])
+    return rrb.Blueprint(
+        rrb.Vertical(
+            rrb.Horizontal(per_rail, rrb.Vertical(table, events, row_shares=[2, 3]), column_shares=[3, 2]),
+            rrb.Horizontal(total, wheel, column_shares=[1, 1]),
+            tabs,
+            row_shares=[4, 2, 3],
+        ),
+        rrb.TimePanel(timeline="wheel_x_mm", state="collapsed"),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        collapse_panels=False,
+    )
+
+
+def markdown_table(study: StudyResult, labels: Sequence[str]) -> str:
+    head = ("| run | speed [km/h] | gap [mm] | peak lower [kN] | ratio | t peak [s] | x peak [mm] "
+            "| upper off [s] | x off [mm] | status |")
+    lines = [head, "|" + "---|" * 10]
+    for lab, r in zip(labels, study.rows, strict=True):
+        lines.append(f"| {lab} | {r.speed_kmh:g} | {r.gap_mm:g} | {r.peak_force_lower_kN:.2f} | {r.peak_ratio:.3f} "
+                     f"| {r.peak_time_s:.4f} | {r.peak_position_mm:.1f} | {r.upper_unloading_time_s:.4f} "
+                     f"| {r.upper_unloading_position_mm:.1f} | {r.status} |")
+    lines.append("")
+    lines.append("x: wheel position from the joint centre. Ratio: peak / static wheel load. "
+                 f"Engine: {study.engine}; wall time {study.wall_time_s:.1f} s.")
+    return "\n".join(lines)
+
+
+def record_study(
+    study: StudyResult,
+    labels: Sequence[str],
+    path: str | Path,
+    *,
+    name: str = "study",
+    exaggeration: float = DEFAULT_EXAGGERATION,
+    geometry_every: int = DEFAULT_GEOMETRY_EVERY,
+    chunk_rows: int = 1024,
+    command: str | None = None,
+) -> Path:
+    """Log every run of ``study`` under ``/runs/<label>`` into one ``.rrd``."""
+    from .runner import tool_properties
+
+    runs = list(zip(labels, study.scenarios, strict=True))
+    with RecordingFile(path, name=name, blueprint=study_blueprint(runs, exaggeration)) as rf:
+        props = tool_properties("study", exaggeration, geometry_every, command)
+        props.update(runs=list(labels), engine=study.engine, wall_time_s=study.wall_time_s)
+        send_properties(rf.rec, "trackviz", props)
+        rf.rec.log("/study/table", rr.TextDocument(markdown_table(study, labels), media_type=rr.MediaType.MARKDOWN),
+                   static=True)
+        for k, (lab, sc, res, row) in enumerate(zip(labels, study.scenarios, study.results, study.rows, strict=True)):
+            send_scenario_properties(rf.rec, sc.base, base=f"runs/{lab}")
+            send_joint_properties(rf.rec, sc, base=f"runs/{lab}/joint")
+            send_properties(rf.rec, f"runs/{lab}/result", result_summary(res) | asdict(row))
+            log_result(rf.rec, sc, res, Paths(f"/runs/{lab}"), colour=palette(k), label=lab,
+                       exaggeration=exaggeration, geometry_every=geometry_every, chunk_rows=chunk_rows)
+    return rf.path
+
+
+def log_result(rec: rr.RecordingStream, sc: JointScenario, res: Result, paths: Paths, *, chunk_rows: int = 1024,
+               **kwargs: object) -> JointRunLogger:
+    """Log a finished jointed run (in chunks, as if streamed) under ``paths``."""
+    logger = JointRunLogger(rec, sc, paths, **kwargs)  # type: ignore[arg-type]
+    logger.start()
+    for a in range(0, res.n_rows, chunk_rows):
+        logger.on_chunk(res.rows(a, min(a + chunk_rows, res.n_rows)))
+    logger.finish(res)
+    return logger
+
+
+def study_figure(study: StudyResult, path: str | Path, window_mm: tuple[float, float] = WINDOW_MM) -> Path:
+    """PNG: (top) peak lower-rail force vs speed, one line per gap; (bottom) per-rail force
+    histories vs wheel position relative to the joint, one panel per speed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = study.rows
+    speeds = sorted({r.speed_kmh for r in rows})
+    gaps = sorted({r.gap_mm for r in rows})
+    colour = {g: np.array(palette(k)) / 255 for k, g in enumerate(gaps)}
+    ncol = len(speeds)
+    fig = plt.figure(figsize=(max(8.0, 4.2 * ncol), 8.5), layout="constrained")
+    gs = fig.add_gridspec(2, ncol, height_ratios=[1, 1.2])
+    ax = fig.add_subplot(gs[0, :])
+    static = None
+    for g in gaps:
+        pts = sorted((r.speed_kmh, r.peak_force_lower_kN, r.peak_ratio) for r in rows if r.gap_mm == g)
+        ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", color=colour[g], label=f"gap {g:g} mm")
+        static = static or next((p[1] / p[2] for p in pts if p[2] > 0), None)
+    if static:
+        ax.axhline(static, color="0.5", ls=":", lw=1, label=f"static wheel load {static:.1f} kN")
+    ax.set_xlabel("speed [km/h]")
+    ax.set_ylabel("peak contact force on the lower rail [kN]")
+    ax.set_title("Rail-joint impact: peak force on the lower rail")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    axes = []
+    for c, v in enumerate(speeds):
+        a = fig.add_subplot(gs[1, c], sharey=axes[0] if axes else None)
+        axes.append(a)
+        for r, sc, res in zip(rows, study.scenarios, study.results, strict=True):
+            if r.speed_kmh != v or res.rail_contact_force is None:
+                continue
+            x = (res.wheel_x[:, 0] - sc.joint_centre) * 1e3
+            f = res.rail_contact_force[:, 0] / 1e3
+            sel = (x >= window_mm[0]) & (x <= window_mm[1])
+            a.plot(x[sel], f[sel, LOWER], color=colour[r.gap_mm], lw=1.2, label=f"{r.gap_mm:g} mm lower")
+            a.plot(x[sel], f[sel, UPPER], color=colour[r.gap_mm], lw=1.0, ls="--", label=f"{r.gap_mm:g} mm upper")
+        a.axvline(0.0, color="0.4", lw=0.8)
+        a.set_xlim(*window_mm)
+        a.set_title(f"{v:g} km/h")
+        a.set_xlabel("wheel position from the joint centre [mm]")
+        if c == 0:
+            a.set_ylabel("contact force per rail [kN]\n(solid: lower rail, dashed: upper)")
+            a.legend(fontsize=7, ncol=2)
+        a.grid(alpha=0.3)
+    fig.suptitle(f"Jointed track (Koro et al. 2004 §4): {len(rows)} cases, {study.engine}", fontsize=10)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+# --- command line -----------------------------------------------------------------------------------------
+def _float_list(low: float, low_open: bool, what: str) -> Callable[[str], list[float]]:
+    def parse(s: str) -> list[float]:
+        items = [x.strip() for x in s.split(",") if x.strip()]
+        if not items:
+            raise argparse.ArgumentTypeError("empty list")
+        out = []
+        for x in items:
+            try:
+                v = float(x)
+            except ValueError:
+                raise argparse.ArgumentTypeError(f"not a number: {x!r}") from None
+            if not math.isfinite(v) or v < low or (low_open and v == low):
+                raise argparse.ArgumentTypeError(f"{what} must be {'>' if low_open else '>='} {low:g}, got {x!r}")
+            out.append(v)
+        return out
+
+    return parse
+
+
+def _int_at_least_1(s: str) -> int:
+    try:
+        v = int(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {s!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {s!r}")
+    return v
+
+
+def _positive(s: str) -> float:
+    try:
+        v = float(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {s!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {s!r}")
+    return v
+
+
+def configure_parser(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", nargs="?", default=None,
+                   help=f"base scenario: a jointed preset ({DEFAULT_BASE}, the default) or a .toml file; a continuous "
+                        "one gets the default joint in its middle")
+    p.add_argument("--speeds", type=_float_list(0.0, True, "speeds"), default=list(PAPER_SPEEDS_KMH),
+                   metavar="KMH,...", help="comma-separated speeds [km/h] (default: the paper's 50,150)")
+    p.add_argument("--gaps", type=_float_list(0.0, False, "gaps"), default=list(PAPER_GAPS_MM),
+                   metavar="MM,...", help="comma-separated gaps [mm] (default: the paper's 3,6,14)")
+    p.add_argument("--workers", type=_int_at_least_1, default=None, metavar="N",
+                   help="local worker processes (default: one per core; 1 runs in this process)")
+    p.add_argument("--scheduler", default=None, metavar="ADDR",
+                   help="run on a Dask cluster at this scheduler address (e.g. tcp://host:8786)")
+    p.add_argument("--element", choices=("tim7-hat", "tim7", "hermite"), help="rail element formulation")
+    p.add_argument("--elements-per-span", type=_int_at_least_1, metavar="N", help="elements per sleeper span")
+    p.add_argument("--dt", type=_positive, metavar="S", help="time step [s]")
+    p.add_argument("--output-every", type=_int_at_least_1, metavar="K", help="record every K-th solver step")
+    p.add_argument("--set", action="append", default=[], metavar="PART.FIELD=VALUE", dest="settings",
+                   help="any scenario or joint field, e.g. --set joint.location=supported (repeatable)")
+    p.add_argument("--out-dir", type=Path, default=Path("recordings"), help="output folder (default recordings/)")
+    p.add_argument("--name", default="study", help="file stem of the outputs (default study)")
+    p.add_argument("--no-recording", action="store_true", help="skip the .rrd (table, CSV and PNG only)")
+    p.add_argument("--geometry-every", type=_int_at_least_1, default=DEFAULT_GEOMETRY_EVERY, metavar="K",
+                   help=f"log 3D geometry every K-th recorded step (default {DEFAULT_GEOMETRY_EVERY})")
+    p.add_argument("--exaggeration", type=_positive, default=DEFAULT_EXAGGERATION, metavar="X",
+                   help=f"vertical exaggeration in 3D (default {DEFAULT_EXAGGERATION:g})")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress lines on stderr")
+
+
+def _base(a: argparse.Namespace) -> JointScenario:
+    ov = S.Overrides(element=a.element, elements_per_span=a.elements_per_span, dt=a.dt, output_every=a.output_every,
+                     settings=tuple(a.settings))
+    sc = S.load(a.scenario if a.scenario is not None else DEFAULT_BASE)
+    sc = as_jointed(sc)
+    return S.apply(sc, ov)  # type: ignore[return-value]
+
+
+def cmd_study(a: argparse.Namespace, command: str) -> int:
+    if not a.name or any(c in a.name for c in "/\\") or a.name.startswith("."):
+        raise S.ScenarioError(f"trackviz study: --name must be a plain file stem, got {a.name!r}")
+    if a.out_dir.exists() and not a.out_dir.is_dir():
+        raise S.ScenarioError(f"trackviz study: --out-dir {a.out_dir} is not a folder")
+    if a.scheduler is not None and a.workers is not None:
+        raise S.ScenarioError("trackviz study: give --workers or --scheduler, not both")
+    if a.scheduler is not None and not a.scheduler.strip():
+        raise S.ScenarioError("trackviz study: --scheduler: empty address")
+    runs = plan(_base(a), a.speeds, a.gaps)
+    labels = [lab for lab, _ in runs]
+    n = len(runs)
+    done: list[int] = []
+    t0 = time.perf_counter()
+
+    def on_done(row) -> None:
+        done.append(1)
+        if not a.quiet:
+            print(f"[{len(done)}/{n}] {label(row.speed_kmh, row.gap_mm)}: peak on the lower rail "
+                  f"{row.peak_force_lower_kN:.2f} kN, {row.status} (solver {row.solver_time_s:.1f} s, "
+                  f"{time.perf_counter() - t0:.1f} s elapsed)", file=sys.stderr, flush=True)
+
+    where = f"Dask scheduler {a.scheduler}" if a.scheduler else (
+        "this process" if a.workers == 1 else f"a local process pool ({a.workers or 'one per core'} workers)")
+    if not a.quiet:
+        print(f"study: {n} case(s) ({len(a.speeds)} speed(s) × {len(a.gaps)} gap(s)) on {where}",
+              file=sys.stderr, flush=True)
+    try:
+        study = run_study([sc for _, sc in runs], workers=a.workers, scheduler=a.scheduler, on_done=on_done)
+    except (OSError, TimeoutError) as err:  # Dask: scheduler unreachable
+        raise S.ScenarioError(f"trackviz study: cannot use the Dask scheduler {a.scheduler!r}: "
+                              f"{str(err).splitlines()[0] if str(err) else type(err).__name__}") from None
+    except RuntimeError as err:
+        if a.scheduler is None:
+            raise
+        raise S.ScenarioError(f"trackviz study: {str(err).splitlines()[0]}") from None
+    print(study.table())
+    print(f"wall time   {study.wall_time_s:.1f} s on {study.engine} "
+          f"(sum of solver times {sum(r.solver_time_s for r in study.rows):.1f} s)")
+    a.out_dir.mkdir(parents=True, exist_ok=True)
+    csv = study.to_csv(a.out_dir / f"{a.name}.csv")
+    print(f"csv         {csv}")
+    png = study_figure(study, a.out_dir / f"{a.name}.png")
+    print(f"figure      {png}")
+    if not a.no_recording:
+        t1 = time.perf_counter()
+        rrd = record_study(study, labels, a.out_dir / f"{a.name}.rrd", name=a.name, exaggeration=a.exaggeration,
+                           geometry_every=a.geometry_every, command=command)
+        print(f"recording   {rrd} ({rrd.stat().st_size / 1e6:.1f} MB, {time.perf_counter() - t1:.1f} s); "
+              f"open with: rerun {rrd}")
+    return 0 if all(r.status == "finished" for r in study.rows) else 1
