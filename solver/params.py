@@ -332,5 +332,16 @@ class Scenario:
             "discretisation": Discretisation,
             "run": RunControl,
         }
-        kw: dict = {k: c(**{f: tup(v) for f, v in d.get(k, {}).items()}) for k, c in parts.items()}
+        unknown = set(d) - {*parts, "name"}
+        if unknown:
+            raise ValueError(f"scenario: unknown table(s) {', '.join(sorted(unknown))}; allowed: {', '.join(parts)}")
+        kw: dict = {}
+        for key, part in parts.items():
+            given = d.get(key, {})
+            names = {f.name for f in dataclasses.fields(part)}
+            bad = set(given) - names
+            if bad:
+                allowed = ", ".join(sorted(names))
+                raise ValueError(f"{key}: unknown field(s) {', '.join(sorted(bad))}; allowed: {allowed}")
+            kw[key] = part(**{f: tup(v) for f, v in given.items()})
         return cls(**kw, name=d.get("name", "scenario"))

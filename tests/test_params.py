@@ -60,3 +60,11 @@ def test_range_messages_state_the_allowed_range():
 def test_scenario_round_trips_through_a_dict():
     sc = koro_table2().replace(contact=Contact(irregularity=((1.0, 2.0), (0.0, 1e-4))))
     assert Scenario.from_dict(sc.to_dict()) == sc
+
+
+def test_unknown_tables_and_fields_are_rejected_by_name():
+    d = koro_table2().to_dict()
+    with pytest.raises(ValueError, match=r"unknown table.*vehicle"):
+        Scenario.from_dict({**d, "vehicle": {}})
+    with pytest.raises(ValueError, match=r"track: unknown field.*sleeper_count"):
+        Scenario.from_dict({**d, "track": {**d["track"], "sleeper_count": 3}})
