@@ -21,6 +21,8 @@ which conserves the discrete energy exactly when the wheels stand still.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -132,32 +134,33 @@ class PowerLawContact(ContactLaw):
 
     @staticmethod
     def _power_quotient(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(a^p - b^p)/(a - b) for a, b >= 0 (x^p := 0 for x <= 0) and its a-derivative."""
-        a = np.asarray(a, dtype=float)
-        b = np.asarray(b, dtype=float)
-        ap, bp = np.maximum(a, 0.0), np.maximum(b, 0.0)
-        hi, lo = np.maximum(ap, bp), np.minimum(ap, bp)
-        out = np.zeros(np.broadcast(a, b, p).shape)
-        dout = np.zeros_like(out)
-        both = lo > 0
-        pb = np.broadcast_to(p, out.shape)
-        if np.any(both):
-            L = np.log(hi[both] / lo[both])
-            pp = pb[both]
-            ratio = np.where(L > 1e-12, np.expm1(pp * L) / np.where(L > 1e-12, np.expm1(L), 1.0), pp)
-            out[both] = lo[both] ** (pp - 1) * ratio
-            aa, bb = ap[both], bp[both]
-            near = np.abs(aa - bb) <= 1e-6 * hi[both]
-            exact = (pp * aa ** (pp - 1) * (aa - bb) - (aa**pp - bb**pp)) / np.where(near, 1.0, (aa - bb) ** 2)
-            dout[both] = np.where(near, 0.5 * pp * (pp - 1) * aa ** (pp - 2), exact)
-        one = (hi > 0) & ~both  # only one of a, b in contact
-        if np.any(one):
-            den = a[one] - b[one]
-            pp = pb[one]
-            out[one] = np.where(ap[one] > 0, ap[one] ** pp, -(bp[one] ** pp)) / den
-            dout[one] = np.where(
-                ap[one] > 0, (pp * ap[one] ** (pp - 1) * den - ap[one] ** pp) / den**2, bp[one] ** pp / den**2
-            )
+        """(a^p - b^p)/(a - b) for a, b >= 0 (x^p := 0 for x <= 0) and its a-derivative.
+
+        A scalar loop: the arrays hold the one or two contacts of a wheel, where numpy's
+        per-call overhead would dominate.
+        """
+        n = np.size(a)
+        out, dout = np.zeros(n), np.zeros(n)
+        for i, (ai, bi, pi) in enumerate(zip(np.ravel(a), np.ravel(b), np.broadcast_to(p, (n,)), strict=True)):
+            ap, bp = max(ai, 0.0), max(bi, 0.0)
+            hi, lo = max(ap, bp), min(ap, bp)
+            if lo > 0.0:
+                big_l = math.log(hi / lo)
+                ratio = pi if big_l <= 1e-12 else math.expm1(pi * big_l) / math.expm1(big_l)
+                out[i] = lo ** (pi - 1.0) * ratio
+                diff = ai - bi
+                if abs(diff) <= 1e-6 * hi:
+                    dout[i] = 0.5 * pi * (pi - 1.0) * ap ** (pi - 2.0)
+                else:
+                    dout[i] = (pi * ap ** (pi - 1.0) * diff - (ap**pi - bp**pi)) / diff**2
+            elif hi > 0.0:  # only one of a, b in contact
+                diff = ai - bi
+                if ap > 0.0:
+                    out[i] = ap**pi / diff
+                    dout[i] = (pi * ap ** (pi - 1.0) * diff - ap**pi) / diff**2
+                else:
+                    out[i] = -(bp**pi) / diff
+                    dout[i] = bp**pi / diff**2
         return out, dout
 
     def quotients(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, ...]:

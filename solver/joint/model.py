@@ -138,6 +138,10 @@ class JointModel:
         dt = self.dt
         self.step_factor = BandedCholesky(self.mass + (dt * dt / 4) * self.stiffness + (dt / 2) * self.damping)
         self.hats = tuple(HatBuilder(p.mesh, rail.GAK, with_hat=d.moving_hat) for p in self.rails)
+        #: per rail: (u_idx, u_val, slope_idx, slope_val) of u(x_E) and u'(x_E) at its joint-side edge
+        self.edge_rows = tuple((*p.row(x_e), *p.row(x_e, derivative=True)) for p, x_e in zip(self.rails, self.edges,
+                                                                                            strict=True))
+        self._pads = (ks, cs, kb, cb)
 
         w = sc.wheels
         self.wheel_x0 = np.asarray(w.positions, dtype=float)
@@ -177,10 +181,8 @@ class JointModel:
 
     def sleeper_outputs(self, y: np.ndarray, y_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Displacement, railpad and support step forces of every sleeper of the track."""
-        track = self.scenario.base.track
-        ns = track.n_sleepers
-        ks, cs = track.pad_stiffness_array(), track.pad_damping_array()
-        kb, cb = track.support_stiffness_array(), track.support_damping_array()
+        ns = self.scenario.base.track.n_sleepers
+        ks, cs, kb, cb = self._pads
         dt = self.dt
         u_s, pad_new, pad_old = np.zeros(ns), np.zeros(ns), np.zeros(ns)
 

@@ -100,8 +100,7 @@ class JointStepper:
                     continue
                 kappa, alpha = table.at(np.array([s_pos]))
                 coef = float(kappa[0] * sc.contact.stiffness * m.delta_ref[i] ** (1.5 - alpha[0]))
-                u_idx, u_val = part.row(x_e)
-                t_idx, t_val = part.row(x_e, derivative=True)
+                u_idx, u_val, t_idx, t_val = m.edge_rows[r]
                 off_e = float(jt.surface_offset(x_e, r == LOWER, m.centre) + sc.contact.irregularity_at(x_e))
                 s_kin = self.wheel_u[i] - u_val @ self.y[u_idx] + off_e
                 theta = t_val @ self.y[t_idx]
