@@ -175,12 +175,17 @@ def test_demo_writes_the_teaching_set(tmp_path, capsys):
     code = main(["demo", "--out-dir", str(tmp_path), "--duration", "0.004", "-q"])
     assert code == 0
     names = sorted(p.name for p in tmp_path.iterdir())
-    assert names == ["demo-fictitious-response.rrd", "demo-koro-table2.rrd", "demo-mesh-convergence.rrd",
-                     "demo-speeds.rrd"]
+    assert names == ["demo-fictitious-response.rrd", "demo-joint-150kmh-14mm.rrd", "demo-joint-impact.rrd",
+                     "demo-koro-table2.rrd", "demo-mesh-convergence.rrd", "demo-speeds.rrd"]
     for p in tmp_path.iterdir():
         verify(p)
     assert "/runs/hermite-e3/diff/contact_force" in entity_paths(tmp_path / "demo-fictitious-response.rrd")
-    assert "joint" in capsys.readouterr().out  # says what is not there yet
+    impact = entity_paths(tmp_path / "demo-joint-impact.rrd")
+    for v in (50, 100, 150):  # joint impact at several speeds and gaps
+        for g in (3, 6, 14):
+            assert f"/runs/v{v}-g{g}/series/contact_force_per_rail" in impact
+    assert "/track/joint/bolts" in entity_paths(tmp_path / "demo-joint-150kmh-14mm.rrd")
+    assert "not yet" not in capsys.readouterr().out
 
 
 def test_ctrl_c_stops_the_run_and_leaves_a_complete_file(tmp_path):

@@ -22,12 +22,12 @@ from solver import Scenario
 
 from . import scenarios as S
 from .compare import CompareRun, plan, record_compare
-from .demo import CASES, PENDING, output_path, shorten
+from .demo import CASES, PENDING, StudyPlan, output_path, shorten
 from .export import write_csv
 from .progress import Progress
 from .recorder import DEFAULT_EXAGGERATION, DEFAULT_GEOMETRY_EVERY
 from .runner import record_run
-from .study import cmd_study
+from .study import cmd_study, run_and_record
 from .study import configure_parser as study_configure_parser
 from .viewer import Viewer, ViewerError
 
@@ -412,7 +412,10 @@ def cmd_demo(a: argparse.Namespace, command: str) -> int:
                 raise S.ScenarioError(str(err).splitlines()[0]) from None
         out = output_path(a.out_dir, case)
         print(f"== {case.name}: {case.description}")
-        if isinstance(item, list):
+        if isinstance(item, StudyPlan):
+            study = run_and_record(item.runs, out, name=f"demo-{case.name}", quiet=a.quiet, command=command)
+            ok = "finished" if all(r.status == "finished" for r in study.rows) else "failed"
+        elif isinstance(item, list):
             outcome = _compare_into(item, out, f"demo-{case.name}", a, command)
             _print_compare(outcome)
             ok = outcome.status

@@ -9,7 +9,13 @@ Continuous track (available now):
 * ``demo-speeds.rrd`` — koro-table2 (paper §4 continuous track), ``tim7-hat`` at 50, 100, 150 km/h.
 * ``demo-koro-table2.rrd`` — the default scenario as a single run (3D scene, profile, events).
 
-Joint impact at several speeds and gaps comes with the jointed track (not in the solver yet).
+Jointed track (paper §4, :mod:`trackviz.joint`):
+
+* ``demo-joint-impact.rrd`` — the impact study at 50, 100, 150 km/h × 3, 6, 14 mm gaps (every run
+  under ``/runs/v<speed>-g<gap>``, per-rail forces overlaid against the wheel position; see
+  :mod:`trackviz.study`), run in parallel on the local cores.
+* ``demo-joint-150kmh-14mm.rrd`` — one jointed run (150 km/h, 14 mm): the two rails, joint bar and
+  bolts in 3D, the force on each rail, the gap / two-point-contact events.
 """
 
 from __future__ import annotations
@@ -19,15 +25,26 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from solver import RunControl, Scenario, koro_table1, koro_table2
+from solver.joint import JointScenario
 
 from .compare import CompareRun, plan
+from .scenarios import koro_joint
+from .study import grid_case
+from .study import plan as study_plan
+
+
+@dataclass(frozen=True)
+class StudyPlan:
+    """A rail-joint study (speeds × gaps) recorded into one file with :func:`trackviz.study.record_study`."""
+
+    runs: list[tuple[str, JointScenario]]
 
 
 @dataclass(frozen=True)
 class DemoCase:
     name: str
     description: str
-    build: Callable[[], list[CompareRun] | Scenario]  #: a comparison plan, or one scenario
+    build: Callable[[], list[CompareRun] | Scenario | JointScenario | StudyPlan]  #: comparison, run or study
 
 
 CASES: tuple[DemoCase, ...] = (
@@ -38,20 +55,28 @@ CASES: tuple[DemoCase, ...] = (
     DemoCase("speeds", "koro-table2: tim7-hat at 50, 100, 150 km/h",
              lambda: plan(koro_table2(), ("tim7-hat",), (3,), (50, 100, 150), None)),
     DemoCase("koro-table2", "koro-table2 default scenario, single run", koro_table2),
+    DemoCase("joint-impact", "koro-joint: impact study at 50, 100, 150 km/h x 3, 6, 14 mm gaps",
+             lambda: StudyPlan(study_plan(koro_joint(), (50.0, 100.0, 150.0), (3.0, 6.0, 14.0)))),
+    DemoCase("joint-150kmh-14mm", "koro-joint at 150 km/h, 14 mm gap, single run (rails, joint bar, bolts)",
+             lambda: grid_case(koro_joint(), 150.0, 14.0)),
 )
 
-#: cases that need the jointed track (listed so the user sees what is missing)
-PENDING = ("joint impact at several speeds and gaps (needs the jointed-track solver)",)
+#: cases that cannot be generated yet (listed so the user sees what is missing)
+PENDING: tuple[str, ...] = ()
 
 
-def shorten(item: list[CompareRun] | Scenario, duration: float) -> list[CompareRun] | Scenario:
+def shorten(item, duration: float):
     """The same case with every run cut to ``duration`` seconds (for tests and quick looks)."""
 
-    def cut(sc: Scenario) -> Scenario:
+    def cut(sc):
+        if isinstance(sc, JointScenario):
+            return sc.replace(base=cut(sc.base))
         return sc.replace(run=RunControl(**{**sc.run.__dict__, "duration": duration, "end_position": None}))
 
-    if isinstance(item, Scenario):
+    if isinstance(item, Scenario | JointScenario):
         return cut(item)
+    if isinstance(item, StudyPlan):
+        return StudyPlan([(lab, cut(sc)) for lab, sc in item.runs])
     return [CompareRun(r.label, cut(r.scenario), r.reference) for r in item]
 
 

@@ -243,15 +243,15 @@ def apply(sc: Scenario | JointScenario, ov: Overrides) -> Scenario | JointScenar
 def _apply_joint(joint: RailJoint, ov: Overrides, settings: tuple[str, ...]) -> RailJoint:
     changes: dict[str, object] = {}
     if ov.gap_mm is not None:
-        changes["gap"] = ov.gap_mm * 1e-3
+        changes["gap"] = ov.gap_mm / 1e3
     if ov.joint_location is not None:
         changes["location"] = ov.joint_location
     if ov.step_mm is not None:
-        changes["height_mismatch"] = ov.step_mm * 1e-3
+        changes["height_mismatch"] = ov.step_mm / 1e3
     if ov.dip_mm is not None:
-        changes["dip_depth"] = ov.dip_mm * 1e-3
+        changes["dip_depth"] = ov.dip_mm / 1e3
     if ov.dip_length_mm is not None:
-        changes["dip_length"] = ov.dip_length_mm * 1e-3
+        changes["dip_length"] = ov.dip_length_mm / 1e3
     try:
         if ov.edge_table is not None:
             changes["edge_table"] = edge_table(ov.edge_table)

@@ -74,7 +74,7 @@ def grid_case(base: JointScenario, speed_kmh: float, gap_mm: float) -> JointScen
     return base.replace(
         base=b.replace(wheels=dataclasses.replace(b.wheels, speed=kmh(speed_kmh)),
                        name=f"{b.name}:{label(speed_kmh, gap_mm)}"),
-        joint=dataclasses.replace(base.joint, gap=gap_mm * 1e-3),
+        joint=dataclasses.replace(base.joint, gap=gap_mm * 1e-3),  # as solver.joint.study_cases
     )
 
 
@@ -178,6 +178,29 @@ def log_result(rec: rr.RecordingStream, sc: JointScenario, res: Result, paths: P
     return logger
 
 
+def run_and_record(runs: Sequence[tuple[str, JointScenario]], path: str | Path, *, name: str = "study",
+                   workers: int | None = None, scheduler: str | None = None, quiet: bool = False,
+                   command: str | None = None, **kwargs: object) -> StudyResult:
+    """Run a planned study (progress on stderr), print its table, and record it into ``path``."""
+    t0 = time.perf_counter()
+    labels = [lab for lab, _ in runs]
+    done: list[int] = []
+
+    def on_done(row) -> None:
+        done.append(1)
+        if not quiet:
+            print(f"[{len(done)}/{len(runs)}] {label(row.speed_kmh, row.gap_mm)}: peak on the lower rail "
+                  f"{row.peak_force_lower_kN:.2f} kN, {row.status} (solver {row.solver_time_s:.1f} s, "
+                  f"{time.perf_counter() - t0:.1f} s elapsed)", file=sys.stderr, flush=True)
+
+    study = run_study([sc for _, sc in runs], workers=workers, scheduler=scheduler, on_done=on_done)
+    print(study.table())
+    print(f"wall time   {study.wall_time_s:.1f} s on {study.engine} "
+          f"(sum of solver times {sum(r.solver_time_s for r in study.rows):.1f} s)")
+    record_study(study, labels, path, name=name, command=command, **kwargs)  # type: ignore[arg-type]
+    return study
+
+
 def study_figure(study: StudyResult, path: str | Path, window_mm: tuple[float, float] = WINDOW_MM) -> Path:
     """PNG: (top) peak lower-rail force vs speed, one line per gap; (bottom) per-rail force
     histories vs wheel position relative to the joint, one panel per speed."""
@@ -216,6 +239,8 @@ def study_figure(study: StudyResult, path: str | Path, window_mm: tuple[float, f
             x = (res.wheel_x[:, 0] - sc.joint_centre) * 1e3
             f = res.rail_contact_force[:, 0] / 1e3
             sel = (x >= window_mm[0]) & (x <= window_mm[1])
+            # a rail's force is drawn where it can carry the wheel (hide the zeros far on the other side)
+            f = np.where((f == 0) & (np.abs(x)[:, None] > 30.0), np.nan, f)
             a.plot(x[sel], f[sel, LOWER], color=colour[r.gap_mm], lw=1.2, label=f"{r.gap_mm:g} mm lower")
             a.plot(x[sel], f[sel, UPPER], color=colour[r.gap_mm], lw=1.0, ls="--", label=f"{r.gap_mm:g} mm upper")
         a.axvline(0.0, color="0.4", lw=0.8)
@@ -333,7 +358,8 @@ def cmd_study(a: argparse.Namespace, command: str) -> int:
                   f"{time.perf_counter() - t0:.1f} s elapsed)", file=sys.stderr, flush=True)
 
     where = f"Dask scheduler {a.scheduler}" if a.scheduler else (
-        "this process" if a.workers == 1 else f"a local process pool ({a.workers or 'one per core'} workers)")
+        "this process" if a.workers == 1 else
+        f"a local process pool ({f'{a.workers} workers' if a.workers else 'one worker per core'})")
     if not a.quiet:
         print(f"study: {n} case(s) ({len(a.speeds)} speed(s) × {len(a.gaps)} gap(s)) on {where}",
               file=sys.stderr, flush=True)

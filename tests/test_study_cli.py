@@ -1,0 +1,158 @@
+"""``trackviz study`` on a tiny grid: table, CSV rows equal to ``run_study``, PNG, one .rrd; bad args exit 2.
+
+The expected rows come from :func:`solver.joint.run_study` on scenarios built here with the solver's
+API (``jointed_table2`` with a short wheel path), not from trackviz.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rerun as rr
+
+from solver import RunControl
+from solver.joint import jointed_table2, run_study
+from trackviz.cli import main
+from trackviz.readback import blueprint_view_names, entity_paths, properties, read_component, read_scalars
+
+SPEEDS, GAPS = (100.0, 150.0), (0.0, 6.0)
+BEFORE, AFTER = 0.12, 0.10  # wheel path around the joint [m]
+
+
+@pytest.fixture(autouse=True)
+def strict():
+    rr.set_strict_mode(True)
+    yield
+    rr.set_strict_mode(False)
+
+
+def expected_scenarios():
+    out = []
+    for v in SPEEDS:
+        for g in GAPS:
+            sc = jointed_table2(speed_kmh=v, gap_mm=g)
+            xj, b = sc.joint_centre, sc.base
+            out.append(sc.replace(base=b.replace(wheels=dataclasses.replace(b.wheels, positions=(xj - BEFORE,)),
+                                                 run=RunControl(end_position=xj + AFTER))))
+    return out
+
+
+def tiny_toml(path: Path) -> Path:
+    xj = jointed_table2().joint_centre
+    path.write_text(f'preset = "koro-joint"\nname = "tiny"\n[wheels]\npositions = [{xj - BEFORE!r}]\n'
+                    f'[run]\nend_position = {xj + AFTER!r}\n')
+    return path
+
+
+@pytest.fixture(scope="module")
+def study_run(tmp_path_factory):
+    d = tmp_path_factory.mktemp("study")
+    toml = tiny_toml(d / "tiny.toml")
+    rr.set_strict_mode(True)
+    code = main(["study", str(toml), "--speeds", ",".join(f"{v:g}" for v in SPEEDS),
+                 "--gaps", ",".join(f"{g:g}" for g in GAPS), "--workers", "1", "--out-dir", str(d / "out")])
+    rr.set_strict_mode(False)
+    return code, d / "out", run_study(expected_scenarios(), workers=1)
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with path.open() as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_study_csv_rows_match_run_study(study_run, capsys):
+    code, out, expected = study_run
+    assert code == 0
+    rows = _rows(out / "study.csv")
+    assert len(rows) == len(expected.rows) == len(SPEEDS) * len(GAPS)
+    for got, exp in zip(rows, expected.rows, strict=True):
+        for field, value in dataclasses.asdict(exp).items():
+            if field == "solver_time_s":
+                continue
+            if isinstance(value, float):
+                g = float(got[field])
+                assert (math.isnan(g) and math.isnan(value)) or g == value, (field, got[field], value)
+            else:
+                assert got[field] == str(value)
+
+
+def test_study_writes_a_png_figure(study_run):
+    _, out, _ = study_run
+    png = out / "study.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+
+
+def test_study_recording_has_every_run_and_an_overlay_blueprint(study_run):
+    _, out, expected = study_run
+    rrd = out / "study.rrd"
+    paths = set(entity_paths(rrd))
+    for k, (v, g) in enumerate((v, g) for v in SPEEDS for g in GAPS):
+        lab = f"v{v:g}-g{g:g}"
+        assert {f"/runs/{lab}/series/contact_force_per_rail", f"/runs/{lab}/track/joint/bar",
+                f"/runs/{lab}/track/joint/bolts", f"/runs/{lab}/events"} <= paths
+        steps, F = read_scalars(rrd, f"/runs/{lab}/series/contact_force_per_rail")
+        res = expected.results[k]
+        np.testing.assert_array_equal(steps, res.step)
+        np.testing.assert_array_equal(F, res.rail_contact_force[:, 0] * 1e-3)
+        props = properties(rrd)
+        assert props[f"runs/{lab}/joint"]["gap_mm"] == pytest.approx(g)
+        assert props[f"runs/{lab}/result"]["peak_force_lower_kN"] == expected.rows[k].peak_force_lower_kN
+    assert "/study/table" in paths
+    _, doc = read_component(rrd, "/study/table", "TextDocument:text", index=None)
+    assert "v150-g6" in doc.to_pylist()[-1][0]
+    assert "Contact force per rail, all runs [kN] (lighter: upper rail)" in blueprint_view_names(rrd)
+    assert properties(rrd)["trackviz"]["kind"] == "study"
+
+
+def test_study_prints_table_and_progress(tmp_path, capsys):
+    toml = tiny_toml(tmp_path / "tiny.toml")
+    assert main(["study", str(toml), "--speeds", "150", "--gaps", "6", "--workers", "1", "--out-dir",
+                 str(tmp_path), "--name", "one", "--no-recording"]) == 0
+    cap = capsys.readouterr()
+    assert "peak lower" in cap.out and "150.0" in cap.out and "wall time" in cap.out
+    assert "[1/1] v150-g6" in cap.err
+    assert (tmp_path / "one.csv").exists() and (tmp_path / "one.png").exists()
+    assert not (tmp_path / "one.rrd").exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "words"),
+    [
+        (["--speeds", "fast"], "--speeds"),
+        (["--speeds", "0"], "speeds must be > 0"),
+        (["--gaps", "-1"], "gaps must be >= 0"),
+        (["--gaps", "60"], "gap"),
+        (["--speeds", "50,50"], "repeated"),
+        (["--workers", "0"], "--workers"),
+        (["--workers", "2", "--scheduler", "tcp://127.0.0.1:1"], "not both"),
+        (["no-such-preset"], "unknown preset"),
+        (["--element", "cubic"], "--element"),
+        (["--name", "a/b"], "--name"),
+        (["--set", "joint.bar.nope=1"], "nope"),
+    ],
+)
+def test_bad_study_arguments_exit_2_with_one_line(args, words, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["study", *args]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1, err
+    assert words in err and "Traceback" not in err
+    assert not (tmp_path / "recordings").exists()
+
+
+def test_study_on_a_dask_cluster_gives_the_same_rows(tmp_path, capsys):
+    distributed = pytest.importorskip("distributed")
+    toml = tiny_toml(tmp_path / "tiny.toml")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cl:
+        code = main(["study", str(toml), "--speeds", "150", "--gaps", "6", "--scheduler", cl.scheduler_address,
+                     "--out-dir", str(tmp_path), "--no-recording", "-q"])
+    assert code == 0
+    assert "dask" in capsys.readouterr().out
+    exp = run_study(expected_scenarios()[-1:], workers=1).rows[0]
+    got = _rows(tmp_path / "study.csv")[0]
+    assert float(got["peak_force_lower_kN"]) == exp.peak_force_lower_kN
