@@ -143,6 +143,13 @@ def build_parser() -> argparse.ArgumentParser:
     info = sub.add_parser("info", help="print how a recording was made")
     info.add_argument("file", type=Path)
     info.add_argument("--json", action="store_true", help="print the properties as JSON")
+    serve = sub.add_parser("serve", help="interactive panel (viser) that re-runs the solver into a Rerun web viewer")
+    serve.add_argument("--host", default="127.0.0.1", help="panel address (default 127.0.0.1)")
+    serve.add_argument("--port", type=_positive_int, default=8080, help="panel port (default 8080)")
+    serve.add_argument("--web-port", type=_positive_int, default=9090, help="Rerun web viewer port, on 127.0.0.1")
+    serve.add_argument("--grpc-port", type=_positive_int, default=9876, help="Rerun gRPC port, on 127.0.0.1")
+    serve.add_argument("--out-dir", type=Path, default=DEFAULT_DIR, help="where 'Save current run' writes <name>.rrd")
+    serve.add_argument("--no-viewer", action="store_true", help="no Rerun web viewer (runs are still recorded)")
     study = sub.add_parser("study", help="rail-joint impact study: speeds x gaps in parallel (table, CSV, PNG, .rrd)")
     study_configure_parser(study)
     demo = sub.add_parser("demo", help="regenerate the teaching set of recordings")
@@ -433,6 +440,16 @@ def cmd_demo(a: argparse.Namespace, command: str) -> int:
     return status
 
 
+def cmd_serve(a: argparse.Namespace) -> int:
+    from .panel import serve  # imports viser: only for this command
+
+    try:
+        return serve(host=a.host, port=a.port, web_port=a.web_port, grpc_port=a.grpc_port, out_dir=a.out_dir,
+                     viewer=not a.no_viewer)
+    except ViewerError as err:
+        raise UsageError(f"trackviz serve: {err}") from None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     command = _command_line(argv)
     try:
@@ -447,6 +464,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return cmd_study(a, command)
         if a.command == "info":
             return cmd_info(a)
+        if a.command == "serve":
+            return cmd_serve(a)
         return cmd_demo(a, command)
     except (UsageError, S.ScenarioError) as err:
         msg = str(err)

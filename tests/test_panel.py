@@ -1,0 +1,313 @@
+"""The viser panel in-process: set the GUI handles from Python, wait for the worker, read the run's
+recording back. No browser, no live viewer (tests/test_panel_browser.py has both)."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from trackviz.panel import Panel, PanelParams, build_scenario
+from trackviz.panel.chart import Curve, chart_data, scales
+from trackviz.panel.layout import compare_path
+from trackviz.panel.worker import Debouncer, LatestRunner
+from trackviz.readback import entity_paths, properties, read_scalars, scenario_dict
+
+
+@pytest.fixture
+def panel(tmp_path):
+    p = Panel(port=0, out_dir=tmp_path / "recordings", debounce_s=0.05, run_at_start=False)
+    yield p
+    p.close()
+
+
+def _finished(p: Panel):
+    return [r for r in p.runs if r.status == "finished"]
+
+
+# --- parameters ------------------------------------------------------------------------------------------
+def test_params_build_both_scenarios_and_name_them():
+    sc = build_scenario(PanelParams(speed_kmh=80, elements_per_span=4, element="tim7", contact="linear", dt_us=50))
+    assert sc.name == "continuous_v80_tim7_e4_linear_dt50us"
+    assert sc.wheels.speed == pytest.approx(80 / 3.6)
+    assert sc.discretisation.elements_per_span == 4 and sc.discretisation.dt == pytest.approx(50e-6)
+    assert sc.contact.law == "linear"
+    js = build_scenario(PanelParams(scenario="jointed", gap_mm=3.5))
+    assert js.joint.gap == pytest.approx(3.5e-3) and js.name == "jointed_v50_gap3.5_tim7-hat_e3_hertz_dt62.5us"
+
+
+@pytest.mark.parametrize(("change", "word"), [
+    (dict(speed_kmh=0.0), "speed"), (dict(dt_us=1e9), "discretisation.dt"), (dict(elements_per_span=0),
+    "elements_per_span"), (dict(gap_mm=-1.0, scenario="jointed"), "joint.gap"), (dict(element="beam"), "element"),
+    (dict(contact="glue"), "contact"), (dict(speed_kmh=float("nan")), "speed_kmh"),
+])
+def test_bad_params_raise_value_error_naming_the_parameter(change, word):
+    with pytest.raises(ValueError, match=word):
+        build_scenario(PanelParams(**change))
+
+
+# --- worker and debouncer ------------------------------------------------------------------------------------
+def test_latest_runner_runs_the_newest_request_and_never_overlaps():
+    active, seen, overlaps = [0], [], []
+
+    def work(req, cancel):
+        active[0] += 1
+        overlaps.append(active[0] > 1)
+        cancel.wait(0.05)
+        seen.append((req, cancel.is_set()))
+        active[0] -= 1
+
+    r = LatestRunner(work)
+    for i in range(20):
+        r.submit(i)
+    assert r.wait_idle(5)
+    r.stop()
+    assert not any(overlaps)
+    assert seen[-1] == (19, False)  # the last request ran to its end
+    assert all(c for _, c in seen[:-1])  # every earlier one that started was cancelled
+
+
+def test_latest_runner_survives_an_exception():
+    errors, done = [], []
+
+    def work(req, cancel):
+        if req == "boom":
+            raise RuntimeError("boom")
+        done.append(req)
+
+    r = LatestRunner(work, on_error=lambda req, err: errors.append(str(err)))
+    r.submit("boom")
+    assert r.wait_idle(5)
+    r.submit("ok")
+    assert r.wait_idle(5)
+    r.stop()
+    assert errors == ["boom"] and done == ["ok"]
+
+
+def test_debouncer_calls_once_after_a_burst():
+    calls = []
+    d = Debouncer(0.05, lambda: calls.append(time.perf_counter()))
+    for _ in range(10):
+        d.trigger()
+        time.sleep(0.005)
+    assert d.wait(2)
+    time.sleep(0.1)
+    assert len(calls) == 1
+
+
+# --- the panel -----------------------------------------------------------------------------------------------
+def test_slider_change_reruns_with_the_new_values_and_the_recording_holds_them(panel):
+    panel.gui_speed.value = 80.0
+    panel.gui_elements.value = 4
+    assert panel.wait_idle(30)
+    runs = _finished(panel)
+    assert len(runs) == 1, [(r.label, r.status) for r in panel.runs]
+    r = runs[0]
+    assert r.params == PanelParams(speed_kmh=80.0, elements_per_span=4)
+    assert r.path.exists() and r.first_data_latency is not None and r.first_data_latency < r.total_latency
+    props = properties(r.path)
+    assert props["panel"]["speed_kmh"] == 80.0 and props["panel"]["n_elements_per_span"] == 4
+    assert props["recording"]["name"] == f"#{r.number} continuous_v80_tim7-hat_e4_hertz_dt62.5us"
+    assert props["result"]["status"] == "finished"
+    sc = scenario_dict(r.path)
+    assert sc["wheels"]["speed"] == pytest.approx(80 / 3.6) and sc["discretisation"]["elements_per_span"] == 4
+    steps, force = read_scalars(r.path, "/series/contact_force")
+    assert len(steps) == r.n_steps + 1 and np.array_equal(steps, np.arange(r.n_steps + 1))
+    assert force.max() == pytest.approx(r.peak()[0], rel=1e-9)
+    assert "finished" in panel.gui_status.content and "peak force" in panel.gui_status.content
+    assert panel.gui_progress.value == 100.0
+    x, f = panel.gui_chart.data[:2]
+    assert len(x) > 100 and np.nanmax(f) == pytest.approx(r.peak()[0], rel=0.02)
+
+
+def test_rapid_changes_end_with_exactly_one_finished_run_carrying_the_last_values(panel):
+    for v, law in ((60.0, "linear"), (70.0, "hertz"), (90.0, "linear"), (110.0, "hertz"), (120.0, "linear")):
+        panel.gui_speed.value = v
+        panel.gui_contact.value = law
+        time.sleep(0.08)  # some of these runs start and are cancelled by the next change
+    assert panel.wait_idle(30)
+    statuses = [r.status for r in panel.runs]
+    assert statuses.count("finished") == 1 and statuses[-1] == "finished", statuses
+    assert set(statuses[:-1]) <= {"cancelled"}
+    last = panel.runs[-1]
+    assert last.params == PanelParams(speed_kmh=120.0, contact="linear")
+    assert properties(last.path)["panel"]["speed_kmh"] == 120.0
+    for r in panel.runs[:-1]:  # cancelled runs still leave complete recordings
+        assert properties(r.path)["result"]["status"] == "cancelled"
+
+
+def test_run_button_runs_at_once_and_two_tabs_cannot_corrupt_a_run(panel):
+    """Two "tabs" (threads, as viser's thread pool would call them) change different controls
+    and press Run concurrently: runs never overlap and every run's recording holds exactly the
+    values of its own snapshot."""
+    def tab_a():
+        for v in (60.0, 80.0, 100.0, 140.0):
+            panel.gui_speed.value = v
+            panel.gui_run.value = True  # a click
+            time.sleep(0.03)
+
+    def tab_b():
+        for n in (2, 4, 5, 3):
+            panel.gui_elements.value = n
+            time.sleep(0.04)
+
+    threads = [threading.Thread(target=tab_a), threading.Thread(target=tab_b)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert panel.wait_idle(30)
+    runs = [r for r in panel.runs if r.path is not None]
+    assert runs and panel.runs[-1].status == "finished"
+    assert panel.runs[-1].params == PanelParams(speed_kmh=140.0, elements_per_span=3)
+    spans = sorted((r.started_at, r.finished_at) for r in panel.runs)
+    assert all(a_end <= b_start for (_, a_end), (b_start, _) in itertools.pairwise(spans))
+    for r in runs:
+        p = properties(r.path)
+        assert p["panel"]["speed_kmh"] == r.params.speed_kmh
+        assert p["panel"]["n_elements_per_span"] == r.params.elements_per_span
+        sc = json.loads(p["scenario"]["json"])
+        assert sc["wheels"]["speed"] == pytest.approx(r.params.speed_kmh / 3.6)
+        assert sc["discretisation"]["elements_per_span"] == r.params.elements_per_span
+        steps, _ = read_scalars(r.path, "/series/contact_force")
+        assert p["result"]["status"] == r.status
+        if r.status == "finished":
+            assert len(steps) == r.n_steps + 1
+
+
+def test_bad_value_goes_to_the_status_line_and_the_server_keeps_running(panel):
+    panel.gui_dt.value = 1e9
+    assert panel.wait_idle(30)
+    assert panel.runs[-1].status == "invalid"
+    assert "invalid input" in panel.gui_status.content and "discretisation.dt" in panel.gui_status.content
+    with urllib.request.urlopen(panel.url, timeout=5) as resp:
+        assert resp.status == 200
+    panel.gui_dt.value = 62.5
+    assert panel.wait_idle(30)
+    assert panel.runs[-1].status == "finished"
+
+
+def test_a_solver_failure_goes_to_the_status_line(panel, monkeypatch):
+    import trackviz.panel.run as run_mod
+
+    class Broken:
+        def __init__(self, sc):
+            raise np.linalg.LinAlgError("matrix is not positive definite")
+
+    monkeypatch.setattr(run_mod, "Simulation", Broken)
+    panel.run_now()
+    assert panel.wait_idle(30)
+    assert panel.runs[-1].status == "failed"
+    assert "failed" in panel.gui_status.content and "positive definite" in panel.gui_status.content
+
+
+def test_save_current_run(panel):
+    with pytest.raises(ValueError, match="no complete run"):
+        panel.save_current()
+    panel.run_now()
+    assert panel.wait_idle(30)
+    p = panel.save_current()
+    assert p == panel.out_dir / "continuous_v50_tim7-hat_e3_hertz_dt62.5us.rrd"
+    assert properties(p)["panel"]["speed_kmh"] == 50.0
+    panel.gui_save_name.value = "../evil"
+    panel.gui_save.value = True
+    assert "not saved" in panel.gui_save_status.content
+    panel.gui_save_name.value = "my-run.rrd"
+    panel.gui_save.value = True
+    assert (panel.out_dir / "my-run.rrd").exists() and "saved" in panel.gui_save_status.content
+    assert not list(panel.out_dir.glob(".*partial*"))
+
+
+def test_compare_keeps_previous_runs_in_the_chart_and_the_recording(panel):
+    panel.run_now()
+    assert panel.wait_idle(30)
+    first = panel.runs[-1]
+    panel.gui_compare.value = True
+    assert len(panel.gui_chart.data) == 2  # the current run is not drawn twice
+    panel.gui_speed.value = 100.0
+    assert panel.wait_idle(30)
+    second = panel.runs[-1]
+    assert second.kept == (first.label,)
+    assert compare_path(first.label) in entity_paths(second.path)
+    _, kept_force = read_scalars(second.path, compare_path(first.label), index="sim_time")
+    assert kept_force.max() == pytest.approx(first.peak()[0], rel=1e-9)
+    assert len(panel.gui_chart.data) == 3 and [s["label"] for s in panel.gui_chart.series[1:]] == [
+        second.label, first.label]
+    panel.gui_compare.value = False
+    assert len(panel.gui_chart.data) == 2
+
+
+def test_jointed_run(panel):
+    panel.gui_scenario.value = "jointed"
+    assert not panel.gui_gap.disabled
+    panel.gui_speed.value = 150.0
+    panel.gui_gap.value = 3.0
+    assert panel.wait_idle(60)
+    r = panel.runs[-1]
+    assert r.status == "finished" and r.name == "jointed_v150_gap3_tim7-hat_e3_hertz_dt62.5us"
+    props = properties(r.path)
+    assert props["panel"]["gap_mm"] == 3.0 and json.loads(props["scenario/joint"]["gap"]) == pytest.approx(3e-3)
+
+
+def test_chart_data_resamples_runs_onto_one_grid():
+    a = Curve("a", np.linspace(1, 5, 50), np.linspace(0, 1, 50), np.full(50, 60.0))
+    b = Curve("b", np.linspace(3, 9, 30), np.linspace(0, 1, 30), np.full(30, 70.0))
+    x, fa, fb = chart_data(a, [b], points=200)
+    assert x[0] == 1 and x[-1] == 9 and len(x) == 50
+    assert np.isnan(fa[x > 5.01]).all() and np.isnan(fb[x < 2.99]).all()
+    lo, hi = scales((x, fa, fb))["y"]["range"]
+    assert lo < 60 < 70 < hi
+
+
+# --- the command ---------------------------------------------------------------------------------------------
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _wait_port(port: int, timeout: float = 20.0) -> None:
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.1)
+    raise AssertionError(f"nothing listens on 127.0.0.1:{port}")
+
+
+def test_trackviz_serve_binds_loopback_and_stops_on_sigterm(tmp_path):
+    port, web, grpc = _free_port(), _free_port(), _free_port()
+    exe = Path(sys.executable).parent / "trackviz"
+    proc = subprocess.Popen([str(exe), "serve", "--port", str(port), "--web-port", str(web), "--grpc-port", str(grpc),
+                             "--out-dir", str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    try:
+        for p in (port, web, grpc):
+            _wait_port(p)
+        ss = subprocess.run(["ss", "-ltnH"], capture_output=True, text=True).stdout
+        for p in (port, web, grpc):
+            addrs = [line.split()[3] for line in ss.splitlines() if line.split()[3].endswith(f":{p}")]
+            assert addrs and all(a.startswith("127.0.0.1:") for a in addrs), (p, addrs)
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=5) as resp:
+            assert resp.status == 200
+        with urllib.request.urlopen(f"http://127.0.0.1:{web}/", timeout=5) as resp:
+            assert resp.status == 200
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=20)
+    assert proc.returncode == 0, err
+    assert f"http://127.0.0.1:{port}/" in err and f"http://127.0.0.1:{web}/?url=" in err
+    with socket.socket() as s:
+        assert s.connect_ex(("127.0.0.1", web)) != 0  # the viewer was stopped with the panel

@@ -1,0 +1,378 @@
+"""The viser control panel: controls, status, chart, save, and the Rerun web viewer in an iframe.
+
+:class:`Panel` owns the viser server and the GUI handles (``gui_<thing>``). Every control's callback
+ends in :meth:`Panel.request_run` (debounced) or :meth:`Panel.run_now` (the Run button), which take a
+:class:`~trackviz.panel.params.PanelParams` snapshot and hand it to one
+:class:`~trackviz.panel.worker.LatestRunner`: a new input cancels the run in progress, runs never
+overlap, so two browser tabs (which share the controls) cannot mix their values into one run.
+
+:func:`serve` is ``trackviz serve``: the panel plus a Rerun web viewer, both on 127.0.0.1.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import os
+import re
+import shutil
+import signal
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass
+from html import escape
+from pathlib import Path
+
+import viser
+
+from solver.params import CONTACT_LAWS, ELEMENT_CHOICES
+
+from ..viewer import Viewer
+from . import chart
+from .blas import limit_blas_threads
+from .params import SCENARIOS, PanelParams
+from .run import RunRecord, record_panel_run
+from .worker import Debouncer, LatestRunner
+
+log = logging.getLogger(__name__)
+
+DEBOUNCE_S = 0.2  #: quiet time after the last change before a re-run
+MAX_KEPT = 5  #: runs kept in view with "compare"
+KEEP_RUN_FILES = 20  #: temporary run recordings kept on disk (older ones are deleted)
+CHART_EVERY_S = 0.2  #: chart redraws while a run streams
+_SAVE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
+
+
+@dataclass(frozen=True)
+class RunRequest:
+    params: PanelParams
+    requested_at: float  #: time.perf_counter() of the input
+    source: str  #: "change", "button", "start", "api"
+
+
+def _md(text: str) -> str:
+    """Markdown-escaped text (names contain underscores)."""
+    return re.sub(r"([\\`*_{}\[\]<>#|~])", r"\\\1", text)
+
+
+class Panel:
+    """The panel on ``host:port`` (``port=0``: any free port), teeing runs to ``viewer`` if given.
+
+    Parameters
+    ----------
+    viewer : a running :class:`trackviz.viewer.Viewer` (``Viewer.serve``); its web URL is shown in an
+        iframe and as a link. ``None``: no live viewer (runs are still recorded).
+    out_dir : where "Save current run" writes ``<name>.rrd``.
+    run_at_start : start a run of the default parameters at once.
+    """
+
+    def __init__(
+        self,
+        *,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        viewer: Viewer | None = None,
+        out_dir: str | Path = "recordings",
+        debounce_s: float = DEBOUNCE_S,
+        run_at_start: bool = True,
+        defaults: PanelParams | None = None,
+    ) -> None:
+        limit_blas_threads(1)  # see trackviz.panel.blas
+        self.viewer = viewer
+        self.out_dir = Path(out_dir)
+        self.defaults = defaults or PanelParams()
+        self.runs: list[RunRecord] = []  #: every run, oldest first
+        self._lock = threading.Lock()  # runs, kept curves
+        self._chart_lock = threading.Lock()
+        self._kept: list[chart.Curve] = []
+        self._numbers = itertools.count(1)
+        self._chart_series: tuple[str, ...] | None = None
+        self._last_chart = 0.0
+        self._run_dir = Path(tempfile.mkdtemp(prefix="trackviz-panel-"))
+        self.server = viser.ViserServer(host=host, port=port, verbose=False)
+        self._build_gui()
+        self._runner: LatestRunner[RunRequest] = LatestRunner(self._execute, on_error=self._on_worker_error)
+        self._input_at = time.perf_counter()  #: the latest input (latencies are measured from it)
+        self._debounce = Debouncer(debounce_s, lambda: self.run_now("change", requested_at=self._input_at))
+        if run_at_start:
+            self.run_now("start")
+
+    # --- layout -------------------------------------------------------------------------------------------
+    def _build_gui(self) -> None:
+        g, d = self.server.gui, self.defaults
+        g.configure_theme(control_width="large", show_share_button=False, dark_mode=False)
+        with g.add_folder("Scenario"):
+            self.gui_scenario = g.add_dropdown("Scenario", options=SCENARIOS, initial_value=d.scenario,
+                                               hint="continuous: koro-table2; jointed: Table 2 track with a rail joint")
+            self.gui_speed = g.add_slider("Speed [km/h]", min=10.0, max=300.0, step=5.0, initial_value=d.speed_kmh)
+            self.gui_gap = g.add_slider("Gap [mm]", min=0.0, max=20.0, step=0.5, initial_value=d.gap_mm,
+                                        disabled=d.scenario != "jointed", hint="rail-joint gap (jointed track only)")
+        with g.add_folder("Mesh and solver"):
+            self.gui_elements = g.add_slider("Elements per span", min=1, max=12, step=1,
+                                             initial_value=d.elements_per_span)
+            self.gui_element = g.add_dropdown("Element", options=ELEMENT_CHOICES, initial_value=d.element)
+            self.gui_contact = g.add_dropdown("Contact law", options=CONTACT_LAWS, initial_value=d.contact)
+            self.gui_dt = g.add_number("Δt [µs]", d.dt_us, min=1.0, max=1000.0, step=0.5,
+                                       hint="time step (62.5 µs = 1/16000 s)")
+        with g.add_folder("Run"):
+            self.gui_auto = g.add_checkbox("Re-run on change", initial_value=True)
+            self.gui_run = g.add_button("Run", color="green", icon=viser.Icon.PLAYER_PLAY)
+            self.gui_progress = g.add_progress_bar(0.0, animated=False)
+            self.gui_status = g.add_markdown("**Status:** starting")
+        self.gui_chart = g.add_uplot(
+            data=chart.chart_data(None), series=chart.series("", []), scales=chart.scales(()), axes=chart.AXES,
+            title="Contact force, wheel 0", aspect=1.5)
+        with g.add_folder("Compare and save"):
+            self.gui_compare = g.add_checkbox("Compare", initial_value=False,
+                                              hint=f"keep up to {MAX_KEPT} earlier runs in the chart and the viewer")
+            self.gui_save_name = g.add_text("Save as", initial_value="", hint="file name (empty: the run's name)")
+            self.gui_save = g.add_button("Save current run", icon=viser.Icon.DEVICE_FLOPPY)
+            self.gui_save_status = g.add_markdown(f"Saves to `{_md(str(self.out_dir))}/<name>.rrd`")
+        with g.add_folder("Rerun viewer"):
+            if self.viewer is not None and self.viewer.web_url:
+                url = self.viewer.web_url
+                self.gui_viewer_link = g.add_markdown(f"[Open the Rerun viewer]({url}) (each run is a new recording)")
+            else:
+                self.gui_viewer_link = g.add_markdown("No live viewer (runs are still recorded).")
+        self.gui_viewer_frame = None
+        if self.viewer is not None and self.viewer.web_url:
+            panel = g.add_panel()
+            with panel.add_tab("Rerun viewer", viser.Icon.CHART_LINE):
+                self.gui_viewer_frame = g.add_html(
+                    f'<iframe src="{escape(self.viewer.web_url + "&renderer=webgl")}" title="Rerun viewer" '
+                    'style="width:100%;height:calc(100vh - 7rem);border:0"></iframe>')
+            panel.dock_left()
+            panel.set_width(1100)
+        g.main_panel.dock_right()
+
+        for h in self.inputs:
+            h.on_update(self._on_input)
+        self.gui_run.on_click(lambda _: self.run_now("button"))
+        self.gui_compare.on_update(lambda _: self._on_compare())
+        self.gui_save.on_click(lambda _: self._save_clicked())
+
+    @property
+    def inputs(self) -> tuple:
+        """The handles whose values make up :class:`PanelParams`."""
+        return (self.gui_scenario, self.gui_speed, self.gui_gap, self.gui_elements, self.gui_element,
+                self.gui_contact, self.gui_dt)
+
+    @property
+    def port(self) -> int:
+        return self.server.get_port()
+
+    @property
+    def url(self) -> str:
+        return f"http://{self.server.get_host()}:{self.port}/"
+
+    def params(self) -> PanelParams:
+        """A snapshot of the controls."""
+        return PanelParams(scenario=self.gui_scenario.value, speed_kmh=float(self.gui_speed.value),
+                           gap_mm=float(self.gui_gap.value), elements_per_span=self.gui_elements.value,
+                           element=self.gui_element.value, contact=self.gui_contact.value,
+                           dt_us=float(self.gui_dt.value))
+
+    # --- requests -----------------------------------------------------------------------------------------
+    def _on_input(self, event) -> None:
+        if event.target is self.gui_scenario:
+            self.gui_gap.disabled = self.gui_scenario.value != "jointed"
+        if self.gui_auto.value:
+            self.request_run()
+
+    def request_run(self) -> None:
+        """Debounced re-run: the run in progress stops now, the new one starts after a quiet spell."""
+        self._input_at = time.perf_counter()
+        self._runner.cancel_current()
+        self._debounce.trigger()
+
+    def run_now(self, source: str = "api", requested_at: float | None = None) -> None:
+        """Run the current controls now (cancelling the run in progress)."""
+        self._debounce.cancel()
+        at = time.perf_counter() if requested_at is None else requested_at
+        self._runner.submit(RunRequest(self.params(), at, source))
+
+    def wait_idle(self, timeout: float = 30.0) -> bool:
+        """Block until no change is pending and no run is in progress (tests, benchmarks)."""
+        t_end = time.monotonic() + timeout
+        if not self._debounce.wait(timeout):
+            return False
+        return self._runner.wait_idle(max(0.0, t_end - time.monotonic()))
+
+    @property
+    def current(self) -> RunRecord | None:
+        with self._lock:
+            return self.runs[-1] if self.runs else None
+
+    def finished_runs(self) -> list[RunRecord]:
+        with self._lock:
+            return [r for r in self.runs if r.status == "finished"]
+
+    # --- the worker ---------------------------------------------------------------------------------------
+    def _execute(self, request: RunRequest, cancel: threading.Event) -> None:
+        with self._lock:
+            record = RunRecord(next(self._numbers), request.params, request.requested_at)
+            record.extra["source"] = request.source
+            self.runs.append(record)
+            kept = list(self._kept) if self.gui_compare.value else []
+        self.gui_progress.value = 0.0
+        self.gui_progress.animated = True
+        self._set_status(f"running {_md(record.label)} …")
+        self._last_chart = 0.0
+        record_panel_run(record, self._run_dir, grpc_url=self.viewer.grpc_url if self.viewer else None,
+                         cancel=cancel, kept=kept, on_update=self._on_progress)
+        self.gui_progress.animated = False
+        self.gui_progress.value = 100.0 if record.status == "finished" else record.progress
+        self._set_status(self._summary(record))
+        if record.curve is not None:
+            with self._lock:
+                if record.status == "finished" and self.gui_compare.value:
+                    self._kept = [*self._kept, record.curve][-MAX_KEPT:]
+            self._draw_chart(record)
+        self._prune_run_files()
+
+    def _on_progress(self, record: RunRecord) -> None:
+        if record.done:
+            return
+        self.gui_progress.value = round(record.progress, 1)
+        now = time.perf_counter()
+        if now - self._last_chart >= CHART_EVERY_S:
+            self._last_chart = now
+            self._draw_chart(record)
+
+    def _on_worker_error(self, request: RunRequest, err: BaseException) -> None:
+        self.gui_progress.animated = False
+        lines = str(err).strip().splitlines()
+        self._set_status(f"**error:** {_md(type(err).__name__ + (': ' + lines[0] if lines else ''))}")
+
+    def _set_status(self, text: str) -> None:
+        self.gui_status.content = f"**Status:** {text}"
+
+    @staticmethod
+    def _summary(r: RunRecord) -> str:
+        if r.status == "invalid":
+            return f"**invalid input:** {_md(r.message)}"
+        if r.status == "failed":
+            return f"**{_md(r.label)} failed:** {_md(r.message)}"
+        pk, x = r.peak()
+        peak = f"peak force {pk:.1f} kN at x = {x:.2f} m" if pk == pk else "no data"
+        first = f", first data after {r.first_data_latency:.2f} s" if r.first_data_latency is not None else ""
+        if r.status == "cancelled":
+            return f"{_md(r.label)} **cancelled** at step {r.steps_done} of {r.n_steps} (newer input); {peak}"
+        return f"{_md(r.label)} **finished** in {r.run_time:.2f} s ({r.n_steps} steps{first}); {peak}"
+
+    # --- chart and compare --------------------------------------------------------------------------------
+    def _draw_chart(self, record: RunRecord | None) -> None:
+        with self._lock:
+            kept = [c for c in self._kept if record is None or c.label != record.label] \
+                if self.gui_compare.value else []
+        current = record.curve if record is not None else None
+        labels = (current.label if current is not None else "", *[c.label for c in kept])
+        data = chart.chart_data(current, kept)
+        with self._chart_lock, self.server.atomic():
+            if labels != self._chart_series:
+                self.gui_chart.series = chart.series(labels[0], labels[1:])
+                self._chart_series = labels
+            self.gui_chart.scales = chart.scales(data)
+            self.gui_chart.data = data
+
+    def _on_compare(self) -> None:
+        cur = self.current
+        with self._lock:
+            if self.gui_compare.value:
+                done = [r for r in self.runs if r.status == "finished" and r.curve is not None]
+                self._kept = [done[-1].curve] if done else []
+            else:
+                self._kept = []
+        self._draw_chart(cur)
+
+    # --- saving -------------------------------------------------------------------------------------------
+    def save_current(self, name: str | None = None) -> Path:
+        """Copy the latest complete run's recording to ``out_dir/<name>.rrd`` (default: the run's name)."""
+        with self._lock:
+            done = [r for r in self.runs if r.done and r.path is not None and r.path.exists()]
+        if not done:
+            raise ValueError("no complete run to save yet")
+        r = done[-1]
+        name = (name or "").strip().removesuffix(".rrd") or r.name
+        if not _SAVE_NAME.fullmatch(name):
+            raise ValueError(f"file name may use letters, digits, '.', '_' and '-' only, got {name!r}")
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        target = self.out_dir / f"{name}.rrd"
+        fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".partial.rrd", dir=self.out_dir)
+        os.close(fd)
+        try:
+            shutil.copyfile(r.path, tmp)
+            os.replace(tmp, target)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return target
+
+    def _save_clicked(self) -> None:
+        try:
+            p = self.save_current(self.gui_save_name.value)
+            self.gui_save_status.content = f"saved `{_md(str(p))}` ({p.stat().st_size / 1e6:.1f} MB)"
+        except (ValueError, OSError) as err:
+            self.gui_save_status.content = f"**not saved:** {_md(str(err))}"
+
+    def _prune_run_files(self) -> None:
+        with self._lock:
+            old = [r for r in self.runs[:-KEEP_RUN_FILES] if r.path is not None]
+            for r in old:
+                r.path.unlink(missing_ok=True)
+                r.path = None
+
+    # --- life ---------------------------------------------------------------------------------------------
+    def close(self) -> None:
+        self._debounce.cancel()
+        self._runner.stop()
+        self.server.stop()
+        shutil.rmtree(self._run_dir, ignore_errors=True)
+
+    def __enter__(self) -> Panel:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def serve(
+    host: str = "127.0.0.1",
+    port: int = 8080,
+    web_port: int = 9090,
+    grpc_port: int = 9876,
+    out_dir: Path = Path("recordings"),
+    viewer: bool = True,
+) -> int:
+    """``trackviz serve``: the panel on ``host:port`` and a Rerun web viewer on 127.0.0.1 until Ctrl-C.
+
+    The viewer is the ``rerun`` CLI started with ``--bind 127.0.0.1`` (``rr.serve_grpc`` /
+    ``rr.serve_web_viewer`` would bind every interface). Raises :class:`trackviz.viewer.ViewerError`.
+    """
+    v = Viewer.serve(web_port=web_port, grpc_port=grpc_port) if viewer else None
+    old = {sig: signal.signal(sig, _raise_interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
+    panel = None
+    try:
+        panel = Panel(host=host, port=port, viewer=v, out_dir=out_dir)
+        print(f"trackviz panel:     {panel.url}", file=sys.stderr)
+        if v is not None:
+            print(f"rerun web viewer:   {v.web_url}", file=sys.stderr)
+        print("Ctrl-C to stop", file=sys.stderr, flush=True)
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        print("trackviz: panel stopped", file=sys.stderr)
+    finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
+        if panel is not None:
+            panel.close()
+        if v is not None:
+            v.stop()
+    return 0

@@ -1,0 +1,94 @@
+"""The contact-force chart in the panel (viser's uPlot): this run, and with "compare" the kept runs.
+
+uPlot wants one shared x array, so every curve is resampled onto a common grid of wheel positions
+(x of wheel 0 [m]; runs at different speeds line up sleeper by sleeper); outside a run's range
+its values are NaN, which uPlot leaves undrawn.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import viser.uplot
+
+from ..entities import palette
+
+POINTS = 1500  #: chart resolution (the recording keeps every step)
+CURRENT_COLOUR = "#e63c3c"
+
+
+@dataclass(frozen=True)
+class Curve:
+    """Contact force of wheel 0 [kN] against its position x [m] (and time t [s])."""
+
+    label: str
+    x: np.ndarray
+    t: np.ndarray
+    force_kN: np.ndarray
+
+    @classmethod
+    def from_result(cls, label: str, res) -> Curve:
+        return cls(label, np.asarray(res.wheel_x[:, 0], float), np.asarray(res.time, float),
+                   np.asarray(res.contact_force[:, 0], float) * 1e-3)
+
+    def append(self, res) -> Curve:
+        """This curve extended by the rows of ``res`` (a chunk of the same run)."""
+        c = Curve.from_result(self.label, res)
+        return Curve(self.label, np.r_[self.x, c.x], np.r_[self.t, c.t], np.r_[self.force_kN, c.force_kN])
+
+    @property
+    def empty(self) -> bool:
+        return len(self.x) == 0
+
+
+def _hex(rgb: Sequence[int]) -> str:
+    return "#" + "".join(f"{int(c):02x}" for c in rgb)
+
+
+def scales(data: tuple[np.ndarray, ...]) -> dict[str, viser.uplot.Scale]:
+    """x is a position, not uPlot's default UNIX time; y gets a fixed range from the finite values
+    (uPlot's auto range turns NaN, i.e. when a run has no value at some x, into an empty plot)."""
+    ys = np.concatenate([np.asarray(d)[np.isfinite(d)] for d in data[1:]]) if len(data) > 1 else np.zeros(0)
+    lo, hi = (float(ys.min()), float(ys.max())) if ys.size else (0.0, 1.0)
+    pad = 0.05 * (hi - lo) if hi > lo else max(1.0, abs(hi) * 0.05)
+    return {"x": viser.uplot.Scale(time=False), "y": viser.uplot.Scale(range=(lo - pad, hi + pad))}
+
+
+AXES = (viser.uplot.Axis(label="wheel x [m]"), viser.uplot.Axis(label="contact force [kN]"))
+
+
+def series(current: str, kept: Sequence[str]) -> tuple[viser.uplot.Series, ...]:
+    out = [viser.uplot.Series(label="wheel x [m]"),
+           viser.uplot.Series(label=current or "contact force [kN]", stroke=CURRENT_COLOUR, width=2)]
+    for i, label in enumerate(kept):
+        out.append(viser.uplot.Series(label=label, stroke=_hex(palette(i + 1)), width=1))
+    return tuple(out)
+
+
+def chart_data(current: Curve | None, kept: Sequence[Curve] = (), points: int = POINTS) -> tuple[np.ndarray, ...]:
+    """``(x, F_current, F_kept_0, ...)`` on one grid of at most ``points`` positions (NaN where a run has no value)."""
+    curves = [c for c in ([current] if current is not None else []) + list(kept) if not c.empty]
+    if not curves:
+        return (np.zeros(0), np.zeros(0), *[np.zeros(0) for _ in kept])
+    lo = min(float(c.x.min()) for c in curves)
+    hi = max(float(c.x.max()) for c in curves)
+    n = max(2, min(points, max(len(c.x) for c in curves)))
+    grid = np.linspace(lo, hi, n) if hi > lo else np.full(1, lo)
+
+    def on_grid(c: Curve | None) -> np.ndarray:
+        if c is None or c.empty:
+            return np.full(len(grid), np.nan)
+        order = np.argsort(c.x, kind="stable")
+        return np.interp(grid, c.x[order], c.force_kN[order], left=np.nan, right=np.nan)
+
+    return (grid, on_grid(current), *[on_grid(c) for c in kept])
+
+
+def peak(curve: Curve) -> tuple[float, float]:
+    """``(peak force [kN], x at the peak [m])``."""
+    if curve.empty:
+        return float("nan"), float("nan")
+    i = int(np.argmax(curve.force_kN))
+    return float(curve.force_kN[i]), float(curve.x[i])

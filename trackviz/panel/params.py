@@ -1,0 +1,107 @@
+"""What the panel's controls describe: :class:`PanelParams`, and the scenario and names built from it.
+
+A :class:`PanelParams` is an immutable snapshot of the controls, taken when a run starts, so a run
+never sees a value change half-way (another browser tab may move a slider while it computes).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+from solver import Contact, Scenario, koro_table2
+from solver.joint import JointScenario, jointed_table2
+from solver.params import CONTACT_LAWS, ELEMENT_CHOICES
+
+SCENARIOS = ("continuous", "jointed")
+#: linear contact stiffness [N/m]: Koro et al. (2004) Table 1 (Hertz keeps the preset's k_c in N/m^1.5)
+LINEAR_CONTACT_STIFFNESS = 2000e6
+
+
+@dataclass(frozen=True)
+class PanelParams:
+    """One run's inputs. Defaults: ``trackviz run koro-table2`` (continuous Table 2 track, 50 km/h)."""
+
+    scenario: str = "continuous"  #: "continuous" (koro-table2) or "jointed" (jointed_table2)
+    speed_kmh: float = 50.0
+    gap_mm: float = 6.0  #: rail-joint gap (jointed only)
+    elements_per_span: int = 3
+    element: str = "tim7-hat"
+    contact: str = "hertz"  #: "hertz" or "linear"
+    dt_us: float = 62.5  #: time step Δt [µs] (62.5 µs = 1/16000 s)
+
+    @property
+    def dt(self) -> float:
+        return self.dt_us * 1e-6
+
+    def properties(self) -> dict[str, object]:
+        """The values stored in each recording (``/__properties/panel``), with fixed types."""
+        return {
+            "scenario": str(self.scenario),
+            "speed_kmh": float(self.speed_kmh),
+            "gap_mm": float(self.gap_mm),
+            "n_elements_per_span": int(self.elements_per_span),  # not "elements_per_span": a JSON text elsewhere
+            "element": str(self.element),
+            "contact": str(self.contact),
+            "dt_us": float(self.dt_us),
+            "name": self.name(),
+        }
+
+    def name(self) -> str:
+        """File-safe name from the parameters, e.g. ``jointed_v80_gap6_tim7-hat_e3_hertz_dt62.5us``."""
+        parts = [self.scenario, f"v{self.speed_kmh:g}"]
+        if self.scenario == "jointed":
+            parts.append(f"gap{self.gap_mm:g}")
+        parts += [self.element, f"e{self.elements_per_span}", self.contact, f"dt{self.dt_us:g}us"]
+        stem = "_".join(parts)
+        return "".join(c if c.isalnum() or c in "-_." else "-" for c in stem)
+
+
+def _check(params: PanelParams) -> None:
+    if params.scenario not in SCENARIOS:
+        raise ValueError(f"scenario must be one of {', '.join(SCENARIOS)}, got {params.scenario!r}")
+    if params.element not in ELEMENT_CHOICES:
+        raise ValueError(f"element must be one of {', '.join(ELEMENT_CHOICES)}, got {params.element!r}")
+    if params.contact not in CONTACT_LAWS:
+        raise ValueError(f"contact law must be one of {', '.join(CONTACT_LAWS)}, got {params.contact!r}")
+    for field in ("speed_kmh", "gap_mm", "dt_us"):
+        v = getattr(params, field)
+        if not isinstance(v, int | float) or not math.isfinite(v):
+            raise ValueError(f"{field} must be a finite number, got {v!r}")
+    if params.speed_kmh <= 0:
+        raise ValueError(f"speed must be > 0 km/h, got {params.speed_kmh:g}")
+    n = params.elements_per_span
+    if isinstance(n, float) and n.is_integer():
+        n = int(n)
+    if not isinstance(n, int):
+        raise ValueError(f"elements per span must be an integer, got {params.elements_per_span!r}")
+
+
+def build_scenario(params: PanelParams) -> Scenario | JointScenario:
+    """The solver's scenario for ``params``; a ``ValueError`` names the bad parameter.
+
+    Continuous: :func:`solver.koro_table2`; jointed: :func:`solver.joint.jointed_table2`. The
+    scenario is named :meth:`PanelParams.name`.
+    """
+    _check(params)
+    n = int(params.elements_per_span)
+    if params.scenario == "jointed":
+        js = jointed_table2(speed_kmh=float(params.speed_kmh), gap_mm=float(params.gap_mm), elements_per_span=n,
+                            element=params.element)
+        return js.replace(base=_adjust(js.base, params))
+    return _adjust(koro_table2(elements_per_span=n, element=params.element, speed_kmh=float(params.speed_kmh)),
+                   params)
+
+
+def _adjust(sc: Scenario, params: PanelParams) -> Scenario:
+    contact = sc.contact if params.contact == sc.contact.law else (
+        Contact(law="linear", stiffness=LINEAR_CONTACT_STIFFNESS) if params.contact == "linear"
+        else koro_table2().contact)
+    disc = dataclasses.replace(sc.discretisation, dt=float(params.dt))
+    return sc.replace(contact=contact, discretisation=disc, name=params.name())
+
+
+def base_scenario(sc: Scenario | JointScenario) -> Scenario:
+    """The continuous-track part (track, wheels, run) of either kind of scenario."""
+    return sc.base if isinstance(sc, JointScenario) else sc

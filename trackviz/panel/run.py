@@ -1,0 +1,198 @@
+"""One panel run: a new Rerun recording (file + live viewer) named by its parameters.
+
+:func:`record_panel_run` builds the scenario from a :class:`~trackviz.panel.params.PanelParams`
+snapshot, runs the continuous or the jointed solver with the usual streaming contract
+(``on_chunk`` / ``cancel``), logs it with :class:`trackviz.recorder.RunLogger` and reports its
+progress through a :class:`RunRecord`. Nothing raises: a bad value is ``status="invalid"``, a solver
+or logging error ``status="failed"``, both with a one-line ``message``.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+
+from solver import Simulation
+from solver.joint import JointScenario, JointSimulation
+
+from ..entities import palette, profile_m_per_mm
+from ..recorder import (
+    DEFAULT_EXAGGERATION,
+    DEFAULT_GEOMETRY_EVERY,
+    RecordingFile,
+    RunLogger,
+    result_summary,
+    send_properties,
+    send_scenario_properties,
+)
+from ..runner import tool_properties
+from .chart import Curve, peak
+from .layout import compare_path, panel_blueprint
+from .params import PanelParams, base_scenario, build_scenario
+
+#: recorded rows per streamed chunk: the first data reaches the viewer after one chunk
+CHUNK_ROWS = {"continuous": 512, "jointed": 64}
+
+
+@dataclass
+class RunRecord:
+    """What the panel knows about run number ``number`` (updated while it runs)."""
+
+    number: int
+    params: PanelParams
+    requested_at: float  #: time.perf_counter() of the input that asked for it
+    status: str = "running"  #: running, finished, cancelled, failed, invalid
+    message: str = ""
+    path: Path | None = None  #: its .rrd (complete once status != "running")
+    recording_id: str = ""
+    n_steps: int = 0
+    steps_done: int = 0
+    curve: Curve | None = None
+    started_at: float = 0.0
+    first_data_at: float | None = None  #: first chunk flushed to the sinks (viewer, file)
+    finished_at: float | None = None
+    kept: tuple[str, ...] = ()  #: labels of the runs shown with it (compare)
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        return self.params.name()
+
+    @property
+    def label(self) -> str:
+        return f"#{self.number} {self.name}"
+
+    @property
+    def done(self) -> bool:
+        return self.status != "running"
+
+    @property
+    def progress(self) -> float:
+        return 100.0 * min(1.0, self.steps_done / self.n_steps) if self.n_steps else 0.0
+
+    @property
+    def first_data_latency(self) -> float | None:
+        """Seconds from the input to the first data in the viewer."""
+        return None if self.first_data_at is None else self.first_data_at - self.requested_at
+
+    @property
+    def run_time(self) -> float | None:
+        """Seconds from the start of the run to its end (model build, solver, logging)."""
+        return None if self.finished_at is None else self.finished_at - self.started_at
+
+    @property
+    def total_latency(self) -> float | None:
+        """Seconds from the input to the end of the run."""
+        return None if self.finished_at is None else self.finished_at - self.requested_at
+
+    def peak(self) -> tuple[float, float]:
+        return peak(self.curve) if self.curve is not None else (float("nan"), float("nan"))
+
+
+def _one_line(err: BaseException) -> str:
+    text = str(err).strip().splitlines()
+    return f"{type(err).__name__}: {text[0]}" if text else type(err).__name__
+
+
+def _log_kept(rec: rr.RecordingStream, kept: Sequence[Curve]) -> None:
+    """The kept runs' contact forces, each on its own timeline values (sim_time, wheel_x_mm)."""
+    for i, c in enumerate(kept):
+        if c.empty:
+            continue
+        path = compare_path(c.label)
+        rec.log(path, rr.SeriesLines(names=[f"{c.label} [kN]"], colors=[palette(i + 1)], widths=1.0), static=True)
+        rec.send_columns(path, indexes=[rr.TimeColumn("sim_time", duration=c.t),
+                                        rr.TimeColumn("wheel_x_mm", sequence=np.rint(c.x * 1e3).astype(np.int64))],
+                         columns=rr.Scalars.columns(scalars=c.force_kN))
+
+
+def record_panel_run(
+    record: RunRecord,
+    run_dir: Path,
+    *,
+    grpc_url: str | None,
+    cancel: threading.Event,
+    kept: Sequence[Curve] = (),
+    on_update: Callable[[RunRecord], object] | None = None,
+    exaggeration: float = DEFAULT_EXAGGERATION,
+    geometry_every: int = DEFAULT_GEOMETRY_EVERY,
+) -> RunRecord:
+    """Run ``record.params`` into ``run_dir/<number>_<name>.rrd`` (teed to ``grpc_url``); fills in ``record``.
+
+    ``on_update(record)`` is called after each streamed chunk and once at the end.
+    """
+    record.started_at = time.perf_counter()
+    notify = on_update or (lambda r: None)
+    try:
+        sc = build_scenario(record.params)
+    except ValueError as err:
+        record.status, record.message = "invalid", str(err).splitlines()[0]
+        record.finished_at = time.perf_counter()
+        notify(record)
+        return record
+    base = base_scenario(sc)
+    record.n_steps = sc.n_steps
+    record.curve = Curve(record.label, np.zeros(0), np.zeros(0), np.zeros(0))
+    record.kept = tuple(c.label for c in kept)
+    try:
+        sim = JointSimulation(sc) if isinstance(sc, JointScenario) else Simulation(sc)
+    except Exception as err:  # model assembly (singular matrix, bad combination, ...)
+        record.status, record.message = "failed", _one_line(err)
+        record.finished_at = time.perf_counter()
+        notify(record)
+        return record
+
+    record.recording_id = f"panel-{record.number:03d}-{record.name}"
+    record.path = run_dir / f"{record.number:03d}_{record.name}.rrd"
+    with RecordingFile(record.path, name=f"#{record.number} {record.name}",
+                       blueprint=panel_blueprint(base, exaggeration, compare=bool(kept)), grpc_url=grpc_url,
+                       recording_id=record.recording_id) as rf:
+        rec = rf.rec
+        props = tool_properties("panel", exaggeration, geometry_every, f"trackviz serve (run #{record.number})")
+        props["profile_m_per_mm"] = profile_m_per_mm(base.track.length)
+        props["colour_by"] = "none"
+        send_properties(rec, "trackviz", props)
+        send_properties(rec, "panel", record.params.properties())
+        send_scenario_properties(rec, base)
+        if isinstance(sc, JointScenario):
+            send_properties(rec, "scenario/joint", {k: json.dumps(v) for k, v in asdict(sc.joint).items()})
+        if kept:
+            _log_kept(rec, kept)
+        logger = RunLogger(rec, base, exaggeration=exaggeration, geometry_every=geometry_every)
+        logger.start()
+
+        def on_chunk(chunk) -> None:
+            logger.on_chunk(chunk)
+            if record.first_data_at is None:
+                try:
+                    rec.flush(timeout_sec=2.0)
+                except Exception:  # a slow viewer must not stop the run
+                    pass
+                record.first_data_at = time.perf_counter()
+            record.steps_done = int(chunk.step[-1])
+            record.curve = record.curve.append(chunk)
+            notify(record)
+
+        res = None
+        try:
+            res = sim.run(on_chunk=on_chunk, chunk_rows=CHUNK_ROWS[record.params.scenario], cancel=cancel)
+            record.status, record.message = res.status, res.message or ""
+        except Exception as err:
+            record.status, record.message = "failed", _one_line(err)
+        finally:
+            if res is not None:
+                logger.finish(res)
+                send_properties(rec, "result", result_summary(res))
+            else:
+                send_properties(rec, "result", {"status": record.status, "rows": logger.rows_logged})
+    record.finished_at = time.perf_counter()
+    record.extra.update(first_data_s=record.first_data_latency, run_time_s=record.run_time)
+    notify(record)
+    return record
