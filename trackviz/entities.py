@@ -16,7 +16,7 @@ as a label in the scene)::
     P/track/supports                    LineStrips3D: one zig-zag spring per sleeper, sleeper → ground
     P/track/ground                      Boxes3D, static
     P/track/exaggeration                Points3D, static: a label "vertical displacements × e"
-    P/track/joint/...                   reserved for the jointed track (joint bar, bolts)
+    P/track/joint/{bar,bolts,label}     jointed track only: joint bar, bolts (see trackviz.joint)
     P/wheels/<i>/body                   Cylinders3D (static) moved by Transform3D (z = R − e·u_wheel)
     P/wheels/<i>/contact_point          Points3D on the deflected rail under wheel i
     P/series/contact_force              Scalars [kN], one series per wheel
@@ -31,12 +31,12 @@ as a label in the scene)::
     P/profile/sleepers                  Points2D, static: sleeper positions on the profile
     P/profile/wheels                    Points2D: wheel positions on the profile
     P/events                            TextLog: wheel passes sleeper j, contact lost / re-established,
-                                        run start and end (later: wheel crosses the joint gap)
+                                        run start and end; jointed: wheel crosses the gap, two-point contact
     /runs/<label>/diff/contact_force    (compare only) Scalars [kN]: this run minus the finest run
 
-The jointed track will add ``P/track/joint/bar``, ``P/track/joint/bolts`` and
-``P/series/contact_force_per_rail`` (one series per wheel and rail) without changing the paths above;
-its two rails become two strips of ``P/track/rail``.
+The jointed track (:mod:`trackviz.joint`) adds ``P/track/joint/bar``, ``P/track/joint/bolts`` and
+``P/series/contact_force_per_rail`` (per wheel: upper, lower rail) without changing the paths above;
+its two rails are two strips of ``P/track/rail`` (and of the profile).
 
 Timelines: ``step`` (sequence), ``sim_time`` (duration), ``wheel_x_mm`` (sequence: x of wheel 0 in
 mm, so a user can scrub by where the wheel is). Scalars are logged at every recorded step; the 3D
