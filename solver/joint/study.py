@@ -13,7 +13,7 @@ import csv
 import math
 import os
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -140,14 +140,15 @@ def run_study(
     scenarios = list(scenarios)
     if scheduler is not None:
         try:
-            from dask.distributed import Client, as_completed
+            from dask.distributed import Client
+            from dask.distributed import as_completed as dask_completed
         except ImportError as err:  # pragma: no cover - depends on the install
             raise RuntimeError("a Dask scheduler needs `pip install distributed` (the project's dask extra)") from err
         with Client(scheduler, timeout="10s") as client:
             futures = client.map(run_case, scenarios, pure=False)
             index = {f.key: k for k, f in enumerate(futures)}
             done: list[tuple[StudyRow, Result] | None] = [None] * len(scenarios)
-            for fut in as_completed(futures):
+            for fut in dask_completed(futures):
                 done[index[fut.key]] = out = fut.result()
                 if on_done is not None:
                     on_done(out[0])
@@ -164,11 +165,13 @@ def run_study(
             engine = "inline"
         else:
             with ProcessPoolExecutor(max_workers=min(n, len(scenarios))) as ex:
-                pairs = []
-                for out in ex.map(run_case, scenarios):
-                    pairs.append(out)
+                futures = {ex.submit(run_case, sc): k for k, sc in enumerate(scenarios)}
+                slots: list[tuple[StudyRow, Result] | None] = [None] * len(scenarios)
+                for fut in as_completed(futures):  # report each case as it finishes
+                    slots[futures[fut]] = out = fut.result()
                     if on_done is not None:
                         on_done(out[0])
+                pairs = [p for p in slots if p is not None]
             engine = f"process pool ({min(n, len(scenarios))} workers)"
     return StudyResult(
         rows=[p[0] for p in pairs], results=[p[1] for p in pairs], scenarios=scenarios,
