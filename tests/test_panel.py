@@ -291,9 +291,16 @@ def test_trackviz_serve_binds_loopback_and_stops_on_sigterm(tmp_path):
     port, web, grpc = _free_port(), _free_port(), _free_port()
     exe = Path(sys.executable).parent / "trackviz"
     proc = subprocess.Popen([str(exe), "serve", "--port", str(port), "--web-port", str(web), "--grpc-port", str(grpc),
-                             "--out-dir", str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                             "--out-dir", str(tmp_path)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(proc.stderr.readline, "")), daemon=True)
+    reader.start()
     try:
+        t_end = time.monotonic() + 30
+        while not any("Ctrl-C to stop" in line for line in lines) and time.monotonic() < t_end:
+            assert proc.poll() is None, "".join(lines)
+            time.sleep(0.05)
         for p in (port, web, grpc):
             _wait_port(p)
         ss = subprocess.run(["ss", "-ltnH"], capture_output=True, text=True).stdout
@@ -306,7 +313,9 @@ def test_trackviz_serve_binds_loopback_and_stops_on_sigterm(tmp_path):
             assert resp.status == 200
     finally:
         proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=20)
+        proc.wait(timeout=20)
+        reader.join(5)
+    err = "".join(lines)
     assert proc.returncode == 0, err
     assert f"http://127.0.0.1:{port}/" in err and f"http://127.0.0.1:{web}/?url=" in err
     with socket.socket() as s:

@@ -129,7 +129,7 @@ class Panel:
                                               hint=f"keep up to {MAX_KEPT} earlier runs in the chart and the viewer")
             self.gui_save_name = g.add_text("Save as", initial_value="", hint="file name (empty: the run's name)")
             self.gui_save = g.add_button("Save current run", icon=viser.Icon.DEVICE_FLOPPY)
-            self.gui_save_status = g.add_markdown(f"Saves to `{_md(str(self.out_dir))}/<name>.rrd`")
+            self.gui_save_status = g.add_markdown(f"Saves to `{self.out_dir}/<name>.rrd`")
         with g.add_folder("Rerun viewer"):
             if self.viewer is not None and self.viewer.web_url:
                 url = self.viewer.web_url
@@ -313,7 +313,7 @@ class Panel:
     def _save_clicked(self) -> None:
         try:
             p = self.save_current(self.gui_save_name.value)
-            self.gui_save_status.content = f"saved `{_md(str(p))}` ({p.stat().st_size / 1e6:.1f} MB)"
+            self.gui_save_status.content = f"saved `{p}` ({p.stat().st_size / 1e6:.1f} MB)"
         except (ValueError, OSError) as err:
             self.gui_save_status.content = f"**not saved:** {_md(str(err))}"
 
