@@ -104,7 +104,7 @@ class EdgeGeometry:
         ra, rb = np.sqrt((self.R - a) ** 2 - self.dx2), np.sqrt((self.R - b) ** 2 - self.dx2)
         da, db = (self.R - a) + ra, (self.R - b) + rb
         q = 1.0 + self.dx2 * (1.0 + (2 * self.R - a - b) / (ra + rb)) / (da * db)
-        dq = (-q + (self.R - a) / ra * (2 * self.R - a - b) / (ra + rb)) / (ra + rb)
+        dq = (-1.0 + (self.R - a) / ra * (2 * self.R - a - b) / (ra + rb)) / (ra + rb)
         return q, dq
 
 

@@ -289,6 +289,10 @@ class Scenario:
                     f"wheels.positions: wheels closer than one sleeper span ({self.track.span:g} m) are not "
                     "supported by the moving-hat element (one hat per span); space them further apart"
                 )
+        if self.run.x_grid is not None:
+            g = np.asarray(self.run.x_grid)
+            if g.min() < 0 or g.max() > self.track.length:
+                raise ValueError(f"run.x_grid must lie on the rail: allowed [0, {self.track.length:g}] m")
         if self.run.start == "static" and self.wheels.initial_lift > 0:
             raise ValueError("wheels.initial_lift > 0 needs run.start='rest' (a lifted wheel has no static state)")
         if self.n_steps > 50_000_000:

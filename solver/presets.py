@@ -31,8 +31,12 @@ def kmh(v: float) -> float:
 
 
 def koro_table1(elements_per_span: int = 3, element: str = "tim7-hat", speed_kmh: float = 100.0) -> Scenario:
-    """Section 3, the fictitious-response study: one wheel, linear contact k_c = 2000 MN/m."""
-    n_sleepers = 45
+    """Section 3, the fictitious-response study: one wheel, linear contact k_c = 2000 MN/m.
+
+    45 sleepers up to about 130 km/h; faster runs get as many more as keep 5 spans of margin.
+    """
+    travel_spans = kmh(speed_kmh) * 5000 / 8000 / SPAN
+    n_sleepers = max(45, math.ceil(5 + travel_spans + 5) + 1)
     track = Track(
         n_sleepers=n_sleepers,
         span=SPAN,

@@ -7,7 +7,7 @@ of a symmetric suspended joint; the continuous-rail solver of issue 2 as the g -
 import numpy as np
 import pytest
 
-from solver import RunControl, Wheels, simulate
+from solver import Contact, RunControl, Wheels, simulate
 from solver.joint import Bolts, EdgeContactTable, JointBar, RailJoint, jointed_table2, simulate_joint
 from solver.joint.model import LOWER, UPPER, JointModel
 from solver.joint.stepper import JointStepper
@@ -165,6 +165,11 @@ BAD = [
     (lambda: RailJoint(height_mismatch=0.02), "joint.height_mismatch"),
     (lambda: RailJoint(dip_depth=0.002, dip_length=0.0), "joint.dip_length"),
     (lambda: jointed_table2().replace(joint=RailJoint(location="supported", position=6.3)), "joint.position"),
+    (lambda: jointed_table2().replace(base=jointed_table2().base.replace(contact=Contact(law="linear", stiffness=2e9))),
+     "contact.law"),
+    (lambda: jointed_table2().replace(joint=RailJoint(bar=JointBar(length=30.0), bolts=Bolts(offsets=(-14.0, 14.0)))),
+     "joint.bolts.offsets"),
+    (lambda: jointed_table2().replace(joint=RailJoint(bar=JointBar(length=13.0))), "joint.bar.length"),
 ]
 
 
@@ -191,3 +196,13 @@ def test_a_dipped_joint_raises_the_force_by_the_wheels_centripetal_demand():
     dipped = simulate_joint(sc.replace(joint=RailJoint(gap=0.006, dip_depth=depth, dip_length=length)))
     demand = 697.5 * c**2 * 2 * np.pi**2 * depth / length**2
     assert dipped.rail_contact_force[:, 0, LOWER].max() - flat > 0.5 * demand
+
+
+def test_rest_start_touches_a_raised_rail_without_force():
+    """From rest with no lift the wheel just touches the rail surface, raised or not: P(0) = 0."""
+    sc = jointed_table2()
+    sc = standing(sc, sc.joint_centre - 1.0, 1e-3, start="rest")
+    raised = sc.replace(base=sc.base.replace(contact=Contact(irregularity=((0.0, 20.0), (5e-5, 5e-5)))))
+    for s in (sc, raised):
+        res = simulate_joint(s)
+        assert res.contact_force[0, 0] == 0.0 and res.compression[0, 0] == pytest.approx(0.0, abs=1e-15)

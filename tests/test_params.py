@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from solver import Contact, Discretisation, RailSection, RunControl, Scenario, Track, Wheels, koro_table2
+from solver import Contact, Discretisation, RailSection, RunControl, Scenario, Track, Wheels, koro_table1, koro_table2
 
 BAD = [
     (lambda: RailSection(E=-1.0), "rail.E"),
@@ -41,6 +41,7 @@ BAD = [
     (lambda: koro_table2().replace(wheels=Wheels(positions=(3.0, 3.2))), "wheels.positions"),
     (lambda: koro_table2().replace(wheels=Wheels(initial_lift=1e-3)), "wheels.initial_lift"),
     (lambda: koro_table2().replace(run=RunControl(end_position=1.0)), "run.end_position"),
+    (lambda: koro_table2().replace(run=RunControl(x_grid=(-5.0, 1.0))), "run.x_grid"),
 ]
 
 
@@ -68,3 +69,9 @@ def test_unknown_tables_and_fields_are_rejected_by_name():
         Scenario.from_dict({**d, "vehicle": {}})
     with pytest.raises(ValueError, match=r"track: unknown field.*sleeper_count"):
         Scenario.from_dict({**d, "track": {**d["track"], "sleeper_count": 3}})
+
+
+def test_table1_preset_is_long_enough_at_any_speed():
+    for v in (50.0, 130.0, 250.0, 400.0):
+        sc = koro_table1(speed_kmh=v)
+        assert sc.wheels.positions[0] + sc.wheels.speed * sc.duration <= sc.track.sleeper_positions[-1]

@@ -40,6 +40,9 @@ class EdgeContactTable:
     """κ(s), α(s) of the modified Hertz law; s [m] from the rail edge (negative: over the gap).
 
     Linear interpolation; κ = 1, α = 3/2 beyond the last point; no contact below the first.
+    The law is P = κ k_c δ_ref^{3/2} (δ/δ_ref)^α with δ_ref the static Hertz compression of the
+    wheel, so κ is the stiffness factor at the static load: a table written for another
+    normalisation (e.g. Kataoka's, with δ in mm) gives a different law whenever α ≠ 3/2.
     """
 
     s: tuple[float, ...]
@@ -221,6 +224,19 @@ class JointScenario:
             near = np.min(np.abs(a - xj))
             if near < self.joint.gap / 2 + 1e-3:
                 raise ValueError("joint.position: a suspended joint's rail ends must not sit on a sleeper")
+        if self.base.contact.law != "hertz":
+            raise ValueError("contact.law must be 'hertz' on a jointed track (the modified Hertz law of the joint)")
+        w = self.base.wheels
+        if np.any(w.mass_array() * self.base.run.gravity + w.load_array() <= 0):
+            raise ValueError("wheels.load: a jointed track needs a positive wheel weight + load (it scales the "
+                             "modified Hertz law); allowed > 0 N")
+        bolts = xj + np.asarray(self.joint.bolts.offsets)
+        if np.any(bolts <= 0) or np.any(bolts >= self.base.track.length):
+            raise ValueError(f"joint.bolts.offsets put a bolt off the rails: allowed within "
+                             f"({-xj:g}, {self.base.track.length - xj:g}) m of the joint centre")
+        bar = self.joint.bar.length
+        if xj - bar / 2 <= 0 or xj + bar / 2 >= self.base.track.length:
+            raise ValueError(f"joint.bar.length={bar:g} m reaches beyond the rail ends")
 
     @property
     def name(self) -> str:

@@ -78,7 +78,11 @@ class JointStepper:
         if sc.run.start == "static":
             self._static_start(x)
         else:
-            self.wheel_u[:] = -sc.wheels.initial_lift
+            # just touching (or lifted) where the wheel is closest to the rail surface: δ = -lift
+            touch = np.full(len(x), -np.inf)
+            for ch in self._channels(x):
+                touch[ch.wheel] = max(touch[ch.wheel], self._kinematic_compression(ch))
+            self.wheel_u[:] = -sc.wheels.initial_lift - np.where(np.isfinite(touch), touch, 0.0)
             self.channels = self._channels(x)
             for ch in self.channels:
                 self.delta[ch.wheel, ch.rail] = self._kinematic_compression(ch)
