@@ -206,3 +206,20 @@ def test_rest_start_touches_a_raised_rail_without_force():
     for s in (sc, raised):
         res = simulate_joint(s)
         assert res.contact_force[0, 0] == 0.0 and res.compression[0, 0] == pytest.approx(0.0, abs=1e-15)
+
+
+@pytest.mark.parametrize("n_e", [3, 12])
+def test_edge_test_uses_the_true_end_slope_with_the_hat(n_e):
+    """At a free rail end the shear strain vanishes, so the slope u'(E) equals the rotation ψ(E).
+    With the wheel's hat on the end segment, u'(E) = N'(E) y + w'(E) Δu must reproduce ψ(E)."""
+    sc = jointed_table2(gap_mm=6, elements_per_span=n_e)
+    x_e = JointModel(sc).edges[UPPER]
+    st = JointStepper(JointModel(standing(sc, x_e - 0.010, 1e-3)))
+    m, part = st.model, st.model.rails[UPPER]
+    _, _, t_idx, t_val = m.edge_rows[UPPER]
+    e, xi = part.mesh.locate(np.array([x_e]))
+    phi = part.mesh.element.rotation_shape(xi, float(part.mesh.element_length[e[0]]))[0][0]
+    psi = phi @ st.y[part.mesh.elem_dofs[e[0], part.mesh.element.psi_slice]]
+    slope = t_val @ st.y[t_idx] + st._hat_slope_at_edges()[UPPER]
+    assert slope == pytest.approx(psi, rel=1e-10)
+    assert abs(t_val @ st.y[t_idx] - psi) > 0.1 * abs(psi)  # without the hat term it is 19 % off

@@ -94,6 +94,7 @@ class JointStepper:
         m = self.model
         jt, sc = m.scenario.joint, m.scenario.base
         table, R = jt.edge_table, jt.wheel_radius
+        hat_slope = self._hat_slope_at_edges()
         out = []
         for i, xw in enumerate(x):
             for r, part in enumerate(m.rails):
@@ -107,7 +108,7 @@ class JointStepper:
                 u_idx, u_val, t_idx, t_val = m.edge_rows[r]
                 off_e = float(jt.surface_offset(x_e, r == LOWER, m.centre) + sc.contact.irregularity_at(x_e))
                 s_kin = self.wheel_u[i] - u_val @ self.y[u_idx] + off_e
-                theta = t_val @ self.y[t_idx]
+                theta = t_val @ self.y[t_idx] + hat_slope[r]
                 a_dot_v = -s_pos - direction * theta * (R - s_kin)
                 if a_dot_v > 0:
                     load = PointLoad(x_e, u_idx, u_val, u_idx[:0], u_val[:0], 0.0, -1, 0.0)
@@ -122,6 +123,21 @@ class JointStepper:
                     out.append(Channel(i, r, "plane", load, 0.0, off_e, coef, float(alpha[0])))
         return out
 
+    def _hat_slope_at_edges(self) -> np.ndarray:
+        """w'(E) Δu of each rail: a hat on the segment that ends at the rail's edge tilts it too
+        (the end slope is N'(E) y + w'(E) Δu; the shear strain vanishes at a free end)."""
+        out = np.zeros(2)
+        if not getattr(self, "channels", None):
+            return out
+        for r, ld, amp in self.hat_amplitudes():
+            a, b = self.model.rails[r].mesh.segment_bounds[ld.segment]
+            x_e = self.model.edges[r]
+            if r == UPPER and abs(b - x_e) < 1e-12:
+                out[r] += -amp / (b - a - ld.x_c)
+            elif r == LOWER and abs(a - x_e) < 1e-12:
+                out[r] += amp / ld.x_c
+        return out
+
     def _kinematic_compression(self, ch: Channel) -> float:
         """δ of a channel from the current state, without the hat's series term."""
         s = self.wheel_u[ch.wheel] - tdot(ch.load, self.y) + ch.offset
@@ -129,21 +145,30 @@ class JointStepper:
 
     # ------------------------------------------------------------------ start
     def _static_start(self, x: np.ndarray) -> None:
+        """Each wheel carries its weight + load on the upper rail (ordinary contact); a channel
+        on the other rail's edge is allowed if it does not touch in that state."""
         m = self.model
-        self.channels = self._channels(x)
-        modes = {(ch.wheel, ch.mode, ch.rail) for ch in self.channels}
-        if any(mode != "normal" or r != UPPER for _, mode, r in modes) or len(self.channels) != len(x):
+        chans = self._channels(x)
+        carrying = [ch for ch in chans if ch.mode == "normal" and ch.rail == UPPER]
+        if sorted(ch.wheel for ch in carrying) != list(range(len(x))):
             raise ValueError(
                 "run.start='static' needs every wheel on the upper rail, away from the joint edge; "
                 "use run.start='rest' for a wheel at the joint"
             )
         W = m.wheel_weight
-        self.y = static_displacement(m.stiffness, [ch.load for ch in self.channels], W)
-        law = self._law(self.channels)
-        d = law.inverse_force(W)
-        for ch, di, wi in zip(self.channels, d, W, strict=True):
+        self.y = static_displacement(m.stiffness, [ch.load for ch in carrying], W)
+        d = self._law(carrying).inverse_force(W)
+        for ch, di, wi in zip(carrying, d, W, strict=True):
             self.delta[ch.wheel, ch.rail] = di
             self.wheel_u[ch.wheel] = tdot(ch.load, self.y) + ch.load.compliance * wi + di - ch.offset
+        self.channels = carrying
+        held = {(ch.wheel, ch.rail) for ch in carrying}
+        for ch in self._channels(x):  # the other rail's edge, in the static state
+            if (ch.wheel, ch.rail) not in held:
+                if self._kinematic_compression(ch) > 0:
+                    raise ValueError("run.start='static': the wheel also touches the lower rail; use run.start='rest'")
+                self.delta[ch.wheel, ch.rail] = self._kinematic_compression(ch)
+        self.channels = self._channels(x)
 
     @staticmethod
     def _law(channels: list[Channel]) -> PowerLawContact:
