@@ -355,10 +355,10 @@ def serve(
     The viewer is the ``rerun`` CLI started with ``--bind 127.0.0.1`` (``rr.serve_grpc`` /
     ``rr.serve_web_viewer`` would bind every interface). Raises :class:`trackviz.viewer.ViewerError`.
     """
-    v = Viewer.serve(web_port=web_port, grpc_port=grpc_port) if viewer else None
     old = {sig: signal.signal(sig, _raise_interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
-    panel = None
+    panel = v = None
     try:
+        v = Viewer.serve(web_port=web_port, grpc_port=grpc_port) if viewer else None
         panel = Panel(host=host, port=port, viewer=v, out_dir=out_dir)
         print(f"trackviz panel:     {panel.url}", file=sys.stderr)
         if v is not None:
