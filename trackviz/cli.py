@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import shlex
 import signal
@@ -21,6 +20,10 @@ from pathlib import Path
 from solver import Scenario
 
 from . import scenarios as S
+from .argtypes import csv_list as _csv_list
+from .argtypes import nonneg_float as _nonneg_float
+from .argtypes import positive_float as _positive_float
+from .argtypes import positive_int as _positive_int
 from .compare import CompareRun, plan, record_compare
 from .demo import CASES, PENDING, StudyPlan, output_path, shorten
 from .export import write_csv
@@ -42,46 +45,6 @@ class UsageError(Exception):
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # one line instead of usage + message
         raise UsageError(f"{self.prog}: {message}")
-
-
-def _positive_float(s: str) -> float:
-    try:
-        v = float(s)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {s!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {s!r}")
-    return v
-
-
-def _nonneg_float(s: str) -> float:
-    try:
-        v = float(s)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {s!r}") from None
-    if not (math.isfinite(v) and v >= 0):
-        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {s!r}")
-    return v
-
-
-def _positive_int(s: str) -> int:
-    try:
-        v = int(s)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {s!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {s!r}")
-    return v
-
-
-def _csv_list(conv):
-    def parse(s: str) -> list:
-        items = [x.strip() for x in s.split(",") if x.strip()]
-        if not items:
-            raise argparse.ArgumentTypeError("empty list")
-        return [conv(x) for x in items]
-
-    return parse
 
 
 def _add_scenario_args(p: argparse.ArgumentParser, discretisation: bool = True) -> None:

@@ -36,6 +36,7 @@ from solver.joint import PAPER_GAPS_MM, PAPER_SPEEDS_KMH, JointScenario, RailJoi
 from solver.joint.study import study_cases
 
 from . import scenarios as S
+from .argtypes import positive_float, positive_int
 from .blueprint import _series, _view3d
 from .entities import Paths, palette
 from .joint import LOWER, UPPER, JointRunLogger, send_joint_properties
@@ -279,26 +280,6 @@ def _float_list(low: float, low_open: bool, what: str) -> Callable[[str], list[f
     return parse
 
 
-def _int_at_least_1(s: str) -> int:
-    try:
-        v = int(s)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {s!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {s!r}")
-    return v
-
-
-def _positive(s: str) -> float:
-    try:
-        v = float(s)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {s!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {s!r}")
-    return v
-
-
 def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", nargs="?", default=None,
                    help=f"base scenario: a jointed preset ({DEFAULT_BASE}, the default) or a .toml file; a continuous "
@@ -307,22 +288,22 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
                    metavar="KMH,...", help="comma-separated speeds [km/h] (default: the paper's 50,150)")
     p.add_argument("--gaps", type=_float_list(0.0, False, "gaps"), default=list(PAPER_GAPS_MM),
                    metavar="MM,...", help="comma-separated gaps [mm] (default: the paper's 3,6,14)")
-    p.add_argument("--workers", type=_int_at_least_1, default=None, metavar="N",
+    p.add_argument("--workers", type=positive_int, default=None, metavar="N",
                    help="local worker processes (default: one per core; 1 runs in this process)")
     p.add_argument("--scheduler", default=None, metavar="ADDR",
                    help="run on a Dask cluster at this scheduler address (e.g. tcp://host:8786)")
     p.add_argument("--element", choices=("tim7-hat", "tim7", "hermite"), help="rail element formulation")
-    p.add_argument("--elements-per-span", type=_int_at_least_1, metavar="N", help="elements per sleeper span")
-    p.add_argument("--dt", type=_positive, metavar="S", help="time step [s]")
-    p.add_argument("--output-every", type=_int_at_least_1, metavar="K", help="record every K-th solver step")
+    p.add_argument("--elements-per-span", type=positive_int, metavar="N", help="elements per sleeper span")
+    p.add_argument("--dt", type=positive_float, metavar="S", help="time step [s]")
+    p.add_argument("--output-every", type=positive_int, metavar="K", help="record every K-th solver step")
     p.add_argument("--set", action="append", default=[], metavar="PART.FIELD=VALUE", dest="settings",
                    help="any scenario or joint field, e.g. --set joint.location=supported (repeatable)")
     p.add_argument("--out-dir", type=Path, default=Path("recordings"), help="output folder (default recordings/)")
     p.add_argument("--name", default="study", help="file stem of the outputs (default study)")
     p.add_argument("--no-recording", action="store_true", help="skip the .rrd (table, CSV and PNG only)")
-    p.add_argument("--geometry-every", type=_int_at_least_1, default=DEFAULT_GEOMETRY_EVERY, metavar="K",
+    p.add_argument("--geometry-every", type=positive_int, default=DEFAULT_GEOMETRY_EVERY, metavar="K",
                    help=f"log 3D geometry every K-th recorded step (default {DEFAULT_GEOMETRY_EVERY})")
-    p.add_argument("--exaggeration", type=_positive, default=DEFAULT_EXAGGERATION, metavar="X",
+    p.add_argument("--exaggeration", type=positive_float, default=DEFAULT_EXAGGERATION, metavar="X",
                    help=f"vertical exaggeration in 3D (default {DEFAULT_EXAGGERATION:g})")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress lines on stderr")
 
