@@ -86,6 +86,15 @@ class Result:
         fields = [*ROW_FIELDS, *(k for k in OPTIONAL_ROW_FIELDS if getattr(self, k) is not None)]
         return dataclasses.replace(self, **{k: getattr(self, k)[start:stop] for k in fields})
 
+    def record_wheels(self, row: int, state: object) -> None:
+        """Copy a step state's step, time and per-wheel histories into ``row``."""
+        self.step[row] = state.step
+        self.time[row] = state.time
+        self.wheel_x[row] = state.wheel_x
+        self.contact_force[row] = state.contact_force
+        self.wheel_u[row] = state.wheel_u
+        self.rail_u_under_wheel[row] = state.rail_u_under_wheel
+
     def peak(self, wheel: int = 0) -> dict[str, float]:
         """The largest contact force of a wheel, with its time and position."""
         i = int(np.argmax(self.contact_force[:, wheel]))

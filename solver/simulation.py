@@ -157,13 +157,8 @@ class Simulation:
 
     def _record(self, res: Result, row: int, st: Stepper) -> None:
         m, s = self.model, st.state
-        res.step[row] = s.step
-        res.time[row] = s.time
-        res.wheel_x[row] = s.wheel_x
-        res.contact_force[row] = s.contact_force
+        res.record_wheels(row, s)
         res.compression[row] = s.compression
-        res.wheel_u[row] = s.wheel_u
-        res.rail_u_under_wheel[row] = s.rail_u_under_wheel
         res.sleeper_u[row] = m.sleeper_displacement(st.y)
         pad_new, pad_old = m.pad_deflection(st.y), m.pad_deflection(st.y_prev)
         res.pad_force[row] = pad = m.voigt(m.k_pad, m.c_pad, pad_new, pad_old)

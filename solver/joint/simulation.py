@@ -54,14 +54,9 @@ class JointSimulation:
 
     def _record(self, res: Result, row: int, st: JointStepper) -> None:
         m, s = self.model, st.state
-        res.step[row] = s.step
-        res.time[row] = s.time
-        res.wheel_x[row] = s.wheel_x
+        res.record_wheels(row, s)
         res.rail_contact_force[row] = s.rail_force
-        res.contact_force[row] = s.contact_force
         res.compression[row] = np.nanmax(np.where(np.isfinite(s.compression), s.compression, -np.inf), axis=1)
-        res.wheel_u[row] = s.wheel_u
-        res.rail_u_under_wheel[row] = s.rail_u_under_wheel
         res.sleeper_u[row], res.pad_force[row], res.support_force[row] = m.sleeper_outputs(st.y, st.y_prev)
         hats = st.hat_amplitudes()
         for r, (sel, smp) in enumerate(m.samplers):
