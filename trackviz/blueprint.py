@@ -54,12 +54,15 @@ def _series(name: str, contents: Sequence[str] | str, legend: bool = True) -> rr
 
 
 def run_blueprint(scenario: Scenario, exaggeration: float, paths: Paths | None = None,
-                  jointed: bool = False) -> rrb.Blueprint:
-    """``jointed``: the force plot also shows the contact force on each rail (``contact_force_per_rail``)."""
+                  jointed: bool = False, extra_force: Sequence[str] = (), force_note: str = "") -> rrb.Blueprint:
+    """``jointed``: the force plot also shows the contact force on each rail (``contact_force_per_rail``);
+    ``extra_force``: more entity paths in the force plot (the panel's kept runs), ``force_note`` its title suffix."""
     P = paths or Paths()
-    force = (_series("Contact force: total and per rail [kN]",
-                     [P.series("contact_force"), P.series("contact_force_per_rail")])
-             if jointed else _series("Contact force [kN]", P.series("contact_force")))
+    if jointed:
+        force = _series("Contact force: total and per rail [kN]" + force_note,
+                        [P.series("contact_force"), P.series("contact_force_per_rail"), *extra_force])
+    else:
+        force = _series("Contact force [kN]" + force_note, [P.series("contact_force"), *extra_force])
     right = rrb.Vertical(
         force,
         _series("Wheel and rail under the wheel [mm, down +]",

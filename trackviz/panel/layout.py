@@ -7,8 +7,7 @@ import rerun.blueprint as rrb
 
 from solver import Scenario
 
-from ..blueprint import _profile_bounds, _profile_name, _series, _view3d
-from ..entities import Paths
+from ..blueprint import run_blueprint
 
 COMPARE = "/compare"
 
@@ -19,25 +18,6 @@ def compare_path(label: str) -> str:
 
 
 def panel_blueprint(scenario: Scenario, exaggeration: float, compare: bool) -> rrb.Blueprint:
-    P = Paths()
-    force = [P.series("contact_force"), *([f"{COMPARE}/**"] if compare else [])]
-    right = rrb.Vertical(
-        _series("Contact force [kN]" + (" (this run and kept runs)" if compare else ""), force),
-        _series("Wheel and rail under the wheel [mm, down +]", [P.series("wheel_u"), P.series("rail_u_under_wheel")]),
-        _series("Railpad forces [kN]", P.series("pad_force"), legend=False),
-        row_shares=[3, 2, 2],
-    )
-    bottom = rrb.Horizontal(
-        rrb.Spatial2DView(name=_profile_name(scenario, "Rail deflection profile"), origin=P.profile,
-                          visual_bounds=_profile_bounds(scenario)),
-        rrb.TextLogView(name="Events", origin=P.events),
-        column_shares=[3, 2],
-    )
-    return rrb.Blueprint(
-        rrb.Vertical(rrb.Horizontal(_view3d(P, scenario, exaggeration), right, column_shares=[3, 2]), bottom,
-                     row_shares=[3, 1]),
-        rrb.TimePanel(timeline="sim_time", state="collapsed"),
-        rrb.BlueprintPanel(state="collapsed"),
-        rrb.SelectionPanel(state="collapsed"),
-        collapse_panels=False,
-    )
+    """The run layout, with the kept runs' contact forces in the force plot when comparing."""
+    return run_blueprint(scenario, exaggeration, extra_force=[f"{COMPARE}/**"] if compare else [],
+                         force_note=" (this run and kept runs)" if compare else "")
