@@ -129,7 +129,9 @@ def test_a_step_up_to_the_lower_rail_increases_the_impact():
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason=(
     "open question: with the assumed κ/α table and joint defaults the lower rail's peak force is nearly "
-    "gap-independent (50 km/h: 74.1, 74.9, 74.6 kN for 3, 6, 14 mm), unlike the paper's Section 4"))
+    "gap-independent (50 km/h: 74.1, 74.9, 74.6 kN for 3, 6, 14 mm), unlike the paper's Section 4: the "
+    "rail ends' deflection step under the wheel (0.23 mm with 1 GN/m bolts) masks the gap's 0.06 mm dip; "
+    "with 10 GN/m bolts (step 0.1 mm) the trend appears at 50 km/h (70.8, 71.5, 76.8 kN)"))
 def test_peak_force_on_the_lower_rail_grows_with_the_gap():
     """The paper's conclusion: at a fixed speed the impact on the lower rail grows with the gap."""
     peaks = [simulate_joint(jointed_table2(speed_kmh=50, gap_mm=g)).rail_contact_force[:, 0, LOWER].max()
