@@ -222,6 +222,46 @@ def test_edge_test_uses_the_true_end_slope_with_the_hat(n_e):
     e, xi = part.mesh.locate(np.array([x_e]))
     phi = part.mesh.element.rotation_shape(xi, float(part.mesh.element_length[e[0]]))[0][0]
     psi = phi @ st.y[part.mesh.elem_dofs[e[0], part.mesh.element.psi_slice]]
-    slope = t_val @ st.y[t_idx] + st._hat_slope_at_edges()[UPPER]
+    slope = st._surface_slope(UPPER, x_e, st.hat_amplitudes())
     assert slope == pytest.approx(psi, rel=1e-10)
     assert abs(t_val @ st.y[t_idx] - psi) > 0.1 * abs(psi)  # without the hat term it is 19 % off
+
+
+def _undamped_drop(x_of_model, steps: int = 320):
+    """A standing wheel released 20 µm above the rail at x, every dashpot off: (energy drift, modes)."""
+    from solver import Track
+
+    sc = jointed_table2(gap_mm=6)
+    t = sc.base.track
+    track = Track(n_sleepers=t.n_sleepers, span=t.span, overhang=t.overhang, pad_stiffness=t.pad_stiffness,
+                  pad_damping=0.0, sleeper_mass=t.sleeper_mass, support_stiffness=t.support_stiffness,
+                  support_damping=0.0)
+    x = x_of_model(JointModel(sc))
+    sc = sc.replace(base=sc.base.replace(track=track, wheels=Wheels(positions=(x,), speed=0.0, initial_lift=2e-5),
+                                          run=RunControl(duration=steps / 16000, end_position=None, start="rest")))
+    st = JointStepper(JointModel(sc))
+    e0, drift, modes = st.energy(), 0.0, set()
+    for _ in range(steps):
+        s = st.step()
+        drift = max(drift, abs(st.energy() - e0))
+        modes.add(s.modes[0])
+    return drift, modes
+
+
+@pytest.mark.parametrize("where", ["on the rail", "over the gap"])
+def test_joint_conserves_energy_while_no_contact_changes_kind(where):
+    """Undamped, standing wheel: with ordinary + edge contact (2 mm before the edge) or two edge
+    contacts (mid-gap) the discrete energy is conserved to round-off (scale W·20 µm = 1.3 J)."""
+    pick = {"on the rail": lambda m: m.edges[UPPER] - 0.002, "over the gap": lambda m: m.centre}[where]
+    drift, modes = _undamped_drop(pick)
+    assert drift < 1e-8 * W * 2e-5
+    assert len(modes) == 1
+
+
+def test_joint_energy_drift_across_plane_edge_switches_is_small():
+    """Known inconsistency: plane contact is vertical, edge contact R - |v|; they differ by about
+    Rθ²/2 where the kind switches. Just past the edge (switching plane <-> edge) the drift stays
+    below 1 % of the scale (measured 0.6 %)."""
+    drift, modes = _undamped_drop(lambda m: m.edges[UPPER] + 0.0005)
+    assert len(modes) > 1
+    assert drift < 0.01 * W * 2e-5

@@ -94,7 +94,7 @@ class JointStepper:
         m = self.model
         jt, sc = m.scenario.joint, m.scenario.base
         table, R = jt.edge_table, jt.wheel_radius
-        hat_slope = self._hat_slope_at_edges()
+        prev_hats = self.hat_amplitudes() if getattr(self, "channels", None) else []
         out = []
         for i, xw in enumerate(x):
             for r, part in enumerate(m.rails):
@@ -108,7 +108,7 @@ class JointStepper:
                 u_idx, u_val, t_idx, t_val = m.edge_rows[r]
                 off_e = float(jt.surface_offset(x_e, r == LOWER, m.centre) + sc.contact.irregularity_at(x_e))
                 s_kin = self.wheel_u[i] - u_val @ self.y[u_idx] + off_e
-                theta = t_val @ self.y[t_idx] + hat_slope[r]
+                theta = self._surface_slope(r, x_e, prev_hats, (t_idx, t_val))
                 a_dot_v = -s_pos - direction * theta * (R - s_kin)
                 if a_dot_v > 0:
                     load = PointLoad(x_e, u_idx, u_val, u_idx[:0], u_val[:0], 0.0, -1, 0.0)
@@ -123,25 +123,31 @@ class JointStepper:
                     out.append(Channel(i, r, "plane", load, 0.0, off_e, coef, float(alpha[0])))
         return out
 
-    def _hat_slope_at_edges(self) -> np.ndarray:
-        """w'(E) Δu of each rail: a hat on the segment that ends at the rail's edge tilts it too
-        (the end slope is N'(E) y + w'(E) Δu; the shear strain vanishes at a free end)."""
-        out = np.zeros(2)
-        if not getattr(self, "channels", None):
-            return out
-        for r, ld, amp in self.hat_amplitudes():
-            a, b = self.model.rails[r].mesh.segment_bounds[ld.segment]
-            x_e = self.model.edges[r]
-            if r == UPPER and abs(b - x_e) < 1e-12:
-                out[r] += -amp / (b - a - ld.x_c)
-            elif r == LOWER and abs(a - x_e) < 1e-12:
-                out[r] += amp / ld.x_c
-        return out
+    def _surface_slope(
+        self, r: int, x: float, prev_hats: list[tuple[int, PointLoad, float]],
+        row: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> float:
+        """Rail r's slope u'(x) in the start-of-step state: N'(x) y plus the hats' w'(x) Δu (a hat
+        tilts its segment; at a free end this is the rotation ψ, the shear strain being zero there)."""
+        part = self.model.rails[r]
+        idx, val = row if row is not None else part.row(x, derivative=True)
+        slope = float(val @ self.y[idx])
+        for rr, ld, amp in prev_hats:
+            if rr != r:
+                continue
+            a, b = part.mesh.segment_bounds[ld.segment]
+            s = x - a
+            if 0.0 <= s <= ld.x_c:
+                slope += amp / ld.x_c
+            elif ld.x_c < s <= b - a:
+                slope -= amp / (b - a - ld.x_c)
+        return slope
 
     def _kinematic_compression(self, ch: Channel) -> float:
         """δ of a channel from the current state, without the hat's series term."""
         s = self.wheel_u[ch.wheel] - tdot(ch.load, self.y) + ch.offset
-        return float(EdgeGeometry(self.model.scenario.joint.wheel_radius, ch.dx).compression(np.array([s]))[0])
+        geo = EdgeGeometry(self.model.scenario.joint.wheel_radius, ch.dx)
+        return float(geo.compression(np.array([s]))[0])
 
     # ------------------------------------------------------------------ start
     def _static_start(self, x: np.ndarray) -> None:
@@ -239,6 +245,25 @@ class JointStepper:
             compression=self.delta.copy(), wheel_u=self.wheel_u.copy(), wheel_v=self.wheel_v.copy(),
             rail_u_under_wheel=under, modes=tuple(tuple(mm) for mm in modes),
         )
+
+    def energy(self) -> float:
+        """Discrete total energy (kinetic, strain with the condensed hats, contact, wheel loads);
+        conserved by the scheme for standing wheels without dashpots as long as no contact
+        changes its kind (normal/plane contact is vertical, edge contact R - |v|, MODEL.md §7–8)."""
+        m = self.model
+        y, w = self.y, self.w
+        e = 0.5 * w @ (m.mass @ w) + 0.5 * y @ (m.stiffness @ y)
+        e += float(np.sum(0.5 * m.wheel_mass * self.wheel_v**2 - m.wheel_weight * self.wheel_u))
+        if self.channels:
+            law = self._law(self.channels)
+            d = np.array([self.delta[ch.wheel, ch.rail] for ch in self.channels])
+            p = law.force(d)
+            e += float(np.sum(law.energy(d)))
+            for ch, pi in zip(self.channels, p, strict=True):
+                if ch.load.has_hat:
+                    qy = ch.load.q_val @ y[ch.load.q_idx]
+                    e += 0.5 * ch.load.compliance * (pi * pi - qy * qy)
+        return float(e)
 
     def hat_amplitudes(self) -> list[tuple[int, PointLoad, float]]:
         """(rail, load, Δu) of every active hat."""
