@@ -84,10 +84,10 @@ def continuous(n_sleepers: int, n_e: int, n_wheels: int = 1, steps: int = 1000, 
 def jointed_case():
     """>>> JOINTED SCENARIO <<< (issue 5 target: the jointed default passage at 50 km/h in < 0.5 s).
 
-    The jointed track (``solver.joint``, another engineer's) has its own stepper
-    (``JointStepper``, numpy, one step at a time); the compiled kernel does not cover it yet.
-    Returns the default jointed scenario, or None where it does not exist. When the fast path
-    covers it, time that engine here as well.
+    The jointed track (``solver.joint``) has its own stepper: ``JointSimulation(engine="fast")``
+    (the default: compiled kernel, ``solver/joint/fast.py``) and ``engine="reference"``
+    (``JointStepper``, numpy, one step at a time); both are timed. Returns the default jointed
+    scenario, or None where it does not exist.
     """
     try:
         from solver.joint import JointSimulation, jointed_table2
@@ -239,13 +239,28 @@ print(t1 - t0, t2 - t1)
 """
 
 
-def jit_times() -> tuple[float, float]:
+#: the jointed fast engine's kernel (``solver/joint/fast_kernel.py``), a 20-step run
+JOINT_JIT_SNIPPET = """
+import time
+t0 = time.perf_counter()
+from solver import RunControl
+from solver.joint import JointSimulation, jointed_table2
+sc = jointed_table2()
+sc = sc.replace(base=sc.base.replace(run=RunControl(duration=20 * sc.base.discretisation.dt, end_position=None)))
+t1 = time.perf_counter()
+JointSimulation(sc).run()
+t2 = time.perf_counter()
+print(t1 - t0, t2 - t1)
+"""
+
+
+def jit_times(snippet: str = JIT_SNIPPET) -> tuple[float, float]:
     """(cold: compile into an empty cache, warm: load the cache) seconds of a 20-step run."""
     with tempfile.TemporaryDirectory() as d:
         env = dict(os.environ, NUMBA_CACHE_DIR=d)
         res = []
         for _ in range(2):
-            p = subprocess.run([sys.executable, "-c", JIT_SNIPPET], env=env, cwd=ROOT, capture_output=True,
+            p = subprocess.run([sys.executable, "-c", snippet], env=env, cwd=ROOT, capture_output=True,
                                text=True, check=True)
             res.append(float(p.stdout.split()[1]))
     return res[0], res[1]
@@ -307,15 +322,19 @@ def main() -> int:
     else:
         sc_j, sim_cls = jc
         try:
-            res = sim_cls(sc_j).run()
+            sim_cls(sc_j).run()  # warm-up: loads (or compiles) the cached kernel
+            res = min((sim_cls(sc_j).run() for _ in range(3)), key=lambda r: r.elapsed)
+            ref = sim_cls(sc_j, engine="reference").run()
         except Exception as err:  # the jointed code is someone else's work in progress
             res = None
             print(f"{'jointed':>8}  default jointed passage could not run: {type(err).__name__}: {err}")
     if jc is not None and res is not None:
-        print(f"{'jointed':>8}  default passage {sc_j.name}: {sc_j.n_steps} steps in {res.elapsed:.2f} s "
-              f"({1e6 * res.elapsed / sc_j.n_steps:.0f} us/step, JointStepper — not on the fast path yet; "
-              f"target < 0.5 s) [{res.status}]")
-        results.append({"case": "jointed-default", "steps": sc_j.n_steps, "elapsed_s": res.elapsed})
+        print(f"{'jointed':>8}  default passage {sc_j.name}: {sc_j.n_steps} steps in {res.elapsed:.3f} s "
+              f"({1e6 * res.elapsed / sc_j.n_steps:.0f} us/step, fast engine; target < 0.5 s) [{res.status}]; "
+              f"reference JointStepper {ref.elapsed:.2f} s ({1e6 * ref.elapsed / sc_j.n_steps:.0f} us/step, "
+              f"{ref.elapsed / res.elapsed:.0f}x)")
+        results.append({"case": "jointed-default", "steps": sc_j.n_steps, "elapsed_s": res.elapsed,
+                        "reference_elapsed_s": ref.elapsed})
 
     by = {(r["sleepers"], r["el_per_span"], r["wheels"]): r for r in results if "sleepers" in r}
     print("\ntargets (issue 5 §2):")
@@ -343,13 +362,18 @@ def main() -> int:
     cold, warm = jit_times()
     print(f"\nJIT: first run with an empty numba cache {cold:.1f} s (compile), later runs {warm:.2f} s "
           "(cached kernel load + 20 steps)")
+    jit_joint = None
+    if jc is not None:
+        jit_joint = jit_times(JOINT_JIT_SNIPPET)
+        print(f"JIT, jointed kernel: first run with an empty numba cache {jit_joint[0]:.1f} s (compile), "
+              f"later runs {jit_joint[1]:.2f} s (cached kernel load + 20 steps)")
 
     dp = default_passage()
     print(f"\ndefault passage (koro_table2: 21 sleepers, 3 el/span, {dp['steps']} steps, recording every step): "
           f"fast {dp['fast_s']:.3f} s, reference {dp['reference_s']:.2f} s "
           f"({dp['reference_s'] / dp['fast_s']:.0f}x)")
     if args.json:
-        args.json.write_text(json.dumps({"cases": results, "memory": mem, "jit": [cold, warm],
+        args.json.write_text(json.dumps({"cases": results, "memory": mem, "jit": [cold, warm], "jit_joint": jit_joint,
                                          "default_passage": dp}, indent=1))
     return 0
 

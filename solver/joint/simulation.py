@@ -1,27 +1,46 @@
 """Running a jointed track: the same recording, streaming and cancellation as
-:class:`solver.Simulation`, plus the contact force on each rail and the joint bar."""
+:class:`solver.Simulation`, plus the contact force on each rail and the joint bar.
+
+``engine="fast"`` (the default) steps with the compiled kernel (``fast.py``, numba), many steps
+per call; ``engine="reference"`` uses the plain :class:`JointStepper` one step at a time. Both
+give the same histories to round-off; the fast engine checks ``cancel`` between kernel calls.
+Without numba the reference engine is used.
+"""
 
 from __future__ import annotations
 
 import dataclasses
 import time
+import warnings
 from collections.abc import Callable
 
 import numpy as np
 
 from ..result import Result
-from ..simulation import CancelToken, record_steps
+from ..simulation import ENGINES, CancelToken, fast_engine_available, finish_rows, record_steps
 from .model import JointModel
 from .params import JointScenario
 from .stepper import JointStepper
 
 
 class JointSimulation:
-    """One run of a :class:`JointScenario` (model assembled on construction)."""
+    """One run of a :class:`JointScenario` (model assembled on construction).
 
-    def __init__(self, scenario: JointScenario) -> None:
+    ``engine``: "fast" (compiled kernel, default) or "reference" (plain :class:`JointStepper`).
+    """
+
+    #: recorded rows per kernel call without an on_chunk observer (bounds the buffered states)
+    MAX_ROWS = 2048
+
+    def __init__(self, scenario: JointScenario, engine: str = "fast") -> None:
+        if engine not in ENGINES:
+            raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
+        if engine == "fast" and not fast_engine_available():  # pragma: no cover
+            warnings.warn("numba is not installed: using the reference engine", RuntimeWarning, stacklevel=2)
+            engine = "reference"
         self.scenario = scenario
         self.model = JointModel(scenario)
+        self.engine = engine  #: the engine actually used
 
     @property
     def n_steps(self) -> int:
@@ -43,6 +62,8 @@ class JointSimulation:
         res.bar_x = m.bar_grid
         res.bar_u = np.zeros((n_rows, len(m.bar_grid)))
         res.extra["joint"] = dataclasses.asdict(sc.joint) | {"centre": m.centre}
+        if self.engine == "fast":
+            return self._run_fast(res, t0, on_chunk, chunk_rows, cancel)
         st = JointStepper(m)
         res = record_steps(
             res, self.n_steps, every, st.step, lambda row: self._record(res, row, st),
@@ -50,6 +71,36 @@ class JointSimulation:
         )
         res.elapsed = time.perf_counter() - t0
         res.extra["newton_iterations"] = st.newton_iterations
+        return res
+
+    def _run_fast(
+        self, res: Result, t0: float, on_chunk: Callable[[Result], object] | None, chunk_rows: int,
+        cancel: CancelToken | None,
+    ) -> Result:
+        """``run`` with the compiled kernel: the same rows, chunks, cancellation and failures."""
+        from .fast import FastJointStepper, record_rows
+
+        m, every, n_steps = self.model, self.scenario.base.run.output_every, self.n_steps
+        fs = FastJointStepper(m)
+        self._record(res, 0, fs.reference_start)
+        row, sent = 1, 0
+        while fs.step_index < n_steps:
+            if cancel is not None and cancel.is_set():
+                res.status, res.message = "cancelled", f"cancelled at step {fs.step_index} of {n_steps}"
+                break
+            rows = self.MAX_ROWS if on_chunk is None else min(self.MAX_ROWS, chunk_rows - (row - sent))
+            target = min(n_steps, (fs.step_index // every + rows) * every)
+            rec, err = fs.advance(target - fs.step_index, every)
+            row = record_rows(m, res, row, rec)
+            if on_chunk is not None and row - sent >= chunk_rows:
+                on_chunk(res.rows(sent, row))
+                sent = row
+            if err is not None:
+                res.status, res.message = "failed", str(err)
+                break
+        res = finish_rows(res, row, sent, on_chunk)
+        res.elapsed = time.perf_counter() - t0
+        res.extra["newton_iterations"] = fs.newton_iterations
         return res
 
     def _record(self, res: Result, row: int, st: JointStepper) -> None:
@@ -68,6 +119,6 @@ class JointSimulation:
         res.bar_u[row] = m.bar_sampler.su @ m.local(m.bar, st.y)
 
 
-def simulate_joint(scenario: JointScenario, **kwargs: object) -> Result:
-    """Shorthand for ``JointSimulation(scenario).run(**kwargs)``."""
-    return JointSimulation(scenario).run(**kwargs)  # type: ignore[arg-type]
+def simulate_joint(scenario: JointScenario, engine: str = "fast", **kwargs: object) -> Result:
+    """Shorthand for ``JointSimulation(scenario, engine).run(**kwargs)``."""
+    return JointSimulation(scenario, engine).run(**kwargs)  # type: ignore[arg-type]

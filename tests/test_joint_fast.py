@@ -1,0 +1,139 @@
+"""Jointed track, fast engine (issue 5): the compiled kernel gives the reference JointStepper's histories.
+
+Every Result field (incl. the per-rail contact force and the joint bar) agrees to 1e-9 of the
+field's scale; the NaN/-inf pattern of the compression is the same; streaming, ``output_every``
+and cancellation behave as with the reference engine.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+
+import numpy as np
+import pytest
+
+from solver import Result, RunControl, Wheels
+from solver.joint import JointScenario, JointSimulation, RailJoint, jointed_table2
+from solver.joint import fast_kernel as FK
+from solver.joint.fast import FastJointStepper
+from solver.joint.model import JointModel
+from solver.result import ROW_FIELDS
+
+FIELDS = (*ROW_FIELDS, "rail_contact_force", "bar_u")
+RTOL = 1e-9
+
+
+def short(sc: JointScenario, before: float, after: float, **run) -> JointScenario:
+    xj = sc.joint_centre
+    b = sc.base
+    return sc.replace(base=b.replace(wheels=dataclasses.replace(b.wheels, positions=(xj - before,)),
+                                     run=RunControl(end_position=xj + after, **run)))
+
+
+def default() -> JointScenario:
+    return jointed_table2()
+
+
+def fast_150_14() -> JointScenario:
+    return jointed_table2(speed_kmh=150.0, gap_mm=14.0)
+
+
+def supported() -> JointScenario:
+    sc = jointed_table2(gap_mm=6.0).replace(joint=RailJoint(gap=0.006, location="supported"))
+    return short(sc, 0.6, 0.6)
+
+
+def rest_over_gap() -> JointScenario:
+    sc = jointed_table2(speed_kmh=80.0, gap_mm=10.0)
+    xj = sc.joint_centre
+    return sc.replace(base=sc.base.replace(
+        wheels=Wheels(positions=(xj - 0.002,), speed=80.0 / 3.6, mass=697.5, load=56_050.0),
+        run=RunControl(duration=0.01, end_position=None, start="rest")))
+
+
+def step_up() -> JointScenario:
+    sc = jointed_table2().replace(joint=RailJoint(gap=0.006, height_mismatch=1e-3, dip_depth=3e-4, dip_length=0.4))
+    return short(sc, 0.5, 0.5)
+
+
+def gap_zero() -> JointScenario:
+    return short(jointed_table2(gap_mm=0.0).replace(joint=RailJoint(gap=0.0)), 0.5, 0.5)
+
+
+def two_wheels() -> JointScenario:
+    sc = jointed_table2(speed_kmh=100.0)
+    xj = sc.joint_centre
+    return sc.replace(base=sc.base.replace(
+        wheels=Wheels(positions=(xj - 0.3, xj - 1.1), speed=100 / 3.6, mass=697.5, load=56_050.0),
+        run=RunControl(end_position=xj + 0.4)))
+
+
+CASES = {f.__name__: f for f in (default, fast_150_14, supported, rest_over_gap, step_up, gap_zero, two_wheels)}
+
+
+def assert_same(fast: Result, ref: Result) -> None:
+    assert fast.status == ref.status and fast.n_rows == ref.n_rows
+    for name in FIELDS:
+        a, b = np.asarray(getattr(fast, name)), np.asarray(getattr(ref, name))
+        assert a.shape == b.shape, name
+        fin = np.isfinite(b)
+        assert np.array_equal(np.isfinite(a), fin), name
+        assert np.array_equal(a[~fin], b[~fin]), name
+        scale = float(np.max(np.abs(b[fin]), initial=0.0)) or 1.0
+        err = float(np.max(np.abs(a[fin] - b[fin]), initial=0.0))
+        assert err <= RTOL * scale, f"{name}: max difference {err:.3g} vs scale {scale:.3g}"
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_fast_engine_matches_reference(case):
+    sc = CASES[case]()
+    fast = JointSimulation(sc).run()
+    ref = JointSimulation(sc, engine="reference").run()
+    assert fast.status == "finished", fast.message
+    assert_same(fast, ref)
+    assert abs(fast.extra["newton_iterations"] - ref.extra["newton_iterations"]) <= 0.01 * ref.extra[
+        "newton_iterations"] + 5
+
+
+def test_cases_exercise_every_contact_kind():
+    """The compared passages hold two-point contact and all three channel kinds (here the step-up joint)."""
+    sc = step_up()
+    fs = FastJointStepper(JointModel(sc))
+    rec, err = fs.advance(sc.n_steps, 1)
+    assert err is None
+    kinds = set(np.unique(rec["mode"]).tolist())
+    assert {FK.MODE_NORMAL, FK.MODE_EDGE, FK.MODE_PLANE} <= kinds
+    f = rec["force"][:, 0]
+    assert np.any((f[:, 0] > 0) & (f[:, 1] > 0))
+
+
+def test_default_engine_is_fast():
+    assert JointSimulation(default()).engine == "fast"
+    with pytest.raises(ValueError, match="engine"):
+        JointSimulation(default(), engine="gpu")
+
+
+def test_streaming_and_output_every():
+    sc = short(fast_150_14(), 0.3, 0.3, output_every=3)
+    chunks: list[Result] = []
+    fast = JointSimulation(sc).run(on_chunk=chunks.append, chunk_rows=17)
+    ref = JointSimulation(sc, engine="reference").run()
+    assert_same(fast, ref)
+    assert all(c.n_rows == 17 for c in chunks[:-1])
+    glued = np.concatenate([c.rail_contact_force for c in chunks])
+    assert np.array_equal(glued, fast.rail_contact_force)
+    assert np.array_equal(np.concatenate([c.step for c in chunks]), ref.step)
+
+
+def test_cancel_returns_the_rows_so_far():
+    ev = threading.Event()
+    sc = short(fast_150_14(), 0.3, 0.3)
+
+    def stop(chunk: Result) -> None:
+        ev.set()
+
+    res = JointSimulation(sc).run(on_chunk=stop, chunk_rows=50, cancel=ev)
+    assert res.status == "cancelled"
+    assert res.n_rows == 50
+    assert res.message == f"cancelled at step 49 of {sc.n_steps}"
