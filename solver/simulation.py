@@ -131,26 +131,19 @@ class Simulation:
         model, every, n_steps = self.model, self.scenario.run.output_every, self.n_steps
         fs = FastStepper(model)
         self._record(res, 0, fs.reference_start)
-        row, sent = 1, 0
         n = model.mesh.n_dof
+
+        def advance(k: int, row: int) -> tuple[int, Exception | None]:
+            ch = fs.advance(k, every=every, record_y=True)
+            return record_chunk(model, res, row, ch), ch.error
+
         # steps per kernel call: a few ms of work, and rail states buffered for at most ~16 MB
-        max_steps = max(1, FastStepper.CALL_WORK // max(n, 1))
-        max_rows = max(1, FastStepper.BUFFER_VALUES // max(n, 1))
-        while fs.step_index < n_steps:
-            if cancel is not None and cancel.is_set():
-                res.status, res.message = "cancelled", f"cancelled at step {fs.step_index} of {n_steps}"
-                break
-            rows = max_rows if on_chunk is None else min(max_rows, chunk_rows - (row - sent))
-            target = min(n_steps, (fs.step_index // every + rows) * every, fs.step_index + max_steps)
-            ch = fs.advance(target - fs.step_index, every=every, record_y=True)
-            row = record_chunk(model, res, row, ch)
-            if on_chunk is not None and row - sent >= chunk_rows:
-                on_chunk(res.rows(sent, row))
-                sent = row
-            if ch.error is not None:
-                res.status, res.message = "failed", str(ch.error)
-                break
-        res = finish_rows(res, row, sent, on_chunk)
+        res = record_chunked(
+            res, n_steps, every, lambda: fs.step_index, advance,
+            max_rows=max(1, FastStepper.BUFFER_VALUES // max(n, 1)),
+            max_steps=max(1, FastStepper.CALL_WORK // max(n, 1)),
+            on_chunk=on_chunk, chunk_rows=chunk_rows, cancel=cancel,
+        )
         res.elapsed = time.perf_counter() - t0
         res.extra["newton_iterations"] = fs.newton_iterations
         return res
@@ -216,3 +209,37 @@ def finish_rows(res: Result, row: int, sent: int, on_chunk: Callable[[Result], o
     if on_chunk is not None and row > sent:
         on_chunk(res.rows(sent, row))
     return res
+
+
+def record_chunked(
+    res: Result,
+    n_steps: int,
+    every: int,
+    step_index: Callable[[], int],
+    advance: Callable[[int, int], tuple[int, Exception | None]],
+    *,
+    max_rows: int,
+    max_steps: int,
+    on_chunk: Callable[[Result], object] | None,
+    chunk_rows: int,
+    cancel: CancelToken | None,
+) -> Result:
+    """The compiled engines' loop (row 0 already recorded): ``advance(k, row)`` takes k steps,
+    records their rows from ``row`` on and returns the next row and an error or None; blocks of
+    ``chunk_rows`` rows go to ``on_chunk``; ``cancel`` is checked between calls."""
+    row, sent = 1, 0
+    while step_index() < n_steps:
+        i = step_index()
+        if cancel is not None and cancel.is_set():
+            res.status, res.message = "cancelled", f"cancelled at step {i} of {n_steps}"
+            break
+        rows = max_rows if on_chunk is None else min(max_rows, chunk_rows - (row - sent))
+        target = min(n_steps, (i // every + rows) * every, i + max_steps)
+        row, err = advance(target - i, row)
+        if on_chunk is not None and row - sent >= chunk_rows:
+            on_chunk(res.rows(sent, row))
+            sent = row
+        if err is not None:
+            res.status, res.message = "failed", str(err)
+            break
+    return finish_rows(res, row, sent, on_chunk)

@@ -17,7 +17,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..result import Result
-from ..simulation import ENGINES, CancelToken, fast_engine_available, finish_rows, record_steps
+from ..simulation import ENGINES, CancelToken, fast_engine_available, record_chunked, record_steps
 from .model import JointModel
 from .params import JointScenario
 from .stepper import JointStepper
@@ -83,22 +83,15 @@ class JointSimulation:
         m, every, n_steps = self.model, self.scenario.base.run.output_every, self.n_steps
         fs = FastJointStepper(m)
         self._record(res, 0, fs.reference_start)
-        row, sent = 1, 0
-        while fs.step_index < n_steps:
-            if cancel is not None and cancel.is_set():
-                res.status, res.message = "cancelled", f"cancelled at step {fs.step_index} of {n_steps}"
-                break
-            rows = self.MAX_ROWS if on_chunk is None else min(self.MAX_ROWS, chunk_rows - (row - sent))
-            target = min(n_steps, (fs.step_index // every + rows) * every)
-            rec, err = fs.advance(target - fs.step_index, every)
-            row = record_rows(m, res, row, rec)
-            if on_chunk is not None and row - sent >= chunk_rows:
-                on_chunk(res.rows(sent, row))
-                sent = row
-            if err is not None:
-                res.status, res.message = "failed", str(err)
-                break
-        res = finish_rows(res, row, sent, on_chunk)
+
+        def advance(k: int, row: int) -> tuple[int, Exception | None]:
+            rec, err = fs.advance(k, every)
+            return record_rows(m, res, row, rec), err
+
+        res = record_chunked(
+            res, n_steps, every, lambda: fs.step_index, advance, max_rows=self.MAX_ROWS, max_steps=n_steps,
+            on_chunk=on_chunk, chunk_rows=chunk_rows, cancel=cancel,
+        )
         res.elapsed = time.perf_counter() - t0
         res.extra["newton_iterations"] = fs.newton_iterations
         return res
