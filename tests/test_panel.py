@@ -257,7 +257,9 @@ def test_jointed_run(panel):
     r = panel.runs[-1]
     assert r.status == "finished" and r.name == "jointed_v150_gap3_tim7-hat_e3_hertz_dt62.5us"
     props = properties(r.path)
-    assert props["panel"]["gap_mm"] == 3.0 and json.loads(props["scenario/joint"]["gap"]) == pytest.approx(3e-3)
+    assert props["panel"]["gap_mm"] == 3.0 and props["joint"]["gap_mm"] == pytest.approx(3.0)
+    paths = entity_paths(r.path)  # the joint's own entities, as for `trackviz run`
+    assert "/track/joint/bar" in paths and "/series/contact_force_per_rail" in paths
 
 
 def test_chart_data_resamples_runs_onto_one_grid():

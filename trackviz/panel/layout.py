@@ -17,7 +17,7 @@ def compare_path(label: str) -> str:
     return f"{COMPARE}/{safe}/contact_force"
 
 
-def panel_blueprint(scenario: Scenario, exaggeration: float, compare: bool) -> rrb.Blueprint:
+def panel_blueprint(scenario: Scenario, exaggeration: float, compare: bool, jointed: bool = False) -> rrb.Blueprint:
     """The run layout, with the kept runs' contact forces in the force plot when comparing."""
-    return run_blueprint(scenario, exaggeration, extra_force=[f"{COMPARE}/**"] if compare else [],
+    return run_blueprint(scenario, exaggeration, jointed=jointed, extra_force=[f"{COMPARE}/**"] if compare else [],
                          force_note=" (this run and kept runs)" if compare else "")

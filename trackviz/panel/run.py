@@ -2,18 +2,18 @@
 
 :func:`record_panel_run` builds the scenario from a :class:`~trackviz.panel.params.PanelParams`
 snapshot, runs the continuous or the jointed solver with the usual streaming contract
-(``on_chunk`` / ``cancel``), logs it with :class:`trackviz.recorder.RunLogger` and reports its
+(``on_chunk`` / ``cancel``), logs it with :class:`trackviz.recorder.RunLogger` (the joint's
+:class:`trackviz.joint.JointRunLogger` for a jointed track) and reports its
 progress through a :class:`RunRecord`. Nothing raises: a bad value is ``status="invalid"``, a solver
 or logging error ``status="failed"``, both with a one-line ``message``.
 """
 
 from __future__ import annotations
 
-import json
 import threading
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +23,7 @@ from solver import Simulation
 from solver.joint import JointScenario, JointSimulation
 
 from ..entities import palette, profile_m_per_mm
+from ..joint import JointRunLogger, send_joint_properties
 from ..recorder import (
     DEFAULT_EXAGGERATION,
     DEFAULT_GEOMETRY_EVERY,
@@ -152,7 +153,8 @@ def record_panel_run(
     record.recording_id = f"panel-{record.number:03d}-{record.name}"
     record.path = run_dir / f"{record.number:03d}_{record.name}.rrd"
     with RecordingFile(record.path, name=f"#{record.number} {record.name}",
-                       blueprint=panel_blueprint(base, exaggeration, compare=bool(kept)), grpc_url=grpc_url,
+                       blueprint=panel_blueprint(base, exaggeration, compare=bool(kept),
+                                                 jointed=isinstance(sc, JointScenario)), grpc_url=grpc_url,
                        recording_id=record.recording_id) as rf:
         rec = rf.rec
         props = tool_properties("panel", exaggeration, geometry_every, f"trackviz serve (run #{record.number})")
@@ -161,11 +163,13 @@ def record_panel_run(
         send_properties(rec, "trackviz", props)
         send_properties(rec, "panel", record.params.properties())
         send_scenario_properties(rec, base)
-        if isinstance(sc, JointScenario):
-            send_properties(rec, "scenario/joint", {k: json.dumps(v) for k, v in asdict(sc.joint).items()})
+        jointed = isinstance(sc, JointScenario)
+        if jointed:
+            send_joint_properties(rec, sc)
         if kept:
             _log_kept(rec, kept)
-        logger = RunLogger(rec, base, exaggeration=exaggeration, geometry_every=geometry_every)
+        logger = (JointRunLogger(rec, sc, exaggeration=exaggeration, geometry_every=geometry_every) if jointed
+                  else RunLogger(rec, base, exaggeration=exaggeration, geometry_every=geometry_every))
         logger.start()
 
         def on_chunk(chunk) -> None:
