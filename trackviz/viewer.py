@@ -73,7 +73,7 @@ class Viewer:
         try:
             _wait_for_port(grpc_port, proc)
             _wait_for_port(web_port, proc)
-        except ViewerError:
+        except BaseException:  # also Ctrl-C / SIGTERM during the wait: never leave the viewer behind
             cls(proc, grpc, None).stop()
             raise
         return cls(proc, grpc, f"http://127.0.0.1:{web_port}/?url={quote(grpc, safe='')}")
@@ -87,7 +87,11 @@ class Viewer:
             return cls(None, grpc, None)  # type: ignore[arg-type]
         proc = subprocess.Popen([rerun_executable(), "--port", str(grpc_port)], stdin=subprocess.DEVNULL,
                                 start_new_session=True)
-        _wait_for_port(grpc_port, proc)
+        try:
+            _wait_for_port(grpc_port, proc)
+        except BaseException:
+            cls(proc, grpc, None).stop()
+            raise
         return cls(proc, grpc, None)
 
     def wait(self) -> None:
