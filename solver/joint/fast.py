@@ -14,7 +14,6 @@ from types import SimpleNamespace
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.linalg import lapack
 
 from ..fast_stepper import FastStepper
 from ..result import Result
@@ -86,10 +85,6 @@ class FastJointStepper:
         for k in range(b):
             up[: n - 1 - k, k] = cb[b - 1 - k, 1 + k:]
         self.up = up
-        inv, info = lapack.dpbtrs(cb, np.eye(n, order="F"), lower=0)
-        if info != 0:  # pragma: no cover
-            raise ValueError(f"dpbtrs failed with info={info}")
-        self.ainv = np.ascontiguousarray(inv.T)  # row d = column d of A0⁻¹
         self.e_x = np.array(m.edges, dtype=float)
         self.e_dir = np.array([1.0, -1.0])
         self.e_off = np.array([
@@ -191,7 +186,7 @@ class FastJointStepper:
             pv = self._precompute(steps)
             k_done, status, n_rows, info, value = FK.run_joint(
                 kk, self.step_index, every, self.dt, self.R,
-                *self.k_csr, *self.m_csr, self.lo, self.up, self.dinv, self.ainv,
+                *self.k_csr, *self.m_csr, self.lo, self.up, self.dinv,
                 self.e_x, self.e_dir, self.e_off, self.e_idx, self.e_uval, self.e_tval, self.mb, self.wt,
                 *pv,
                 self.y, self.w, self.y_prev, self.wheel_u, self.wheel_v, self.delta,

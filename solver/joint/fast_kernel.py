@@ -4,7 +4,7 @@ Same arithmetic as ``solver/joint/stepper.py`` + ``solver/step_algebra.py`` + ``
 (``PowerLawContact`` with ``EdgeGeometry``). The state-independent parts of the channel
 construction (κ, α, coefficients, normal-contact loads with their hats, surface offsets) come
 precomputed per step from ``fast.py``; the edge test, the surface slope, the condensed increment
-(banded solve of the right-hand side, A0⁻¹ columns from a dense inverse for the load columns,
+(banded solves of the right-hand side and of each load column,
 Woodbury for the hats) and the contact Newton run here. Channel slot c = 2 wheel + rail keeps
 the reference's channel order.
 """
@@ -185,7 +185,7 @@ def _csr_mv(indptr, indices, vals, v, out):
 @njit(cache=True)
 def run_joint(
     n_steps, step0, every, dt, R,
-    k_ptr, k_ind, k_val, m_ptr, m_ind, m_val, lo, up, dinv, ainv,
+    k_ptr, k_ind, k_val, m_ptr, m_ind, m_val, lo, up, dinv,
     e_x, e_dir, e_off, e_idx, e_uval, e_tval,
     mb, wt,
     pv_valid, pv_spos, pv_coef, pv_alpha, pv_x, pv_idx, pv_nval, pv_qval, pv_cmpl, pv_sa, pv_sb, pv_xc, pv_off,
@@ -204,6 +204,8 @@ def run_joint(
     tmp = np.empty(n)
     z0 = np.empty(n)
     yd = np.empty(n)
+    vin = np.zeros(n)  # a load column, scattered, for its banded solve
+    vout = np.empty(n)
     hp_r = np.empty(ns, dtype=np.int64)
     hp_a, hp_b, hp_xc, hp_amp = np.empty(ns), np.empty(ns), np.empty(ns), np.empty(ns)
     cl = np.empty(ns, dtype=np.int64)  # active slots of this step, in order
@@ -319,27 +321,25 @@ def run_joint(
                 nh += 1
         band_solve(lo, up, dinv, rhs, z0)
         # columns: 0 .. m-1 loads (A0⁻¹ N), m .. m+nh-1 hats (A0⁻¹ q)
-        for a in range(m + nh):
-            for j in range(n):
-                zc[j, a] = 0.0
-        for a in range(m):
+        for a in range(m):  # A0⁻¹ N and A0⁻¹ q by banded solves (no dense inverse)
             c = cl[a]
             for q in range(L):
-                v = s_nval[c, q]
-                if v != 0.0:
-                    col = ainv[s_nidx[c, q]]
-                    for j in range(n):
-                        zc[j, a] += v * col[j]
+                vin[s_nidx[c, q]] += s_nval[c, q]
+            band_solve(lo, up, dinv, vin, vout)
+            for q in range(L):
+                vin[s_nidx[c, q]] = 0.0
+            for j in range(n):
+                zc[j, a] = vout[j]
             if hat_col[a] >= 0:
                 h = m + hat_col[a]
                 for q in range(L):
-                    v = s_qval[c, q]
-                    if v != 0.0:
-                        col = ainv[s_qidx[c, q]]
-                        for j in range(n):
-                            zc[j, h] += v * col[j]
+                    vin[s_qidx[c, q]] += s_qval[c, q]
+                band_solve(lo, up, dinv, vin, vout)
+                for q in range(L):
+                    vin[s_qidx[c, q]] = 0.0
                 for j in range(n):
-                    zc[j, a] -= s_cmpl[c] * zc[j, h]
+                    zc[j, h] = vout[j]
+                    zc[j, a] -= s_cmpl[c] * vout[j]
         if nh:
             cap = np.empty((nh, nh))
             qu = np.empty((nh, 1 + m))
