@@ -356,24 +356,13 @@ class FastStepper:
                 if status == K.MISS:
                     self._load_span(int(info), ld.span[off])
                     continue
-                err = self._error(status, info, value)
+                err = kernel_error(status, info, value)
                 break
         return Chunk(
             steps=rec_steps[:rows], wheel_x=xs[:rows], wrec=wrec[:rows], span=spans[:rows], x_c=xcs[:rows],
             has_hat=hats[:rows], y=ybuf[:rows] if record_y else None, y_prev=ypbuf[:rows] if record_y else None,
             error=err,
         )
-
-    @staticmethod
-    def _error(status: int, step: int, value: float) -> Exception:
-        if status == K.NEWTON_FAIL:
-            return ContactSolveError(
-                f"contact Newton iteration did not converge at step {step} "
-                f"(residual {value:.3g} m); try a smaller discretisation.dt"
-            )
-        if status == K.NONFINITE:
-            return FloatingPointError(f"non-finite rail state at step {step}")
-        return np.linalg.LinAlgError(f"singular matrix at step {step}")
 
     def step(self) -> StepState:
         """One step (slow per step: use :meth:`advance` for many); raises on failure."""
@@ -475,3 +464,15 @@ def record_chunk(model: TrackModel, res: Result, row: int, ch: Chunk) -> int:
     res.rail_u[sl] = u
     res.rail_psi[sl] = np.asarray(samp.spsi @ yt).T
     return row + nr
+
+
+def kernel_error(status: int, step: int, value: float) -> Exception:
+    """The exception of a compiled engine's failure status (the reference steppers raise the same)."""
+    if status == K.NEWTON_FAIL:
+        return ContactSolveError(
+            f"contact Newton iteration did not converge at step {step} "
+            f"(residual {value:.3g} m); try a smaller discretisation.dt"
+        )
+    if status == K.NONFINITE:
+        return FloatingPointError(f"non-finite state at step {step}")
+    return np.linalg.LinAlgError(f"singular matrix at step {step}")

@@ -139,7 +139,7 @@ class Stepper:
 
         y_new = y + dy0 + half * (zt @ pbar)
         if not np.all(np.isfinite(y_new)):
-            raise FloatingPointError(f"non-finite rail state at step {self.step_index + 1}")
+            raise FloatingPointError(f"non-finite state at step {self.step_index + 1}")
         self.w = 2.0 * (y_new - y) / dt - w
         self.y_prev, self.y = y, y_new
         acc = (W - pbar) / mb

@@ -15,9 +15,8 @@ from types import SimpleNamespace
 import numpy as np
 import scipy.sparse as sp
 
-from ..fast_stepper import FastStepper
+from ..fast_stepper import FastStepper, kernel_error
 from ..result import Result
-from ..stepper import ContactSolveError
 from . import fast_kernel as FK
 from .model import LOWER, UPPER, JointModel
 from .stepper import JointStepper
@@ -203,20 +202,9 @@ class FastJointStepper:
             done += k_done
             self.step_index += k_done
             if status != FK.OK:
-                err = self._error(status, info, value)
+                err = kernel_error(status, info, value)
                 break
         return {k: v[:rows] for k, v in rec.items()}, err
-
-    @staticmethod
-    def _error(status: int, step: int, value: float) -> Exception:
-        if status == FK.NEWTON_FAIL:
-            return ContactSolveError(
-                f"contact Newton iteration did not converge at step {step} "
-                f"(residual {value:.3g} m); try a smaller discretisation.dt"
-            )
-        if status == FK.NONFINITE:
-            return FloatingPointError(f"non-finite state at step {step}")
-        return np.linalg.LinAlgError(f"singular matrix at step {step}")
 
 
 def sleeper_outputs_rows(m: JointModel, y: np.ndarray, y_prev: np.ndarray) -> tuple[np.ndarray, ...]:

@@ -16,13 +16,8 @@ import math
 import numpy as np
 from numba import njit
 
-from ..kernel import band_solve, small_solve
+from ..kernel import NEWTON_FAIL, NEWTON_MAX_ITER, NONFINITE, OK, SINGULAR, band_solve, small_solve
 
-OK = 0
-NEWTON_FAIL = 2
-NONFINITE = 3
-SINGULAR = 4
-NEWTON_MAX_ITER = 60
 _EPS = float(np.finfo(np.float64).eps)
 MODE_NONE, MODE_NORMAL, MODE_EDGE, MODE_PLANE = 0, 1, 2, 3
 
