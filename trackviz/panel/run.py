@@ -72,7 +72,8 @@ class RunRecord:
 
     @property
     def done(self) -> bool:
-        return self.status != "running"
+        """The run has ended and its recording is complete under its final name (footer written)."""
+        return self.finished_at is not None
 
     @property
     def progress(self) -> float:
