@@ -178,6 +178,16 @@ def _csr_mv(indptr, indices, vals, v, out):
 
 
 @njit(cache=True)
+def _solve_column(lo, up, dinv, idx, val, scratch, out):
+    """out = A0⁻¹ v for the sparse v = Σ val e_idx (``scratch`` is all zeros before and after)."""
+    for q in range(idx.size):
+        scratch[idx[q]] += val[q]
+    band_solve(lo, up, dinv, scratch, out)
+    for q in range(idx.size):
+        scratch[idx[q]] = 0.0
+
+
+@njit(cache=True)
 def run_joint(
     n_steps, step0, every, dt, R,
     k_ptr, k_ind, k_val, m_ptr, m_ind, m_val, lo, up, dinv,
@@ -200,7 +210,6 @@ def run_joint(
     z0 = np.empty(n)
     yd = np.empty(n)
     vin = np.zeros(n)  # a load column, scattered, for its banded solve
-    vout = np.empty(n)
     hp_r = np.empty(ns, dtype=np.int64)
     hp_a, hp_b, hp_xc, hp_amp = np.empty(ns), np.empty(ns), np.empty(ns), np.empty(ns)
     cl = np.empty(ns, dtype=np.int64)  # active slots of this step, in order
@@ -318,23 +327,12 @@ def run_joint(
         # columns: 0 .. m-1 loads (A0⁻¹ N), m .. m+nh-1 hats (A0⁻¹ q)
         for a in range(m):  # A0⁻¹ N and A0⁻¹ q by banded solves (no dense inverse)
             c = cl[a]
-            for q in range(L):
-                vin[s_nidx[c, q]] += s_nval[c, q]
-            band_solve(lo, up, dinv, vin, vout)
-            for q in range(L):
-                vin[s_nidx[c, q]] = 0.0
-            for j in range(n):
-                zc[j, a] = vout[j]
+            _solve_column(lo, up, dinv, s_nidx[c], s_nval[c], vin, zc[:, a])
             if hat_col[a] >= 0:
                 h = m + hat_col[a]
-                for q in range(L):
-                    vin[s_qidx[c, q]] += s_qval[c, q]
-                band_solve(lo, up, dinv, vin, vout)
-                for q in range(L):
-                    vin[s_qidx[c, q]] = 0.0
+                _solve_column(lo, up, dinv, s_qidx[c], s_qval[c], vin, zc[:, h])
                 for j in range(n):
-                    zc[j, h] = vout[j]
-                    zc[j, a] -= s_cmpl[c] * vout[j]
+                    zc[j, a] -= s_cmpl[c] * zc[j, h]
         if nh:
             cap = np.empty((nh, nh))
             qu = np.empty((nh, 1 + m))
