@@ -26,10 +26,10 @@ class BandedCholesky:
             raise np.linalg.LinAlgError(
                 f"matrix is not positive definite (LAPACK dpbtrf info={info}): is the track supported?"
             )
-        self._cb = cb
+        self.factor = cb  #: LAPACK upper band factor: factor[b + i - j, j] = U[i, j]
 
     def solve(self, b: np.ndarray) -> np.ndarray:
-        x, info = lapack.dpbtrs(self._cb, b, lower=0)
+        x, info = lapack.dpbtrs(self.factor, b, lower=0)
         if info != 0:  # pragma: no cover - only on malformed input
             raise ValueError(f"dpbtrs failed with info={info}")
         return x

@@ -1,4 +1,21 @@
-"""A scenario turned into numbers: mesh, constant matrices, factorised step matrix, sampling."""
+"""The one track model (docs/model.md §10): beams, Voigt couplings, hat segments, rail edges.
+
+A scenario becomes one or more Timoshenko beams, each its own DOF block of one global vector:
+
+* a continuous track (:class:`~solver.params.Scenario`) is one rail;
+* a jointed track (:class:`~solver.joint.JointScenario`) is ``[upper rail | joint sleeper (a
+  supported joint only) | joint bar | lower rail]``, numbered in that order to keep the band
+  narrow. The upper rail (the one the wheel leaves) ends at x_J - g/2, the lower one starts at
+  x_J + g/2.
+
+Every elastic link is a two-node Voigt unit k, η on a sparse row v of the state (its
+deflection is v·y; the other end is a DOF or the ground): railpads, sleeper supports, tie
+springs between a rail and the joint bar, and the half pads of a supported joint. Its stiffness
+and damping enter K and C as k v vᵀ and η v vᵀ; its step force is :func:`voigt`. Tie springs
+sit at nodes of both meshes; on the rails they end the hat segments (docs/model.md §8).
+
+Each rail end at a joint is an *edge*: the wheel may touch it (``solver/channels.py``).
+"""
 
 from __future__ import annotations
 
@@ -7,120 +24,371 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from .assembly import TrackMatrices, assemble_track
+from .assembly import assemble_rail
 from .banded import BandedCholesky
-from .contact import ContactLaw, make_contact_law
-from .hat import HatBuilder, PointLoad
-from .mesh import RailMesh, build_mesh
-from .params import Scenario
+from .contact import LAW_KINDS
+from .hat import HatBuilder, hat_values
+from .mesh import RailMesh, build_rail_mesh
+from .params import RailSection, Scenario
+
+UPPER, LOWER = 0, 1
+#: coupling kinds
+PAD, SUPPORT, TIE = 0, 1, 2
 
 
-@dataclass
+@dataclass(frozen=True)
+class Beam:
+    """One Timoshenko beam of the track, placed at ``offset`` in the global unknowns."""
+
+    name: str
+    mesh: RailMesh
+    offset: int
+    sleepers: np.ndarray  #: indices into the track's sleepers (rails only)
+
+    @property
+    def dofs(self) -> slice:
+        return slice(self.offset, self.offset + self.mesh.n_dof)
+
+    def row(self, x: float, derivative: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Global DOFs and values of u(x) (or u'(x)) on this beam."""
+        e, xi = self.mesh.locate(np.array([x]))
+        el = self.mesh.element
+        n, dn = el.deflection_shape(xi, float(self.mesh.element_length[e[0]]))
+        return self.mesh.elem_dofs[e[0], el.u_slice] + self.offset, (dn if derivative else n)[0]
+
+
+@dataclass(frozen=True)
+class Couplings:
+    """Voigt units: deflections ``rows @ y``, stiffness ``k``, damping ``c``, ``kind`` and the
+    sleeper each belongs to (-1 for tie springs)."""
+
+    rows: sp.csr_matrix
+    k: np.ndarray
+    c: np.ndarray
+    kind: np.ndarray
+    sleeper: np.ndarray
+
+    def matrix(self, coefficient: np.ndarray) -> sp.csr_matrix:
+        """Σ coefficient_p v_p v_pᵀ."""
+        return (self.rows.T @ sp.diags(coefficient) @ self.rows).tocsr()
+
+
+def voigt(k: np.ndarray, c: np.ndarray, new: np.ndarray, old: np.ndarray, dt: float) -> np.ndarray:
+    """Step force of a Voigt unit, Eqs. (16)–(17): k (Δ_M + Δ_M-1)/2 + η (Δ_M - Δ_M-1)/Δt."""
+    return 0.5 * k * (new + old) + c * (new - old) / dt
+
+
+@dataclass(frozen=True)
+class Edge:
+    """A rail end at a joint: where the wheel may touch the rail's edge (docs/model.md §8)."""
+
+    rail: int
+    x: float
+    direction: float  #: +1 where the rail lies left of the edge (upper), -1 right of it (lower)
+    offset: float  #: rail-surface height at the edge (step, dip, irregularity) [m]
+    u_row: tuple[np.ndarray, np.ndarray]  #: global DOFs and values of u(x_E)
+    slope_row: tuple[np.ndarray, np.ndarray]  #: the same DOFs, values of u'(x_E)
+
+
+class _Builder:
+    """Collects couplings and matrix blocks while a model is assembled."""
+
+    def __init__(self) -> None:
+        self.rows: list[tuple[np.ndarray, np.ndarray]] = []
+        self.k: list[float] = []
+        self.c: list[float] = []
+        self.kind: list[int] = []
+        self.sleeper: list[int] = []
+
+    def add(self, idx: np.ndarray, val: np.ndarray, k: float, c: float, kind: int, sleeper: int) -> None:
+        self.rows.append((np.asarray(idx, dtype=np.int64), np.asarray(val, dtype=float)))
+        self.k.append(k)
+        self.c.append(c)
+        self.kind.append(kind)
+        self.sleeper.append(sleeper)
+
+    def couplings(self, n: int) -> Couplings:
+        r = np.concatenate([np.full(len(i), p) for p, (i, _) in enumerate(self.rows)])
+        col = np.concatenate([i for i, _ in self.rows])
+        val = np.concatenate([v for _, v in self.rows])
+        rows = sp.csr_matrix((val, (r, col)), shape=(len(self.rows), n))
+        return Couplings(rows, np.array(self.k), np.array(self.c), np.array(self.kind), np.array(self.sleeper))
+
+
+class TrackModel:
+    """Everything constant over a run of ``scenario`` (a continuous or jointed track), built once."""
+
+    def __init__(self, scenario: object) -> None:
+        self.scenario = scenario
+        self.base: Scenario = getattr(scenario, "base", scenario)  # a JointScenario's continuous part
+        self.joint = getattr(scenario, "joint", None)
+        sc = self.base
+        d, track = sc.discretisation, sc.track
+        self.dt = d.dt
+        self._place_beams()
+        n = self.n_dof
+        cp = _Builder()
+        blocks = {"K": [], "M": []}
+        ms = track.sleeper_mass_array()
+        for beam in self.beams:
+            section = sc.rail if beam.name != "joint bar" else self._bar_section()
+            k, m = assemble_rail(beam.mesh, section)
+            blocks["K"].append(_embed(k, beam.offset, n))
+            blocks["M"].append(_embed(m, beam.offset, n))
+            self._add_sleepers(beam, cp)
+        sdof = self.sleeper_dof
+        el = sdof >= 0
+        blocks["M"].append(sp.coo_matrix((ms[el], (sdof[el], sdof[el])), shape=(n, n)))
+        if self.joint is not None:
+            self._add_joint_couplings(cp)
+        self.couplings = cp.couplings(n)
+        self.mass = sp.csr_matrix(sum(blocks["M"][1:], blocks["M"][0]))
+        self.stiffness = sp.csr_matrix(sum(blocks["K"][1:], blocks["K"][0]) + self.couplings.matrix(self.couplings.k))
+        self.damping = self.couplings.matrix(self.couplings.c)
+        dt = self.dt
+        #: A0 = M + Δt²/4 K + Δt/2 C (the step matrix without the hats), factorised once
+        self.step_factor = BandedCholesky(self.mass + (dt * dt / 4) * self.stiffness + (dt / 2) * self.damping)
+        self.hats = tuple(HatBuilder(r.mesh, sc.rail.GAK, with_hat=d.moving_hat) for r in self.rails)
+        self._segments()
+        self.edges = self._edges()
+        w = sc.wheels
+        self.wheel_x0 = np.asarray(w.positions, dtype=float)
+        self.wheel_mass = w.mass_array()
+        self.wheel_weight = w.mass_array() * sc.run.gravity + w.load_array()  #: m_b g + P_b
+        self.law_kind = LAW_KINDS[sc.contact.law]
+        self.wheel_radius = float(self.joint.wheel_radius) if self.joint is not None else 0.43
+        self._grid_setup()
+
+    # ------------------------------------------------------------------ layout
+    def _place_beams(self) -> None:
+        sc, jt = self.base, self.joint
+        d, track = sc.discretisation, sc.track
+        a = track.sleeper_positions
+        elastic = np.isfinite(track.support_stiffness_array())
+        h_max = track.span / d.elements_per_span
+
+        def rail_mesh(x0: float, x1: float, idx: np.ndarray, brk: np.ndarray | None = None) -> RailMesh:
+            return build_rail_mesh(x0, x1, a[idx], elastic[idx], d.base_element, d.elements_per_span, h_max, brk)
+
+        self.joint_sleeper = -1
+        self.joint_sleeper_dof = -1
+        if jt is None:
+            self.centre = None
+            mesh = rail_mesh(0.0, track.length, np.arange(len(a)))
+            self.beams = (Beam("rail", mesh, 0, np.arange(len(a))),)
+            self.rails = self.beams
+            self.bar = None
+            self.n_dof = mesh.n_dof
+            self.sleeper_dof = mesh.sleeper_dof.copy()
+            return
+        self.centre = xj = self.scenario.joint_centre
+        self.gap_edges = (xj - jt.gap / 2, xj + jt.gap / 2)
+        upper_s = np.nonzero(a < xj - 1e-9)[0]
+        lower_s = np.nonzero(a > xj + 1e-9)[0]
+        if jt.location == "supported":
+            self.joint_sleeper = int(np.argmin(np.abs(a - xj)))
+        tie_off, tie_lower = jt.tie_springs()
+        self.tie_x, self.tie_lower = xj + tie_off, tie_lower
+        mesh_u = rail_mesh(0.0, self.gap_edges[0], upper_s, self.tie_x[~tie_lower])
+        mesh_l = rail_mesh(self.gap_edges[1], track.length, lower_s, self.tie_x[tie_lower])
+        bar = jt.bar
+        b0, b1 = xj - bar.length / 2, xj + bar.length / 2
+        mesh_b = build_rail_mesh(b0, b1, np.array([b0, b1]), np.array([False, False]), d.base_element,
+                                 bar.elements, bar.length / bar.elements, self.tie_x)
+        off_js = mesh_u.n_dof
+        n_js = 1 if self.joint_sleeper >= 0 and elastic[self.joint_sleeper] else 0
+        self.joint_sleeper_dof = off_js if n_js else -1
+        off_b = off_js + n_js
+        off_l = off_b + mesh_b.n_dof
+        self.n_dof = off_l + mesh_l.n_dof
+        self.rails = (Beam("upper rail", mesh_u, 0, upper_s), Beam("lower rail", mesh_l, off_l, lower_s))
+        self.bar = Beam("joint bar", mesh_b, off_b, np.empty(0, dtype=int))
+        self.beams = (*self.rails, self.bar)
+        self.sleeper_dof = np.full(len(a), -1)
+        for rail in self.rails:
+            sd = rail.mesh.sleeper_dof
+            self.sleeper_dof[rail.sleepers] = np.where(sd >= 0, sd + rail.offset, -1)
+        if self.joint_sleeper >= 0:
+            self.sleeper_dof[self.joint_sleeper] = self.joint_sleeper_dof
+
+    def _bar_section(self) -> RailSection:
+        b = self.joint.bar
+        return RailSection(b.E, b.G, b.shear_coefficient, b.density, b.area, b.second_moment)
+
+    def _add_sleepers(self, beam: Beam, cp: _Builder) -> None:
+        """Railpads (rail node to sleeper or ground) and supports (sleeper to ground) of a beam."""
+        t = self.base.track
+        ks, cs = t.pad_stiffness_array(), t.pad_damping_array()
+        kb, cb = t.support_stiffness_array(), t.support_damping_array()
+        mesh = beam.mesh
+        for local, j in enumerate(beam.sleepers):
+            rail_dof = int(mesh.u_dof[mesh.sleeper_node[local]]) + beam.offset
+            s = int(self.sleeper_dof[j])
+            idx, val = ([rail_dof, s], [1.0, -1.0]) if s >= 0 else ([rail_dof], [1.0])
+            cp.add(idx, val, ks[j], cs[j], PAD, j)
+            if s >= 0:
+                cp.add([s], [1.0], kb[j], cb[j], SUPPORT, j)
+
+    def _add_joint_couplings(self, cp: _Builder) -> None:
+        """Tie springs between rail and bar; a supported joint's half pads and its sleeper."""
+        jt, t = self.joint, self.base.track
+        for xb, on_lower in zip(self.tie_x, self.tie_lower, strict=True):
+            r_idx, r_val = self.rails[LOWER if on_lower else UPPER].row(xb)
+            b_idx, b_val = self.bar.row(xb)
+            cp.add(np.concatenate([r_idx, b_idx]), np.concatenate([r_val, -b_val]), jt.bolts.stiffness, 0.0, TIE, -1)
+        j = self.joint_sleeper
+        if j < 0:
+            return
+        ks, cs = t.pad_stiffness_array()[j], t.pad_damping_array()[j]
+        s = self.joint_sleeper_dof
+        for rail, x_e in zip(self.rails, self.gap_edges, strict=True):  # half a railpad under each rail end
+            r_idx, r_val = rail.row(x_e)
+            idx = np.concatenate([r_idx, [s]]) if s >= 0 else r_idx
+            val = np.concatenate([r_val, [-1.0]]) if s >= 0 else r_val
+            cp.add(idx, val, ks / 2, cs / 2, PAD, j)
+        if s >= 0:
+            cp.add([s], [1.0], t.support_stiffness_array()[j], t.support_damping_array()[j], SUPPORT, j)
+
+    def _segments(self) -> None:
+        """Global hat segments: every rail's segments, with their DOF bases in global numbering."""
+        self.segment_rail = np.concatenate([np.full(len(r.mesh.segment_bounds), i) for i, r in enumerate(self.rails)])
+        self.segment_first = np.cumsum([0] + [len(r.mesh.segment_bounds) for r in self.rails])[:-1]
+        self.segment_bounds = np.concatenate([r.mesh.segment_bounds for r in self.rails])
+        self.width = max(4, *(h.width for h in self.hats))
+        bases = [b + r.offset for r, h in zip(self.rails, self.hats, strict=True) for b in h.basis]
+        self.segment_dofs = np.zeros((len(bases), self.width), dtype=np.int64)
+        for j, b in enumerate(bases):
+            self.segment_dofs[j, : len(b)] = b
+            self.segment_dofs[j, len(b):] = b[-1]
+        self.segment_size = np.array([len(b) for b in bases], dtype=np.int64)
+
+    def _edges(self) -> tuple[Edge, ...]:
+        if self.joint is None:
+            return ()
+        jt, contact = self.joint, self.base.contact
+        out = []
+        for r, (rail, x_e) in enumerate(zip(self.rails, self.gap_edges, strict=True)):
+            off = float(jt.surface_offset(x_e, r == LOWER, self.centre) + contact.irregularity_at(x_e))
+            out.append(Edge(r, x_e, 1.0 if r == UPPER else -1.0, off, rail.row(x_e), rail.row(x_e, derivative=True)))
+        return tuple(out)
+
+    @property
+    def mesh(self) -> RailMesh:
+        """The (first) rail's mesh."""
+        return self.rails[0].mesh
+
+    # ------------------------------------------------------------------ positions
+    def wheel_positions(self, t: float | np.ndarray) -> np.ndarray:
+        """Wheel positions at time(s) t: (n_wheels,) or (len(t), n_wheels)."""
+        t = np.asarray(t, dtype=float)
+        return self.wheel_x0 + self.base.wheels.speed * t[..., None]
+
+    def surface_offset(self, x: np.ndarray, rail: int) -> np.ndarray:
+        """Rail-surface height added to the compression at x on a rail (irregularity; at a joint
+        also the dip and the lower rail's step)."""
+        r = self.base.contact.irregularity_at(x)
+        if self.joint is not None:
+            r = r + self.joint.surface_offset(x, rail == LOWER, self.centre)
+        return r
+
+    # ------------------------------------------------------------------ outputs
+    def _grid_setup(self) -> None:
+        run, track = self.base.run, self.base.track
+        if run.x_grid is not None:
+            x = np.asarray(run.x_grid, dtype=float)
+        else:
+            x = np.linspace(0.0, track.length, round(track.length / track.span * run.grid_points_per_span) + 1)
+        if self.joint is not None:  # no profile over the gap; both rail ends belong to it
+            e0, e1 = self.gap_edges
+            x = np.unique(np.concatenate([x[(x <= e0) | (x >= e1)], [e0, e1]]))
+            self.grid_rail = (x >= e1).astype(int)
+        else:
+            self.grid_rail = np.zeros(len(x), dtype=int)
+        self.grid = x
+        self.samplers = [Sampler.on(r, x[self.grid_rail == i]) for i, r in enumerate(self.rails)]
+        self.bar_grid = self.bar.mesh.node_x.copy() if self.bar is not None else None
+        self.bar_sampler = Sampler.on(self.bar, self.bar_grid) if self.bar is not None else None
+
+    def sleeper_outputs(self, y: np.ndarray, y_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Displacement, railpad and support step forces of every sleeper, for rows of states (R, n)."""
+        cp, ns = self.couplings, self.base.track.n_sleepers
+        f = voigt(cp.k, cp.c, y @ cp.rows.T, y_prev @ cp.rows.T, self.dt)
+        pad, sup = np.zeros((y.shape[0], ns)), np.zeros((y.shape[0], ns))
+        is_pad, is_sup = cp.kind == PAD, cp.kind == SUPPORT
+        np.add.at(pad.T, cp.sleeper[is_pad], f[:, is_pad].T)
+        np.add.at(sup.T, cp.sleeper[is_sup], f[:, is_sup].T)
+        fixed = self.sleeper_dof < 0  # fixed to the ground: the pad force is the support force
+        u_s = np.where(fixed[None, :], 0.0, y[:, np.maximum(self.sleeper_dof, 0)])
+        return u_s, pad, np.where(fixed[None, :], pad, sup)
+
+    def rail_profile(self, y: np.ndarray, hats: HatRows) -> tuple[np.ndarray, np.ndarray]:
+        """Rail deflection (with the hats) and rotation on the grid, for rows of states (R, n)."""
+        u = np.zeros((y.shape[0], len(self.grid)))
+        psi = np.zeros_like(u)
+        for r, smp in enumerate(self.samplers):
+            sel = self.grid_rail == r
+            ur = smp.deflection(y)
+            for i in range(hats.amplitude.shape[1]):
+                rows = np.nonzero((hats.amplitude[:, i] != 0.0) & (hats.rail[:, i] == r))[0]
+                if rows.size:
+                    s = smp.x[None, :] - hats.start[rows, i][:, None]
+                    w = np.empty_like(s)
+                    hat_values(s, hats.length[rows, i], hats.x_c[rows, i], w)
+                    ur[rows] += hats.amplitude[rows, i][:, None] * w
+            u[:, sel] = ur
+            psi[:, sel] = smp.rotation(y)
+        return u, psi
+
+    def bar_profile(self, y: np.ndarray) -> np.ndarray | None:
+        return None if self.bar_sampler is None else self.bar_sampler.deflection(y)
+
+
+@dataclass(frozen=True)
+class HatRows:
+    """The active hats of recorded rows, per channel slot: (R, n_slots) arrays."""
+
+    rail: np.ndarray
+    amplitude: np.ndarray  #: Δu (0: no hat)
+    start: np.ndarray  #: segment start a
+    length: np.ndarray  #: segment length L0
+    x_c: np.ndarray
+
+
+@dataclass(frozen=True)
 class Sampler:
-    """u(x) = S_u y (+ hats) and psi(x) = S_psi y on a fixed x grid."""
+    """u(x) = S_u y and psi(x) = S_psi y on a fixed x grid of one beam (global DOFs)."""
 
     x: np.ndarray
     su: sp.csr_matrix
     spsi: sp.csr_matrix
 
     @classmethod
-    def on(cls, mesh: RailMesh, x: np.ndarray) -> Sampler:
+    def on(cls, beam: Beam, x: np.ndarray, n_dof: int | None = None) -> Sampler:
+        mesh, el = beam.mesh, beam.mesh.element
         e, xi = mesh.locate(x)
-        el = mesh.element
-        rows_u, cols_u, vals_u, vals_p = [], [], [], []
         h = mesh.element_length[e]
+        nu = np.empty((len(x), el.u_slice.stop - el.u_slice.start))
+        npsi = np.empty((len(x), el.psi_slice.stop - el.psi_slice.start))
         for hh in np.unique(h):
-            sel = np.nonzero(h == hh)[0]
-            n, _ = el.deflection_shape(xi[sel], float(hh))
-            phi, _ = el.rotation_shape(xi[sel], float(hh))
-            rows_u.append(sel)
-            cols_u.append(e[sel])
-            vals_u.append(n)
-            vals_p.append(phi)
-        rows = np.concatenate(rows_u)
-        elems = np.concatenate(cols_u)
-        nu = np.concatenate(vals_u)
-        npsi = np.concatenate(vals_p)
-        du = mesh.elem_dofs[elems][:, el.u_slice]
-        dp = mesh.elem_dofs[elems][:, el.psi_slice]
-        shape = (len(x), mesh.n_dof)
-        su = sp.coo_matrix((nu.ravel(), (np.repeat(rows, du.shape[1]), du.ravel())), shape=shape).tocsr()
-        spsi = sp.coo_matrix((npsi.ravel(), (np.repeat(rows, dp.shape[1]), dp.ravel())), shape=shape).tocsr()
+            sel = h == hh
+            nu[sel] = el.deflection_shape(xi[sel], float(hh))[0]
+            npsi[sel] = el.rotation_shape(xi[sel], float(hh))[0]
+        du = mesh.elem_dofs[e][:, el.u_slice] + beam.offset
+        dp = mesh.elem_dofs[e][:, el.psi_slice] + beam.offset
+        rows = np.arange(len(x))
+        n = n_dof if n_dof is not None else beam.offset + mesh.n_dof
+        su = sp.csr_matrix((nu.ravel(), (np.repeat(rows, du.shape[1]), du.ravel())), shape=(len(x), n))
+        spsi = sp.csr_matrix((npsi.ravel(), (np.repeat(rows, dp.shape[1]), dp.ravel())), shape=(len(x), n))
         return cls(np.asarray(x, dtype=float), su, spsi)
 
-    def deflection(
-        self, y: np.ndarray, hats: list[PointLoad], hat_amplitudes: np.ndarray, segment_bounds: np.ndarray
-    ) -> np.ndarray:
-        u = self.su @ y
-        for load, amp in zip(hats, hat_amplitudes, strict=True):
-            if load.has_hat:
-                a, b = segment_bounds[load.segment]
-                u += amp * load.hat_shape(self.x, b - a, a)
-        return u
+    def deflection(self, y: np.ndarray) -> np.ndarray:
+        """u on the grid for rows of states y (R, n), without the hats."""
+        return np.asarray(self.su @ y[..., : self.su.shape[1]].T).T.copy()
 
     def rotation(self, y: np.ndarray) -> np.ndarray:
-        return self.spsi @ y
+        return np.asarray(self.spsi @ y[..., : self.spsi.shape[1]].T).T.copy()
 
 
-class TrackModel:
-    """Assembled model of ``scenario``: everything constant over a run, built once."""
-
-    def __init__(self, scenario: Scenario) -> None:
-        self.scenario = sc = scenario
-        d = sc.discretisation
-        self.dt = d.dt
-        self.mesh: RailMesh = build_mesh(sc.track, d.base_element, d.elements_per_span)
-        self.matrices: TrackMatrices = assemble_track(self.mesh, sc.rail, sc.track)
-        m, k, c = self.matrices.mass, self.matrices.stiffness, self.matrices.damping
-        dt = self.dt
-        #: A0 = M + Δt²/4 K + Δt/2 C (the step matrix without the hats), factorised once
-        self.step_factor = BandedCholesky(m + (dt * dt / 4) * k + (dt / 2) * c)
-        self.hats = HatBuilder(self.mesh, sc.rail.GAK, with_hat=d.moving_hat)
-        self.law: ContactLaw = make_contact_law(sc.contact.law, sc.contact.stiffness)
-        w = sc.wheels
-        self.wheel_x0 = np.asarray(w.positions, dtype=float)
-        self.wheel_mass = w.mass_array()
-        self.wheel_weight = w.mass_array() * sc.run.gravity + w.load_array()  #: m_b g + P_b
-        self.sampler = Sampler.on(self.mesh, self.grid())
-        t = sc.track
-        self.k_pad, self.c_pad = t.pad_stiffness_array(), t.pad_damping_array()
-        self.k_sup, self.c_sup = t.support_stiffness_array(), t.support_damping_array()
-
-    def grid(self) -> np.ndarray:
-        run, track = self.scenario.run, self.scenario.track
-        if run.x_grid is not None:
-            return np.asarray(run.x_grid)
-        n = round(track.length / track.span * run.grid_points_per_span)
-        return np.linspace(0.0, track.length, n + 1)
-
-    def wheel_positions(self, t: float) -> np.ndarray:
-        return self.wheel_x0 + self.scenario.wheels.speed * t
-
-    def loads_at(self, x: np.ndarray) -> list[PointLoad]:
-        return [self.hats.at(float(xi)) for xi in x]
-
-    def irregularity(self, x: np.ndarray) -> np.ndarray:
-        return self.scenario.contact.irregularity_at(x)
-
-    def pad_deflection(self, y: np.ndarray) -> np.ndarray:
-        """Δ_j = u_rail(a_j) - u_s,j (railpad compression)."""
-        mesh = self.mesh
-        rail = y[mesh.u_dof[mesh.sleeper_node]]
-        return rail - self.sleeper_displacement(y)
-
-    def sleeper_displacement(self, y: np.ndarray) -> np.ndarray:
-        dof = self.mesh.sleeper_dof
-        return np.where(dof >= 0, y[np.maximum(dof, 0)], 0.0)
-
-    def voigt(self, k: np.ndarray, c: np.ndarray, new: np.ndarray, old: np.ndarray) -> np.ndarray:
-        """Step force of a Voigt unit, Eqs. (16)–(17): k (Δ_M + Δ_M-1)/2 + η (Δ_M - Δ_M-1)/Δt."""
-        kk = np.where(np.isfinite(k), k, 0.0)
-        return 0.5 * kk * (new + old) + c * (new - old) / self.dt
-
-
-def tdot(load: PointLoad, v: np.ndarray) -> np.ndarray:
-    """Tᵀ v for the condensed load vector T = N - C q; v may be (n,) or (n, k)."""
-    out = load.n_val @ v[load.n_idx]
-    if load.has_hat:
-        out = out - load.compliance * (load.q_val @ v[load.q_idx])
-    return out
+def _embed(m: sp.spmatrix, offset: int, n: int) -> sp.coo_matrix:
+    m = sp.coo_matrix(m)
+    return sp.coo_matrix((m.data, (m.row + offset, m.col + offset)), shape=(n, n))

@@ -1,99 +1,70 @@
 """Running a scenario: recording, streaming to observers, cancellation.
 
-``Simulation(scenario).run()`` returns a :class:`Result`. Observers watch a run while it
-computes in two ways, neither of which drives the solver:
+``Simulation(scenario).run()`` returns a :class:`Result`, for a continuous track
+(:class:`~solver.params.Scenario`) or a jointed one (:class:`~solver.joint.JointScenario`)
+alike. Observers watch a run while it computes in two ways, neither of which drives the solver:
 
 * ``run(on_chunk=f, chunk_rows=k)`` calls ``f(chunk)`` with each block of k recorded rows
   (a :class:`Result` view) — for columnar logging;
 * ``for state in Simulation(sc).iter_steps(): ...`` yields every step's
   :class:`StepState` — break out of the loop to stop.
 
-``cancel`` is any object with ``is_set()`` (e.g. ``threading.Event``); a cancelled run
-returns the rows recorded so far with ``status == "cancelled"``. A solver failure (contact
-iteration not converging, non-finite state) returns ``status == "failed"`` and a message.
+``cancel`` is any object with ``is_set()`` (e.g. ``threading.Event``); it is checked between
+kernel calls (every few milliseconds). A cancelled run returns the rows recorded so far with
+``status == "cancelled"``; a solver failure (contact iteration not converging, non-finite
+state) returns ``status == "failed"`` and a message.
 
-``engine="fast"`` (the default) steps with the compiled kernel (``fast_stepper.py``, numba),
-many steps per call; ``engine="reference"`` uses the plain :class:`Stepper` one step at a
-time. Both give the same histories to round-off; the fast engine checks ``cancel`` between
-kernel calls (every few milliseconds) rather than before every step. Without numba, or for a
-model the kernel does not cover (``FastStepper.supports``), the reference engine is used.
+``engine="fast"`` (the default) runs the compiled step loop; ``engine="reference"`` runs the
+same loop interpreted (``solver/stepper.py``).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
-import warnings
 from collections.abc import Callable, Iterator
 from typing import Protocol
 
 import numpy as np
 
-from .model import TrackModel
-from .params import Scenario
+from .model import HatRows, TrackModel
 from .plausibility import plausibility_warnings
 from .result import Result
-from .stepper import ContactSolveError, Stepper, StepState
+from .stepper import ENGINES, Chunk, Stepper, StepState, chunk_states, max_compression
 
 
 class CancelToken(Protocol):
     def is_set(self) -> bool: ...
 
 
-ENGINES = ("fast", "reference")
-
-
-def fast_engine_available() -> bool:
-    """True when the compiled kernel can be used (numba importable)."""
-    try:
-        import numba  # noqa: F401
-    except ImportError:  # pragma: no cover - numba is a dependency
-        return False
-    return True
-
-
 class Simulation:
-    """One run of ``scenario`` (the model is assembled and factorised on construction).
+    """One run of ``scenario`` (the model is assembled, factorised and started on construction,
+    so a start that cannot be built fails before any output)."""
 
-    ``engine``: "fast" (compiled kernel, default) or "reference" (plain :class:`Stepper`).
-    """
-
-    def __init__(self, scenario: Scenario, engine: str = "fast") -> None:
+    def __init__(self, scenario: object, engine: str = "fast") -> None:
         if engine not in ENGINES:
             raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
-        if engine == "fast" and not fast_engine_available():  # pragma: no cover
-            warnings.warn("numba is not installed: using the reference engine", RuntimeWarning, stacklevel=2)
-            engine = "reference"
         self.scenario = scenario
         self.model = TrackModel(scenario)
-        if engine == "fast":
-            from .fast_stepper import FastStepper
-
-            if not FastStepper.supports(self.model):  # pragma: no cover - other models
-                engine = "reference"
-        self.engine = engine  #: the engine actually used
+        self.engine = engine
+        self._start: Stepper | None = Stepper(self.model, engine=engine)
 
     @property
     def n_steps(self) -> int:
         return self.scenario.n_steps
 
+    def stepper(self) -> Stepper:
+        """A stepper at the start state (the one built on construction, once)."""
+        st, self._start = self._start or Stepper(self.model, engine=self.engine), None
+        return st
+
     def iter_steps(self) -> Iterator[StepState]:
         """Every step's state, step 0 (the start) first."""
-        if self.engine == "fast":
-            yield from self._iter_fast()
-            return
-        stepper = Stepper(self.model)
-        yield stepper.state
-        for _ in range(self.n_steps):
-            yield stepper.step()
-
-    def _iter_fast(self) -> Iterator[StepState]:
-        from .fast_stepper import FastStepper, chunk_states
-
-        fs = FastStepper(self.model)
-        yield fs.state
+        st = self.stepper()
+        yield st.state
         block = 16
-        while fs.step_index < self.n_steps:
-            ch = fs.advance(min(block, self.n_steps - fs.step_index))
+        while st.status == "running":
+            ch = st.advance(block)
             yield from chunk_states(self.model, ch)
             if ch.error is not None:
                 raise ch.error
@@ -107,103 +78,86 @@ class Simulation:
         cancel: CancelToken | None = None,
     ) -> Result:
         t0 = time.perf_counter()
-        sc, model = self.scenario, self.model
-        every = sc.run.output_every
-        n_rows = self.n_steps // every + 1
-        res = Result.allocate(sc, model.sampler.x, model.mesh.sleeper_x.copy(), n_rows)
-        if self.engine == "fast":
-            return self._run_fast(res, t0, on_chunk, chunk_rows, cancel)
-        stepper = Stepper(model)
-        res = record_steps(
-            res, self.n_steps, every, stepper.step, lambda row: self._record(res, row, stepper),
-            on_chunk=on_chunk, chunk_rows=chunk_rows, cancel=cancel,
-        )
-        res.elapsed = time.perf_counter() - t0
-        res.extra["newton_iterations"] = stepper.newton_iterations
-        res.extra["warnings"] = plausibility_warnings(res)
-        return res
-
-    def _run_fast(
-        self, res: Result, t0: float, on_chunk: Callable[[Result], object] | None, chunk_rows: int,
-        cancel: CancelToken | None,
-    ) -> Result:
-        """``run`` with the compiled kernel: the same rows, chunks, cancellation and failures."""
-        from .fast_stepper import FastStepper, record_chunk
-
-        model, every, n_steps = self.model, self.scenario.run.output_every, self.n_steps
-        fs = FastStepper(model)
-        self._record(res, 0, fs.reference_start)
-        n = model.mesh.n_dof
+        m = self.model
+        every = m.base.run.output_every
+        res = allocate(self.scenario, m, self.n_steps // every + 1)
+        st = self.stepper()
+        write_state(m, res, 0, st)
+        n = m.n_dof
 
         def advance(k: int, row: int) -> tuple[int, Exception | None]:
-            ch = fs.advance(k, every=every, record_y=True)
-            return record_chunk(model, res, row, ch), ch.error
+            ch = st.advance(k, every=every, keep_states=True)
+            return write_rows(m, res, row, ch), ch.error
 
-        # steps per kernel call: a few ms of work, and rail states buffered for at most ~16 MB
         res = record_chunked(
-            res, n_steps, every, lambda: fs.step_index, advance,
-            max_rows=max(1, FastStepper.BUFFER_VALUES // max(n, 1)),
-            max_steps=max(1, FastStepper.CALL_WORK // max(n, 1)),
+            res, self.n_steps, every, lambda: st.step_index, advance,
+            max_rows=max(1, Stepper.BUFFER_VALUES // max(n, 1)), max_steps=max(1, 2_000_000 // max(n, 1)),
             on_chunk=on_chunk, chunk_rows=chunk_rows, cancel=cancel,
         )
         res.elapsed = time.perf_counter() - t0
-        res.extra["newton_iterations"] = fs.newton_iterations
-        res.extra["warnings"] = plausibility_warnings(res)
+        res.extra["newton_iterations"] = st.newton_iterations
+        res.extra["contact_changes"] = st.contact_changes
+        res.extra["warnings"] = run_warnings(self.scenario, res)
         return res
 
-    def _record(self, res: Result, row: int, st: Stepper) -> None:
-        m, s = self.model, st.state
-        res.record_wheels(row, s)
-        res.compression[row] = s.compression
-        res.sleeper_u[row] = m.sleeper_displacement(st.y)
-        pad_new, pad_old = m.pad_deflection(st.y), m.pad_deflection(st.y_prev)
-        res.pad_force[row] = pad = m.voigt(m.k_pad, m.c_pad, pad_new, pad_old)
-        s_new, s_old = m.sleeper_displacement(st.y), m.sleeper_displacement(st.y_prev)
-        fixed = m.mesh.sleeper_dof < 0
-        res.support_force[row] = np.where(fixed, pad, m.voigt(m.k_sup, m.c_sup, s_new, s_old))
-        res.rail_u[row] = m.sampler.deflection(st.y, st.loads, s.hat_amplitude, m.mesh.segment_bounds)
-        res.rail_psi[row] = m.sampler.rotation(st.y)
+
+def run_warnings(scenario: object, res: Result) -> list[str]:
+    """The plausibility warnings, and at a joint the edge table's reach warnings."""
+    out = plausibility_warnings(res)
+    if getattr(scenario, "joint", None) is not None:
+        from .joint.simulation import edge_table_reach_warnings
+
+        out = edge_table_reach_warnings(scenario, res) + out
+    return out
 
 
-def simulate(scenario: Scenario, engine: str = "fast", **kwargs: object) -> Result:
+def simulate(scenario: object, engine: str = "fast", **kwargs: object) -> Result:
     """Shorthand for ``Simulation(scenario, engine).run(**kwargs)``."""
     return Simulation(scenario, engine).run(**kwargs)  # type: ignore[arg-type]
 
 
-#: what a step may raise that ends a run as "failed" (with its message) instead of an exception
-STEP_ERRORS = (ContactSolveError, FloatingPointError, np.linalg.LinAlgError)
+# ---------------------------------------------------------------------- recording
+def allocate(scenario: object, m: TrackModel, n_rows: int) -> Result:
+    """An empty :class:`Result` of ``n_rows`` rows for ``m``'s outputs."""
+    res = Result.allocate(m.base, m.grid, m.base.track.sleeper_positions.copy(), n_rows)
+    if m.joint is not None:
+        res.rail_contact_force = np.zeros((n_rows, len(m.wheel_x0), len(m.rails)))
+        res.bar_x = m.bar_grid
+        res.bar_u = np.zeros((n_rows, len(m.bar_grid)))
+        res.extra["joint"] = dataclasses.asdict(m.joint) | {"centre": m.centre}
+    return res
 
 
-def record_steps(
-    res: Result,
-    n_steps: int,
-    every: int,
-    step: Callable[[], object],
-    record: Callable[[int], None],
-    *,
-    on_chunk: Callable[[Result], object] | None,
-    chunk_rows: int,
-    cancel: CancelToken | None,
-) -> Result:
-    """Record row 0, then call ``step()`` n_steps times, recording every ``every``-th step and
-    handing each block of ``chunk_rows`` rows to ``on_chunk``; stop on ``cancel`` or a failure."""
-    record(0)
-    row, sent = 1, 0
-    try:
-        for m in range(1, n_steps + 1):
-            if cancel is not None and cancel.is_set():
-                res.status, res.message = "cancelled", f"cancelled at step {m - 1} of {n_steps}"
-                break
-            step()
-            if m % every == 0:
-                record(row)
-                row += 1
-                if on_chunk is not None and row - sent >= chunk_rows:
-                    on_chunk(res.rows(sent, row))
-                    sent = row
-    except STEP_ERRORS as err:
-        res.status, res.message = "failed", str(err)
-    return finish_rows(res, row, sent, on_chunk)
+def write_state(m: TrackModel, res: Result, row: int, st: Stepper) -> None:
+    """Row ``row`` from a stepper's current state (the start row)."""
+    write_rows(m, res, row, st.snapshot())
+
+
+def write_rows(m: TrackModel, res: Result, row: int, ch: Chunk) -> int:
+    """Write a chunk's rows into ``res`` from ``row`` on; returns the next row."""
+    nr_rows = ch.n_rows
+    if nr_rows == 0:
+        return row
+    sl = slice(row, row + nr_rows)
+    r = ch.rows
+    nw, nr = len(m.wheel_x0), len(m.rails)
+    res.step[sl] = r.step
+    res.time[sl] = r.step * m.dt
+    res.wheel_x[sl] = ch.wheel_x
+    force = r.force.reshape(nr_rows, nw, nr)
+    res.contact_force[sl] = force.sum(axis=2)
+    res.compression[sl] = max_compression(r.delta.reshape(nr_rows, nw, nr))
+    res.wheel_u[sl] = r.wheel_u
+    res.rail_u_under_wheel[sl] = r.rail_u_under_wheel
+    res.sleeper_u[sl], res.pad_force[sl], res.support_force[sl] = m.sleeper_outputs(r.y, r.y_prev)
+    rail = np.broadcast_to(np.arange(r.force.shape[1]) % nr, r.force.shape)
+    hats = HatRows(rail, r.hat_amplitude, r.seg_start, r.seg_length, r.x_c)
+    res.rail_u[sl], res.rail_psi[sl] = m.rail_profile(r.y, hats)
+    if res.rail_contact_force is not None:
+        res.rail_contact_force[sl] = force
+    if res.bar_u is not None:
+        res.bar_u[sl] = m.bar_profile(r.y)
+    return row + nr_rows
 
 
 def finish_rows(res: Result, row: int, sent: int, on_chunk: Callable[[Result], object] | None) -> Result:
@@ -227,8 +181,8 @@ def record_chunked(
     chunk_rows: int,
     cancel: CancelToken | None,
 ) -> Result:
-    """The compiled engines' loop (row 0 already recorded): ``advance(k, row)`` takes k steps,
-    records their rows from ``row`` on and returns the next row and an error or None; blocks of
+    """The recording loop (row 0 already recorded): ``advance(k, row)`` takes k steps, records
+    their rows from ``row`` on and returns the next row and an error or None; blocks of
     ``chunk_rows`` rows go to ``on_chunk``; ``cancel`` is checked between calls."""
     row, sent = 1, 0
     while step_index() < n_steps:

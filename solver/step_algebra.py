@@ -1,119 +1,380 @@
-"""The two pieces of one trapezoidal step shared by every track model (``stepper.py``).
+"""The algebra of one trapezoidal step (docs/model.md §6, §11), as compiled functions.
 
-1. ``condensed_increment``: the rail/sleeper increment Δy = Δy* + Δt²/2 Z P̄ as an affine
-   function of the contact step forces P̄, from one multi-column banded solve with the
-   constant A0 and the Woodbury identity for the condensed hats (A_M = A0 - Σ Δt²/4 C q qᵀ).
-2. ``solve_compressions``: Newton with backtracking on the contact compressions δ of
-   h(δ) + S P̄(δ; δ_old) = r0, with h(δ) = g(δ) + C P(δ) (g = identity, or the rail-edge
-   geometry).
-3. ``static_displacement``: the static deflection under the wheel loads, with the hats.
+One step M solves, in increment form with Δy = y_M - y_M-1,
+
+    A_M Δy = Δt M w_M-1 - Δt²/2 K̃_M y_M-1 + Δt²/2 Σ_c T_c P̄_c,   w_M = 2 Δy/Δt - w_M-1,
+
+with A_M = M + Δt²/4 K̃_M + Δt/2 C and K̃_M the stiffness with the condensed hats of the step's
+contact channels. A_M differs from the constant A0 by one rank-one term per hat, so A0 is
+factorised once (banded Cholesky) and each step takes
+
+1. :func:`free_increment`: Δy* = A_M⁻¹ (...) for P̄ = 0, up to the hats' Woodbury correction;
+2. :func:`gram`: the small matrices Tᵀ A0⁻¹ T, Tᵀ A0⁻¹ q, qᵀ A0⁻¹ q of the channels' load
+   vectors T = N - C q and hat couplings q, from the cached columns Z_s = A0⁻¹ E_s of their
+   hat segments (``SpanCache``; A0⁻¹ decays fast away from a segment, so a window of rows is kept);
+3. :func:`woodbury`: the correction for the hats (A_M = A0 - Σ_h Δt²/4 C_h q_h q_hᵀ), giving the
+   increment as an affine function Δy = Δy* + Δt²/2 Z P̄ and S = Tᵀ Z;
+4. :func:`solve_compressions`: Newton with backtracking on the channels' compressions δ of
+   h(δ) + S P̄(δ; δ_old) = r0 (``contact.step_force``);
+5. :func:`apply_increment` and :func:`wheel_recursion`: the rail update and the wheels' exact
+   constant-force recursion u_b,M = u_b + Δt v_b + Δt²/2 f/m_b, v_b,M = v_b + Δt f/m_b.
+
+:func:`static_displacement` is the static deflection for the static start (scipy, once).
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from numba import njit
 
-from .banded import BandedCholesky
-from .contact import ContactLaw, EdgeGeometry
-from .hat import PointLoad
-from .model import tdot
+from .contact import step_force
+
+OK = 0
+MISS = 1  #: a channel is on a segment without cached columns (info: the segment)
+NEWTON_FAIL = 2  #: contact Newton did not converge (info: step, value: residual)
+NONFINITE = 3  #: non-finite rail state
+SINGULAR = 4  #: singular small matrix (Woodbury capacitance or Newton Jacobian)
 
 NEWTON_MAX_ITER = 60
+#: state values below this magnitude are flushed to zero: far from the wheels on a long track the
+#: solution decays into subnormal numbers, whose arithmetic is ~100x slower on x86
+TINY = 1e-250
+_EPS = float(np.finfo(np.float64).eps)
 
 
 class ContactSolveError(RuntimeError):
     """Newton iteration of the contact did not converge."""
 
 
-def condensed_increment(
-    factor: BandedCholesky,
-    mass: sp.csr_matrix,
-    stiffness: sp.csr_matrix,
-    dt: float,
-    y: np.ndarray,
-    w: np.ndarray,
-    loads: list[PointLoad],
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Δy*, Z = A_M⁻¹ T (one column per load), and S_rail = T_iᵀ A_M⁻¹ T_j.
+@njit(cache=True, inline="always")
+def flush(x):
+    return x if abs(x) >= TINY else 0.0
 
-    Solves A_M Δy = Δt M w - Δt²/2 K̃ y + Δt²/2 Σ T_i P̄_i for P̄ = 0 (Δy*) and for unit loads (Z).
+
+# ---------------------------------------------------------------- dense and banded kernels
+@njit(cache=True)
+def band_solve(lo, up, dinv, r, out):
+    """Solve UᵀU x = r for the upper band Cholesky factor U of half-bandwidth b (LAPACK dpbtrf).
+
+    ``lo[j, k] = U[j - b + k, j]`` (row j of Uᵀ left of the diagonal), ``up[i, k] = U[i, i + 1 + k]``
+    (row i of U right of the diagonal), ``dinv = 1 / diag(U)``.
     """
-    hats = [ld for ld in loads if ld.has_hat]
-    nl, nh = len(loads), len(hats)
-    n = y.shape[0]
+    n, b = lo.shape
+    for j in range(min(b, n)):  # Uᵀ g = r
+        s = r[j]
+        for i in range(j):
+            s -= lo[j, b - j + i] * out[i]
+        out[j] = flush(s * dinv[j])
+    for j in range(b, n):
+        s = 0.0
+        base = j - b
+        for k in range(b):
+            s += lo[j, k] * out[base + k]
+        out[j] = flush((r[j] - s) * dinv[j])
+    last = n - 1 - b if n - 1 - b >= -1 else -1
+    for i in range(n - 1, last, -1):  # U x = g
+        s = out[i]
+        for k in range(n - 1 - i):
+            s -= up[i, k] * out[i + 1 + k]
+        out[i] = flush(s * dinv[i])
+    for i in range(n - 1 - b, -1, -1):
+        s = 0.0
+        base = i + 1
+        for k in range(b):
+            s += up[i, k] * out[base + k]
+        out[i] = flush((out[i] - s) * dinv[i])
+
+
+def band_factor_rows(cb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``lo, up, dinv`` of :func:`band_solve` from LAPACK's upper band factor ``cb``."""
+    b, n = cb.shape[0] - 1, cb.shape[1]
+    up = np.zeros((n, b))
+    for k in range(b):  # up[i, k] = U[i, i + 1 + k]
+        up[: n - 1 - k, k] = cb[b - 1 - k, 1 + k :]
+    return np.ascontiguousarray(cb[:b].T), up, 1.0 / cb[b]
+
+
+@njit(cache=True)
+def small_solve(a, b, m, k):
+    """Solve a[:m, :m] x = b[:m, :k] in place (Gaussian elimination, partial pivoting). False if singular."""
+    for c in range(m):
+        p = c
+        big = abs(a[c, c])
+        for r in range(c + 1, m):
+            if abs(a[r, c]) > big:
+                big = abs(a[r, c])
+                p = r
+        if big == 0.0:
+            return False
+        if p != c:
+            for q in range(m):
+                a[c, q], a[p, q] = a[p, q], a[c, q]
+            for q in range(k):
+                b[c, q], b[p, q] = b[p, q], b[c, q]
+        for r in range(c + 1, m):
+            f = a[r, c] / a[c, c]
+            if f != 0.0:
+                for q in range(c + 1, m):
+                    a[r, q] -= f * a[c, q]
+                for q in range(k):
+                    b[r, q] -= f * b[c, q]
+    for c in range(m - 1, -1, -1):
+        for q in range(k):
+            s = b[c, q]
+            for r in range(c + 1, m):
+                s -= a[c, r] * b[r, q]
+            b[c, q] = s / a[c, c]
+    return True
+
+
+@njit(cache=True)
+def local_dot(track, seg, vec, v):
+    """vecᵀ v[basis of segment seg] for a segment-local vector."""
+    t = 0.0
+    for a in range(track.seg_size[seg]):
+        t += vec[a] * v[track.seg_dofs[seg, a]]
+    return t
+
+
+# ---------------------------------------------------------------- the step
+@njit(cache=True)
+def free_increment(track, st, ch, act, m, rhs, z):
+    """z = A0⁻¹ (Δt M w - Δt²/2 K̃ y), written (A0 = M + Δt²/4 K + Δt/2 C) as
+    z = Δt w - A0⁻¹ (Δt²/2 K (y + Δt/2 w) + Δt²/2 C w - Σ_h Δt²/2 C_h (q_hᵀ y) q_h)."""
+    dt = track.dt
     half = 0.5 * dt * dt
-    rhs = dt * (mass @ w) - half * (stiffness @ y)
-    cols = np.zeros((n, 1 + nl + nh), order="F")
-    for h, ld in enumerate(hats):
-        rhs[ld.q_idx] += (half * ld.compliance * (ld.q_val @ y[ld.q_idx])) * ld.q_val
-        cols[ld.q_idx, 1 + nl + h] = ld.q_val
-    cols[:, 0] = rhs
-    for i, ld in enumerate(loads):
-        np.add.at(cols[:, 1 + i], ld.n_idx, ld.n_val)  # sums repeated DOFs
-    z = factor.solve(cols)
-    u = z[:, : 1 + nl]
-    hat_of = {id(ld): h for h, ld in enumerate(hats)}
-    for i, ld in enumerate(loads):  # A0⁻¹ T_i = A0⁻¹ N_i - C_i A0⁻¹ q_i
-        if ld.has_hat:
-            u[:, 1 + i] -= ld.compliance * z[:, 1 + nl + hat_of[id(ld)]]
-    if nh:  # Woodbury: A_M = A0 - Σ (Δt²/4) C_h q_h q_hᵀ
-        yq = z[:, 1 + nl :]
-        qy = np.array([ld.q_val @ yq[ld.q_idx] for ld in hats])  # (nh, nh)
-        cap = np.diag([4.0 / (dt * dt * ld.compliance) for ld in hats]) - qy
-        qu = np.array([ld.q_val @ u[ld.q_idx] for ld in hats])  # (nh, 1 + nl)
-        u = u + yq @ np.linalg.solve(cap, qu)
-    dy0, zt = u[:, 0], u[:, 1:]
-    tz = np.array([tdot(ld, zt) for ld in loads]).reshape(nl, nl)
-    return dy0, zt, tz
+    y, w = st.y, st.w
+    for r in range(y.size):
+        s = 0.0
+        for p in range(track.k_ptr[r], track.k_ptr[r + 1]):
+            c = track.k_ind[p]
+            s += track.k_half[p] * (y[c] + 0.5 * dt * w[c])
+        rhs[r] = -s
+    for p in range(track.c_row.size):
+        rhs[track.c_row[p]] -= track.c_half[p] * w[track.c_col[p]]
+    for a in range(m):
+        c = act[a]
+        if ch.compliance[c] > 0.0:
+            seg = ch.seg[c]
+            f = half * ch.compliance[c] * local_dot(track, seg, ch.q_local[c], y)
+            for q in range(track.seg_size[seg]):
+                rhs[track.seg_dofs[seg, q]] += f * ch.q_local[c, q]
+    band_solve(track.band_lo, track.band_up, track.band_dinv, rhs, z)
+    for r in range(y.size):
+        z[r] += dt * w[r]
 
 
-def solve_compressions(
-    law: ContactLaw,
-    old: np.ndarray,
-    r0: np.ndarray,
-    s: np.ndarray,
-    compliance: np.ndarray,
-    edge: EdgeGeometry | None = None,
-    step: int = 0,
-) -> tuple[np.ndarray, np.ndarray, int]:
-    """δ, P̄ and the iteration count for h(δ) + S P̄(δ; old) = r0; raises ContactSolveError."""
-    c = compliance
-    delta = old.copy()
-    scale = np.abs(r0) + np.abs(old) + 1e-9
-    tol = 8 * np.finfo(float).eps * scale
+@njit(cache=True)
+def gram(track, ch, act, m, cache, tt, tq, qq):
+    """tt = Tᵀ A0⁻¹ T, tq[a, b] = T_aᵀ A0⁻¹ q_b, qq = qᵀ A0⁻¹ q of the active channels, through
+    the cached columns of each channel's segment."""
+    for b in range(m):
+        cb = act[b]
+        sb = ch.seg[cb]
+        sl = cache.slot_of[sb]
+        lo, hi = cache.lo[sl], cache.hi[sl]
+        for a in range(b + 1):
+            ca = act[a]
+            sa = ch.seg[ca]
+            da = track.seg_size[sa]
+            t_t = 0.0
+            t_q = 0.0
+            q_t = 0.0
+            q_q = 0.0
+            if not (track.seg_dofs[sa, da - 1] < lo or track.seg_dofs[sa, 0] >= hi):
+                for i in range(da):
+                    rr = track.seg_dofs[sa, i] - lo
+                    if rr < 0 or rr >= hi - lo:
+                        continue
+                    xt = 0.0
+                    xq = 0.0
+                    for j in range(track.seg_size[sb]):
+                        zz = cache.pool[sl, rr, j]
+                        xt += zz * ch.t_local[cb, j]
+                        xq += zz * ch.q_local[cb, j]
+                    t_t += ch.t_local[ca, i] * xt
+                    t_q += ch.t_local[ca, i] * xq
+                    q_t += ch.q_local[ca, i] * xt
+                    q_q += ch.q_local[ca, i] * xq
+            tt[a, b] = t_t
+            tt[b, a] = t_t
+            tq[a, b] = t_q  # t_aᵀ A0⁻¹ q_b
+            tq[b, a] = q_t  # q_aᵀ A0⁻¹ t_b = t_bᵀ A0⁻¹ q_a
+            qq[a, b] = q_q
+            qq[b, a] = q_q
 
-    def residual(d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        pbar, dpbar, pa, dpa = law.step_force(d, old, c, edge)
-        if edge is None:
-            geo, dgeo = d, 1.0
-        else:
-            geo, dgeo = edge.kinematic(d), edge.derivative(d)
-        return geo + c * pa + s @ pbar - r0, pbar, dpbar, dgeo + c * dpa
 
-    g, pbar, dpbar, dh = residual(delta)
-    for it in range(1, NEWTON_MAX_ITER + 1):
-        jac = np.diag(dh) + s * dpbar[None, :]
-        dd = -np.linalg.solve(jac, g)
-        lam, gn = 1.0, np.linalg.norm(g)
+@njit(cache=True)
+def woodbury(track, ch, act, m, z, tq, qq, tz, ty, sol):
+    """Correct tz = Tᵀ A0⁻¹ T and ty = Tᵀ (y + z) for the hats (A_M = A0 - Σ_h Δt²/4 C_h q_h q_hᵀ).
+
+    Returns the number of hats (-1 if the capacitance is singular); ``sol[h, 0]`` and
+    ``sol[h, 1 + b]`` hold the hat amplitudes' response to Δy* and to unit loads of channel b.
+    """
+    dt = track.dt
+    hats = np.empty(m, dtype=np.int64)
+    nh = 0
+    for a in range(m):
+        if ch.compliance[act[a]] > 0.0:
+            hats[nh] = a
+            nh += 1
+    if nh == 0:
+        return 0
+    cap = np.empty((nh, nh))
+    for h1 in range(nh):
+        a1 = hats[h1]
+        for h2 in range(nh):
+            cap[h1, h2] = -qq[a1, hats[h2]]
+        cap[h1, h1] += 4.0 / (dt * dt * ch.compliance[act[a1]])
+        sol[h1, 0] = local_dot(track, ch.seg[act[a1]], ch.q_local[act[a1]], z)
+        for b in range(m):
+            sol[h1, 1 + b] = tq[b, a1]
+    if not small_solve(cap, sol, nh, 1 + m):
+        return -1
+    for a in range(m):
+        for h in range(nh):
+            t = tq[a, hats[h]]
+            ty[a] += t * sol[h, 0]
+            for b in range(m):
+                tz[a, b] += t * sol[h, 1 + b]
+    # sol rows by channel: beta of channel a = sol[h(a)]
+    for h in range(nh - 1, -1, -1):
+        a = hats[h]
+        if a != h:
+            for q in range(1 + m):
+                sol[a, q] = sol[h, q]
+                sol[h, q] = 0.0
+    return nh
+
+
+@njit(cache=True)
+def solve_compressions(track, ch, act, m, old, r0, s, delta, pbar):
+    """Newton with backtracking on h(δ) + S P̄(δ; δ_old) = r0 for the active channels.
+
+    Returns (iterations, status, residual); ``delta`` and ``pbar`` hold the solution.
+    """
+    tol = np.empty(m)
+    g, dpb, dh = np.empty(m), np.empty(m), np.empty(m)
+    gt, pbt, dpbt, dht = np.empty(m), np.empty(m), np.empty(m), np.empty(m)
+    trial, dd = np.empty(m), np.empty(m)
+    jac, rhs = np.empty((m, m)), np.empty((m, 1))
+    for a in range(m):
+        delta[a] = old[a]
+        tol[a] = 8 * _EPS * (abs(r0[a]) + abs(old[a]) + 1e-9)
+    _residual(track, ch, act, m, delta, old, s, r0, g, pbar, dpb, dh)
+    for it in range(NEWTON_MAX_ITER):
+        for a in range(m):
+            for b in range(m):
+                jac[a, b] = s[a, b] * dpb[b]
+            jac[a, a] += dh[a]
+            rhs[a, 0] = g[a]
+        if not small_solve(jac, rhs, m, 1):
+            return it, SINGULAR, 0.0
+        gn = 0.0
+        for a in range(m):
+            dd[a] = -rhs[a, 0]
+            gn += g[a] * g[a]
+        gn = math.sqrt(gn)
+        lam = 1.0
         while True:
-            trial = delta + lam * dd
-            g_t, pbar_t, dpbar_t, dh_t = residual(trial)
-            if np.linalg.norm(g_t) < gn or lam < 1e-6 or np.all(np.abs(lam * dd) <= tol):
+            for a in range(m):
+                trial[a] = delta[a] + lam * dd[a]
+            _residual(track, ch, act, m, trial, old, s, r0, gt, pbt, dpbt, dht)
+            gtn = 0.0
+            small = True
+            for a in range(m):
+                gtn += gt[a] * gt[a]
+                if not abs(lam * dd[a]) <= tol[a]:
+                    small = False
+            if math.sqrt(gtn) < gn or lam < 1e-6 or small:
                 break
             lam *= 0.5
-        delta, g, pbar, dpbar, dh = trial, g_t, pbar_t, dpbar_t, dh_t
-        if np.all(np.abs(lam * dd) <= tol) or np.all(np.abs(g) <= tol):
-            return delta, pbar, it
-    raise ContactSolveError(
-        f"contact Newton iteration did not converge at step {step} "
-        f"(residual {np.abs(g).max():.3g} m); try a smaller discretisation.dt"
-    )
+        converged = True
+        for a in range(m):
+            delta[a], g[a], pbar[a], dpb[a], dh[a] = trial[a], gt[a], pbt[a], dpbt[a], dht[a]
+            if not abs(g[a]) <= tol[a]:
+                converged = False
+        if small or converged:
+            return it + 1, OK, 0.0
+    res = 0.0
+    for a in range(m):
+        if not abs(g[a]) <= res:  # NaN propagates
+            res = abs(g[a])
+    return NEWTON_MAX_ITER, NEWTON_FAIL, res
 
 
-def static_displacement(stiffness: sp.spmatrix, loads: list[PointLoad], forces: np.ndarray) -> np.ndarray:
-    """y with K̃ y = Σ T_i F_i: the bordered system [[K, Q], [Qᵀ, diag(k_hh)]] [y; Δu] = [Σ N F; F]."""
+@njit(cache=True)
+def _residual(track, ch, act, m, d, old, s, r0, g, pbar, dpbar, dh):
+    """g = h(δ) + S P̄ - r0, with P̄, ∂P̄/∂δ and h'(δ) of every active channel."""
+    for a in range(m):
+        c = act[a]
+        pbar[a], dpbar[a], g[a], dh[a] = step_force(track.law, ch.coef[c], ch.alpha[c], d[a], old[a],
+                                                    ch.compliance[c], track.radius, ch.dx2[c])
+    for a in range(m):
+        t = 0.0
+        for b in range(m):
+            t += s[a, b] * pbar[b]
+        g[a] += t - r0[a]
+
+
+@njit(cache=True)
+def apply_increment(track, ch, act, m, pbar, sol, nh, cache, z, rhs, dy):
+    """z += A0⁻¹ Σ_c (Δt²/2 P̄_c T_c + β_c q_c), β the hat amplitudes' Woodbury terms: through the
+    cached columns, or one more banded solve when the windows are long."""
+    half = 0.5 * track.dt * track.dt
+    n = z.size
+    cost = 0
+    for a in range(m):
+        sl = cache.slot_of[ch.seg[act[a]]]
+        cost += (cache.hi[sl] - cache.lo[sl]) * track.seg_size[ch.seg[act[a]]]
+    windows = cost <= 2 * n * (track.band_lo.shape[1] + 1)
+    if not windows:
+        for r in range(n):
+            rhs[r] = 0.0
+    for a in range(m):
+        c = act[a]
+        seg = ch.seg[c]
+        beta = 0.0
+        if nh > 0 and ch.compliance[c] > 0.0:
+            beta = sol[a, 0]
+            for b in range(m):
+                beta += half * sol[a, 1 + b] * pbar[b]
+        sl = cache.slot_of[seg]
+        lo = cache.lo[sl]
+        d = track.seg_size[seg]
+        coef = np.empty(d)
+        for q in range(d):
+            coef[q] = half * pbar[a] * ch.t_local[c, q] + beta * ch.q_local[c, q]
+        if windows:
+            for rr in range(cache.hi[sl] - lo):
+                acc = 0.0
+                for q in range(d):
+                    acc += cache.pool[sl, rr, q] * coef[q]
+                z[lo + rr] += acc
+        else:
+            for q in range(d):
+                rhs[track.seg_dofs[seg, q]] += coef[q]
+    if not windows:
+        band_solve(track.band_lo, track.band_up, track.band_dinv, rhs, dy)
+        for r in range(n):
+            z[r] += dy[r]
+
+
+@njit(cache=True)
+def wheel_recursion(u, v, force, mass, dt):
+    """Exact integration of m ü = f over a step with f constant (Eq. (10) as a recursion)."""
+    acc = force / mass
+    return u + dt * v + 0.5 * dt * dt * acc, v + dt * acc
+
+
+# ---------------------------------------------------------------- statics (once per run)
+def static_displacement(stiffness: sp.spmatrix, loads: list, forces: np.ndarray) -> np.ndarray:
+    """y with K̃ y = Σ T_i F_i: the bordered system [[K, Q], [Qᵀ, diag(k_hh)]] [y; Δu] = [Σ N F; F]
+    for :class:`~solver.hat.PointLoad` ``loads`` (global DOFs)."""
     hats = [ld for ld in loads if ld.has_hat]
     n = stiffness.shape[0]
     nh = len(hats)

@@ -1,21 +1,18 @@
-"""Time stepping: Abe's trapezoidal scheme with wheels, sleepers and contact (MODEL.md §6–7).
+"""The stepper of every track (docs/model.md §6, §11): one contract, one compiled step loop.
 
-One step M solves, in increment form with Δy = y_M - y_M-1,
+:class:`Stepper` holds the state of a :class:`~solver.model.TrackModel` run and advances it with
+:func:`solver.kernel.run_steps`, many steps per call. Contract (in the style of scipy's
+``OdeSolver``):
 
-    A_M Δy = Δt M w_M-1 - Δt²/2 K̃_M y_M-1 + Δt²/2 Σ_i T_i P̄_i
-    w_M = 2 Δy/Δt - w_M-1
+* ``step()`` takes one step and returns the new :class:`StepState`; ``advance(n)`` takes up to
+  n steps and returns their recorded rows as a :class:`Chunk`;
+* ``status`` is "running", "finished" (``n_steps`` reached) or "failed" (then ``message`` says
+  why and ``step()`` raises the error: :class:`ContactSolveError`, ``FloatingPointError`` or
+  ``numpy.linalg.LinAlgError``); the state stays that of the last completed step;
+* counters: ``step_index``, ``newton_iterations``, ``contact_changes``, ``segment_solves``.
 
-with A_M = M + Δt²/4 K̃_M + Δt/2 C the trapezoidal step matrix (rail, railpads, sleepers,
-supports — the Voigt forms (16)–(17) are exactly the trapezoidal rule) and K̃_M the
-stiffness with the condensed hats at the wheel positions of t_M. A_M differs from the
-constant A_0 by one rank-one term per hat, so A_0 is factorised once and each step uses
-one multi-column banded solve and the Woodbury identity. The wheels move by the exact
-constant-force recursion (Eq. (10) without its convolution sum), which is the same rule:
-
-    u_b,M = u_b,M-1 + Δt v_b,M-1 + Δt²/2 (W - P̄)/m_b,   v_b,M = v_b,M-1 + Δt (W - P̄)/m_b
-
-with W = m_b g + P_b. Everything is affine in the step forces P̄, so the contact reduces to
-n_wheels nonlinear equations in the compressions δ_M, solved by Newton (``contact.py``).
+``engine="reference"`` runs the same loop interpreted (``run_steps.py_func``, calling the
+compiled equation functions), for stepping through it in a debugger.
 """
 
 from __future__ import annotations
@@ -23,148 +20,433 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
+from scipy.linalg import lapack
 
-from .model import TrackModel, tdot
-from .step_algebra import ContactSolveError, condensed_increment, solve_compressions, static_displacement  # noqa: F401 (re-export)
+from . import kernel as K
+from .channels import (
+    MODE_NAMES,
+    NORMAL,
+    Candidates,
+    Channels,
+    candidates,
+    candidates_at,
+    classify,
+    edge_slope,
+    empty_channels,
+    law_kind,
+)
+from .channels import kinematic_compression as _kinematic
+from .contact import energy as contact_energy
+from .contact import force as contact_force
+from .contact import inverse_force
+from .hat import PointLoad
+from .model import TrackModel
+from .step_algebra import (
+    MISS,
+    NEWTON_FAIL,
+    NONFINITE,
+    OK,
+    TINY,
+    ContactSolveError,
+    band_factor_rows,
+    local_dot,
+    static_displacement,
+)
+
+ENGINES = ("fast", "reference")
 
 
 @dataclass
 class StepState:
-    """What an observer sees after a step (arrays are the stepper's own: copy to keep)."""
+    """What an observer sees after a step (arrays are copies)."""
 
     step: int
     time: float
     wheel_x: np.ndarray
-    contact_force: np.ndarray  #: P(δ_M) at t_M [N]
+    contact_force: np.ndarray  #: P(δ_M) at t_M, summed over the rails [N]
     step_force: np.ndarray  #: P̄ over the step [N]
-    compression: np.ndarray  #: δ_M [m]
+    compression: np.ndarray  #: δ_M, the largest over the rails [m]
     wheel_u: np.ndarray  #: [m], down
     wheel_v: np.ndarray  #: [m/s]
-    rail_u_under_wheel: np.ndarray  #: u_rail at the contact point [m]
+    rail_u_under_wheel: np.ndarray  #: u_rail at the contact point [m] (0 without a normal contact)
     hat_amplitude: np.ndarray  #: Δu of each wheel's hat (0 without) [m]
+    rail_force: np.ndarray  #: (n_wheels, n_rails) contact force on each rail [N]
+    rail_compression: np.ndarray  #: (n_wheels, n_rails), NaN where there is no channel
+    modes: tuple[tuple[str, ...], ...]  #: per wheel, per rail: "normal", "edge", "plane" or ""
+
+
+@dataclass(frozen=True)
+class ChannelView:
+    """One contact channel as seen from Python: wheel, rail, kind and kinematic compression [m]."""
+
+    wheel: int
+    rail: int
+    mode: str
+    compression: float
+
+
+@dataclass
+class Chunk:
+    """The rows one :meth:`Stepper.advance` recorded (steps divisible by ``every``)."""
+
+    rows: K.Rows
+    wheel_x: np.ndarray  #: (R, n_wheels)
+    error: Exception | None = None
+
+    @property
+    def n_rows(self) -> int:
+        return len(self.rows.step)
+
+
+def track_arrays(model: TrackModel) -> K.TrackArrays:
+    """The constant arrays of ``model`` for the kernel."""
+    dt = model.dt
+    half = 0.5 * dt * dt
+    kk = sp.csr_matrix(model.stiffness, copy=True)
+    kk.sort_indices()
+    cc = sp.coo_matrix(model.damping)
+    nz = cc.data != 0.0
+    lo, up, dinv = band_factor_rows(model.step_factor.factor)
+    w = model.width
+    n_e = len(model.edges)
+    e_seg, e_u, e_t = np.zeros(n_e, dtype=np.int64), np.zeros((n_e, w)), np.zeros((n_e, w))
+    for r, e in enumerate(model.edges):
+        seg = model.segment_first[r] + int(model.hats[r].segment_of(np.array([e.x]))[0])
+        basis = model.segment_dofs[seg, : model.segment_size[seg]]
+        loc = np.searchsorted(basis, e.u_row[0])
+        if not np.array_equal(basis[np.minimum(loc, len(basis) - 1)], e.u_row[0]):  # pragma: no cover
+            raise RuntimeError("a rail edge's DOFs are not in its segment")
+        e_seg[r], e_u[r, loc], e_t[r, loc] = seg, e.u_row[1], e.slope_row[1]
+    return K.TrackArrays(
+        dt=dt, law=law_kind(model), radius=model.wheel_radius, n_rails=len(model.rails),
+        k_ptr=kk.indptr.astype(np.int64), k_ind=kk.indices.astype(np.int64), k_half=half * kk.data,
+        c_row=cc.row[nz].astype(np.int64), c_col=cc.col[nz].astype(np.int64), c_half=half * cc.data[nz],
+        band_lo=lo, band_up=up, band_dinv=dinv,
+        seg_dofs=model.segment_dofs, seg_size=model.segment_size,
+        wheel_mass=np.ascontiguousarray(model.wheel_mass, dtype=float),
+        wheel_weight=np.ascontiguousarray(model.wheel_weight, dtype=float),
+        edge_x=np.array([e.x for e in model.edges], dtype=float),
+        edge_dir=np.array([e.direction for e in model.edges], dtype=float),
+        edge_off=np.array([e.offset for e in model.edges], dtype=float),
+        edge_seg=e_seg, edge_u=e_u, edge_t=e_t,
+    )
 
 
 class Stepper:
-    """Advances a :class:`TrackModel` one step at a time.
+    """Advances a :class:`TrackModel` (module docstring for the contract)."""
 
-    Contract (like scipy's ODE solvers): ``step()`` advances ``step_index``/``time`` and the
-    state, and returns the new :class:`StepState`; on failure it raises
-    :class:`ContactSolveError` (or ``FloatingPointError`` for a non-finite state) and
-    leaves the previous state untouched.
-    """
+    #: A0⁻¹ columns are kept on the rows where some entry exceeds this fraction of the column's peak
+    WINDOW_TOL = 2.0**-60
+    #: bound on the recorded states of one call [float64 values]
+    BUFFER_VALUES = 2_000_000
+    #: bound on the precomputed channel data of one call [float64 values]
+    BLOCK_VALUES = 2_000_000
 
-    def __init__(self, model: TrackModel, start: str | None = None) -> None:
-        self.model = model
-        sc = model.scenario
-        n = model.mesh.n_dof
-        nw = sc.wheels.n
+    def __init__(self, model: TrackModel, start: str | None = None, engine: str = "fast") -> None:
+        if engine not in ENGINES:
+            raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
+        self.model = m = model
+        self.engine = engine
+        self._run = K.run_steps if engine == "fast" else K.run_steps.py_func
+        self.track = track_arrays(model)
+        nw, nr = len(m.wheel_x0), len(m.rails)
+        self.n_slots = nw * nr
+        self.n_steps = m.base.n_steps
         self.step_index = 0
-        self.y = np.zeros(n)
-        self.w = np.zeros(n)
-        self.y_prev = self.y.copy()
-        self.wheel_u = np.zeros(nw)
-        self.wheel_v = np.zeros(nw)
-        self.compression = np.zeros(nw)
-        self.step_force = np.zeros(nw)
-        self.newton_iterations = 0
-        x = model.wheel_positions(0.0)
-        self.loads = model.loads_at(x)
-        if (start or sc.run.start) == "static":
-            self._static_start(x)
+        self.status, self.message = "running", ""
+        self.error: Exception | None = None
+        self.segment_solves = 0
+        n = m.n_dof
+        self.st = K.State(np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(nw), np.zeros(nw), np.zeros(nw),
+                          np.zeros(2, dtype=np.int64))
+        self.ch = empty_channels(self.n_slots, m.width)
+        self._setup_cache()
+        if (start or m.base.run.start) == "static":
+            self._static_start()
         else:
-            self.compression[:] = -sc.wheels.initial_lift
-            self.wheel_u[:] = self.compression - model.irregularity(x)
-        self.y_prev = self.y.copy()
-        self.state = self._state(x)
+            self._rest_start()
+        self.st.y_prev[:] = self.st.y
+        self.st.counters[:] = 0
+        self._state: StepState | None = None
 
+    # ------------------------------------------------------------------ start
+    def _classify_at_start(self) -> Candidates:
+        cand = candidates(self.model, np.array([0]))
+        classify(self.track, cand, self.ch, self.st, 0)
+        return cand
+
+    def _static_start(self) -> None:
+        """Every wheel carries its weight and load in normal contact on one rail: K̃ y = Σ T_i W_i."""
+        m, ch, st, nr = self.model, self.ch, self.st, len(self.model.rails)
+        self._classify_at_start()
+        carrying = []
+        for i in range(len(m.wheel_x0)):
+            slots = slice(i * nr, (i + 1) * nr)
+            normal = np.nonzero(ch.active[slots] & (ch.mode[slots] == NORMAL))[0]
+            if normal.size != 1:
+                raise ValueError("run.start='static' needs every wheel on a rail, away from the joint edge; "
+                                 "use run.start='rest' for a wheel at the joint")
+            carrying.append(i * nr + int(normal[0]))
+        W = m.wheel_weight
+        y = static_displacement(m.stiffness, [self._point_load(c) for c in carrying], W)
+        st.y[:] = np.where(np.abs(y) >= TINY, y, 0.0)  # no subnormal numbers (step_algebra.TINY)
+        tr = self.track
+        for i, c in enumerate(carrying):
+            d = inverse_force(tr.law, ch.coef[c], ch.alpha[c], W[i])
+            ch.delta[c] = d
+            st.u[i] = local_dot(tr, ch.seg[c], ch.t_local[c], st.y) + ch.compliance[c] * W[i] + d - ch.offset[c]
+        st.step_force[:] = W
+        for c in np.nonzero(ch.active)[0]:  # the other rail's edge, in the static state
+            if c not in carrying:
+                d = _kinematic(tr, ch, st, int(c))
+                if d > 0:
+                    raise ValueError("run.start='static': the wheel also touches the other rail; use run.start='rest'")
+                ch.delta[c] = d
+        classify(tr, candidates(m, np.array([0])), ch, st, 0)
+
+    def _rest_start(self) -> None:
+        """Just touching (or lifted by ``wheels.initial_lift``) where the wheel is closest to the rail."""
+        m, ch, st, nr = self.model, self.ch, self.st, len(self.model.rails)
+        self._classify_at_start()
+        for i in range(len(m.wheel_x0)):
+            kin = [_kinematic(self.track, ch, st, c) for c in range(i * nr, (i + 1) * nr) if ch.active[c]]
+            st.u[i] = -m.base.wheels.initial_lift - (max(kin) if kin else 0.0)
+        self._classify_at_start()
+        for c in np.nonzero(ch.active)[0]:
+            ch.delta[c] = _kinematic(self.track, ch, st, int(c))
+
+    def _point_load(self, c: int) -> PointLoad:
+        """Slot c's channel as a :class:`PointLoad` on global DOFs."""
+        ch, tr = self.ch, self.track
+        seg = ch.seg[c]
+        d = tr.seg_size[seg]
+        idx = tr.seg_dofs[seg, :d]
+        cm = float(ch.compliance[c])
+        n_val = ch.t_local[c, :d] + cm * ch.q_local[c, :d]
+        q = (idx, ch.q_local[c, :d].copy()) if cm > 0 else (idx[:0], np.empty(0))
+        return PointLoad(0.0, idx, n_val, *q, cm, int(seg), float(ch.x_c[c]))
+
+    # ------------------------------------------------------------------ cached columns
+    def _setup_cache(self) -> None:
+        m = self.model
+        n_seg = len(m.segment_bounds)
+        j0 = np.nonzero(np.isin(np.arange(n_seg), candidates(m, np.array([0])).seg))[0]
+        span = int(np.ptp(np.atleast_1d(j0))) if j0.size else 0
+        self.n_cache_slots = int(min(n_seg, span + 3 + 4 * len(m.edges)))
+        self._age = np.zeros(self.n_cache_slots, dtype=np.int64)
+        self._slot_seg = np.full(self.n_cache_slots, -1, dtype=np.int64)
+        self._tick = 0
+        slots = self.n_cache_slots
+        self.cache = K.SpanCache(np.full(n_seg, -1, dtype=np.int64), np.zeros((slots, 1, m.width)),
+                                 np.zeros(slots, dtype=np.int64), np.zeros(slots, dtype=np.int64))
+
+    def load_segment(self, seg: int, busy: np.ndarray) -> None:
+        """Solve Z = A0⁻¹ E_seg, keep its window of rows and store it in a cache slot."""
+        m, cache = self.model, self.cache
+        n, basis = m.n_dof, m.segment_dofs[seg, : m.segment_size[seg]]
+        e = np.zeros((n, len(basis)), order="F")
+        e[basis, np.arange(len(basis))] = 1.0
+        z, info = lapack.dpbtrs(m.step_factor.factor, e, lower=0)
+        if info != 0:  # pragma: no cover
+            raise ValueError(f"dpbtrs failed with info={info}")
+        self.segment_solves += 1
+        big = np.abs(z).max(axis=0)
+        keep = np.nonzero(np.any(np.abs(z) > self.WINDOW_TOL * big[None, :], axis=1))[0]
+        lo, hi = int(min(keep[0], basis[0])), int(max(keep[-1], basis[-1])) + 1
+        free = np.nonzero(self._slot_seg < 0)[0]
+        if free.size:
+            slot = int(free[0])
+        else:  # evict the least recently loaded segment no channel needs now
+            busy_set = set(np.asarray(busy).ravel().tolist())
+            slot = min((s for s in range(self.n_cache_slots) if int(self._slot_seg[s]) not in busy_set),
+                       key=lambda s: self._age[s])
+            cache.slot_of[self._slot_seg[slot]] = -1
+        pool = cache.pool
+        if hi - lo > pool.shape[1]:
+            grown = np.zeros((self.n_cache_slots, min(n, max(hi - lo, int(1.25 * pool.shape[1]))), m.width))
+            grown[:, : pool.shape[1]] = pool
+            pool = grown
+            self.cache = cache = cache._replace(pool=pool)
+        pool[slot, : hi - lo, : len(basis)] = z[lo:hi]
+        pool[slot, : hi - lo, len(basis):] = 0.0
+        cache.lo[slot], cache.hi[slot] = lo, hi
+        self._slot_seg[slot] = seg
+        cache.slot_of[seg] = slot
+        self._tick += 1
+        self._age[slot] = self._tick
+
+    @property
+    def window_rows(self) -> int:
+        """Longest cached window [rows]."""
+        used = self._slot_seg >= 0
+        return int((self.cache.hi - self.cache.lo)[used].max()) if used.any() else 0
+
+    # ------------------------------------------------------------------ stepping
     @property
     def time(self) -> float:
         return self.step_index * self.model.dt
 
-    # ------------------------------------------------------------------ start
-    def _static_start(self, x: np.ndarray) -> None:
-        """K̃ y = Σ T_i W_i with every wheel carrying its weight and load."""
-        m = self.model
-        W = m.wheel_weight
-        self.y = static_displacement(m.matrices.stiffness, self.loads, W)
-        delta = m.law.inverse_force(W)
-        self.compression[:] = delta
-        self.step_force[:] = W
-        uc = self._rail_under_wheel(self.y, m.law.force(delta))
-        self.wheel_u[:] = uc + delta - m.irregularity(x)
+    @property
+    def newton_iterations(self) -> int:
+        return int(self.st.counters[0])
 
-    # ------------------------------------------------------------------ helpers
-    def _rail_under_wheel(self, y: np.ndarray, p_end: np.ndarray) -> np.ndarray:
-        return np.array([tdot(ld, y) + ld.compliance * p for ld, p in zip(self.loads, p_end, strict=True)])
+    @property
+    def contact_changes(self) -> int:
+        """Channels that appeared, disappeared or changed kind (normal/edge/plane), summed over steps."""
+        return int(self.st.counters[1])
 
-    def hat_amplitudes(self, y: np.ndarray, p_end: np.ndarray) -> np.ndarray:
-        """Δu = (P - qᵀy)/k_hh for each wheel (0 without a hat)."""
-        return np.array(
-            [ld.compliance * (p - ld.q_val @ y[ld.q_idx]) if ld.has_hat else 0.0
-             for ld, p in zip(self.loads, p_end, strict=True)]
-        )
+    def _rows(self, n_rows: int, keep_states: bool) -> K.Rows:
+        nw, nc, n = len(self.model.wheel_x0), self.n_slots, self.model.n_dof
+        f = [np.zeros((n_rows, nw)) for _ in range(4)]
+        g = [np.zeros((n_rows, nc)) for _ in range(6)]
+        ys = n_rows if keep_states else 0
+        return K.Rows(np.zeros(n_rows, dtype=np.int64), *f, g[0], g[1], np.zeros((n_rows, nc), dtype=np.int64),
+                      *g[2:], np.zeros((ys, n)), np.zeros((ys, n)))
 
-    def _state(self, x: np.ndarray) -> StepState:
-        p_end = self.model.law.force(self.compression)
-        return StepState(
-            step=self.step_index,
-            time=self.time,
-            wheel_x=x,
-            contact_force=p_end,
-            step_force=self.step_force.copy(),
-            compression=self.compression.copy(),
-            wheel_u=self.wheel_u.copy(),
-            wheel_v=self.wheel_v.copy(),
-            rail_u_under_wheel=self._rail_under_wheel(self.y, p_end),
-            hat_amplitude=self.hat_amplitudes(self.y, p_end),
-        )
+    def advance(self, n_steps: int, every: int = 1, keep_states: bool = False) -> Chunk:
+        """Take up to ``n_steps`` steps (fewer at the end or on failure), recording every ``every``-th."""
+        if self.status != "running":
+            raise RuntimeError(f"attempt to step a stepper that has {self.status}")
+        n_steps = max(0, min(n_steps, self.n_steps - self.step_index))
+        first = self.step_index + 1
+        rec_steps = np.arange(-(-first // every) * every, first + n_steps, every)
+        rows = self._rows(rec_steps.size, keep_states)
+        xs = np.zeros((rec_steps.size, len(self.model.wheel_x0)))
+        done = n_rows = 0
+        block = max(1, min(4096, self.BLOCK_VALUES // max(1, self.n_slots * self.model.width)))
+        err = None
+        while done < n_steps and err is None:
+            kk = min(block, n_steps - done)
+            steps = np.arange(self.step_index + 1, self.step_index + 1 + kk)
+            cand = candidates(self.model, steps)
+            off = 0
+            while off < kk:
+                part = Candidates(*(v[off:] for v in cand))
+                sub = K.Rows(*(v[n_rows:] for v in rows))
+                k_done, status, got, info, value = self._run(self.track, part, self.ch, self.st, self.cache, sub,
+                                                             kk - off, self.step_index, every)
+                if got:
+                    xs[n_rows : n_rows + got] = cand.x[rows.step[n_rows : n_rows + got] - steps[0]]
+                n_rows += got
+                off += k_done
+                self.step_index += k_done
+                done += k_done
+                if k_done:
+                    self._state = None
+                if status == OK:
+                    break
+                if status == MISS:
+                    need = np.concatenate([part.seg[0], self.track.edge_seg])
+                    self.load_segment(int(info), need[need >= 0])
+                    continue
+                err = kernel_error(status, info, value)
+                break
+        if err is not None:
+            self.status, self.message, self.error = "failed", str(err), err
+        elif self.step_index >= self.n_steps:
+            self.status = "finished"
+        return Chunk(K.Rows(*(v[:n_rows] for v in rows)), xs[:n_rows], err)
 
-    # ------------------------------------------------------------------ step
     def step(self) -> StepState:
-        m = self.model
-        dt = m.dt
-        t_new = (self.step_index + 1) * dt
-        x = m.wheel_positions(t_new)
-        loads = m.loads_at(x)
-        y, w = self.y, self.w
-        dy0, zt, tz = condensed_increment(m.step_factor, m.matrices.mass, m.matrices.stiffness, dt, y, w, loads)
-        ty = np.array([tdot(ld, y + dy0) for ld in loads])
-        half = 0.5 * dt * dt
-        mb, W = m.wheel_mass, m.wheel_weight
-        r0 = self.wheel_u + dt * self.wheel_v + half * W / mb - ty + m.irregularity(x)
-        s = half * tz + np.diag(half / mb)
-        compliance = np.array([ld.compliance for ld in loads])
-        delta, pbar, iters = solve_compressions(m.law, self.compression, r0, s, compliance, step=self.step_index + 1)
-        self.newton_iterations += iters
-
-        y_new = y + dy0 + half * (zt @ pbar)
-        if not np.all(np.isfinite(y_new)):
-            raise FloatingPointError(f"non-finite state at step {self.step_index + 1}")
-        self.w = 2.0 * (y_new - y) / dt - w
-        self.y_prev, self.y = y, y_new
-        acc = (W - pbar) / mb
-        self.wheel_u = self.wheel_u + dt * self.wheel_v + half * acc
-        self.wheel_v = self.wheel_v + dt * acc
-        self.compression = delta
-        self.step_force = pbar
-        self.loads = loads
-        self.step_index += 1
-        self.state = self._state(x)
+        """One step (slow per step: use :meth:`advance` for many); raises on failure."""
+        ch = self.advance(1)
+        if ch.error is not None:
+            raise ch.error
         return self.state
 
-    # ------------------------------------------------------------------ energy
+    # ------------------------------------------------------------------ observation
+    @property
+    def state(self) -> StepState:
+        """The current :class:`StepState`."""
+        if self._state is None:
+            self._state = self._observe()
+        return self._state
+
+    def _observe(self) -> StepState:
+        return chunk_states(self.model, self.snapshot())[0]
+
+    def snapshot(self, keep_state: bool = True) -> Chunk:
+        """The current state as a one-row :class:`Chunk` (``kernel.record``, as the kernel records)."""
+        rows = self._rows(1, keep_state)
+        K.record(self.track, self.ch, self.st, rows, 0, self.step_index)
+        return Chunk(rows, self.model.wheel_positions(self.time)[None, :])
+
+    @property
+    def y(self) -> np.ndarray:
+        """Rail, bar and sleeper displacements (the stepper's own array)."""
+        return self.st.y
+
+    @property
+    def wheel_u(self) -> np.ndarray:
+        """Wheel displacements, down (the stepper's own array)."""
+        return self.st.u
+
+    def channels_at(self, x: np.ndarray) -> list[ChannelView]:
+        """The channels wheels at positions ``x`` would have in the current state (nothing changes)."""
+        ch = Channels(*(v.copy() for v in self.ch))
+        classify(self.track, candidates_at(self.model, np.atleast_2d(x)), ch, self.st, 0)
+        nr = len(self.model.rails)
+        return [ChannelView(int(c) // nr, int(c) % nr, MODE_NAMES[ch.mode[c]],
+                            _kinematic(self.track, ch, self.st, int(c))) for c in np.nonzero(ch.active)[0]]
+
+    def edge_slope(self, rail: int) -> float:
+        """u'(x_E) at a rail's edge in the current state, the hats included (the edge test's slope)."""
+        return float(edge_slope(self.track, self.ch, self.st, rail))
+
+    @property
+    def y_prev(self) -> np.ndarray:
+        return self.st.y_prev
+
     def energy(self) -> float:
-        """Discrete total energy (conserved exactly for standing wheels and no dashpots)."""
-        m = self.model
-        y, w = self.y, self.w
-        e = 0.5 * w @ (m.matrices.mass @ w) + 0.5 * y @ (m.matrices.stiffness @ y)
-        p = m.law.force(self.compression)
-        for ld, pi in zip(self.loads, p, strict=True):
-            if ld.has_hat:
-                e -= 0.5 * ld.compliance * (ld.q_val @ y[ld.q_idx]) ** 2
-                e += 0.5 * ld.compliance * pi * pi
-        e += np.sum(0.5 * m.wheel_mass * self.wheel_v**2 - m.wheel_weight * self.wheel_u)
-        e += np.sum(m.law.energy(self.compression))
+        """Discrete total energy (kinetic, strain with the condensed hats, contact, wheel loads);
+        conserved by the scheme for standing wheels without dashpots as long as no channel changes
+        its kind (docs/model.md §7–8)."""
+        m, tr, ch, st = self.model, self.track, self.ch, self.st
+        y, w = st.y, st.w
+        e = 0.5 * w @ (m.mass @ w) + 0.5 * y @ (m.stiffness @ y)
+        e += float(np.sum(0.5 * m.wheel_mass * st.v**2 - m.wheel_weight * st.u))
+        for c in np.nonzero(ch.active)[0]:
+            e += contact_energy(tr.law, ch.coef[c], ch.alpha[c], ch.delta[c])
+            if ch.compliance[c] > 0:
+                p = contact_force(tr.law, ch.coef[c], ch.alpha[c], ch.delta[c])
+                qy = local_dot(tr, ch.seg[c], ch.q_local[c], y)
+                e += 0.5 * ch.compliance[c] * (p * p - qy * qy)
         return float(e)
 
 
+def max_compression(delta: np.ndarray) -> np.ndarray:
+    """The largest compression over the rails (last axis); -inf where a wheel has no channel."""
+    return np.max(np.where(np.isfinite(delta), delta, -np.inf), axis=-1)
+
+
+def chunk_states(m: TrackModel, ch: Chunk) -> list[StepState]:
+    """The recorded rows of a chunk as :class:`StepState` objects."""
+    r = ch.rows
+    nw, nr = len(m.wheel_x0), len(m.rails)
+    out = []
+    for k in range(ch.n_rows):
+        force, delta = r.force[k].reshape(nw, nr), r.delta[k].reshape(nw, nr)
+        out.append(StepState(
+            step=int(r.step[k]), time=int(r.step[k]) * m.dt, wheel_x=ch.wheel_x[k], contact_force=force.sum(axis=1),
+            step_force=r.step_force[k], compression=max_compression(delta), wheel_u=r.wheel_u[k],
+            wheel_v=r.wheel_v[k], rail_u_under_wheel=r.rail_u_under_wheel[k],
+            hat_amplitude=r.hat_amplitude[k].reshape(nw, nr).sum(axis=1), rail_force=force, rail_compression=delta,
+            modes=tuple(tuple(MODE_NAMES[x] for x in row) for row in r.mode[k].reshape(nw, nr)),
+        ))
+    return out
+
+
+def kernel_error(status: int, step: int, value: float) -> Exception:
+    """The exception of a failure status of the step kernel."""
+    if status == NEWTON_FAIL:
+        return ContactSolveError(
+            f"contact Newton iteration did not converge at step {step} "
+            f"(residual {value:.3g} m); try a smaller discretisation.dt"
+        )
+    if status == NONFINITE:
+        return FloatingPointError(f"non-finite state at step {step}")
+    return np.linalg.LinAlgError(f"singular matrix at step {step}")
+
+
+__all__ = ["ENGINES", "TINY", "Chunk", "ContactSolveError", "StepState", "Stepper", "kernel_error", "track_arrays"]

@@ -1,11 +1,55 @@
-"""Contact laws: the step force is the discrete gradient of the contact energy (MODEL.md §7)."""
+"""Contact laws: the step force is the discrete gradient of the contact energy (docs/model.md §7)."""
 
 import numpy as np
 import pytest
 
-from solver.contact import HertzContact, LinearContact
+from solver import contact as C
 
 K = 1.14e11
+
+
+class Law:
+    """A contact law (kind, c, alpha) of ``solver.contact``, evaluated on 1-element arrays, with an
+    optional rail-edge geometry (radius, dx)."""
+
+    def __init__(self, kind: int, c: float, alpha: float = 1.5) -> None:
+        self.args = (kind, c, alpha)
+
+    def force(self, d):
+        return np.array([C.force(*self.args, float(d[0]))])
+
+    def energy(self, d):
+        return np.array([C.energy(*self.args, float(d[0]))])
+
+    def inverse_force(self, p):
+        return np.array([C.inverse_force(*self.args, float(p[0]))])
+
+    def step_force(self, a, b, c, geo=None):
+        radius, dx2 = (0.43, 0.0) if geo is None else (geo.radius, geo.dx**2)
+        pbar, dpbar, h, dh = C.step_force(*self.args, float(a[0]), float(b[0]), float(c[0]), radius, dx2)
+        return np.array([pbar]), np.array([dpbar]), h, dh
+
+
+class Edge:
+    def __init__(self, radius: float, dx: float) -> None:
+        self.radius, self.dx = radius, dx
+
+    def kinematic(self, d):
+        return np.array([C.edge_kinematic(self.radius, self.dx**2, float(d[0]))[0]])
+
+
+def HertzContact(k):
+    return Law(C.POWER, k, 1.5)
+
+
+def LinearContact(k):
+    return Law(C.LINEAR, k)
+
+
+def PowerLawContact(c, alpha):
+    return Law(C.POWER, float(c[0]), float(alpha[0]))
+
+
 LAWS = [HertzContact(K), LinearContact(2e9)]
 #: (new, old) compressions: in contact, contact made, contact lost, no contact, equal, tiny
 PAIRS = [(8e-5, 6e-5), (5e-5, -2e-5), (-1e-5, 4e-5), (-1e-5, -3e-5), (7e-5, 7e-5), (1e-9, 6e-5)]
@@ -56,8 +100,6 @@ def test_equal_compressions_give_the_hertz_force():
 
 
 def test_power_law_with_hertz_exponent_equals_hertz():
-    from solver.contact import PowerLawContact
-
     hz, pw = HertzContact(K), PowerLawContact(np.array([K]), np.array([1.5]))
     for a, b in PAIRS:
         for c in (0.0, 2e-10):
@@ -71,10 +113,8 @@ def test_power_law_with_hertz_exponent_equals_hertz():
 def test_edge_step_force_is_the_discrete_gradient_in_the_kinematic_variable(alpha, dx):
     """At a rail edge the kinematic variable is s = R - √((R-δ)² - dx²); P̄ Δs = ΔΦ exactly, and
     ∂P̄/∂δ_M matches finite differences."""
-    from solver.contact import EdgeGeometry, PowerLawContact
-
     law = PowerLawContact(np.array([3e10]), np.array([alpha]))
-    geo = EdgeGeometry(np.array([0.43]), np.array([dx]))
+    geo = Edge(0.43, dx)
     for a, b in PAIRS:
         if a == b:
             continue

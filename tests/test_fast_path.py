@@ -1,4 +1,5 @@
-"""The compiled fast path (``engine="fast"``) reproduces the plain reference stepper (issue 5 §3).
+"""The compiled step loop (``engine="fast"``) gives the same histories as the same loop interpreted
+(``engine="reference"``, ``run_steps.py_func``): what numba compiles is what the Python source says.
 
 Every test runs both engines on the same scenario in the same test and compares the full
 recorded time histories, field by field. No timing is asserted here (``benchmarks/bench.py``).
@@ -9,7 +10,6 @@ import pytest
 from conftest import run_for, short_track
 
 from solver import Contact, Discretisation, Simulation, Wheels, kmh, koro_table1, koro_table2
-from solver.fast_stepper import FastStepper
 from solver.model import TrackModel
 from solver.result import ROW_FIELDS
 from solver.stepper import Stepper
@@ -98,15 +98,16 @@ def test_iter_steps_and_step_match_the_reference():
         a = np.array([getattr(s, name) for s in fast])
         b = np.array([getattr(s, name) for s in ref])
         np.testing.assert_allclose(a, b, rtol=0, atol=RTOL * max(np.abs(b).max(), 1e-300), err_msg=name)
-    # single steps through FastStepper.step and the lazily built state
+    # single steps through Stepper.step and the lazily built state
     model = TrackModel(sc)
-    fs, st = FastStepper(model), Stepper(model)
+    fs, st = Stepper(model), Stepper(model, engine="reference")
     for _ in range(5):
         a, b = fs.step(), st.step()
     np.testing.assert_allclose(a.contact_force, b.contact_force, rtol=1e-12)
     np.testing.assert_allclose(fs.y, st.y, rtol=0, atol=1e-12 * np.abs(st.y).max())
     fs._state = None
     np.testing.assert_allclose(fs.state.hat_amplitude, b.hat_amplitude, rtol=1e-9, atol=1e-18)
+    assert fs.step_index == 5 and fs.status == "running" and fs.newton_iterations >= 5
 
 
 def test_large_time_step_uses_long_windows():
@@ -114,7 +115,8 @@ def test_large_time_step_uses_long_windows():
     sc = koro_table2(2).replace(track=short_track(9), discretisation=Discretisation("tim7-hat", 2, 1 / 1000),
                                 run=run_for(0.05))
     assert_same_history(sc)
-    fs = FastStepper(TrackModel(sc))
+    fs = Stepper(TrackModel(sc))
+    fs.advance(10)
     assert fs.window_rows > TrackModel(sc).mesh.n_dof // 2
 
 

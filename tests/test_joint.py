@@ -11,8 +11,8 @@ import pytest
 
 from solver import Contact, RunControl, Wheels, simulate
 from solver.joint import Bolts, EdgeContactTable, JointBar, RailJoint, jointed_table2, simulate_joint
-from solver.joint.model import LOWER, UPPER, JointModel
-from solver.joint.stepper import JointStepper
+from solver.model import LOWER, UPPER, TrackModel
+from solver.stepper import Stepper
 
 R = 0.43
 W = 697.5 * 9.81 + 56_050.0
@@ -24,11 +24,11 @@ def standing(sc, x: float, duration: float, **run):
         wheels=Wheels(positions=(x,), speed=0.0), run=RunControl(duration=duration, end_position=None, **run)))
 
 
-def rigid_rail_stepper(gap_mm: float) -> JointStepper:
+def rigid_rail_stepper(gap_mm: float) -> Stepper:
     """A stepper at rest (y = 0: rails undeformed) with the wheel at the joint centre."""
     sc = jointed_table2(gap_mm=gap_mm)
     sc = sc.replace(joint=RailJoint(gap=gap_mm * 1e-3))
-    return JointStepper(JointModel(standing(sc, sc.joint_centre, 1e-3, start="rest")))
+    return Stepper(TrackModel(standing(sc, sc.joint_centre, 1e-3, start="rest")))
 
 
 @pytest.mark.parametrize("gap_mm", [3.0, 6.0, 14.0, 20.0])
@@ -41,14 +41,14 @@ def test_wheel_centre_dips_by_the_circle_over_the_gap(gap_mm):
     xj = st.model.centre
     dip = R - np.sqrt(R**2 - (g / 2) ** 2)
     st.wheel_u[:] = dip
-    chans = st._channels(np.array([xj]))
+    chans = st.channels_at(np.array([xj]))
     assert sorted((c.rail, c.mode) for c in chans) == [(UPPER, "edge"), (LOWER, "edge")]
     for c in chans:
-        assert abs(st._kinematic_compression(c)) < 1e-15
+        assert abs(c.compression) < 1e-15
     st.wheel_u[:] = dip + 1e-5  # pressed 10 µm further: compression 10 µm × cos(angle)
     cos = np.sqrt(R**2 - (g / 2) ** 2) / R
-    for c in st._channels(np.array([xj])):
-        assert st._kinematic_compression(c) == pytest.approx(1e-5 * cos, rel=1e-3)
+    for c in st.channels_at(np.array([xj])):
+        assert c.compression == pytest.approx(1e-5 * cos, rel=1e-3)
 
 
 def test_contact_switches_to_the_edge_where_the_edge_test_says():
@@ -58,11 +58,11 @@ def test_contact_switches_to_the_edge_where_the_edge_test_says():
     m = st.model
     part = m.rails[UPPER]
     theta = 2e-3
-    t_idx, t_val = part.row(m.edges[UPPER], derivative=True)
+    t_idx, t_val = part.row(m.gap_edges[UPPER], derivative=True)
     st.y[t_idx[np.argmax(t_val)]] = theta  # slope DOF of the end node
     modes = {}
     for past in (-1e-3, 0.5 * theta * R, 1.5 * theta * R):
-        ch = [c for c in st._channels(np.array([m.edges[UPPER] + past])) if c.rail == UPPER]
+        ch = [c for c in st.channels_at(np.array([m.gap_edges[UPPER] + past])) if c.rail == UPPER]
         modes[past] = ch[0].mode
     assert modes == {-1e-3: "normal", 0.5 * theta * R: "plane", 1.5 * theta * R: "edge"}
 
@@ -159,9 +159,9 @@ def test_tie_springs_at_the_bearing_points_close_the_step_between_the_rail_ends(
 
     def step(bolts: Bolts) -> float:
         sc = jointed_table2(gap_mm=6).replace(joint=RailJoint(gap=g, bolts=bolts))
-        m = JointModel(sc)
-        res = simulate_joint(standing(sc, m.edges[UPPER] - 0.002, 0.4, start="rest", output_every=50))
-        i = [int(np.argmin(np.abs(res.x_grid - x))) for x in m.edges]
+        m = TrackModel(sc)
+        res = simulate_joint(standing(sc, m.gap_edges[UPPER] - 0.002, 0.4, start="rest", output_every=50))
+        i = [int(np.argmin(np.abs(res.x_grid - x))) for x in m.gap_edges]
         return float(res.rail_u[-1, i[UPPER]] - res.rail_u[-1, i[LOWER]])
 
     bar = JointBar()
@@ -180,7 +180,7 @@ def test_deflection_at_the_joint_converges_under_mesh_refinement():
     point load inside an element is O(h))."""
     def u(element: str, n_e: int) -> float:
         sc = jointed_table2(gap_mm=6, elements_per_span=n_e, element=element)
-        res = simulate_joint(standing(sc, JointModel(sc).edges[UPPER] - 0.02, 0.4, start="rest", output_every=100))
+        res = simulate_joint(standing(sc, TrackModel(sc).gap_edges[UPPER] - 0.02, 0.4, start="rest", output_every=100))
         return float(res.rail_u_under_wheel[-1, 0])
 
     ref = u("tim7-hat", 24)
@@ -298,14 +298,14 @@ def test_edge_test_uses_the_true_end_slope_with_the_hat(n_e):
     (The tie springs sit at the bolt holes here, so that the end is free.)"""
     sc = jointed_table2(gap_mm=6, elements_per_span=n_e)
     sc = sc.replace(joint=RailJoint(gap=0.006, bolts=Bolts(offsets=BOLT_HOLES)))
-    x_e = JointModel(sc).edges[UPPER]
-    st = JointStepper(JointModel(standing(sc, x_e - 0.010, 1e-3)))
+    x_e = TrackModel(sc).gap_edges[UPPER]
+    st = Stepper(TrackModel(standing(sc, x_e - 0.010, 1e-3)))
     m, part = st.model, st.model.rails[UPPER]
-    _, _, t_idx, t_val = m.edge_rows[UPPER]
+    t_idx, t_val = m.edges[UPPER].slope_row
     e, xi = part.mesh.locate(np.array([x_e]))
     phi = part.mesh.element.rotation_shape(xi, float(part.mesh.element_length[e[0]]))[0][0]
     psi = phi @ st.y[part.mesh.elem_dofs[e[0], part.mesh.element.psi_slice]]
-    slope = st._surface_slope(UPPER, x_e, st.hat_amplitudes())
+    slope = st.edge_slope(UPPER)
     assert slope == pytest.approx(psi, rel=1e-10)
     assert abs(t_val @ st.y[t_idx] - psi) > 0.1 * abs(psi)  # without the hat term it is 19 % off
 
@@ -320,10 +320,10 @@ def _undamped_drop(x_of_model, steps: int = 320):
     track = Track(n_sleepers=t.n_sleepers, span=t.span, overhang=t.overhang, pad_stiffness=t.pad_stiffness,
                   pad_damping=0.0, sleeper_mass=t.sleeper_mass, support_stiffness=t.support_stiffness,
                   support_damping=0.0)
-    x = x_of_model(JointModel(sc))
+    x = x_of_model(TrackModel(sc))
     sc = sc.replace(base=sc.base.replace(track=track, wheels=Wheels(positions=(x,), speed=0.0, initial_lift=2e-5),
                                           run=RunControl(duration=steps / 16000, end_position=None, start="rest")))
-    st = JointStepper(JointModel(sc))
+    st = Stepper(TrackModel(sc))
     e0, drift, kinds = st.energy(), 0.0, []
     for _ in range(steps):
         s = st.step()
@@ -336,7 +336,7 @@ def _undamped_drop(x_of_model, steps: int = 320):
 def test_joint_conserves_energy_while_no_contact_changes_kind(where):
     """Undamped, standing wheel: with ordinary + edge contact (2 mm before the edge) or two edge
     contacts (mid-gap) the discrete energy is conserved to round-off (scale W·20 µm = 1.3 J)."""
-    pick = {"on the rail": lambda m: m.edges[UPPER] - 0.002, "over the gap": lambda m: m.centre}[where]
+    pick = {"on the rail": lambda m: m.gap_edges[UPPER] - 0.002, "over the gap": lambda m: m.centre}[where]
     drift, modes, _ = _undamped_drop(pick)
     assert drift < 1e-8 * W * 2e-5
     assert len(modes) == 1
@@ -347,6 +347,6 @@ def test_joint_energy_drift_across_plane_edge_switches_is_small():
     Rθ²/2 where the kind switches. Just past the edge (switching plane <-> edge) the drift stays
     below 2 % of the scale. Measured: 1.34 % at the first of the defaults' two switches (back to
     0.12 % after the second), 0.7 % for the one switch with the tie springs at the bolt holes."""
-    drift, modes, switches = _undamped_drop(lambda m: m.edges[UPPER] + 0.0005)
+    drift, modes, switches = _undamped_drop(lambda m: m.gap_edges[UPPER] + 0.0005)
     assert len(modes) > 1 and switches <= 2
     assert drift < 0.02 * W * 2e-5

@@ -1,4 +1,4 @@
-"""Jointed track, fast engine (issue 5): the compiled kernel gives the reference JointStepper's histories.
+"""Jointed track: the compiled step loop gives the histories of the same loop interpreted (``engine="reference"``).
 
 Every Result field (incl. the per-rail contact force and the joint bar) agrees to 1e-9 of the
 field's scale; the NaN/-inf pattern of the compression is the same; streaming, ``output_every``
@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 
 from solver import Result, RunControl, Wheels
+from solver.channels import EDGE, NORMAL, PLANE
 from solver.joint import JointScenario, JointSimulation, RailJoint, jointed_table2
-from solver.joint import fast_kernel as FK
-from solver.joint.fast import FastJointStepper
-from solver.joint.model import JointModel
+from solver.model import TrackModel
 from solver.result import ROW_FIELDS
+from solver.stepper import Stepper
 
 FIELDS = (*ROW_FIELDS, "rail_contact_force", "bar_u")
 RTOL = 1e-9
@@ -99,13 +99,14 @@ def test_fast_engine_matches_reference(case):
 def test_cases_exercise_every_contact_kind():
     """The compared passages hold two-point contact and all three channel kinds (here the step-up joint)."""
     sc = step_up()
-    fs = FastJointStepper(JointModel(sc))
-    rec, err = fs.advance(sc.n_steps, 1)
-    assert err is None
-    kinds = set(np.unique(rec["mode"]).tolist())
-    assert {FK.MODE_NORMAL, FK.MODE_EDGE, FK.MODE_PLANE} <= kinds
-    f = rec["force"][:, 0]
+    fs = Stepper(TrackModel(sc))
+    chunk = fs.advance(sc.n_steps, 1)
+    assert chunk.error is None and fs.status == "finished"
+    kinds = set(np.unique(chunk.rows.mode).tolist())
+    assert {NORMAL, EDGE, PLANE} <= kinds
+    f = chunk.rows.force  # slots: wheel 0 on the upper (0) and the lower (1) rail
     assert np.any((f[:, 0] > 0) & (f[:, 1] > 0))
+    assert fs.contact_changes >= 3
 
 
 def test_default_engine_is_fast():

@@ -3,7 +3,16 @@ tied to both rails by bolts, and contact at the rail edges."""
 
 from .params import Bolts, EdgeContactTable, JointBar, JointScenario, RailJoint, jointed_table2
 from .simulation import JointSimulation, simulate_joint
-from .study import PAPER_GAPS_MM, PAPER_SPEEDS_KMH, StudyResult, StudyRow, refined, run_study, study_cases
+from .study import (
+    PAPER_GAPS_MM,
+    PAPER_SPEEDS_KMH,
+    StudyRow,
+    refined,
+    run_case,
+    study_cases,
+    summarise,
+    with_refined,
+)
 
 __all__ = [
     "PAPER_GAPS_MM",
@@ -14,11 +23,12 @@ __all__ = [
     "JointScenario",
     "JointSimulation",
     "RailJoint",
-    "StudyResult",
     "StudyRow",
     "jointed_table2",
     "refined",
-    "run_study",
+    "run_case",
     "simulate_joint",
     "study_cases",
+    "summarise",
+    "with_refined",
 ]
