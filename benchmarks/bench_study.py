@@ -10,7 +10,8 @@ from __future__ import annotations
 import argparse
 import os
 
-from solver.joint import run_study, study_cases
+from solver.joint import study_cases
+from trackviz.sweep import run_study
 
 
 def main() -> None:

@@ -5,8 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from solver.joint import RailJoint, jointed_table2, refined, run_study
+from solver.joint import RailJoint, jointed_table2, refined
 from solver.joint.study import study_cases
+from trackviz.sweep import run_study
 
 
 def tiny(speed_kmh: float, gap_mm: float):

@@ -1,7 +1,7 @@
 """``trackviz study`` on a tiny grid: table, CSV rows equal to ``run_study``, PNG, one .rrd; bad args exit 2.
 
-The expected rows come from :func:`solver.joint.run_study` on scenarios built here with the solver's
-API (``jointed_table2`` with a short wheel path), not from trackviz.
+The expected rows come from :func:`trackviz.sweep.run_study` on scenarios built here with the solver's
+API (``jointed_table2`` with a short wheel path), not from trackviz's planning.
 """
 
 from __future__ import annotations
@@ -16,9 +16,10 @@ import pytest
 import rerun as rr
 
 from solver import RunControl
-from solver.joint import jointed_table2, run_study
+from solver.joint import jointed_table2
 from trackviz.cli import main
 from trackviz.readback import blueprint_view_names, entity_paths, properties, read_component, read_scalars
+from trackviz.sweep import run_study
 
 SPEEDS, GAPS = (100.0, 150.0), (0.0, 6.0)
 BEFORE, AFTER = 0.12, 0.10  # wheel path around the joint [m]

@@ -2,7 +2,8 @@
 
 One module per concern: :mod:`~trackviz.entities` (the entity tree, documented there),
 :mod:`~trackviz.recorder` (columnar logging, the ``.rrd`` file's life), :mod:`~trackviz.blueprint`
-(stored layouts), :mod:`~trackviz.runner` / :mod:`~trackviz.compare` (one run / several runs),
+(stored layouts), :mod:`~trackviz.runner` / :mod:`~trackviz.compare` (one run / several runs), :mod:`~trackviz.sweep`
+(a grid of jointed cases in parallel: process pool or Dask) / :mod:`~trackviz.study` (its command),
 :mod:`~trackviz.scenarios` (presets, TOML files, overrides), :mod:`~trackviz.readback` (reading
 files back), :mod:`~trackviz.cli` (the ``trackviz`` command).
 """

@@ -1,6 +1,6 @@
 """``trackviz study``: the rail-joint impact study (paper §4) — speeds × gaps, in parallel.
 
-The grid runs with :func:`solver.joint.run_study` (local process pool, or a Dask cluster at
+The grid runs with :func:`trackviz.sweep.run_study` (local process pool, or a Dask cluster at
 ``--scheduler``); then it writes, into ``--out-dir`` (default ``recordings/``):
 
 * ``<name>.csv`` — one row per case (:class:`solver.joint.StudyRow`): peak contact force on the
@@ -31,8 +31,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from solver import Result, kmh
-from solver.joint import PAPER_GAPS_MM, PAPER_SPEEDS_KMH, JointScenario, RailJoint, StudyResult, run_study
-from solver.joint.study import check_scheduler, study_cases
+from solver.joint import PAPER_GAPS_MM, PAPER_SPEEDS_KMH, JointScenario, RailJoint, study_cases
 
 from . import scenarios as S
 from .argtypes import positive_float, positive_int
@@ -47,6 +46,7 @@ from .recorder import (
     send_properties,
     send_scenario_properties,
 )
+from .sweep import StudyResult, check_scheduler, run_study
 
 DEFAULT_BASE = "koro-joint"
 WINDOW_MM = (-400.0, 800.0)  #: wheel position from the joint centre shown in the force histories

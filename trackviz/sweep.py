@@ -1,0 +1,163 @@
+"""Running a grid of jointed cases in parallel, and its table and CSV file.
+
+:func:`run_study` runs every case (:func:`solver.joint.study.run_case`) on the local process pool
+(one worker per core) by default, or on a Dask cluster (``dask.distributed``) when ``scheduler``
+gives its address, and collects the rows (:class:`solver.joint.StudyRow`) into a
+:class:`StudyResult`. The cases themselves (:func:`solver.joint.study_cases`) and what each row
+reports are the solver's; ``trackviz study`` (:mod:`trackviz.study`) adds the figure and the recording.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from solver import Result
+from solver.joint import JointScenario, StudyRow, refined, run_case, with_refined
+
+DASK_MISSING = "a Dask scheduler needs `pip install distributed` (the project's dask extra)"
+#: the convergence check's fields, left out of tables and files of an unchecked study
+CHECK_FIELDS = ("peak_force_lower_refined_kN", "refinement_change_pct")
+
+
+@dataclass
+class StudyResult:
+    rows: list[StudyRow]
+    results: list[Result] = field(repr=False)
+    scenarios: list[JointScenario] = field(repr=False)
+    wall_time_s: float = 0.0
+    engine: str = ""
+    checked: bool = False  #: the rows carry the convergence check (``run_study(check_convergence=True)``)
+
+    def table(self) -> str:
+        check = self.checked
+        head = (f"{'speed':>7} {'gap':>6} {'peak lower':>11} {'ratio':>6} {'t peak':>8} {'x peak':>8} "
+                f"{'upper off':>9} {'x off':>7}" + (f" {'refined':>8} {'change':>7}" if check else "") + "  status")
+        units = (f"{'km/h':>7} {'mm':>6} {'kN':>11} {'':>6} {'s':>8} {'mm':>8} {'s':>9} {'mm':>7}"
+                 + (f" {'kN':>8} {'%':>7}" if check else ""))
+        lines = [head, units]
+        for r in self.rows:
+            extra = f" {r.peak_force_lower_refined_kN:8.2f} {r.refinement_change_pct:+7.1f}" if check else ""
+            lines.append(
+                f"{r.speed_kmh:7.1f} {r.gap_mm:6.1f} {r.peak_force_lower_kN:11.2f} {r.peak_ratio:6.3f} "
+                f"{r.peak_time_s:8.4f} {r.peak_position_mm:8.1f} {r.upper_unloading_time_s:9.4f} "
+                f"{r.upper_unloading_position_mm:7.1f}{extra}  {r.status}"
+            )
+        if check:
+            lines.append("refined: twice the elements per span (at most 32) and half the time step; "
+                         "change: refined vs peak lower")
+        lines += [f"warning at {r.speed_kmh:g} km/h, {r.gap_mm:g} mm: {r.warning}" for r in self.rows if r.warning]
+        return "\n".join(lines)
+
+    def row_dicts(self) -> list[dict[str, object]]:
+        """The rows as dicts; without the convergence check's fields unless it ran."""
+        drop = () if self.checked else CHECK_FIELDS
+        return [{k: v for k, v in asdict(r).items() if k not in drop} for r in self.rows]
+
+    def to_csv(self, path: str | Path) -> Path:
+        path = Path(path)
+        rows = self.row_dicts()
+        with path.open("w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+        return path
+
+
+def run_study(
+    scenarios: Sequence[JointScenario],
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    on_done: Callable[[StudyRow], object] | None = None,
+    check_convergence: bool = False,
+) -> StudyResult:
+    """Run ``scenarios`` in parallel: a Dask cluster at ``scheduler`` (e.g. "tcp://host:8786"),
+    else a local process pool of ``workers`` processes (default: one per core; 1 runs inline).
+
+    ``check_convergence`` also runs every case :func:`~solver.joint.refined` (about 4× its cost) and
+    fills the rows' ``peak_force_lower_refined_kN`` and ``refinement_change_pct``
+    (:func:`~solver.joint.with_refined`); ``on_done`` sees those runs' rows too
+    (``mesh_elements_per_span``/``dt_s`` tell them apart). Only the base runs' results are kept."""
+    t0 = time.perf_counter()
+    scenarios = list(scenarios)
+    todo = scenarios + ([refined(sc) for sc in scenarios] if check_convergence else [])
+    pairs, engine = _execute(todo, workers, scheduler, on_done)
+    rows = [p[0] for p in pairs[: len(scenarios)]]
+    if check_convergence:
+        rows = [with_refined(row, fine[0]) for row, fine in zip(rows, pairs[len(scenarios):], strict=True)]
+    return StudyResult(
+        rows=rows, results=[p[1] for p in pairs[: len(scenarios)]], scenarios=scenarios,
+        wall_time_s=time.perf_counter() - t0, engine=engine, checked=check_convergence,
+    )
+
+
+def check_scheduler(address: str) -> str:
+    """``address`` if it is a well-formed Dask scheduler address (reachable or not), else a ValueError."""
+    try:
+        from distributed.comm.addressing import parse_address, parse_host_port
+        from distributed.comm.registry import get_backend
+    except ImportError as err:  # pragma: no cover - depends on the install
+        raise RuntimeError(DASK_MISSING) from err
+
+    try:
+        scheme, location = parse_address(address)
+        get_backend(scheme)
+        if scheme != "inproc":
+            parse_host_port(location)
+    except (ValueError, TypeError) as err:
+        raise ValueError(f"study.scheduler={address!r} is not a Dask scheduler address (e.g. tcp://host:8786): "
+                         f"{str(err).splitlines()[0]}") from None
+    return address
+
+
+def _execute(
+    scenarios: list[JointScenario], workers: int | None, scheduler: str | None,
+    on_done: Callable[[StudyRow], object] | None,
+) -> tuple[list[tuple[StudyRow, Result]], str]:
+    """(row, result) of every scenario, in order, and a description of where they ran."""
+    if scheduler is not None:
+        return _on_dask(scenarios, scheduler, on_done), f"dask ({scheduler})"
+    n = workers or os.cpu_count() or 1
+    if n <= 1 or len(scenarios) == 1:
+        pairs = []
+        for sc in scenarios:
+            pairs.append(run_case(sc))
+            if on_done is not None:
+                on_done(pairs[-1][0])
+        return pairs, "inline"
+    n = min(n, len(scenarios))
+    with ProcessPoolExecutor(max_workers=n) as ex:
+        futures = {ex.submit(run_case, sc): k for k, sc in enumerate(scenarios)}
+        slots: list[tuple[StudyRow, Result] | None] = [None] * len(scenarios)
+        for fut in as_completed(futures):  # report each case as it finishes
+            slots[futures[fut]] = out = fut.result()
+            if on_done is not None:
+                on_done(out[0])
+    return [p for p in slots if p is not None], f"process pool ({n} workers)"
+
+
+def _on_dask(
+    scenarios: list[JointScenario], scheduler: str, on_done: Callable[[StudyRow], object] | None,
+) -> list[tuple[StudyRow, Result]]:
+    """(row, result) of every scenario, in order, run on the Dask cluster at ``scheduler``."""
+    try:
+        from dask.distributed import Client
+        from dask.distributed import as_completed as dask_completed
+    except ImportError as err:  # pragma: no cover - depends on the install
+        raise RuntimeError(DASK_MISSING) from err
+    check_scheduler(scheduler)
+    with Client(scheduler, timeout="10s") as client:
+        futures = client.map(run_case, scenarios, pure=False)
+        index = {f.key: k for k, f in enumerate(futures)}
+        done: list[tuple[StudyRow, Result] | None] = [None] * len(scenarios)
+        for fut in dask_completed(futures):
+            done[index[fut.key]] = out = fut.result()
+            if on_done is not None:
+                on_done(out[0])
+    return [d for d in done if d is not None]
