@@ -1,4 +1,4 @@
-"""Recording a jointed track (``solver.joint``, MODEL.md §8): the joint's entities, events and properties.
+"""Recording a jointed track (``solver.joint``, docs/model.md §8): the joint's entities, events and properties.
 
 Under the run's prefix ``P`` (see :mod:`trackviz.entities`) a jointed run adds::
 
@@ -300,3 +300,17 @@ class JointRunLogger(RunLogger):
                       f"joint at x = {self.centre:.3f} m: gap {j.gap * 1e3:g} mm, {j.location}, "
                       f"step {j.height_mismatch * 1e3:g} mm, dip {j.dip_depth * 1e3:g} mm over "
                       f"{j.dip_length * 1e3:g} mm")
+
+
+def has_joint(scenario: object) -> bool:
+    """Whether a scenario carries a rail joint (its model then has two rails and a bar)."""
+    return getattr(scenario, "joint", None) is not None
+
+
+def run_logger(rec: rr.RecordingStream, scenario: object, **kwargs: object) -> RunLogger:
+    """The logger for what ``scenario`` has: with a joint, its properties are sent and the joint's
+    entities (two rails, bar, bolts, per-rail forces) are logged too."""
+    if has_joint(scenario):
+        send_joint_properties(rec, scenario)
+        return JointRunLogger(rec, scenario, **kwargs)
+    return RunLogger(rec, scenario, **kwargs)

@@ -7,7 +7,7 @@
     out = record_run(koro_table2(), "recordings/koro-table2.rrd")
     out.result.peak(), out.path
 
-A :class:`solver.joint.JointScenario` is run with :class:`solver.joint.JointSimulation` and logged
+A :class:`solver.joint.JointScenario` runs with the same :class:`solver.Simulation` and is logged
 with the joint's entities (:mod:`trackviz.joint`).
 """
 
@@ -25,17 +25,16 @@ from pathlib import Path
 import rerun as rr
 
 from solver import Result, Scenario, Simulation
-from solver.joint import JointScenario, JointSimulation
+from solver.joint import JointScenario
 
 from . import __version__
 from .blueprint import run_blueprint
 from .entities import profile_m_per_mm
-from .joint import JointRunLogger, send_joint_properties
+from .joint import has_joint, run_logger
 from .recorder import (
     DEFAULT_EXAGGERATION,
     DEFAULT_GEOMETRY_EVERY,
     RecordingFile,
-    RunLogger,
     result_summary,
     send_properties,
     send_scenario_properties,
@@ -83,9 +82,9 @@ def record_run(
     a worker thread was measured to be no faster (the GIL is the bottleneck on both sides).
     """
     t0 = time.perf_counter()
-    jointed = isinstance(scenario, JointScenario)
-    base = scenario.base if jointed else scenario
-    sim = JointSimulation(scenario) if jointed else Simulation(scenario)
+    jointed = has_joint(scenario)
+    base = getattr(scenario, "base", scenario)
+    sim = Simulation(scenario)
     with RecordingFile(path, name=scenario.name, blueprint=run_blueprint(base, exaggeration, jointed=jointed),
                        grpc_url=grpc_url) as rf:
         props = tool_properties("run", exaggeration, geometry_every, command)
@@ -94,10 +93,8 @@ def record_run(
         props["track"] = "jointed" if jointed else "continuous"
         send_properties(rf.rec, "trackviz", props)
         send_scenario_properties(rf.rec, base)
-        if jointed:
-            send_joint_properties(rf.rec, scenario)
-        logger = (JointRunLogger if jointed else RunLogger)(rf.rec, scenario, exaggeration=exaggeration,
-                                                            geometry_every=geometry_every, colour_by=colour_by)
+        logger = run_logger(rf.rec, scenario, exaggeration=exaggeration, geometry_every=geometry_every,
+                            colour_by=colour_by)
         logger.start()
 
         def on_chunk(chunk: Result) -> None:

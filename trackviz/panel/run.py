@@ -20,15 +20,13 @@ import numpy as np
 import rerun as rr
 
 from solver import Simulation
-from solver.joint import JointScenario, JointSimulation
 
 from ..entities import palette, profile_m_per_mm
-from ..joint import JointRunLogger, send_joint_properties
+from ..joint import has_joint, run_logger
 from ..recorder import (
     DEFAULT_EXAGGERATION,
     DEFAULT_GEOMETRY_EVERY,
     RecordingFile,
-    RunLogger,
     result_summary,
     send_properties,
     send_scenario_properties,
@@ -144,7 +142,7 @@ def record_panel_run(
     record.curve = Curve(record.label, np.zeros(0), np.zeros(0), np.zeros(0))
     record.kept = tuple(c.label for c in kept)
     try:
-        sim = JointSimulation(sc) if isinstance(sc, JointScenario) else Simulation(sc)
+        sim = Simulation(sc)
     except Exception as err:  # model assembly (singular matrix, bad combination, ...)
         record.status, record.message = "failed", _one_line(err)
         record.finished_at = time.perf_counter()
@@ -155,7 +153,7 @@ def record_panel_run(
     record.path = run_dir / f"{record.number:03d}_{record.name}.rrd"
     with RecordingFile(record.path, name=f"#{record.number} {record.name}",
                        blueprint=panel_blueprint(base, exaggeration, compare=bool(kept),
-                                                 jointed=isinstance(sc, JointScenario)), grpc_url=grpc_url,
+                                                 jointed=has_joint(sc)), grpc_url=grpc_url,
                        recording_id=record.recording_id) as rf:
         rec = rf.rec
         props = tool_properties("panel", exaggeration, geometry_every, f"trackviz serve (run #{record.number})")
@@ -164,13 +162,9 @@ def record_panel_run(
         send_properties(rec, "trackviz", props)
         send_properties(rec, "panel", record.params.properties())
         send_scenario_properties(rec, base)
-        jointed = isinstance(sc, JointScenario)
-        if jointed:
-            send_joint_properties(rec, sc)
         if kept:
             _log_kept(rec, kept)
-        logger = (JointRunLogger(rec, sc, exaggeration=exaggeration, geometry_every=geometry_every) if jointed
-                  else RunLogger(rec, base, exaggeration=exaggeration, geometry_every=geometry_every))
+        logger = run_logger(rec, sc, exaggeration=exaggeration, geometry_every=geometry_every)
         logger.start()
 
         def on_chunk(chunk) -> None:
