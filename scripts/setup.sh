@@ -18,3 +18,5 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/python -m pip install -q --upgrade pip
 .venv/bin/python -m pip install -q -e ".[test]"
+# compile the step loop once now, so that no first run waits for it (numba caches it in solver/__pycache__)
+.venv/bin/python -c 'from solver.jit_cache import main; main()'

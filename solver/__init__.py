@@ -5,6 +5,11 @@ vibration analysis and its application to jointed railway track", Proc. IMechE P
 (2004) 159–172. The solver never imports a visualisation package.
 """
 
+# ruff: noqa: E402  (the cache check runs before any compiled function is imported)
+from . import jit_cache
+
+jit_cache.check()
+
 from .params import Contact, Discretisation, RailSection, RunControl, Scenario, Track, Wheels
 from .presets import PRESETS, kmh, koro_table1, koro_table2
 from .result import Result

@@ -1,0 +1,61 @@
+"""Keep numba's on-disk cache of the compiled step loop consistent with the sources.
+
+numba keys a cached function on its own file only: after an edit of ``step_algebra.py`` the
+cached ``kernel.run_steps`` (which calls it) would still be loaded, silently running the old
+equations. At import, :func:`check` hashes every solver source with compiled functions and, when
+the hash differs from the one stored beside the cache, deletes the cached machine code so that it
+is compiled again. :func:`main` compiles everything once (``scripts/setup.sh``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+#: the modules whose numba functions call each other
+SOURCES = ("contact.py", "hat.py", "channels.py", "step_algebra.py", "kernel.py")
+STAMP = HERE / "__pycache__" / "jit-sources.sha256"
+
+
+def sources_hash() -> str:
+    h = hashlib.sha256()
+    for name in SOURCES:
+        h.update((HERE / name).read_bytes())
+    return h.hexdigest()
+
+
+def check() -> None:
+    """Drop stale cached machine code (see the module docstring). Never raises."""
+    try:
+        digest = sources_hash()
+        if STAMP.exists() and STAMP.read_text().strip() == digest:
+            return
+        for f in [*STAMP.parent.glob("*.nbi"), *STAMP.parent.glob("*.nbc")]:
+            f.unlink(missing_ok=True)
+        STAMP.parent.mkdir(exist_ok=True)
+        STAMP.write_text(digest + "\n")
+    except OSError:  # a read-only install: numba then caches elsewhere or not at all
+        pass
+
+
+def warm_up() -> float:
+    """Compile the step loop for both track kinds (a few steps each); returns the seconds taken."""
+    import time
+
+    from .joint import jointed_table2
+    from .params import RunControl
+    from .presets import koro_table2
+    from .simulation import simulate
+
+    t0 = time.perf_counter()
+    short = RunControl(duration=2 / 16000, end_position=None)
+    simulate(koro_table2().replace(run=short))
+    jt = jointed_table2()
+    simulate(jt.replace(base=jt.base.replace(run=short)))
+    return time.perf_counter() - t0
+
+
+def main() -> None:
+    check()
+    print(f"solver: step loop compiled and cached in {warm_up():.1f} s")
