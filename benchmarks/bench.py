@@ -97,54 +97,120 @@ def jointed_case():
 
 
 # ---------------------------------------------------------------------- the naive baseline
-class NaiveStepper(Stepper):
-    """The reference step with the factorisation + Woodbury replaced by assembling A_M and spsolve."""
+def tdot(load: PointLoad, v: np.ndarray) -> np.ndarray:
+    """Tᵀ v for a wheel's load vector T = N - C q (``v``: a vector or (n, k) columns)."""
+    t = load.n_val @ v[load.n_idx]
+    if load.has_hat:
+        t = t - load.compliance * (load.q_val @ v[load.q_idx])
+    return t
 
-    def step(self):
+
+class NaiveStepper:
+    """The same scheme as the solver's step, written plainly: every step assembles the whole step
+    matrix A_M = M + Δt²/4 K̃_M + Δt/2 C (K̃_M = K - Σ C q qᵀ, the hats of the step's wheel
+    positions, ``model.hats[0].at(x)``) and ``spsolve``s it for the free increment and the wheels'
+    load vectors, then the contact Newton on the compressions with ``contact.step_force`` per wheel.
+    Continuous track only (one rail); starts from ``start``'s state (a fresh :class:`Stepper`)."""
+
+    def __init__(self, model: TrackModel, start: Stepper) -> None:
+        if len(model.rails) != 1:
+            raise ValueError("the naive stepper is for a continuous track (one rail)")
+        self.model = m = model
+        self.y, self.w = start.st.y.copy(), start.st.w.copy()
+        self.wheel_u, self.wheel_v = start.st.u.copy(), start.st.v.copy()
+        self.compression = start.ch.delta.copy()  # one slot per wheel on one rail
+        self.step_index = start.step_index
+        self.newton_iterations = 0
+        self.contact_force = np.zeros(len(m.wheel_x0))
+        self.kind, self.coef, self.alpha = m.law_kind, float(m.base.contact.stiffness), 1.5
+
+    def newton(self, old: np.ndarray, r0: np.ndarray, s: np.ndarray, compliance: np.ndarray):
+        """δ with h(δ) + S P̄(δ; δ_old) = r0 (Newton with backtracking, as ``solve_compressions``)."""
+        kind, c, alpha, radius = self.kind, self.coef, self.alpha, self.model.wheel_radius
+        nw = old.size
+        tol = 8 * np.finfo(float).eps * (np.abs(r0) + np.abs(old) + 1e-9)
+
+        def residual(d):
+            out = np.array([contact.step_force(kind, c, alpha, d[i], old[i], compliance[i], radius, 0.0)
+                            for i in range(nw)])
+            pbar, dpbar, h, dh = out.T
+            return h + s @ pbar - r0, pbar, dpbar, dh
+
+        delta = old.copy()
+        g, pbar, dpbar, dh = residual(delta)
+        for it in range(NEWTON_MAX_ITER):
+            dd = -np.linalg.solve(s * dpbar[None, :] + np.diag(dh), g)
+            lam = 1.0
+            while True:
+                trial = delta + lam * dd
+                gt, pbt, dpbt, dht = residual(trial)
+                small = bool(np.all(np.abs(lam * dd) <= tol))
+                if np.linalg.norm(gt) < np.linalg.norm(g) or lam < 1e-6 or small:
+                    break
+                lam *= 0.5
+            delta, g, pbar, dpbar, dh = trial, gt, pbt, dpbt, dht
+            if small or np.all(np.abs(g) <= tol):
+                return delta, pbar, it + 1
+        raise ContactSolveError(f"naive contact Newton did not converge at step {self.step_index + 1}")
+
+    def step(self) -> np.ndarray:
+        """One step; returns the contact forces P(δ_M) of the wheels."""
         m = self.model
-        dt = m.dt
-        t_new = (self.step_index + 1) * dt
-        x = m.wheel_positions(t_new)
-        loads = m.loads_at(x)
-        n = m.mesh.n_dof
+        dt, half = m.dt, 0.5 * m.dt * m.dt
+        x = m.wheel_positions((self.step_index + 1) * dt)
+        loads = [m.hats[0].at(float(xi)) for xi in x]
+        n = m.n_dof
         y, w = self.y, self.w
-        mats = m.matrices
-        k_tilde = mats.stiffness
+        k_tilde = m.stiffness
         for ld in loads:  # K̃ = K - Σ C q qᵀ
             if ld.has_hat:
                 qv = sp.csr_matrix((ld.q_val, (ld.q_idx, np.zeros(ld.q_idx.size, dtype=int))), shape=(n, 1))
                 k_tilde = k_tilde - ld.compliance * (qv @ qv.T)
-        a_m = (mats.mass + (dt * dt / 4) * k_tilde + (dt / 2) * mats.damping).tocsc()
-        rhs = dt * (mats.mass @ w) - (0.5 * dt * dt) * (k_tilde @ y)
+        a_m = (m.mass + (dt * dt / 4) * k_tilde + (dt / 2) * m.damping).tocsc()
         nw = len(loads)
         cols = np.zeros((n, 1 + nw))
-        cols[:, 0] = rhs
-        for i, ld in enumerate(loads):
+        cols[:, 0] = dt * (m.mass @ w) - half * (k_tilde @ y)
+        for i, ld in enumerate(loads):  # T = N - C q
             np.add.at(cols[:, 1 + i], ld.n_idx, ld.n_val)
             if ld.has_hat:
                 np.add.at(cols[:, 1 + i], ld.q_idx, -ld.compliance * ld.q_val)
-        u = spla.spsolve(a_m, cols)
-        u = u.reshape(n, 1 + nw)
+        u = spla.spsolve(a_m, cols).reshape(n, 1 + nw)
         dy0, zt = u[:, 0], u[:, 1:]
         tz = np.array([tdot(ld, zt) for ld in loads]).reshape(nw, nw)
         ty = np.array([tdot(ld, y + dy0) for ld in loads])
-        half = 0.5 * dt * dt
         mb, wt = m.wheel_mass, m.wheel_weight
-        r0 = self.wheel_u + dt * self.wheel_v + half * wt / mb - ty + m.irregularity(x)
+        off = m.surface_offset(x, 0)
+        old = self.compression
+        bad = ~np.isfinite(old)  # no compression yet: the kinematic one
+        if bad.any():
+            old = np.where(bad, self.wheel_u - np.array([tdot(ld, y) for ld in loads]) + off, old)
+        r0 = self.wheel_u + dt * self.wheel_v + half * wt / mb - ty + off
         s = half * tz + np.diag(half / mb)
-        delta, pbar, iters = solve_compressions(m.law, self.compression, r0, s,
-                                                np.array([ld.compliance for ld in loads]), step=self.step_index + 1)
+        delta, pbar, iters = self.newton(old, r0, s, np.array([ld.compliance for ld in loads]))
         self.newton_iterations += iters
         y_new = y + dy0 + half * (zt @ pbar)
         self.w = 2.0 * (y_new - y) / dt - w
-        self.y_prev, self.y = y, y_new
+        self.y = y_new
         acc = (wt - pbar) / mb
         self.wheel_u = self.wheel_u + dt * self.wheel_v + half * acc
         self.wheel_v = self.wheel_v + dt * acc
-        self.compression, self.step_force, self.loads = delta, pbar, loads
+        self.compression = delta
         self.step_index += 1
-        self.state = self._state(x)
-        return self.state
+        self.contact_force = np.array([contact.force(self.kind, self.coef, self.alpha, d) for d in delta])
+        return self.contact_force
+
+
+def naive_check(model: TrackModel, n_steps: int = 5) -> tuple[float, float]:
+    """Relative differences naive vs fast engine over the first steps: (contact-force history, y)."""
+    fast = Stepper(model)
+    naive = NaiveStepper(model, Stepper(model))
+    hist = np.array([naive.step() for _ in range(n_steps)])
+    ch = fast.advance(n_steps)
+    assert ch.error is None, ch.error
+    ref = ch.rows.force  # (steps, wheels): one rail
+    d_force = float(np.max(np.abs(hist - ref)) / np.max(np.abs(ref)))
+    d_y = float(np.max(np.abs(naive.y - fast.y)) / np.max(np.abs(fast.y)))
+    return d_force, d_y
 
 
 # ---------------------------------------------------------------------- timers

@@ -1,4 +1,4 @@
-"""Rail mesh and DOF numbering (MODEL.md §3): double slope nodes at sleepers.
+"""Rail mesh and DOF numbering (docs/model.md §3): double slope nodes at sleepers.
 
 Nodes run left to right. Every sleeper span holds ``n_e`` equal elements; each overhang
 gets as many equal elements as keeps their length at most span/n_e. The hat segments

@@ -1,4 +1,4 @@
-"""Validated input parameters (MODEL.md §1, §9). SI units; u points down.
+"""Validated input parameters (docs/model.md §1, §9). SI units; u points down.
 
 Each dataclass checks its own fields on construction; :class:`Scenario` checks the
 combinations (wheels on the supported part of the rail for the whole run, …). Every
@@ -173,7 +173,7 @@ class Wheels:
 
 @dataclass(frozen=True)
 class Contact:
-    """Wheel–rail contact law (MODEL.md §7).
+    """Wheel–rail contact law (docs/model.md §7).
 
     ``law="hertz"``: P = k_c δ^{3/2} for δ > 0, else 0 (``stiffness`` in N/m^1.5).
     ``law="linear"``: P = k_c δ, bilateral (the paper's verification case; N/m).
@@ -211,7 +211,7 @@ class Contact:
 
 @dataclass(frozen=True)
 class Discretisation:
-    """Element formulation (MODEL.md §5), elements per sleeper span and time step."""
+    """Element formulation (docs/model.md §5), elements per sleeper span and time step."""
 
     element: str = "tim7-hat"
     elements_per_span: int = 3

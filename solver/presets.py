@@ -7,7 +7,7 @@ Values the paper does not give, and why each default was chosen:
   supports, so the railpads act on rigid ground (``support_stiffness = inf``); 45 sleepers
   keep the wheel at least 5 spans from either rail end during the 5000 steps.
 * Section 3 wheel: mass and load of Table 2 (697.5 kg, 56 050 N); speed 100 km/h (the
-  speed of the prototype measurements quoted in MODEL.md §4).
+  speed of the prototype measurements quoted in docs/model.md §4).
 * Rail overhang beyond the end sleepers: half a span.
 * Hertz constant for R = 0.43 m: Jenkins et al. (1974), G = 3.86 R^-0.115 × 1e-8 m/N^(2/3),
   k_c = G^-3/2 ≈ 1.14e11 N/m^1.5 (a widely used empirical fit for worn wheel/rail profiles).

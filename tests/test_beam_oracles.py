@@ -2,7 +2,7 @@
 an element (tim7-hat vs tim7 vs hermite), plus the moving-hat coupling terms.
 
 Expected values come from closed-form Timoshenko / Euler–Bernoulli mechanics derived in the docstrings
-(MODEL.md §2–5), never from the solver's own output. Conventions: u down positive, ψ cross-section
+(docs/model.md §2–5), never from the solver's own output. Conventions: u down positive, ψ cross-section
 rotation, γ = u' − ψ, shear force V = GAK γ, the load P acts downwards (in +u).
 
 A simply supported beam is ``Track(n_sleepers=2, span=L, overhang=0, support_stiffness=inf)`` (one span,
@@ -45,7 +45,7 @@ def ss_beam(element: str, n_e: int, L: float) -> tuple[RailMesh, np.ndarray, np.
 def timoshenko_ss_omega2(k: float, rail: RailSection = RAIL) -> tuple[float, float]:
     """Both roots ω² of the simply supported Timoshenko beam for wavenumber k = nπ/L.
 
-    Strong form of MODEL.md §2 (no load): GAK(u'' − ψ') = ρA ü,  EIψ'' + GAK(u' − ψ) = ρI ψ̈.
+    Strong form of docs/model.md §2 (no load): GAK(u'' − ψ') = ρA ü,  EIψ'' + GAK(u' − ψ) = ρI ψ̈.
     u = U sin kx, ψ = Ψ cos kx satisfy u = 0 and EIψ' = 0 at x = 0, L; substituting, with λ = ω²:
         (GAK k² − ρA λ) U − GAK k Ψ = 0
         −GAK k U + (EI k² + GAK − ρI λ) Ψ = 0

@@ -1,7 +1,7 @@
 """Element-level oracles for TIM7 and the Hermite (Thomas & Abbas type) element.
 
 Every expected value here comes from closed-form mechanics stated in the docstrings
-(MODEL.md §2–3, §5), never from the solver's own output. Notation: u deflection (down
+(docs/model.md §2–3, §5), never from the solver's own output. Notation: u deflection (down
 positive), θ = u', ψ cross-section rotation, γ = u' − ψ shear strain, EI bending stiffness,
 GAK = K G A shear stiffness, r = sqrt(I/A) radius of gyration, slenderness L/r.
 """
@@ -22,12 +22,12 @@ ELEMENTS = {"tim7": Tim7Element(), "hermite": HermiteElement()}
 
 
 # ---------------------------------------------------------------------------------------------
-# reference shape functions, typed in from MODEL.md §3 (independent of solver/elements)
+# reference shape functions, typed in from docs/model.md §3 (independent of solver/elements)
 # ---------------------------------------------------------------------------------------------
 
 
 def ref_hermite(x: np.ndarray, L: float) -> np.ndarray:
-    """MODEL.md §3: N1 = (2x+L)(x−L)²/L³, N2 = x(L−x)²/L², N3 = x²(3L−2x)/L³, N4 = x²(x−L)/L²."""
+    """docs/model.md §3: N1 = (2x+L)(x−L)²/L³, N2 = x(L−x)²/L², N3 = x²(3L−2x)/L³, N4 = x²(x−L)/L²."""
     return np.stack(
         [
             (2 * x + L) * (x - L) ** 2 / L**3,
@@ -40,7 +40,7 @@ def ref_hermite(x: np.ndarray, L: float) -> np.ndarray:
 
 
 def ref_lagrange2(x: np.ndarray, L: float) -> np.ndarray:
-    """MODEL.md §3: φ1 = (2x−L)(x−L)/L², φ2 = 4x(L−x)/L², φ3 = x(2x−L)/L²."""
+    """docs/model.md §3: φ1 = (2x−L)(x−L)/L², φ2 = 4x(L−x)/L², φ3 = x(2x−L)/L²."""
     return np.stack([(2 * x - L) * (x - L) / L**2, 4 * x * (L - x) / L**2, x * (2 * x - L) / L**2], axis=-1)
 
 
@@ -74,7 +74,7 @@ def matrices(name: str, h: float, rail: RailSection = RAIL) -> tuple[np.ndarray,
 @pytest.mark.parametrize("name", ["tim7", "hermite"])
 @pytest.mark.parametrize("h", [0.058, 0.58, 3.0])
 def test_shape_functions_match_model_md_formulas(name, h):
-    """N and φ equal the MODEL.md §3 polynomials at arbitrary points of [0, h]."""
+    """N and φ equal the docs/model.md §3 polynomials at arbitrary points of [0, h]."""
     el = ELEMENTS[name]
     x = np.linspace(0.0, h, 37)
     n, _ = el.deflection_shape(x, h)
@@ -146,7 +146,7 @@ def test_shape_functions_reproduce_polynomials(name):
 
 @pytest.mark.parametrize("name", ["tim7", "hermite"])
 def test_shear_strain_integral_matches_dense_quadrature(name):
-    """∫_lo^hi (u' − ψ) dx per DOF, against a 4000-cell composite midpoint rule on the MODEL.md polynomials
+    """∫_lo^hi (u' − ψ) dx per DOF, against a 4000-cell composite midpoint rule on the docs/model.md §3 polynomials
     (midpoint error h_cell²/24 · max|B''| ~ 1e-8 relative)."""
     el = ELEMENTS[name]
     h = 0.29

@@ -4,7 +4,7 @@ Each run is logged under ``/runs/<label>/…`` (the tree of :mod:`trackviz.entit
 same speed form a group; the group's finest run (most elements per span, then smallest Δt, then
 ``tim7-hat`` first) is its reference, is run first, and every other run of the group also logs its
 contact force minus the reference's as ``/runs/<label>/diff/contact_force`` — the fictitious
-fluctuation of ``tim7`` and ``hermite`` (MODEL.md §4–5) shows up there as a wave with the period
+fluctuation of ``tim7`` and ``hermite`` (docs/model.md §4–5) shows up there as a wave with the period
 of the element passage. The default is the paper's Section 3 study (koro-table1): ``tim7-hat``,
 ``tim7`` and ``hermite`` at 3 elements per span against ``tim7-hat`` at 12.
 """

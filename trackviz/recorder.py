@@ -191,7 +191,7 @@ COLOUR_BY = {"none": ("", 1.0), "deflection": ("mm", 1e3), "moment": ("kN m", 1e
 def rail_quantity(kind: str, x: np.ndarray, u: np.ndarray, psi: np.ndarray, EI: float, GAK: float) -> np.ndarray:
     """Deflection u, bending moment M = EI ψ′ or shear force Q = GAK (u′ − ψ) on the grid, rows (G, ng).
 
-    Derivatives are central differences on the output grid (u down, so the signs follow MODEL.md §2).
+    Derivatives are central differences on the output grid (u down, so the signs follow docs/model.md §2).
     """
     if kind == "deflection":
         return u

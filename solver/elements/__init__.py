@@ -1,4 +1,4 @@
-"""Beam elements: shape functions and element matrices (MODEL.md §3, §5)."""
+"""Beam elements: shape functions and element matrices (docs/model.md §3, §5)."""
 
 from .base import BeamElement, element_matrices, gauss_legendre
 from .hermite import HermiteElement

@@ -2,7 +2,7 @@
 
 An element of length ``h`` interpolates the deflection ``u = N(x) q[u_slice]`` and the
 cross-section rotation ``psi = phi(x) q[psi_slice]`` from its local DOF vector ``q``.
-Stiffness and mass (MODEL.md §3)::
+Stiffness and mass (docs/model.md §3)::
 
     K_e = ∫ EI phi'ᵀ phi' + ∫ GAK [N', -phi]ᵀ [N', -phi]
     M_e = ∫ rhoA Nᵀ N + ∫ rhoI phiᵀ phi

@@ -1,7 +1,7 @@
 """Thomas & Abbas type element: cubic Hermite for both u and psi, DOFs (u, u', psi, psi') per node.
 
 Local DOF order ``[u1, u1', u3, u3', psi1, psi1', psi3, psi3']``. The slope u' is
-continuous everywhere, including at sleepers (MODEL.md §5).
+continuous everywhere, including at sleepers (docs/model.md §5).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Cubic Hermite shape functions on [0, h] (MODEL.md §3: N1..N4)."""
+"""Cubic Hermite shape functions on [0, h] (docs/model.md §3: N1..N4)."""
 
 from __future__ import annotations
 

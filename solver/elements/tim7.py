@@ -2,7 +2,7 @@
 
 Local DOF order ``[u1, theta1, u3, theta3, psi1, psi2, psi3]`` (theta = du/dx, psi2 at
 mid-element). The shear strain u' - psi is quadratic in both terms, so the element does
-not lock (MODEL.md §3).
+not lock (docs/model.md §3).
 """
 
 from __future__ import annotations

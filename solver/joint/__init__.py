@@ -1,4 +1,4 @@
-"""Jointed track (Koro et al. 2004, Section 4; MODEL.md §8): two rails, a gap, a joint bar
+"""Jointed track (Koro et al. 2004, Section 4; docs/model.md §8): two rails, a gap, a joint bar
 tied to both rails by bolts, and contact at the rail edges."""
 
 from .params import Bolts, EdgeContactTable, JointBar, JointScenario, RailJoint, jointed_table2

@@ -1,4 +1,4 @@
-"""Parameters of a rail joint, with documented defaults (MODEL.md §8–9).
+"""Parameters of a rail joint, with documented defaults (docs/model.md §8–9).
 
 Defaults the paper does not give, and why:
 
@@ -6,7 +6,7 @@ Defaults the paper does not give, and why:
   (as the rail), length 0.54 m (a 4-bolt bar, JIS E 1102 class length), second moment
   I_rail/3 (the paper: the rail's I is about three times that of the two bars together),
   area 50 cm² (two bars of about 13 kg each over 0.54 m: 2 × 13 / (7880 × 0.54) m²).
-* Tie springs ("bolts", MODEL.md §8): 4, each 10 GN/m, where the bar bears on the rails: at
+* Tie springs ("bolts", docs/model.md §8): 4, each 10 GN/m, where the bar bears on the rails: at
   each rail end and at each bar end. Rail bolts sit in oversized (clearance) holes, so their
   shanks carry no vertical shear; the vertical load passes through the wedged fishing
   surfaces. Under a wheel at a rail end the bar works as a beam loaded at its middle by the
@@ -153,7 +153,7 @@ class JointBar:
 
 @dataclass(frozen=True)
 class Bolts:
-    """Tie springs between the joint bar and the rails (MODEL.md §8's "bolts").
+    """Tie springs between the joint bar and the rails (the "bolts" of docs/model.md §8).
 
     ``offsets`` [m] from the joint centre (< 0 on the upper rail, > 0 on the lower); ``None``
     puts them where the bar bears on the rails: each rail end and each bar end (module docstring).
