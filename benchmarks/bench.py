@@ -4,24 +4,31 @@
     .venv/bin/python benchmarks/bench.py --quick    # fewer steps, smaller cases
     .venv/bin/python benchmarks/bench.py --json out.json
 
-For every case, on the same model in the same run:
+For every case, on the same model (``solver.model.TrackModel``) in the same run:
 
-* ``fast``   — the compiled kernel (``FastStepper.advance``: stepping only, no recording),
-  µs per step and steps per second;
-* ``ref``    — the plain reference ``Stepper.step`` (numpy), µs per step;
-* ``naive``  — a naive stepper written here: every step it assembles the whole step matrix
-  A_M = M + Δt²/4 K̃_M + Δt/2 C (hats included) and solves it with
-  ``scipy.sparse.linalg.spsolve`` for the right-hand side and the wheels' load vectors, then
-  the same contact Newton; checked against the reference on its first steps;
+* ``fast``   — the compiled step loop (``Stepper(model).advance(n)``, ``solver.kernel.run_steps``:
+  stepping only, no recorded rows), µs per step and steps per second;
+* ``ref``    — the reference engine, ``Stepper(model, engine="reference")``: since the one-model
+  rewrite this is the *same* step loop run interpreted (``run_steps.py_func``, calling the
+  compiled equation functions), no longer a separate numpy stepper; timed on a short run
+  (200 steps, 50 with ``--quick``) after one warm-up step;
+* ``naive``  — a naive stepper written here (:class:`NaiveStepper`): every step it assembles the
+  whole step matrix A_M = M + Δt²/4 K̃_M + Δt/2 C (hats included, from ``model.hats[0].at(x)``)
+  and solves it with ``scipy.sparse.linalg.spsolve`` for the right-hand side and the wheels' load
+  vectors T = N - C q, then the contact Newton with ``solver.contact.step_force`` per wheel;
+  checked against the fast engine on its first steps (contact-force history and y);
 * ``floor``  — one pre-factorised banded solve of a system of the same size and bandwidth per
-  step: LAPACK ``dpbtrs`` (SPD band, the factor the solver uses) and ``dgbtrs`` (general
-  band LU) through ``scipy.linalg.lapack``, one right-hand side;
+  step: LAPACK ``dpbtrs`` on the model's own factor (``model.step_factor.factor``, SPD band) and
+  ``dgbtrs`` (general band LU of the same matrix) through ``scipy.linalg.lapack``, one rhs;
 * ratios naive/fast (speed-up) and fast/floor (pbtrs), and the peak traced memory
   (``tracemalloc``) of a decimated ``Simulation.run``.
 
-Then: memory against the number of steps (decimated output), the first-run JIT time (a
-fresh process with an empty numba cache) and the time to load the cached kernel, and the
-default passage (paper Table 2) end to end with both engines.
+Then: memory against the number of steps (decimated output); the first-run JIT time in fresh
+processes with an empty numba cache (``NUMBA_CACHE_DIR`` a temporary directory) — there is one
+step loop for both track kinds, so a continuous run and then a jointed run are timed in the same
+process (the second should not compile again), and the same with the warm cache; and the default
+passage (paper Table 2) and the default jointed passage (``solver.joint.jointed_table2``) end to
+end on the fast engine, with the reference engine on a short piece (the first steps).
 """
 
 from __future__ import annotations
@@ -34,6 +41,7 @@ for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_v, "1")
 
 import argparse
+import dataclasses
 import json
 import subprocess
 import sys
@@ -50,11 +58,12 @@ from scipy.linalg import lapack
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from solver import RunControl, Simulation, Track, Wheels, koro_table2
-from solver.fast_stepper import FastStepper
-from solver.model import TrackModel, tdot
+from solver import RunControl, Simulation, Track, Wheels, contact, koro_table2
+from solver.hat import PointLoad
+from solver.joint import jointed_table2
+from solver.model import TrackModel
 from solver.result import ROW_FIELDS
-from solver.step_algebra import solve_compressions
+from solver.step_algebra import NEWTON_MAX_ITER, ContactSolveError
 from solver.stepper import Stepper
 
 
@@ -81,19 +90,13 @@ def continuous(n_sleepers: int, n_e: int, n_wheels: int = 1, steps: int = 1000, 
     )
 
 
-def jointed_case():
-    """>>> JOINTED SCENARIO <<< (issue 5 target: the jointed default passage at 50 km/h in < 0.5 s).
-
-    The jointed track (``solver.joint``) has its own stepper: ``JointSimulation(engine="fast")``
-    (the default: compiled kernel, ``solver/joint/fast.py``) and ``engine="reference"``
-    (``JointStepper``, numpy, one step at a time); both are timed. Returns the default jointed
-    scenario, or None where it does not exist.
-    """
-    try:
-        from solver.joint import JointSimulation, jointed_table2
-    except ImportError:
-        return None
-    return jointed_table2(), JointSimulation
+def shortened(sc, steps: int):
+    """``sc`` (continuous or jointed) cut to its first ``steps`` steps."""
+    base = getattr(sc, "base", sc)
+    short = dataclasses.replace(base.run, duration=steps * base.discretisation.dt, end_position=None)
+    if hasattr(sc, "base"):
+        return sc.replace(base=base.replace(run=short))
+    return sc.replace(run=short)
 
 
 # ---------------------------------------------------------------------- the naive baseline
@@ -222,16 +225,16 @@ def time_per_call(f, n: int) -> float:
 
 
 def floor_times(model: TrackModel, reps: int) -> tuple[float, float]:
-    """Seconds per pre-factorised banded solve, one rhs: dpbtrs and dgbtrs."""
-    cb = model.step_factor._cb
+    """Seconds per pre-factorised banded solve, one rhs: dpbtrs (the model's factor) and dgbtrs."""
+    cb = model.step_factor.factor
     n = cb.shape[1]
     rhs = np.random.default_rng(0).standard_normal(n)
     lapack.dpbtrs(cb, rhs, lower=0)
     t_pb = min(time_per_call(lambda: lapack.dpbtrs(cb, rhs, lower=0), reps) for _ in range(3))
-    # general band LU of the same matrix (kl = ku = bandwidth)
+    # general band LU of the same matrix A0 (kl = ku = bandwidth)
     b = model.step_factor.bandwidth
-    a0 = (model.matrices.mass + (model.dt**2 / 4) * model.matrices.stiffness
-          + (model.dt / 2) * model.matrices.damping).tocoo()
+    dt = model.dt
+    a0 = (model.mass + (dt**2 / 4) * model.stiffness + (dt / 2) * model.damping).tocoo()
     ab = np.zeros((3 * b + 1, n), order="F")
     ab[2 * b + a0.row - a0.col, a0.col] = a0.data
     lub, piv, info = lapack.dgbtrf(ab, b, b)
@@ -242,26 +245,26 @@ def floor_times(model: TrackModel, reps: int) -> tuple[float, float]:
 
 def bench_case(sc, fast_steps: int, ref_steps: int, naive_steps: int, check: bool = True) -> dict:
     model = TrackModel(sc)
-    n = model.mesh.n_dof
+    n = model.n_dof
     out = {"case": sc.name, "n_dof": n, "bandwidth": model.step_factor.bandwidth, "wheels": sc.wheels.n}
     t0 = time.perf_counter()
-    fs = FastStepper(model)
+    fs = Stepper(model)
     out["setup_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    ch = fs.advance(fast_steps, every=fast_steps + 1)
+    ch = fs.advance(fast_steps, every=fast_steps + 1)  # stepping only: no step is recorded
     t_fast = (time.perf_counter() - t0) / fast_steps
-    assert ch.error is None, ch.error
-    out.update(fast_us=1e6 * t_fast, steps_per_s=1.0 / t_fast, span_solves=fs.span_solves,
-               window_rows=fs.window_rows)
-    ref = Stepper(model)
-    ref.step()
-    out["ref_us"] = 1e6 * time_per_call(ref.step, ref_steps)
-    naive = NaiveStepper(model)
-    if check:  # the naive stepper is the same scheme: compare with the reference on a few steps
-        r2 = Stepper(model)
-        for _ in range(3):
-            a, b = naive.step(), r2.step()
-        out["naive_check"] = float(np.max(np.abs(a.contact_force - b.contact_force)) / np.max(np.abs(b.contact_force)))
+    assert ch.error is None and ch.n_rows == 0 and fs.step_index == fast_steps, (ch.error, ch.n_rows)
+    out.update(fast_us=1e6 * t_fast, steps_per_s=1.0 / t_fast, segment_solves=fs.segment_solves,
+               window_rows=fs.window_rows, newton_per_step=fs.newton_iterations / fast_steps)
+    ref = Stepper(model, engine="reference")
+    ref.step()  # warm-up: the first segments' cached columns
+    t0 = time.perf_counter()
+    ch = ref.advance(ref_steps, every=ref_steps + 2)
+    out["ref_us"] = 1e6 * (time.perf_counter() - t0) / ref_steps
+    assert ch.error is None and ref.step_index == ref_steps + 1, ch.error
+    if check:  # the naive stepper is the same scheme: compare with the fast engine on its first steps
+        out["naive_check_force"], out["naive_check_y"] = naive_check(model)
+    naive = NaiveStepper(model, Stepper(model))
     out["naive_us"] = 1e6 * time_per_call(naive.step, naive_steps)
     reps = int(np.clip(2e7 / n, 20, 20000))
     t_pb, t_gb = floor_times(model, reps)
@@ -279,7 +282,7 @@ def bench_case(sc, fast_steps: int, ref_steps: int, naive_steps: int, check: boo
     return out
 
 
-def memory_vs_steps(steps_list: list[int], every: int) -> list[tuple[int, float]]:
+def memory_vs_steps(steps_list: list[int], every: int) -> list[tuple[int, float, int, float]]:
     rows = []
     for steps in steps_list:
         sc = continuous(101, 3, steps=steps, output_every=every)
@@ -293,58 +296,85 @@ def memory_vs_steps(steps_list: list[int], every: int) -> list[tuple[int, float]
     return rows
 
 
+#: a 20-step continuous and a 20-step jointed run in one process, in the order of argv[1]
 JIT_SNIPPET = """
-import time
+import json, sys, time
 t0 = time.perf_counter()
 from solver import koro_table2, RunControl, Simulation
-sc = koro_table2().replace(run=RunControl(duration=20 / 16000, end_position=None))
+from solver.joint import jointed_table2
+short = RunControl(duration=20 / 16000, end_position=None)
+cases = {"continuous": koro_table2().replace(run=short)}
+jt = jointed_table2()
+cases["jointed"] = jt.replace(base=jt.base.replace(run=RunControl(duration=20 * jt.base.discretisation.dt,
+                                                                  end_position=None)))
 t1 = time.perf_counter()
-Simulation(sc).run()
-t2 = time.perf_counter()
-print(t1 - t0, t2 - t1)
+out = {"import_s": t1 - t0}
+for name in sys.argv[1].split(","):
+    t = time.perf_counter()
+    res = Simulation(cases[name]).run()
+    assert res.status == "finished", res.message
+    out[name] = time.perf_counter() - t
+print(json.dumps(out))
 """
 
 
-#: the jointed fast engine's kernel (``solver/joint/fast_kernel.py``), a 20-step run
-JOINT_JIT_SNIPPET = """
-import time
-t0 = time.perf_counter()
-from solver import RunControl
-from solver.joint import JointSimulation, jointed_table2
-sc = jointed_table2()
-sc = sc.replace(base=sc.base.replace(run=RunControl(duration=20 * sc.base.discretisation.dt, end_position=None)))
-t1 = time.perf_counter()
-JointSimulation(sc).run()
-t2 = time.perf_counter()
-print(t1 - t0, t2 - t1)
-"""
+def jit_times(order: str, cache_dir: str) -> dict:
+    """Seconds of each 20-step run (model setup, compile or cache load, stepping) in a fresh process."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
+    p = subprocess.run([sys.executable, "-c", JIT_SNIPPET, order], env=env, cwd=ROOT, capture_output=True,
+                       text=True, check=True)
+    return json.loads(p.stdout.strip().splitlines()[-1])
 
 
-def jit_times(snippet: str = JIT_SNIPPET) -> tuple[float, float]:
-    """(cold: compile into an empty cache, warm: load the cache) seconds of a 20-step run."""
+def first_use(full: bool) -> dict:
+    """Empty cache: continuous then jointed; warm cache: the same; (full) empty cache, jointed first."""
+    out = {}
     with tempfile.TemporaryDirectory() as d:
-        env = dict(os.environ, NUMBA_CACHE_DIR=d)
-        res = []
-        for _ in range(2):
-            p = subprocess.run([sys.executable, "-c", snippet], env=env, cwd=ROOT, capture_output=True,
-                               text=True, check=True)
-            res.append(float(p.stdout.split()[1]))
-    return res[0], res[1]
-
-
-def default_passage() -> dict:
-    sc = koro_table2()
-    out = {"steps": sc.n_steps}
-    for engine in ("fast", "reference"):
-        res = Simulation(sc, engine=engine).run()
-        out[engine + "_s"] = res.elapsed
+        out["cold"] = jit_times("continuous,jointed", d)
+        out["warm"] = jit_times("continuous,jointed", d)
+    if full:
+        with tempfile.TemporaryDirectory() as d:
+            out["cold_jointed_first"] = jit_times("jointed,continuous", d)
     return out
+
+
+def passage(sc, piece: int, full_reference: bool, repeat: int = 3) -> dict:
+    """``sc`` end to end on the fast engine (best of ``repeat``, every step recorded as configured)
+    and its first ``piece`` steps on both engines (and, if asked, the whole run on the reference)."""
+    Simulation(sc).run()  # warm-up (the cached kernel is loaded)
+    runs = [Simulation(sc).run() for _ in range(repeat)]
+    best = min(runs, key=lambda r: r.elapsed)
+    out = {"name": sc.name, "steps": sc.n_steps, "fast_s": best.elapsed, "status": best.status, "piece": piece}
+    short = shortened(sc, piece)
+    for engine in ("fast", "reference"):
+        res = Simulation(short, engine=engine).run()
+        assert res.status == "finished", res.message
+        out[f"piece_{engine}_s"] = res.elapsed
+    if full_reference:
+        res = Simulation(sc, engine="reference").run()
+        out["reference_s"] = res.elapsed
+    return out
+
+
+def print_passage(label: str, p: dict, target: float | None = None) -> None:
+    tgt = f"; target < {target} s" if target is not None else ""
+    per = 1e6 * p["fast_s"] / p["steps"]
+    pf, pr = p["piece_fast_s"], p["piece_reference_s"]
+    print(f"{label}: {p['steps']} steps, fast {p['fast_s']:.3f} s ({per:.0f} us/step{tgt}) [{p['status']}]; "
+          f"first {p['piece']} steps: reference {pr:.3f} s ({1e6 * pr / p['piece']:.0f} us/step) vs fast "
+          f"{pf:.3f} s ({1e6 * pf / p['piece']:.0f} us/step) -> {pr / pf:.1f}x", end="")
+    if "reference_s" in p:
+        ratio = p["reference_s"] / p["fast_s"]
+        print(f"; whole passage on the reference engine {p['reference_s']:.2f} s ({ratio:.1f}x)")
+    else:
+        print()
 
 
 # ---------------------------------------------------------------------- main
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--quick", action="store_true", help="fewer steps and no 2001-sleeper cases")
+    ap.add_argument("--quick", action="store_true",
+                    help="fewer steps; no 2001-sleeper cases, jointed-first compile or whole reference passages")
     ap.add_argument("--json", type=Path, help="also write the results as JSON")
     args = ap.parse_args()
     q = args.quick
@@ -357,6 +387,7 @@ def main() -> int:
 
     # warm the kernel (the compile time is measured separately below)
     Simulation(continuous(21, 3, steps=10)).run()
+    Simulation(continuous(21, 3, steps=10), engine="reference").run()
 
     cases = []
     sleepers = [21, 101, 501] if q else [21, 101, 501, 2001]
@@ -367,55 +398,46 @@ def main() -> int:
         cases.append((continuous(101, 3, n_wheels=nw, steps=10), 101, 3, nw))
     results = []
     hdr = (f"{'sleepers':>8} {'el/span':>7} {'wheels':>6} {'DOFs':>6} {'fast us':>9} {'steps/s':>9} {'ref us':>9} "
-           f"{'naive us':>10} {'pbtrs us':>9} {'gbtrs us':>9} {'naive/fast':>10} {'fast/floor':>10} {'peak MB':>8}")
+           f"{'naive us':>10} {'pbtrs us':>9} {'gbtrs us':>9} {'naive/fast':>10} {'fast/floor':>10} {'peak MB':>8} "
+           f"{'check':>8}")
     print(hdr)
     print("-" * len(hdr))
+    ref_steps = 50 if q else 200
     for sc0, ns, ne, nw in cases:
-        n = TrackModel(sc0).mesh.n_dof
+        n = TrackModel(sc0).n_dof
         fast_steps = int(np.clip(3e7 / n, 400, 4000)) // (4 if q else 1)
-        ref_steps = int(np.clip(1e6 / n, 10, 400)) // (2 if q else 1)
         naive_steps = int(np.clip(3e5 / n, 4, 200)) // (2 if q else 1)
-        sc = continuous(ns, ne, n_wheels=nw, steps=fast_steps + 2)
-        r = bench_case(sc, fast_steps, max(ref_steps, 3), max(naive_steps, 3))
+        sc = continuous(ns, ne, n_wheels=nw, steps=max(fast_steps, ref_steps) + 2)
+        r = bench_case(sc, fast_steps, ref_steps, max(naive_steps, 3))
         r.update(sleepers=ns, el_per_span=ne)
         results.append(r)
+        chk = max(r["naive_check_force"], r["naive_check_y"])
         print(f"{ns:>8} {ne:>7} {nw:>6} {r['n_dof']:>6} {r['fast_us']:>9.1f} {r['steps_per_s']:>9.0f} "
               f"{r['ref_us']:>9.0f} {r['naive_us']:>10.0f} {r['floor_pbtrs_us']:>9.1f} {r['floor_gbtrs_us']:>9.1f} "
-              f"{r['speedup_vs_naive']:>10.0f} {r['fast_over_floor']:>10.2f} {r['peak_mem_mb']:>8.1f}", flush=True)
-    jc = jointed_case()
-    if jc is None:
-        print(f"{'jointed':>8}  (jointed default scenario not available: see jointed_case() in this file)")
-    else:
-        sc_j, sim_cls = jc
-        try:
-            sim_cls(sc_j).run()  # warm-up: loads (or compiles) the cached kernel
-            res = min((sim_cls(sc_j).run() for _ in range(3)), key=lambda r: r.elapsed)
-            ref = sim_cls(sc_j, engine="reference").run()
-        except Exception as err:  # the jointed code is someone else's work in progress
-            res = None
-            print(f"{'jointed':>8}  default jointed passage could not run: {type(err).__name__}: {err}")
-    if jc is not None and res is not None:
-        print(f"{'jointed':>8}  default passage {sc_j.name}: {sc_j.n_steps} steps in {res.elapsed:.3f} s "
-              f"({1e6 * res.elapsed / sc_j.n_steps:.0f} us/step, fast engine; target < 0.5 s) [{res.status}]; "
-              f"reference JointStepper {ref.elapsed:.2f} s ({1e6 * ref.elapsed / sc_j.n_steps:.0f} us/step, "
-              f"{ref.elapsed / res.elapsed:.0f}x)")
-        results.append({"case": "jointed-default", "steps": sc_j.n_steps, "elapsed_s": res.elapsed,
-                        "reference_elapsed_s": ref.elapsed})
+              f"{r['speedup_vs_naive']:>10.0f} {r['fast_over_floor']:>10.2f} {r['peak_mem_mb']:>8.1f} "
+              f"{chk:>8.1e}", flush=True)
+    print("(check: naive vs fast engine over the first 5 steps, max relative difference of the contact-force "
+          "history and of y)")
 
-    by = {(r["sleepers"], r["el_per_span"], r["wheels"]): r for r in results if "sleepers" in r}
+    by = {(r["sleepers"], r["el_per_span"], r["wheels"]): r for r in results}
     print("\ntargets (issue 5 §2):")
     r = by[(101, 3, 1)]
     print(f"  naive/fast at 101 sleepers, 3 el/span:      {r['speedup_vs_naive']:.0f}x   (target >= 50x)")
-    worst = max((x for x in results if "fast_over_floor" in x), key=lambda x: x["fast_over_floor"])
-    print(f"  fast/floor (pbtrs), worst case:             {worst['fast_over_floor']:.2f}  ({worst['case']}; "
-          f"target <= 3)")
+    print(f"  fast/floor at 101 sleepers, 3 el/span:      {r['fast_over_floor']:.2f}   (target <= 2.3)")
+    r = by[(501, 8, 1)]
+    print(f"  501 sleepers, 8 el/span:                    naive/fast {r['speedup_vs_naive']:.0f}x, "
+          f"fast/floor {r['fast_over_floor']:.2f}")
+    worst = max(results, key=lambda x: x["fast_over_floor"])
+    print(f"  fast/floor (pbtrs), worst case:             {worst['fast_over_floor']:.2f}  ({worst['case']})")
     if (2001, 3, 1) in by:
         for ne in (1, 3, 8):
             g = by[(2001, ne, 1)]["fast_us"] / by[(101, ne, 1)]["fast_us"]
             dofs = by[(2001, ne, 1)]["n_dof"] / by[(101, ne, 1)]["n_dof"]
             print(f"  2001 vs 101 sleepers, {ne} el/span:          {g:.1f}x time for {dofs:.1f}x DOFs (target <= 25x)")
-    g = by[(101, 3, 16)]["fast_us"] / by[(101, 3, 1)]["fast_us"]
-    print(f"  16 wheels vs 1 wheel (101 sleepers, 3 el):  {g:.2f}x   (target <= 4x; wheels 2 spans apart)")
+    for nw in (4, 16):
+        g = by[(101, 3, nw)]["fast_us"] / by[(101, 3, 1)]["fast_us"]
+        print(f"  {nw:>2} wheels vs 1 wheel (101 sleepers, 3 el):  {g:.2f}x   (target <= 4x; wheels 2 spans apart; "
+              f"fast/floor {by[(101, 3, nw)]['fast_over_floor']:.2f})")
 
     every = 100
     steps_list = [2000, 8000, 32000] if not q else [2000, 8000]
@@ -425,22 +447,27 @@ def main() -> int:
         print(f"  {steps:>6} steps: peak {peak:6.2f} MB, of which the Result's own {rows} rows {out_mb:5.2f} MB "
               f"-> working memory {peak - out_mb:5.2f} MB")
 
-    cold, warm = jit_times()
-    print(f"\nJIT: first run with an empty numba cache {cold:.1f} s (compile), later runs {warm:.2f} s "
-          "(cached kernel load + 20 steps)")
-    jit_joint = None
-    if jc is not None:
-        jit_joint = jit_times(JOINT_JIT_SNIPPET)
-        print(f"JIT, jointed kernel: first run with an empty numba cache {jit_joint[0]:.1f} s (compile), "
-              f"later runs {jit_joint[1]:.2f} s (cached kernel load + 20 steps)")
+    jit = first_use(full=not q)
+    c, w = jit["cold"], jit["warm"]
+    print("\nJIT (fresh processes, 20-step runs incl. model setup; one step loop for both track kinds):")
+    print(f"  empty numba cache: continuous first {c['continuous']:.1f} s (compile), then jointed "
+          f"{c['jointed']:.2f} s in the same process (import solver {c['import_s']:.1f} s)")
+    print(f"  warm cache:        continuous {w['continuous']:.2f} s (cached kernel load + 20 steps), then jointed "
+          f"{w['jointed']:.2f} s (import solver {w['import_s']:.1f} s)")
+    if "cold_jointed_first" in jit:
+        j = jit["cold_jointed_first"]
+        print(f"  empty numba cache, jointed first: jointed {j['jointed']:.1f} s (compile), then continuous "
+              f"{j['continuous']:.2f} s")
 
-    dp = default_passage()
-    print(f"\ndefault passage (koro_table2: 21 sleepers, 3 el/span, {dp['steps']} steps, recording every step): "
-          f"fast {dp['fast_s']:.3f} s, reference {dp['reference_s']:.2f} s "
-          f"({dp['reference_s'] / dp['fast_s']:.0f}x)")
+    piece = 300 if q else 1000
+    print()
+    dp = passage(koro_table2(), piece, full_reference=not q)
+    print_passage("default passage (koro_table2: 21 sleepers, 3 el/span, every step recorded)", dp)
+    jp = passage(jointed_table2(), piece, full_reference=not q)
+    print_passage(f"default jointed passage ({jp['name']}, jointed_table2, every step recorded)", jp, target=0.3)
     if args.json:
-        args.json.write_text(json.dumps({"cases": results, "memory": mem, "jit": [cold, warm], "jit_joint": jit_joint,
-                                         "default_passage": dp}, indent=1))
+        args.json.write_text(json.dumps({"cases": results, "memory": mem, "jit": jit, "default_passage": dp,
+                                         "jointed_passage": jp}, indent=1))
     return 0
 
 

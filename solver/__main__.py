@@ -33,7 +33,7 @@ def main(argv: list[str] | None = None) -> int:
     w = sc.wheels
     print(f"scenario      {sc.name}: {sc.discretisation.element}, {sc.discretisation.elements_per_span}/span, "
           f"dt = {sc.discretisation.dt:.3g} s, {w.speed * 3.6:g} km/h, {sc.n_steps} steps")
-    print(f"model         {sim.model.mesh.n_dof} DOFs, half-bandwidth {sim.model.step_factor.bandwidth}")
+    print(f"model         {sim.model.n_dof} DOFs, half-bandwidth {sim.model.step_factor.bandwidth}")
     print(f"static load   {sim.model.wheel_weight[0] / 1e3:.2f} kN per wheel")
     print(f"peak force    {pk['force'] / 1e3:.2f} kN at t = {pk['time']:.4f} s, x = {pk['position']:.3f} m")
     print(f"min force     {res.contact_force[:, 0].min() / 1e3:.2f} kN")
