@@ -35,6 +35,7 @@ from .step_algebra import (
     free_increment,
     gram,
     local_dot,
+    make_work,
     solve_compressions,
     wheel_recursion,
     woodbury,
@@ -133,6 +134,7 @@ def run_steps(track, cand, ch, st, cache, rows, n_steps, step0, every):
     sol = np.zeros((nc, 1 + nc))
     ty, old, r0 = np.empty(nc), np.empty(nc), np.empty(nc)
     s, delta, pbar = np.empty((nc, nc)), np.empty(nc), np.empty(nc)
+    work = make_work(nc, ch.t_local.shape[1])
     n_rows = 0
     for k in range(n_steps):
         step = step0 + k + 1
@@ -155,13 +157,13 @@ def run_steps(track, cand, ch, st, cache, rows, n_steps, step0, every):
             ty[a] = local_dot(track, ch.seg[c], ch.t_local[c], st.y) + local_dot(track, ch.seg[c], ch.t_local[c], z)
             for b in range(m):
                 tz[a, b] = tt[a, b]
-        nh = woodbury(track, ch, act, m, z, tq, qq, tz, ty, sol)
+        nh = woodbury(track, ch, act, m, z, tq, qq, tz, ty, sol, work)
         if nh < 0:
             return k, SINGULAR, n_rows, step, 0.0
-        status, value = _contact(track, ch, st, act, m, ty, tz, old, r0, s, delta, pbar)
+        status, value = _contact(track, ch, st, act, m, ty, tz, old, r0, s, delta, pbar, work)
         if status != OK:
             return k, status, n_rows, step, value
-        apply_increment(track, ch, act, m, pbar, sol, nh, cache, z, rhs, dy)
+        apply_increment(track, ch, act, m, pbar, sol, nh, cache, z, rhs, dy, work)
         if not _advance(track, ch, st, act, m, z, delta, pbar):
             return k, NONFINITE, n_rows, step, 0.0
         if step % every == 0:
@@ -171,7 +173,7 @@ def run_steps(track, cand, ch, st, cache, rows, n_steps, step0, every):
 
 
 @njit(cache=True)
-def _contact(track, ch, st, act, m, ty, tz, old, r0, s, delta, pbar):
+def _contact(track, ch, st, act, m, ty, tz, old, r0, s, delta, pbar, work):
     """Newton on the compressions of the active channels; returns (status, residual)."""
     if m == 0:
         return OK, 0.0
@@ -186,7 +188,7 @@ def _contact(track, ch, st, act, m, ty, tz, old, r0, s, delta, pbar):
             s[a, b] = half * tz[a, b]
             if act[b] // nr == i:  # two channels of one wheel are coupled through its mass
                 s[a, b] += half / track.wheel_mass[i]
-    its, status, value = solve_compressions(track, ch, act, m, old, r0, s, delta, pbar)
+    its, status, value = solve_compressions(track, ch, act, m, old, r0, s, delta, pbar, work)
     st.counters[0] += its
     return status, value
 

@@ -25,6 +25,7 @@ factorised once (banded Cholesky) and each step takes
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
@@ -48,6 +49,24 @@ _EPS = float(np.finfo(np.float64).eps)
 
 class ContactSolveError(RuntimeError):
     """Newton iteration of the contact did not converge."""
+
+
+class Work(NamedTuple):
+    """Scratch arrays of the step algebra, allocated once per kernel call (n_slots channels)."""
+
+    vec: tuple  #: 10 arrays (n_slots,): Newton's tolerances, residuals, trial values, ...
+    jac: np.ndarray  #: (n_slots, n_slots) Newton Jacobian, then the Woodbury capacitance
+    rhs: np.ndarray  #: (n_slots, 1)
+    hats: np.ndarray  #: (n_slots,) int: positions of the channels with a hat
+    coef: np.ndarray  #: (width,) one channel's update on its segment's basis
+
+
+@njit(cache=True)
+def make_work(n_slots, width):
+    v = (np.empty(n_slots), np.empty(n_slots), np.empty(n_slots), np.empty(n_slots), np.empty(n_slots),
+         np.empty(n_slots), np.empty(n_slots), np.empty(n_slots), np.empty(n_slots), np.empty(n_slots))
+    return Work(v, np.empty((n_slots, n_slots)), np.empty((n_slots, 1)), np.empty(n_slots, dtype=np.int64),
+                np.empty(width))
 
 
 @njit(cache=True, inline="always")
@@ -87,6 +106,21 @@ def band_solve(lo, up, dinv, r, out):
         for k in range(b):
             s += up[i, k] * out[base + k]
         out[i] = flush((out[i] - s) * dinv[i])
+
+
+@njit(cache=True)
+def band_solve_columns(lo, up, dinv, basis, out):
+    """out[:, j] = A0⁻¹ e_basis[j] (one :func:`band_solve` per column: subnormals flushed, which
+    LAPACK does not do and which made these solutions ~10x slower)."""
+    n = lo.shape[0]
+    e = np.zeros(n)
+    col = np.empty(n)
+    for j in range(basis.size):
+        e[basis[j]] = 1.0
+        band_solve(lo, up, dinv, e, col)
+        e[basis[j]] = 0.0
+        for r in range(n):
+            out[r, j] = col[r]
 
 
 def band_factor_rows(cb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -209,14 +243,14 @@ def gram(track, ch, act, m, cache, tt, tq, qq):
 
 
 @njit(cache=True)
-def woodbury(track, ch, act, m, z, tq, qq, tz, ty, sol):
+def woodbury(track, ch, act, m, z, tq, qq, tz, ty, sol, work):
     """Correct tz = Tᵀ A0⁻¹ T and ty = Tᵀ (y + z) for the hats (A_M = A0 - Σ_h Δt²/4 C_h q_h q_hᵀ).
 
     Returns the number of hats (-1 if the capacitance is singular); ``sol[h, 0]`` and
     ``sol[h, 1 + b]`` hold the hat amplitudes' response to Δy* and to unit loads of channel b.
     """
     dt = track.dt
-    hats = np.empty(m, dtype=np.int64)
+    hats = work.hats
     nh = 0
     for a in range(m):
         if ch.compliance[act[a]] > 0.0:
@@ -224,7 +258,7 @@ def woodbury(track, ch, act, m, z, tq, qq, tz, ty, sol):
             nh += 1
     if nh == 0:
         return 0
-    cap = np.empty((nh, nh))
+    cap = work.jac
     for h1 in range(nh):
         a1 = hats[h1]
         for h2 in range(nh):
@@ -252,16 +286,13 @@ def woodbury(track, ch, act, m, z, tq, qq, tz, ty, sol):
 
 
 @njit(cache=True)
-def solve_compressions(track, ch, act, m, old, r0, s, delta, pbar):
+def solve_compressions(track, ch, act, m, old, r0, s, delta, pbar, work):
     """Newton with backtracking on h(δ) + S P̄(δ; δ_old) = r0 for the active channels.
 
     Returns (iterations, status, residual); ``delta`` and ``pbar`` hold the solution.
     """
-    tol = np.empty(m)
-    g, dpb, dh = np.empty(m), np.empty(m), np.empty(m)
-    gt, pbt, dpbt, dht = np.empty(m), np.empty(m), np.empty(m), np.empty(m)
-    trial, dd = np.empty(m), np.empty(m)
-    jac, rhs = np.empty((m, m)), np.empty((m, 1))
+    tol, g, dpb, dh, gt, pbt, dpbt, dht, trial, dd = work.vec
+    jac, rhs = work.jac, work.rhs
     for a in range(m):
         delta[a] = old[a]
         tol[a] = 8 * _EPS * (abs(r0[a]) + abs(old[a]) + 1e-9)
@@ -322,7 +353,7 @@ def _residual(track, ch, act, m, d, old, s, r0, g, pbar, dpbar, dh):
 
 
 @njit(cache=True)
-def apply_increment(track, ch, act, m, pbar, sol, nh, cache, z, rhs, dy):
+def apply_increment(track, ch, act, m, pbar, sol, nh, cache, z, rhs, dy, work):
     """z += A0⁻¹ Σ_c (Δt²/2 P̄_c T_c + β_c q_c), β the hat amplitudes' Woodbury terms: through the
     cached columns, or one more banded solve when the windows are long."""
     half = 0.5 * track.dt * track.dt
@@ -346,7 +377,7 @@ def apply_increment(track, ch, act, m, pbar, sol, nh, cache, z, rhs, dy):
         sl = cache.slot_of[seg]
         lo = cache.lo[sl]
         d = track.seg_size[seg]
-        coef = np.empty(d)
+        coef = work.coef
         for q in range(d):
             coef[q] = half * pbar[a] * ch.t_local[c, q] + beta * ch.q_local[c, q]
         if windows:

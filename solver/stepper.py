@@ -21,7 +21,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.linalg import lapack
 
 from . import kernel as K
 from .channels import (
@@ -50,6 +49,7 @@ from .step_algebra import (
     TINY,
     ContactSolveError,
     band_factor_rows,
+    band_solve_columns,
     local_dot,
     static_displacement,
 )
@@ -245,11 +245,9 @@ class Stepper:
         """Solve Z = A0⁻¹ E_seg, keep its window of rows and store it in a cache slot."""
         m, cache = self.model, self.cache
         n, basis = m.n_dof, m.segment_dofs[seg, : m.segment_size[seg]]
-        e = np.zeros((n, len(basis)), order="F")
-        e[basis, np.arange(len(basis))] = 1.0
-        z, info = lapack.dpbtrs(m.step_factor.factor, e, lower=0)
-        if info != 0:  # pragma: no cover
-            raise ValueError(f"dpbtrs failed with info={info}")
+        z = np.empty((n, len(basis)))
+        tr = self.track
+        band_solve_columns(tr.band_lo, tr.band_up, tr.band_dinv, np.ascontiguousarray(basis), z)
         self.segment_solves += 1
         big = np.abs(z).max(axis=0)
         keep = np.nonzero(np.any(np.abs(z) > self.WINDOW_TOL * big[None, :], axis=1))[0]
