@@ -132,8 +132,8 @@ def run_steps(track, cand, ch, st, cache, rows, n_steps, step0, every):
     rhs, z, dy = np.empty(n), np.empty(n), np.empty(n)
     tt, tq, qq, tz = np.empty((nc, nc)), np.empty((nc, nc)), np.empty((nc, nc)), np.empty((nc, nc))
     sol = np.zeros((nc, 1 + nc))
-    ty, old, r0 = np.empty(nc), np.empty(nc), np.empty(nc)
-    s, delta, pbar = np.empty((nc, nc)), np.empty(nc), np.empty(nc)
+    ty, old = np.empty(nc), np.empty(nc)
+    delta, pbar = np.empty(nc), np.empty(nc)
     work = make_work(nc, ch.t_local.shape[1])
     n_rows = 0
     for k in range(n_steps):
@@ -160,7 +160,7 @@ def run_steps(track, cand, ch, st, cache, rows, n_steps, step0, every):
         nh = woodbury(track, ch, act, m, z, tq, qq, tz, ty, sol, work)
         if nh < 0:
             return k, SINGULAR, n_rows, step, 0.0
-        status, value = _contact(track, ch, st, act, m, ty, tz, old, r0, s, delta, pbar, work)
+        status, value = _contact(track, ch, st, act, m, ty, tz, old, delta, pbar, work)
         if status != OK:
             return k, status, n_rows, step, value
         apply_increment(track, ch, act, m, pbar, sol, nh, cache, z, rhs, dy, work)
@@ -173,13 +173,14 @@ def run_steps(track, cand, ch, st, cache, rows, n_steps, step0, every):
 
 
 @njit(cache=True)
-def _contact(track, ch, st, act, m, ty, tz, old, r0, s, delta, pbar, work):
+def _contact(track, ch, st, act, m, ty, tz, old, delta, pbar, work):
     """Newton on the compressions of the active channels; returns (status, residual)."""
     if m == 0:
         return OK, 0.0
     dt = track.dt
     half = 0.5 * dt * dt
     nr = track.n_rails
+    r0, s = work.r0, work.s
     for a in range(m):
         c = act[a]
         i = c // nr

@@ -59,6 +59,8 @@ class Work(NamedTuple):
     rhs: np.ndarray  #: (n_slots, 1)
     hats: np.ndarray  #: (n_slots,) int: positions of the channels with a hat
     coef: np.ndarray  #: (width,) one channel's update on its segment's basis
+    r0: np.ndarray  #: (n_slots,) right-hand side of the contact equations
+    s: np.ndarray  #: (n_slots, n_slots) their compliance matrix S
 
 
 @njit(cache=True)
@@ -66,7 +68,7 @@ def make_work(n_slots, width):
     v = (np.empty(n_slots), np.empty(n_slots), np.empty(n_slots), np.empty(n_slots), np.empty(n_slots),
          np.empty(n_slots), np.empty(n_slots), np.empty(n_slots), np.empty(n_slots), np.empty(n_slots))
     return Work(v, np.empty((n_slots, n_slots)), np.empty((n_slots, 1)), np.empty(n_slots, dtype=np.int64),
-                np.empty(width))
+                np.empty(width), np.empty(n_slots), np.empty((n_slots, n_slots)))
 
 
 @njit(cache=True, inline="always")
