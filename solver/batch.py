@@ -9,13 +9,20 @@ wheels' speed, the run's length (``run.duration``, ``run.end_position``) and the
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import time
 from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from . import kernel as K
+from .channels import Candidates, Channels, candidates
+from .model import TrackModel
 from .result import Result
-from .simulation import CancelToken, Simulation, check_scenario
+from .simulation import KEEP, CancelToken, RowSink, Simulation, allocate, check_scenario, run_warnings
+from .step_algebra import MISS
+from .stepper import Chunk, Stepper, kernel_error
 
 #: what may differ between the cases of one batch
 FREE_FIELDS = ("wheels.speed", "run.duration", "run.end_position", "name")
@@ -67,19 +74,171 @@ def run_batch(
     cancel: CancelToken | None = None,
     on_done: Callable[[int, Result], object] | None = None,
 ) -> list[Result]:
-    """Run cases that share one model (``ValueError`` if they do not: :func:`groups`); the
-    :class:`Result` of each, in order, as ``Simulation(sc).run(keep=keep)`` would give it.
-    ``on_done(k, result)`` is called as case k's result is complete."""
+    """Run cases that share one model (``ValueError`` if they do not: :func:`groups`) together;
+    the :class:`Result` of each, in order, with the histories ``Simulation(sc).run(keep=keep)``
+    gives (the same to round-off). ``on_done(k, result)`` is called as case k's result is
+    complete; ``cancel`` is checked between blocks of steps. A case that fails stops with its
+    message and the others go on. ``engine="reference"`` runs the cases one after another on the
+    interpreted loop. ``Result.elapsed`` is the batch's time shared over its cases."""
     scenarios = list(scenarios)
     if not scenarios:
         raise ValueError("run_batch: give at least one scenario")
+    if keep not in KEEP:
+        raise ValueError(f"keep must be one of {', '.join(KEEP)}, got {keep!r}")
     if len(groups(scenarios)) != 1:
         raise ValueError(f"run_batch: the cases must differ only in {', '.join(FREE_FIELDS)}; "
                          "use solver.batch.groups() to split them")
-    out = []
-    for k, sc in enumerate(scenarios):
-        res = Simulation(sc, engine).run(keep=keep, cancel=cancel)
-        out.append(res)
+    if engine != "fast":
+        out = []
+        for k, sc in enumerate(scenarios):
+            out.append(Simulation(sc, engine).run(keep=keep, cancel=cancel))
+            if on_done is not None:
+                on_done(k, out[-1])
+        return out
+    return Batch(scenarios).run(keep=keep, cancel=cancel, on_done=on_done)
+
+
+def case_model(model: TrackModel, scenario: object) -> TrackModel:
+    """``model`` (its matrices and factor shared, not copied) for another case of its batch."""
+    m = copy.copy(model)
+    m.scenario, m.base = scenario, getattr(scenario, "base", scenario)
+    return m
+
+
+def _stack(parts: Sequence[tuple], cls: type, axis: int = 0) -> tuple:
+    """The named tuples ``parts`` of one type stacked field by field (a new leading axis, or
+    ``axis=-1``: a new last axis)."""
+    return cls(*(np.stack(f, axis=axis) for f in zip(*parts, strict=True)))
+
+
+class Batch:
+    """B cases of one model stepped together by ``kernel.run_steps_batch``: each case has its
+    own :class:`~solver.stepper.Stepper` (start state, cached columns) whose arrays are views of
+    the batch's stacked ones."""
+
+    def __init__(self, scenarios: Sequence[object]) -> None:
+        self.scenarios = list(scenarios)
+        first = TrackModel(self.scenarios[0])
+        self.models = [first] + [case_model(first, sc) for sc in self.scenarios[1:]]
+        self.steppers = [Stepper(m) for m in self.models]
+        self.track = self.steppers[0].track
+        self.starts = [s.snapshot() for s in self.steppers]
+        ss = [s.st for s in self.steppers]
+        st = K.State(*(np.stack([getattr(x, f) for x in ss], axis=-1 if f in ("y", "w", "y_prev") else 0)
+                       for f in K.State._fields))
+        self.st = st
+        self.ch = _stack([s.ch for s in self.steppers], Channels)
+        self._stack_caches()
+        for b, s in enumerate(self.steppers):  # the steppers see (and update) the batch's arrays
+            s.st = K.case_state.py_func(st, b)
+            s.ch = Channels(*(f[b] for f in self.ch))
+
+    def _stack_caches(self) -> None:
+        rows = max(s.cache.pool.shape[1] for s in self.steppers)
+        pools = []
+        for s in self.steppers:
+            p = np.zeros((s.cache.pool.shape[0], rows, s.cache.pool.shape[2]))
+            p[:, : s.cache.pool.shape[1]] = s.cache.pool
+            pools.append(p)
+        c = [s.cache for s in self.steppers]
+        self.cache = K.SpanCache(np.stack([x.slot_of for x in c]), np.stack(pools), np.stack([x.lo for x in c]),
+                                 np.stack([x.hi for x in c]))
+        for b, s in enumerate(self.steppers):
+            s.cache = K.SpanCache(*(f[b] for f in self.cache))
+
+    def _load(self, b: int, seg: int, need: np.ndarray) -> None:
+        s = self.steppers[b]
+        s.load_segment(seg, need)
+        if s.cache.pool.base is not self.cache.pool:  # the case's window grew: stack again
+            self._stack_caches()
+
+    def run(self, *, keep: str = "wheels", cancel: CancelToken | None = None,
+            on_done: Callable[[int, Result], object] | None = None) -> list[Result]:
+        t0 = time.perf_counter()
+        nb, m0 = len(self.scenarios), self.models[0]
+        every = m0.base.run.output_every
+        last = np.array([sc.n_steps for sc in self.scenarios], dtype=np.int64)
+        ctl = K.BatchControl(last, np.ones(nb, dtype=np.bool_), np.zeros((nb, 3)), np.zeros(nb, dtype=np.int64),
+                             np.zeros(nb, dtype=np.bool_))
+        sinks = []
+        for sc, m, start in zip(self.scenarios, self.models, self.starts, strict=True):
+            n_rows = sc.n_steps // every + 1
+            size = min(n_rows, 4096)
+            sinks.append(RowSink(m, allocate(sc, m, n_rows, fields=keep == "all"),
+                                 lambda sc=sc, m=m, size=size: allocate(sc, m, size, fields=False), size, None))
+            sinks[-1].write(start)
+        n, states = m0.n_dof, keep == "all"
+        block = max(every, min(4096, Stepper.BUFFER_VALUES // max(1, nb * n) * every if states else 4096))
+        step, done = 0, [False] * nb
+        cancelled = False
+        while ctl.live.any() and step < last.max():
+            if cancel is not None and cancel.is_set():
+                cancelled = True
+                break
+            kk = int(min(block, last.max() - step))
+            steps = np.arange(step + 1, step + 1 + kk)
+            cand = _stack([candidates(m, steps) for m in self.models], Candidates)
+            rec = steps[steps % every == 0]
+            rows = _stack([self.steppers[0]._rows(rec.size, states) for _ in range(nb)], K.Rows)
+            got = np.zeros(nb, dtype=np.int64)
+            off = 0
+            while off < kk:
+                part = Candidates(*(v[:, off:] for v in cand))
+                sub = K.Rows(*(v[:, int(got.max()):] for v in rows))
+                k_done, status, case, info = K.run_steps_batch(self.track, part, self.ch, self.st, self.cache, sub,
+                                                               kk - off, step, every, ctl)
+                got += ctl.n_rows
+                off += k_done
+                step += k_done
+                if status == MISS:
+                    need = np.concatenate([part.seg[case][0], self.track.edge_seg])
+                    self._load(int(case), int(info), need[need >= 0])
+                elif off < kk:  # every case has stopped
+                    break
+            for b in range(nb):
+                _write(sinks[b], K.Rows(*(v[b, : got[b]] for v in rows)), cand.x[b], steps[0])
+            for b in range(nb):
+                if not done[b] and (not ctl.live[b] or step >= last[b]):
+                    done[b] = True
+                    self._finish(b, sinks[b], ctl, t0, on_done)
+        out = []
+        for b in range(nb):
+            if not done[b]:
+                self._finish(b, sinks[b], ctl, t0, on_done, "cancelled" if cancelled else "failed")
+            out.append(self._results[b])
+        for res in out:
+            res.elapsed = (time.perf_counter() - t0) / nb
+        return out
+
+    _results: dict
+
+    def _finish(self, b: int, sink: RowSink, ctl: K.BatchControl, t0: float,
+                on_done: Callable[[int, Result], object] | None, stopped: str = "") -> None:
+        if not hasattr(self, "_results"):
+            self._results = {}
+        res = sink.result()
+        sc, s = self.scenarios[b], self.steppers[b]
+        res.status, res.message = "finished", ""
+        if not ctl.live[b]:
+            err = kernel_error(int(ctl.fail[b, 0]), int(ctl.fail[b, 1]), float(ctl.fail[b, 2]))
+            res.status, res.message = "failed", str(err)
+        elif stopped:
+            res.status, res.message = stopped, f"{stopped} at step {int(res.step[-1])} of {sc.n_steps}"
+        res.elapsed = time.perf_counter() - t0
+        res.extra["newton_iterations"] = s.newton_iterations
+        res.extra["contact_changes"] = s.contact_changes
+        res.extra["batch_size"] = len(self.scenarios)
+        res.extra["warnings"] = run_warnings(sc, res)
+        self._results[b] = res
         if on_done is not None:
-            on_done(k, res)
-    return out
+            on_done(b, res)
+
+
+def _write(sink: RowSink, rows: K.Rows, x: np.ndarray, first_step: int) -> None:
+    """Rows of one case into its sink, in pieces that fit its blocks (``x``: the block's wheel positions)."""
+    i, total = 0, len(rows.step)
+    while i < total:
+        k = min(sink.room, total - i)
+        r = K.Rows(*(v[i : i + k] for v in rows))
+        sink.write(Chunk(r, x[r.step - first_step]))
+        i += k

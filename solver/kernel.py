@@ -23,17 +23,21 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from .channels import NORMAL, classify, hat_amplitude, kinematic_compression
+from .channels import NORMAL, Candidates, Channels, classify, hat_amplitude, kinematic_compression
 from .contact import force
 from .step_algebra import (
     MISS,
     NONFINITE,
     OK,
     SINGULAR,
+    add_velocity_step,
+    advance_state,
     apply_increment,
-    flush,
+    band_solve_many,
     free_increment,
+    free_rhs,
     gram,
+    hat_rhs,
     local_dot,
     make_work,
     solve_compressions,
@@ -142,50 +146,94 @@ def missing_segment(cand, track, cache, k):
     return -1
 
 
+class Scratch(NamedTuple):
+    """Scratch arrays of one case's step algebra (allocated once per kernel call; in a batch the
+    cases take their steps' algebra one after another and share it)."""
+
+    act: np.ndarray  #: (n_slots,) int: the active channels of the step
+    old: np.ndarray  #: (n_slots,) their compressions at the step's start
+    rhs: np.ndarray  #: (n,)
+    dy: np.ndarray  #: (n,)
+    tt: np.ndarray  #: (n_slots, n_slots)
+    tq: np.ndarray
+    qq: np.ndarray
+    tz: np.ndarray
+    sol: np.ndarray  #: (n_slots, 1 + n_slots)
+    ty: np.ndarray  #: (n_slots,)
+    delta: np.ndarray
+    pbar: np.ndarray
+    dq: np.ndarray  #: (n_q,) the vehicles' free increments
+    work: object  #: ``step_algebra.Work``
+
+
+@njit(cache=True)
+def make_scratch(track, n, nc, width):
+    return Scratch(np.empty(nc, dtype=np.int64), np.empty(nc), np.empty(n), np.empty(n), np.empty((nc, nc)),
+                   np.empty((nc, nc)), np.empty((nc, nc)), np.empty((nc, nc)), np.zeros((nc, 1 + nc)), np.empty(nc),
+                   np.empty(nc), np.empty(nc), np.empty(track.vdof_wheel.size), make_work(nc, width))
+
+
+@njit(cache=True)
+def begin_step(track, cand, ch, st, k, sc):
+    """The channels of step k (``channels.classify``), the active ones in ``sc.act`` and their
+    compressions at the step's start in ``sc.old``; returns how many are active."""
+    st.counters[1] += classify(track, cand, ch, st, k)
+    m = 0
+    for c in range(ch.active.size):
+        if ch.active[c]:
+            sc.act[m] = c
+            m += 1
+    for a in range(m):
+        c = sc.act[a]
+        sc.old[a] = ch.delta[c] if np.isfinite(ch.delta[c]) else kinematic_compression(track, ch, st, c)
+    return m
+
+
+@njit(cache=True)
+def finish_step(track, ch, st, cache, m, z, sc):
+    """From the free increment ``z`` (hats not yet corrected) to the step's increment in ``z`` and
+    the channels' compressions and forces in ``sc.delta``, ``sc.pbar``; returns (status, value)."""
+    act = sc.act
+    vehicle_free_increment(track, st, sc.dq)
+    gram(track, ch, act, m, cache, sc.tt, sc.tq, sc.qq)
+    for a in range(m):
+        c = act[a]
+        sc.ty[a] = (local_dot(track, ch.seg[c], ch.t_local[c], st.y)
+                    + local_dot(track, ch.seg[c], ch.t_local[c], z))
+        for b in range(m):
+            sc.tz[a, b] = sc.tt[a, b]
+    nh = woodbury(track, ch, act, m, z, sc.tq, sc.qq, sc.tz, sc.ty, sc.sol, sc.work)
+    if nh < 0:
+        return SINGULAR, 0.0
+    status, value = _contact(track, ch, st, act, m, sc.ty, sc.tz, sc.old, sc.delta, sc.pbar, sc.work, sc.dq)
+    if status != OK:
+        return status, value
+    apply_increment(track, ch, act, m, sc.pbar, sc.sol, nh, cache, z, sc.rhs, sc.dy, sc.work)
+    return OK, 0.0
+
+
 @njit(cache=True)
 def run_steps(track, cand, ch, st, cache, rows, n_steps, step0, every):
     """Advance up to ``n_steps`` steps; returns (steps done, status, rows recorded, info, value)."""
-    n, nc = st.y.size, ch.active.size
-    act = np.empty(nc, dtype=np.int64)
-    rhs, z, dy = np.empty(n), np.empty(n), np.empty(n)
-    tt, tq, qq, tz = np.empty((nc, nc)), np.empty((nc, nc)), np.empty((nc, nc)), np.empty((nc, nc))
-    sol = np.zeros((nc, 1 + nc))
-    ty, old = np.empty(nc), np.empty(nc)
-    delta, pbar = np.empty(nc), np.empty(nc)
-    work = make_work(nc, ch.t_local.shape[1])
-    dq = np.empty(track.vdof_wheel.size)
+    n = st.y.size
+    sc = make_scratch(track, n, ch.active.size, ch.t_local.shape[1])
+    z = np.empty(n)
+    y2, w2, yp2, z2 = st.y.reshape((n, 1)), st.w.reshape((n, 1)), st.y_prev.reshape((n, 1)), z.reshape((n, 1))
+    live = np.ones(1, dtype=np.bool_)
     n_rows = 0
     for k in range(n_steps):
         step = step0 + k + 1
         seg = missing_segment(cand, track, cache, k)
         if seg >= 0:
             return k, MISS, n_rows, seg, 0.0
-        st.counters[1] += classify(track, cand, ch, st, k)
-        m = 0
-        for c in range(nc):
-            if ch.active[c]:
-                act[m] = c
-                m += 1
-        for a in range(m):
-            c = act[a]
-            old[a] = ch.delta[c] if np.isfinite(ch.delta[c]) else kinematic_compression(track, ch, st, c)
-        free_increment(track, st, ch, act, m, rhs, z)
-        vehicle_free_increment(track, st, dq)
-        gram(track, ch, act, m, cache, tt, tq, qq)
-        for a in range(m):
-            c = act[a]
-            ty[a] = local_dot(track, ch.seg[c], ch.t_local[c], st.y) + local_dot(track, ch.seg[c], ch.t_local[c], z)
-            for b in range(m):
-                tz[a, b] = tt[a, b]
-        nh = woodbury(track, ch, act, m, z, tq, qq, tz, ty, sol, work)
-        if nh < 0:
-            return k, SINGULAR, n_rows, step, 0.0
-        status, value = _contact(track, ch, st, act, m, ty, tz, old, delta, pbar, work, dq)
+        m = begin_step(track, cand, ch, st, k, sc)
+        free_increment(track, st, ch, sc.act, m, sc.rhs, z)
+        status, value = finish_step(track, ch, st, cache, m, z, sc)
         if status != OK:
             return k, status, n_rows, step, value
-        apply_increment(track, ch, act, m, pbar, sol, nh, cache, z, rhs, dy, work)
-        if not _advance(track, ch, st, act, m, z, delta, pbar, dq):
+        if advance_state(track, y2, w2, yp2, z2, live) > 0:
             return k, NONFINITE, n_rows, step, 0.0
+        advance_wheels(track, ch, st, m, sc)
         if step % every == 0:
             record(track, ch, st, rows, n_rows, step)
             n_rows += 1
@@ -227,32 +275,22 @@ def _contact(track, ch, st, act, m, ty, tz, old, delta, pbar, work, dq):
 
 
 @njit(cache=True)
-def _advance(track, ch, st, act, m, z, delta, pbar, dq):
-    """y, w and the wheels to the end of the step; False if the state is not finite."""
-    dt = track.dt
-    y, w = st.y, st.w
-    for r in range(y.size):
-        if not np.isfinite(y[r] + z[r]):
-            return False
-    for r in range(y.size):
-        yn = flush(y[r] + z[r])
-        w[r] = flush(2.0 * (yn - y[r]) / dt - w[r])
-        st.y_prev[r] = y[r]
-        y[r] = yn
+def advance_wheels(track, ch, st, m, sc):
+    """The wheels and vehicles to the end of the step, and the channels' compressions."""
+    act = sc.act
     for i in range(st.u.size):
         st.step_force[i] = 0.0
     for a in range(m):
-        st.step_force[act[a] // track.n_rails] += pbar[a]
+        st.step_force[act[a] // track.n_rails] += sc.pbar[a]
     for i in range(st.u.size):
         if track.wheel_veh[i] < 0:
             st.u[i], st.v[i] = wheel_recursion(st.u[i], st.v[i], track.wheel_weight[i] - st.step_force[i],
-                                               track.wheel_mass[i], dt)
-    vehicle_advance(track, st, dq, st.step_force)
+                                               track.wheel_mass[i], track.dt)
+    vehicle_advance(track, st, sc.dq, st.step_force)
     for c in range(ch.active.size):
         ch.delta[c] = np.nan
     for a in range(m):
-        ch.delta[act[a]] = delta[a]
-    return True
+        ch.delta[act[a]] = sc.delta[a]
 
 
 @njit(cache=True)
@@ -286,3 +324,124 @@ def record(track, ch, st, rows, row, step):
         for r in range(st.y.size):
             rows.y[row, r] = st.y[r]
             rows.y_prev[row, r] = st.y_prev[r]
+
+
+# ---------------------------------------------------------------- cases stepped together
+@njit(cache=True)
+def case_state(st, b):
+    """Case b's :class:`State` in a batch's: its columns of the (n, B) arrays, its rows of the others."""
+    return State(st.y[:, b], st.w[:, b], st.y_prev[:, b], st.u[b], st.v[b], st.step_force[b], st.counters[b],
+                 st.qb[b], st.wb[b])
+
+
+@njit(cache=True)
+def case_channels(ch, b):
+    return Channels(ch.active[b], ch.mode[b], ch.seg[b], ch.t_local[b], ch.q_local[b], ch.compliance[b], ch.dx2[b],
+                    ch.offset[b], ch.coef[b], ch.alpha[b], ch.seg_start[b], ch.seg_length[b], ch.x_c[b], ch.delta[b])
+
+
+@njit(cache=True)
+def case_candidates(cand, b):
+    return Candidates(cand.x[b], cand.valid[b], cand.edge_distance[b], cand.coef[b], cand.alpha[b], cand.seg[b],
+                      cand.n_local[b], cand.q_local[b], cand.compliance[b], cand.seg_start[b], cand.seg_length[b],
+                      cand.x_c[b], cand.offset[b])
+
+
+@njit(cache=True)
+def case_cache(cache, b):
+    return SpanCache(cache.slot_of[b], cache.pool[b], cache.lo[b], cache.hi[b])
+
+
+@njit(cache=True)
+def case_rows(rows, b):
+    return Rows(rows.step[b], rows.wheel_u[b], rows.wheel_v[b], rows.step_force[b], rows.rail_u_under_wheel[b],
+                rows.force[b], rows.delta[b], rows.mode[b], rows.hat_amplitude[b], rows.seg_start[b],
+                rows.seg_length[b], rows.x_c[b], rows.y[b], rows.y_prev[b], rows.body_u[b], rows.body_v[b])
+
+
+@njit(cache=True)
+def case_scratch(sc, per, b):
+    """The shared scratch ``sc`` with case b's own act, old, delta, pbar and dq (``per``: their (B, ...) stacks)."""
+    return Scratch(per.act[b], per.old[b], sc.rhs, sc.dy, sc.tt, sc.tq, sc.qq, sc.tz, sc.sol, sc.ty, per.delta[b],
+                   per.pbar[b], per.dq[b], sc.work)
+
+
+@njit(cache=True)
+def run_steps_batch(track, cand, ch, st, cache, rows, n_steps, step0, every, ctl):
+    """:func:`run_steps` for B cases of one model at once (``solver.batch``): the bundles hold the
+    cases stacked (the state's vectors as columns of (n, B) arrays), and every step's free
+    increments are one multi-right-hand-side banded solve (``step_algebra.band_solve_many``).
+
+    ``ctl`` (:class:`BatchControl`): case b takes steps up to ``ctl.last[b]`` while ``ctl.live[b]``;
+    a case that fails is stopped (``live`` cleared, ``fail`` = status, step, value) and the others
+    go on. Returns (steps done, status, case, info): ``MISS`` with the case and the segment whose
+    columns it needs, before any case took that step, else ``OK``. ``ctl.n_rows[b]`` counts the
+    rows recorded for case b by this call."""
+    n, nb = st.y.shape
+    nc = ch.active.shape[1]
+    sc = make_scratch(track, n, nc, ch.t_local.shape[2])
+    per = Scratch(np.empty((nb, nc), dtype=np.int64), np.empty((nb, nc)), sc.rhs, sc.dy, sc.tt, sc.tq, sc.qq,
+                  sc.tz, sc.sol, sc.ty, np.empty((nb, nc)), np.empty((nb, nc)),
+                  np.empty((nb, track.vdof_wheel.size)), sc.work)
+    ms = np.zeros(nb, dtype=np.int64)
+    z = np.empty((n, nb))
+    on = np.empty(nb, dtype=np.bool_)
+    for b in range(nb):
+        ctl.n_rows[b] = 0
+    for k in range(n_steps):
+        step = step0 + k + 1
+        n_on = 0
+        for b in range(nb):
+            on[b] = ctl.live[b] and step <= ctl.last[b]
+            n_on += on[b]
+        if n_on == 0:
+            return k, OK, 0, 0
+        for b in range(nb):
+            if on[b]:
+                seg = missing_segment(case_candidates(cand, b), track, case_cache(cache, b), k)
+                if seg >= 0:
+                    return k, MISS, b, seg
+        free_rhs(track, st.y, st.w, z)
+        for b in range(nb):
+            if on[b]:
+                stb, chb, scb = case_state(st, b), case_channels(ch, b), case_scratch(sc, per, b)
+                ms[b] = begin_step(track, case_candidates(cand, b), chb, stb, k, scb)
+                hat_rhs(track, chb, scb.act, ms[b], stb.y, z[:, b])
+        band_solve_many(track.band_lo, track.band_up, track.band_dinv, z)
+        add_velocity_step(track, st.w, z)
+        for b in range(nb):
+            if on[b]:
+                status, value = finish_step(track, case_channels(ch, b), case_state(st, b), case_cache(cache, b),
+                                            ms[b], z[:, b], case_scratch(sc, per, b))
+                if status != OK:
+                    _stop(ctl, on, b, status, step, value)
+        for b in range(nb):
+            ctl.nonfinite[b] = on[b]
+        advance_state(track, st.y, st.w, st.y_prev, z, on)
+        for b in range(nb):
+            if ctl.nonfinite[b] and not on[b]:
+                _stop(ctl, on, b, NONFINITE, step, 0.0)
+            elif on[b]:
+                chb, stb = case_channels(ch, b), case_state(st, b)
+                advance_wheels(track, chb, stb, ms[b], case_scratch(sc, per, b))
+                if step % every == 0:
+                    record(track, chb, stb, case_rows(rows, b), ctl.n_rows[b], step)
+                    ctl.n_rows[b] += 1
+    return n_steps, OK, 0, 0
+
+
+class BatchControl(NamedTuple):
+    """Per-case control of :func:`run_steps_batch` (B cases)."""
+
+    last: np.ndarray  #: (B,) int: the last step of each case
+    live: np.ndarray  #: (B,) bool: the case is running
+    fail: np.ndarray  #: (B, 3): status, step and value of a failed case
+    n_rows: np.ndarray  #: (B,) int: rows recorded by the last call
+    nonfinite: np.ndarray  #: (B,) bool scratch
+
+
+@njit(cache=True)
+def _stop(ctl, on, b, status, step, value):
+    on[b] = False
+    ctl.live[b] = False
+    ctl.fail[b, 0], ctl.fail[b, 1], ctl.fail[b, 2] = status, step, value

@@ -281,6 +281,12 @@ def write_rows(m: TrackModel, res: Result, row: int, ch: Chunk, profile_every: i
     res.compression[sl] = max_compression(r.delta.reshape(nr_rows, nw, nr))
     res.wheel_u[sl] = r.wheel_u
     res.rail_u_under_wheel[sl] = r.rail_u_under_wheel
+    if res.rail_contact_force is not None:
+        res.rail_contact_force[sl] = force
+    if res.body_u is not None:
+        res.body_u[sl] = r.body_u
+    if len(res.rail_u) == 0:  # the per-wheel histories only (``allocate(fields=False)``): no states needed
+        return row + nr_rows
     res.sleeper_u[sl], res.pad_force[sl], res.support_force[sl] = m.sleeper_outputs(r.y, r.y_prev)
     sel = slice(None) if profile_every == 1 else np.nonzero((r.step // m.base.run.output_every) % profile_every == 0)[0]
     rail = np.broadcast_to(np.arange(r.force.shape[1]) % nr, r.force.shape)[sel]
@@ -292,10 +298,6 @@ def write_rows(m: TrackModel, res: Result, row: int, ch: Chunk, profile_every: i
     profiles[0][sel], profiles[1][sel] = m.rail_profile(r.y[sel], hats)
     if res.bar_u is not None:
         profiles[2][sel] = m.bar_profile(r.y[sel])
-    if res.rail_contact_force is not None:
-        res.rail_contact_force[sl] = force
-    if res.body_u is not None:
-        res.body_u[sl] = r.body_u
     return row + nr_rows
 
 

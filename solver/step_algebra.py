@@ -178,20 +178,39 @@ def local_dot(track, seg, vec, v):
 
 # ---------------------------------------------------------------- the step
 @njit(cache=True)
-def free_increment(track, st, ch, act, m, rhs, z):
-    """z = A0⁻¹ (Δt M w - Δt²/2 K̃ y), written (A0 = M + Δt²/4 K + Δt/2 C) as
-    z = Δt w - A0⁻¹ (Δt²/2 K (y + Δt/2 w) + Δt²/2 C w - Σ_h Δt²/2 C_h (q_hᵀ y) q_h)."""
+def free_rhs(track, y, w, rhs):
+    """rhs = -(Δt²/2 K (y + Δt/2 w) + Δt²/2 C w) for the columns of (n, B) arrays (B cases)."""
     dt = track.dt
-    half = 0.5 * dt * dt
-    y, w = st.y, st.w
-    for r in range(y.size):
-        s = 0.0
-        for p in range(track.k_ptr[r], track.k_ptr[r + 1]):
-            c = track.k_ind[p]
-            s += track.k_half[p] * (y[c] + 0.5 * dt * w[c])
-        rhs[r] = -s
+    n, nb = y.shape
+    if nb == 1:  # one case: the row sums in a register
+        for r in range(n):
+            s = 0.0
+            for p in range(track.k_ptr[r], track.k_ptr[r + 1]):
+                c = track.k_ind[p]
+                s += track.k_half[p] * (y[c, 0] + 0.5 * dt * w[c, 0])
+            rhs[r, 0] = -s
+    else:
+        acc = np.empty(nb)
+        for r in range(n):
+            for b in range(nb):
+                acc[b] = 0.0
+            for p in range(track.k_ptr[r], track.k_ptr[r + 1]):
+                c = track.k_ind[p]
+                kv = track.k_half[p]
+                for b in range(nb):
+                    acc[b] += kv * (y[c, b] + 0.5 * dt * w[c, b])
+            for b in range(nb):
+                rhs[r, b] = -acc[b]
     for p in range(track.c_row.size):
-        rhs[track.c_row[p]] -= track.c_half[p] * w[track.c_col[p]]
+        r, c, cv = track.c_row[p], track.c_col[p], track.c_half[p]
+        for b in range(nb):
+            rhs[r, b] -= cv * w[c, b]
+
+
+@njit(cache=True)
+def hat_rhs(track, ch, act, m, y, rhs):
+    """rhs += Σ_h Δt²/2 C_h (q_hᵀ y) q_h: the condensed hats' part of -Δt²/2 K̃ y (one case)."""
+    half = 0.5 * track.dt * track.dt
     for a in range(m):
         c = act[a]
         if ch.compliance[c] > 0.0:
@@ -199,9 +218,83 @@ def free_increment(track, st, ch, act, m, rhs, z):
             f = half * ch.compliance[c] * local_dot(track, seg, ch.q_local[c], y)
             for q in range(track.seg_size[seg]):
                 rhs[track.seg_dofs[seg, q]] += f * ch.q_local[c, q]
+
+
+@njit(cache=True)
+def band_solve_many(lo, up, dinv, rhs):
+    """rhs := A0⁻¹ rhs for the columns of an (n, B) array, in place (the cases innermost: B
+    independent substitutions interleaved, so they do not wait on one another)."""
+    n, nb = rhs.shape
+    if nb == 1:
+        col = rhs[:, 0]
+        band_solve(lo, up, dinv, col, col)
+        return
+    b = lo.shape[1]
+    acc = np.empty(nb)
+    for j in range(n):  # Uᵀ g = r
+        for c in range(nb):
+            acc[c] = rhs[j, c]
+        for k in range(max(0, b - j), b):
+            f = lo[j, k]
+            i = j - b + k
+            for c in range(nb):
+                acc[c] -= f * rhs[i, c]
+        for c in range(nb):
+            rhs[j, c] = flush(acc[c] * dinv[j])
+    for i in range(n - 1, -1, -1):  # U x = g
+        for c in range(nb):
+            acc[c] = rhs[i, c]
+        for k in range(min(b, n - 1 - i)):
+            f = up[i, k]
+            for c in range(nb):
+                acc[c] -= f * rhs[i + 1 + k, c]
+        for c in range(nb):
+            rhs[i, c] = flush(acc[c] * dinv[i])
+
+
+@njit(cache=True)
+def free_increment(track, st, ch, act, m, rhs, z):
+    """z = A0⁻¹ (Δt M w - Δt²/2 K̃ y), written (A0 = M + Δt²/4 K + Δt/2 C) as
+    z = Δt w - A0⁻¹ (Δt²/2 K (y + Δt/2 w) + Δt²/2 C w - Σ_h Δt²/2 C_h (q_hᵀ y) q_h) (one case)."""
+    n = st.y.size
+    free_rhs(track, st.y.reshape((n, 1)), st.w.reshape((n, 1)), rhs.reshape((n, 1)))
+    hat_rhs(track, ch, act, m, st.y, rhs)
     band_solve(track.band_lo, track.band_up, track.band_dinv, rhs, z)
-    for r in range(y.size):
-        z[r] += dt * w[r]
+    add_velocity_step(track, st.w.reshape((n, 1)), z.reshape((n, 1)))
+
+
+@njit(cache=True)
+def add_velocity_step(track, w, z):
+    """z += Δt w (columns of (n, B) arrays): the free increment from A0⁻¹ (...)."""
+    n, nb = z.shape
+    for r in range(n):
+        for b in range(nb):
+            z[r, b] += track.dt * w[r, b]
+
+
+@njit(cache=True)
+def advance_state(track, y, w, y_prev, z, live):
+    """y, w (columns of (n, B) arrays) to the end of the step: y += z, w = 2 z/Δt - w, for the
+    columns with ``live[b]``; a column whose new state is not finite is left as it was and its
+    ``live[b]`` cleared. Returns the number of such columns."""
+    n, nb = y.shape
+    bad = 0
+    if nb == 1 and not live[0]:
+        return 0
+    for r in range(n):
+        for b in range(nb):
+            if live[b] and not np.isfinite(y[r, b] + z[r, b]):
+                live[b] = False
+                bad += 1
+    dt = track.dt
+    for r in range(n):
+        for b in range(nb):
+            if nb == 1 or live[b]:
+                yn = flush(y[r, b] + z[r, b])
+                w[r, b] = flush(2.0 * (yn - y[r, b]) / dt - w[r, b])
+                y_prev[r, b] = y[r, b]
+                y[r, b] = yn
+    return bad
 
 
 @njit(cache=True)
