@@ -128,38 +128,41 @@ class Batch:
                        for f in K.State._fields))
         self.st = st
         self.ch = _stack([s.ch for s in self.steppers], Channels)
+        self.cur = np.arange(len(self.steppers))  #: the cases in the stacked arrays, by column
         self._stack_caches()
         for b, s in enumerate(self.steppers):  # the steppers see (and update) the batch's arrays
             s.st = K.case_state.py_func(st, b)
             s.ch = Channels(*(f[b] for f in self.ch))
 
     def _stack_caches(self) -> None:
-        rows = max(s.cache.pool.shape[1] for s in self.steppers)
+        """Stack the caches of the cases in the batch (``self.cur``) on one row count."""
+        live = [self.steppers[c] for c in self.cur]
+        rows = max(s.cache.pool.shape[2] for s in live)
         pools = []
-        for s in self.steppers:
-            p = np.zeros((s.cache.pool.shape[0], rows, s.cache.pool.shape[2]))
-            p[:, : s.cache.pool.shape[1]] = s.cache.pool
+        for s in live:
+            p = np.zeros((*s.cache.pool.shape[:2], rows))
+            p[:, :, : s.cache.pool.shape[2]] = s.cache.pool
             pools.append(p)
-        c = [s.cache for s in self.steppers]
+        c = [s.cache for s in live]
         self.cache = K.SpanCache(np.stack([x.slot_of for x in c]), np.stack(pools), np.stack([x.lo for x in c]),
                                  np.stack([x.hi for x in c]))
-        for b, s in enumerate(self.steppers):
-            s.cache = K.SpanCache(*(f[b] for f in self.cache))
+        for j, s in enumerate(live):
+            s.cache = K.SpanCache(*(f[j] for f in self.cache))
 
-    def _load(self, b: int, seg: int, need: np.ndarray) -> None:
+    def _load(self, b: int, seg: int, need: np.ndarray, ahead: np.ndarray) -> None:
         s = self.steppers[b]
-        s.load_segment(seg, need)
+        s.load_segment(seg, need, ahead)
         if s.cache.pool.base is not self.cache.pool:  # the case's window grew: stack again
             self._stack_caches()
 
     def run(self, *, keep: str = "wheels", cancel: CancelToken | None = None,
             on_done: Callable[[int, Result], object] | None = None) -> list[Result]:
+        """Step every case to its end (blocks of steps; a case that is done leaves the batch at
+        the end of its block, so that the long cases do not carry the short ones' columns)."""
         t0 = time.perf_counter()
         nb, m0 = len(self.scenarios), self.models[0]
         every = m0.base.run.output_every
         last = np.array([sc.n_steps for sc in self.scenarios], dtype=np.int64)
-        ctl = K.BatchControl(last, np.ones(nb, dtype=np.bool_), np.zeros((nb, 3)), np.zeros(nb, dtype=np.int64),
-                             np.zeros(nb, dtype=np.bool_))
         sinks = []
         for sc, m, start in zip(self.scenarios, self.models, self.starts, strict=True):
             n_rows = sc.n_steps // every + 1
@@ -168,63 +171,73 @@ class Batch:
                                  lambda sc=sc, m=m, size=size: allocate(sc, m, size, fields=False), size, None))
             sinks[-1].write(start)
         n, states = m0.n_dof, keep == "all"
-        block = max(every, min(4096, Stepper.BUFFER_VALUES // max(1, nb * n) * every if states else 4096))
-        step, done = 0, [False] * nb
-        cancelled = False
-        while ctl.live.any() and step < last.max():
+        step, cur = 0, self.cur
+        self._results: dict[int, Result] = {}
+        stopped = "failed"
+        while cur.size:
             if cancel is not None and cancel.is_set():
-                cancelled = True
+                stopped = "cancelled"
                 break
-            kk = int(min(block, last.max() - step))
+            b_now = cur.size
+            block = max(every, min(4096, Stepper.BUFFER_VALUES // max(1, b_now * n) * every if states else 4096))
+            ctl = K.BatchControl(last[cur].copy(), np.ones(b_now, dtype=np.bool_), np.zeros((b_now, 3)),
+                                 np.zeros(b_now, dtype=np.int64), np.zeros(b_now, dtype=np.bool_))
+            kk = int(min(block, last[cur].max() - step))
             steps = np.arange(step + 1, step + 1 + kk)
-            cand = _stack([candidates(m, steps) for m in self.models], Candidates)
-            rec = steps[steps % every == 0]
-            rows = _stack([self.steppers[0]._rows(rec.size, states) for _ in range(nb)], K.Rows)
-            got = np.zeros(nb, dtype=np.int64)
+            cand = _stack([candidates(self.models[c], steps) for c in cur], Candidates)
+            rows = _stack([self.steppers[0]._rows(int(np.sum(steps % every == 0)), states)] * b_now, K.Rows)
             off = 0
             while off < kk:
-                part = Candidates(*(v[:, off:] for v in cand))
-                sub = K.Rows(*(v[:, int(got.max()):] for v in rows))
-                k_done, status, case, info = K.run_steps_batch(self.track, part, self.ch, self.st, self.cache, sub,
-                                                               kk - off, step, every, ctl)
-                got += ctl.n_rows
+                k_done, status, case, info = K.run_steps_batch(self.track, cand, self.ch, self.st, self.cache, rows,
+                                                               off, kk - off, step, every, ctl)
                 off += k_done
                 step += k_done
                 if status == MISS:
-                    need = np.concatenate([part.seg[case][0], self.track.edge_seg])
-                    self._load(int(case), int(info), need[need >= 0])
+                    need = np.concatenate([cand.seg[case][off], self.track.edge_seg])
+                    self._load(int(cur[case]), int(info), need[need >= 0],
+                               cand.seg[case][off : off + Stepper.LOOK_AHEAD])
                 elif off < kk:  # every case has stopped
                     break
-            for b in range(nb):
-                _write(sinks[b], K.Rows(*(v[b, : got[b]] for v in rows)), cand.x[b], steps[0])
-            for b in range(nb):
-                if not done[b] and (not ctl.live[b] or step >= last[b]):
-                    done[b] = True
-                    self._finish(b, sinks[b], ctl, t0, on_done)
-        out = []
-        for b in range(nb):
-            if not done[b]:
-                self._finish(b, sinks[b], ctl, t0, on_done, "cancelled" if cancelled else "failed")
-            out.append(self._results[b])
+            done = []
+            for j, c in enumerate(cur):
+                _write(sinks[c], K.Rows(*(v[j, : ctl.n_rows[j]] for v in rows)), cand.x[j], steps[0])
+                if not ctl.live[j] or step >= last[c]:
+                    self._finish(int(c), sinks[c], ctl.fail[j] if not ctl.live[j] else None, on_done)
+                    done.append(j)
+            if done:
+                cur = self._compact(cur, np.setdiff1d(np.arange(b_now), done))
+        for c in cur:  # cancelled (or, if the loop ended otherwise, failed)
+            self._finish(int(c), sinks[c], None, on_done, stopped)
+        out = [self._results[c] for c in range(nb)]
         for res in out:
             res.elapsed = (time.perf_counter() - t0) / nb
         return out
 
-    _results: dict
+    def _compact(self, cur: np.ndarray, keep: np.ndarray) -> np.ndarray:
+        """Only the columns ``keep`` of the stacked arrays (the steppers re-pointed); the new ``cur``."""
+        st = self.st
+        self.st = K.State(*(f[:, keep] if f.ndim == 2 and name in ("y", "w", "y_prev") else f[keep]
+                            for name, f in zip(K.State._fields, st, strict=True)))
+        self.ch = Channels(*(f[keep] for f in self.ch))
+        self.cache = K.SpanCache(*(f[keep] for f in self.cache))
+        self.cur = cur = cur[keep]
+        for j, c in enumerate(cur):
+            s = self.steppers[c]
+            s.st = K.case_state.py_func(self.st, j)
+            s.ch = Channels(*(f[j] for f in self.ch))
+            s.cache = K.SpanCache(*(f[j] for f in self.cache))
+        return cur
 
-    def _finish(self, b: int, sink: RowSink, ctl: K.BatchControl, t0: float,
+    def _finish(self, b: int, sink: RowSink, fail: np.ndarray | None,
                 on_done: Callable[[int, Result], object] | None, stopped: str = "") -> None:
-        if not hasattr(self, "_results"):
-            self._results = {}
+        """Case b's :class:`Result` (``fail``: status, step and value of its failure)."""
         res = sink.result()
         sc, s = self.scenarios[b], self.steppers[b]
         res.status, res.message = "finished", ""
-        if not ctl.live[b]:
-            err = kernel_error(int(ctl.fail[b, 0]), int(ctl.fail[b, 1]), float(ctl.fail[b, 2]))
-            res.status, res.message = "failed", str(err)
+        if fail is not None:
+            res.status, res.message = "failed", str(kernel_error(int(fail[0]), int(fail[1]), float(fail[2])))
         elif stopped:
             res.status, res.message = stopped, f"{stopped} at step {int(res.step[-1])} of {sc.n_steps}"
-        res.elapsed = time.perf_counter() - t0
         res.extra["newton_iterations"] = s.newton_iterations
         res.extra["contact_changes"] = s.contact_changes
         res.extra["batch_size"] = len(self.scenarios)

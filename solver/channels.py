@@ -127,7 +127,7 @@ def candidates_at(model: object, x: np.ndarray) -> Candidates:
                       *(v.reshape(flat) for v in (cmpl, start, length, xc, off)))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def hat_amplitude(track, ch, st, c):
     """Δu = C (P - qᵀy) of slot c's hat (0 without one)."""
     if not ch.active[c] or ch.compliance[c] <= 0.0:
@@ -136,14 +136,14 @@ def hat_amplitude(track, ch, st, c):
     return ch.compliance[c] * (p - local_dot(track, ch.seg[c], ch.q_local[c], st.y))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def kinematic_compression(track, ch, st, c):
     """δ of slot c from the current state, without the hat's series term."""
     s = st.u[c // track.n_rails] - local_dot(track, ch.seg[c], ch.t_local[c], st.y) + ch.offset[c]
     return edge_compression(track.radius, ch.dx2[c], s)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def edge_slope(track, ch, st, r):
     """Rail r's slope u'(x_E) at its edge in the start-of-step state: N'(x_E) y plus the slopes of
     the hats on that rail (a hat tilts its segment)."""
@@ -156,7 +156,7 @@ def edge_slope(track, ch, st, r):
     return th
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def classify(track, cand, ch, st, k):
     """Set the channels of step k of the block ``cand`` from the start-of-step state; returns the
     number of slots whose channel appeared, disappeared or changed kind."""

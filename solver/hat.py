@@ -30,7 +30,7 @@ from .elements import gauss_legendre
 from .mesh import RailMesh
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def hat_value(s, span, x_c):
     """w at s = x - a (zero outside the segment [0, span])."""
     if 0.0 <= s <= x_c:
@@ -40,7 +40,7 @@ def hat_value(s, span, x_c):
     return 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def hat_slope(s, span, x_c):
     """w' at s = x - a (zero outside the segment)."""
     if 0.0 <= s <= x_c:
@@ -50,7 +50,7 @@ def hat_slope(s, span, x_c):
     return 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def hat_values(s, span, x_c, out):
     """out[r, g] = w(s[g] - a_r) for rows r of hats (span[r], x_c[r]) on grid offsets s[r, g]."""
     for r in range(s.shape[0]):

@@ -104,7 +104,7 @@ class SpanCache(NamedTuple):
     """Z_s = A0⁻¹ E_s of some segments on rows [lo, hi) (``Stepper.load_segment``)."""
 
     slot_of: np.ndarray  #: (n_seg,) slot of each segment, -1 if not cached
-    pool: np.ndarray  #: (n_slots, rows, width)
+    pool: np.ndarray  #: (n_slots, width, rows): column j of a slot's segment on rows lo..hi
     lo: np.ndarray
     hi: np.ndarray
 
@@ -130,7 +130,7 @@ class Rows(NamedTuple):
     body_v: np.ndarray
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def missing_segment(cand, track, cache, k):
     """A segment some channel of step k may need whose columns are not cached, else -1."""
     for c in range(cand.seg.shape[1]):
@@ -166,14 +166,14 @@ class Scratch(NamedTuple):
     work: object  #: ``step_algebra.Work``
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def make_scratch(track, n, nc, width):
     return Scratch(np.empty(nc, dtype=np.int64), np.empty(nc), np.empty(n), np.empty(n), np.empty((nc, nc)),
                    np.empty((nc, nc)), np.empty((nc, nc)), np.empty((nc, nc)), np.zeros((nc, 1 + nc)), np.empty(nc),
                    np.empty(nc), np.empty(nc), np.empty(track.vdof_wheel.size), make_work(nc, width))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def begin_step(track, cand, ch, st, k, sc):
     """The channels of step k (``channels.classify``), the active ones in ``sc.act`` and their
     compressions at the step's start in ``sc.old``; returns how many are active."""
@@ -189,20 +189,20 @@ def begin_step(track, cand, ch, st, k, sc):
     return m
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def finish_step(track, ch, st, cache, m, z, sc):
     """From the free increment ``z`` (hats not yet corrected) to the step's increment in ``z`` and
     the channels' compressions and forces in ``sc.delta``, ``sc.pbar``; returns (status, value)."""
     act = sc.act
     vehicle_free_increment(track, st, sc.dq)
-    gram(track, ch, act, m, cache, sc.tt, sc.tq, sc.qq)
+    bw = gram(track, ch, act, m, cache, sc.tt, sc.tq, sc.qq)
     for a in range(m):
         c = act[a]
         sc.ty[a] = (local_dot(track, ch.seg[c], ch.t_local[c], st.y)
                     + local_dot(track, ch.seg[c], ch.t_local[c], z))
         for b in range(m):
             sc.tz[a, b] = sc.tt[a, b]
-    nh = woodbury(track, ch, act, m, z, sc.tq, sc.qq, sc.tz, sc.ty, sc.sol, sc.work)
+    nh = woodbury(track, ch, act, m, z, sc.tq, sc.qq, sc.tz, sc.ty, sc.sol, sc.work, bw)
     if nh < 0:
         return SINGULAR, 0.0
     status, value = _contact(track, ch, st, act, m, sc.ty, sc.tz, sc.old, sc.delta, sc.pbar, sc.work, sc.dq)
@@ -212,7 +212,7 @@ def finish_step(track, ch, st, cache, m, z, sc):
     return OK, 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def run_steps(track, cand, ch, st, cache, rows, n_steps, step0, every):
     """Advance up to ``n_steps`` steps; returns (steps done, status, rows recorded, info, value)."""
     n = st.y.size
@@ -240,7 +240,7 @@ def run_steps(track, cand, ch, st, cache, rows, n_steps, step0, every):
     return n_steps, OK, n_rows, 0, 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _contact(track, ch, st, act, m, ty, tz, old, delta, pbar, work, dq):
     """Newton on the compressions of the active channels; returns (status, residual).
 
@@ -274,7 +274,7 @@ def _contact(track, ch, st, act, m, ty, tz, old, delta, pbar, work, dq):
     return status, value
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def advance_wheels(track, ch, st, m, sc):
     """The wheels and vehicles to the end of the step, and the channels' compressions."""
     act = sc.act
@@ -293,7 +293,7 @@ def advance_wheels(track, ch, st, m, sc):
         ch.delta[act[a]] = sc.delta[a]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def record(track, ch, st, rows, row, step):
     """Write the state after ``step`` into row ``row``."""
     rows.step[row] = step
@@ -327,56 +327,57 @@ def record(track, ch, st, rows, row, step):
 
 
 # ---------------------------------------------------------------- cases stepped together
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def case_state(st, b):
     """Case b's :class:`State` in a batch's: its columns of the (n, B) arrays, its rows of the others."""
     return State(st.y[:, b], st.w[:, b], st.y_prev[:, b], st.u[b], st.v[b], st.step_force[b], st.counters[b],
                  st.qb[b], st.wb[b])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def case_channels(ch, b):
     return Channels(ch.active[b], ch.mode[b], ch.seg[b], ch.t_local[b], ch.q_local[b], ch.compliance[b], ch.dx2[b],
                     ch.offset[b], ch.coef[b], ch.alpha[b], ch.seg_start[b], ch.seg_length[b], ch.x_c[b], ch.delta[b])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def case_candidates(cand, b):
     return Candidates(cand.x[b], cand.valid[b], cand.edge_distance[b], cand.coef[b], cand.alpha[b], cand.seg[b],
                       cand.n_local[b], cand.q_local[b], cand.compliance[b], cand.seg_start[b], cand.seg_length[b],
                       cand.x_c[b], cand.offset[b])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def case_cache(cache, b):
     return SpanCache(cache.slot_of[b], cache.pool[b], cache.lo[b], cache.hi[b])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def case_rows(rows, b):
     return Rows(rows.step[b], rows.wheel_u[b], rows.wheel_v[b], rows.step_force[b], rows.rail_u_under_wheel[b],
                 rows.force[b], rows.delta[b], rows.mode[b], rows.hat_amplitude[b], rows.seg_start[b],
                 rows.seg_length[b], rows.x_c[b], rows.y[b], rows.y_prev[b], rows.body_u[b], rows.body_v[b])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def case_scratch(sc, per, b):
     """The shared scratch ``sc`` with case b's own act, old, delta, pbar and dq (``per``: their (B, ...) stacks)."""
     return Scratch(per.act[b], per.old[b], sc.rhs, sc.dy, sc.tt, sc.tq, sc.qq, sc.tz, sc.sol, sc.ty, per.delta[b],
                    per.pbar[b], per.dq[b], sc.work)
 
 
-@njit(cache=True)
-def run_steps_batch(track, cand, ch, st, cache, rows, n_steps, step0, every, ctl):
+@njit(cache=True, error_model="numpy")
+def run_steps_batch(track, cand, ch, st, cache, rows, k0, n_steps, step0, every, ctl):
     """:func:`run_steps` for B cases of one model at once (``solver.batch``): the bundles hold the
     cases stacked (the state's vectors as columns of (n, B) arrays), and every step's free
     increments are one multi-right-hand-side banded solve (``step_algebra.band_solve_many``).
 
     ``ctl`` (:class:`BatchControl`): case b takes steps up to ``ctl.last[b]`` while ``ctl.live[b]``;
     a case that fails is stopped (``live`` cleared, ``fail`` = status, step, value) and the others
-    go on. Returns (steps done, status, case, info): ``MISS`` with the case and the segment whose
-    columns it needs, before any case took that step, else ``OK``. ``ctl.n_rows[b]`` counts the
-    rows recorded for case b by this call."""
+    go on. The steps are rows k0, k0 + 1, ... of the block ``cand``; case b's rows are recorded
+    from row ``ctl.n_rows[b]`` of ``rows`` on (the count is updated). Returns (steps done, status,
+    case, info): ``MISS`` with the case and the segment whose columns it needs, before any case
+    took that step, else ``OK``."""
     n, nb = st.y.shape
     nc = ch.active.shape[1]
     sc = make_scratch(track, n, nc, ch.t_local.shape[2])
@@ -386,10 +387,9 @@ def run_steps_batch(track, cand, ch, st, cache, rows, n_steps, step0, every, ctl
     ms = np.zeros(nb, dtype=np.int64)
     z = np.empty((n, nb))
     on = np.empty(nb, dtype=np.bool_)
-    for b in range(nb):
-        ctl.n_rows[b] = 0
     for k in range(n_steps):
         step = step0 + k + 1
+        kc = k0 + k
         n_on = 0
         for b in range(nb):
             on[b] = ctl.live[b] and step <= ctl.last[b]
@@ -398,14 +398,14 @@ def run_steps_batch(track, cand, ch, st, cache, rows, n_steps, step0, every, ctl
             return k, OK, 0, 0
         for b in range(nb):
             if on[b]:
-                seg = missing_segment(case_candidates(cand, b), track, case_cache(cache, b), k)
+                seg = missing_segment(case_candidates(cand, b), track, case_cache(cache, b), kc)
                 if seg >= 0:
                     return k, MISS, b, seg
         free_rhs(track, st.y, st.w, z)
         for b in range(nb):
             if on[b]:
                 stb, chb, scb = case_state(st, b), case_channels(ch, b), case_scratch(sc, per, b)
-                ms[b] = begin_step(track, case_candidates(cand, b), chb, stb, k, scb)
+                ms[b] = begin_step(track, case_candidates(cand, b), chb, stb, kc, scb)
                 hat_rhs(track, chb, scb.act, ms[b], stb.y, z[:, b])
         band_solve_many(track.band_lo, track.band_up, track.band_dinv, z)
         add_velocity_step(track, st.w, z)
@@ -440,7 +440,7 @@ class BatchControl(NamedTuple):
     nonfinite: np.ndarray  #: (B,) bool scratch
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _stop(ctl, on, b, status, step, value):
     on[b] = False
     ctl.live[b] = False

@@ -111,13 +111,14 @@ class Simulation:
         every = m.base.run.output_every
         n_rows = self.n_steps // every + 1
         block = buffer_rows(m, n_rows, on_chunk is not None, chunk_rows)
+        fields = keep == "all" or on_chunk is not None  # else nobody sees the fields: no states recorded
         sink = RowSink(m, allocate(self.scenario, m, n_rows, fields=keep == "all"),
-                       lambda: allocate(self.scenario, m, block), block, on_chunk, profile_every)
+                       lambda: allocate(self.scenario, m, block, fields=fields), block, on_chunk, profile_every)
         st = self.stepper()
-        sink.write(st.snapshot())
+        sink.write(st.snapshot(keep_state=fields))
 
         def advance(k: int) -> Exception | None:
-            ch = st.advance(k, every=every, keep_states=True)
+            ch = st.advance(k, every=every, keep_states=fields)
             sink.write(ch)
             return ch.error
 

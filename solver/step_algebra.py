@@ -63,7 +63,7 @@ class Work(NamedTuple):
     s: np.ndarray  #: (n_slots, n_slots) their compliance matrix S
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def make_work(n_slots, width):
     v = (np.empty(n_slots), np.empty(n_slots), np.empty(n_slots), np.empty(n_slots), np.empty(n_slots),
          np.empty(n_slots), np.empty(n_slots), np.empty(n_slots), np.empty(n_slots), np.empty(n_slots))
@@ -71,13 +71,13 @@ def make_work(n_slots, width):
                 np.empty(width), np.empty(n_slots), np.empty((n_slots, n_slots)))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def flush(x):
     return x if abs(x) >= TINY else 0.0
 
 
 # ---------------------------------------------------------------- dense and banded kernels
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def band_solve(lo, up, dinv, r, out):
     """Solve UᵀU x = r for the upper band Cholesky factor U of half-bandwidth b (LAPACK dpbtrf).
 
@@ -110,21 +110,6 @@ def band_solve(lo, up, dinv, r, out):
         out[i] = flush((out[i] - s) * dinv[i])
 
 
-@njit(cache=True)
-def band_solve_columns(lo, up, dinv, basis, out):
-    """out[:, j] = A0⁻¹ e_basis[j] (one :func:`band_solve` per column: subnormals flushed, which
-    LAPACK does not do and which made these solutions ~10x slower)."""
-    n = lo.shape[0]
-    e = np.zeros(n)
-    col = np.empty(n)
-    for j in range(basis.size):
-        e[basis[j]] = 1.0
-        band_solve(lo, up, dinv, e, col)
-        e[basis[j]] = 0.0
-        for r in range(n):
-            out[r, j] = col[r]
-
-
 def band_factor_rows(cb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``lo, up, dinv`` of :func:`band_solve` from LAPACK's upper band factor ``cb``."""
     b, n = cb.shape[0] - 1, cb.shape[1]
@@ -134,40 +119,49 @@ def band_factor_rows(cb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return np.ascontiguousarray(cb[:b].T), up, 1.0 / cb[b]
 
 
-@njit(cache=True)
-def small_solve(a, b, m, k):
-    """Solve a[:m, :m] x = b[:m, :k] in place (Gaussian elimination, partial pivoting). False if singular."""
+@njit(cache=True, error_model="numpy")
+def small_solve(a, b, m, k, p=-1):
+    """Solve a[:m, :m] x = b[:m, :k] in place (Gaussian elimination, partial pivoting). False if singular.
+
+    With ``p >= 0`` the entries more than ``p`` below the diagonal and more than 2p above it are
+    taken as zero (a band matrix: with the row exchanges of partial pivoting the upper band
+    grows to 2p), and the work is O(m p²) instead of O(m³)."""
+    lo = m - 1 if p < 0 else min(p, m - 1)
+    up = m - 1 if p < 0 else min(2 * p, m - 1)
     for c in range(m):
-        p = c
+        last = min(m, c + lo + 1)
+        right = min(m, c + up + 1)
+        piv = c
         big = abs(a[c, c])
-        for r in range(c + 1, m):
+        for r in range(c + 1, last):
             if abs(a[r, c]) > big:
                 big = abs(a[r, c])
-                p = r
+                piv = r
         if big == 0.0:
             return False
-        if p != c:
-            for q in range(m):
-                a[c, q], a[p, q] = a[p, q], a[c, q]
+        if piv != c:
+            for q in range(c, right):
+                a[c, q], a[piv, q] = a[piv, q], a[c, q]
             for q in range(k):
-                b[c, q], b[p, q] = b[p, q], b[c, q]
-        for r in range(c + 1, m):
+                b[c, q], b[piv, q] = b[piv, q], b[c, q]
+        for r in range(c + 1, last):
             f = a[r, c] / a[c, c]
             if f != 0.0:
-                for q in range(c + 1, m):
+                for q in range(c + 1, right):
                     a[r, q] -= f * a[c, q]
                 for q in range(k):
                     b[r, q] -= f * b[c, q]
     for c in range(m - 1, -1, -1):
+        right = min(m, c + up + 1)
         for q in range(k):
             s = b[c, q]
-            for r in range(c + 1, m):
+            for r in range(c + 1, right):
                 s -= a[c, r] * b[r, q]
             b[c, q] = s / a[c, c]
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def local_dot(track, seg, vec, v):
     """vecᵀ v[basis of segment seg] for a segment-local vector."""
     t = 0.0
@@ -177,7 +171,7 @@ def local_dot(track, seg, vec, v):
 
 
 # ---------------------------------------------------------------- the step
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def free_rhs(track, y, w, rhs):
     """rhs = -(Δt²/2 K (y + Δt/2 w) + Δt²/2 C w) for the columns of (n, B) arrays (B cases)."""
     dt = track.dt
@@ -189,25 +183,27 @@ def free_rhs(track, y, w, rhs):
                 c = track.k_ind[p]
                 s += track.k_half[p] * (y[c, 0] + 0.5 * dt * w[c, 0])
             rhs[r, 0] = -s
-    else:
-        acc = np.empty(nb)
+    else:  # B cases: v = y + Δt/2 w once, then each row's sum over the cases at once
+        v = np.empty((n, nb))
         for r in range(n):
             for b in range(nb):
-                acc[b] = 0.0
-            for p in range(track.k_ptr[r], track.k_ptr[r + 1]):
-                c = track.k_ind[p]
-                kv = track.k_half[p]
-                for b in range(nb):
-                    acc[b] += kv * (y[c, b] + 0.5 * dt * w[c, b])
+                v[r, b] = y[r, b] + 0.5 * dt * w[r, b]
+        for r in range(n):
+            out = rhs[r]
             for b in range(nb):
-                rhs[r, b] = -acc[b]
+                out[b] = 0.0
+            for p in range(track.k_ptr[r], track.k_ptr[r + 1]):
+                kv = track.k_half[p]
+                vc = v[track.k_ind[p]]
+                for b in range(nb):
+                    out[b] -= kv * vc[b]
     for p in range(track.c_row.size):
         r, c, cv = track.c_row[p], track.c_col[p], track.c_half[p]
         for b in range(nb):
             rhs[r, b] -= cv * w[c, b]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def hat_rhs(track, ch, act, m, y, rhs):
     """rhs += Σ_h Δt²/2 C_h (q_hᵀ y) q_h: the condensed hats' part of -Δt²/2 K̃ y (one case)."""
     half = 0.5 * track.dt * track.dt
@@ -220,7 +216,7 @@ def hat_rhs(track, ch, act, m, y, rhs):
                 rhs[track.seg_dofs[seg, q]] += f * ch.q_local[c, q]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def band_solve_many(lo, up, dinv, rhs):
     """rhs := A0⁻¹ rhs for the columns of an (n, B) array, in place (the cases innermost: B
     independent substitutions interleaved, so they do not wait on one another)."""
@@ -252,7 +248,7 @@ def band_solve_many(lo, up, dinv, rhs):
             rhs[i, c] = flush(acc[c] * dinv[i])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def free_increment(track, st, ch, act, m, rhs, z):
     """z = A0⁻¹ (Δt M w - Δt²/2 K̃ y), written (A0 = M + Δt²/4 K + Δt/2 C) as
     z = Δt w - A0⁻¹ (Δt²/2 K (y + Δt/2 w) + Δt²/2 C w - Σ_h Δt²/2 C_h (q_hᵀ y) q_h) (one case)."""
@@ -263,7 +259,7 @@ def free_increment(track, st, ch, act, m, rhs, z):
     add_velocity_step(track, st.w.reshape((n, 1)), z.reshape((n, 1)))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def add_velocity_step(track, w, z):
     """z += Δt w (columns of (n, B) arrays): the free increment from A0⁻¹ (...)."""
     n, nb = z.shape
@@ -272,7 +268,7 @@ def add_velocity_step(track, w, z):
             z[r, b] += track.dt * w[r, b]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def advance_state(track, y, w, y_prev, z, live):
     """y, w (columns of (n, B) arrays) to the end of the step: y += z, w = 2 z/Δt - w, for the
     columns with ``live[b]``; a column whose new state is not finite is left as it was and its
@@ -281,11 +277,14 @@ def advance_state(track, y, w, y_prev, z, live):
     bad = 0
     if nb == 1 and not live[0]:
         return 0
+    probe = np.zeros(nb)  # 0 while every y + z of the column is finite (inf * 0 and nan * 0 are nan)
     for r in range(n):
         for b in range(nb):
-            if live[b] and not np.isfinite(y[r, b] + z[r, b]):
-                live[b] = False
-                bad += 1
+            probe[b] += (y[r, b] + z[r, b]) * 0.0
+    for b in range(nb):
+        if live[b] and probe[b] != 0.0:
+            live[b] = False
+            bad += 1
     dt = track.dt
     for r in range(n):
         for b in range(nb):
@@ -297,10 +296,12 @@ def advance_state(track, y, w, y_prev, z, live):
     return bad
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def gram(track, ch, act, m, cache, tt, tq, qq):
     """tt = Tᵀ A0⁻¹ T, tq[a, b] = T_aᵀ A0⁻¹ q_b, qq = qᵀ A0⁻¹ q of the active channels, through
-    the cached columns of each channel's segment."""
+    the cached columns of each channel's segment. Channels whose windows do not meet have exact
+    zeros; returns the bandwidth, the largest |a - b| of a pair that meets."""
+    bw = 0
     for b in range(m):
         cb = act[b]
         sb = ch.seg[cb]
@@ -315,6 +316,7 @@ def gram(track, ch, act, m, cache, tt, tq, qq):
             q_t = 0.0
             q_q = 0.0
             if not (track.seg_dofs[sa, da - 1] < lo or track.seg_dofs[sa, 0] >= hi):
+                bw = max(bw, b - a)
                 for i in range(da):
                     rr = track.seg_dofs[sa, i] - lo
                     if rr < 0 or rr >= hi - lo:
@@ -322,7 +324,7 @@ def gram(track, ch, act, m, cache, tt, tq, qq):
                     xt = 0.0
                     xq = 0.0
                     for j in range(track.seg_size[sb]):
-                        zz = cache.pool[sl, rr, j]
+                        zz = cache.pool[sl, j, rr]
                         xt += zz * ch.t_local[cb, j]
                         xq += zz * ch.q_local[cb, j]
                     t_t += ch.t_local[ca, i] * xt
@@ -335,14 +337,17 @@ def gram(track, ch, act, m, cache, tt, tq, qq):
             tq[b, a] = q_t  # q_aᵀ A0⁻¹ t_b = t_bᵀ A0⁻¹ q_a
             qq[a, b] = q_q
             qq[b, a] = q_q
+    return bw
 
 
-@njit(cache=True)
-def woodbury(track, ch, act, m, z, tq, qq, tz, ty, sol, work):
+@njit(cache=True, error_model="numpy")
+def woodbury(track, ch, act, m, z, tq, qq, tz, ty, sol, work, bw):
     """Correct tz = Tᵀ A0⁻¹ T and ty = Tᵀ (y + z) for the hats (A_M = A0 - Σ_h Δt²/4 C_h q_h q_hᵀ).
 
     Returns the number of hats (-1 if the capacitance is singular); ``sol[h, 0]`` and
     ``sol[h, 1 + b]`` hold the hat amplitudes' response to Δy* and to unit loads of channel b.
+    ``bw`` is the bandwidth of tq and qq (``gram``): the capacitance is a band matrix, solved in
+    O(n_h bw²), and the correction of tz costs O(m² bw).
     """
     dt = track.dt
     hats = work.hats
@@ -362,10 +367,12 @@ def woodbury(track, ch, act, m, z, tq, qq, tz, ty, sol, work):
         sol[h1, 0] = local_dot(track, ch.seg[act[a1]], ch.q_local[act[a1]], z)
         for b in range(m):
             sol[h1, 1 + b] = tq[b, a1]
-    if not small_solve(cap, sol, nh, 1 + m):
+    if not small_solve(cap, sol, nh, 1 + m, bw):
         return -1
     for a in range(m):
         for h in range(nh):
+            if abs(hats[h] - a) > bw:  # tq[a, hats[h]] is an exact zero
+                continue
             t = tq[a, hats[h]]
             ty[a] += t * sol[h, 0]
             for b in range(m):
@@ -380,7 +387,7 @@ def woodbury(track, ch, act, m, z, tq, qq, tz, ty, sol, work):
     return nh
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def solve_compressions(track, ch, act, m, old, r0, s, delta, pbar, work):
     """Newton with backtracking on h(δ) + S P̄(δ; δ_old) = r0 for the active channels.
 
@@ -388,6 +395,7 @@ def solve_compressions(track, ch, act, m, old, r0, s, delta, pbar, work):
     """
     tol, g, dpb, dh, gt, pbt, dpbt, dht, trial, dd = work.vec
     jac, rhs = work.jac, work.rhs
+    p = jacobian_band(s, m)
     for a in range(m):
         delta[a] = old[a]
         tol[a] = 8 * _EPS * (abs(r0[a]) + abs(old[a]) + 1e-9)
@@ -398,7 +406,7 @@ def solve_compressions(track, ch, act, m, old, r0, s, delta, pbar, work):
                 jac[a, b] = s[a, b] * dpb[b]
             jac[a, a] += dh[a]
             rhs[a, 0] = g[a]
-        if not small_solve(jac, rhs, m, 1):
+        if not small_solve(jac, rhs, m, 1, p):
             return it, SINGULAR, 0.0
         gn = 0.0
         for a in range(m):
@@ -433,7 +441,25 @@ def solve_compressions(track, ch, act, m, old, r0, s, delta, pbar, work):
     return NEWTON_MAX_ITER, NEWTON_FAIL, res
 
 
-@njit(cache=True)
+#: S's entries below this fraction of its diagonal are left out of Newton's Jacobian (not out of
+#: the residual, so the solution is unchanged; only the convergence rate could be, negligibly)
+JACOBIAN_CUT = 1e-13
+
+
+@njit(cache=True, error_model="numpy")
+def jacobian_band(s, m):
+    """The bandwidth of S beyond which |S[a, b]| < JACOBIAN_CUT √(S[a, a] S[b, b]) (S = Tᵀ A_M⁻¹ T:
+    the coupling of channels far apart along the track decays fast)."""
+    p = 0
+    for a in range(m):
+        for b in range(m - 1, a + p, -1):
+            if abs(s[a, b]) + abs(s[b, a]) > JACOBIAN_CUT * math.sqrt(abs(s[a, a] * s[b, b])):
+                p = b - a
+                break
+    return p
+
+
+@njit(cache=True, error_model="numpy")
 def _residual(track, ch, act, m, d, old, s, r0, g, pbar, dpbar, dh):
     """g = h(δ) + S P̄ - r0, with P̄, ∂P̄/∂δ and h'(δ) of every active channel."""
     for a in range(m):
@@ -447,7 +473,7 @@ def _residual(track, ch, act, m, d, old, s, r0, g, pbar, dpbar, dh):
         g[a] += t - r0[a]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def apply_increment(track, ch, act, m, pbar, sol, nh, cache, z, rhs, dy, work):
     """z += A0⁻¹ Σ_c (Δt²/2 P̄_c T_c + β_c q_c), β the hat amplitudes' Woodbury terms: through the
     cached columns, or one more banded solve when the windows are long."""
@@ -458,9 +484,13 @@ def apply_increment(track, ch, act, m, pbar, sol, nh, cache, z, rhs, dy, work):
         sl = cache.slot_of[ch.seg[act[a]]]
         cost += (cache.hi[sl] - cache.lo[sl]) * track.seg_size[ch.seg[act[a]]]
     windows = cost <= 2 * n * (track.band_lo.shape[1] + 1)
-    if not windows:
-        for r in range(n):
-            rhs[r] = 0.0
+    r_lo, r_hi = n, 0  # the windows' union, accumulated in dy (contiguous) and added to z once
+    for a in range(m):
+        sl = cache.slot_of[ch.seg[act[a]]]
+        r_lo, r_hi = min(r_lo, cache.lo[sl]), max(r_hi, cache.hi[sl])
+    acc = dy if windows else rhs
+    for r in range(r_lo if windows else 0, r_hi if windows else n):
+        acc[r] = 0.0
     for a in range(m):
         c = act[a]
         seg = ch.seg[c]
@@ -476,21 +506,23 @@ def apply_increment(track, ch, act, m, pbar, sol, nh, cache, z, rhs, dy, work):
         for q in range(d):
             coef[q] = half * pbar[a] * ch.t_local[c, q] + beta * ch.q_local[c, q]
         if windows:
-            for rr in range(cache.hi[sl] - lo):
-                acc = 0.0
-                for q in range(d):
-                    acc += cache.pool[sl, rr, q] * coef[q]
-                z[lo + rr] += acc
+            rows = cache.hi[sl] - lo
+            for q in range(d):
+                cq = coef[q]
+                col = cache.pool[sl, q]
+                for rr in range(rows):
+                    dy[lo + rr] += col[rr] * cq
         else:
             for q in range(d):
                 rhs[track.seg_dofs[seg, q]] += coef[q]
     if not windows:
         band_solve(track.band_lo, track.band_up, track.band_dinv, rhs, dy)
-        for r in range(n):
-            z[r] += dy[r]
+        r_lo, r_hi = 0, n
+    for r in range(r_lo, r_hi):
+        z[r] += dy[r]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def wheel_recursion(u, v, force, mass, dt):
     """Exact integration of m ü = f over a step with f constant (Eq. (10) as a recursion)."""
     acc = force / mass

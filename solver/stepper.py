@@ -49,7 +49,7 @@ from .step_algebra import (
     TINY,
     ContactSolveError,
     band_factor_rows,
-    band_solve_columns,
+    band_solve_many,
     local_dot,
     static_displacement,
 )
@@ -248,17 +248,41 @@ class Stepper:
         self._slot_seg = np.full(self.n_cache_slots, -1, dtype=np.int64)
         self._tick = 0
         slots = self.n_cache_slots
-        self.cache = K.SpanCache(np.full(n_seg, -1, dtype=np.int64), np.zeros((slots, 1, m.width)),
+        self.cache = K.SpanCache(np.full(n_seg, -1, dtype=np.int64), np.zeros((slots, m.width, 1)),
                                  np.zeros(slots, dtype=np.int64), np.zeros(slots, dtype=np.int64))
 
-    def load_segment(self, seg: int, busy: np.ndarray) -> None:
-        """Solve Z = A0⁻¹ E_seg, keep its window of rows and store it in a cache slot."""
-        m, cache = self.model, self.cache
-        n, basis = m.n_dof, m.segment_dofs[seg, : m.segment_size[seg]]
-        z = np.empty((n, len(basis)))
+    #: on a miss, the segments the channels will need within this many steps are loaded with it
+    LOOK_AHEAD = 64
+
+    def load_segment(self, seg: int, busy: np.ndarray, ahead: np.ndarray | None = None) -> None:
+        """Solve Z = A0⁻¹ E_s for segment ``seg`` and for the uncached segments of ``ahead`` (as
+        many as the cache holds besides ``busy``, the segments in use), all in one banded solve
+        with many right-hand sides; keep each one's window of rows in a cache slot."""
+        m = self.model
+        cached = self._slot_seg[self._slot_seg >= 0]
+        want = [int(seg)]
+        if ahead is not None:
+            extra = np.setdiff1d(np.unique(ahead[ahead >= 0]), np.concatenate([cached, [seg]]))
+            room = self.n_cache_slots - np.isin(cached, busy).sum() - 1
+            want += [int(x) for x in extra[: max(0, min(room, 63))]]
+        bases = [m.segment_dofs[s, : m.segment_size[s]] for s in want]
+        z = np.zeros((m.n_dof, sum(len(x) for x in bases)))
+        j = 0
+        for basis in bases:
+            z[basis, np.arange(j, j + len(basis))] = 1.0
+            j += len(basis)
         tr = self.track
-        band_solve_columns(tr.band_lo, tr.band_up, tr.band_dinv, np.ascontiguousarray(basis), z)
-        self.segment_solves += 1
+        band_solve_many(tr.band_lo, tr.band_up, tr.band_dinv, z)
+        keep = np.concatenate([np.asarray(busy).ravel(), want])
+        j = 0
+        for s, basis in zip(want, bases, strict=True):
+            self._store(s, basis, z[:, j : j + len(basis)], keep)
+            j += len(basis)
+        self.segment_solves += len(want)
+
+    def _store(self, seg: int, basis: np.ndarray, z: np.ndarray, busy: np.ndarray) -> None:
+        m, cache = self.model, self.cache
+        n = m.n_dof
         big = np.abs(z).max(axis=0)
         keep = np.nonzero(np.any(np.abs(z) > self.WINDOW_TOL * big[None, :], axis=1))[0]
         lo, hi = int(min(keep[0], basis[0])), int(max(keep[-1], basis[-1])) + 1
@@ -271,13 +295,13 @@ class Stepper:
                        key=lambda s: self._age[s])
             cache.slot_of[self._slot_seg[slot]] = -1
         pool = cache.pool
-        if hi - lo > pool.shape[1]:
-            grown = np.zeros((self.n_cache_slots, min(n, max(hi - lo, int(1.25 * pool.shape[1]))), m.width))
-            grown[:, : pool.shape[1]] = pool
+        if hi - lo > pool.shape[2]:
+            grown = np.zeros((self.n_cache_slots, m.width, min(n, max(hi - lo, int(1.25 * pool.shape[2])))))
+            grown[:, :, : pool.shape[2]] = pool
             pool = grown
             self.cache = cache = cache._replace(pool=pool)
-        pool[slot, : hi - lo, : len(basis)] = z[lo:hi]
-        pool[slot, : hi - lo, len(basis):] = 0.0
+        pool[slot, : len(basis), : hi - lo] = z[lo:hi].T
+        pool[slot, len(basis):, : hi - lo] = 0.0
         cache.lo[slot], cache.hi[slot] = lo, hi
         self._slot_seg[slot] = seg
         cache.slot_of[seg] = slot
@@ -347,7 +371,7 @@ class Stepper:
                     break
                 if status == MISS:
                     need = np.concatenate([part.seg[0], self.track.edge_seg])
-                    self.load_segment(int(info), need[need >= 0])
+                    self.load_segment(int(info), need[need >= 0], part.seg[: self.LOOK_AHEAD])
                     continue
                 err = kernel_error(status, info, value)
                 break
