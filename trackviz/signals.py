@@ -82,8 +82,11 @@ def die_with_parent(sig: int = signal.SIGTERM) -> None:
 
 def pool_worker_init() -> None:
     """Initializer of a worker process: it dies with its parent, and leaves the stop signals to
-    the parent (a Ctrl-C at the terminal reaches every process of the group)."""
+    the parent (a Ctrl-C at the terminal reaches every process of the group). SIGTERM (the pool's
+    ``terminate()`` at its end, the parent's death) ends it quietly: the handler that a forked worker
+    inherits from :func:`interrupts` would raise ``KeyboardInterrupt`` in it and print a traceback."""
     die_with_parent()
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if hasattr(signal, "SIGHUP"):
         signal.signal(signal.SIGHUP, signal.SIG_IGN)

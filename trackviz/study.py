@@ -1,7 +1,8 @@
 """``trackviz study``: the rail-joint impact study (paper §4) — speeds × gaps, in parallel.
 
 The grid runs with :func:`trackviz.sweep.run_study` (local process pool, or a Dask cluster at
-``--scheduler``); then it writes, into ``--out-dir`` (default ``recordings/``):
+``--scheduler``), the speeds of one gap stepped together as one batch (they share the track, mesh
+and time step: :mod:`solver.batch`); then it writes, into ``--out-dir`` (default ``recordings/``):
 
 * ``<name>.csv`` — one row per case (:class:`solver.joint.StudyRow`): peak contact force on the
   lower rail, its ratio to the static wheel load, its time and wheel position relative to the joint
@@ -211,7 +212,7 @@ def run_and_record(runs: Sequence[tuple[str, JointScenario]], path: str | Path, 
 
     study = run_study([sc for _, sc in runs], workers=workers, scheduler=scheduler, on_done=on_done)
     print(study.table())
-    print(f"wall time   {study.wall_time_s:.1f} s on {study.engine} "
+    print(f"wall time   {study.wall_time_s:.1f} s on {study.engine}, {batch_note(study)} "
           f"(sum of solver times {sum(done):.1f} s)")
     record_study(study, labels, path, name=name, command=command, **kwargs)  # type: ignore[arg-type]
     return study
@@ -300,23 +301,13 @@ def _float_list(low: float, low_open: bool, what: str) -> Callable[[str], list[f
 
 
 def configure_parser(p: argparse.ArgumentParser) -> None:
-    p.add_argument("scenario", nargs="?", default=None,
-                   help=f"base scenario: a jointed preset ({DEFAULT_BASE}, the default) or a .toml file; a continuous "
-                        "one gets the default joint in its middle")
+    add_base_argument(p)
     p.add_argument("--speeds", type=_float_list(0.0, True, "speeds"), default=list(PAPER_SPEEDS_KMH),
                    metavar="KMH,...", help="comma-separated speeds [km/h] (default: the paper's 50,150)")
     p.add_argument("--gaps", type=_float_list(0.0, False, "gaps"), default=list(PAPER_GAPS_MM),
                    metavar="MM,...", help="comma-separated gaps [mm] (default: the paper's 3,6,14)")
-    p.add_argument("--workers", type=positive_int, default=None, metavar="N",
-                   help="local worker processes (default: one per core; 1 runs in this process)")
-    p.add_argument("--scheduler", default=None, metavar="ADDR",
-                   help="run on a Dask cluster at this scheduler address (e.g. tcp://host:8786)")
-    p.add_argument("--element", choices=("tim7-hat", "tim7", "hermite"), help="rail element formulation")
-    p.add_argument("--elements-per-span", type=positive_int, metavar="N", help="elements per sleeper span")
-    p.add_argument("--dt", type=positive_float, metavar="S", help="time step [s]")
-    p.add_argument("--output-every", type=positive_int, metavar="K", help="record every K-th solver step")
-    p.add_argument("--set", action="append", default=[], metavar="PART.FIELD=VALUE", dest="settings",
-                   help="any scenario or joint field, e.g. --set joint.location=supported (repeatable)")
+    add_where_arguments(p)
+    add_case_arguments(p)
     p.add_argument("--out-dir", type=Path, default=Path("recordings"), help="output folder (default recordings/)")
     p.add_argument("--name", default="study", help="file stem of the outputs (default study)")
     p.add_argument("--no-recording", action="store_true", help="skip the .rrd (table, CSV and PNG only)")
@@ -330,7 +321,33 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("-q", "--quiet", action="store_true", help="no progress lines on stderr")
 
 
-def _base(a: argparse.Namespace) -> JointScenario:
+def add_base_argument(p: argparse.ArgumentParser) -> None:
+    """The base scenario of a grid (``study``, ``study-map``)."""
+    p.add_argument("scenario", nargs="?", default=None,
+                   help=f"base scenario: a jointed preset ({DEFAULT_BASE}, the default) or a .toml file; a continuous "
+                        "one gets the default joint in its middle")
+
+
+def add_where_arguments(p: argparse.ArgumentParser) -> None:
+    """Where a grid runs: ``--workers`` or ``--scheduler`` (:func:`check_where`)."""
+    p.add_argument("--workers", type=positive_int, default=None, metavar="N",
+                   help="local worker processes (default: one per core; 1 runs in this process)")
+    p.add_argument("--scheduler", default=None, metavar="ADDR",
+                   help="run on a Dask cluster at this scheduler address (e.g. tcp://host:8786)")
+
+
+def add_case_arguments(p: argparse.ArgumentParser) -> None:
+    """What every case of a grid shares besides its speed and gap (:func:`base_case`)."""
+    p.add_argument("--element", choices=("tim7-hat", "tim7", "hermite"), help="rail element formulation")
+    p.add_argument("--elements-per-span", type=positive_int, metavar="N", help="elements per sleeper span")
+    p.add_argument("--dt", type=positive_float, metavar="S", help="time step [s]")
+    p.add_argument("--output-every", type=positive_int, metavar="K", help="record every K-th solver step")
+    p.add_argument("--set", action="append", default=[], metavar="PART.FIELD=VALUE", dest="settings",
+                   help="any scenario or joint field, e.g. --set joint.location=supported (repeatable)")
+
+
+def base_case(a: argparse.Namespace) -> JointScenario:
+    """The base scenario of :func:`add_base_argument` with :func:`add_case_arguments`' overrides."""
     ov = S.Overrides(element=a.element, elements_per_span=a.elements_per_span, dt=a.dt, output_every=a.output_every,
                      settings=tuple(a.settings))
     sc = S.load(a.scenario if a.scenario is not None else DEFAULT_BASE)
@@ -338,23 +355,56 @@ def _base(a: argparse.Namespace) -> JointScenario:
     return S.apply(sc, ov)  # type: ignore[return-value]
 
 
-def cmd_study(a: argparse.Namespace, command: str) -> int:
+def check_outputs(a: argparse.Namespace, prog: str) -> None:
+    """``--name`` a plain file stem and ``--out-dir`` writable, before any work."""
     if not a.name or any(c in a.name for c in "/\\") or a.name.startswith("."):
-        raise S.ScenarioError(f"trackviz study: --name must be a plain file stem, got {a.name!r}")
+        raise S.ScenarioError(f"{prog}: --name must be a plain file stem, got {a.name!r}")
     try:
         check_writable_folder(a.out_dir, "--out-dir")
     except OSError as err:  # before the work, not after it
-        raise S.ScenarioError(f"trackviz study: {err}") from None
+        raise S.ScenarioError(f"{prog}: {err}") from None
+
+
+def check_where(a: argparse.Namespace, prog: str) -> str:
+    """:func:`add_where_arguments`' options checked; where the grid will run, in words."""
     if a.scheduler is not None and a.workers is not None:
-        raise S.ScenarioError("trackviz study: give --workers or --scheduler, not both")
+        raise S.ScenarioError(f"{prog}: give --workers or --scheduler, not both")
     if a.scheduler is not None and not a.scheduler.strip():
-        raise S.ScenarioError("trackviz study: --scheduler: empty address")
+        raise S.ScenarioError(f"{prog}: --scheduler: empty address")
     if a.scheduler is not None:
         try:
             check_scheduler(a.scheduler)
         except RuntimeError as err:  # distributed is not installed
-            raise S.ScenarioError(f"trackviz study: {err}") from None
-    runs = plan(_base(a), a.speeds, a.gaps)
+            raise S.ScenarioError(f"{prog}: {err}") from None
+    return f"Dask scheduler {a.scheduler}" if a.scheduler else (
+        "this process" if a.workers == 1 else
+        f"a local process pool ({f'{a.workers} workers' if a.workers else 'one worker per core'})")
+
+
+def run_grid(cases: Sequence[JointScenario], a: argparse.Namespace, prog: str, **kwargs: object) -> StudyResult:
+    """:func:`trackviz.sweep.run_study` where :func:`add_where_arguments` says; an unreachable
+    scheduler is a one-line error."""
+    try:
+        return run_study(cases, workers=a.workers, scheduler=a.scheduler, **kwargs)  # type: ignore[arg-type]
+    except (OSError, TimeoutError) as err:  # Dask: scheduler unreachable
+        raise S.ScenarioError(f"{prog}: cannot use the Dask scheduler {a.scheduler!r}: "
+                              f"{str(err).splitlines()[0] if str(err) else type(err).__name__}") from None
+    except RuntimeError as err:
+        if a.scheduler is None:
+            raise
+        raise S.ScenarioError(f"{prog}: {str(err).splitlines()[0]}") from None
+
+
+def batch_note(study: StudyResult) -> str:
+    """``3 batches`` (of cases that share a model, stepped together)."""
+    n = len(study.batches)
+    return f"{n} batch{'es' if n != 1 else ''}"
+
+
+def cmd_study(a: argparse.Namespace, command: str) -> int:
+    check_outputs(a, "trackviz study")
+    where = check_where(a, "trackviz study")
+    runs = plan(base_case(a), a.speeds, a.gaps)
     labels = [lab for lab, _ in runs]
     n = len(runs) * (2 if a.check_convergence else 1)
     done: list[float] = []  #: solver time of every finished run
@@ -369,25 +419,14 @@ def cmd_study(a: argparse.Namespace, command: str) -> int:
                   f"{row.peak_force_lower_kN:.2f} kN, {row.status} (solver {row.solver_time_s:.1f} s, "
                   f"{time.perf_counter() - t0:.1f} s elapsed)", file=sys.stderr, flush=True)
 
-    where = f"Dask scheduler {a.scheduler}" if a.scheduler else (
-        "this process" if a.workers == 1 else
-        f"a local process pool ({f'{a.workers} workers' if a.workers else 'one worker per core'})")
     if not a.quiet:
         check = ", each also refined" if a.check_convergence else ""
         print(f"study: {len(runs)} case(s) ({len(a.speeds)} speed(s) × {len(a.gaps)} gap(s){check}) on {where}",
               file=sys.stderr, flush=True)
-    try:
-        study = run_study([sc for _, sc in runs], workers=a.workers, scheduler=a.scheduler, on_done=on_done,
-                          check_convergence=a.check_convergence)
-    except (OSError, TimeoutError) as err:  # Dask: scheduler unreachable
-        raise S.ScenarioError(f"trackviz study: cannot use the Dask scheduler {a.scheduler!r}: "
-                              f"{str(err).splitlines()[0] if str(err) else type(err).__name__}") from None
-    except RuntimeError as err:
-        if a.scheduler is None:
-            raise
-        raise S.ScenarioError(f"trackviz study: {str(err).splitlines()[0]}") from None
+    study = run_grid([sc for _, sc in runs], a, "trackviz study", on_done=on_done,
+                     check_convergence=a.check_convergence)
     print(study.table())
-    print(f"wall time   {study.wall_time_s:.1f} s on {study.engine} "
+    print(f"wall time   {study.wall_time_s:.1f} s on {study.engine}, {batch_note(study)} "
           f"(sum of solver times {sum(done):.1f} s)")
     write_outputs(study, labels, a, command)
     return 0 if all(r.status == "finished" for r in study.rows) else 1

@@ -1,10 +1,13 @@
 """Running a grid of jointed cases in parallel, and its table and CSV file.
 
-:func:`run_study` runs every case (:func:`solver.joint.study.run_case`) on the local process pool
-(one worker per core) by default, or on a Dask cluster (``dask.distributed``) when ``scheduler``
-gives its address, and collects the rows (:class:`solver.joint.StudyRow`) into a
-:class:`StudyResult`. The cases themselves (:func:`solver.joint.study_cases`) and what each row
-reports are the solver's; ``trackviz study`` (:mod:`trackviz.study`) adds the figure and the recording.
+:func:`run_study` sorts the cases into batches of cases that share one model (the same track,
+mesh and time step: :func:`solver.batch.groups`; a grid's speeds at one gap), runs each batch
+together (:func:`solver.joint.run_cases`, :func:`solver.batch.run_batch`) on the local process pool
+(one worker per core, one batch per task) by default, or on a Dask cluster (``dask.distributed``)
+when ``scheduler`` gives its address, and collects the rows (:class:`solver.joint.StudyRow`) into a
+:class:`StudyResult`, in the order of the cases. The cases themselves (:func:`solver.joint.study_cases`)
+and what each row reports are the solver's; ``trackviz study`` (:mod:`trackviz.study`) adds the figure
+and the recording.
 """
 
 from __future__ import annotations
@@ -17,8 +20,11 @@ from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from solver import Result
-from solver.joint import JointScenario, StudyRow, refined, run_case, with_refined
+from solver.batch import groups
+from solver.joint import JointScenario, StudyRow, refined, run_cases, with_refined
 
 from .signals import pool_worker_init
 
@@ -35,6 +41,7 @@ class StudyResult:
     wall_time_s: float = 0.0
     engine: str = ""
     checked: bool = False  #: the rows carry the convergence check (``run_study(check_convergence=True)``)
+    batches: list[list[int]] = field(default_factory=list, repr=False)  #: the case indices run together
 
     def table(self) -> str:
         check = self.checked
@@ -79,6 +86,7 @@ def run_study(
     scheduler: str | None = None,
     on_done: Callable[[StudyRow], object] | None = None,
     check_convergence: bool = False,
+    keep: str = "all",
 ) -> StudyResult:
     """Run ``scenarios`` in parallel: a Dask cluster at ``scheduler`` (e.g. "tcp://host:8786"),
     else a local process pool of ``workers`` processes (default: one per core; 1 runs inline).
@@ -86,17 +94,19 @@ def run_study(
     ``check_convergence`` also runs every case :func:`~solver.joint.refined` (about 4× its cost) and
     fills the rows' ``peak_force_lower_refined_kN`` and ``refinement_change_pct``
     (:func:`~solver.joint.with_refined`); ``on_done`` sees those runs' rows too
-    (``mesh_elements_per_span``/``dt_s`` tell them apart). Only the base runs' results are kept."""
+    (``mesh_elements_per_span``/``dt_s`` tell them apart); the refined cases have their own mesh and
+    step, so they form batches of their own. Only the base runs' results are kept; ``keep="wheels"``
+    keeps only their per-wheel histories (what the rows need; less to send back from the workers)."""
     t0 = time.perf_counter()
     scenarios = list(scenarios)
     todo = scenarios + ([refined(sc) for sc in scenarios] if check_convergence else [])
-    pairs, engine = _execute(todo, workers, scheduler, on_done)
+    pairs, engine, batches = _execute(todo, workers, scheduler, on_done, keep)
     rows = [p[0] for p in pairs[: len(scenarios)]]
     if check_convergence:
         rows = [with_refined(row, fine[0]) for row, fine in zip(rows, pairs[len(scenarios):], strict=True)]
     return StudyResult(
         rows=rows, results=[p[1] for p in pairs[: len(scenarios)]], scenarios=scenarios,
-        wall_time_s=time.perf_counter() - t0, engine=engine, checked=check_convergence,
+        wall_time_s=time.perf_counter() - t0, engine=engine, checked=check_convergence, batches=batches,
     )
 
 
@@ -119,42 +129,65 @@ def check_scheduler(address: str) -> str:
     return address
 
 
+def batches(scenarios: Sequence[JointScenario], tasks: int = 1) -> list[list[int]]:
+    """The indices of ``scenarios`` in the batches a parallel run steps together: the groups of cases
+    that share a model (:func:`solver.batch.groups`), the costliest split in two while there are fewer
+    batches than ``tasks`` (the workers) and then costliest first (the cost of a case: its number of
+    steps); for one task, in the order of the cases."""
+    cost = [sc.n_steps for sc in scenarios]
+    out = groups(scenarios)
+    while len(out) < tasks:
+        big = max(out, key=lambda b: (len(b) > 1, sum(cost[i] for i in b)))
+        if len(big) == 1:
+            break
+        out.remove(big)
+        by_steps = sorted(big, key=lambda i: cost[i])  # similar lengths together: a batch runs to its longest
+        acc = np.cumsum([cost[i] for i in by_steps])
+        cut = min(max(int(np.searchsorted(acc, acc[-1] / 2)), 1), len(big) - 1)
+        out += [sorted(by_steps[:cut]), sorted(by_steps[cut:])]
+    return out if tasks <= 1 else sorted(out, key=lambda b: -sum(cost[i] for i in b))
+
+
 def _execute(
     scenarios: list[JointScenario], workers: int | None, scheduler: str | None,
-    on_done: Callable[[StudyRow], object] | None,
-) -> tuple[list[tuple[StudyRow, Result]], str]:
-    """(row, result) of every scenario, in order, and a description of where they ran."""
+    on_done: Callable[[StudyRow], object] | None, keep: str,
+) -> tuple[list[tuple[StudyRow, Result]], str, list[list[int]]]:
+    """(row, result) of every scenario, in order, a description of where they ran, and the batches."""
     if scheduler is not None:
-        return _on_dask(scenarios, scheduler, on_done), f"dask ({scheduler})"
+        pairs, tasks = _on_dask(scenarios, scheduler, on_done, keep)
+        return pairs, f"dask ({scheduler})", tasks
     n = workers or os.cpu_count() or 1
-    if n <= 1 or len(scenarios) == 1:
-        pairs = []
-        for sc in scenarios:
-            pairs.append(run_case(sc))
-            if on_done is not None:
-                on_done(pairs[-1][0])
-        return pairs, "inline"
-    n = min(n, len(scenarios))
+    tasks = batches(scenarios, n)
     slots: list[tuple[StudyRow, Result] | None] = [None] * len(scenarios)
+    if n <= 1 or len(tasks) == 1:
+        tasks = batches(scenarios, 1)  # in this process, in the order of the cases
+        each = None if on_done is None else (lambda _k, row: on_done(row))  # every case as it finishes
+        for task in tasks:
+            for k, out in zip(task, run_cases([scenarios[i] for i in task], keep, on_done=each), strict=True):
+                slots[k] = out
+        return [p for p in slots if p is not None], "inline", tasks
+    n = min(n, len(tasks))
     # Pool.__exit__ terminates the workers: an exception or a signal (KeyboardInterrupt) in the
     # parent stops them at once; pool_worker_init makes them die with the parent in any case.
     with multiprocessing.get_context("fork").Pool(n, initializer=pool_worker_init) as pool:
-        for k, out in pool.imap_unordered(_indexed_case, enumerate(scenarios)):  # each case as it finishes
-            slots[k] = out
-            if on_done is not None:
-                on_done(out[0])
-    return [p for p in slots if p is not None], f"process pool ({n} workers)"
+        items = [(task, [scenarios[i] for i in task], keep) for task in tasks]
+        for task, outs in pool.imap_unordered(_indexed_batch, items):  # each batch as it finishes
+            for k, out in zip(task, outs, strict=True):
+                slots[k] = out
+                if on_done is not None:
+                    on_done(out[0])
+    return [p for p in slots if p is not None], f"process pool ({n} workers)", tasks
 
 
-def _indexed_case(item: tuple[int, JointScenario]) -> tuple[int, tuple[StudyRow, Result]]:
-    k, sc = item
-    return k, run_case(sc)
+def _indexed_batch(item: tuple[list[int], list[JointScenario], str]) -> tuple[list[int], list[tuple[StudyRow, Result]]]:
+    task, cases, keep = item
+    return task, run_cases(cases, keep)
 
 
 def _on_dask(
-    scenarios: list[JointScenario], scheduler: str, on_done: Callable[[StudyRow], object] | None,
-) -> list[tuple[StudyRow, Result]]:
-    """(row, result) of every scenario, in order, run on the Dask cluster at ``scheduler``."""
+    scenarios: list[JointScenario], scheduler: str, on_done: Callable[[StudyRow], object] | None, keep: str,
+) -> tuple[list[tuple[StudyRow, Result]], list[list[int]]]:
+    """(row, result) of every scenario, in order, run on the Dask cluster at ``scheduler``, and the batches."""
     try:
         from dask.distributed import Client
         from dask.distributed import as_completed as dask_completed
@@ -162,11 +195,13 @@ def _on_dask(
         raise RuntimeError(DASK_MISSING) from err
     check_scheduler(scheduler)
     with Client(scheduler, timeout="10s") as client:
-        futures = client.map(run_case, scenarios, pure=False)
-        index = {f.key: k for k, f in enumerate(futures)}
+        tasks = batches(scenarios, sum(client.nthreads().values()))
+        futures = client.map(run_cases, [[scenarios[i] for i in t] for t in tasks], keep=keep, pure=False)
+        index = {f.key: t for t, f in enumerate(futures)}
         done: list[tuple[StudyRow, Result] | None] = [None] * len(scenarios)
         for fut in dask_completed(futures):
-            done[index[fut.key]] = out = fut.result()
-            if on_done is not None:
-                on_done(out[0])
-    return [d for d in done if d is not None]
+            for k, out in zip(tasks[index[fut.key]], fut.result(), strict=True):
+                done[k] = out
+                if on_done is not None:
+                    on_done(out[0])
+    return [d for d in done if d is not None], tasks

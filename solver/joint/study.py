@@ -4,8 +4,9 @@ A case reports the peak contact force on the lower rail, its ratio to the static
 time and wheel position (relative to the joint centre) of the peak, and when the upper rail is
 unloaded (the last instant it carries the wheel). :func:`study_cases` builds the grid of speeds ×
 gaps, :func:`run_case` runs one case and :func:`summarise` makes its row; :func:`refined` and
-:func:`with_refined` are the convergence check of one case. Running a grid in parallel (process
-pool, Dask) and its tables and files are :mod:`trackviz.sweep`'s.
+:func:`with_refined` are the convergence check of one case; :func:`run_cases` runs cases that share
+one model together (:func:`solver.batch.run_batch`). Running a grid in parallel (process pool, Dask)
+and its tables and files are :mod:`trackviz.sweep`'s.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..batch import run_batch
 from ..model import LOWER, UPPER
 from ..params import MAX_ELEMENTS_PER_SPAN
 from ..result import Result
@@ -26,6 +28,9 @@ from .simulation import simulate_joint
 
 PAPER_SPEEDS_KMH = (50.0, 150.0)
 PAPER_GAPS_MM = (3.0, 6.0, 14.0)
+#: the grid's bounds: speeds in (0, MAX_SPEED_KMH], gaps in [0, MAX_GAP_MM]
+MAX_SPEED_KMH = 400.0
+MAX_GAP_MM = 50.0
 
 
 @dataclass(frozen=True)
@@ -101,6 +106,27 @@ def run_case(scenario: JointScenario) -> tuple[StudyRow, Result]:
     return summarise(scenario, res), res
 
 
+def run_cases(
+    scenarios: Sequence[JointScenario],
+    keep: str = "all",
+    on_done: Callable[[int, StudyRow], object] | None = None,
+) -> list[tuple[StudyRow, Result]]:
+    """Cases that share one model (:func:`solver.batch.groups`), stepped together by
+    :func:`solver.batch.run_batch`: the (row, result) of each, in order, as :func:`run_case` gives
+    them (``keep="wheels"``: the results without the field histories). ``on_done(k, row)`` as case
+    k is complete. Top-level so that process pools and Dask workers can pickle it."""
+    scenarios = list(scenarios)
+    out: list[tuple[StudyRow, Result] | None] = [None] * len(scenarios)
+
+    def done(k: int, res: Result) -> None:
+        out[k] = (summarise(scenarios[k], res), res)
+        if on_done is not None:
+            on_done(k, out[k][0])
+
+    run_batch(scenarios, keep=keep, on_done=done)
+    return [p for p in out if p is not None]
+
+
 def study_cases(
     speeds_kmh: Sequence[float] = PAPER_SPEEDS_KMH,
     gaps_mm: Sequence[float] = PAPER_GAPS_MM,
@@ -110,11 +136,11 @@ def study_cases(
     if not speeds_kmh or not gaps_mm:
         raise ValueError("study: give at least one speed and one gap")
     for v in speeds_kmh:
-        check_range("study.speeds_kmh", v, low=0.0, high=400.0, low_open=True)
+        check_range("study.speeds_kmh", v, low=0.0, high=MAX_SPEED_KMH, low_open=True)
     out = []
     for v in speeds_kmh:
         for g in gaps_mm:
-            check_range("study.gaps_mm", g, low=0.0, high=50.0)
+            check_range("study.gaps_mm", g, low=0.0, high=MAX_GAP_MM)
             if make is not None:
                 out.append(make(v, g))
             else:
