@@ -1,5 +1,5 @@
-"""The ``trackviz`` command: ``run``, ``compare``, ``study``, ``edge-table``, ``receptance``, ``flat-study``,
-``info``, ``view``, ``demo``, ``serve``.
+"""The ``trackviz`` command: ``run``, ``compare``, ``study``, ``study-map``, ``edge-table``, ``receptance``,
+``flat-study``, ``info``, ``view``, ``demo``, ``serve``.
 
 Exit codes: 0 finished, 1 the solver failed, 2 bad arguments (one-line message, no traceback),
 130 stopped with Ctrl-C (the recording is still complete and under its final name).
@@ -20,7 +20,7 @@ from pathlib import Path
 from solver import Scenario
 from solver.resolution import check_time_step
 
-from . import flat_study
+from . import flat_study, study_map
 from . import scenarios as S
 from .argtypes import csv_list as _csv_list
 from .argtypes import exaggeration
@@ -157,6 +157,9 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument("--no-viewer", action="store_true", help="no Rerun web viewer (runs are still recorded)")
     study = sub.add_parser("study", help="rail-joint impact study: speeds x gaps in parallel (table, CSV, PNG, .rrd)")
     study_configure_parser(study)
+    study_map.configure_parser(sub.add_parser(
+        "study-map", help="rail-joint impact over a speed x gap grid: heat map of the peak lower-rail force "
+                          "(CSV, PNG, .rrd)"))
     receptance_configure_parser(sub.add_parser(
         "receptance", help="the track's receptance, decay rate and operating shapes (CSV, PNG, .rrd)"))
     edge = sub.add_parser("edge-table", help="κ(s), α(s) of the contact at a rail end, from contact mechanics "
@@ -574,7 +577,8 @@ def _dispatch(argv: Sequence[str] | None, command: str) -> int:
     if a.command not in ("info", "view") and rerun_off:
         raise UsageError("trackviz: RERUN=off in the environment disables all Rerun logging: unset it")
     commands = {
-        "run": cmd_run, "compare": cmd_compare, "study": cmd_study, "receptance": cmd_receptance,
+        "run": cmd_run, "compare": cmd_compare, "study": cmd_study, "study-map": study_map.cmd_study_map,
+        "receptance": cmd_receptance,
         "edge-table": cmd_edge_table, "demo": cmd_demo,
         "info": lambda a, _: cmd_info(a), "flat-study": lambda a, _: flat_study.cmd_flat_study(a),
         "view": lambda a, _: cmd_view(a), "serve": lambda a, _: cmd_serve(a),

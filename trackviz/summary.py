@@ -71,6 +71,17 @@ def summary_lines(path: Path, size: str, props: dict[str, dict], info: dict) -> 
         lines.append(f"result       {result_line(props.get('result', {}))}")
         for w in _json(props.get("result", {}).get("warnings"), []) or []:
             lines.append(f"warning      {w}")
+    elif kind == "study-map":
+        m = props.get("map", {})
+        n_v, n_g = len(str(m.get("speeds_kmh", "")).split(",")), len(str(m.get("gaps_mm", "")).split(","))
+        lines.append(f"kind         study-map: {tv.get('cases', '?')} cases, speeds {m.get('speeds_kmh', '?')} km/h "
+                     f"({n_v}) x gaps {m.get('gaps_mm', '?')} mm ({n_g})")
+        lines.append(f"result       peak force on the lower rail {_float(m.get('vmin_kN')):.2f} to "
+                     f"{_float(m.get('vmax_kN')):.2f} kN; {tv.get('failed', '?')} failed, {tv.get('warned', '?')} "
+                     f"with a warning; static wheel load {_float(m.get('static_load_kN')):.2f} kN")
+        lines.append(f"layout       {'stored' if info.get('blueprints') else 'none'}: {len(info.get('views', []))} "
+                     "views (the heat map, the grid as a tensor and as a table)")
+        return lines
     else:
         lines.append(f"kind         {kind}: {len(_runs(props))} runs (each under /runs/<label>)")
         lines.append(f"{'run':<22} {'status':<10} {'peak [kN]':>10} {'rms ΔP [kN]':>12}  scenario")
