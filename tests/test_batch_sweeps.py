@@ -78,3 +78,26 @@ def test_the_study_in_batches_gives_each_case_as_run_alone(workers):
         scale = np.abs(alone.rail_contact_force).max()
         np.testing.assert_allclose(res.rail_contact_force, alone.rail_contact_force, rtol=0, atol=1e-9 * scale)
         np.testing.assert_allclose(res.wheel_u, alone.wheel_u, rtol=0, atol=1e-9 * np.abs(alone.wheel_u).max())
+
+
+def _bench_batch():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_batch.py"
+    spec = importlib.util.spec_from_file_location("bench_batch", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.parametrize("case", ["jointed", "continuous"])
+def test_the_batch_benchmark_times_one_model_at_several_speeds(case):
+    bench = _bench_batch()
+    cases = bench.speed_cases(case, 3, 40)
+    assert groups(cases) == [[0, 1, 2]] and {sc.n_steps for sc in cases} == {40}
+    assert [round(getattr(sc, "base", sc).wheels.speed * 3.6, 6) for sc in cases] == [50.0, 100.0, 150.0]
+    res = bench.batch_costs(case, counts=(1, 2), steps=20, repeats=1)
+    assert [r["cases"] for r in res["rows"]] == [1, 2] and res["floor_us"] > 0
+    assert all(r["ratio"] == pytest.approx(r["per_case_us"] / res["floor_us"]) for r in res["rows"])
+    assert "per case/floor" in bench.table(res)
