@@ -127,7 +127,7 @@ def candidates_at(model: object, x: np.ndarray) -> Candidates:
                       *(v.reshape(flat) for v in (cmpl, start, length, xc, off)))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def hat_amplitude(track, ch, st, c):
     """Δu = C (P - qᵀy) of slot c's hat (0 without one)."""
     if not ch.active[c] or ch.compliance[c] <= 0.0:
@@ -136,7 +136,7 @@ def hat_amplitude(track, ch, st, c):
     return ch.compliance[c] * (p - local_dot(track, ch.seg[c], ch.q_local[c], st.y))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def kinematic_compression(track, ch, st, c):
     """δ of slot c from the current state, without the hat's series term."""
     s = st.u[c // track.n_rails] - local_dot(track, ch.seg[c], ch.t_local[c], st.y) + ch.offset[c]

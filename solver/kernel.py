@@ -130,7 +130,7 @@ class Rows(NamedTuple):
     body_v: np.ndarray
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def missing_segment(cand, track, cache, k):
     """A segment some channel of step k may need whose columns are not cached, else -1."""
     for c in range(cand.seg.shape[1]):
@@ -173,7 +173,7 @@ def make_scratch(track, n, nc, width):
                    np.empty(nc), np.empty(nc), np.empty(track.vdof_wheel.size), make_work(nc, width))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def begin_step(track, cand, ch, st, k, sc):
     """The channels of step k (``channels.classify``), the active ones in ``sc.act`` and their
     compressions at the step's start in ``sc.old``; returns how many are active."""
@@ -240,7 +240,7 @@ def run_steps(track, cand, ch, st, cache, rows, n_steps, step0, every):
     return n_steps, OK, n_rows, 0, 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _contact(track, ch, st, act, m, ty, tz, old, delta, pbar, work, dq):
     """Newton on the compressions of the active channels; returns (status, residual).
 
@@ -274,7 +274,7 @@ def _contact(track, ch, st, act, m, ty, tz, old, delta, pbar, work, dq):
     return status, value
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def advance_wheels(track, ch, st, m, sc):
     """The wheels and vehicles to the end of the step, and the channels' compressions."""
     act = sc.act

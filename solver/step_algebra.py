@@ -459,7 +459,7 @@ def jacobian_band(s, m):
     return p
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _residual(track, ch, act, m, d, old, s, r0, g, pbar, dpbar, dh):
     """g = h(δ) + S P̄ - r0, with P̄, ∂P̄/∂δ and h'(δ) of every active channel."""
     for a in range(m):
