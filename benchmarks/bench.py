@@ -1,4 +1,4 @@
-"""trackviz benchmark (issue 5): run by hand, not part of the test suite.
+"""trackviz benchmark (issues 5 and 16): run by hand, not part of the test suite.
 
     .venv/bin/python benchmarks/bench.py            # the whole table (a few minutes)
     .venv/bin/python benchmarks/bench.py --quick    # fewer steps, smaller cases
@@ -29,6 +29,12 @@ step loop for both track kinds, so a continuous run and then a jointed run are t
 process (the second should not compile again), and the same with the warm cache; and the default
 passage (paper Table 2) and the default jointed passage (``solver.joint.jointed_table2``) end to
 end on the fast engine, with the reference engine on a short piece (the first steps).
+
+Then, measured in the same run as ratios: the recording overhead of the default run against
+stepping alone (streamed rows, every row kept, ``trackviz.record_run``); the sweeps that batch
+(``benchmarks/bench_batch.py``: the per-case cost per step of 1, 4, 16 and 64 speeds of one model
+stepped together, against the single-case ``dpbtrs`` floor, on the 101-sleeper track and the
+jointed track); and the panel's re-run latency (``benchmarks/bench_panel.py``).
 """
 
 from __future__ import annotations
@@ -57,6 +63,7 @@ from scipy.linalg import lapack
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from solver import RunControl, Simulation, Track, Wheels, contact, koro_table2
 from solver.hat import PointLoad
@@ -506,10 +513,32 @@ def main() -> int:
           f"(target <= 1.15)")
     print(f"  every row of every history kept:                                 {ro['all_rows'] / base:.2f}x")
     print(f"  trackviz record_run (.rrd, 3D every 8th row):                    {ro['record_run'] / base:.2f}x")
+    from bench_batch import batch_costs
+    from bench_batch import table as batch_table
+
+    batches = [batch_costs(case, (1, 4, 16, 64), steps=500 if q else 2000, repeats=2 if q else 3)
+               for case in ("long", "jointed")]
+    print("\nsweeps that batch (solver.batch.run_batch: N speeds of one model, per case and step, against the "
+          "single-case floor measured in the same run; target < 1):")
+    for b in batches:
+        print("  " + batch_table(b).replace("\n", "\n  "))
+    panel = panel_latency(q)
     if args.json:
         args.json.write_text(json.dumps({"cases": results, "memory": mem, "jit": jit, "default_passage": dp,
-                                         "jointed_passage": jp, "recording": ro}, indent=1))
+                                         "jointed_passage": jp, "recording": ro, "batches": batches,
+                                         "panel": panel}, indent=1))
     return 0
+
+
+def panel_latency(quick: bool) -> dict:
+    """The panel's re-run latency (``bench_panel.measure_latency``: live viewer, Run button and slider)."""
+    from bench_panel import measure_latency
+
+    lat = measure_latency(repeat=3 if quick else 5, viewer=True)
+    print(f"\npanel latency (benchmarks/bench_panel.py, live viewer; target: a default continuous re-run complete "
+          f"< 0.3 s): Run button {lat['button_finished_s']:.3f} s (first data {lat['button_first_s']:.3f} s), "
+          f"slider {lat['slider_finished_s']:.3f} s")
+    return lat
 
 
 if __name__ == "__main__":

@@ -46,7 +46,7 @@ from solver.batch import run_batch
 from solver.joint import jointed_table2
 from solver.model import TrackModel
 
-CASES = ("jointed", "continuous")
+CASES = ("jointed", "continuous", "long")  #: long: the Table 2 track with 101 sleepers (bench.py's 101 x 3)
 SPEEDS_KMH = (50.0, 150.0)  #: the speeds of a batch span this range (the paper's)
 
 
@@ -62,6 +62,10 @@ def speed_cases(case: str, n: int, steps: int) -> list:
         run = dataclasses.replace(base.run, duration=steps * base.discretisation.dt, end_position=None,
                                   output_every=steps)
         base = base.replace(run=run, name=f"{base.name}-{v:.4g}kmh")
+        if case == "long":
+            track = dataclasses.replace(base.track, n_sleepers=101)
+            x0 = float(track.sleeper_positions[25] + 0.37 * track.span)
+            base = base.replace(track=track, wheels=dataclasses.replace(base.wheels, positions=(x0,)))
         out.append(joint.replace(base=base) if joint is not None else base)
     return out
 
@@ -129,13 +133,13 @@ def table(res: dict) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--case", choices=(*CASES, "both"), default="both")
+    ap.add_argument("--case", choices=(*CASES, "both"), default="both", help="both: jointed and continuous")
     ap.add_argument("--counts", default="1,4,16,64", help="comma-separated numbers of cases (default 1,4,16,64)")
     ap.add_argument("--steps", type=int, default=2000, help="steps per case (default 2000)")
     ap.add_argument("--repeats", type=int, default=3, help="runs per timing, the least kept (default 3)")
     a = ap.parse_args(argv)
     counts = [int(x) for x in a.counts.split(",") if x.strip()]
-    for case in CASES if a.case == "both" else (a.case,):
+    for case in ("jointed", "continuous") if a.case == "both" else (a.case,):
         print(table(batch_costs(case, counts, a.steps, a.repeats)))
         print()
     return 0
