@@ -385,7 +385,7 @@ def run_steps_batch(track, cand, ch, st, cache, rows, k0, n_steps, step0, every,
                   sc.tz, sc.sol, sc.ty, np.empty((nb, nc)), np.empty((nb, nc)),
                   np.empty((nb, track.vdof_wheel.size)), sc.work)
     ms = np.zeros(nb, dtype=np.int64)
-    z = np.empty((n, nb))
+    z, v = np.empty((n, nb)), np.empty((n, nb))
     on = np.empty(nb, dtype=np.bool_)
     for k in range(n_steps):
         step = step0 + k + 1
@@ -401,7 +401,7 @@ def run_steps_batch(track, cand, ch, st, cache, rows, k0, n_steps, step0, every,
                 seg = missing_segment(case_candidates(cand, b), track, case_cache(cache, b), kc)
                 if seg >= 0:
                     return k, MISS, b, seg
-        free_rhs(track, st.y, st.w, z)
+        free_rhs(track, st.y, st.w, z, v)
         for b in range(nb):
             if on[b]:
                 stb, chb, scb = case_state(st, b), case_channels(ch, b), case_scratch(sc, per, b)

@@ -172,8 +172,9 @@ def local_dot(track, seg, vec, v):
 
 # ---------------------------------------------------------------- the step
 @njit(cache=True, error_model="numpy")
-def free_rhs(track, y, w, rhs):
-    """rhs = -(Δt²/2 K (y + Δt/2 w) + Δt²/2 C w) for the columns of (n, B) arrays (B cases)."""
+def free_rhs(track, y, w, rhs, v):
+    """rhs = -(Δt²/2 K (y + Δt/2 w) + Δt²/2 C w) for the columns of (n, B) arrays (B cases; ``v``:
+    (n, B) scratch, unused for one case)."""
     dt = track.dt
     n, nb = y.shape
     if nb == 1:  # one case: the row sums in a register
@@ -184,7 +185,6 @@ def free_rhs(track, y, w, rhs):
                 s += track.k_half[p] * (y[c, 0] + 0.5 * dt * w[c, 0])
             rhs[r, 0] = -s
     else:  # B cases: v = y + Δt/2 w once, then each row's sum over the cases at once
-        v = np.empty((n, nb))
         for r in range(n):
             for b in range(nb):
                 v[r, b] = y[r, b] + 0.5 * dt * w[r, b]
@@ -253,7 +253,7 @@ def free_increment(track, st, ch, act, m, rhs, z):
     """z = A0⁻¹ (Δt M w - Δt²/2 K̃ y), written (A0 = M + Δt²/4 K + Δt/2 C) as
     z = Δt w - A0⁻¹ (Δt²/2 K (y + Δt/2 w) + Δt²/2 C w - Σ_h Δt²/2 C_h (q_hᵀ y) q_h) (one case)."""
     n = st.y.size
-    free_rhs(track, st.y.reshape((n, 1)), st.w.reshape((n, 1)), rhs.reshape((n, 1)))
+    free_rhs(track, st.y.reshape((n, 1)), st.w.reshape((n, 1)), rhs.reshape((n, 1)), z.reshape((n, 1)))
     hat_rhs(track, ch, act, m, st.y, rhs)
     band_solve(track.band_lo, track.band_up, track.band_dinv, rhs, z)
     add_velocity_step(track, st.w.reshape((n, 1)), z.reshape((n, 1)))
