@@ -20,7 +20,19 @@ from . import kernel as K
 from .channels import Candidates, Channels, candidates
 from .model import TrackModel
 from .result import Result
-from .simulation import KEEP, CancelToken, RowSink, Simulation, allocate, check_scenario, run_warnings
+from .simulation import (
+    KEEP,
+    MEMORY_SHARE,
+    CancelToken,
+    OutputTooLarge,
+    RowSink,
+    Simulation,
+    allocate,
+    available_memory,
+    check_scenario,
+    memory_estimate,
+    run_warnings,
+)
 from .step_algebra import MISS
 from .stepper import Chunk, Stepper, kernel_error
 
@@ -95,7 +107,9 @@ def run_batch(
             if on_done is not None:
                 on_done(k, out[-1])
         return out
-    return Batch(scenarios).run(keep=keep, cancel=cancel, on_done=on_done)
+    batch = Batch(scenarios)
+    batch.check(keep)
+    return batch.run(keep=keep, cancel=cancel, on_done=on_done)
 
 
 def case_model(model: TrackModel, scenario: object) -> TrackModel:
@@ -133,6 +147,17 @@ class Batch:
         for b, s in enumerate(self.steppers):  # the steppers see (and update) the batch's arrays
             s.st = K.case_state.py_func(st, b)
             s.ch = Channels(*(f[b] for f in self.ch))
+
+    def check(self, keep: str = "wheels") -> None:
+        """:class:`~solver.simulation.OutputTooLarge` if the cases' kept rows together would not fit
+        in memory (``Simulation.check`` for a batch)."""
+        kept = sum(memory_estimate(sc, m, keep) for sc, m in zip(self.scenarios, self.models, strict=True))
+        have = available_memory()
+        if kept > MEMORY_SHARE * have:
+            raise OutputTooLarge(
+                f"run_batch: the {len(self.scenarios)} cases' recorded outputs would need {kept / 1e9:.3g} GB of "
+                f"memory, more than the {MEMORY_SHARE * have / 1e9:.3g} GB available: keep fewer histories "
+                "(keep='wheels'), record fewer rows (run.output_every) or run fewer cases at once")
 
     def _stack_caches(self) -> None:
         """Stack the caches of the cases in the batch (``self.cur``) on one row count."""

@@ -108,3 +108,15 @@ def test_cases_that_do_not_share_a_model_are_refused():
         run_batch([a, b])
     gaps = [jointed_table2(gap_mm=g) for g in (3.0, 6.0)]
     assert groups(gaps) == [[0], [1]]
+
+
+def test_a_batch_too_large_for_memory_is_refused_before_it_starts(monkeypatch):
+    """The kept rows of all cases together are checked against the memory available."""
+    import solver.batch as B
+
+    cases = speeds(koro_table2(), [50, 60])
+    per_case = B.memory_estimate(cases[0], B.TrackModel(cases[0]), "all")
+    monkeypatch.setattr(B, "available_memory", lambda: int(1.5 * per_case / B.MEMORY_SHARE))
+    with pytest.raises(B.OutputTooLarge, match="2 cases"):
+        run_batch(cases, keep="all")
+    run_batch(cases[:1], keep="all")  # one case fits
