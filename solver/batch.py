@@ -17,7 +17,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from . import kernel as K
-from .channels import Candidates, Channels, candidates
+from .channels import Candidates, Channels, candidates_at
 from .model import TrackModel
 from .result import Result
 from .simulation import (
@@ -209,8 +209,9 @@ class Batch:
                                  np.zeros(b_now, dtype=np.int64), np.zeros(b_now, dtype=np.bool_))
             kk = int(min(block, last[cur].max() - step))
             steps = np.arange(step + 1, step + 1 + kk)
-            cand = _stack([candidates(self.models[c], steps) for c in cur], Candidates)
-            rows = _stack([self.steppers[0]._rows(int(np.sum(steps % every == 0)), states)] * b_now, K.Rows)
+            cand = self._candidates(cur, steps)
+            one = self.steppers[0]._rows(int(np.sum(steps % every == 0)), states)
+            rows = K.Rows(*(np.zeros((b_now, *f.shape), dtype=f.dtype) for f in one))
             off = 0
             while off < kk:
                 k_done, status, case, info = K.run_steps_batch(self.track, cand, self.ch, self.st, self.cache, rows,
@@ -237,6 +238,14 @@ class Batch:
         for res in out:
             res.elapsed = (time.perf_counter() - t0) / nb
         return out
+
+    def _candidates(self, cur: np.ndarray, steps: np.ndarray) -> Candidates:
+        """The channel data of cases ``cur`` at ``steps``, (B, K, ...): one vectorised call over all
+        their wheel positions (the cases share the model, so only the positions differ)."""
+        m0 = self.models[0]
+        x = np.stack([self.models[c].wheel_positions(steps * m0.dt).reshape(len(steps), -1) for c in cur])
+        flat = candidates_at(m0, x.reshape(-1, x.shape[-1]))
+        return Candidates(*(f.reshape(len(cur), len(steps), *f.shape[1:]) for f in flat))
 
     def _compact(self, cur: np.ndarray, keep: np.ndarray) -> np.ndarray:
         """Only the columns ``keep`` of the stacked arrays (the steppers re-pointed); the new ``cur``."""
