@@ -166,7 +166,7 @@ def local_dot(track, seg, vec, v):
     """vecᵀ v[basis of segment seg] for a segment-local vector."""
     t = 0.0
     for a in range(track.seg_size[seg]):
-        t += vec[a] * v[track.seg_dofs[seg, a]]
+        t += vec[a] * v[np.uint64(track.seg_dofs[seg, a])]
     return t
 
 
@@ -177,13 +177,21 @@ def free_rhs(track, y, w, rhs, v):
     (n, B) scratch, unused for one case)."""
     dt = track.dt
     n, nb = y.shape
-    if nb == 1:  # one case: the row sums in a register
+    if nb == 1:  # one case: v = y + Δt/2 w once, then the row sums in registers
+        v1, y1, w1 = v.reshape(n), y.reshape(n), w.reshape(n)
         for r in range(n):
-            s = 0.0
-            for p in range(track.k_ptr[r], track.k_ptr[r + 1]):
-                c = track.k_ind[p]
-                s += track.k_half[p] * (y[c, 0] + 0.5 * dt * w[c, 0])
-            rhs[r, 0] = -s
+            v1[r] = y1[r] + 0.5 * dt * w1[r]
+        for r in range(n):
+            s0 = 0.0
+            s1 = 0.0
+            p, p1 = track.k_ptr[r], track.k_ptr[r + 1]
+            while p + 1 < p1:  # two independent sums: half the dependency chain
+                s0 += track.k_half[p] * v1[np.uint64(track.k_ind[p])]  # unsigned: no wraparound test
+                s1 += track.k_half[p + 1] * v1[np.uint64(track.k_ind[p + 1])]
+                p += 2
+            if p < p1:
+                s0 += track.k_half[p] * v1[np.uint64(track.k_ind[p])]
+            rhs[r, 0] = -(s0 + s1)
     else:  # B cases: v = y + Δt/2 w once, then each row's sum over the cases at once
         for r in range(n):
             for b in range(nb):
@@ -194,11 +202,11 @@ def free_rhs(track, y, w, rhs, v):
                 out[b] = 0.0
             for p in range(track.k_ptr[r], track.k_ptr[r + 1]):
                 kv = track.k_half[p]
-                vc = v[track.k_ind[p]]
+                c = np.uint64(track.k_ind[p])
                 for b in range(nb):
-                    out[b] -= kv * vc[b]
+                    out[b] -= kv * v[c, b]
     for p in range(track.c_row.size):
-        r, c, cv = track.c_row[p], track.c_col[p], track.c_half[p]
+        r, c, cv = np.uint64(track.c_row[p]), np.uint64(track.c_col[p]), track.c_half[p]
         for b in range(nb):
             rhs[r, b] -= cv * w[c, b]
 
@@ -269,14 +277,32 @@ def add_velocity_step(track, w, z):
 
 
 @njit(cache=True, error_model="numpy")
+def _advance_one(track, y, w, y_prev, z, live):
+    """:func:`advance_state` for one case (contiguous vectors)."""
+    probe = 0.0
+    for r in range(y.size):
+        probe += (y[r] + z[r]) * 0.0
+    if probe != 0.0:
+        live[0] = False
+        return 1
+    dt = track.dt
+    for r in range(y.size):
+        yn = flush(y[r] + z[r])
+        w[r] = flush(2.0 * (yn - y[r]) / dt - w[r])
+        y_prev[r] = y[r]
+        y[r] = yn
+    return 0
+
+
+@njit(cache=True, error_model="numpy")
 def advance_state(track, y, w, y_prev, z, live):
     """y, w (columns of (n, B) arrays) to the end of the step: y += z, w = 2 z/Δt - w, for the
     columns with ``live[b]``; a column whose new state is not finite is left as it was and its
     ``live[b]`` cleared. Returns the number of such columns."""
     n, nb = y.shape
+    if nb == 1:
+        return _advance_one(track, y.reshape(n), w.reshape(n), y_prev.reshape(n), z.reshape(n), live) if live[0] else 0
     bad = 0
-    if nb == 1 and not live[0]:
-        return 0
     probe = np.zeros(nb)  # 0 while every y + z of the column is finite (inf * 0 and nan * 0 are nan)
     for r in range(n):
         for b in range(nb):
@@ -288,7 +314,7 @@ def advance_state(track, y, w, y_prev, z, live):
     dt = track.dt
     for r in range(n):
         for b in range(nb):
-            if nb == 1 or live[b]:
+            if live[b]:
                 yn = flush(y[r, b] + z[r, b])
                 w[r, b] = flush(2.0 * (yn - y[r, b]) / dt - w[r, b])
                 y_prev[r, b] = y[r, b]
@@ -318,9 +344,10 @@ def gram(track, ch, act, m, cache, tt, tq, qq):
             if not (track.seg_dofs[sa, da - 1] < lo or track.seg_dofs[sa, 0] >= hi):
                 bw = max(bw, b - a)
                 for i in range(da):
-                    rr = track.seg_dofs[sa, i] - lo
-                    if rr < 0 or rr >= hi - lo:
+                    rr0 = track.seg_dofs[sa, i] - lo
+                    if rr0 < 0 or rr0 >= hi - lo:
                         continue
+                    rr = np.uint64(rr0)
                     xt = 0.0
                     xq = 0.0
                     for j in range(track.seg_size[sb]):
@@ -510,8 +537,9 @@ def apply_increment(track, ch, act, m, pbar, sol, nh, cache, z, rhs, dy, work):
             for q in range(d):
                 cq = coef[q]
                 col = cache.pool[sl, q]
+                ulo = np.uint64(lo)  # unsigned indices: no wraparound test, so the loop vectorises
                 for rr in range(rows):
-                    dy[lo + rr] += col[rr] * cq
+                    dy[ulo + np.uint64(rr)] += col[rr] * cq
         else:
             for q in range(d):
                 rhs[track.seg_dofs[seg, q]] += coef[q]
@@ -519,7 +547,8 @@ def apply_increment(track, ch, act, m, pbar, sol, nh, cache, z, rhs, dy, work):
         band_solve(track.band_lo, track.band_up, track.band_dinv, rhs, dy)
         r_lo, r_hi = 0, n
     for r in range(r_lo, r_hi):
-        z[r] += dy[r]
+        ur = np.uint64(r)
+        z[ur] += dy[ur]
 
 
 @njit(cache=True, error_model="numpy")
