@@ -12,7 +12,15 @@ ms on loopback). Times are measured from the change:
 * finished: the run's recording complete (footer written) with the peak known;
 * run time: the run alone (model, solver, logging, closing the file).
 
-Also the Run button (no debounce). Issue 4's targets: first data < 1 s, default scenario < 2 s.
+Also the Run button (no debounce). Issue 4's targets: first data < 1 s, default scenario < 2 s;
+issue 16's: the default run finished < 0.3 s after the Run button.
+
+Between the panel's runs the same scenario is also stepped alone in the same process
+(``Simulation.run`` with the panel's chunks and geometry rate, nothing logged), so that the
+machine's speed at the time is known: ``stepping`` in the table, and ``run / stepping`` the cost
+of everything that is not the solver (model build, logging, the viewer, the file) as a ratio.
+
+:func:`measure_latency` returns the medians (``benchmarks/bench.py`` prints them).
 """
 
 from __future__ import annotations
@@ -21,9 +29,17 @@ import argparse
 import socket
 import statistics
 import tempfile
+import time
+from collections.abc import Callable
 
+from solver import Simulation
 from trackviz.panel import Panel
+from trackviz.panel.params import build_scenario
+from trackviz.panel.run import CHUNK_ROWS, RunRecord
+from trackviz.recorder import DEFAULT_GEOMETRY_EVERY
 from trackviz.viewer import Viewer
+
+SPEEDS = (55.0, 50.0)  #: the slider alternates between these [km/h]
 
 
 def _free_port() -> int:
@@ -32,56 +48,84 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _row(label: str, runs) -> str:
-    def med(xs):
-        return f"{statistics.median(xs):6.3f}" if xs else "     -"
+def _stepping_alone(panel: Panel) -> float:
+    """Seconds to step the panel's current scenario with nothing logged (model built beforehand)."""
+    params = panel.params()
+    sim = Simulation(build_scenario(params))
+    t0 = time.perf_counter()
+    sim.run(on_chunk=lambda chunk: None, chunk_rows=CHUNK_ROWS[params.scenario], keep="wheels",
+            profile_every=DEFAULT_GEOMETRY_EVERY)
+    return time.perf_counter() - t0
 
+
+def _medians(runs: list[RunRecord], stepping: list[float]) -> dict[str, float | int]:
     first = [r.first_data_latency for r in runs if r.first_data_latency is not None]
-    total = [r.total_latency for r in runs]
-    run = [r.run_time for r in runs]
-    return (f"{label:<34} {len(runs):>3}  {med(first)} (max {max(first):.3f})  {med(total)} (max {max(total):.3f})"
-            f"  {med(run)}")
+    return {
+        "n": len(runs),
+        "first_data_s": statistics.median(first) if first else float("nan"),
+        "first_data_max_s": max(first) if first else float("nan"),
+        "finished_s": statistics.median(r.total_latency for r in runs),
+        "finished_max_s": max(r.total_latency for r in runs),
+        "run_s": statistics.median(r.run_time for r in runs),
+        "stepping_s": statistics.median(stepping),
+        "steps": runs[0].n_steps,
+    }
+
+
+def measure_latency(repeat: int = 5, viewer: bool = True, jointed: bool = False) -> dict[str, dict]:
+    """Medians over ``repeat`` default continuous re-runs: ``{"slider": {...}, "button": {...}}`` (and
+    ``"jointed"``), each with ``first_data_s``, ``finished_s`` (from the input), ``run_s`` (the run alone),
+    ``stepping_s`` (the same scenario stepped alone, nothing logged, measured between the runs), their
+    maxima and ``steps``. ``viewer``: tee the runs to a live Rerun web viewer (as ``trackviz serve``)."""
+    v = Viewer.serve(web_port=_free_port(), grpc_port=_free_port()) if viewer else None
+    try:
+        with tempfile.TemporaryDirectory() as tmp, Panel(port=0, viewer=v, out_dir=tmp) as panel:
+            assert panel.wait_idle(60)  # the start-up run (warm-up)
+
+            def measure(change: Callable[[int], object], n: int) -> dict:
+                runs, stepping = [], []
+                for k in range(n):
+                    change(k)
+                    assert panel.wait_idle(120)
+                    r = panel.runs[-1]
+                    assert r.status == "finished", (r.status, r.message)
+                    runs.append(r)
+                    stepping.append(_stepping_alone(panel))
+                return _medians(runs, stepping)
+
+            out = {
+                "slider": measure(lambda k: setattr(panel.gui_speed, "value", SPEEDS[k % 2]), repeat),
+                "button": measure(lambda k: setattr(panel.gui_run, "value", True), repeat),
+            }
+            if jointed:
+                panel.gui_speed.value = 50.0
+                panel.gui_scenario.value = "jointed"
+                assert panel.wait_idle(120)
+                out["jointed"] = measure(lambda k: setattr(panel.gui_run, "value", True), max(1, repeat // 2))
+            return out
+    finally:
+        if v is not None:
+            v.stop()
+
+
+LABELS = {"slider": "continuous 50/55 km/h, slider", "button": "continuous 50/55 km/h, Run button",
+          "jointed": "jointed 50 km/h 6 mm, Run button"}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--no-viewer", action="store_true", help="no live viewer (file sink only)")
-    ap.add_argument("--jointed", action="store_true", help="also the jointed track (slow: Python stepper)")
+    ap.add_argument("--jointed", action="store_true", help="also the jointed track")
     a = ap.parse_args()
-    viewer = None if a.no_viewer else Viewer.serve(web_port=_free_port(), grpc_port=_free_port())
-    try:
-        with tempfile.TemporaryDirectory() as tmp, Panel(port=0, viewer=viewer, out_dir=tmp) as panel:
-            assert panel.wait_idle(60)  # the start-up run (warm-up)
-            print(f"panel {panel.url}" + (f", viewer {viewer.web_url}" if viewer else ", no viewer"))
-
-            def measure(change, n: int):
-                out = []
-                for k in range(n):
-                    change(k)
-                    assert panel.wait_idle(120)
-                    r = panel.runs[-1]
-                    assert r.status == "finished", (r.status, r.message)
-                    out.append(r)
-                return out
-
-            speeds = [55.0, 50.0]
-            slider = measure(lambda k: setattr(panel.gui_speed, "value", speeds[k % 2]), a.repeat)
-            button = measure(lambda k: setattr(panel.gui_run, "value", True), a.repeat)
-            rows = [("continuous 50/55 km/h, slider", slider), ("continuous 50/55 km/h, Run button", button)]
-            if a.jointed:
-                panel.gui_speed.value = 50.0
-                panel.gui_scenario.value = "jointed"
-                assert panel.wait_idle(120)
-                rows.append(("jointed 50 km/h 6 mm, Run button",
-                             measure(lambda k: setattr(panel.gui_run, "value", True), max(1, a.repeat // 2))))
-            print(f"{'case':<34} {'n':>3}  {'first data [s] median':<22}  {'finished [s] median':<20}  run [s]")
-            for label, runs in rows:
-                print(_row(label, runs))
-            print(f"steps per default run: {slider[0].n_steps}")
-    finally:
-        if viewer is not None:
-            viewer.stop()
+    res = measure_latency(a.repeat, viewer=not a.no_viewer, jointed=a.jointed)
+    print("live viewer" if not a.no_viewer else "no viewer", "(medians [s], max in brackets)")
+    print(f"{'case':<34} {'n':>3}  {'first data':<16}  {'finished':<16}  {'run':>6}  {'stepping':>8}  run/stepping")
+    for key, m in res.items():
+        print(f"{LABELS[key]:<34} {m['n']:>3}  {m['first_data_s']:6.3f} ({m['first_data_max_s']:.3f})  "
+              f"{m['finished_s']:6.3f} ({m['finished_max_s']:.3f})  {m['run_s']:6.3f}  {m['stepping_s']:8.3f}  "
+              f"{m['run_s'] / m['stepping_s']:.2f}")
+    print(f"steps per default run: {res['button']['steps']}")
 
 
 if __name__ == "__main__":

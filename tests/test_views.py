@@ -181,5 +181,5 @@ def test_bar_view_holds_the_railpad_and_support_forces_against_x(jointed):
         np.testing.assert_array_equal(steps, res.step[res.step % 4 == 0])  # with the 3D geometry
         bars = np.array([t[0]["buffer"] for t in v.to_pylist()])
         np.testing.assert_allclose(bars * 1e3, getattr(res, name)[steps], rtol=1e-12, atol=1e-9)
-        _, x = read_component(path, f"/bars/{name}", "BarChart:abscissa")
+        _, x = read_component(path, f"/bars/{name}", "BarChart:abscissa", index=None)  # static: they never move
         np.testing.assert_allclose(x.to_pylist()[0][0]["buffer"], res.sleeper_x, atol=0.03)  # beside each sleeper

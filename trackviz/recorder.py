@@ -10,6 +10,7 @@ file (:mod:`trackviz.atomic`).
 
 from __future__ import annotations
 
+import functools
 import json
 import secrets
 from collections.abc import Sequence
@@ -219,32 +220,51 @@ def strips_column(strips: np.ndarray, per_row: int = 1, pieces: Sequence[int] | 
     return rr.ComponentColumn(desc, _ArrowBatch(arr), lengths=np.full(S // per_row, per_row))
 
 
-def _tensor_type() -> pa.DataType:
-    return rr.BarChart(np.zeros(1)).values.as_arrow_array().type  # the TensorData struct rerun expects
+@functools.cache
+def _tensor_parts() -> tuple[pa.DataType, int, int, tuple[pa.Array, ...]]:
+    """The TensorData struct rerun expects, the union's F64 type code and child index, and its other
+    (empty) children."""
+    t = rr.BarChart(np.zeros(1)).values.as_arrow_array().type
+    buffer_t = t.field(2).type
+    i64 = [buffer_t.field(i).name for i in range(buffer_t.num_fields)].index("F64")
+    empty = tuple(pa.array([], type=buffer_t.field(i).type) for i in range(buffer_t.num_fields))
+    return t, buffer_t.type_codes[i64], i64, empty
 
 
 def tensors_column(values: np.ndarray, descriptor) -> rr.ComponentColumn:
     """A column of 1-D float64 TensorData, one ``values[k]`` (shape (n,)) a row: the same arrow data as
     ``rr.BarChart(values[k])`` row by row (0.5 ms each), built in one go."""
     G, n = values.shape
-    t = _tensor_type()
+    t, code, i64, empty = _tensor_parts()
     shape_t, names_t, buffer_t = (t.field(i).type for i in range(3))
     shape = pa.ListArray.from_arrays(np.arange(G + 1, dtype=np.int32), pa.array(np.full(G, n, np.uint64)),
                                      type=shape_t)
-    names = pa.nulls(G, type=names_t)
-    f64 = buffer_t.type_codes[[buffer_t.field(i).name for i in range(buffer_t.num_fields)].index("F64")]
-    children = []
-    for i in range(buffer_t.num_fields):
-        field = buffer_t.field(i)
-        if buffer_t.type_codes[i] == f64:
-            children.append(pa.ListArray.from_arrays(np.arange(0, G * n + 1, n, dtype=np.int32),
-                                                     pa.array(values.reshape(-1), pa.float64()), type=field.type))
-        else:
-            children.append(pa.array([], type=field.type))
-    buffer = pa.UnionArray.from_buffers(buffer_t, G, [None, pa.py_buffer(np.full(G, f64, np.int8)),
+    children = list(empty)
+    children[i64] = pa.ListArray.from_arrays(np.arange(0, G * n + 1, n, dtype=np.int32),
+                                             pa.array(np.ascontiguousarray(values, np.float64).reshape(-1)),
+                                             type=buffer_t.field(i64).type)
+    buffer = pa.UnionArray.from_buffers(buffer_t, G, [None, pa.py_buffer(np.full(G, code, np.int8)),
                                                       pa.py_buffer(np.arange(G, dtype=np.int32))], children=children)
-    arr = pa.StructArray.from_arrays([shape, names, buffer], fields=[t.field(i) for i in range(3)])
+    arr = pa.StructArray.from_arrays([shape, pa.nulls(G, type=names_t), buffer], fields=[t.field(i) for i in range(3)])
     return rr.ComponentColumn(descriptor, _ArrowBatch(arr), lengths=np.ones(G, dtype=np.int64))
+
+
+def vectors_column(values: np.ndarray, descriptor: rr.ComponentDescriptor, per_row: int = 1) -> rr.ComponentColumn:
+    """A column of float32 2D/3D vectors (positions, translations, arrow vectors) from ``values (N, d)``,
+    ``per_row`` a row: the arrow data of ``rr.Points3D.columns(positions=...).partition(...)`` and the like
+    without their per-call conversions."""
+    d = values.shape[-1]
+    batch = Vec3DBatch if d == 3 else Vec2DBatch
+    arr = batch(np.ascontiguousarray(values, dtype=np.float32).reshape(-1, d)).as_arrow_array()
+    return rr.ComponentColumn(descriptor, _ArrowBatch(arr), lengths=np.full(len(arr) // per_row, per_row))
+
+
+def force_labels(f_kn: np.ndarray) -> pa.Array:
+    """``"P = 65.3 kN"`` for each force [kN]: one string per distinct 0.1 kN (a few hundred in a run, not one
+    f-string per row), taken into a row-aligned arrow string array."""
+    tenths = np.rint(np.asarray(f_kn, dtype=float) * 10.0)
+    uniq, inv = np.unique(tenths, return_inverse=True)
+    return pa.array([f"P = {v / 10.0:.1f} kN" for v in uniq], pa.utf8()).take(pa.array(inv.reshape(-1)))
 
 
 #: rail colouring: name -> (unit, scale from SI) of the quantity shown
@@ -426,23 +446,27 @@ class RunLogger:
         rec.log(P.peak, rr.SeriesPoints(names=[f"{who}: peak contact force [kN]" for who in self._who(nw)],
                                         colors=[shade(self.colour or C.CONTACT_FORCE, i, nw) for i in range(nw)],
                                         markers=["diamond"] * nw, marker_sizes=[7.0] * nw), static=True)
-        self._bar_x = np.asarray(sleeper_x, dtype=float)
+        self._log_static_bars(np.asarray(sleeper_x, dtype=float))
 
-    def _send_bars(self, chunk: Result, mask: np.ndarray) -> None:
-        """Railpad and support forces at each logged moment as bar charts against the sleeper position x [m]:
-        the railpad's bar just before the sleeper, the support's just after it (4 cm apart), 6 cm wide."""
-        idx = self._indexes(chunk, mask)
-        xs = self._bar_x
-        G, ns = int(np.count_nonzero(mask)), len(xs)
-        for name, colour, dx in (("pad_force", C.PAD, -0.02), ("support_force", C.SUPPORT, 0.02)):
-            packed = (colour[0] << 24) | (colour[1] << 16) | (colour[2] << 8) | 0xFF
-            cols = [tensors_column(getattr(chunk, name)[mask] * 1e-3, rr.BarChart.descriptor_values()),
-                    tensors_column(np.broadcast_to(xs + dx, (G, ns)).copy(), rr.BarChart.descriptor_abscissa()),
-                    rr.ComponentColumn(rr.BarChart.descriptor_widths(), _ArrowBatch(
-                        pa.array(np.full(G * ns, 0.06, np.float32))), lengths=np.full(G, ns)),
-                    rr.ComponentColumn(rr.BarChart.descriptor_color(), _ArrowBatch(
-                        pa.array(np.full(G, packed, np.uint32))), lengths=np.ones(G, dtype=np.int64))]
-            self.rec.send_columns(self.paths.bars(name), indexes=idx, columns=cols)
+    #: the two bar charts: Result field, colour, bar offset from the sleeper [m]
+    _BARS = (("pad_force", C.PAD, -0.02), ("support_force", C.SUPPORT, 0.02))
+
+    def _log_static_bars(self, xs: np.ndarray) -> None:
+        """The bar charts' fixed parts, once (static): each railpad's bar just before its sleeper, each
+        support's just after it (4 cm apart), 6 cm wide, in the quantity's colour; only the values change."""
+        B = rr.BarChart  # (rerun 0.41's BarChart.from_fields without values raises: the batches directly)
+        for name, colour, dx in self._BARS:
+            self.rec.log(self.paths.bars(name), [
+                rr.components.TensorDataBatch(xs + dx).described(B.descriptor_abscissa()),
+                rr.components.LengthBatch(np.full(len(xs), 0.06, np.float32)).described(B.descriptor_widths()),
+                rr.components.ColorBatch([colour]).described(B.descriptor_color())], static=True)
+
+    def _send_bars(self, chunk: Result, mask: np.ndarray, idx: list[rr.TimeColumn]) -> None:
+        """Railpad and support forces [kN] at each logged moment (the bar charts against the sleeper position x [m];
+        their positions, widths and colours are static, :meth:`_log_static_bars`); ``idx``: the masked rows' times."""
+        for name, _, _ in self._BARS:
+            self.rec.send_columns(self.paths.bars(name), indexes=idx, columns=[
+                tensors_column(getattr(chunk, name)[mask] * 1e-3, rr.BarChart.descriptor_values())])
 
     def _send_force_arrows(self, idx: list, chunk: Result) -> None:
         """The contact force as an arrow down onto the contact point, ARROW_M_PER_KN long per kN, labelled; at
@@ -456,8 +480,10 @@ class RunLogger:
             length = np.maximum(f_kn, 0.0) * E.ARROW_M_PER_KN
             origins = np.c_[wx[:, i], np.full(G, E.FRONT_Y), z_contact[:, i] + length]
             vectors = np.c_[np.zeros(G), np.zeros(G), -length]
-            self.rec.send_columns(self.paths.force_arrow(i), indexes=idx, columns=rr.Arrows3D.columns(
-                origins=origins, vectors=vectors, labels=[f"P = {v:.1f} kN" for v in f_kn]))
+            A = rr.Arrows3D
+            self.rec.send_columns(self.paths.force_arrow(i), indexes=idx, columns=[
+                vectors_column(origins, A.descriptor_origins()), vectors_column(vectors, A.descriptor_vectors()),
+                rr.ComponentColumn(A.descriptor_labels(), _ArrowBatch(force_labels(f_kn)))])
 
     @staticmethod
     def _contact_u(chunk: Result, mask: np.ndarray | slice) -> np.ndarray:
@@ -542,17 +568,17 @@ class RunLogger:
         G, ng = u.shape
         x = chunk.x_grid
         ns, nw = len(self._sx), chunk.wheel_x.shape[1]
-        strips = np.empty((G, ng, 3))
+        strips = np.empty((G, ng, 3), np.float32)  # (the float32 the viewer takes: no copy in strips_column)
         strips[..., 0], strips[..., 1], strips[..., 2] = x, 0.0, -e * u
         if self.colour_by == "none":
             rec.send_columns(P.rail, indexes=idx, columns=[strips_column(strips, pieces=self.rail_pieces)])
         else:
             self._send_coloured_rail(chunk, mask, idx, strips)
         us = chunk.sleeper_u[mask]
-        centres = np.empty((G, ns, 3))
+        centres = np.empty((G, ns, 3), np.float32)
         centres[..., 0], centres[..., 1], centres[..., 2] = self._sx, 0.0, E.SLEEPER_Z - e * us
         rec.send_columns(P.sleepers, indexes=idx,
-                         columns=rr.Boxes3D.columns(centers=centres.reshape(-1, 3)).partition(np.full(G, ns)))
+                         columns=[vectors_column(centres, rr.Boxes3D.descriptor_centers(), ns)])
         i0, i1, w = self._interp
         u_at_sleeper = u[:, i0] * (1 - w) + u[:, i1] * w
         half_z = E.SLEEPER_HALF[2]
@@ -564,17 +590,17 @@ class RunLogger:
         ru = self._contact_u(chunk, mask)
         z_contact = -e * ru
         for i in range(nw):
-            rec.send_columns(P.wheel_body(i), indexes=idx, columns=rr.Transform3D.columns(
-                translation=np.c_[wx[:, i], np.zeros(G), E.WHEEL_RADIUS - e * wu[:, i]]))
-            rec.send_columns(P.contact_point(i), indexes=idx, columns=rr.Points3D.columns(
-                positions=np.c_[wx[:, i], np.full(G, E.FRONT_Y), z_contact[:, i]]))
-        self._send_bars(chunk, mask)
-        prof = np.empty((G, ng, 2))
+            rec.send_columns(P.wheel_body(i), indexes=idx, columns=[vectors_column(
+                np.c_[wx[:, i], np.zeros(G), E.WHEEL_RADIUS - e * wu[:, i]], rr.Transform3D.descriptor_translation())])
+            rec.send_columns(P.contact_point(i), indexes=idx, columns=[vectors_column(
+                np.c_[wx[:, i], np.full(G, E.FRONT_Y), z_contact[:, i]], rr.Points3D.descriptor_positions())])
+        self._send_bars(chunk, mask, idx)
+        prof = np.empty((G, ng, 2), np.float32)
         prof[..., 0], prof[..., 1] = x, u * (1e3 * self.profile_scale)
         rec.send_columns(P.profile_rail, indexes=idx, columns=[strips_column(prof, pieces=self.rail_pieces)])
         pw = np.stack([wx, ru * (1e3 * self.profile_scale)], axis=-1).reshape(-1, 2)
         rec.send_columns(P.profile_wheels, indexes=idx,
-                         columns=rr.Points2D.columns(positions=pw).partition(np.full(G, nw)))
+                         columns=[vectors_column(pw, rr.Points2D.descriptor_positions(), nw)])
         self.vehicle_view.send(chunk, mask, idx)
 
     def _send_coloured_rail(self, chunk: Result, mask: np.ndarray, idx: list, strips: np.ndarray) -> None:

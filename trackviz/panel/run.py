@@ -38,7 +38,8 @@ from .layout import compare_path, panel_blueprint
 from .params import PanelParams, base_scenario, build_scenario
 
 #: recorded rows per streamed chunk: the first data reaches the viewer after one chunk
-CHUNK_ROWS = {"continuous": 512, "jointed": 64}
+CHUNK_ROWS = {"continuous": 2048, "jointed": 64}
+FIRST_FLUSH_TIMEOUT_S = 2.0  #: the longest the first chunk's flush to the viewer waits
 
 
 @dataclass
@@ -115,6 +116,23 @@ def _log_kept(rec: rr.RecordingStream, kept: Sequence[Curve]) -> None:
                          columns=rr.Scalars.columns(scalars=c.force_kN))
 
 
+def _flush_first_data(rec: rr.RecordingStream, record: RunRecord) -> threading.Thread:
+    """Flush the first chunk to the sinks (the viewer) on a helper thread and note when it got there
+    (``record.first_data_at``). rerun's flush waits without the GIL, so the run steps on meanwhile
+    instead of waiting for the viewer (10-15 ms a run)."""
+
+    def flush() -> None:
+        try:
+            rec.flush(timeout_sec=FIRST_FLUSH_TIMEOUT_S)
+        except Exception:  # a slow viewer must not stop the run
+            pass
+        record.first_data_at = time.perf_counter()
+
+    t = threading.Thread(target=flush, name="trackviz-first-flush", daemon=True)
+    t.start()
+    return t
+
+
 def record_panel_run(
     record: RunRecord,
     run_dir: Path,
@@ -169,14 +187,12 @@ def record_panel_run(
         logger = run_logger(rec, sc, exaggeration=exaggeration, geometry_every=geometry_every)
         logger.start()
 
+        flusher: list[threading.Thread] = []
+
         def on_chunk(chunk) -> None:
             logger.on_chunk(chunk)
-            if record.first_data_at is None:
-                try:
-                    rec.flush(timeout_sec=2.0)
-                except Exception:  # a slow viewer must not stop the run
-                    pass
-                record.first_data_at = time.perf_counter()
+            if not flusher:
+                flusher.append(_flush_first_data(rec, record))
             record.steps_done = int(chunk.step[-1])
             record.curve = record.curve.append(chunk)
             notify(record)
@@ -196,6 +212,8 @@ def record_panel_run(
                 send_properties(rec, "result", result_summary(res))
             else:
                 send_properties(rec, "result", {"status": record.status, "rows": logger.rows_logged})
+            for t in flusher:
+                t.join(FIRST_FLUSH_TIMEOUT_S + 1.0)
     record.finished_at = time.perf_counter()
     record.extra.update(first_data_s=record.first_data_latency, run_time_s=record.run_time)
     notify(record)
