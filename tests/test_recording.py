@@ -10,6 +10,7 @@ import threading
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 import pytest
 import rerun as rr
 
@@ -23,7 +24,7 @@ from trackviz.readback import (
     read_scalars,
     scenario_dict,
 )
-from trackviz.recorder import is_partial
+from trackviz.recorder import force_labels, is_partial, tensors_column, vectors_column
 from trackviz.runner import record_run
 
 RERUN = str(Path(sys.executable).with_name("rerun"))
@@ -82,6 +83,29 @@ def test_timelines_step_time_and_wheel_position(recorded):
     x_mm, _ = read_scalars(path, "/series/contact_force", index="wheel_x_mm")
     x0 = OVERHANG + 3 * SPAN  # the wheel starts over sleeper 3
     np.testing.assert_array_equal(np.sort(x_mm), np.rint((x0 + V * np.arange(n) * DT) * 1e3))
+
+
+def test_direct_arrow_columns_equal_reruns_own_conversions():
+    """The columns the logger builds itself hold the same arrow data as rerun's archetype helpers."""
+    rng = np.random.default_rng(1)
+    v = rng.normal(size=(5, 7))
+    ours = tensors_column(v, rr.BarChart.descriptor_values()).as_arrow_array()
+    rows = [rr.BarChart(v[k]).values.as_arrow_array() for k in range(len(v))]  # one chart a row
+    assert ours.flatten().equals(pa.concat_arrays(rows))
+    pts = rng.normal(size=(12, 3))
+    ours = vectors_column(pts, rr.Points3D.descriptor_positions(), per_row=4).as_arrow_array()
+    (theirs,) = rr.Points3D.columns(positions=pts).partition([4, 4, 4])
+    assert ours.equals(theirs.as_arrow_array())
+    pts2 = rng.normal(size=(6, 2))
+    ours = vectors_column(pts2, rr.Points2D.descriptor_positions()).as_arrow_array()
+    (theirs,) = rr.Points2D.columns(positions=pts2)
+    assert ours.equals(theirs.as_arrow_array())
+
+
+def test_force_labels_read_as_the_force_to_a_tenth_of_a_kn():
+    f = np.r_[np.random.default_rng(2).uniform(0.0, 300.0, 2000), 0.0, 62.5, 149.96, 1e-9]  # contact: F >= 0
+    assert force_labels(f).to_pylist() == [f"P = {x:.1f} kN" for x in f]
+    assert force_labels(np.array([np.nan])).to_pylist() == ["P = nan kN"]
 
 
 def test_sleeper_boxes_move_with_the_solver_displacements(recorded):

@@ -25,6 +25,7 @@ from trackviz import palette as C
 from trackviz.compare import plan, record_compare
 from trackviz.entities import ARROW_M_PER_KN
 from trackviz.readback import entity_paths, read_component, read_scalars
+from trackviz.recorder import DEFAULT_EXAGGERATION
 from trackviz.runner import record_run
 
 UNIT = re.compile(r"\[[^\]]+\]$")
@@ -176,10 +177,36 @@ def test_compare_holds_the_lesson(compared):
 
 def test_bar_view_holds_the_railpad_and_support_forces_against_x(jointed):
     _, path, res = jointed
-    for name in ("pad_force", "support_force"):
+    ns = len(res.sleeper_x)
+    for name, colour in (("pad_force", C.PAD), ("support_force", C.SUPPORT)):
         steps, v = read_component(path, f"/bars/{name}", "BarChart:values")
         np.testing.assert_array_equal(steps, res.step[res.step % 4 == 0])  # with the 3D geometry
         bars = np.array([t[0]["buffer"] for t in v.to_pylist()])
         np.testing.assert_allclose(bars * 1e3, getattr(res, name)[steps], rtol=1e-12, atol=1e-9)
-        _, x = read_component(path, f"/bars/{name}", "BarChart:abscissa", index=None)  # static: they never move
+        # where the bars stand, how wide and in which colour: static (logged once; they never change)
+        _, x = read_component(path, f"/bars/{name}", "BarChart:abscissa", index=None)
         np.testing.assert_allclose(x.to_pylist()[0][0]["buffer"], res.sleeper_x, atol=0.03)  # beside each sleeper
+        _, w = read_component(path, f"/bars/{name}", "BarChart:widths", index=None)
+        np.testing.assert_allclose(w.to_pylist()[0], np.full(ns, 0.06), rtol=1e-6)
+        _, c = read_component(path, f"/bars/{name}", "BarChart:color", index=None)
+        assert c.to_pylist()[0] == [(colour[0] << 24) | (colour[1] << 16) | (colour[2] << 8) | 0xFF]
+        for comp in ("BarChart:abscissa", "BarChart:widths", "BarChart:color"):  # never logged per row
+            assert len(read_component(path, f"/bars/{name}", comp)[0]) == 0
+
+
+def test_force_arrow_label_and_contact_point_at_every_row(jointed):
+    _, path, res = jointed
+    steps, labels = read_component(path, "/wheels/0/force", "Arrows3D:labels")
+    np.testing.assert_array_equal(steps, res.step)
+    f = res.contact_force[steps, 0]
+    assert np.all(np.isfinite(f))
+    assert [t[0] for t in labels.to_pylist()] == [f"P = {v / 1e3:.1f} kN" for v in f]
+    steps, pos = read_component(path, "/wheels/0/contact_point", "Points3D:positions")
+    np.testing.assert_array_equal(steps, res.step[res.step % 4 == 0])
+    p = np.asarray(pos.flatten().flatten()).reshape(len(steps), 3)
+    np.testing.assert_allclose(p[:, 0], res.wheel_x[steps, 0], atol=1e-6)
+    # z = -e u of the contact: the rail under the wheel where there is one, else the wheel's lowest point less
+    # the compression (over the gap)
+    ru, wu, d = res.rail_u_under_wheel[steps, 0], res.wheel_u[steps, 0], res.compression[steps, 0]
+    u = np.where(np.isfinite(ru), ru, wu - np.where(np.isfinite(d), np.maximum(d, 0.0), 0.0))
+    np.testing.assert_allclose(p[:, 2], -DEFAULT_EXAGGERATION * u, atol=2e-6)

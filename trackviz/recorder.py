@@ -260,8 +260,8 @@ def vectors_column(values: np.ndarray, descriptor: rr.ComponentDescriptor, per_r
 
 
 def force_labels(f_kn: np.ndarray) -> pa.Array:
-    """``"P = 65.3 kN"`` for each force [kN]: one string per distinct 0.1 kN (a few hundred in a run, not one
-    f-string per row), taken into a row-aligned arrow string array."""
+    """``"P = 65.3 kN"`` for each force [kN] (as ``f"P = {f:.1f} kN"``, except that −0.04 reads 0.0): one string
+    per distinct 0.1 kN (a few hundred in a run, not one f-string per row), taken into a row-aligned arrow array."""
     tenths = np.rint(np.asarray(f_kn, dtype=float) * 10.0)
     uniq, inv = np.unique(tenths, return_inverse=True)
     return pa.array([f"P = {v / 10.0:.1f} kN" for v in uniq], pa.utf8()).take(pa.array(inv.reshape(-1)))
