@@ -37,8 +37,10 @@ from .chart import Curve, peak
 from .layout import compare_path, panel_blueprint
 from .params import PanelParams, base_scenario, build_scenario
 
-#: recorded rows per streamed chunk: the first data reaches the viewer after one chunk
-CHUNK_ROWS = {"continuous": 2048, "jointed": 64}
+#: recorded rows per streamed chunk: the first data reaches the viewer after one chunk. About 50 ms of stepping
+#: each on the default tracks (the jointed one steps about 4x slower); each chunk costs ~19 ``send_columns``
+#: calls whatever its size, so smaller chunks cost more (512 continuous rows: +0.1 s on a 0.3 s run)
+CHUNK_ROWS = {"continuous": 2048, "jointed": 512}
 FIRST_FLUSH_TIMEOUT_S = 2.0  #: the longest the first chunk's flush to the viewer waits
 
 
