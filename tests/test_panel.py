@@ -18,9 +18,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from solver import RunControl, Simulation, simulate
 from trackviz.panel import Panel, PanelParams, build_scenario
 from trackviz.panel.chart import Curve, chart_data, scales
 from trackviz.panel.layout import compare_path
+from trackviz.panel.run import Blocks, concat_rows
 from trackviz.panel.worker import Debouncer, LatestRunner
 from trackviz.readback import entity_paths, properties, read_scalars, scenario_dict
 
@@ -34,6 +36,24 @@ def panel(tmp_path):
 
 def _finished(p: Panel):
     return [r for r in p.runs if r.status == "finished"]
+
+
+# --- streaming ------------------------------------------------------------------------------------------
+def test_blocks_pass_the_first_chunk_at_once_then_every_row_once_in_order():
+    """The logger sees the first chunk as it comes (first data), then blocks of >= 100 rows, and every row of
+    the run exactly once: their concatenation is the whole run kept in memory."""
+    sc = build_scenario(PanelParams(speed_kmh=100.0)).replace(run=RunControl(duration=0.01, end_position=None))
+    whole = simulate(sc, profile_every=4)
+    logged, arrived = [], []
+    blocks = Blocks(lambda c: logged.append((len(arrived), c)), rows=100)
+    Simulation(sc).run(on_chunk=lambda c: (arrived.append(c), blocks(c)), chunk_rows=32, profile_every=4)
+    blocks.flush()
+    assert logged[0][0] == 1 and logged[0][1].n_rows == 32  # the first chunk as soon as it arrived
+    assert len(logged) >= 3 and all(c.n_rows >= 100 for _, c in logged[1:-1])
+    got = concat_rows([c for _, c in logged])
+    np.testing.assert_array_equal(got.step, whole.step)
+    for name in ("contact_force", "wheel_u", "pad_force", "sleeper_u", "rail_u"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(whole, name), err_msg=name)
 
 
 # --- parameters ------------------------------------------------------------------------------------------

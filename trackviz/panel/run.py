@@ -10,6 +10,7 @@ or logging error ``status="failed"``, both with a one-line ``message``.
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -19,7 +20,8 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
-from solver import Simulation
+from solver import Result, Simulation
+from solver.result import OPTIONAL_ROW_FIELDS, ROW_FIELDS
 
 from ..entities import AGGREGATION, profile_m_per_mm
 from ..joint import has_joint, run_logger
@@ -37,10 +39,12 @@ from .chart import Curve, peak
 from .layout import compare_path, panel_blueprint
 from .params import PanelParams, base_scenario, build_scenario
 
-#: recorded rows per streamed chunk: the first data reaches the viewer after one chunk. About 50 ms of stepping
-#: each on the default tracks (the jointed one steps about 4x slower); each chunk costs ~19 ``send_columns``
-#: calls whatever its size, so smaller chunks cost more (512 continuous rows: +0.1 s on a 0.3 s run)
-CHUNK_ROWS = {"continuous": 2048, "jointed": 512}
+#: recorded rows per streamed chunk: the first data reaches the viewer after the first one (~15 ms of stepping on
+#: the default tracks; the jointed one steps about 4x slower than the continuous one)
+CHUNK_ROWS = {"continuous": 512, "jointed": 128}
+#: the chunks after the first are logged in blocks of at least this many rows: each logged block costs ~19
+#: ``send_columns`` calls whatever its size (512-row blocks: +0.1 s on the default run of 0.3 s)
+BLOCK_ROWS = {"continuous": 2048, "jointed": 512}
 FIRST_FLUSH_TIMEOUT_S = 2.0  #: the longest the first chunk's flush to the viewer waits
 
 
@@ -118,6 +122,38 @@ def _log_kept(rec: rr.RecordingStream, kept: Sequence[Curve]) -> None:
                          columns=rr.Scalars.columns(scalars=c.force_kN))
 
 
+def concat_rows(chunks: Sequence[Result]) -> Result:
+    """The rows of consecutive chunks of one run as one chunk."""
+    if len(chunks) == 1:
+        return chunks[0]
+    fields = [*ROW_FIELDS, *(k for k in OPTIONAL_ROW_FIELDS if getattr(chunks[0], k) is not None)]
+    return dataclasses.replace(chunks[0], **{k: np.concatenate([getattr(c, k) for c in chunks]) for k in fields})
+
+
+class Blocks:
+    """An ``on_chunk`` that hands the first chunk to ``log`` at once (the first data in the viewer) and the later
+    ones in blocks of at least ``rows`` rows; :meth:`flush` logs the rest."""
+
+    def __init__(self, log: Callable[[Result], object], rows: int) -> None:
+        self.log, self.rows = log, int(rows)
+        self.pending: list[Result] = []
+        self.first = True
+
+    def __call__(self, chunk: Result) -> None:
+        if self.first:
+            self.first = False
+            self.log(chunk)
+            return
+        self.pending.append(chunk)
+        if sum(c.n_rows for c in self.pending) >= self.rows:
+            self.flush()
+
+    def flush(self) -> None:
+        if self.pending:
+            chunks, self.pending = self.pending, []
+            self.log(concat_rows(chunks))
+
+
 def _flush_first_data(rec: rr.RecordingStream, record: RunRecord) -> threading.Thread:
     """Flush the first chunk to the sinks (the viewer) on a helper thread and note when it got there
     (``record.first_data_at``). rerun's flush waits without the GIL, so the run steps on meanwhile
@@ -191,7 +227,7 @@ def record_panel_run(
 
         flusher: list[threading.Thread] = []
 
-        def on_chunk(chunk) -> None:
+        def log_block(chunk: Result) -> None:
             logger.on_chunk(chunk)
             if not flusher:
                 flusher.append(_flush_first_data(rec, record))
@@ -199,10 +235,12 @@ def record_panel_run(
             record.curve = record.curve.append(chunk)
             notify(record)
 
+        blocks = Blocks(log_block, BLOCK_ROWS[record.params.scenario])
         res = None
         try:
-            res = sim.run(on_chunk=on_chunk, chunk_rows=CHUNK_ROWS[record.params.scenario], cancel=cancel,
+            res = sim.run(on_chunk=blocks, chunk_rows=CHUNK_ROWS[record.params.scenario], cancel=cancel,
                           profile_every=geometry_every)
+            blocks.flush()
             record.status, record.message = res.status, res.message or ""
             rf.status = res.status
             record.extra["warnings"] = list(res.extra.get("warnings", []))
