@@ -169,13 +169,14 @@ def result_summary(res: Result) -> dict[str, object]:
 
 # --- geometry helpers ------------------------------------------------------------------------------
 def _springs(x: np.ndarray, z_top: np.ndarray, z_bot: np.ndarray) -> np.ndarray:
-    """Zig-zag springs in the x–z plane: x (ns,), z_top/z_bot (G, ns) -> (G*ns, 2*coils+2, 3)."""
+    """Zig-zag springs in the x–z plane: x (ns,), z_top/z_bot (G, ns) -> (G*ns, 2*coils+2, 3), float32 (what the
+    viewer takes; computed in float64 and rounded once)."""
     n = 2 * E.SPRING_COILS + 2
     t = np.linspace(0.0, 1.0, n)
     wiggle = np.zeros(n)
     wiggle[1:-1] = E.SPRING_AMPLITUDE * np.where(np.arange(n - 2) % 2 == 0, 1.0, -1.0)
     G, ns = z_top.shape
-    out = np.empty((G, ns, n, 3))
+    out = np.empty((G, ns, n, 3), np.float32)
     out[..., 0] = x[None, :, None] + wiggle
     out[..., 1] = 0.0
     out[..., 2] = z_top[..., None] + (z_bot - z_top)[..., None] * t
