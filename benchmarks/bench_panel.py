@@ -58,31 +58,38 @@ def _stepping_alone(panel: Panel) -> float:
     return time.perf_counter() - t0
 
 
-def _medians(runs: list[RunRecord], stepping: list[float]) -> dict[str, float | int]:
+CASES = ("slider", "button", "jointed")
+METRICS = ("n", "first_s", "first_max_s", "finished_s", "finished_max_s", "run_s", "stepping_s", "steps")
+
+
+def _medians(case: str, runs: list[RunRecord], stepping: list[float]) -> dict[str, float | int]:
     first = [r.first_data_latency for r in runs if r.first_data_latency is not None]
-    return {
+    m = {
         "n": len(runs),
-        "first_data_s": statistics.median(first) if first else float("nan"),
-        "first_data_max_s": max(first) if first else float("nan"),
+        "first_s": statistics.median(first) if first else float("nan"),
+        "first_max_s": max(first) if first else float("nan"),
         "finished_s": statistics.median(r.total_latency for r in runs),
         "finished_max_s": max(r.total_latency for r in runs),
         "run_s": statistics.median(r.run_time for r in runs),
         "stepping_s": statistics.median(stepping),
         "steps": runs[0].n_steps,
     }
+    return {f"{case}_{k}": v for k, v in m.items()}
 
 
-def measure_latency(repeat: int = 5, viewer: bool = True, jointed: bool = False) -> dict[str, dict]:
-    """Medians over ``repeat`` default continuous re-runs: ``{"slider": {...}, "button": {...}}`` (and
-    ``"jointed"``), each with ``first_data_s``, ``finished_s`` (from the input), ``run_s`` (the run alone),
-    ``stepping_s`` (the same scenario stepped alone, nothing logged, measured between the runs), their
-    maxima and ``steps``. ``viewer``: tee the runs to a live Rerun web viewer (as ``trackviz serve``)."""
+def measure_latency(repeat: int = 5, viewer: bool = True, jointed: bool = False) -> dict[str, float | int]:
+    """Medians over ``repeat`` default continuous re-runs, keys ``<case>_<metric>``: cases ``slider``, ``button``
+    (and ``jointed``: the jointed track from the Run button), metrics ``first_s`` (first data in the viewer) and
+    ``finished_s`` (recording complete), both from the input, ``run_s`` (the run alone), ``stepping_s`` (the same
+    scenario stepped alone, nothing logged, measured between the runs), the maxima ``first_max_s`` and
+    ``finished_max_s``, ``n`` and ``steps``. ``viewer``: tee the runs to a live Rerun web viewer (as
+    ``trackviz serve``)."""
     v = Viewer.serve(web_port=_free_port(), grpc_port=_free_port()) if viewer else None
     try:
         with tempfile.TemporaryDirectory() as tmp, Panel(port=0, viewer=v, out_dir=tmp) as panel:
             assert panel.wait_idle(60)  # the start-up run (warm-up)
 
-            def measure(change: Callable[[int], object], n: int) -> dict:
+            def measure(case: str, change: Callable[[int], object], n: int) -> dict:
                 runs, stepping = [], []
                 for k in range(n):
                     change(k)
@@ -91,17 +98,15 @@ def measure_latency(repeat: int = 5, viewer: bool = True, jointed: bool = False)
                     assert r.status == "finished", (r.status, r.message)
                     runs.append(r)
                     stepping.append(_stepping_alone(panel))
-                return _medians(runs, stepping)
+                return _medians(case, runs, stepping)
 
-            out = {
-                "slider": measure(lambda k: setattr(panel.gui_speed, "value", SPEEDS[k % 2]), repeat),
-                "button": measure(lambda k: setattr(panel.gui_run, "value", True), repeat),
-            }
+            out = measure("slider", lambda k: setattr(panel.gui_speed, "value", SPEEDS[k % 2]), repeat)
+            out |= measure("button", lambda k: setattr(panel.gui_run, "value", True), repeat)
             if jointed:
                 panel.gui_speed.value = 50.0
                 panel.gui_scenario.value = "jointed"
                 assert panel.wait_idle(120)
-                out["jointed"] = measure(lambda k: setattr(panel.gui_run, "value", True), max(1, repeat // 2))
+                out |= measure("jointed", lambda k: setattr(panel.gui_run, "value", True), max(1, repeat // 2))
             return out
     finally:
         if v is not None:
@@ -121,11 +126,14 @@ def main() -> None:
     res = measure_latency(a.repeat, viewer=not a.no_viewer, jointed=a.jointed)
     print("live viewer" if not a.no_viewer else "no viewer", "(medians [s], max in brackets)")
     print(f"{'case':<34} {'n':>3}  {'first data':<16}  {'finished':<16}  {'run':>6}  {'stepping':>8}  run/stepping")
-    for key, m in res.items():
-        print(f"{LABELS[key]:<34} {m['n']:>3}  {m['first_data_s']:6.3f} ({m['first_data_max_s']:.3f})  "
+    for case in CASES:
+        if f"{case}_n" not in res:
+            continue
+        m = {k: res[f"{case}_{k}"] for k in METRICS}
+        print(f"{LABELS[case]:<34} {m['n']:>3}  {m['first_s']:6.3f} ({m['first_max_s']:.3f})  "
               f"{m['finished_s']:6.3f} ({m['finished_max_s']:.3f})  {m['run_s']:6.3f}  {m['stepping_s']:8.3f}  "
               f"{m['run_s'] / m['stepping_s']:.2f}")
-    print(f"steps per default run: {res['button']['steps']}")
+    print(f"steps per default run: {res['button_steps']}")
 
 
 if __name__ == "__main__":
