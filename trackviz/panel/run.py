@@ -10,6 +10,7 @@ or logging error ``status="failed"``, both with a one-line ``message``.
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -19,7 +20,8 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
-from solver import Simulation
+from solver import Result, Simulation
+from solver.result import OPTIONAL_ROW_FIELDS, ROW_FIELDS
 
 from ..entities import AGGREGATION, profile_m_per_mm
 from ..joint import has_joint, run_logger
@@ -37,8 +39,13 @@ from .chart import Curve, peak
 from .layout import compare_path, panel_blueprint
 from .params import PanelParams, base_scenario, build_scenario
 
-#: recorded rows per streamed chunk: the first data reaches the viewer after one chunk
-CHUNK_ROWS = {"continuous": 512, "jointed": 64}
+#: recorded rows per streamed chunk: the first data reaches the viewer after the first one (~15 ms of stepping on
+#: the default tracks; the jointed one steps about 4x slower than the continuous one)
+CHUNK_ROWS = {"continuous": 512, "jointed": 128}
+#: the chunks after the first are logged in blocks of at least this many rows: each logged block costs ~19
+#: ``send_columns`` calls whatever its size (512-row blocks: +0.1 s on the default run of 0.3 s)
+BLOCK_ROWS = {"continuous": 2048, "jointed": 512}
+FIRST_FLUSH_TIMEOUT_S = 2.0  #: the longest the first chunk's flush to the viewer waits
 
 
 @dataclass
@@ -115,6 +122,55 @@ def _log_kept(rec: rr.RecordingStream, kept: Sequence[Curve]) -> None:
                          columns=rr.Scalars.columns(scalars=c.force_kN))
 
 
+def concat_rows(chunks: Sequence[Result]) -> Result:
+    """The rows of consecutive chunks of one run as one chunk."""
+    if len(chunks) == 1:
+        return chunks[0]
+    fields = [*ROW_FIELDS, *(k for k in OPTIONAL_ROW_FIELDS if getattr(chunks[0], k) is not None)]
+    return dataclasses.replace(chunks[0], **{k: np.concatenate([getattr(c, k) for c in chunks]) for k in fields})
+
+
+class Blocks:
+    """An ``on_chunk`` that hands the first chunk to ``log`` at once (the first data in the viewer) and the later
+    ones in blocks of at least ``rows`` rows; :meth:`flush` logs the rest."""
+
+    def __init__(self, log: Callable[[Result], object], rows: int) -> None:
+        self.log, self.rows = log, int(rows)
+        self.pending: list[Result] = []
+        self.first = True
+
+    def __call__(self, chunk: Result) -> None:
+        if self.first:
+            self.first = False
+            self.log(chunk)
+            return
+        self.pending.append(chunk)
+        if sum(c.n_rows for c in self.pending) >= self.rows:
+            self.flush()
+
+    def flush(self) -> None:
+        if self.pending:
+            chunks, self.pending = self.pending, []
+            self.log(concat_rows(chunks))
+
+
+def _flush_first_data(rec: rr.RecordingStream, record: RunRecord) -> threading.Thread:
+    """Flush the first chunk to the sinks (the viewer) on a helper thread and note when it got there
+    (``record.first_data_at``). rerun's flush waits without the GIL, so the run steps on meanwhile
+    instead of waiting for the viewer (10-15 ms a run)."""
+
+    def flush() -> None:
+        try:
+            rec.flush(timeout_sec=FIRST_FLUSH_TIMEOUT_S)
+        except Exception:  # a slow viewer must not stop the run
+            pass
+        record.first_data_at = time.perf_counter()
+
+    t = threading.Thread(target=flush, name="trackviz-first-flush", daemon=True)
+    t.start()
+    return t
+
+
 def record_panel_run(
     record: RunRecord,
     run_dir: Path,
@@ -169,22 +225,22 @@ def record_panel_run(
         logger = run_logger(rec, sc, exaggeration=exaggeration, geometry_every=geometry_every)
         logger.start()
 
-        def on_chunk(chunk) -> None:
+        flusher: list[threading.Thread] = []
+
+        def log_block(chunk: Result) -> None:
             logger.on_chunk(chunk)
-            if record.first_data_at is None:
-                try:
-                    rec.flush(timeout_sec=2.0)
-                except Exception:  # a slow viewer must not stop the run
-                    pass
-                record.first_data_at = time.perf_counter()
+            if not flusher:
+                flusher.append(_flush_first_data(rec, record))
             record.steps_done = int(chunk.step[-1])
             record.curve = record.curve.append(chunk)
             notify(record)
 
+        blocks = Blocks(log_block, BLOCK_ROWS[record.params.scenario])
         res = None
         try:
-            res = sim.run(on_chunk=on_chunk, chunk_rows=CHUNK_ROWS[record.params.scenario], cancel=cancel,
+            res = sim.run(on_chunk=blocks, chunk_rows=CHUNK_ROWS[record.params.scenario], cancel=cancel,
                           profile_every=geometry_every)
+            blocks.flush()
             record.status, record.message = res.status, res.message or ""
             rf.status = res.status
             record.extra["warnings"] = list(res.extra.get("warnings", []))
@@ -196,6 +252,8 @@ def record_panel_run(
                 send_properties(rec, "result", result_summary(res))
             else:
                 send_properties(rec, "result", {"status": record.status, "rows": logger.rows_logged})
+            for t in flusher:
+                t.join(FIRST_FLUSH_TIMEOUT_S + 1.0)
     record.finished_at = time.perf_counter()
     record.extra.update(first_data_s=record.first_data_latency, run_time_s=record.run_time)
     notify(record)
