@@ -211,7 +211,7 @@ class Batch:
             steps = np.arange(step + 1, step + 1 + kk)
             cand = self._candidates(cur, steps)
             one = self.steppers[0]._rows(int(np.sum(steps % every == 0)), states)
-            rows = K.Rows(*(np.zeros((b_now, *f.shape), dtype=f.dtype) for f in one))
+            rows = K.Rows(*(np.repeat(f[None], b_now, axis=0) for f in one))
             off = 0
             while off < kk:
                 k_done, status, case, info = K.run_steps_batch(self.track, cand, self.ch, self.st, self.cache, rows,

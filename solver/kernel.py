@@ -83,6 +83,9 @@ class TrackArrays(NamedTuple):
     veh_aim: np.ndarray  #: A_v⁻¹ M_v
     veh_aik: np.ndarray  #: A_v⁻¹ K_v
     veh_aif: np.ndarray  #: (n_vehicles, n) A_v⁻¹ F_g
+    obs_ptr: np.ndarray  #: CSR of the observation O (``TrackModel.observation``): what a row records of y
+    obs_ind: np.ndarray
+    obs_val: np.ndarray
 
 
 _NO_BODIES = np.zeros(0)
@@ -124,10 +127,13 @@ class Rows(NamedTuple):
     seg_start: np.ndarray
     seg_length: np.ndarray
     x_c: np.ndarray
-    y: np.ndarray  #: (R, n) or (0, n) when the states are not kept
+    y: np.ndarray  #: (R, n), filled on the rows whose step is a multiple of state_steps; (0, n): no states
     y_prev: np.ndarray
     body_u: np.ndarray  #: (R, n_bodies) vehicle body DOFs
     body_v: np.ndarray
+    obs: np.ndarray  #: (R, n_obs) O y and O y_prev (the sleeper outputs' data) on every row
+    obs_prev: np.ndarray
+    state_steps: np.ndarray  #: (R,) int: the states y, y_prev are copied on steps that are multiples of it
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -320,7 +326,16 @@ def record(track, ch, st, rows, row, step):
     for j in range(st.qb.size):
         rows.body_u[row, j] = st.qb[j]
         rows.body_v[row, j] = st.wb[j]
-    if rows.y.shape[0] > row:
+    for i in range(track.obs_ptr.size - 1):
+        a = 0.0
+        b = 0.0
+        for p in range(track.obs_ptr[i], track.obs_ptr[i + 1]):
+            j = np.uint64(track.obs_ind[p])
+            a += track.obs_val[p] * st.y[j]
+            b += track.obs_val[p] * st.y_prev[j]
+        rows.obs[row, i] = a
+        rows.obs_prev[row, i] = b
+    if rows.y.shape[0] > row and step % rows.state_steps[row] == 0:
         for r in range(st.y.size):
             rows.y[row, r] = st.y[r]
             rows.y_prev[row, r] = st.y_prev[r]
@@ -356,7 +371,8 @@ def case_cache(cache, b):
 def case_rows(rows, b):
     return Rows(rows.step[b], rows.wheel_u[b], rows.wheel_v[b], rows.step_force[b], rows.rail_u_under_wheel[b],
                 rows.force[b], rows.delta[b], rows.mode[b], rows.hat_amplitude[b], rows.seg_start[b],
-                rows.seg_length[b], rows.x_c[b], rows.y[b], rows.y_prev[b], rows.body_u[b], rows.body_v[b])
+                rows.seg_length[b], rows.x_c[b], rows.y[b], rows.y_prev[b], rows.body_u[b], rows.body_v[b],
+                rows.obs[b], rows.obs_prev[b], rows.state_steps[b])
 
 
 @njit(cache=True, error_model="numpy")

@@ -320,17 +320,35 @@ class TrackModel:
         self.bar_grid = self.bar.mesh.node_x.copy() if self.bar is not None else None
         self.bar_sampler = Sampler.on(self.bar, self.bar_grid) if self.bar is not None else None
 
+    @property
+    def observation(self) -> sp.csr_matrix:
+        """O with O y = (every coupling's elongation, every sleeper's displacement): what the
+        sleeper outputs need of a state (a fixed sleeper's row is empty)."""
+        if getattr(self, "_observation", None) is None:
+            n, ns = self.n_dof, len(self.sleeper_dof)
+            on = np.nonzero(self.sleeper_dof >= 0)[0]
+            sl = sp.csr_matrix((np.ones(on.size), (on, self.sleeper_dof[on])), shape=(ns, n))
+            self._observation = sp.csr_matrix(sp.vstack([self.couplings.rows, sl]))
+            self._observation.sort_indices()
+        return self._observation
+
     def sleeper_outputs(self, y: np.ndarray, y_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Displacement, railpad and support step forces of every sleeper, for rows of states (R, n)."""
+        o = self.observation
+        return self.sleeper_outputs_observed(y @ o.T, y_prev @ o.T)
+
+    def sleeper_outputs_observed(self, obs: np.ndarray, obs_prev: np.ndarray) -> tuple[np.ndarray, ...]:
+        """:meth:`sleeper_outputs` from the observed rows O y and O y_prev (:attr:`observation`;
+        the step loop records them, ``kernel.record``)."""
         cp, ns = self.couplings, self.base.track.n_sleepers
-        f = voigt(cp.k, cp.c, y @ cp.rows.T, y_prev @ cp.rows.T, self.dt)
-        pad, sup = np.zeros((y.shape[0], ns)), np.zeros((y.shape[0], ns))
+        nc = len(cp.k)
+        f = voigt(cp.k, cp.c, obs[:, :nc], obs_prev[:, :nc], self.dt)
+        pad, sup = np.zeros((obs.shape[0], ns)), np.zeros((obs.shape[0], ns))
         is_pad, is_sup = cp.kind == PAD, cp.kind == SUPPORT
         np.add.at(pad.T, cp.sleeper[is_pad], f[:, is_pad].T)
         np.add.at(sup.T, cp.sleeper[is_sup], f[:, is_sup].T)
         fixed = self.sleeper_dof < 0  # fixed to the ground: the pad force is the support force
-        u_s = np.where(fixed[None, :], 0.0, y[:, np.maximum(self.sleeper_dof, 0)])
-        return u_s, pad, np.where(fixed[None, :], pad, sup)
+        return obs[:, nc:], pad, np.where(fixed[None, :], pad, sup)
 
     def rail_profile(self, y: np.ndarray, hats: HatRows) -> tuple[np.ndarray, np.ndarray]:
         """Rail deflection (with the hats) and rotation on the grid, for rows of states (R, n)."""

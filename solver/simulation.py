@@ -118,7 +118,7 @@ class Simulation:
         sink.write(st.snapshot(keep_state=fields))
 
         def advance(k: int) -> Exception | None:
-            ch = st.advance(k, every=every, keep_states=fields)
+            ch = st.advance(k, every=every, keep_states=fields, state_every=profile_every)
             sink.write(ch)
             return ch.error
 
@@ -288,7 +288,7 @@ def write_rows(m: TrackModel, res: Result, row: int, ch: Chunk, profile_every: i
         res.body_u[sl] = r.body_u
     if len(res.rail_u) == 0:  # the per-wheel histories only (``allocate(fields=False)``): no states needed
         return row + nr_rows
-    res.sleeper_u[sl], res.pad_force[sl], res.support_force[sl] = m.sleeper_outputs(r.y, r.y_prev)
+    res.sleeper_u[sl], res.pad_force[sl], res.support_force[sl] = m.sleeper_outputs_observed(r.obs, r.obs_prev)
     sel = slice(None) if profile_every == 1 else np.nonzero((r.step // m.base.run.output_every) % profile_every == 0)[0]
     rail = np.broadcast_to(np.arange(r.force.shape[1]) % nr, r.force.shape)[sel]
     hats = HatRows(rail, r.hat_amplitude[sel], r.seg_start[sel], r.seg_length[sel], r.x_c[sel])

@@ -133,6 +133,8 @@ def track_arrays(model: TrackModel) -> K.TrackArrays:
         edge_seg=e_seg, edge_u=e_u, edge_t=e_t,
         veh_ptr=fl.ptr, vdof_wheel=fl.vdof_wheel, vdof_body=fl.vdof_body, wheel_vdof=fl.wheel_vdof,
         wheel_veh=fl.wheel_veh, veh_ainv=fl.ainv, veh_aim=fl.aim, veh_aik=fl.aik, veh_aif=fl.aif,
+        obs_ptr=model.observation.indptr.astype(np.int64), obs_ind=model.observation.indices.astype(np.int64),
+        obs_val=model.observation.data.astype(float),
     )
 
 
@@ -328,23 +330,28 @@ class Stepper:
         """Channels that appeared, disappeared or changed kind (normal/edge/plane), summed over steps."""
         return int(self.st.counters[1])
 
-    def _rows(self, n_rows: int, keep_states: bool) -> K.Rows:
+    def _rows(self, n_rows: int, keep_states: bool, state_steps: int = 1) -> K.Rows:
+        """Empty rows; with ``keep_states`` the states are copied on steps that are multiples of
+        ``state_steps`` (the observed rows O y on every row)."""
         nw, nc, n = len(self.model.wheel_x0), self.n_slots, self.model.n_dof
         f = [np.zeros((n_rows, nw)) for _ in range(4)]
         g = [np.zeros((n_rows, nc)) for _ in range(6)]
         ys = n_rows if keep_states else 0
-        nb = self.model.fleet.n_bodies
+        nb, no = self.model.fleet.n_bodies, self.track.obs_ptr.size - 1
         return K.Rows(np.zeros(n_rows, dtype=np.int64), *f, g[0], g[1], np.zeros((n_rows, nc), dtype=np.int64),
-                      *g[2:], np.zeros((ys, n)), np.zeros((ys, n)), np.zeros((n_rows, nb)), np.zeros((n_rows, nb)))
+                      *g[2:], np.zeros((ys, n)), np.zeros((ys, n)), np.zeros((n_rows, nb)), np.zeros((n_rows, nb)),
+                      np.zeros((n_rows, no)), np.zeros((n_rows, no)),
+                      np.full(n_rows, max(1, state_steps), dtype=np.int64))
 
-    def advance(self, n_steps: int, every: int = 1, keep_states: bool = False) -> Chunk:
-        """Take up to ``n_steps`` steps (fewer at the end or on failure), recording every ``every``-th."""
+    def advance(self, n_steps: int, every: int = 1, keep_states: bool = False, state_every: int = 1) -> Chunk:
+        """Take up to ``n_steps`` steps (fewer at the end or on failure), recording every ``every``-th;
+        with ``keep_states``, the states of every ``state_every``-th recorded row as well."""
         if self.status != "running":
             raise RuntimeError(f"attempt to step a stepper that has {self.status}")
         n_steps = max(0, min(n_steps, self.n_steps - self.step_index))
         first = self.step_index + 1
         rec_steps = np.arange(-(-first // every) * every, first + n_steps, every)
-        rows = self._rows(rec_steps.size, keep_states)
+        rows = self._rows(rec_steps.size, keep_states, every * state_every)
         xs = np.zeros((rec_steps.size, len(self.model.wheel_x0)))
         done = n_rows = 0
         block = max(1, min(4096, self.BLOCK_VALUES // max(1, self.n_slots * self.model.width)))

@@ -119,3 +119,26 @@ def test_profile_every_samples_the_grid_at_its_own_rate(table2_short):
     assert np.all(np.isnan(rail_u[~on]))
     for name in ("contact_force", "pad_force", "sleeper_u"):
         np.testing.assert_array_equal(np.concatenate([getattr(c, name) for c in chunks]), getattr(full, name))
+
+
+def test_rows_record_the_sleeper_outputs_of_the_state_and_states_at_their_own_rate():
+    """The step loop records O y (couplings' elongations, sleeper displacements) on every row and
+    copies the whole state only on every ``state_every``-th row: the sleeper outputs from O y equal
+    those computed from the states themselves (``TrackModel.sleeper_outputs``)."""
+    from solver import koro_table2
+    from solver.joint import jointed_table2
+    from solver.model import TrackModel
+    from solver.stepper import Stepper
+
+    for sc in (koro_table2(), jointed_table2()):
+        m = TrackModel(sc)
+        st = Stepper(m)
+        ch = st.advance(400, every=2, keep_states=True, state_every=3)
+        r = ch.rows
+        full = (r.step // 2) % 3 == 0
+        assert full.any() and not full.all()
+        assert np.all(r.y[~full] == 0) and np.all(np.any(r.y[full] != 0, axis=1))
+        got = m.sleeper_outputs_observed(r.obs[full], r.obs_prev[full])
+        want = m.sleeper_outputs(r.y[full], r.y_prev[full])
+        for g, w in zip(got, want, strict=True):
+            np.testing.assert_allclose(g, w, rtol=0, atol=1e-12 * np.max(np.abs(w)))
