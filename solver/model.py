@@ -343,10 +343,11 @@ class TrackModel:
         cp, ns = self.couplings, self.base.track.n_sleepers
         nc = len(cp.k)
         f = voigt(cp.k, cp.c, obs[:, :nc], obs_prev[:, :nc], self.dt)
-        pad, sup = np.zeros((obs.shape[0], ns)), np.zeros((obs.shape[0], ns))
-        is_pad, is_sup = cp.kind == PAD, cp.kind == SUPPORT
-        np.add.at(pad.T, cp.sleeper[is_pad], f[:, is_pad].T)
-        np.add.at(sup.T, cp.sleeper[is_sup], f[:, is_sup].T)
+        if getattr(self, "_sums", None) is None:  # each sleeper's pads and supports, summed
+            cols = np.arange(nc)
+            self._sums = [sp.csr_matrix((np.ones(int(k.sum())), (cp.sleeper[k], cols[k])), shape=(ns, nc))
+                          for k in (cp.kind == PAD, cp.kind == SUPPORT)]
+        pad, sup = ((s @ f.T).T for s in self._sums)
         fixed = self.sleeper_dof < 0  # fixed to the ground: the pad force is the support force
         return obs[:, nc:], pad, np.where(fixed[None, :], pad, sup)
 
