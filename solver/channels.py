@@ -143,7 +143,7 @@ def kinematic_compression(track, ch, st, c):
     return edge_compression(track.radius, ch.dx2[c], s)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def edge_slope(track, ch, st, r):
     """Rail r's slope u'(x_E) at its edge in the start-of-step state: N'(x_E) y plus the slopes of
     the hats on that rail (a hat tilts its segment)."""
@@ -156,7 +156,7 @@ def edge_slope(track, ch, st, r):
     return th
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def classify(track, cand, ch, st, k):
     """Set the channels of step k of the block ``cand`` from the start-of-step state; returns the
     number of slots whose channel appeared, disappeared or changed kind."""

@@ -54,9 +54,8 @@ class TrackArrays(NamedTuple):
     law: int  #: ``contact.LINEAR`` or ``contact.POWER``
     radius: float  #: wheel radius [m] (edge contact)
     n_rails: int
-    k_ptr: np.ndarray  #: CSR of Δt²/2 K
-    k_ind: np.ndarray
-    k_half: np.ndarray
+    k_ind: np.ndarray  #: (n, W) Δt²/2 K in ELLPACK form: row r's columns (padded with r) ...
+    k_half: np.ndarray  #: (n, W) ... and values (padded with 0): a fixed trip count per row
     c_row: np.ndarray  #: COO of Δt²/2 C
     c_col: np.ndarray
     c_half: np.ndarray
@@ -195,7 +194,7 @@ def begin_step(track, cand, ch, st, k, sc):
     return m
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def finish_step(track, ch, st, cache, m, z, sc):
     """From the free increment ``z`` (hats not yet corrected) to the step's increment in ``z`` and
     the channels' compressions and forces in ``sc.delta``, ``sc.pbar``; returns (status, value)."""
@@ -299,7 +298,7 @@ def advance_wheels(track, ch, st, m, sc):
         ch.delta[act[a]] = sc.delta[a]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def record(track, ch, st, rows, row, step):
     """Write the state after ``step`` into row ``row``."""
     rows.step[row] = step

@@ -161,7 +161,7 @@ def small_solve(a, b, m, k, p=-1):
     return True
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def local_dot(track, seg, vec, v):
     """vecᵀ v[basis of segment seg] for a segment-local vector."""
     t = 0.0
@@ -181,37 +181,35 @@ def free_rhs(track, y, w, rhs, v):
         v1, y1, w1 = v.reshape(n), y.reshape(n), w.reshape(n)
         for r in range(n):
             v1[r] = y1[r] + 0.5 * dt * w1[r]
+        width = track.k_ind.shape[1]
+        kv, ki = track.k_half, track.k_ind
         for r in range(n):
-            s0 = 0.0
-            s1 = 0.0
-            p, p1 = track.k_ptr[r], track.k_ptr[r + 1]
-            while p + 1 < p1:  # two independent sums: half the dependency chain
-                s0 += track.k_half[p] * v1[np.uint64(track.k_ind[p])]  # unsigned: no wraparound test
-                s1 += track.k_half[p + 1] * v1[np.uint64(track.k_ind[p + 1])]
-                p += 2
-            if p < p1:
-                s0 += track.k_half[p] * v1[np.uint64(track.k_ind[p])]
-            rhs[r, 0] = -(s0 + s1)
+            s = 0.0
+            for p in range(width):  # a fixed trip count; unsigned indices: no wraparound test
+                s += kv[r, p] * v1[np.uint64(ki[r, p])]
+            rhs[r, 0] = -s
     else:  # B cases: v = y + Δt/2 w once, then each row's sum over the cases at once
         for r in range(n):
             for b in range(nb):
                 v[r, b] = y[r, b] + 0.5 * dt * w[r, b]
+        acc = np.empty(nb)  # (no array views inside the loops: each costs two reference-count calls)
         for r in range(n):
-            out = rhs[r]
             for b in range(nb):
-                out[b] = 0.0
-            for p in range(track.k_ptr[r], track.k_ptr[r + 1]):
-                kv = track.k_half[p]
-                c = np.uint64(track.k_ind[p])
+                acc[b] = 0.0
+            for p in range(track.k_ind.shape[1]):
+                kv = track.k_half[r, p]
+                c = np.uint64(track.k_ind[r, p])
                 for b in range(nb):
-                    out[b] -= kv * v[c, b]
+                    acc[b] -= kv * v[c, b]
+            for b in range(nb):
+                rhs[r, b] = acc[b]
     for p in range(track.c_row.size):
         r, c, cv = np.uint64(track.c_row[p]), np.uint64(track.c_col[p]), track.c_half[p]
         for b in range(nb):
             rhs[r, b] -= cv * w[c, b]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def hat_rhs(track, ch, act, m, y, rhs):
     """rhs += Σ_h Δt²/2 C_h (q_hᵀ y) q_h: the condensed hats' part of -Δt²/2 K̃ y (one case)."""
     half = 0.5 * track.dt * track.dt
@@ -256,7 +254,7 @@ def band_solve_many(lo, up, dinv, rhs):
             rhs[i, c] = flush(acc[c] * dinv[i])
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def free_increment(track, st, ch, act, m, rhs, z):
     """z = A0⁻¹ (Δt M w - Δt²/2 K̃ y), written (A0 = M + Δt²/4 K + Δt/2 C) as
     z = Δt w - A0⁻¹ (Δt²/2 K (y + Δt/2 w) + Δt²/2 C w - Σ_h Δt²/2 C_h (q_hᵀ y) q_h) (one case)."""
@@ -279,10 +277,11 @@ def add_velocity_step(track, w, z):
 @njit(cache=True, error_model="numpy")
 def _advance_one(track, y, w, y_prev, z, live):
     """:func:`advance_state` for one case (contiguous vectors)."""
-    probe = 0.0
+    finite = True
     for r in range(y.size):
-        probe += (y[r] + z[r]) * 0.0
-    if probe != 0.0:
+        x = y[r] + z[r]
+        finite &= (x - x) == 0.0  # False for inf and nan; a logical AND has no floating-point chain
+    if not finite:
         live[0] = False
         return 1
     dt = track.dt
@@ -322,7 +321,7 @@ def advance_state(track, y, w, y_prev, z, live):
     return bad
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def gram(track, ch, act, m, cache, tt, tq, qq):
     """tt = Tᵀ A0⁻¹ T, tq[a, b] = T_aᵀ A0⁻¹ q_b, qq = qᵀ A0⁻¹ q of the active channels, through
     the cached columns of each channel's segment. Channels whose windows do not meet have exact
@@ -367,7 +366,7 @@ def gram(track, ch, act, m, cache, tt, tq, qq):
     return bw
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def woodbury(track, ch, act, m, z, tq, qq, tz, ty, sol, work, bw):
     """Correct tz = Tᵀ A0⁻¹ T and ty = Tᵀ (y + z) for the hats (A_M = A0 - Σ_h Δt²/4 C_h q_h q_hᵀ).
 
@@ -414,7 +413,7 @@ def woodbury(track, ch, act, m, z, tq, qq, tz, ty, sol, work, bw):
     return nh
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def solve_compressions(track, ch, act, m, old, r0, s, delta, pbar, work):
     """Newton with backtracking on h(δ) + S P̄(δ; δ_old) = r0 for the active channels.
 
@@ -473,7 +472,7 @@ def solve_compressions(track, ch, act, m, old, r0, s, delta, pbar, work):
 JACOBIAN_CUT = 1e-13
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def jacobian_band(s, m):
     """The bandwidth of S beyond which |S[a, b]| < JACOBIAN_CUT √(S[a, a] S[b, b]) (S = Tᵀ A_M⁻¹ T:
     the coupling of channels far apart along the track decays fast)."""
@@ -500,7 +499,7 @@ def _residual(track, ch, act, m, d, old, s, r0, g, pbar, dpbar, dh):
         g[a] += t - r0[a]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def apply_increment(track, ch, act, m, pbar, sol, nh, cache, z, rhs, dy, work):
     """z += A0⁻¹ Σ_c (Δt²/2 P̄_c T_c + β_c q_c), β the hat amplitudes' Woodbury terms: through the
     cached columns, or one more banded solve when the windows are long."""
