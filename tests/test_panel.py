@@ -267,15 +267,26 @@ def test_save_current_run(panel):
     assert not list(panel.out_dir.glob(".*partial*"))
 
 
+def _after_new_run(panel, n_before: int, timeout: float = 30.0):
+    """The run started after ``n_before`` runs, once it is done (a slider's callback may be delivered
+    a moment after the value is set)."""
+    t_end = time.monotonic() + timeout
+    while len(panel.runs) <= n_before and time.monotonic() < t_end:
+        time.sleep(0.01)
+    assert panel.wait_idle(timeout)
+    return panel.runs[-1]
+
+
 def test_compare_keeps_previous_runs_in_the_chart_and_the_recording(panel):
     panel.run_now()
     assert panel.wait_idle(30)
     first = panel.runs[-1]
+    assert first.status == "finished", (first.status, first.message)
     panel.gui_compare.value = True
     assert len(panel.gui_chart.data) == 2  # the current run is not drawn twice
+    n = len(panel.runs)
     panel.gui_speed.value = 100.0
-    assert panel.wait_idle(30)
-    second = panel.runs[-1]
+    second = _after_new_run(panel, n)
     assert second.kept == (first.label,)
     assert compare_path(first.label) in entity_paths(second.path)
     _, kept_force = read_scalars(second.path, compare_path(first.label), index="sim_time")
