@@ -433,26 +433,35 @@ def cmd_study(a: argparse.Namespace, command: str) -> int:
 
 
 def write_outputs(study: StudyResult, labels: Sequence[str], a: argparse.Namespace, command: str) -> None:
-    """The CSV, PNG and RRD, each written under a temporary name and all put in place together
-    once all are complete: an interrupted study leaves the earlier set as it was."""
+    """The study's CSV, PNG and RRD (:func:`write_set`)."""
+    write_set(study, a, lambda png: study_figure(study, png),
+              lambda rrd, png, files: record_study(study, labels, rrd, name=a.name, exaggeration=a.exaggeration,
+                                                   geometry_every=a.geometry_every, command=command, deferred=files))
+
+
+def write_set(study: StudyResult, a: argparse.Namespace, figure: Callable[[Path], object],
+              record: Callable[[Path, Path, list], object], figure_name: str = "figure") -> None:
+    """``a.name``.csv, .png (``figure(tmp)``) and, unless ``a.no_recording``, .rrd (``record(path, png,
+    files)``, deferred into ``files``) in ``a.out_dir``, each written under a temporary name and all put
+    in place together once all are complete: an interrupted run leaves the earlier set as it was."""
     files: list[Pending] = []
+    recorded = 0.0
     try:
         csv = Pending.create(a.out_dir / f"{a.name}.csv")
         files.append(csv)
         study.to_csv(csv.tmp)
         png = Pending.create(a.out_dir / f"{a.name}.png")
         files.append(png)
-        study_figure(study, png.tmp)
+        figure(png.tmp)
         if not a.no_recording:
             t1 = time.perf_counter()
-            record_study(study, labels, a.out_dir / f"{a.name}.rrd", name=a.name, exaggeration=a.exaggeration,
-                         geometry_every=a.geometry_every, command=command, deferred=files)
+            record(a.out_dir / f"{a.name}.rrd", png.tmp, files)
             recorded = time.perf_counter() - t1
         commit_all(files)
     except BaseException:
         discard_all(files)
         raise
-    for f, what in zip(files, ("csv", "figure", "recording"), strict=False):
+    for f, what in zip(files, ("csv", figure_name, "recording"), strict=False):
         note = f"; replaced the earlier {f.path.name}" if f.existed else ""
         if what == "recording":
             print(f"recording   {f.path} ({f.path.stat().st_size / 1e6:.1f} MB, {recorded:.1f} s){note}; "

@@ -37,7 +37,7 @@ from solver.joint import JointScenario, StudyRow
 from solver.joint.study import MAX_GAP_MM, MAX_SPEED_KMH
 
 from . import palette as C
-from .atomic import Pending, commit_all, discard_all
+from .atomic import Pending
 from .recorder import DEFAULT_EXAGGERATION, DEFAULT_GEOMETRY_EVERY, RecordingFile, send_properties
 from .study import (
     add_base_argument,
@@ -49,9 +49,9 @@ from .study import (
     check_where,
     plan,
     run_grid,
+    write_set,
 )
 from .sweep import StudyResult
-from .viewer import view_hint
 
 PROG = "trackviz study-map"
 #: 10 to 200 km/h every 10 km/h: from a nearly quasi-static passage to beyond the paper's 50–150 km/h
@@ -392,23 +392,7 @@ def cmd_study_map(a: argparse.Namespace, command: str) -> int:
 
 
 def _write(study: StudyResult, grid: MapGrid, a: argparse.Namespace, command: str, title: str) -> None:
-    """CSV, PNG and RRD under temporary names, put in place together once all are complete."""
-    files: list[Pending] = []
-    try:
-        csv = Pending.create(a.out_dir / f"{a.name}.csv")
-        files.append(csv)
-        study.to_csv(csv.tmp)
-        png = Pending.create(a.out_dir / f"{a.name}.png")
-        files.append(png)
-        heat_map(grid, png.tmp, title)
-        if not a.no_recording:
-            record_map(grid, png.tmp, a.out_dir / f"{a.name}.rrd", name=a.name, study=study, command=command,
-                       deferred=files)
-        commit_all(files)
-    except BaseException:
-        discard_all(files)
-        raise
-    for f, what in zip(files, ("csv", "heat map", "recording"), strict=False):
-        note = f"; replaced the earlier {f.path.name}" if f.existed else ""
-        hint = f"; look at it: {view_hint(f.path)}" if what == "recording" else ""
-        print(f"{what:<11} {f.path}{note}{hint}")
+    """The map's CSV, PNG and RRD, put in place together (``study.write_set``)."""
+    write_set(study, a, lambda png: heat_map(grid, png, title),
+              lambda rrd, png, files: record_map(grid, png, rrd, name=a.name, study=study, command=command,
+                                                 deferred=files), figure_name="heat map")
