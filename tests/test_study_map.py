@@ -17,6 +17,7 @@ import matplotlib
 import numpy as np
 import pytest
 import rerun as rr
+from test_study_cli import AFTER, BEFORE, tiny_toml  # the same tiny case around the joint
 
 from solver import RunControl
 from solver.joint import StudyRow, jointed_table2, run_case
@@ -25,7 +26,6 @@ from trackviz.cli import main
 from trackviz.readback import blueprint_view_names, properties, read_component
 
 SPEEDS, GAPS = (80.0, 160.0), (0.0, 10.0)
-BEFORE, AFTER = 0.12, 0.10  # wheel path around the joint [m]
 
 
 def expected_rows() -> list[StudyRow]:
@@ -38,13 +38,6 @@ def expected_rows() -> list[StudyRow]:
                                            run=RunControl(end_position=xj + AFTER)))
             out.append(run_case(sc)[0])
     return out
-
-
-def tiny_toml(path: Path) -> Path:
-    xj = jointed_table2().joint_centre
-    path.write_text(f'preset = "koro-joint"\nname = "tiny"\n[wheels]\npositions = [{xj - BEFORE!r}]\n'
-                    f'[run]\nend_position = {xj + AFTER!r}\n')
-    return path
 
 
 def _rows(path: Path) -> list[dict[str, str]]:
