@@ -14,7 +14,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 #: the modules whose numba functions call each other
-SOURCES = ("contact.py", "hat.py", "channels.py", "step_algebra.py", "kernel.py")
+SOURCES = ("contact.py", "hat.py", "channels.py", "step_algebra.py", "vehicle.py", "kernel.py")
 STAMP = HERE / "__pycache__" / "jit-sources.sha256"
 
 
@@ -40,9 +40,11 @@ def check() -> None:
 
 
 def warm_up() -> float:
-    """Compile the step loop for both track kinds (a few steps each); returns the seconds taken."""
+    """Compile the step loop for both track kinds (a few steps each) and the loop of cases stepped
+    together (``solver.batch``); returns the seconds taken."""
     import time
 
+    from .batch import run_batch
     from .joint import jointed_table2
     from .params import RunControl
     from .presets import koro_table2
@@ -53,6 +55,7 @@ def warm_up() -> float:
     simulate(koro_table2().replace(run=short))
     jt = jointed_table2()
     simulate(jt.replace(base=jt.base.replace(run=short)))
+    run_batch([koro_table2(speed_kmh=v).replace(run=short) for v in (50.0, 60.0)])
     return time.perf_counter() - t0
 
 
