@@ -171,7 +171,7 @@ def local_dot(track, seg, vec, v):
 
 
 # ---------------------------------------------------------------- the step
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def free_rhs(track, y, w, rhs, v):
     """rhs = -(Δt²/2 K (y + Δt/2 w) + Δt²/2 C w) for the columns of (n, B) arrays (B cases; ``v``:
     (n, B) scratch, unused for one case)."""
@@ -265,7 +265,7 @@ def free_increment(track, st, ch, act, m, rhs, z):
     add_velocity_step(track, st.w.reshape((n, 1)), z.reshape((n, 1)))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def add_velocity_step(track, w, z):
     """z += Δt w (columns of (n, B) arrays): the free increment from A0⁻¹ (...)."""
     n, nb = z.shape
@@ -274,7 +274,7 @@ def add_velocity_step(track, w, z):
             z[r, b] += track.dt * w[r, b]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _advance_one(track, y, w, y_prev, z, live):
     """:func:`advance_state` for one case (contiguous vectors)."""
     finite = True
@@ -293,7 +293,7 @@ def _advance_one(track, y, w, y_prev, z, live):
     return 0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def advance_state(track, y, w, y_prev, z, live):
     """y, w (columns of (n, B) arrays) to the end of the step: y += z, w = 2 z/Δt - w, for the
     columns with ``live[b]``; a column whose new state is not finite is left as it was and its
