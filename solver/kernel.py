@@ -54,8 +54,7 @@ class TrackArrays(NamedTuple):
     law: int  #: ``contact.LINEAR`` or ``contact.POWER``
     radius: float  #: wheel radius [m] (edge contact)
     n_rails: int
-    k_ind: np.ndarray  #: (n, W) Δt²/2 K in ELLPACK form: row r's columns (padded with r) ...
-    k_half: np.ndarray  #: (n, W) ... and values (padded with 0): a fixed trip count per row
+    k_band: np.ndarray  #: (n, 2h + 1) Δt²/2 K in band rows (``step_algebra.band_product``)
     c_row: np.ndarray  #: COO of Δt²/2 C
     c_col: np.ndarray
     c_half: np.ndarray

@@ -103,9 +103,6 @@ def track_arrays(model: TrackModel) -> K.TrackArrays:
     """The constant arrays of ``model`` for the kernel."""
     dt = model.dt
     half = 0.5 * dt * dt
-    kk = sp.csr_matrix(model.stiffness, copy=True)
-    kk.sort_indices()
-    k_ind, k_val = ellpack(kk, half)
     cc = sp.coo_matrix(model.damping)
     nz = cc.data != 0.0
     lo, up, dinv = band_factor_rows(model.step_factor.factor)
@@ -122,7 +119,7 @@ def track_arrays(model: TrackModel) -> K.TrackArrays:
     fl = model.fleet
     return K.TrackArrays(
         dt=dt, law=law_kind(model), radius=model.wheel_radius, n_rails=len(model.rails),
-        k_ind=k_ind, k_half=k_val,
+        k_band=band_rows(model.stiffness, half),
         c_row=cc.row[nz].astype(np.int64), c_col=cc.col[nz].astype(np.int64), c_half=half * cc.data[nz],
         band_lo=lo, band_up=up, band_dinv=dinv,
         seg_dofs=model.segment_dofs, seg_size=model.segment_size,
@@ -139,18 +136,14 @@ def track_arrays(model: TrackModel) -> K.TrackArrays:
     )
 
 
-def ellpack(a: sp.csr_matrix, scale: float) -> tuple[np.ndarray, np.ndarray]:
-    """``scale * a`` as (n, W) column indices and values, W the most entries of a row; the short
-    rows padded with their own index and 0 (so that a product loops a fixed W times per row)."""
-    n = a.shape[0]
-    counts = np.diff(a.indptr)
-    width = max(1, int(counts.max()) if n else 1)
-    ind = np.repeat(np.arange(n, dtype=np.int64)[:, None], width, axis=1)
-    val = np.zeros((n, width))
-    rows = np.repeat(np.arange(n), counts)
-    pos = np.arange(a.nnz) - np.repeat(a.indptr[:-1], counts)
-    ind[rows, pos], val[rows, pos] = a.indices, scale * a.data
-    return ind, val
+def band_rows(a: sp.spmatrix, scale: float) -> np.ndarray:
+    """``scale * a`` as band rows: (n, 2h + 1), ``rows[r, k] = scale * a[r, r - h + k]``, h the
+    half-bandwidth of ``a`` (zeros outside it)."""
+    c = sp.coo_matrix(a)
+    h = int(np.abs(c.row - c.col).max()) if c.nnz else 0
+    rows = np.zeros((a.shape[0], 2 * h + 1))
+    np.add.at(rows, (c.row, c.col - c.row + h), scale * c.data)
+    return rows
 
 
 class Stepper:
