@@ -197,6 +197,7 @@ class Batch:
             sinks[-1].write(start)
         n, states = m0.n_dof, keep == "all"
         step, cur = 0, self.cur
+        loop = None
         self._results: dict[int, Result] = {}
         stopped = "failed"
         while cur.size:
@@ -204,6 +205,8 @@ class Batch:
                 stopped = "cancelled"
                 break
             b_now = cur.size
+            if loop is None or loop.on.size != b_now:  # the cases left after a compaction
+                loop = K.make_loop(self.track, n, b_now, self.ch.active.shape[1], self.ch.t_local.shape[2])
             block = max(every, min(4096, Stepper.BUFFER_VALUES // max(1, b_now * n) * every if states else 4096))
             ctl = K.BatchControl(last[cur].copy(), np.ones(b_now, dtype=np.bool_), np.zeros((b_now, 3)),
                                  np.zeros(b_now, dtype=np.int64), np.zeros(b_now, dtype=np.bool_))
@@ -215,7 +218,7 @@ class Batch:
             off = 0
             while off < kk:
                 k_done, status, case, info = K.run_steps_batch(self.track, cand, self.ch, self.st, self.cache, rows,
-                                                               off, kk - off, step, every, ctl)
+                                                               off, kk - off, step, every, ctl, loop)
                 off += k_done
                 step += k_done
                 if status == MISS:

@@ -164,10 +164,8 @@ def classify(track, cand, ch, st, k):
     nr = track.n_rails
     edges = track.edge_x.size > 0
     width = ch.t_local.shape[1]
-    slope = np.zeros(nr)
-    if edges:
-        for r in range(nr):
-            slope[r] = edge_slope(track, ch, st, r)
+    slope0 = edge_slope(track, ch, st, 0) if edges else 0.0  # (no array: the step loop allocates nothing;
+    slope1 = edge_slope(track, ch, st, 1) if edges and nr > 1 else 0.0  # a track has one or two rails)
     changes = 0
     for c in range(n_slots):
         before = ch.mode[c] if ch.active[c] else NONE
@@ -178,7 +176,8 @@ def classify(track, cand, ch, st, k):
                 r = c % nr
                 i = c // nr
                 s_kin = st.u[i] - local_dot(track, track.edge_seg[r], track.edge_u[r], st.y) + track.edge_off[r]
-                a_dot_v = -cand.edge_distance[k, c] - track.edge_dir[r] * slope[r] * (track.radius - s_kin)
+                slope = slope0 if r == 0 else slope1
+                a_dot_v = -cand.edge_distance[k, c] - track.edge_dir[r] * slope * (track.radius - s_kin)
                 if a_dot_v > 0.0:
                     mode = EDGE
                 elif cand.edge_distance[k, c] < 0.0:

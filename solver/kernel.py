@@ -12,7 +12,9 @@ steps per call. Each step:
 
 The data come as typed bundles (named tuples): :class:`TrackArrays` (constant),
 ``channels.Candidates`` (position-only data of the block of steps), ``channels.Channels`` and
-:class:`State` (the state, updated in place), :class:`SpanCache` and :class:`Rows`.
+:class:`State` (the state, updated in place), :class:`SpanCache` and :class:`Rows`, and the
+loop's scratch :class:`Loop`. The loops allocate nothing and are compiled without reference
+counting (``_nrt=False``): the step functions they inline are free of its atomic calls.
 The reference engine runs this same function interpreted (``run_steps.py_func``).
 """
 
@@ -177,6 +179,33 @@ def make_scratch(track, n, nc, width):
                    np.empty(nc), np.empty(nc), np.empty(track.vdof_wheel.size), make_work(nc, width))
 
 
+class Loop(NamedTuple):
+    """Every array a step loop writes besides its bundles, allocated before the loop (:func:`make_loop`):
+    the loops are compiled without numba's reference counting (``_nrt=False``), so they allocate
+    nothing and make no array they would have to free. Without it, every array taken out of a
+    bundle in a branch of the inlined step functions cost a pair of atomic reference-count calls,
+    about 60 % of a one-wheel step on a small track."""
+
+    sc: Scratch  #: the step algebra's scratch (shared by the cases of a batch)
+    per: Scratch  #: (B, ...) stacks of the per-case act, old, delta, pbar and dq
+    z: np.ndarray  #: (n, B) the steps' increments
+    v: np.ndarray  #: (n, B) scratch of ``free_rhs``
+    on: np.ndarray  #: (B,) bool: the case takes this step
+    ms: np.ndarray  #: (B,) int: its active channels
+    probe: np.ndarray  #: (B,) scratch of ``advance_state``
+
+
+@njit(cache=True, error_model="numpy")
+def make_loop(track, n, nb, nc, width):
+    """The :class:`Loop` of B = ``nb`` cases of n DOFs and ``nc`` channel slots of ``width`` DOFs."""
+    sc = make_scratch(track, n, nc, width)
+    per = Scratch(np.empty((nb, nc), dtype=np.int64), np.empty((nb, nc)), sc.rhs, sc.dy, sc.tt, sc.tq, sc.qq,
+                  sc.tz, sc.sol, sc.ty, np.empty((nb, nc)), np.empty((nb, nc)),
+                  np.empty((nb, track.vdof_wheel.size)), sc.work)
+    return Loop(sc, per, np.empty((n, nb)), np.empty((n, nb)), np.ones(nb, dtype=np.bool_),
+                np.zeros(nb, dtype=np.int64), np.zeros(nb))
+
+
 @njit(cache=True, error_model="numpy", inline="always")
 def begin_step(track, cand, ch, st, k, sc):
     """The channels of step k (``channels.classify``), the active ones in ``sc.act`` and their
@@ -216,14 +245,17 @@ def finish_step(track, ch, st, cache, m, z, sc):
     return OK, 0.0
 
 
-@njit(cache=True, error_model="numpy")
-def run_steps(track, cand, ch, st, cache, rows, n_steps, step0, every):
-    """Advance up to ``n_steps`` steps; returns (steps done, status, rows recorded, info, value)."""
+@njit(cache=True, error_model="numpy", _nrt=False)
+def run_steps(track, cand, ch, st, cache, rows, n_steps, step0, every, lp):
+    """Advance up to ``n_steps`` steps; returns (steps done, status, rows recorded, info, value).
+    ``lp``: a one-case :class:`Loop` (``make_loop(track, n, 1, ...)``)."""
     n = st.y.size
-    sc = make_scratch(track, n, ch.active.size, ch.t_local.shape[1])
-    z = np.empty(n)
-    y2, w2, yp2, z2 = st.y.reshape((n, 1)), st.w.reshape((n, 1)), st.y_prev.reshape((n, 1)), z.reshape((n, 1))
-    live = np.ones(1, dtype=np.bool_)
+    sc = lp.sc
+    z2 = lp.z
+    z = z2.reshape(n)
+    y2, w2, yp2 = st.y.reshape((n, 1)), st.w.reshape((n, 1)), st.y_prev.reshape((n, 1))
+    live = lp.on
+    live[0] = True
     n_rows = 0
     for k in range(n_steps):
         step = step0 + k + 1
@@ -235,7 +267,7 @@ def run_steps(track, cand, ch, st, cache, rows, n_steps, step0, every):
         status, value = finish_step(track, ch, st, cache, m, z, sc)
         if status != OK:
             return k, status, n_rows, step, value
-        if advance_state(track, y2, w2, yp2, z2, live) > 0:
+        if advance_state(track, y2, w2, yp2, z2, live, lp.probe) > 0:
             return k, NONFINITE, n_rows, step, 0.0
         advance_wheels(track, ch, st, m, sc)
         if step % every == 0:
@@ -340,32 +372,32 @@ def record(track, ch, st, rows, row, step):
 
 
 # ---------------------------------------------------------------- cases stepped together
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def case_state(st, b):
     """Case b's :class:`State` in a batch's: its columns of the (n, B) arrays, its rows of the others."""
     return State(st.y[:, b], st.w[:, b], st.y_prev[:, b], st.u[b], st.v[b], st.step_force[b], st.counters[b],
                  st.qb[b], st.wb[b])
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def case_channels(ch, b):
     return Channels(ch.active[b], ch.mode[b], ch.seg[b], ch.t_local[b], ch.q_local[b], ch.compliance[b], ch.dx2[b],
                     ch.offset[b], ch.coef[b], ch.alpha[b], ch.seg_start[b], ch.seg_length[b], ch.x_c[b], ch.delta[b])
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def case_candidates(cand, b):
     return Candidates(cand.x[b], cand.valid[b], cand.edge_distance[b], cand.coef[b], cand.alpha[b], cand.seg[b],
                       cand.n_local[b], cand.q_local[b], cand.compliance[b], cand.seg_start[b], cand.seg_length[b],
                       cand.x_c[b], cand.offset[b])
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def case_cache(cache, b):
     return SpanCache(cache.slot_of[b], cache.pool[b], cache.lo[b], cache.hi[b])
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def case_rows(rows, b):
     return Rows(rows.step[b], rows.wheel_u[b], rows.wheel_v[b], rows.step_force[b], rows.rail_u_under_wheel[b],
                 rows.force[b], rows.delta[b], rows.mode[b], rows.hat_amplitude[b], rows.seg_start[b],
@@ -373,15 +405,15 @@ def case_rows(rows, b):
                 rows.obs[b], rows.obs_prev[b], rows.state_steps[b])
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def case_scratch(sc, per, b):
     """The shared scratch ``sc`` with case b's own act, old, delta, pbar and dq (``per``: their (B, ...) stacks)."""
     return Scratch(per.act[b], per.old[b], sc.rhs, sc.dy, sc.tt, sc.tq, sc.qq, sc.tz, sc.sol, sc.ty, per.delta[b],
                    per.pbar[b], per.dq[b], sc.work)
 
 
-@njit(cache=True, error_model="numpy")
-def run_steps_batch(track, cand, ch, st, cache, rows, k0, n_steps, step0, every, ctl):
+@njit(cache=True, error_model="numpy", _nrt=False)
+def run_steps_batch(track, cand, ch, st, cache, rows, k0, n_steps, step0, every, ctl, lp):
     """:func:`run_steps` for B cases of one model at once (``solver.batch``): the bundles hold the
     cases stacked (the state's vectors as columns of (n, B) arrays), and every step's free
     increments are one multi-right-hand-side banded solve (``step_algebra.band_solve_many``).
@@ -391,16 +423,9 @@ def run_steps_batch(track, cand, ch, st, cache, rows, k0, n_steps, step0, every,
     go on. The steps are rows k0, k0 + 1, ... of the block ``cand``; case b's rows are recorded
     from row ``ctl.n_rows[b]`` of ``rows`` on (the count is updated). Returns (steps done, status,
     case, info): ``MISS`` with the case and the segment whose columns it needs, before any case
-    took that step, else ``OK``."""
-    n, nb = st.y.shape
-    nc = ch.active.shape[1]
-    sc = make_scratch(track, n, nc, ch.t_local.shape[2])
-    per = Scratch(np.empty((nb, nc), dtype=np.int64), np.empty((nb, nc)), sc.rhs, sc.dy, sc.tt, sc.tq, sc.qq,
-                  sc.tz, sc.sol, sc.ty, np.empty((nb, nc)), np.empty((nb, nc)),
-                  np.empty((nb, track.vdof_wheel.size)), sc.work)
-    ms = np.zeros(nb, dtype=np.int64)
-    z, v = np.empty((n, nb)), np.empty((n, nb))
-    on = np.empty(nb, dtype=np.bool_)
+    took that step, else ``OK``. ``lp``: a :class:`Loop` of B cases."""
+    nb = st.y.shape[1]
+    sc, per, ms, z, v, on = lp.sc, lp.per, lp.ms, lp.z, lp.v, lp.on
     for k in range(n_steps):
         step = step0 + k + 1
         kc = k0 + k
@@ -431,7 +456,7 @@ def run_steps_batch(track, cand, ch, st, cache, rows, k0, n_steps, step0, every,
                     _stop(ctl, on, b, status, step, value)
         for b in range(nb):
             ctl.nonfinite[b] = on[b]
-        advance_state(track, st.y, st.w, st.y_prev, z, on)
+        advance_state(track, st.y, st.w, st.y_prev, z, on, lp.probe)
         for b in range(nb):
             if ctl.nonfinite[b] and not on[b]:
                 _stop(ctl, on, b, NONFINITE, step, 0.0)

@@ -203,13 +203,20 @@ def band_product(kb, v, out):
         for k in range(width):
             s += kb[ur, u(k)] * v[base + u(k)]
         out[ur] = -s
-    for r in range(n):  # the first and the last h rows
-        if h <= r < n - h:
-            continue
-        s = 0.0
-        for k in range(max(0, h - r), min(width, n + h - r)):
-            s += kb[r, k] * v[r - h + k]
-        out[r] = -s
+    for r in range(min(h, n)):  # the first and the last h rows
+        _band_row_edge(kb, v, out, r)
+    for r in range(max(h, n - h), n):
+        _band_row_edge(kb, v, out, r)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _band_row_edge(kb, v, out, r):
+    n, width = kb.shape
+    h = (width - 1) // 2
+    s = 0.0
+    for k in range(max(0, h - r), min(width, n + h - r)):
+        s += kb[r, k] * v[r - h + k]
+    out[r] = -s
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -218,25 +225,26 @@ def free_rhs(track, y, w, rhs, v):
     (n, B) scratch). Δt²/2 K is held in band rows (``track.k_band``, :func:`band_product`)."""
     dt = track.dt
     n, nb = y.shape
-    for r in range(n):
-        for b in range(nb):
-            v[r, b] = y[r, b] + 0.5 * dt * w[r, b]
     kb = track.k_band
     if nb == 1:  # one case: each row's sum in registers
-        band_product(kb, v.reshape(n), rhs.reshape(n))
+        v1, y1, w1 = v.reshape(n), y.reshape(n), w.reshape(n)
+        for r in range(n):
+            v1[r] = y1[r] + 0.5 * dt * w1[r]
+        band_product(kb, v1, rhs.reshape(n))
     else:  # B cases: each row's sums over the cases at once
-        h = (kb.shape[1] - 1) // 2
-        acc = np.empty(nb)  # (no array views inside the loops: each costs two reference-count calls)
         for r in range(n):
             for b in range(nb):
-                acc[b] = 0.0
+                v[r, b] = y[r, b] + 0.5 * dt * w[r, b]
+        h = (kb.shape[1] - 1) // 2
+        for r in range(n):
+            ur = np.uint64(r)
+            for b in range(nb):
+                rhs[ur, b] = 0.0
             for k in range(max(0, h - r), min(kb.shape[1], n + h - r)):
-                f = kb[np.uint64(r), np.uint64(k)]
+                f = kb[ur, np.uint64(k)]
                 q = np.uint64(r - h + k)
                 for b in range(nb):
-                    acc[b] -= f * v[q, b]
-            for b in range(nb):
-                rhs[r, b] = acc[b]
+                    rhs[ur, b] -= f * v[q, b]
     for p in range(track.c_row.size):
         r, c, cv = np.uint64(track.c_row[p]), np.uint64(track.c_col[p]), track.c_half[p]
         for b in range(nb):
@@ -333,15 +341,16 @@ def _advance_one(track, y, w, y_prev, z, live):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def advance_state(track, y, w, y_prev, z, live):
+def advance_state(track, y, w, y_prev, z, live, probe):
     """y, w (columns of (n, B) arrays) to the end of the step: y += z, w = 2 z/Δt - w, for the
     columns with ``live[b]``; a column whose new state is not finite is left as it was and its
-    ``live[b]`` cleared. Returns the number of such columns."""
+    ``live[b]`` cleared. Returns the number of such columns (``probe``: (B,) scratch)."""
     n, nb = y.shape
     if nb == 1:
         return _advance_one(track, y.reshape(n), w.reshape(n), y_prev.reshape(n), z.reshape(n), live) if live[0] else 0
     bad = 0
-    probe = np.zeros(nb)  # 0 while every y + z of the column is finite (inf * 0 and nan * 0 are nan)
+    for b in range(nb):
+        probe[b] = 0.0  # 0 while every y + z of the column is finite (inf * 0 and nan * 0 are nan)
     for r in range(n):
         for b in range(nb):
             probe[b] += (y[r, b] + z[r, b]) * 0.0

@@ -117,6 +117,8 @@ def track_arrays(model: TrackModel) -> K.TrackArrays:
             raise RuntimeError("a rail edge's DOFs are not in its segment")
         e_seg[r], e_u[r, loc], e_t[r, loc] = seg, e.u_row[1], e.slope_row[1]
     fl = model.fleet
+    if len(model.rails) > 2:  # pragma: no cover - channels.classify holds the rails' edge slopes in two scalars
+        raise ValueError(f"a track has one or two rails, got {len(model.rails)}")
     return K.TrackArrays(
         dt=dt, law=law_kind(model), radius=model.wheel_radius, n_rails=len(model.rails),
         k_band=band_rows(model.stiffness, half),
@@ -175,6 +177,7 @@ class Stepper:
         self.st = K.State(np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(nw), np.zeros(nw), np.zeros(nw),
                           np.zeros(2, dtype=np.int64), np.zeros(nb), np.zeros(nb))
         self.ch = empty_channels(self.n_slots, m.width)
+        self._loop = K.make_loop(self.track, n, 1, self.n_slots, m.width)
         self._setup_cache()
         if (start or m.base.run.start) == "static":
             self._static_start()
@@ -373,7 +376,7 @@ class Stepper:
                 part = Candidates(*(v[off:] for v in cand))
                 sub = K.Rows(*(v[n_rows:] for v in rows))
                 k_done, status, got, info, value = self._run(self.track, part, self.ch, self.st, self.cache, sub,
-                                                             kk - off, self.step_index, every)
+                                                             kk - off, self.step_index, every, self._loop)
                 if got:
                     xs[n_rows : n_rows + got] = cand.x[rows.step[n_rows : n_rows + got] - steps[0]]
                 n_rows += got
