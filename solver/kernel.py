@@ -32,6 +32,7 @@ from .step_algebra import (
     NONFINITE,
     OK,
     SINGULAR,
+    BandFactor,
     add_velocity_step,
     advance_state,
     apply_increment,
@@ -56,13 +57,14 @@ class TrackArrays(NamedTuple):
     law: int  #: ``contact.LINEAR`` or ``contact.POWER``
     radius: float  #: wheel radius [m] (edge contact)
     n_rails: int
-    k_band: np.ndarray  #: (n, 2h + 1) Δt²/2 K in band rows (``step_algebra.band_product``)
+    k_band: np.ndarray  #: (n, 2h + 1) Δt²/2 K in band rows (``step_algebra.band_product``) ...
+    k_row: np.ndarray  #: ... and COO of its entries outside them
+    k_col: np.ndarray
+    k_half: np.ndarray
     c_row: np.ndarray  #: COO of Δt²/2 C
     c_col: np.ndarray
     c_half: np.ndarray
-    band_lo: np.ndarray  #: A0's band factor (``step_algebra.band_solve``)
-    band_up: np.ndarray
-    band_dinv: np.ndarray
+    factor: BandFactor  #: A0's Cholesky factor by rows of its envelope (``step_algebra.band_solve``)
     seg_dofs: np.ndarray  #: (n_seg, width) global DOF basis of each hat segment
     seg_size: np.ndarray  #: (n_seg,)
     wheel_mass: np.ndarray
@@ -446,7 +448,7 @@ def run_steps_batch(track, cand, ch, st, cache, rows, k0, n_steps, step0, every,
                 stb, chb, scb = case_state(st, b), case_channels(ch, b), case_scratch(sc, per, b)
                 ms[b] = begin_step(track, case_candidates(cand, b), chb, stb, kc, scb)
                 hat_rhs(track, chb, scb.act, ms[b], stb.y, z[:, b])
-        band_solve_many(track.band_lo, track.band_up, track.band_dinv, z)
+        band_solve_many(track.factor, z)
         add_velocity_step(track, st.w, z)
         for b in range(nb):
             if on[b]:

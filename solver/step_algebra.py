@@ -77,64 +77,102 @@ def flush(x):
 
 
 # ---------------------------------------------------------------- dense and banded kernels
-@njit(cache=True, error_model="numpy", fastmath={"contract"})
-def band_solve(lo, up, dinv, r, out):
-    """Solve UᵀU x = r for the upper band Cholesky factor U of half-bandwidth b (LAPACK dpbtrf).
+class BandFactor(NamedTuple):
+    """A0's Cholesky factor U (A0 = UᵀU) by rows of its envelope, each row scaled by its pivot
+    (:func:`band_factor`, :func:`band_solve`).
 
-    The factor's rows are stored scaled by their pivot (:func:`band_factor_rows`):
-    ``lo[j, k] = U[j - b + k, j] / U[j, j]`` (row j of Uᵀ left of the diagonal),
-    ``up[i, k] = U[i, i + 1 + k] / U[i, i]`` (row i of U right of the diagonal), ``dinv = 1 / diag(U)``,
-    so each unknown is its scaled right-hand side minus one dot product. The two latest unknowns
-    stay in registers (the substitution's chain is one multiply-add per row) and the indices are
-    unsigned (no wraparound test): about 2.5× faster than LAPACK's dpbtrs at bandwidth 8.
+    Row j of Uᵀ holds ``lo_val[lo_ptr[j]:lo_ptr[j + 1]]`` = U[f_j:j, j] / U[j, j] for columns
+    f_j = j - (lo_ptr[j + 1] - lo_ptr[j]) to j - 1; row i of U holds ``up_val[up_ptr[i]:up_ptr[i + 1]]``
+    = U[i, i + 1:l_i + 1] / U[i, i]. The envelope of a Cholesky factor is the matrix's own (no
+    entry outside it fills in), so a few long couplings (a joint bar's) widen only their rows,
+    not the whole band. Every row holds at least its two nearest columns (padded with zeros).
     """
-    n, b = lo.shape
-    u = np.uint64
-    fast = b if b >= 2 else n  # rows from which the carried form applies (a band of at least 2)
-    for j in range(min(fast, n)):  # Uᵀ g = r: the first rows
-        x = r[j] * dinv[j]
-        for k in range(max(0, b - j), b):
-            x -= lo[j, k] * out[j - b + k]
-        out[j] = flush(x)
-    p1 = p2 = 0.0  # the latest two unknowns
-    if fast < n:
-        p1, p2 = out[b - 1], out[b - 2]
-    for j in range(fast, n):
-        uj, base = u(j), u(j - b)
-        s = r[uj] * dinv[uj]
-        for k in range(b - 2):
-            s -= lo[uj, u(k)] * out[base + u(k)]
-        s -= lo[uj, u(b - 2)] * p2
-        x = s - lo[uj, u(b - 1)] * p1
-        out[uj] = flush(x)
-        p2, p1 = p1, x  # (unflushed: they differ from out only below TINY)
-    last = n - 1 - b if b >= 2 else -1  # U x = g: the last rows
-    for i in range(n - 1, max(last, -1), -1):
-        x = out[i] * dinv[i]
-        for k in range(min(b, n - 1 - i)):
-            x -= up[i, k] * out[i + 1 + k]
-        out[i] = flush(x)
-    if last >= 0:
-        p1, p2 = out[last + 1], out[last + 2]
-    for i in range(last, -1, -1):
-        ui, base = u(i), u(i + 1)
-        s = out[ui] * dinv[ui]
-        for k in range(b - 1, 1, -1):
-            s -= up[ui, u(k)] * out[base + u(k)]
-        s -= up[ui, u(1)] * p2
-        x = s - up[ui, u(0)] * p1
-        out[ui] = flush(x)
-        p2, p1 = p1, x
+
+    lo_ptr: np.ndarray
+    lo_val: np.ndarray
+    up_ptr: np.ndarray
+    up_val: np.ndarray
+    dinv: np.ndarray  #: 1 / diag(U)
 
 
-def band_factor_rows(cb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``lo, up, dinv`` of :func:`band_solve` from LAPACK's upper band factor ``cb``."""
+def band_factor(cb: np.ndarray) -> BandFactor:
+    """The :class:`BandFactor` of LAPACK's upper band Cholesky factor ``cb`` (dpbtrf, (b + 1, n))."""
     b, n = cb.shape[0] - 1, cb.shape[1]
     dinv = 1.0 / cb[b]
-    up = np.zeros((n, b))
-    for k in range(b):  # up[i, k] = U[i, i + 1 + k]
-        up[: n - 1 - k, k] = cb[b - 1 - k, 1 + k :]
-    return np.ascontiguousarray(cb[:b].T) * dinv[:, None], up * dinv[:, None], dinv
+    cols, rows_, vals = [], [], []
+    for k in range(1, b + 1):  # U[j - k, j] = cb[b - k, j]
+        j = np.arange(k, n)
+        v = cb[b - k, k:]
+        keep = v != 0.0
+        rows_.append(j[keep] - k)
+        cols.append(j[keep])
+        vals.append(v[keep])
+    r = np.concatenate(rows_) if rows_ else np.zeros(0, dtype=np.int64)
+    c = np.concatenate(cols) if cols else np.zeros(0, dtype=np.int64)
+    v = np.concatenate(vals) if vals else np.zeros(0)
+    idx = np.arange(n)
+    first = np.full(n, n, dtype=np.int64)  # f_j: the first row of column j with an entry
+    np.minimum.at(first, c, r)
+    first = np.minimum(first, np.maximum(idx - 2, 0))  # at least the two nearest columns
+    last = np.full(n, -1, dtype=np.int64)  # l_i: the last column of row i with an entry
+    np.maximum.at(last, r, c)
+    last = np.maximum(last, np.minimum(idx + 2, n - 1))
+    lo_ptr = np.concatenate([[0], np.cumsum(idx - first)]).astype(np.int64)
+    up_ptr = np.concatenate([[0], np.cumsum(last - idx)]).astype(np.int64)
+    lo_val, up_val = np.zeros(lo_ptr[-1]), np.zeros(up_ptr[-1])
+    lo_val[lo_ptr[c] + r - first[c]] = v * dinv[c]
+    up_val[up_ptr[r] + c - r - 1] = v * dinv[r]
+    return BandFactor(lo_ptr, lo_val, up_ptr, up_val, dinv)
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
+def band_solve(f, r, out):
+    """Solve UᵀU x = r with A0's :class:`BandFactor` ``f`` (``out`` may be ``r``).
+
+    Each unknown is its pivot-scaled right-hand side minus one dot product over its row's
+    envelope. The two latest unknowns stay in registers, so the substitution's chain is one
+    multiply-add per row, and the indices are unsigned (no wraparound test): about 2.5× faster
+    than LAPACK's dpbtrs at bandwidth 8.
+    """
+    n = r.size
+    u = np.uint64
+    lp, lv, upp, uv, dinv = f.lo_ptr, f.lo_val, f.up_ptr, f.up_val, f.dinv
+    for j in range(min(2, n)):  # Uᵀ g = r
+        x = r[j] * dinv[j]
+        for t in range(j):
+            x -= lv[lp[j] + t] * out[t]
+        out[j] = flush(x)
+    p1 = out[1] if n > 1 else 0.0  # the latest two unknowns (unflushed: they differ only below TINY)
+    p2 = out[0]
+    for j in range(2, n):
+        uj = u(j)
+        p0, pe = u(lp[uj]), u(lp[uj + u(1)])
+        base = uj - (pe - p0)  # the row's first column
+        s = r[uj] * dinv[uj]
+        for t in range(pe - p0 - u(2)):
+            s -= lv[p0 + t] * out[base + t]
+        s -= lv[pe - u(2)] * p2
+        x = s - lv[pe - u(1)] * p1
+        out[uj] = flush(x)
+        p2, p1 = p1, x
+    for i in range(n - 1, max(n - 3, -1), -1):  # U x = g
+        x = out[i] * dinv[i]
+        for t in range(n - 1 - i):
+            x -= uv[upp[i] + t] * out[i + 1 + t]
+        out[i] = flush(x)
+    p1 = out[n - 2] if n > 1 else 0.0
+    p2 = out[n - 1]
+    for i in range(n - 3, -1, -1):
+        ui = u(i)
+        p0, pe = u(upp[ui]), u(upp[ui + u(1)])
+        s = out[ui] * dinv[ui]
+        for t in range(int(pe - p0) - 1, 1, -1):  # the farthest columns first
+            ut = u(t)
+            s -= uv[p0 + ut] * out[ui + u(1) + ut]
+        s -= uv[p0 + u(1)] * p2
+        x = s - uv[p0] * p1
+        out[ui] = flush(x)
+        p2, p1 = p1, x
 
 
 @njit(cache=True, error_model="numpy")
@@ -222,7 +260,8 @@ def _band_row_edge(kb, v, out, r):
 @njit(cache=True, error_model="numpy", inline="always")
 def free_rhs(track, y, w, rhs, v):
     """rhs = -(Δt²/2 K (y + Δt/2 w) + Δt²/2 C w) for the columns of (n, B) arrays (B cases; ``v``:
-    (n, B) scratch). Δt²/2 K is held in band rows (``track.k_band``, :func:`band_product`)."""
+    (n, B) scratch). Δt²/2 K is held in band rows (``track.k_band``, :func:`band_product`) and a COO
+    list of its few entries outside them."""
     dt = track.dt
     n, nb = y.shape
     kb = track.k_band
@@ -245,6 +284,10 @@ def free_rhs(track, y, w, rhs, v):
                 q = np.uint64(r - h + k)
                 for b in range(nb):
                     rhs[ur, b] -= f * v[q, b]
+    for p in range(track.k_row.size):  # K's entries outside its band rows
+        r, c, kv = np.uint64(track.k_row[p]), np.uint64(track.k_col[p]), track.k_half[p]
+        for b in range(nb):
+            rhs[r, b] -= kv * v[c, b]
     for p in range(track.c_row.size):
         r, c, cv = np.uint64(track.c_row[p]), np.uint64(track.c_col[p]), track.c_half[p]
         for b in range(nb):
@@ -265,38 +308,41 @@ def hat_rhs(track, ch, act, m, y, rhs):
 
 
 @njit(cache=True, error_model="numpy", fastmath={"contract"})
-def band_solve_many(lo, up, dinv, rhs):
+def band_solve_many(f, rhs):
     """rhs := A0⁻¹ rhs for the columns of an (n, B) array, in place (the cases innermost: B
-    independent substitutions interleaved, so they do not wait on one another; the factor's rows
-    as in :func:`band_solve`)."""
+    independent substitutions interleaved, so they do not wait on one another; ``f``: the
+    :class:`BandFactor`)."""
     n, nb = rhs.shape
     if nb == 1:
         col = rhs[:, 0]
-        band_solve(lo, up, dinv, col, col)
+        band_solve(f, col, col)
         return
-    b = lo.shape[1]
     u = np.uint64
+    lp, lv, upp, uv, dinv = f.lo_ptr, f.lo_val, f.up_ptr, f.up_val, f.dinv
     acc = np.empty(nb)
     for j in range(n):  # Uᵀ g = r
         uj = u(j)
         for c in range(nb):
             acc[c] = rhs[uj, c] * dinv[uj]
-        for k in range(max(0, b - j), b):
-            f = lo[uj, u(k)]
-            i = u(j - b + k)
+        p0, pe = u(lp[uj]), u(lp[uj + u(1)])
+        base = uj - (pe - p0)
+        for t in range(pe - p0):
+            g = lv[p0 + t]
+            i = base + t
             for c in range(nb):
-                acc[c] -= f * rhs[i, c]
+                acc[c] -= g * rhs[i, c]
         for c in range(nb):
             rhs[uj, c] = flush(acc[c])
     for i in range(n - 1, -1, -1):  # U x = g
         ui = u(i)
         for c in range(nb):
             acc[c] = rhs[ui, c] * dinv[ui]
-        for k in range(min(b, n - 1 - i)):
-            f = up[ui, u(k)]
-            q = u(i + 1 + k)
+        p0, pe = u(upp[ui]), u(upp[ui + u(1)])
+        for t in range(pe - p0):
+            g = uv[p0 + t]
+            q = ui + u(1) + t
             for c in range(nb):
-                acc[c] -= f * rhs[q, c]
+                acc[c] -= g * rhs[q, c]
         for c in range(nb):
             rhs[ui, c] = flush(acc[c])
 
@@ -308,7 +354,7 @@ def free_increment(track, st, ch, act, m, rhs, z):
     n = st.y.size
     free_rhs(track, st.y.reshape((n, 1)), st.w.reshape((n, 1)), rhs.reshape((n, 1)), z.reshape((n, 1)))
     hat_rhs(track, ch, act, m, st.y, rhs)
-    band_solve(track.band_lo, track.band_up, track.band_dinv, rhs, z)
+    band_solve(track.factor, rhs, z)
     add_velocity_step(track, st.w.reshape((n, 1)), z.reshape((n, 1)))
 
 
@@ -557,7 +603,7 @@ def apply_increment(track, ch, act, m, pbar, sol, nh, cache, z, rhs, dy, work):
     for a in range(m):
         sl = cache.slot_of[ch.seg[act[a]]]
         cost += (cache.hi[sl] - cache.lo[sl]) * track.seg_size[ch.seg[act[a]]]
-    windows = cost <= 2 * n * (track.band_lo.shape[1] + 1)
+    windows = cost <= 4 * (track.factor.lo_val.size + n)  # (measured: about where a band solve costs as much)
     r_lo, r_hi = n, 0  # the windows' union, accumulated in dy (contiguous) and added to z once
     for a in range(m):
         sl = cache.slot_of[ch.seg[act[a]]]
@@ -591,7 +637,7 @@ def apply_increment(track, ch, act, m, pbar, sol, nh, cache, z, rhs, dy, work):
             for q in range(d):
                 rhs[track.seg_dofs[seg, q]] += coef[q]
     if not windows:
-        band_solve(track.band_lo, track.band_up, track.band_dinv, rhs, dy)
+        band_solve(track.factor, rhs, dy)
         r_lo, r_hi = 0, n
     for r in range(r_lo, r_hi):
         ur = np.uint64(r)

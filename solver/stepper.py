@@ -48,7 +48,7 @@ from .step_algebra import (
     OK,
     TINY,
     ContactSolveError,
-    band_factor_rows,
+    band_factor,
     band_solve_many,
     local_dot,
     static_displacement,
@@ -105,7 +105,6 @@ def track_arrays(model: TrackModel) -> K.TrackArrays:
     half = 0.5 * dt * dt
     cc = sp.coo_matrix(model.damping)
     nz = cc.data != 0.0
-    lo, up, dinv = band_factor_rows(model.step_factor.factor)
     w = model.width
     n_e = len(model.edges)
     e_seg, e_u, e_t = np.zeros(n_e, dtype=np.int64), np.zeros((n_e, w)), np.zeros((n_e, w))
@@ -116,14 +115,15 @@ def track_arrays(model: TrackModel) -> K.TrackArrays:
         if not np.array_equal(basis[np.minimum(loc, len(basis) - 1)], e.u_row[0]):  # pragma: no cover
             raise RuntimeError("a rail edge's DOFs are not in its segment")
         e_seg[r], e_u[r, loc], e_t[r, loc] = seg, e.u_row[1], e.slope_row[1]
+    k_band, k_row, k_col, k_half = band_rows(model.stiffness, half)
     fl = model.fleet
     if len(model.rails) > 2:  # pragma: no cover - channels.classify holds the rails' edge slopes in two scalars
         raise ValueError(f"a track has one or two rails, got {len(model.rails)}")
     return K.TrackArrays(
         dt=dt, law=law_kind(model), radius=model.wheel_radius, n_rails=len(model.rails),
-        k_band=band_rows(model.stiffness, half),
+        k_band=k_band, k_row=k_row, k_col=k_col, k_half=k_half,
         c_row=cc.row[nz].astype(np.int64), c_col=cc.col[nz].astype(np.int64), c_half=half * cc.data[nz],
-        band_lo=lo, band_up=up, band_dinv=dinv,
+        factor=band_factor(model.step_factor.factor),
         seg_dofs=model.segment_dofs, seg_size=model.segment_size,
         wheel_mass=np.ascontiguousarray(model.wheel_mass, dtype=float),
         wheel_weight=np.ascontiguousarray(model.wheel_weight, dtype=float),
@@ -138,14 +138,22 @@ def track_arrays(model: TrackModel) -> K.TrackArrays:
     )
 
 
-def band_rows(a: sp.spmatrix, scale: float) -> np.ndarray:
-    """``scale * a`` as band rows: (n, 2h + 1), ``rows[r, k] = scale * a[r, r - h + k]``, h the
-    half-bandwidth of ``a`` (zeros outside it)."""
+def band_rows(a: sp.spmatrix, scale: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``scale * a`` as band rows and the entries outside them: ((n, 2h + 1) rows with
+    ``rows[r, k] = scale * a[r, r - h + k]``, and COO row, column, value of the rest). The half-width
+    h is the cheapest: a few long couplings (a joint bar's) go to the COO list instead of
+    widening every row."""
     c = sp.coo_matrix(a)
-    h = int(np.abs(c.row - c.col).max()) if c.nnz else 0
-    rows = np.zeros((a.shape[0], 2 * h + 1))
-    np.add.at(rows, (c.row, c.col - c.row + h), scale * c.data)
-    return rows
+    c.sum_duplicates()
+    n = a.shape[0]
+    d = np.abs(c.row - c.col)
+    widths = np.unique(np.concatenate([[0], d]))
+    h = int(min(widths, key=lambda w: n * (2 * w + 1) + 3 * int(np.sum(d > w))))
+    inside = d <= h
+    rows = np.zeros((n, 2 * h + 1))
+    rows[c.row[inside], c.col[inside] - c.row[inside] + h] = scale * c.data[inside]
+    out = ~inside
+    return rows, c.row[out].astype(np.int64), c.col[out].astype(np.int64), scale * c.data[out]
 
 
 class Stepper:
@@ -285,7 +293,7 @@ class Stepper:
             z[basis, np.arange(j, j + len(basis))] = 1.0
             j += len(basis)
         tr = self.track
-        band_solve_many(tr.band_lo, tr.band_up, tr.band_dinv, z)
+        band_solve_many(tr.factor, z)
         keep = np.concatenate([np.asarray(busy).ravel(), want])
         j = 0
         for s, basis in zip(want, bases, strict=True):

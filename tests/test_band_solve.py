@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.linalg import cholesky_banded
 
-from solver.step_algebra import band_factor_rows, band_solve, band_solve_many
+from solver.step_algebra import BandFactor, band_factor, band_solve, band_solve_many
 
 
 def spd_band(n: int, b: int, seed: int) -> np.ndarray:
@@ -17,12 +17,12 @@ def spd_band(n: int, b: int, seed: int) -> np.ndarray:
     return a + np.diag(2.0 * b + 1.0 + rng.uniform(0.0, 1.0, n))
 
 
-def factor_rows(a: np.ndarray, b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def factor_rows(a: np.ndarray, b: int) -> BandFactor:
     n = a.shape[0]
     ab = np.zeros((b + 1, n))
     for k in range(b + 1):  # LAPACK upper band storage: ab[b - k, j] = a[j - k, j]
         ab[b - k, k:] = np.diag(a, k)
-    return band_factor_rows(cholesky_banded(ab, lower=False))
+    return band_factor(cholesky_banded(ab, lower=False))
 
 
 @pytest.mark.parametrize("b", [0, 1, 2, 3, 8])
@@ -30,16 +30,16 @@ def factor_rows(a: np.ndarray, b: int) -> tuple[np.ndarray, np.ndarray, np.ndarr
 def test_band_solve_equals_dense_solve(n: int, b: int) -> None:
     b = min(b, n - 1)
     a = spd_band(n, b, seed=10 * n + b)
-    lo, up, dinv = factor_rows(a, b)
+    f = factor_rows(a, b)
     rng = np.random.default_rng(n)
     r = rng.standard_normal(n)
     x = np.empty(n)
-    band_solve(lo, up, dinv, r, x)
+    band_solve(f, r, x)
     exact = np.linalg.solve(a, r)
     assert np.max(np.abs(x - exact)) <= 1e-13 * np.max(np.abs(exact))
     rhs = rng.standard_normal((n, 3))
     exact = np.linalg.solve(a, rhs)
-    band_solve_many(lo, up, dinv, rhs)
+    band_solve_many(f, rhs)
     assert np.max(np.abs(rhs - exact)) <= 1e-13 * np.max(np.abs(exact))
 
 
@@ -47,15 +47,15 @@ def test_band_solve_in_place_and_flushes_tiny_values() -> None:
     """The substitution may overwrite its right-hand side, and values below TINY come out as 0."""
     n, b = 40, 4
     a = spd_band(n, b, seed=1)
-    lo, up, dinv = factor_rows(a, b)
+    f = factor_rows(a, b)
     r = np.zeros(n)
     r[0] = 1.0
     exact = np.linalg.solve(a, r)
-    band_solve(lo, up, dinv, r, r)
+    band_solve(f, r, r)
     big = np.abs(exact) >= 1e-200
     assert np.allclose(r[big], exact[big], rtol=1e-12, atol=0.0)
     r = np.full(n, 1e-300)
-    band_solve(lo, up, dinv, r, r)
+    band_solve(f, r, r)
     assert np.all(r == 0.0)
 
 
@@ -72,6 +72,52 @@ def test_band_product_equals_sparse_product(n: int, h: int) -> None:
     a = sp.csr_matrix(spd_band(n, h, seed=n + h))
     v = np.random.default_rng(h).standard_normal(n)
     out = np.empty(n)
-    band_product(band_rows(a, 0.5), v, out)
+    rows, r, c, val = band_rows(a, 0.5)
+    band_product(rows, v, out)
+    np.subtract.at(out, r, val * v[c])  # the entries outside the rows (none on a long full band)
+    assert n < 17 or r.size == 0
     exact = -0.5 * (a @ v)
     assert np.max(np.abs(out - exact)) <= 1e-14 * np.max(np.abs(exact))
+
+
+def test_band_rows_keep_long_couplings_apart() -> None:
+    """A few long couplings go to the COO list; band rows plus the list give the sparse product."""
+    import scipy.sparse as sp
+
+    from solver.step_algebra import band_product
+    from solver.stepper import band_rows
+
+    n = 60
+    a = spd_band(n, 4, seed=5)
+    a[10, 30] = a[30, 10] = 0.7
+    rows, r, c, val = band_rows(sp.csr_matrix(a), 2.0)
+    assert rows.shape == (n, 9) and sorted(zip(r.tolist(), c.tolist(), strict=True)) == [(10, 30), (30, 10)]
+    v = np.random.default_rng(0).standard_normal(n)
+    out = np.empty(n)
+    band_product(rows, v, out)
+    np.subtract.at(out, r, val * v[c])
+    exact = -2.0 * (a @ v)
+    assert np.max(np.abs(out - exact)) <= 1e-14 * np.max(np.abs(exact))
+
+
+def test_band_solve_with_a_ragged_envelope() -> None:
+    """A few long couplings (like a joint bar's) widen only their rows' envelopes; the solve stays exact,
+    and the factor stores far fewer entries than its full band would."""
+    n, b, far = 80, 3, 17
+    a = spd_band(n, b, seed=3)
+    for i, j in [(20, 20 + far), (41, 41 + 9), (60, 60 + far)]:
+        a[i, j] = a[j, i] = 0.5
+        a[i, i] += 1.0
+        a[j, j] += 1.0
+    f = factor_rows(a, far)
+    assert f.lo_val.size < 0.5 * n * far
+    rng = np.random.default_rng(7)
+    r = rng.standard_normal(n)
+    x = np.empty(n)
+    band_solve(f, r, x)
+    exact = np.linalg.solve(a, r)
+    assert np.max(np.abs(x - exact)) <= 1e-13 * np.max(np.abs(exact))
+    rhs = rng.standard_normal((n, 4))
+    exact = np.linalg.solve(a, rhs)
+    band_solve_many(f, rhs)
+    assert np.max(np.abs(rhs - exact)) <= 1e-13 * np.max(np.abs(exact))

@@ -356,7 +356,7 @@ def harmonic_steady_state(model: TrackModel, x: float, f: float, periods: int = 
     for k in range(1, total + 1):
         fbar = 0.5 * (force(k) + force(k - 1))
         free_increment(tr, st, ch, act, 0, rhs, z)  # A0⁻¹ (Δt M w − Δt²/2 K y)
-        band_solve(tr.band_lo, tr.band_up, tr.band_dinv, 0.5 * dt * dt * (fbar * t_vec + c * (q @ st.y) * q), dy)
+        band_solve(tr.factor, 0.5 * dt * dt * (fbar * t_vec + c * (q @ st.y) * q), dy)
         inc = z + dy  # = A0⁻¹ r
         if c > 0:  # A_M⁻¹ r = A0⁻¹ r + α A0⁻¹q (qᵀ A0⁻¹ r)/(1 − α qᵀ A0⁻¹ q)
             inc = inc + alpha * a0q * (q @ inc) / (1 - alpha * (q @ a0q))
