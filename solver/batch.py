@@ -38,6 +38,10 @@ from .stepper import Chunk, Stepper, kernel_error
 
 #: what may differ between the cases of one batch
 FREE_FIELDS = ("wheels.speed", "run.duration", "run.end_position", "name")
+#: cases stepped together at most (more run as further batches on the same model): the per-case
+#: cost measured by benchmarks/bench_batch.py is lowest near 16 on tracks of 300–1400 DOFs; at 64
+#: the (n, B) arrays no longer stay in the caches and a case costs 5–15 % more
+BATCH_CASES = 16
 
 
 def _same(a: object, b: object, path: str = "") -> bool:
@@ -107,9 +111,27 @@ def run_batch(
             if on_done is not None:
                 on_done(k, out[-1])
         return out
-    batch = Batch(scenarios)
-    batch.check(keep)
-    return batch.run(keep=keep, cancel=cancel, on_done=on_done)
+    first = TrackModel(scenarios[0])
+    models = [first] + [case_model(first, sc) for sc in scenarios[1:]]
+    check_memory(scenarios, models, keep)
+    out = []
+    for start in range(0, len(scenarios), BATCH_CASES):  # a finished chunk frees its arrays
+        done = None if on_done is None else (lambda k, r, start=start: on_done(start + k, r))
+        batch = Batch(scenarios[start : start + BATCH_CASES], model=first)
+        out += batch.run(keep=keep, cancel=cancel, on_done=done)
+    return out
+
+
+def check_memory(scenarios: Sequence[object], models: Sequence[TrackModel], keep: str) -> None:
+    """:class:`~solver.simulation.OutputTooLarge` if the cases' kept rows together would not fit
+    in memory (``Simulation.check`` for a batch)."""
+    kept = sum(memory_estimate(sc, m, keep) for sc, m in zip(scenarios, models, strict=True))
+    have = available_memory()
+    if kept > MEMORY_SHARE * have:
+        raise OutputTooLarge(
+            f"run_batch: the {len(scenarios)} cases' recorded outputs would need {kept / 1e9:.3g} GB of "
+            f"memory, more than the {MEMORY_SHARE * have / 1e9:.3g} GB available: keep fewer histories "
+            "(keep='wheels'), record fewer rows (run.output_every) or run fewer cases at once")
 
 
 def case_model(model: TrackModel, scenario: object) -> TrackModel:
@@ -130,9 +152,9 @@ class Batch:
     own :class:`~solver.stepper.Stepper` (start state, cached columns) whose arrays are views of
     the batch's stacked ones."""
 
-    def __init__(self, scenarios: Sequence[object]) -> None:
+    def __init__(self, scenarios: Sequence[object], model: TrackModel | None = None) -> None:
         self.scenarios = list(scenarios)
-        first = TrackModel(self.scenarios[0])
+        first = TrackModel(self.scenarios[0]) if model is None else case_model(model, self.scenarios[0])
         self.models = [first] + [case_model(first, sc) for sc in self.scenarios[1:]]
         self.steppers = [Stepper(m) for m in self.models]
         self.track = self.steppers[0].track
@@ -147,17 +169,6 @@ class Batch:
         for b, s in enumerate(self.steppers):  # the steppers see (and update) the batch's arrays
             s.st = K.case_state.py_func(st, b)
             s.ch = Channels(*(f[b] for f in self.ch))
-
-    def check(self, keep: str = "wheels") -> None:
-        """:class:`~solver.simulation.OutputTooLarge` if the cases' kept rows together would not fit
-        in memory (``Simulation.check`` for a batch)."""
-        kept = sum(memory_estimate(sc, m, keep) for sc, m in zip(self.scenarios, self.models, strict=True))
-        have = available_memory()
-        if kept > MEMORY_SHARE * have:
-            raise OutputTooLarge(
-                f"run_batch: the {len(self.scenarios)} cases' recorded outputs would need {kept / 1e9:.3g} GB of "
-                f"memory, more than the {MEMORY_SHARE * have / 1e9:.3g} GB available: keep fewer histories "
-                "(keep='wheels'), record fewer rows (run.output_every) or run fewer cases at once")
 
     def _stack_caches(self) -> None:
         """Stack the caches of the cases in the batch (``self.cur``) on one row count."""

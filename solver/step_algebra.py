@@ -314,7 +314,7 @@ def band_solve_many(f, rhs):
     :class:`BandFactor`)."""
     n, nb = rhs.shape
     if nb == 1:
-        col = rhs[:, 0]
+        col = rhs.reshape(n)  # (contiguous; rhs[:, 0] would be compiled for any layout)
         band_solve(f, col, col)
         return
     u = np.uint64

@@ -148,7 +148,9 @@ def band_rows(a: sp.spmatrix, scale: float) -> tuple[np.ndarray, np.ndarray, np.
     n = a.shape[0]
     d = np.abs(c.row - c.col)
     widths = np.unique(np.concatenate([[0], d]))
-    h = int(min(widths, key=lambda w: n * (2 * w + 1) + 3 * int(np.sum(d > w))))
+    # an entry in the list costs about 16 in the rows (measured: a gathered scalar multiply-add
+    # against a vectorised one), so the rows take every entry but a few far ones
+    h = int(min(widths, key=lambda w: n * (2 * w + 1) + 16 * int(np.sum(d > w))))
     inside = d <= h
     rows = np.zeros((n, 2 * h + 1))
     rows[c.row[inside], c.col[inside] - c.row[inside] + h] = scale * c.data[inside]

@@ -120,3 +120,17 @@ def test_a_batch_too_large_for_memory_is_refused_before_it_starts(monkeypatch):
     with pytest.raises(B.OutputTooLarge, match="2 cases"):
         run_batch(cases, keep="all")
     run_batch(cases[:1], keep="all")  # one case fits
+
+
+def test_more_cases_than_one_batch_run_as_further_batches_in_order(monkeypatch):
+    """Beyond BATCH_CASES the cases run as further batches on the same model: every result in its
+    place, equal to a single run, and ``on_done`` called once with each case's own index."""
+    import solver.batch as B
+
+    monkeypatch.setattr(B, "BATCH_CASES", 2)
+    cases = [short(sc, 150) for sc in speeds(koro_table2(), [60, 80, 100, 120, 140])]
+    seen = []
+    out = run_batch(cases, on_done=lambda k, r: seen.append((k, r.scenario.name)))
+    assert sorted(seen) == [(k, sc.name) for k, sc in enumerate(cases)]
+    assert [r.extra["batch_size"] for r in out] == [2, 2, 2, 2, 1]
+    assert_same(out, [Simulation(sc).run(keep="wheels") for sc in cases])
