@@ -275,15 +275,27 @@ def free_rhs(track, y, w, rhs, v):
             for b in range(nb):
                 v[r, b] = y[r, b] + 0.5 * dt * w[r, b]
         h = (kb.shape[1] - 1) // 2
+        u = np.uint64
+        n4 = nb - nb % 4
         for r in range(n):
-            ur = np.uint64(r)
-            for b in range(nb):
-                rhs[ur, b] = 0.0
-            for k in range(max(0, h - r), min(kb.shape[1], n + h - r)):
-                f = kb[ur, np.uint64(k)]
-                q = np.uint64(r - h + k)
-                for b in range(nb):
-                    rhs[ur, b] -= f * v[q, b]
+            ur = u(r)
+            k0, k1 = max(0, h - r), min(kb.shape[1], n + h - r)
+            for b0 in range(0, n4, 4):  # four cases at a time, their sums in registers
+                ub = u(b0)
+                a0 = a1 = a2 = a3 = 0.0
+                for k in range(k0, k1):
+                    f = kb[ur, u(k)]
+                    q = u(r - h + k)
+                    a0 -= f * v[q, ub]
+                    a1 -= f * v[q, ub + u(1)]
+                    a2 -= f * v[q, ub + u(2)]
+                    a3 -= f * v[q, ub + u(3)]
+                rhs[ur, ub], rhs[ur, ub + u(1)], rhs[ur, ub + u(2)], rhs[ur, ub + u(3)] = a0, a1, a2, a3
+            for b in range(n4, nb):
+                a0 = 0.0
+                for k in range(k0, k1):
+                    a0 -= kb[ur, u(k)] * v[u(r - h + k), b]
+                rhs[ur, b] = a0
     for p in range(track.k_row.size):  # K's entries outside its band rows
         r, c, kv = np.uint64(track.k_row[p]), np.uint64(track.k_col[p]), track.k_half[p]
         for b in range(nb):
@@ -309,9 +321,8 @@ def hat_rhs(track, ch, act, m, y, rhs):
 
 @njit(cache=True, error_model="numpy", fastmath={"contract"})
 def band_solve_many(f, rhs):
-    """rhs := A0⁻¹ rhs for the columns of an (n, B) array, in place (the cases innermost: B
-    independent substitutions interleaved, so they do not wait on one another; ``f``: the
-    :class:`BandFactor`)."""
+    """rhs := A0⁻¹ rhs for the columns of an (n, B) array, in place (``f``: the :class:`BandFactor`):
+    the B substitutions interleaved row by row, four columns at a time with their sums in registers."""
     n, nb = rhs.shape
     if nb == 1:
         col = rhs.reshape(n)  # (contiguous; rhs[:, 0] would be compiled for any layout)
@@ -319,32 +330,37 @@ def band_solve_many(f, rhs):
         return
     u = np.uint64
     lp, lv, upp, uv, dinv = f.lo_ptr, f.lo_val, f.up_ptr, f.up_val, f.dinv
-    acc = np.empty(nb)
+    n4 = nb - nb % 4
     for j in range(n):  # Uᵀ g = r
         uj = u(j)
-        for c in range(nb):
-            acc[c] = rhs[uj, c] * dinv[uj]
         p0, pe = u(lp[uj]), u(lp[uj + u(1)])
-        base = uj - (pe - p0)
-        for t in range(pe - p0):
-            g = lv[p0 + t]
-            i = base + t
-            for c in range(nb):
-                acc[c] -= g * rhs[i, c]
-        for c in range(nb):
-            rhs[uj, c] = flush(acc[c])
+        _row_many(lv, p0, pe, uj - (pe - p0), dinv[uj], rhs, uj, n4)
     for i in range(n - 1, -1, -1):  # U x = g
         ui = u(i)
-        for c in range(nb):
-            acc[c] = rhs[ui, c] * dinv[ui]
-        p0, pe = u(upp[ui]), u(upp[ui + u(1)])
+        _row_many(uv, u(upp[ui]), u(upp[ui + u(1)]), ui + u(1), dinv[ui], rhs, ui, n4)
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
+def _row_many(val, p0, pe, base, d, rhs, row, n4):
+    """rhs[row, :] = flush(d rhs[row, :] - Σ_t val[p0 + t] rhs[base + t, :]) (:func:`band_solve_many`;
+    four columns at a time with their sums in registers, then the last B mod 4)."""
+    u = np.uint64
+    for b0 in range(0, n4, 4):
+        c0, c1, c2, c3 = u(b0), u(b0 + 1), u(b0 + 2), u(b0 + 3)
+        a0, a1, a2, a3 = rhs[row, c0] * d, rhs[row, c1] * d, rhs[row, c2] * d, rhs[row, c3] * d
         for t in range(pe - p0):
-            g = uv[p0 + t]
-            q = ui + u(1) + t
-            for c in range(nb):
-                acc[c] -= g * rhs[q, c]
-        for c in range(nb):
-            rhs[ui, c] = flush(acc[c])
+            g = val[p0 + t]
+            i = base + t
+            a0 -= g * rhs[i, c0]
+            a1 -= g * rhs[i, c1]
+            a2 -= g * rhs[i, c2]
+            a3 -= g * rhs[i, c3]
+        rhs[row, c0], rhs[row, c1], rhs[row, c2], rhs[row, c3] = flush(a0), flush(a1), flush(a2), flush(a3)
+    for b in range(n4, rhs.shape[1]):
+        a0 = rhs[row, b] * d
+        for t in range(pe - p0):
+            a0 -= val[p0 + t] * rhs[base + t, b]
+        rhs[row, b] = flush(a0)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -406,12 +422,13 @@ def advance_state(track, y, w, y_prev, z, live, probe):
             bad += 1
     dt = track.dt
     for r in range(n):
-        for b in range(nb):
-            if live[b]:
-                yn = flush(y[r, b] + z[r, b])
-                w[r, b] = flush(2.0 * (yn - y[r, b]) / dt - w[r, b])
-                y_prev[r, b] = y[r, b]
-                y[r, b] = yn
+        for b in range(nb):  # (selects, not branches: the loop over the cases vectorises)
+            on, yo = live[b], y[r, b]
+            yn = flush(yo + z[r, b])
+            wn = flush(2.0 * (yn - yo) / dt - w[r, b])
+            w[r, b] = wn if on else w[r, b]
+            y_prev[r, b] = yo if on else y_prev[r, b]
+            y[r, b] = yn if on else yo
     return bad
 
 

@@ -37,7 +37,7 @@ def test_band_solve_equals_dense_solve(n: int, b: int) -> None:
     band_solve(f, r, x)
     exact = np.linalg.solve(a, r)
     assert np.max(np.abs(x - exact)) <= 1e-13 * np.max(np.abs(exact))
-    rhs = rng.standard_normal((n, 3))
+    rhs = rng.standard_normal((n, 6))  # four columns at a time, then two
     exact = np.linalg.solve(a, rhs)
     band_solve_many(f, rhs)
     assert np.max(np.abs(rhs - exact)) <= 1e-13 * np.max(np.abs(exact))
@@ -121,3 +121,29 @@ def test_band_solve_with_a_ragged_envelope() -> None:
     exact = np.linalg.solve(a, rhs)
     band_solve_many(f, rhs)
     assert np.max(np.abs(rhs - exact)) <= 1e-13 * np.max(np.abs(exact))
+
+
+def test_the_loops_callees_compile_without_reference_counting() -> None:
+    """The step loops are compiled with ``_nrt=False`` and numba compiles a callee met first from
+    them in the same mode: a callee that allocated would fail to compile, depending on which loop
+    ran first. Each non-inlined callee must compile and run that way."""
+    from numba import njit
+
+    from solver.step_algebra import band_product, small_solve
+    from solver.stepper import band_rows
+
+    n, b = 30, 3
+    a = spd_band(n, b, seed=2)
+    f = factor_rows(a, b)
+    r = np.random.default_rng(1).standard_normal((n, 5))
+    exact = np.linalg.solve(a, r)
+    njit(_nrt=False, error_model="numpy")(band_solve_many.py_func)(f, r)
+    assert np.allclose(r, exact, rtol=0, atol=1e-13 * np.abs(exact).max())
+    x = np.empty(n)
+    njit(_nrt=False, error_model="numpy")(band_solve.py_func)(f, r[:, 0].copy(), x)
+    out = np.empty(n)
+    njit(_nrt=False, error_model="numpy")(band_product.py_func)(band_rows(a, 1.0)[0], x, out)
+    m = np.array([[4.0, 1.0], [1.0, 3.0]])
+    rhs = np.array([[1.0], [2.0]])
+    assert njit(_nrt=False, error_model="numpy")(small_solve.py_func)(m.copy(), rhs, 2, 1)
+    assert np.allclose(rhs[:, 0], np.linalg.solve(m, [1.0, 2.0]))
