@@ -378,35 +378,38 @@ def print_passage(label: str, p: dict, target: float | None = None) -> None:
 
 
 # ---------------------------------------------------------------------- main
-def recording_overhead(repeat: int = 3) -> dict:
-    """The default run (koro_table2) four ways, each from building the model on, medians of ``repeat``:
-    stepping only (``Stepper.advance``), streamed rows (``Simulation.run(on_chunk=...)``: per-wheel and sleeper
+def recording_overhead(repeat: int = 5) -> dict:
+    """The default run (koro_table2) five ways, each from building the model on: stepping only
+    (``Stepper.advance`` recording no row), the per-wheel histories every step
+    (``Simulation.run(keep="wheels")``), streamed rows (``Simulation.run(on_chunk=...)``: per-wheel and sleeper
     histories every step, the profile every ``DEFAULT_GEOMETRY_EVERY`` rows), every row kept
-    (``Simulation.run()``), and ``trackviz.record_run`` into an ``.rrd``."""
+    (``Simulation.run()``), and ``trackviz.record_run`` into an ``.rrd``. The five take turns
+    ``repeat`` times (so that they share the machine's moods) and each keeps its fastest time:
+    the cost of the work itself, which the other load on a shared machine only adds to."""
     from trackviz.recorder import DEFAULT_GEOMETRY_EVERY
     from trackviz.runner import record_run
 
     sc = koro_table2()
 
-    def median(f) -> float:
-        times = []
-        for _ in range(repeat):
-            t0 = time.perf_counter()
-            f()
-            times.append(time.perf_counter() - t0)
-        return float(np.median(times))
-
     def recorded() -> None:
         with tempfile.TemporaryDirectory() as d:
             record_run(sc, Path(d) / "run.rrd")
 
-    out = {
-        "stepping": median(lambda: Stepper(TrackModel(sc)).advance(sc.n_steps)),  # model built each time, as below
-        "streamed": median(lambda: Simulation(sc).run(on_chunk=lambda c: None, chunk_rows=1024,
-                                                      profile_every=DEFAULT_GEOMETRY_EVERY)),
-        "all_rows": median(lambda: Simulation(sc).run()),
-        "record_run": median(recorded),
+    ways = {
+        # model built each time, as below; no row recorded: the solver alone
+        "stepping": lambda: Stepper(TrackModel(sc)).advance(sc.n_steps, every=sc.n_steps + 1),
+        "scalars": lambda: Simulation(sc).run(keep="wheels"),  # the per-wheel histories, every step
+        "streamed": lambda: Simulation(sc).run(on_chunk=lambda c: None, chunk_rows=1024,
+                                               profile_every=DEFAULT_GEOMETRY_EVERY),
+        "all_rows": lambda: Simulation(sc).run(),
+        "record_run": recorded,
     }
+    out = dict.fromkeys(ways, np.inf)
+    for _ in range(repeat):
+        for name, f in ways.items():
+            t0 = time.perf_counter()
+            f()
+            out[name] = min(out[name], time.perf_counter() - t0)
     return out
 
 
@@ -507,10 +510,11 @@ def main() -> int:
     print_passage(f"default jointed passage ({jp['name']}, jointed_table2, every step recorded)", jp, target=0.3)
     ro = recording_overhead()
     base = ro["stepping"]
-    print(f"\nrecording overhead (default passage, {koro_table2().n_steps} steps, medians of 3; ratios to stepping "
-          f"alone, {base:.3f} s):")
-    print(f"  streamed rows (scalars + sleepers every step, profile every 8th): {ro['streamed'] / base:.2f}x  "
+    print(f"\nrecording overhead (default passage, {koro_table2().n_steps} steps, best of 5 taking turns; "
+          f"ratios to stepping alone, no row recorded, {base:.3f} s):")
+    print(f"  per-wheel scalars every step (keep='wheels'):                     {ro['scalars'] / base:.2f}x  "
           f"(target <= 1.15)")
+    print(f"  streamed rows (scalars + sleepers every step, profile every 8th): {ro['streamed'] / base:.2f}x")
     print(f"  every row of every history kept:                                 {ro['all_rows'] / base:.2f}x")
     print(f"  trackviz record_run (.rrd, 3D every 8th row):                    {ro['record_run'] / base:.2f}x")
     from bench_batch import batch_costs

@@ -355,13 +355,15 @@ class Stepper:
         """Empty rows; with ``keep_states`` the states are copied on steps that are multiples of
         ``state_steps`` (the observed rows O y on every row)."""
         nw, nc, n = len(self.model.wheel_x0), self.n_slots, self.model.n_dof
-        f = [np.zeros((n_rows, nw)) for _ in range(4)]
-        g = [np.zeros((n_rows, nc)) for _ in range(6)]
+        # ``kernel.record`` writes every field of a row it records, but a hat's segment only for an
+        # active channel and the states only on rows that keep them: those are zeros elsewhere
+        f = [np.empty((n_rows, nw)) for _ in range(4)]
         ys = n_rows if keep_states else 0
         nb, no = self.model.fleet.n_bodies, self.track.obs_ptr.size - 1
-        return K.Rows(np.zeros(n_rows, dtype=np.int64), *f, g[0], g[1], np.zeros((n_rows, nc), dtype=np.int64),
-                      *g[2:], np.zeros((ys, n)), np.zeros((ys, n)), np.zeros((n_rows, nb)), np.zeros((n_rows, nb)),
-                      np.zeros((n_rows, no)), np.zeros((n_rows, no)),
+        return K.Rows(np.empty(n_rows, dtype=np.int64), *f, np.empty((n_rows, nc)), np.empty((n_rows, nc)),
+                      np.empty((n_rows, nc), dtype=np.int64), np.empty((n_rows, nc)),
+                      *(np.zeros((n_rows, nc)) for _ in range(3)), np.zeros((ys, n)), np.zeros((ys, n)),
+                      np.empty((n_rows, nb)), np.empty((n_rows, nb)), np.empty((n_rows, no)), np.empty((n_rows, no)),
                       np.full(n_rows, max(1, state_steps), dtype=np.int64))
 
     def advance(self, n_steps: int, every: int = 1, keep_states: bool = False, state_every: int = 1) -> Chunk:
