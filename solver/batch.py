@@ -40,7 +40,7 @@ from .stepper import Chunk, Stepper, kernel_error
 FREE_FIELDS = ("wheels.speed", "run.duration", "run.end_position", "name")
 #: cases stepped together at most (more run as further batches on the same model): the per-case
 #: cost measured by benchmarks/bench_batch.py is lowest near 16 on tracks of 300–1400 DOFs; at 64
-#: the (n, B) arrays no longer stay in the caches and a case costs 5–15 % more
+#: the (n, B) arrays no longer stay in the caches and a case costs 3–15 % more
 BATCH_CASES = 16
 
 
