@@ -321,6 +321,22 @@ def test_chart_data_resamples_runs_onto_one_grid():
     assert lo < 60 < 70 < hi
 
 
+def test_chart_keeps_a_one_step_peak_and_a_loss_of_contact_when_zoomed_out():
+    """10 000 samples onto 200 positions: the one-sample spike and the one-sample drop to zero are
+    drawn at their true heights and places, not averaged away by the resampling."""
+    n = 10_000
+    x = np.linspace(0.0, 10.0, n)
+    f = 60.0 + np.sin(x)
+    f[3_333], f[7_777] = 145.0, 0.0
+    f[5_000] = np.nan  # a row without a value stays absent, it does not pull the bin down
+    x_c, f_c = chart_data(Curve("a", x, x / 10.0, f), points=200)
+    assert len(x_c) == 200
+    assert np.nanmax(f_c) == 145.0 and np.nanmin(f_c) == 0.0
+    assert abs(x_c[np.nanargmax(f_c)] - x[3_333]) < 10.0 / 100 and abs(x_c[np.nanargmin(f_c)] - x[7_777]) < 10.0 / 100
+    inner = np.isfinite(f_c)
+    assert inner.all() and np.all(f_c[f_c > 1.0] >= 59.0)  # between the extremes: the curve's own range
+
+
 # --- the command ---------------------------------------------------------------------------------------------
 def _free_port() -> int:
     with socket.socket() as s:

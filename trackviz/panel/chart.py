@@ -64,22 +64,56 @@ def series(current: str, kept: Sequence[str]) -> tuple[viser.uplot.Series, ...]:
 
 
 def chart_data(current: Curve | None, kept: Sequence[Curve] = (), points: int = POINTS) -> tuple[np.ndarray, ...]:
-    """``(x, F_current, F_kept_0, ...)`` on one grid of at most ``points`` positions (NaN where a run has no value)."""
+    """``(x, F_current, F_kept_0, ...)`` on one grid of at most ``points`` positions (NaN where a run has no value).
+
+    A run with more samples than the grid is decimated, not interpolated: the grid has two positions
+    in each of ``points // 2`` equal bins of x, and a run takes its least and its greatest force in the
+    bin there, in the order they occur. So an impact peak one step wide, or a loss of contact, is drawn
+    at its true height however far the chart is zoomed out."""
     curves = [c for c in ([current] if current is not None else []) + list(kept) if not c.empty]
     if not curves:
         return (np.zeros(0), np.zeros(0), *[np.zeros(0) for _ in kept])
     lo = min(float(c.x.min()) for c in curves)
     hi = max(float(c.x.max()) for c in curves)
-    n = max(2, min(points, max(len(c.x) for c in curves)))
-    grid = np.linspace(lo, hi, n) if hi > lo else np.full(1, lo)
+    longest = max(len(c.x) for c in curves)
+    if longest <= points or hi <= lo:  # every sample fits: interpolate onto one grid
+        n = max(2, min(points, longest))
+        grid = np.linspace(lo, hi, n) if hi > lo else np.full(1, lo)
+        bins = 0
+    else:
+        bins = max(1, points // 2)
+        edges = np.linspace(lo, hi, bins + 1)
+        grid = np.column_stack([edges[:-1] + 0.25 * (edges[1] - edges[0]), edges[:-1] + 0.75 * (edges[1] - edges[0])])
+        grid = grid.ravel()
 
     def on_grid(c: Curve | None) -> np.ndarray:
         if c is None or c.empty:
             return np.full(len(grid), np.nan)
         order = np.argsort(c.x, kind="stable")
-        return np.interp(grid, c.x[order], c.force_kN[order], left=np.nan, right=np.nan)
+        x, f = c.x[order], c.force_kN[order]
+        out = np.interp(grid, x, f, left=np.nan, right=np.nan)
+        if bins:
+            _extremes(x, f, lo, hi, bins, out)
+        return out
 
     return (grid, on_grid(current), *[on_grid(c) for c in kept])
+
+
+def _extremes(x: np.ndarray, f: np.ndarray, lo: float, hi: float, bins: int, out: np.ndarray) -> None:
+    """Put the least and the greatest finite f of each of ``bins`` equal bins of [lo, hi] into the bin's
+    two slots of ``out`` (in the order of x; bins without a finite sample keep what ``out`` holds)."""
+    ok = np.isfinite(f)
+    x, f = x[ok], f[ok]
+    if not x.size:
+        return
+    b = np.clip(((x - lo) / (hi - lo) * bins).astype(np.int64), 0, bins - 1)  # x is sorted: so is b
+    first = np.flatnonzero(np.r_[True, b[1:] != b[:-1]])
+    i_max = np.lexsort((-f, b))[first]  # within each bin, the first of its greatest values
+    i_min = np.lexsort((f, b))[first]
+    max_first = i_max < i_min
+    used = b[first]
+    out[2 * used] = np.where(max_first, f[i_max], f[i_min])
+    out[2 * used + 1] = np.where(max_first, f[i_min], f[i_max])
 
 
 def peak(curve: Curve) -> tuple[float, float]:
