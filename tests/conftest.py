@@ -23,3 +23,16 @@ def run_for(duration: float, **kw) -> RunControl:
 def table2_short():
     """Table-2 track of 9 sleepers, wheel in mid-span 4, 0.02 s."""
     return koro_table2().replace(track=short_track(), run=run_for(0.02))
+
+
+def old_output_set(folder, stem: str) -> dict:
+    """An earlier CSV, PNG and RRD set ``stem.*`` in ``folder``, each holding "old <suffix>"."""
+    old = {n: folder / f"{stem}.{n}" for n in ("csv", "png", "rrd")}
+    for n, p in old.items():
+        p.write_text(f"old {n}")
+    return old
+
+
+def interrupted(*args, **kwargs):
+    """A stand-in for a writer that the user interrupts."""
+    raise KeyboardInterrupt

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 import viser
-from conftest import run_for, short_track
+from conftest import interrupted, old_output_set, run_for, short_track
 from websockets.exceptions import InvalidStatus
 from websockets.sync.client import connect
 
@@ -256,13 +256,7 @@ def test_run_serve_ends_on_one_signal_and_takes_the_viewer_along(sig, tmp_path):
 
 # --- 5. partial or mixed outputs -------------------------------------------------------------------------------
 def test_an_interrupted_study_leaves_the_earlier_set_unchanged(tmp_path, monkeypatch):
-    old = {n: tmp_path / f"study.{n}" for n in ("csv", "png", "rrd")}
-    for n, p in old.items():
-        p.write_text(f"old {n}")
-
-    def interrupted(*args, **kwargs):
-        raise KeyboardInterrupt
-
+    old = old_output_set(tmp_path, "study")
     monkeypatch.setattr(study_mod, "record_study", interrupted)
     toml = _tiny_toml(tmp_path / "tiny.toml")
     with pytest.raises(KeyboardInterrupt):

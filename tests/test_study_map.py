@@ -17,6 +17,7 @@ import matplotlib
 import numpy as np
 import pytest
 import rerun as rr
+from conftest import interrupted, old_output_set
 from test_study_cli import AFTER, BEFORE, tiny_toml  # the same tiny case around the joint
 
 from solver import RunControl
@@ -139,13 +140,7 @@ def test_a_failed_case_is_absent_and_marked():
 def test_map_replaces_an_earlier_set_only_when_complete(tmp_path, monkeypatch, capsys):
     out = tmp_path / "out"
     out.mkdir()
-    old = {n: out / f"study-map.{n}" for n in ("csv", "png", "rrd")}
-    for n, p in old.items():
-        p.write_text(f"old {n}")
-
-    def interrupted(*args, **kwargs):
-        raise KeyboardInterrupt
-
+    old = old_output_set(out, "study-map")
     monkeypatch.setattr(study_map, "record_map", interrupted)
     assert main(_args(tiny_toml(tmp_path / "tiny.toml"), out, "--speeds", "100", "--gaps", "6")) == 130
     assert all(p.read_text() == f"old {n}" for n, p in old.items())
