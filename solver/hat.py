@@ -14,19 +14,21 @@ rail stiffness K - q qᵀ/k_hh, a load vector T = N(x) - q/k_hh and a series com
 under the wheel: u(x_wheel) = Tᵀ U + P/k_hh. As x_c -> 0 or L0, 1/k_hh -> 0 and the hat fades
 out continuously (the slope jump over a sleeper is carried by the double node).
 
-:meth:`HatBuilder.block` builds N and q of many wheel positions at once on the DOFs of their
-segments (the step kernel's load data); :meth:`HatBuilder.at` is one position as a
-:class:`PointLoad`. :func:`hat_value` and :func:`hat_slope` are w and w'.
+:func:`hat_load` (compiled, on a rail's :class:`HatData`) builds N and q of one wheel position on
+the DOFs of its segment; :meth:`HatBuilder.block` of many positions at once (the step kernel's
+load data), :meth:`HatBuilder.at` of one as a :class:`PointLoad`. :func:`hat_value` and :func:`hat_slope` are w and w'.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
 from .elements import gauss_legendre
+from .elements.shapes import N_U, hermite_at, shear_integral
 from .mesh import RailMesh
 
 
@@ -98,6 +100,81 @@ class HatBlock:
     x_c: np.ndarray  #: (r,) position inside the segment
 
 
+class HatData(NamedTuple):
+    """One rail's mesh as the compiled :func:`hat_load` reads it."""
+
+    kind: int  #: ``elements.shapes.TIM7`` / ``HERMITE``
+    GAK: float
+    with_hat: bool
+    on_sleeper: float  #: ``HatBuilder.ON_SLEEPER``
+    node_x: np.ndarray  #: (n_nodes,)
+    seg_lo: np.ndarray  #: (n_seg,) segment bounds
+    seg_hi: np.ndarray
+    seg_first: np.ndarray  #: (n_seg,) first element
+    seg_count: np.ndarray  #: (n_seg,) elements
+    seg_h: np.ndarray  #: (n_seg,) element length (equal in a segment)
+    elem_local: np.ndarray  #: (n_seg, max elements, element DOFs) local basis index of every element DOF
+    full: np.ndarray  #: (n_seg, element DOFs) ∫ B over a whole element of the segment
+    xg: np.ndarray  #: Gauss points and weights on [0, 1] (``BeamElement.shear_quadrature_order``)
+    wg: np.ndarray
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def hat_load(hd, x, nloc, qloc, w, part):
+    """N and the hat coupling q of a wheel at ``x`` on its segment's basis, into ``nloc`` and
+    ``qloc`` (rows of the basis width); returns (segment, 1/k_hh, x_c). The coupling is the
+    integral of w' B, piecewise: 1/x_c left of the wheel, -1/(L0 - x_c) right of it.
+    ``w`` ((4, 4)), ``part`` ((3, element DOFs)): scratch."""
+    n_el = hd.node_x.size - 1
+    xx = min(max(x, hd.node_x[0]), hd.node_x[n_el])
+    e = min(max(np.searchsorted(hd.node_x, xx, side="right") - 1, 0), n_el - 1)
+    he = hd.node_x[e + 1] - hd.node_x[e]
+    j = min(max(np.searchsorted(hd.seg_lo, x, side="right") - 1, 0), hd.seg_lo.size - 1)
+    a = hd.seg_lo[j]
+    span = hd.seg_hi[j] - a
+    xc = x - a
+    for d in range(nloc.size):
+        nloc[d] = 0.0
+        qloc[d] = 0.0
+    k_in = min(max(e - hd.seg_first[j], 0), hd.seg_count[j] - 1)
+    hermite_at(xx - hd.node_x[e], he, w[0], w[1])
+    for d in range(N_U):
+        nloc[hd.elem_local[j, k_in, d]] = w[0, d]
+    if not (hd.with_hat and xc > hd.on_sleeper * span and span - xc > hd.on_sleeper * span):
+        return j, 0.0, xc
+    h = hd.seg_h[j]
+    n_e = hd.seg_count[j]
+    kh = min(int(xc // h), n_e - 1)  # the element holding the wheel
+    d_right = span - xc
+    wl, wr = 1.0 / xc, -1.0 / d_right
+    # ∫ B over the wheel's element left and right of the wheel; each piece's length is taken from
+    # the distance to its own end of the segment, so that qᵀ(ψ = x - a) = GAK L0/2 holds to round-off
+    # however close the wheel is to either end
+    left, right, b = part[0], part[1], part[2]
+    ell = xc - kh * h
+    rho = d_right - (n_e - 1 - kh) * h
+    shear_integral(hd.kind, 0.0, ell, h, hd.xg, hd.wg, w, b, left)
+    shear_integral(hd.kind, h - rho, rho, h, hd.xg, hd.wg, w, b, right)
+    nd = b.size
+    for k in range(n_e):
+        for d in range(nd):
+            f = hd.full[j, d]
+            v = wl * f if k < kh else (wr * f if k > kh else wl * left[d] + wr * right[d])
+            qloc[hd.elem_local[j, k, d]] += v
+    for d in range(qloc.size):
+        qloc[d] *= hd.GAK
+    return j, 1.0 / (hd.GAK * (wl - wr)), xc
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def hat_block(hd, x, seg, nloc, qloc, cmpl, xc, w, part):
+    """:func:`hat_load` of every position x[r] into row r of the outputs. Compiled without
+    reference counting (as the step loops, ``kernel.Loop``): a view per row would otherwise cost
+    more than the row's shape functions."""
+    for r in range(x.size):
+        seg[r], cmpl[r], xc[r] = hat_load(hd, x[r], nloc[r], qloc[r], w, part)
+
+
 class HatBuilder:
     """Hat data on ``mesh``; ``with_hat`` selects `tim7-hat` (else only N).
 
@@ -121,13 +198,16 @@ class HatBuilder:
             self.basis.append(b)
             local.append(np.searchsorted(b, d))
         self.width = max(len(b) for b in self.basis)
-        #: (n_seg, max elements, element DOFs) local basis index of every element DOF
-        self.elem_local = np.zeros((len(self.basis), int(count.max()), mesh.elem_dofs.shape[1]), dtype=np.int64)
-        for j, loc in enumerate(local):
-            self.elem_local[j, : len(loc)] = loc
-        self.element_h = np.array([float(mesh.element_length[f]) for f in first])
         el = mesh.element
-        self.full = [el.shear_strain_integral(0.0, h, h) for h in self.element_h]
+        elem_local = np.zeros((len(self.basis), int(count.max()), el.n_dof), dtype=np.int64)
+        for j, loc in enumerate(local):
+            elem_local[j, : len(loc)] = loc
+        seg_h = np.array([float(mesh.element_length[f]) for f in first])
+        full = np.array([el.shear_strain_integral(0.0, h, h) for h in seg_h])
+        sb = mesh.segment_bounds
+        self.data = HatData(el.kind, float(GAK), bool(with_hat), self.ON_SLEEPER, np.ascontiguousarray(mesh.node_x),
+                            np.ascontiguousarray(sb[:, 0]), np.ascontiguousarray(sb[:, 1]), first.astype(np.int64),
+                            count.astype(np.int64), seg_h, elem_local, full, *gauss_legendre(el.shear_quadrature_order))
 
     def segment_of(self, x: np.ndarray) -> np.ndarray:
         """Hat segment of each x (the last segment includes its end)."""
@@ -136,54 +216,13 @@ class HatBuilder:
 
     def block(self, x: np.ndarray) -> HatBlock:
         """N, q and 1/k_hh of wheels at positions ``x`` (any shape, flattened)."""
-        mesh, el = self.mesh, self.mesh.element
-        x = np.ravel(np.asarray(x, dtype=float))
+        x = np.ascontiguousarray(np.ravel(np.asarray(x, dtype=float)))
         r = x.size
-        e, xi = mesh.locate(x)
-        he = mesh.element_length[e]
-        nv = np.empty((r, el.u_slice.stop - el.u_slice.start))
-        for hh in np.unique(he):
-            sel = he == hh
-            nv[sel] = el.deflection_shape(xi[sel], float(hh))[0]
-        j = self.segment_of(x)
-        sb = mesh.segment_bounds
-        a, L0 = sb[j, 0], sb[j, 1] - sb[j, 0]
-        xc = x - a
-        k_in = np.clip(e - mesh.segment_first_element[j], 0, mesh.segment_n_elements[j] - 1)
-        nloc = np.zeros((r, self.width))
-        nloc[np.arange(r)[:, None], self.elem_local[j, k_in][:, el.u_slice]] = nv
-        qloc = np.zeros((r, self.width))
-        cmpl = np.zeros(r)
-        if self.with_hat:
-            hat = (xc > self.ON_SLEEPER * L0) & (L0 - xc > self.ON_SLEEPER * L0)
-            for jj in np.unique(j[hat]):
-                hr = np.nonzero(hat & (j == jj))[0]
-                qloc[hr], cmpl[hr] = self._coupling(int(jj), xc[hr], L0[hr])
-        return HatBlock(j.astype(np.int64), nloc, qloc, cmpl, xc)
-
-    def _coupling(self, j: int, xc: np.ndarray, L0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """q on segment j's basis and 1/k_hh of hats at x_c (the integrals of w' B, piecewise)."""
-        h, full, n_e = self.element_h[j], self.full[j], int(self.mesh.segment_n_elements[j])
-        kh = np.minimum((xc // h).astype(np.int64), n_e - 1)  # element holding the wheel
-        wl, wr = 1.0 / xc, -1.0 / (L0 - xc)
-        part = self._shear_integral(xc - kh * h, h)
-        coef = np.where(np.arange(n_e)[None, :] < kh[:, None], wl[:, None], wr[:, None])
-        vals = coef[:, :, None] * full[None, None, :]
-        ar = np.arange(xc.size)
-        vals[ar, kh] = wl[:, None] * part + wr[:, None] * (full[None, :] - part)
-        q = np.zeros((xc.size, self.width))
-        loc = np.broadcast_to(self.elem_local[j, :n_e], vals.shape)
-        np.add.at(q, (np.broadcast_to(ar[:, None, None], vals.shape), loc), vals)
-        return self.GAK * q, 1.0 / (self.GAK * (wl - wr))
-
-    def _shear_integral(self, xi: np.ndarray, h: float) -> np.ndarray:
-        """∫_0^ξ B(x) dx for many ξ (``BeamElement.shear_strain_integral``, vectorised)."""
-        el = self.mesh.element
-        xg, wg = gauss_legendre(el.quadrature_order)
-        b = el.shear_strain_operator((xi[:, None] * xg[None, :]).ravel(), h).reshape(xi.size, xg.size, el.n_dof)
-        out = xi[:, None] * np.einsum("g,rgd->rd", wg, b)
-        out[xi <= 0.0] = 0.0
-        return out
+        seg = np.empty(r, dtype=np.int64)
+        nloc, qloc = np.empty((r, self.width)), np.empty((r, self.width))
+        cmpl, xc = np.empty(r), np.empty(r)
+        hat_block(self.data, x, seg, nloc, qloc, cmpl, xc, np.empty((4, 4)), np.empty((3, self.data.full.shape[1])))
+        return HatBlock(seg, nloc, qloc, cmpl, xc)
 
     def at(self, x: float) -> PointLoad:
         """The load of one wheel at ``x``, on the mesh's DOFs."""

@@ -459,6 +459,30 @@ def test_hat_fades_out_at_a_sleeper():
         assert not pl.has_hat and pl.compliance == 0.0 and pl.q_idx.size == 0
 
 
+@pytest.mark.parametrize("element", ["tim7", "hermite"])
+def test_hat_coupling_is_exact_to_round_off_at_both_ends_of_a_span(element):
+    """For the shear mode u = 0, ψ = x − a (γ = −(x − a), interpolated exactly by both elements),
+    qᵀU = −GAK ∫ w' (x − a) dx = GAK ∫ w dx = GAK L0/2 for every wheel position (w(a) = w(a + L0) = 0),
+    while the single terms of q grow as 1/x_c or 1/(L0 − x_c). So the identity measures the relative
+    error of q at the span's ends, where the integrals over the short piece beside the wheel must not come
+    from a difference of two long ones (which lost 3e-5 of q at L0 − x_c = 1e-11 L0)."""
+    track = Track(n_sleepers=3, span=SPAN, overhang=0.29, support_stiffness=np.inf)
+    mesh = build_mesh(track, element, 3)
+    hb = HatBuilder(mesh, RAIL.GAK, with_hat=True)
+    a = track.sleeper_positions[0]
+    el = mesh.element
+    shear_mode = np.zeros(mesh.n_dof)
+    for e in range(mesh.span_first_element[0], mesh.span_first_element[0] + 3):
+        x0, h = mesh.node_x[e], mesh.element_length[e]
+        psi = [x0 - a, x0 + h / 2 - a, x0 + h - a] if element == "tim7" else [x0 - a, 1.0, x0 + h - a, 1.0]
+        shear_mode[mesh.elem_dofs[e, el.psi_slice]] = psi
+    for eps in (1e-11, 1e-9, 1e-6, 1e-3, 0.37):
+        for x in (a + eps * SPAN, a + (1 - eps) * SPAN):
+            q = scatter(hb.at(x), mesh.n_dof)
+            err = abs(q @ shear_mode - RAIL.GAK * SPAN / 2)
+            assert err < 1e-13 * np.abs(q) @ np.abs(shear_mode), (eps, x)
+
+
 def test_deflection_under_load_continuous_through_a_sleeper():
     """Two spans on railpads k = 60 MN/m (springs to rigid ground, added here to the rail K), free overhangs.
     The static deflection under the load with the hat (explicit Δu unknown) at a_1 ± ε tends to the no-hat

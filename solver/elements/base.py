@@ -6,14 +6,18 @@ Stiffness and mass (docs/model.md §3)::
 
     K_e = ∫ EI phi'ᵀ phi' + ∫ GAK [N', -phi]ᵀ [N', -phi]
     M_e = ∫ rhoA Nᵀ N + ∫ rhoI phiᵀ phi
+
+The shape functions are compiled, once, in :mod:`solver.elements.shapes`; the methods here
+evaluate them at many points.
 """
 
 from __future__ import annotations
 
-from abc import ABC, abstractmethod
 from functools import lru_cache
 
 import numpy as np
+
+from .shapes import N_U, shape_values
 
 
 @lru_cache(maxsize=16)
@@ -23,38 +27,39 @@ def gauss_legendre(n: int) -> tuple[np.ndarray, np.ndarray]:
     return 0.5 * (xi + 1.0), 0.5 * w
 
 
-class BeamElement(ABC):
-    """A two-node beam element; subclasses give the DOF layout and the shape functions."""
+class BeamElement:
+    """A two-node beam element: ``kind`` (``shapes.TIM7`` / ``shapes.HERMITE``) selects the
+    rotation shape functions; the deflection DOFs are local DOFs 0..3, the rotation DOFs the rest."""
 
     name: str
+    kind: int
     n_dof: int
-    u_slice: slice
-    psi_slice: slice
+    u_slice = slice(0, N_U)
     #: number of Gauss points that integrates the element matrices exactly
     quadrature_order: int = 5
+    #: ... and the shear strain B (degree <= 3: N' is quadratic, phi at most cubic)
+    shear_quadrature_order: int = 2
 
-    @abstractmethod
+    @property
+    def psi_slice(self) -> slice:
+        return slice(N_U, self.n_dof)
+
     def deflection_shape(self, x: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
         """N(x) and N'(x) for the deflection DOFs, each of shape (len(x), n_u)."""
+        return shape_values(self.kind, 0, x, h, N_U)
 
-    @abstractmethod
     def rotation_shape(self, x: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
         """phi(x) and phi'(x) for the rotation DOFs, each of shape (len(x), n_psi)."""
+        return shape_values(self.kind, 1, x, h, self.n_dof - N_U)
 
     def shear_strain_operator(self, x: np.ndarray, h: float) -> np.ndarray:
         """Rows B(x) with gamma = u' - psi = B(x) q, shape (len(x), n_dof)."""
-        b = np.zeros((len(x), self.n_dof))
-        b[:, self.u_slice] = self.deflection_shape(x, h)[1]
-        b[:, self.psi_slice] = -self.rotation_shape(x, h)[0]
-        return b
+        return shape_values(self.kind, 2, x, h, self.n_dof)[0]
 
     def shear_strain_integral(self, lo: float, hi: float, h: float) -> np.ndarray:
         """∫_lo^hi B(x) dx (local coordinates, 0 <= lo <= hi <= h), exact for polynomial B."""
-        if hi <= lo:
-            return np.zeros(self.n_dof)
-        xg, wg = gauss_legendre(self.quadrature_order)
-        x = lo + (hi - lo) * xg
-        return (hi - lo) * (wg @ self.shear_strain_operator(x, h))
+        gauss = gauss_legendre(self.shear_quadrature_order)
+        return shape_values(self.kind, 3, np.array([hi]), h, self.n_dof, lo, gauss)[0][0]
 
 
 def element_matrices(
