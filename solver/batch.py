@@ -165,31 +165,23 @@ class Batch:
         self.st = st
         self.ch = _stack([s.ch for s in self.steppers], Channels)
         self.cur = np.arange(len(self.steppers))  #: the cases in the stacked arrays, by column
-        self._stack_caches()
+        self._share_cache()
         for b, s in enumerate(self.steppers):  # the steppers see (and update) the batch's arrays
             s.st = K.case_state.py_func(st, b)
             s.ch = Channels(*(f[b] for f in self.ch))
 
-    def _stack_caches(self) -> None:
-        """Stack the caches of the cases in the batch (``self.cur``) on one row count."""
-        live = [self.steppers[c] for c in self.cur]
-        rows = max(s.cache.pool.shape[2] for s in live)
-        pools = []
-        for s in live:
-            p = np.zeros((*s.cache.pool.shape[:2], rows))
-            p[:, :, : s.cache.pool.shape[2]] = s.cache.pool
-            pools.append(p)
-        c = [s.cache for s in live]
-        self.cache = K.SpanCache(np.stack([x.slot_of for x in c]), np.stack(pools), np.stack([x.lo for x in c]),
-                                 np.stack([x.hi for x in c]))
-        for j, s in enumerate(live):
-            s.cache = K.SpanCache(*(f[j] for f in self.cache))
+    def _share_cache(self) -> None:
+        """One cache of columns for all the cases (they share A0): the first stepper's, with as
+        many slots as all the cases would hold apart (at most every segment of the track)."""
+        owner = self.steppers[0]
+        n_seg = len(self.models[0].segment_bounds)
+        owner.setup_cache(min(n_seg, owner.n_cache_slots * len(self.steppers)))
+        self.cache = owner.cache
 
-    def _load(self, b: int, seg: int, need: np.ndarray, ahead: np.ndarray) -> None:
-        s = self.steppers[b]
-        s.load_segment(seg, need, ahead)
-        if s.cache.pool.base is not self.cache.pool:  # the case's window grew: stack again
-            self._stack_caches()
+    def _load(self, seg: int, busy: np.ndarray, ahead: np.ndarray) -> None:
+        owner = self.steppers[0]
+        owner.load_segment(seg, busy, ahead)
+        self.cache = owner.cache  # (a new array if the windows grew)
 
     def run(self, *, keep: str = "wheels", cancel: CancelToken | None = None,
             on_done: Callable[[int, Result], object] | None = None) -> list[Result]:
@@ -228,14 +220,13 @@ class Batch:
             rows = K.Rows(*(np.repeat(f[None], b_now, axis=0) for f in one))
             off = 0
             while off < kk:
-                k_done, status, case, info = K.run_steps_batch(self.track, cand, self.ch, self.st, self.cache, rows,
+                k_done, status, _case, info = K.run_steps_batch(self.track, cand, self.ch, self.st, self.cache, rows,
                                                                off, kk - off, step, every, ctl, loop)
                 off += k_done
                 step += k_done
-                if status == MISS:
-                    need = np.concatenate([cand.seg[case][off], self.track.edge_seg])
-                    self._load(int(cur[case]), int(info), need[need >= 0],
-                               cand.seg[case][off : off + Stepper.LOOK_AHEAD])
+                if status == MISS:  # the segments every case needs now are kept, and those they need next loaded
+                    need = np.concatenate([cand.seg[:, off].ravel(), self.track.edge_seg])
+                    self._load(int(info), need[need >= 0], cand.seg[:, off : off + Stepper.LOOK_AHEAD].ravel())
                 elif off < kk:  # every case has stopped
                     break
             done = []
@@ -267,13 +258,11 @@ class Batch:
         self.st = K.State(*(f[:, keep] if f.ndim == 2 and name in ("y", "w", "y_prev") else f[keep]
                             for name, f in zip(K.State._fields, st, strict=True)))
         self.ch = Channels(*(f[keep] for f in self.ch))
-        self.cache = K.SpanCache(*(f[keep] for f in self.cache))
         self.cur = cur = cur[keep]
         for j, c in enumerate(cur):
             s = self.steppers[c]
             s.st = K.case_state.py_func(self.st, j)
             s.ch = Channels(*(f[j] for f in self.ch))
-            s.cache = K.SpanCache(*(f[j] for f in self.cache))
         return cur
 
     def _finish(self, b: int, sink: RowSink, fail: np.ndarray | None,

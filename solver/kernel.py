@@ -395,11 +395,6 @@ def case_candidates(cand, b):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def case_cache(cache, b):
-    return SpanCache(cache.slot_of[b], cache.pool[b], cache.lo[b], cache.hi[b])
-
-
-@njit(cache=True, error_model="numpy", inline="always")
 def case_rows(rows, b):
     return Rows(rows.step[b], rows.wheel_u[b], rows.wheel_v[b], rows.step_force[b], rows.rail_u_under_wheel[b],
                 rows.force[b], rows.delta[b], rows.mode[b], rows.hat_amplitude[b], rows.seg_start[b],
@@ -419,6 +414,7 @@ def run_steps_batch(track, cand, ch, st, cache, rows, k0, n_steps, step0, every,
     """:func:`run_steps` for B cases of one model at once (``solver.batch``): the bundles hold the
     cases stacked (the state's vectors as columns of (n, B) arrays), and every step's free
     increments are one multi-right-hand-side banded solve (``step_algebra.band_solve_many``).
+    The cases share one :class:`SpanCache` (the columns A0⁻¹ E_s depend on the model only).
 
     ``ctl`` (:class:`BatchControl`): case b takes steps up to ``ctl.last[b]`` while ``ctl.live[b]``;
     a case that fails is stopped (``live`` cleared, ``fail`` = status, step, value) and the others
@@ -439,7 +435,7 @@ def run_steps_batch(track, cand, ch, st, cache, rows, k0, n_steps, step0, every,
             return k, OK, 0, 0
         for b in range(nb):
             if on[b]:
-                seg = missing_segment(case_candidates(cand, b), track, case_cache(cache, b), kc)
+                seg = missing_segment(case_candidates(cand, b), track, cache, kc)
                 if seg >= 0:
                     return k, MISS, b, seg
         free_rhs(track, st.y, st.w, z, v)
@@ -452,7 +448,7 @@ def run_steps_batch(track, cand, ch, st, cache, rows, k0, n_steps, step0, every,
         add_velocity_step(track, st.w, z)
         for b in range(nb):
             if on[b]:
-                status, value = finish_step(track, case_channels(ch, b), case_state(st, b), case_cache(cache, b),
+                status, value = finish_step(track, case_channels(ch, b), case_state(st, b), cache,
                                             ms[b], z[:, b], case_scratch(sc, per, b))
                 if status != OK:
                     _stop(ctl, on, b, status, step, value)

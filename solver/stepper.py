@@ -188,7 +188,7 @@ class Stepper:
                           np.zeros(2, dtype=np.int64), np.zeros(nb), np.zeros(nb))
         self.ch = empty_channels(self.n_slots, m.width)
         self._loop = K.make_loop(self.track, n, 1, self.n_slots, m.width)
-        self._setup_cache()
+        self.setup_cache()
         if (start or m.base.run.start) == "static":
             self._static_start()
         else:
@@ -261,12 +261,16 @@ class Stepper:
         return PointLoad(0.0, idx, n_val, *q, cm, int(seg), float(ch.x_c[c]))
 
     # ------------------------------------------------------------------ cached columns
-    def _setup_cache(self) -> None:
+    def setup_cache(self, slots: int | None = None) -> None:
+        """An empty cache of ``slots`` segments' columns (default: what this run's wheels need
+        at once, and three more)."""
         m = self.model
         n_seg = len(m.segment_bounds)
-        j0 = np.nonzero(np.isin(np.arange(n_seg), candidates(m, np.array([0])).seg))[0]
-        span = int(np.ptp(np.atleast_1d(j0))) if j0.size else 0
-        self.n_cache_slots = int(min(n_seg, span + 3 + 4 * len(m.edges)))
+        if slots is None:
+            j0 = np.nonzero(np.isin(np.arange(n_seg), candidates(m, np.array([0])).seg))[0]
+            span = int(np.ptp(np.atleast_1d(j0))) if j0.size else 0
+            slots = span + 3 + 4 * len(m.edges)
+        self.n_cache_slots = int(min(n_seg, slots))
         self._age = np.zeros(self.n_cache_slots, dtype=np.int64)
         self._slot_seg = np.full(self.n_cache_slots, -1, dtype=np.int64)
         self._tick = 0
