@@ -210,7 +210,11 @@ class Batch:
             b_now = cur.size
             if loop is None or loop.on.size != b_now:  # the cases left after a compaction
                 loop = K.make_loop(self.track, n, b_now, self.ch.active.shape[1], self.ch.t_local.shape[2])
-            block = max(every, min(4096, Stepper.BUFFER_VALUES // max(1, b_now * n) * every if states else 4096))
+            per_step = b_now * self.ch.t_local.shape[1] * self.ch.t_local.shape[2]  # channel data of a step
+            block = min(4096, max(1, Stepper.BLOCK_VALUES // per_step))
+            if states:
+                block = min(block, Stepper.BUFFER_VALUES // max(1, b_now * n) * every)
+            block = max(every, block)
             ctl = K.BatchControl(last[cur].copy(), np.ones(b_now, dtype=np.bool_), np.zeros((b_now, 3)),
                                  np.zeros(b_now, dtype=np.int64), np.zeros(b_now, dtype=np.bool_))
             kk = int(min(block, last[cur].max() - step))

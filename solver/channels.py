@@ -25,7 +25,7 @@ import numpy as np
 from numba import njit
 
 from .contact import POWER, edge_compression, force
-from .hat import hat_slope
+from .hat import HatRows, hat_slope
 from .step_algebra import local_dot
 
 NONE, NORMAL, EDGE, PLANE = 0, 1, 2, 3
@@ -85,6 +85,7 @@ def candidates_at(model: object, x: np.ndarray) -> Candidates:
     """Channel data of wheels at positions ``x`` (K, n_wheels)."""
     m = model
     sc = m.base
+    x = np.ascontiguousarray(x, dtype=float)
     kk, nw = x.shape
     nr, width = len(m.rails), m.width
     shape = (kk, nw, nr)
@@ -92,9 +93,9 @@ def candidates_at(model: object, x: np.ndarray) -> Candidates:
     dist = np.full(shape, np.inf)
     coef = np.full(shape, float(sc.contact.stiffness))
     alpha = np.full(shape, 1.5)
-    seg = np.full(shape, -1, dtype=np.int64)
-    n_local, q_local = np.zeros((*shape, width)), np.zeros((*shape, width))
-    cmpl, start, length, xc, off = (np.zeros(shape) for _ in range(5))
+    hr = HatRows(np.full(shape, -1, dtype=np.int64), np.zeros((*shape, width)), np.zeros((*shape, width)),
+                 *(np.zeros(shape) for _ in range(4)))
+    off = np.zeros(shape)
     for r, hats in enumerate(m.hats):
         on = np.ones((kk, nw), dtype=bool)
         if m.edges:
@@ -111,20 +112,12 @@ def candidates_at(model: object, x: np.ndarray) -> Candidates:
             on = s >= 0
         if not on.any():
             continue
-        blk = hats.block(x[on])
-        sel = (*np.nonzero(on), r)
-        d = blk.n_local.shape[1]
-        seg[sel] = blk.segment + m.segment_first[r]
-        n_local[(*sel, slice(0, d))] = blk.n_local
-        q_local[(*sel, slice(0, d))] = blk.q_local
-        cmpl[sel], xc[sel] = blk.compliance, blk.x_c
-        sb = m.segment_bounds[seg[sel]]
-        start[sel], length[sel] = sb[:, 0], sb[:, 1] - sb[:, 0]
-        off[sel] = m.surface_offset(x[on], r) - m.wheel_flat_depth(x)[on]
+        hats.fill(x, on, r, int(m.segment_first[r]), hr)
+        off[on, r] = m.surface_offset(x[on], r) - m.wheel_flat_depth(x)[on]
     flat = (kk, nw * nr)
-    return Candidates(x, *(v.reshape(flat) for v in (valid, dist, coef, alpha, seg)),
-                      n_local.reshape(*flat, width), q_local.reshape(*flat, width),
-                      *(v.reshape(flat) for v in (cmpl, start, length, xc, off)))
+    return Candidates(x, *(v.reshape(flat) for v in (valid, dist, coef, alpha, hr.seg)),
+                      hr.n_local.reshape(*flat, width), hr.q_local.reshape(*flat, width),
+                      *(v.reshape(flat) for v in (hr.compliance, hr.start, hr.length, hr.x_c, off)))
 
 
 @njit(cache=True, error_model="numpy", inline="always")

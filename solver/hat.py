@@ -175,6 +175,34 @@ def hat_block(hd, x, seg, nloc, qloc, cmpl, xc, w, part):
         seg[r], cmpl[r], xc[r] = hat_load(hd, x[r], nloc[r], qloc[r], w, part)
 
 
+class HatRows(NamedTuple):
+    """The channel data :func:`hat_fill` writes: (K, n_wheels, n_rails[, width]) arrays."""
+
+    seg: np.ndarray  #: global segment (``TrackModel.segment_bounds``)
+    n_local: np.ndarray
+    q_local: np.ndarray
+    compliance: np.ndarray
+    x_c: np.ndarray
+    start: np.ndarray  #: the segment's bounds: its start and length
+    length: np.ndarray
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def hat_fill(hd, x, on, rail, seg_first, out, w, part):
+    """:func:`hat_load` of the wheels at x (K, n_wheels) that are over rail ``rail`` (``on``)
+    into their rows of ``out`` (:class:`HatRows`; ``seg_first``: the rail's first global
+    segment), in place; the other rows are left as they are. ``w``, ``part``: scratch."""
+    for k in range(x.shape[0]):
+        for i in range(x.shape[1]):
+            if on[k, i]:
+                j, c, xc = hat_load(hd, x[k, i], out.n_local[k, i, rail], out.q_local[k, i, rail], w, part)
+                out.seg[k, i, rail] = j + seg_first
+                out.compliance[k, i, rail] = c
+                out.x_c[k, i, rail] = xc
+                out.start[k, i, rail] = hd.seg_lo[j]
+                out.length[k, i, rail] = hd.seg_hi[j] - hd.seg_lo[j]
+
+
 class HatBuilder:
     """Hat data on ``mesh``; ``with_hat`` selects `tim7-hat` (else only N).
 
@@ -221,8 +249,16 @@ class HatBuilder:
         seg = np.empty(r, dtype=np.int64)
         nloc, qloc = np.empty((r, self.width)), np.empty((r, self.width))
         cmpl, xc = np.empty(r), np.empty(r)
-        hat_block(self.data, x, seg, nloc, qloc, cmpl, xc, np.empty((4, 4)), np.empty((3, self.data.full.shape[1])))
+        hat_block(self.data, x, seg, nloc, qloc, cmpl, xc, *self.scratch())
         return HatBlock(seg, nloc, qloc, cmpl, xc)
+
+    def fill(self, x: np.ndarray, on: np.ndarray, rail: int, seg_first: int, out: HatRows) -> None:
+        """:func:`hat_fill`: the rows of the wheels at x (K, n_wheels) over this rail (``on``)."""
+        hat_fill(self.data, x, on, rail, seg_first, out, *self.scratch())
+
+    def scratch(self) -> tuple[np.ndarray, np.ndarray]:
+        """The scratch of :func:`hat_load`."""
+        return np.empty((4, 4)), np.empty((3, self.data.full.shape[1]))
 
     def at(self, x: float) -> PointLoad:
         """The load of one wheel at ``x``, on the mesh's DOFs."""
