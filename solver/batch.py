@@ -17,7 +17,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from . import kernel as K
-from .channels import Candidates, Channels, candidates_at
+from .channels import Candidates, CandidateStore, Channels, candidates_at
 from .model import TrackModel
 from .result import Result
 from .simulation import (
@@ -166,6 +166,7 @@ class Batch:
         self.ch = _stack([s.ch for s in self.steppers], Channels)
         self.cur = np.arange(len(self.steppers))  #: the cases in the stacked arrays, by column
         self._share_cache()
+        self._cand_store = CandidateStore()  #: the blocks' channel data, reused
         for b, s in enumerate(self.steppers):  # the steppers see (and update) the batch's arrays
             s.st = K.case_state.py_func(st, b)
             s.ch = Channels(*(f[b] for f in self.ch))
@@ -253,7 +254,7 @@ class Batch:
         their wheel positions (the cases share the model, so only the positions differ)."""
         m0 = self.models[0]
         x = np.stack([self.models[c].wheel_positions(steps * m0.dt).reshape(len(steps), -1) for c in cur])
-        flat = candidates_at(m0, x.reshape(-1, x.shape[-1]))
+        flat = candidates_at(m0, x.reshape(-1, x.shape[-1]), self._cand_store)
         return Candidates(*(f.reshape(len(cur), len(steps), *f.shape[1:]) for f in flat))
 
     def _compact(self, cur: np.ndarray, keep: np.ndarray) -> np.ndarray:

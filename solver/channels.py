@@ -19,6 +19,7 @@ the choice each step.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -76,26 +77,53 @@ def empty_channels(n_slots: int, width: int) -> Channels:
                     *z[:8], np.full(n_slots, np.nan))
 
 
-def candidates(model: object, steps: np.ndarray) -> Candidates:
+class CandidateStore:
+    """Storage that :func:`candidates_at` reuses from block to block: each block overwrites the
+    last one's arrays. Fresh arrays of a block's size (megabytes) would be faulted in page by
+    page on every block, which cost about half as much again as filling them."""
+
+    def __init__(self) -> None:
+        self._flat: dict[str, np.ndarray] = {}
+
+    def take(self, name: str, shape: tuple[int, ...], dtype: type) -> np.ndarray:
+        """A C-contiguous array of ``shape`` (contents undefined), reusing the one last taken
+        under ``name`` if it is large enough."""
+        need = math.prod(shape)
+        a = self._flat.get(name)
+        if a is None or a.size < need or a.dtype != dtype:
+            a = self._flat[name] = np.empty(need, dtype=dtype)
+        return a[:need].reshape(shape)
+
+
+def candidates(model: object, steps: np.ndarray, store: CandidateStore | None = None) -> Candidates:
     """Channel data of every wheel and rail at the given steps (vectorised over steps and wheels)."""
-    return candidates_at(model, model.wheel_positions(np.asarray(steps) * model.dt).reshape(len(steps), -1))
+    x = model.wheel_positions(np.asarray(steps) * model.dt).reshape(len(steps), -1)
+    return candidates_at(model, x, store)
 
 
-def candidates_at(model: object, x: np.ndarray) -> Candidates:
-    """Channel data of wheels at positions ``x`` (K, n_wheels)."""
+def candidates_at(model: object, x: np.ndarray, store: CandidateStore | None = None) -> Candidates:
+    """Channel data of wheels at positions ``x`` (K, n_wheels), in ``store``'s arrays if given
+    (they hold the previous block's data until this call)."""
     m = model
     sc = m.base
     x = np.ascontiguousarray(x, dtype=float)
     kk, nw = x.shape
     nr, width = len(m.rails), m.width
     shape = (kk, nw, nr)
-    valid = np.ones(shape, dtype=np.bool_)
-    dist = np.full(shape, np.inf)
-    coef = np.full(shape, float(sc.contact.stiffness))
-    alpha = np.full(shape, 1.5)
-    hr = HatRows(np.full(shape, -1, dtype=np.int64), np.zeros((*shape, width)), np.zeros((*shape, width)),
-                 *(np.zeros(shape) for _ in range(4)))
-    off = np.zeros(shape)
+    take = (store if store is not None else CandidateStore()).take
+    valid = take("valid", shape, np.bool_)
+    valid.fill(True)
+    dist = take("dist", shape, np.float64)
+    dist.fill(np.inf)
+    coef = take("coef", shape, np.float64)
+    coef.fill(float(sc.contact.stiffness))
+    alpha = take("alpha", shape, np.float64)
+    alpha.fill(1.5)
+    hr = HatRows(take("seg", shape, np.int64), take("n_local", (*shape, width), np.float64),
+                 take("q_local", (*shape, width), np.float64),
+                 *(take(f, shape, np.float64) for f in ("compliance", "x_c", "start", "length")))
+    off = take("offset", shape, np.float64)
+    off.fill(0.0)
     for r, hats in enumerate(m.hats):
         on = np.ones((kk, nw), dtype=bool)
         if m.edges:
@@ -110,8 +138,6 @@ def candidates_at(model: object, x: np.ndarray) -> Candidates:
             delta_ref = (m.static_wheel_load / sc.contact.stiffness) ** (2.0 / 3.0)
             coef[:, :, r] = kap * sc.contact.stiffness * delta_ref[None, :] ** (1.5 - alp)
             on = s >= 0
-        if not on.any():
-            continue
         hats.fill(x, on, r, int(m.segment_first[r]), hr)
         off[on, r] = m.surface_offset(x[on], r) - m.wheel_flat_depth(x)[on]
     flat = (kk, nw * nr)

@@ -191,7 +191,8 @@ class HatRows(NamedTuple):
 def hat_fill(hd, x, on, rail, seg_first, out, w, part):
     """:func:`hat_load` of the wheels at x (K, n_wheels) that are over rail ``rail`` (``on``)
     into their rows of ``out`` (:class:`HatRows`; ``seg_first``: the rail's first global
-    segment), in place; the other rows are left as they are. ``w``, ``part``: scratch."""
+    segment), in place; the rows of the other wheels are cleared (segment -1, zeros), so that
+    ``out`` may hold a previous block's data. ``w``, ``part``: scratch."""
     for k in range(x.shape[0]):
         for i in range(x.shape[1]):
             if on[k, i]:
@@ -201,6 +202,15 @@ def hat_fill(hd, x, on, rail, seg_first, out, w, part):
                 out.x_c[k, i, rail] = xc
                 out.start[k, i, rail] = hd.seg_lo[j]
                 out.length[k, i, rail] = hd.seg_hi[j] - hd.seg_lo[j]
+            else:
+                for d in range(out.n_local.shape[3]):
+                    out.n_local[k, i, rail, d] = 0.0
+                    out.q_local[k, i, rail, d] = 0.0
+                out.seg[k, i, rail] = -1
+                out.compliance[k, i, rail] = 0.0
+                out.x_c[k, i, rail] = 0.0
+                out.start[k, i, rail] = 0.0
+                out.length[k, i, rail] = 0.0
 
 
 class HatBuilder:

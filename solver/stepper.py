@@ -27,6 +27,7 @@ from .channels import (
     MODE_NAMES,
     NORMAL,
     Candidates,
+    CandidateStore,
     Channels,
     candidates,
     candidates_at,
@@ -182,6 +183,7 @@ class Stepper:
         self.status, self.message = "running", ""
         self.error: Exception | None = None
         self.segment_solves = 0
+        self._cand_store = CandidateStore()  #: the blocks' channel data, reused
         n = m.n_dof
         nb = m.fleet.n_bodies
         self.st = K.State(np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(nw), np.zeros(nw), np.zeros(nw),
@@ -386,7 +388,7 @@ class Stepper:
         while done < n_steps and err is None:
             kk = min(block, n_steps - done)
             steps = np.arange(self.step_index + 1, self.step_index + 1 + kk)
-            cand = candidates(self.model, steps)
+            cand = candidates(self.model, steps, self._cand_store)
             off = 0
             while off < kk:
                 part = Candidates(*(v[off:] for v in cand))
