@@ -643,13 +643,7 @@ def apply_increment(track, ch, act, m, pbar, sol, nh, cache, z, rhs, dy, work):
         for q in range(d):
             coef[q] = half * pbar[a] * ch.t_local[c, q] + beta * ch.q_local[c, q]
         if windows:
-            rows = cache.hi[sl] - lo
-            for q in range(d):
-                cq = coef[q]
-                col = cache.pool[sl, q]
-                ulo = np.uint64(lo)  # unsigned indices: no wraparound test, so the loop vectorises
-                for rr in range(rows):
-                    dy[ulo + np.uint64(rr)] += col[rr] * cq
+            _add_columns(cache.pool[sl], coef, d, np.uint64(lo), cache.hi[sl] - lo, dy)
         else:
             for q in range(d):
                 rhs[track.seg_dofs[seg, q]] += coef[q]
@@ -659,6 +653,28 @@ def apply_increment(track, ch, act, m, pbar, sol, nh, cache, z, rhs, dy, work):
     for r in range(r_lo, r_hi):
         ur = np.uint64(r)
         z[ur] += dy[ur]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _add_columns(cols, coef, d, lo, rows, dy):
+    """dy[lo:lo + rows] += Σ_q coef[q] cols[q, :rows] for the d cached columns of a segment, four
+    columns per pass over dy (one load and store of dy per four columns; unsigned indices, so
+    that the passes vectorise)."""
+    u = np.uint64
+    q = 0
+    while q + 4 <= d:
+        c0, c1, c2, c3 = coef[q], coef[q + 1], coef[q + 2], coef[q + 3]
+        k0, k1, k2, k3 = cols[q], cols[q + 1], cols[q + 2], cols[q + 3]
+        for rr in range(rows):
+            ur = u(rr)
+            dy[lo + ur] += (k0[ur] * c0 + k1[ur] * c1) + (k2[ur] * c2 + k3[ur] * c3)
+        q += 4
+    while q < d:
+        cq, kq = coef[q], cols[q]
+        for rr in range(rows):
+            ur = u(rr)
+            dy[lo + ur] += kq[ur] * cq
+        q += 1
 
 
 @njit(cache=True, error_model="numpy")
