@@ -149,8 +149,9 @@ def _stack(parts: Sequence[tuple], cls: type, axis: int = 0) -> tuple:
 
 class Batch:
     """B cases of one model stepped together by ``kernel.run_steps_batch``: each case has its
-    own :class:`~solver.stepper.Stepper` (start state, cached columns) whose arrays are views of
-    the batch's stacked ones."""
+    own :class:`~solver.stepper.Stepper` (start state, counters) whose state arrays are views of
+    the batch's stacked ones; the cached columns A0⁻¹ E_s are one cache for all the cases, the
+    first stepper's (:meth:`_share_cache`)."""
 
     def __init__(self, scenarios: Sequence[object], model: TrackModel | None = None) -> None:
         self.scenarios = list(scenarios)
@@ -229,9 +230,11 @@ class Batch:
                                                                off, kk - off, step, every, ctl, loop)
                 off += k_done
                 step += k_done
-                if status == MISS:  # the segments every case needs now are kept, and those they need next loaded
-                    need = np.concatenate([cand.seg[:, off].ravel(), self.track.edge_seg])
-                    self._load(int(info), need[need >= 0], cand.seg[:, off : off + Stepper.LOOK_AHEAD].ravel())
+                if status == MISS:  # the running cases' segments are kept, and what they need next loaded
+                    run = ctl.live & (step + 1 <= ctl.last)
+                    need = np.concatenate([cand.seg[run, off].ravel(), self.track.edge_seg])
+                    ahead = cand.seg[run, off : off + Stepper.LOOK_AHEAD].transpose(1, 0, 2)  # by step
+                    self._load(int(info), need[need >= 0], ahead.ravel())
                 elif off < kk:  # every case has stopped
                     break
             done = []

@@ -26,7 +26,7 @@ import numpy as np
 from numba import njit
 
 from .contact import POWER, edge_compression, force
-from .hat import HatRows, hat_slope
+from .hat import HatArrays, hat_slope
 from .step_algebra import local_dot
 
 NONE, NORMAL, EDGE, PLANE = 0, 1, 2, 3
@@ -119,7 +119,7 @@ def candidates_at(model: object, x: np.ndarray, store: CandidateStore | None = N
     coef.fill(float(sc.contact.stiffness))
     alpha = take("alpha", shape, np.float64)
     alpha.fill(1.5)
-    hr = HatRows(take("seg", shape, np.int64), take("n_local", (*shape, width), np.float64),
+    hr = HatArrays(take("seg", shape, np.int64), take("n_local", (*shape, width), np.float64),
                  take("q_local", (*shape, width), np.float64),
                  *(take(f, shape, np.float64) for f in ("compliance", "x_c", "start", "length")))
     off = take("offset", shape, np.float64)

@@ -29,7 +29,7 @@ from numba import njit
 
 from .elements import gauss_legendre
 from .elements.shapes import N_U, hermite_at, shear_integral
-from .mesh import RailMesh
+from .mesh import RailMesh, element_at, segment_at
 
 
 @njit(cache=True, error_model="numpy")
@@ -125,11 +125,9 @@ def hat_load(hd, x, nloc, qloc, w, part):
     ``qloc`` (rows of the basis width); returns (segment, 1/k_hh, x_c). The coupling is the
     integral of w' B, piecewise: 1/x_c left of the wheel, -1/(L0 - x_c) right of it.
     ``w`` ((4, 4)), ``part`` ((3, element DOFs)): scratch."""
-    n_el = hd.node_x.size - 1
-    xx = min(max(x, hd.node_x[0]), hd.node_x[n_el])
-    e = min(max(np.searchsorted(hd.node_x, xx, side="right") - 1, 0), n_el - 1)
+    e, xi = element_at(hd.node_x, x)
     he = hd.node_x[e + 1] - hd.node_x[e]
-    j = min(max(np.searchsorted(hd.seg_lo, x, side="right") - 1, 0), hd.seg_lo.size - 1)
+    j = segment_at(hd.seg_lo, x)
     a = hd.seg_lo[j]
     span = hd.seg_hi[j] - a
     xc = x - a
@@ -137,7 +135,7 @@ def hat_load(hd, x, nloc, qloc, w, part):
         nloc[d] = 0.0
         qloc[d] = 0.0
     k_in = min(max(e - hd.seg_first[j], 0), hd.seg_count[j] - 1)
-    hermite_at(xx - hd.node_x[e], he, w[0], w[1])
+    hermite_at(xi, he, w[0], w[1])
     for d in range(N_U):
         nloc[hd.elem_local[j, k_in, d]] = w[0, d]
     if not (hd.with_hat and xc > hd.on_sleeper * span and span - xc > hd.on_sleeper * span):
@@ -146,7 +144,7 @@ def hat_load(hd, x, nloc, qloc, w, part):
     n_e = hd.seg_count[j]
     kh = min(int(xc // h), n_e - 1)  # the element holding the wheel
     d_right = span - xc
-    wl, wr = 1.0 / xc, -1.0 / d_right
+    wl, wr = hat_slope(0.0, span, xc), hat_slope(span, span, xc)  # w' left and right of the wheel
     # ∫ B over the wheel's element left and right of the wheel; each piece's length is taken from
     # the distance to its own end of the segment, so that qᵀ(ψ = x - a) = GAK L0/2 holds to round-off
     # however close the wheel is to either end
@@ -175,7 +173,7 @@ def hat_block(hd, x, seg, nloc, qloc, cmpl, xc, w, part):
         seg[r], cmpl[r], xc[r] = hat_load(hd, x[r], nloc[r], qloc[r], w, part)
 
 
-class HatRows(NamedTuple):
+class HatArrays(NamedTuple):
     """The channel data :func:`hat_fill` writes: (K, n_wheels, n_rails[, width]) arrays."""
 
     seg: np.ndarray  #: global segment (``TrackModel.segment_bounds``)
@@ -190,7 +188,7 @@ class HatRows(NamedTuple):
 @njit(cache=True, error_model="numpy", _nrt=False)
 def hat_fill(hd, x, on, rail, seg_first, out, w, part):
     """:func:`hat_load` of the wheels at x (K, n_wheels) that are over rail ``rail`` (``on``)
-    into their rows of ``out`` (:class:`HatRows`; ``seg_first``: the rail's first global
+    into their rows of ``out`` (:class:`HatArrays`; ``seg_first``: the rail's first global
     segment), in place; the rows of the other wheels are cleared (segment -1, zeros), so that
     ``out`` may hold a previous block's data. ``w``, ``part``: scratch."""
     for k in range(x.shape[0]):
@@ -248,9 +246,8 @@ class HatBuilder:
                             count.astype(np.int64), seg_h, elem_local, full, *gauss_legendre(el.shear_quadrature_order))
 
     def segment_of(self, x: np.ndarray) -> np.ndarray:
-        """Hat segment of each x (the last segment includes its end)."""
-        sb = self.mesh.segment_bounds
-        return np.clip(np.searchsorted(sb[:, 0], x, side="right") - 1, 0, len(sb) - 1)
+        """Hat segment of each x (the last segment includes its end; ``mesh.segment_at``)."""
+        return np.array([self.mesh.segment_of(v) for v in np.ravel(x)], dtype=np.int64).reshape(np.shape(x))
 
     def block(self, x: np.ndarray) -> HatBlock:
         """N, q and 1/k_hh of wheels at positions ``x`` (any shape, flattened)."""
@@ -262,7 +259,7 @@ class HatBuilder:
         hat_block(self.data, x, seg, nloc, qloc, cmpl, xc, *self.scratch())
         return HatBlock(seg, nloc, qloc, cmpl, xc)
 
-    def fill(self, x: np.ndarray, on: np.ndarray, rail: int, seg_first: int, out: HatRows) -> None:
+    def fill(self, x: np.ndarray, on: np.ndarray, rail: int, seg_first: int, out: HatArrays) -> None:
         """:func:`hat_fill`: the rows of the wheels at x (K, n_wheels) over this rail (``on``)."""
         hat_fill(self.data, x, on, rail, seg_first, out, *self.scratch())
 

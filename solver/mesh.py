@@ -18,6 +18,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from .elements import ELEMENTS, BeamElement
 from .params import Track
@@ -49,15 +50,37 @@ class RailMesh:
         return np.diff(self.node_x)
 
     def locate(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Element index and local coordinate of each x (clipped to the rail)."""
-        x = np.clip(np.asarray(x, dtype=float), self.node_x[0], self.node_x[-1])
-        e = np.clip(np.searchsorted(self.node_x, x, side="right") - 1, 0, self.n_elements - 1)
-        return e, x - self.node_x[e]
+        """Element index and local coordinate of each x (clipped to the rail; :func:`element_at`)."""
+        x = np.ascontiguousarray(np.ravel(np.asarray(x, dtype=float)))
+        e, xi = np.empty(x.size, dtype=np.int64), np.empty(x.size)
+        _locate_many(np.ascontiguousarray(self.node_x), x, e, xi)
+        return e, xi
 
     def segment_of(self, x: float) -> int:
-        """Index of the hat segment [x0, x1) holding x (the last segment includes its end)."""
-        j = int(np.searchsorted(self.segment_bounds[:, 0], x, side="right") - 1)
-        return min(max(j, 0), len(self.segment_bounds) - 1)
+        """Index of the hat segment [x0, x1) holding x (the last segment includes its end;
+        :func:`segment_at`)."""
+        return int(segment_at(np.ascontiguousarray(self.segment_bounds[:, 0]), float(x)))
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def element_at(node_x, x):
+    """(element, local coordinate) of x on the nodes ``node_x``, x clipped to the rail."""
+    n_el = node_x.size - 1
+    xx = min(max(x, node_x[0]), node_x[n_el])
+    e = min(max(np.searchsorted(node_x, xx, side="right") - 1, 0), n_el - 1)
+    return e, xx - node_x[e]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def segment_at(seg_lo, x):
+    """The hat segment holding x, of segments starting at ``seg_lo`` (the last includes its end)."""
+    return min(max(np.searchsorted(seg_lo, x, side="right") - 1, 0), seg_lo.size - 1)
+
+
+@njit(cache=True, error_model="numpy")
+def _locate_many(node_x, x, e, xi):
+    for i in range(x.size):
+        e[i], xi[i] = element_at(node_x, x[i])
 
 
 def _node_positions(

@@ -291,7 +291,9 @@ class Stepper:
         cached = self._slot_seg[self._slot_seg >= 0]
         want = [int(seg)]
         if ahead is not None:
-            extra = np.setdiff1d(np.unique(ahead[ahead >= 0]), np.concatenate([cached, [seg]]))
+            ahead = ahead[ahead >= 0]
+            order = ahead[np.sort(np.unique(ahead, return_index=True)[1])]  # in the order they are met
+            extra = order[~np.isin(order, np.concatenate([cached, [seg]]))]
             room = self.n_cache_slots - np.isin(cached, busy).sum() - 1
             want += [int(x) for x in extra[: max(0, min(room, 63))]]
         bases = [m.segment_dofs[s, : m.segment_size[s]] for s in want]

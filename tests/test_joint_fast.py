@@ -138,3 +138,23 @@ def test_cancel_returns_the_rows_so_far():
     assert res.status == "cancelled"
     assert res.n_rows == 50
     assert res.message == f"cancelled at step 49 of {sc.n_steps}"
+
+
+def test_channel_data_in_reused_storage_equal_fresh_arrays():
+    """The blocks' channel data are written into storage reused from block to block
+    (``channels.CandidateStore``). A block must leave no trace in the next: with the wheel over the
+    upper rail, then over the lower one, then across the gap and back (rows of a rail the wheel has
+    left are cleared), every array equals the one built in fresh storage."""
+    from solver.channels import Candidates, CandidateStore, candidates_at
+
+    m = TrackModel(jointed_table2())
+    xj = m.centre
+    store = CandidateStore()
+    blocks = [np.linspace(xj - 2.0, xj - 0.5, 300), np.linspace(xj + 0.5, xj + 2.0, 200),
+              np.linspace(xj - 0.3, xj + 0.3, 400), np.linspace(xj - 1.0, xj - 0.9, 50)]
+    for xs in blocks:
+        x = xs[:, None]
+        reused, fresh = candidates_at(m, x, store), candidates_at(m, x)
+        for f in Candidates._fields:
+            assert np.array_equal(getattr(reused, f), getattr(fresh, f), equal_nan=True), f
+    assert (fresh.seg >= 0).sum(axis=1).min() >= 1  # every position has a rail under the wheel

@@ -28,8 +28,9 @@ def gauss_legendre(n: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 class BeamElement:
-    """A two-node beam element: ``kind`` (``shapes.TIM7`` / ``shapes.HERMITE``) selects the
-    rotation shape functions; the deflection DOFs are local DOFs 0..3, the rotation DOFs the rest."""
+    """A two-node beam element. A subclass defines ``name``, ``n_dof`` and ``kind``
+    (``shapes.TIM7`` / ``shapes.HERMITE``, which selects the rotation shape functions); the
+    deflection DOFs are local DOFs 0..3, the rotation DOFs the rest."""
 
     name: str
     kind: int
@@ -39,6 +40,12 @@ class BeamElement:
     quadrature_order: int = 5
     #: ... and the shear strain B (degree <= 3: N' is quadratic, phi at most cubic)
     shear_quadrature_order: int = 2
+
+    def __init_subclass__(cls, **kw: object) -> None:
+        super().__init_subclass__(**kw)
+        missing = [a for a in ("name", "kind", "n_dof") if not hasattr(cls, a)]
+        if missing:
+            raise TypeError(f"{cls.__name__} must define {', '.join(missing)}")
 
     @property
     def psi_slice(self) -> slice:
@@ -57,7 +64,7 @@ class BeamElement:
         return shape_values(self.kind, 2, x, h, self.n_dof)[0]
 
     def shear_strain_integral(self, lo: float, hi: float, h: float) -> np.ndarray:
-        """∫_lo^hi B(x) dx (local coordinates, 0 <= lo <= hi <= h), exact for polynomial B."""
+        """∫_lo^hi B(x) dx (local coordinates, 0 <= lo <= hi <= h), exact (B is at most cubic)."""
         gauss = gauss_legendre(self.shear_quadrature_order)
         return shape_values(self.kind, 3, np.array([hi]), h, self.n_dof, lo, gauss)[0][0]
 

@@ -98,7 +98,8 @@ def shape_values(kind: int, part: int, x: np.ndarray, h: float, width: int,
                  lo: float = 0.0, gauss: tuple[np.ndarray, np.ndarray] = (_NO_POINTS, _NO_POINTS)
                  ) -> tuple[np.ndarray, np.ndarray]:
     """Many x at once, each row of shape x.shape + (width,): ``part`` 0 → (N, N'), 1 → (φ, φ'),
-    2 → (B, -), 3 → (∫_lo^x B dx, -) with ``gauss`` the points and weights on [0, 1]."""
+    2 → (B, scratch), 3 → (∫_lo^x B dx, scratch) with ``gauss`` the points and weights on [0, 1]
+    (the second array of parts 2 and 3 holds no result)."""
     x = np.asarray(x, dtype=float)
     flat = np.ascontiguousarray(x.ravel())
     v, dv = np.empty((flat.size, width)), np.empty((flat.size, width))
