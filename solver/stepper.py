@@ -268,6 +268,8 @@ class Stepper:
         at once, and three more)."""
         m = self.model
         n_seg = len(m.segment_bounds)
+        if slots is not None and not (isinstance(slots, (int, np.integer)) and slots >= 1):
+            raise ValueError(f"slots must be an integer >= 1, got {slots!r}")
         if slots is None:
             j0 = np.nonzero(np.isin(np.arange(n_seg), candidates(m, np.array([0])).seg))[0]
             span = int(np.ptp(np.atleast_1d(j0))) if j0.size else 0

@@ -124,3 +124,13 @@ def test_irregularity_adds_to_the_compression():
     a, b = simulate(base), simulate(raised)
     np.testing.assert_allclose(b.wheel_u, a.wheel_u - 1e-3, atol=1e-14)
     np.testing.assert_allclose(b.contact_force, a.contact_force, rtol=1e-10)
+
+
+def test_setup_cache_rejects_a_slot_count_below_one():
+    """The cache of A0⁻¹ columns needs at least one slot; a bad count is refused by name."""
+    s = Stepper(TrackModel(koro_table2()))
+    for bad in (0, -3, 2.5):
+        with pytest.raises(ValueError, match="slots"):
+            s.setup_cache(bad)
+    s.setup_cache(1)
+    assert s.n_cache_slots == 1
