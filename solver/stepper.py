@@ -419,6 +419,8 @@ class Stepper:
             self.status, self.message, self.error = "failed", str(err), err
         elif self.step_index >= self.n_steps:
             self.status = "finished"
+        if self.status != "running":  # no more blocks: the reused channel data are let go
+            self._cand_store = CandidateStore()
         return Chunk(K.Rows(*(v[:n_rows] for v in rows)), xs[:n_rows], err)
 
     def step(self) -> StepState:
