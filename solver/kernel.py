@@ -109,7 +109,7 @@ class SpanCache(NamedTuple):
     """Z_s = A0⁻¹ E_s of some segments on rows [lo, hi) (``Stepper.load_segment``)."""
 
     slot_of: np.ndarray  #: (n_seg,) slot of each segment, -1 if not cached
-    pool: np.ndarray  #: (n_slots, width, rows): column j of a slot's segment on rows lo..hi
+    pool: np.ndarray  #: (n_slots, rows, width): [slot, i, j] is row lo + i of column j of the slot's segment
     lo: np.ndarray
     hi: np.ndarray
 

@@ -230,8 +230,9 @@ def local_dot(track, seg, vec, v):
 @njit(cache=True, error_model="numpy", fastmath={"contract", "reassoc", "nsz"})
 def band_product(kb, v, out):
     """out = -K v for K in band rows, ``kb[r, k] = K[r, r - h + k]`` (half-bandwidth h, zeros
-    outside K): contiguous rows and no index arrays, and each row's sum vectorised (the only
-    function of the step whose summation order is the compiler's)."""
+    outside K): contiguous rows and no index arrays, and each row's sum vectorised (with
+    :func:`gram` and :func:`window_update`, the functions of the step whose summation order is the
+    compiler's: each is compiled once, so a single run and a batch sum in the same order)."""
     n, width = kb.shape
     h = (width - 1) // 2
     u = np.uint64
@@ -432,11 +433,13 @@ def advance_state(track, y, w, y_prev, z, live, probe):
     return bad
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy", fastmath={"contract", "reassoc", "nsz"})
 def gram(track, ch, act, m, cache, tt, tq, qq):
     """tt = Tᵀ A0⁻¹ T, tq[a, b] = T_aᵀ A0⁻¹ q_b, qq = qᵀ A0⁻¹ q of the active channels, through
     the cached columns of each channel's segment. Channels whose windows do not meet have exact
-    zeros; returns the bandwidth, the largest |a - b| of a pair that meets."""
+    zeros; returns the bandwidth, the largest |a - b| of a pair that meets. Not inlined, so that
+    its own fastmath flags let the compiler vectorise the sums over a row of the cached columns
+    (contiguous: the cache holds them by rows): 1.8x faster with 16 wheels."""
     bw = 0
     for b in range(m):
         cb = act[b]
@@ -461,9 +464,10 @@ def gram(track, ch, act, m, cache, tt, tq, qq):
                     xt = 0.0
                     xq = 0.0
                     for j in range(track.seg_size[sb]):
-                        zz = cache.pool[sl, j, rr]
-                        xt += zz * ch.t_local[cb, j]
-                        xq += zz * ch.q_local[cb, j]
+                        uj = np.uint64(j)
+                        zz = cache.pool[sl, rr, uj]
+                        xt += zz * ch.t_local[cb, uj]
+                        xq += zz * ch.q_local[cb, uj]
                     t_t += ch.t_local[ca, i] * xt
                     t_q += ch.t_local[ca, i] * xq
                     q_t += ch.q_local[ca, i] * xt
@@ -643,7 +647,7 @@ def apply_increment(track, ch, act, m, pbar, sol, nh, cache, z, rhs, dy, work):
         for q in range(d):
             coef[q] = half * pbar[a] * ch.t_local[c, q] + beta * ch.q_local[c, q]
         if windows:
-            _add_columns(cache.pool[sl], coef, d, np.uint64(lo), cache.hi[sl] - lo, dy)
+            window_update(cache.pool[sl], coef, d, lo, cache.hi[sl] - lo, dy)
         else:
             for q in range(d):
                 rhs[track.seg_dofs[seg, q]] += coef[q]
@@ -655,26 +659,18 @@ def apply_increment(track, ch, act, m, pbar, sol, nh, cache, z, rhs, dy, work):
         z[ur] += dy[ur]
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def _add_columns(cols, coef, d, lo, rows, dy):
-    """dy[lo:lo + rows] += Σ_q coef[q] cols[q, :rows] for the d cached columns of a segment, four
-    columns per pass over dy (one load and store of dy per four columns; unsigned indices, so
-    that the passes vectorise)."""
+@njit(cache=True, error_model="numpy", fastmath={"contract", "reassoc", "nsz"})
+def window_update(cols, coef, d, lo, rows, dy):
+    """dy[lo + i] += Σ_q cols[i, q] coef[q] for the rows i < ``rows`` of a segment's cached columns
+    (stored by rows, so each row's sum is one contiguous dot product, vectorised)."""
     u = np.uint64
-    q = 0
-    while q + 4 <= d:
-        c0, c1, c2, c3 = coef[q], coef[q + 1], coef[q + 2], coef[q + 3]
-        k0, k1, k2, k3 = cols[q], cols[q + 1], cols[q + 2], cols[q + 3]
-        for rr in range(rows):
-            ur = u(rr)
-            dy[lo + ur] += (k0[ur] * c0 + k1[ur] * c1) + (k2[ur] * c2 + k3[ur] * c3)
-        q += 4
-    while q < d:
-        cq, kq = coef[q], cols[q]
-        for rr in range(rows):
-            ur = u(rr)
-            dy[lo + ur] += kq[ur] * cq
-        q += 1
+    ulo = u(lo)
+    for i in range(rows):
+        ui = u(i)
+        s = 0.0
+        for q in range(d):
+            s += cols[ui, u(q)] * coef[u(q)]
+        dy[ulo + ui] += s
 
 
 @njit(cache=True, error_model="numpy")

@@ -279,7 +279,7 @@ class Stepper:
         self._slot_seg = np.full(self.n_cache_slots, -1, dtype=np.int64)
         self._tick = 0
         slots = self.n_cache_slots
-        self.cache = K.SpanCache(np.full(n_seg, -1, dtype=np.int64), np.zeros((slots, m.width, 1)),
+        self.cache = K.SpanCache(np.full(n_seg, -1, dtype=np.int64), np.zeros((slots, 1, m.width)),
                                  np.zeros(slots, dtype=np.int64), np.zeros(slots, dtype=np.int64))
 
     #: on a miss, the segments the channels will need within this many steps are loaded with it
@@ -328,13 +328,13 @@ class Stepper:
                        key=lambda s: self._age[s])
             cache.slot_of[self._slot_seg[slot]] = -1
         pool = cache.pool
-        if hi - lo > pool.shape[2]:
-            grown = np.zeros((self.n_cache_slots, m.width, min(n, max(hi - lo, int(1.25 * pool.shape[2])))))
-            grown[:, :, : pool.shape[2]] = pool
+        if hi - lo > pool.shape[1]:
+            grown = np.zeros((self.n_cache_slots, min(n, max(hi - lo, int(1.25 * pool.shape[1]))), m.width))
+            grown[:, : pool.shape[1]] = pool
             pool = grown
             self.cache = cache = cache._replace(pool=pool)
-        pool[slot, : len(basis), : hi - lo] = z[lo:hi].T
-        pool[slot, len(basis):, : hi - lo] = 0.0
+        pool[slot, : hi - lo, : len(basis)] = z[lo:hi]
+        pool[slot, : hi - lo, len(basis):] = 0.0
         cache.lo[slot], cache.hi[slot] = lo, hi
         self._slot_seg[slot] = seg
         cache.slot_of[seg] = slot

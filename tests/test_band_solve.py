@@ -129,7 +129,7 @@ def test_the_loops_callees_compile_without_reference_counting() -> None:
     ran first. Each non-inlined callee must compile and run that way."""
     from numba import njit
 
-    from solver.step_algebra import band_product, small_solve
+    from solver.step_algebra import band_product, small_solve, window_update
     from solver.stepper import band_rows
 
     n, b = 30, 3
@@ -147,3 +147,48 @@ def test_the_loops_callees_compile_without_reference_counting() -> None:
     rhs = np.array([[1.0], [2.0]])
     assert njit(_nrt=False, error_model="numpy")(small_solve.py_func)(m.copy(), rhs, 2, 1)
     assert np.allclose(rhs[:, 0], np.linalg.solve(m, [1.0, 2.0]))
+    cols = np.random.default_rng(3).standard_normal((6, 4))  # a segment's columns, by rows
+    coef, dy = np.array([1.0, -2.0, 0.5, 3.0]), np.zeros(9)
+    njit(_nrt=False, error_model="numpy")(window_update.py_func)(cols, coef, 3, 2, 5, dy)
+    expect = np.zeros(9)
+    expect[2:7] = cols[:5, :3] @ coef[:3]
+    assert np.allclose(dy, expect, rtol=0, atol=1e-14)
+
+
+def test_gram_from_the_cached_columns_equals_a_direct_solve() -> None:
+    """``gram`` (compiled with its own fastmath flags, and again without reference counting as the
+    loops call it) gives Tᵀ A0⁻¹ T, Tᵀ A0⁻¹ q and qᵀ A0⁻¹ q of four wheels from the cached windows of
+    A0⁻¹ E_s. The oracle is a direct sparse solve with A0 = M + Δt²/4 K + Δt/2 C of the model."""
+    import dataclasses
+
+    import scipy.sparse.linalg as spla
+    from numba import njit
+
+    from solver import koro_table2
+    from solver.model import TrackModel
+    from solver.step_algebra import gram
+    from solver.stepper import Stepper
+
+    base = koro_table2()
+    x0 = base.wheels.positions[0]
+    sc = base.replace(wheels=dataclasses.replace(base.wheels, positions=tuple(x0 + 0.9 * i for i in range(4))),
+                    run=dataclasses.replace(base.run, duration=100 * base.discretisation.dt, end_position=None))
+    model = TrackModel(sc)
+    s = Stepper(model)
+    s.advance(40)
+    ch, tr = s.ch, s.track
+    act = np.nonzero(ch.active)[0].astype(np.int64)
+    m, nc, n = act.size, ch.active.size, model.n_dof
+    dt = model.dt
+    a0 = (model.mass + (dt * dt / 4) * model.stiffness + (dt / 2) * model.damping).tocsc()
+    t_full, q_full = np.zeros((n, m)), np.zeros((n, m))
+    for k, c in enumerate(act):
+        d = tr.seg_size[ch.seg[c]]
+        t_full[tr.seg_dofs[ch.seg[c], :d], k] = ch.t_local[c, :d]
+        q_full[tr.seg_dofs[ch.seg[c], :d], k] = ch.q_local[c, :d]
+    z_t, z_q = spla.spsolve(a0, t_full), spla.spsolve(a0, q_full)
+    for f in (gram, njit(_nrt=False, error_model="numpy", fastmath={"contract", "reassoc", "nsz"})(gram.py_func)):
+        tt, tq, qq = (np.zeros((nc, nc)) for _ in range(3))
+        f(tr, ch, act, m, s.cache, tt, tq, qq)
+        for got, want in ((tt, t_full.T @ z_t), (tq, t_full.T @ z_q), (qq, q_full.T @ z_q)):
+            np.testing.assert_allclose(got[:m, :m], want, rtol=0, atol=1e-12 * np.abs(want).max())
