@@ -8,7 +8,7 @@ the paper's Table 2 track, jointed (:func:`solver.joint.jointed_table2`) or cont
 (:func:`solver.koro_table2`), every case cut to the same number of steps), all in the same run:
 
 * ``per_case_us`` — :func:`solver.batch.run_batch` on the N cases (which steps at most
-  ``solver.batch.BATCH_CASES`` = 16 of them together, so 64 cases are four batches), µs per step per case:
+  ``solver.batch.BATCH_CASES`` = 32 of them together, so 64 cases are two batches), µs per step per case:
   (T(s) − T(1)) / (N (s − 1)) for s = ``steps``, T(1) the same batch cut to one step, so that the
   batch's setup (assembly, factorisation, the static start) drops out as it does from ``bench.py``'s
   stepping times; the cases record only their first and last rows (``output_every`` = the step

@@ -38,10 +38,11 @@ from .stepper import Chunk, Stepper, kernel_error
 
 #: what may differ between the cases of one batch
 FREE_FIELDS = ("wheels.speed", "run.duration", "run.end_position", "name")
-#: cases stepped together at most (more run as further batches on the same model): the per-case
-#: cost measured by benchmarks/bench_batch.py is lowest near 16 on tracks of 300–1400 DOFs; at 64
-#: the (n, B) arrays no longer stay in the caches and a case costs 3–15 % more
-BATCH_CASES = 16
+#: cases stepped together at most (more run as further batches on the same model): with the
+#: cases sharing one cache of columns, the per-case cost measured by benchmarks/bench_batch.py (64
+#: cases) is lowest near 32 on tracks of 359 and 1421 DOFs: 0.64 / 0.86-0.91 floors, against
+#: 0.73 / 0.95-0.97 with 16 and 0.68 / 0.90 with 64 (the (n, B) arrays leave the caches)
+BATCH_CASES = 32
 
 
 def _same(a: object, b: object, path: str = "") -> bool:
