@@ -124,6 +124,7 @@ def candidates_at(model: object, x: np.ndarray, store: CandidateStore | None = N
                  *(take(f, shape, np.float64) for f in ("compliance", "x_c", "start", "length")))
     off = take("offset", shape, np.float64)
     off.fill(0.0)
+    flat_depth = m.wheel_flat_depth(x)  # (the same on every rail)
     for r, hats in enumerate(m.hats):
         on = np.ones((kk, nw), dtype=bool)
         if m.edges:
@@ -139,7 +140,7 @@ def candidates_at(model: object, x: np.ndarray, store: CandidateStore | None = N
             coef[:, :, r] = kap * sc.contact.stiffness * delta_ref[None, :] ** (1.5 - alp)
             on = s >= 0
         hats.fill(x, on, r, int(m.segment_first[r]), hr)
-        off[on, r] = m.surface_offset(x[on], r) - m.wheel_flat_depth(x)[on]
+        off[on, r] = m.surface_offset(x[on], r) - flat_depth[on]
     flat = (kk, nw * nr)
     return Candidates(x, *(v.reshape(flat) for v in (valid, dist, coef, alpha, hr.seg)),
                       hr.n_local.reshape(*flat, width), hr.q_local.reshape(*flat, width),

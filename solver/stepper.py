@@ -268,7 +268,8 @@ class Stepper:
         at once, and three more)."""
         m = self.model
         n_seg = len(m.segment_bounds)
-        if slots is not None and not (isinstance(slots, (int, np.integer)) and slots >= 1):
+        whole = isinstance(slots, (int, np.integer)) and not isinstance(slots, bool)
+        if slots is not None and not (whole and slots >= 1):
             raise ValueError(f"slots must be an integer >= 1, got {slots!r}")
         if slots is None:
             j0 = np.nonzero(np.isin(np.arange(n_seg), candidates(m, np.array([0])).seg))[0]
