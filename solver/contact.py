@@ -44,6 +44,9 @@ def force(kind, c, alpha, d):
     """P(δ)."""
     if kind == LINEAR:
         return c * d
+    if alpha == 1.5:  # Hertz: one square root instead of a power (several times cheaper)
+        dp = max(d, 0.0)
+        return c * dp * math.sqrt(dp)
     return c * max(d, 0.0) ** alpha
 
 
@@ -54,6 +57,8 @@ def force_slope(kind, c, alpha, d):
         return c
     if d <= 0.0:
         return 0.0
+    if alpha == 1.5:
+        return 1.5 * c * math.sqrt(d)
     return c * alpha * d ** (alpha - 1.0)
 
 

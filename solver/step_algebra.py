@@ -44,6 +44,9 @@ NEWTON_MAX_ITER = 60
 #: state values below this magnitude are flushed to zero: far from the wheels on a long track the
 #: solution decays into subnormal numbers, whose arithmetic is ~100x slower on x86
 TINY = 1e-250
+#: A0⁻¹ columns are kept on the rows where some entry exceeds this fraction of the column's peak
+#: (``SpanCache``), and a local solve (:func:`band_solve_local`) stops where its response does
+WINDOW_TOL = 2.0**-60
 _EPS = float(np.finfo(np.float64).eps)
 
 
@@ -93,6 +96,8 @@ class BandFactor(NamedTuple):
     up_ptr: np.ndarray
     up_val: np.ndarray
     dinv: np.ndarray  #: 1 / diag(U)
+    reach_lo: np.ndarray  #: min of f_k over k >= j: the first unknown that rows j, j + 1, ... of Uᵀ read
+    reach_hi: np.ndarray  #: max of l_k over k <= i: the last unknown that rows i, i - 1, ... of U read
 
 
 def band_factor(cb: np.ndarray) -> BandFactor:
@@ -122,7 +127,9 @@ def band_factor(cb: np.ndarray) -> BandFactor:
     lo_val, up_val = np.zeros(lo_ptr[-1]), np.zeros(up_ptr[-1])
     lo_val[lo_ptr[c] + r - first[c]] = v * dinv[c]
     up_val[up_ptr[r] + c - r - 1] = v * dinv[r]
-    return BandFactor(lo_ptr, lo_val, up_ptr, up_val, dinv)
+    reach_lo = np.minimum.accumulate(first[::-1])[::-1].astype(np.int64)
+    reach_hi = np.maximum.accumulate(last).astype(np.int64)
+    return BandFactor(lo_ptr, lo_val, up_ptr, up_val, dinv, reach_lo, reach_hi)
 
 
 @njit(cache=True, error_model="numpy", fastmath={"contract"})
@@ -130,21 +137,52 @@ def band_solve(f, r, out):
     """Solve UᵀU x = r with A0's :class:`BandFactor` ``f`` (``out`` may be ``r``).
 
     Each unknown is its pivot-scaled right-hand side minus one dot product over its row's
-    envelope. The two latest unknowns stay in registers, so the substitution's chain is one
-    multiply-add per row, and the indices are unsigned (no wraparound test): about 2.5× faster
-    than LAPACK's dpbtrs at bandwidth 8.
+    envelope (:func:`forward_rows`, :func:`backward_rows`): about 2.5× faster than LAPACK's
+    dpbtrs at bandwidth 8.
     """
     n = r.size
-    u = np.uint64
-    lp, lv, upp, uv, dinv = f.lo_ptr, f.lo_val, f.up_ptr, f.up_val, f.dinv
     for j in range(min(2, n)):  # Uᵀ g = r
-        x = r[j] * dinv[j]
-        for t in range(j):
-            x -= lv[lp[j] + t] * out[t]
-        out[j] = flush(x)
-    p1 = out[1] if n > 1 else 0.0  # the latest two unknowns (unflushed: they differ only below TINY)
-    p2 = out[0]
-    for j in range(2, n):
+        _forward_row(f, r, out, j)
+    forward_rows(f, r, out, 2, n, 0.0)
+    for i in range(n - 1, max(n - 3, -1), -1):  # U x = g
+        _backward_row(f, out, i)
+    backward_rows(f, out, n - 2, 0, 0.0)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _forward_row(f, r, out, j):
+    """Row j of Uᵀ g = r by a plain loop (the first two rows, whose envelope is shorter)."""
+    x = r[j] * f.dinv[j]
+    p0 = f.lo_ptr[j]
+    base = j - (f.lo_ptr[j + 1] - p0)
+    for t in range(j - base):
+        x -= f.lo_val[p0 + t] * out[base + t]
+    out[j] = flush(x)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _backward_row(f, out, i):
+    """Row i of U x = g by a plain loop (the last two rows)."""
+    n = out.size
+    x = out[i] * f.dinv[i]
+    p0 = f.up_ptr[i]
+    for t in range(min(f.up_ptr[i + 1] - p0, n - 1 - i)):
+        x -= f.up_val[p0 + t] * out[i + 1 + t]
+    out[i] = flush(x)
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
+def forward_rows(f, r, out, j0, j1, thr):
+    """Rows j0 <= j < j1 (j0 >= 2) of Uᵀ g = r, with g's earlier rows in ``out``; returns the
+    largest |g_j| of these rows and the last row with |g_j| > ``thr`` (j0 - 1 if none). The two
+    latest unknowns stay in registers, so the chain is one multiply-add per row, and the indices
+    are unsigned (no wraparound test)."""
+    u = np.uint64
+    lp, lv, dinv = f.lo_ptr, f.lo_val, f.dinv
+    p1 = out[j0 - 1]  # the latest two unknowns (unflushed: they differ only below TINY)
+    p2 = out[j0 - 2]
+    big, seen = 0.0, j0 - 1
+    for j in range(j0, j1):
         uj = u(j)
         p0, pe = u(lp[uj]), u(lp[uj + u(1)])
         base = uj - (pe - p0)  # the row's first column
@@ -155,14 +193,22 @@ def band_solve(f, r, out):
         x = s - lv[pe - u(1)] * p1
         out[uj] = flush(x)
         p2, p1 = p1, x
-    for i in range(n - 1, max(n - 3, -1), -1):  # U x = g
-        x = out[i] * dinv[i]
-        for t in range(n - 1 - i):
-            x -= uv[upp[i] + t] * out[i + 1 + t]
-        out[i] = flush(x)
-    p1 = out[n - 2] if n > 1 else 0.0
-    p2 = out[n - 1]
-    for i in range(n - 3, -1, -1):
+        big = max(big, abs(x))
+        seen = j if abs(x) > thr else seen
+    return big, seen
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
+def backward_rows(f, out, i1, i0, thr):
+    """Rows i1 > i >= i0 (descending; i1 <= n - 2) of U x = g in place, with x's later rows in
+    ``out``; returns the largest |x_i| of these rows and the last (lowest) row with |x_i| > ``thr``
+    (i1 if none); registers as in :func:`forward_rows`."""
+    u = np.uint64
+    upp, uv, dinv = f.up_ptr, f.up_val, f.dinv
+    p1 = out[i1]
+    p2 = out[i1 + 1]
+    big, seen = 0.0, i1
+    for i in range(i1 - 1, i0 - 1, -1):
         ui = u(i)
         p0, pe = u(upp[ui]), u(upp[ui + u(1)])
         s = out[ui] * dinv[ui]
@@ -173,6 +219,72 @@ def band_solve(f, r, out):
         x = s - uv[p0] * p1
         out[ui] = flush(x)
         p2, p1 = p1, x
+        big = max(big, abs(x))
+        seen = i if abs(x) > thr else seen
+    return big, seen
+
+
+#: rows per block of :func:`band_solve_local` between its tests for the end of the response
+LOCAL_BLOCK = 16
+
+
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
+def band_solve_local(f, r, out, first, last, tol):
+    """x = A0⁻¹ r for a load r on rows [first, last], on the rows where x is not negligible.
+
+    Returns (lo, hi): ``out[lo:hi]`` holds x, and every entry outside is below ``tol`` times
+    the largest (the criterion of the cached columns' windows, ``WINDOW_TOL``). The other rows
+    of ``r`` are scratch: those read are set to zero. g = U⁻ᵀ r vanishes above ``first``; below
+    ``last`` it decays, and the forward sweep stops once every row a later row reads
+    (``f.reach_lo``) is below ``tol`` times g's peak. The backward sweep starts there and stops
+    the same way above ``first`` (``f.reach_hi``). The cost is that of the rows between the loads
+    plus twice the decay length, whatever the length of the track.
+    """
+    n = r.size
+    if first < 2 or n < 4 * LOCAL_BLOCK:
+        for j in range(first):
+            r[j] = 0.0
+        for j in range(last + 1, n):
+            r[j] = 0.0
+        band_solve(f, r, out)
+        return 0, n
+    for j in range(f.reach_lo[first], first):
+        out[j] = 0.0
+    big = 0.0
+    run = first  # rows run <= k < j are all negligible
+    j = first
+    while j < n:
+        j1 = min(n, j + LOCAL_BLOCK)
+        for k in range(max(j, last + 1), j1):
+            r[k] = 0.0
+        top, seen = forward_rows(f, r, out, j, j1, tol * big)
+        big = max(big, top)
+        run = max(run, seen + 1)
+        j = j1
+        if j > last and j < n and run <= f.reach_lo[j]:
+            break
+    hi = j
+    if hi >= n - 2:
+        for i in range(n - 1, n - 3, -1):
+            _backward_row(f, out, i)
+        i = n - 2
+    else:
+        for k in range(hi, f.reach_hi[hi - 1] + 1):
+            out[k] = 0.0
+        i = hi
+    big = 0.0
+    run = i - 1  # rows i <= k <= run are all negligible
+    while i > 0:
+        i0 = max(0, i - LOCAL_BLOCK)
+        for k in range(i0, min(i, f.reach_lo[first])):  # g = 0 above the first loaded row
+            out[k] = 0.0
+        top, seen = backward_rows(f, out, i, i0, tol * big)
+        big = max(big, top)
+        run = min(run, seen - 1)
+        i = i0
+        if i <= first and i > 0 and run >= f.reach_hi[i - 1]:
+            break
+    return i, hi
 
 
 @njit(cache=True, error_model="numpy")
@@ -617,20 +729,26 @@ def _residual(track, ch, act, m, d, old, s, r0, g, pbar, dpbar, dh):
 @njit(cache=True, error_model="numpy", inline="always")
 def apply_increment(track, ch, act, m, pbar, sol, nh, cache, z, rhs, dy, work):
     """z += A0⁻¹ Σ_c (Δt²/2 P̄_c T_c + β_c q_c), β the hat amplitudes' Woodbury terms: through the
-    cached columns, or one more banded solve when the windows are long."""
+    cached columns, or, when the windows are long, one more banded solve on the rows the loads
+    reach (:func:`band_solve_local`)."""
     half = 0.5 * track.dt * track.dt
     n = z.size
     cost = 0
-    for a in range(m):
-        sl = cache.slot_of[ch.seg[act[a]]]
-        cost += (cache.hi[sl] - cache.lo[sl]) * track.seg_size[ch.seg[act[a]]]
-    windows = cost <= 4 * (track.factor.lo_val.size + n)  # (measured: about where a band solve costs as much)
     r_lo, r_hi = n, 0  # the windows' union, accumulated in dy (contiguous) and added to z once
+    first, last = n, 0  # the loaded rows
     for a in range(m):
-        sl = cache.slot_of[ch.seg[act[a]]]
+        seg = ch.seg[act[a]]
+        sl = cache.slot_of[seg]
+        cost += (cache.hi[sl] - cache.lo[sl]) * track.seg_size[seg]
         r_lo, r_hi = min(r_lo, cache.lo[sl]), max(r_hi, cache.hi[sl])
+        first, last = min(first, track.seg_dofs[seg, 0]), max(last, track.seg_dofs[seg, track.seg_size[seg] - 1])
+    # the local solve's forward sweep runs from the first loaded row to about the windows' end, its
+    # backward sweep over about their union; the windows cost about 0.8 cycles per entry, a sweep
+    # about 2 per row and entry of the factor's row (measured: the windows cost less for one or two
+    # wheels on the 101 x 3 track, more for any wheel on the 501 x 8 one, with its wider segments)
+    windows = cost * n <= 5 * (2 * r_hi - first - r_lo) * (track.factor.lo_val.size + n) // 2
     acc = dy if windows else rhs
-    for r in range(r_lo if windows else 0, r_hi if windows else n):
+    for r in range(r_lo if windows else first, r_hi if windows else last + 1):
         acc[r] = 0.0
     for a in range(m):
         c = act[a]
@@ -652,8 +770,7 @@ def apply_increment(track, ch, act, m, pbar, sol, nh, cache, z, rhs, dy, work):
             for q in range(d):
                 rhs[track.seg_dofs[seg, q]] += coef[q]
     if not windows:
-        band_solve(track.factor, rhs, dy)
-        r_lo, r_hi = 0, n
+        r_lo, r_hi = band_solve_local(track.factor, rhs, dy, first, last, WINDOW_TOL)
     for r in range(r_lo, r_hi):
         ur = np.uint64(r)
         z[ur] += dy[ur]

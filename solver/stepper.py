@@ -48,6 +48,7 @@ from .step_algebra import (
     NONFINITE,
     OK,
     TINY,
+    WINDOW_TOL,
     ContactSolveError,
     band_factor,
     band_solve_many,
@@ -163,7 +164,7 @@ class Stepper:
     """Advances a :class:`TrackModel` (module docstring for the contract)."""
 
     #: A0⁻¹ columns are kept on the rows where some entry exceeds this fraction of the column's peak
-    WINDOW_TOL = 2.0**-60
+    WINDOW_TOL = WINDOW_TOL
     #: bound on the recorded states of one call [float64 values]
     BUFFER_VALUES = 2_000_000
     #: bound on the precomputed channel data of one call [float64 values]

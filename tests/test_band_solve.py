@@ -192,3 +192,41 @@ def test_gram_from_the_cached_columns_equals_a_direct_solve() -> None:
         f(tr, ch, act, m, s.cache, tt, tq, qq)
         for got, want in ((tt, t_full.T @ z_t), (tq, t_full.T @ z_q), (qq, q_full.T @ z_q)):
             np.testing.assert_allclose(got[:m, :m], want, rtol=0, atol=1e-12 * np.abs(want).max())
+
+
+@pytest.mark.parametrize("where", ["middle", "start", "end"])
+def test_local_solve_equals_dense_solve_where_it_is_not_negligible(where: str) -> None:
+    """``band_solve_local`` for a load on a few rows of a long matrix (the other rows of its
+    right-hand side garbage, as scratch): the rows it returns equal a
+    dense solve to round-off, every row it leaves out is below WINDOW_TOL of the peak, and it covers
+    far fewer rows than the matrix has. Two long couplings (a joint bar's) sit beyond each end of the
+    load, where the response has almost decayed: the sweeps must not stop before the rows they reach."""
+    from numba import njit
+
+    from solver.step_algebra import WINDOW_TOL, band_solve_local
+
+    n, b, far = 1200, 2, 150
+    a = spd_band(n, b, seed=11) + 40.0 * np.eye(n)  # decays to WINDOW_TOL within about 15 rows
+    first, last = {"middle": (420, 470), "start": (2, 30), "end": (n - 40, n - 3)}[where]
+    for i, j in [(first - 6 - far, first - 6), (last + 6, last + 6 + far)]:
+        if 0 <= i and j < n:
+            a[i, j] = a[j, i] = 0.9
+            a[i, i] += 1.0
+            a[j, j] += 1.0
+    f = factor_rows(a, far)
+    rng = np.random.default_rng(4)
+    load = np.zeros(n)
+    load[first : last + 1] = rng.standard_normal(last + 1 - first)
+    exact = np.linalg.solve(a, load)
+    peak = np.abs(exact).max()
+    no_nrt = njit(_nrt=False, error_model="numpy", fastmath={"contract"})(band_solve_local.py_func)
+    for solve in (band_solve_local, no_nrt):
+        r = np.where(load != 0.0, load, np.nan)  # the rows outside the load are scratch
+        out = np.full(n, np.nan)
+        lo, hi = solve(f, r, out, first, last, WINDOW_TOL)
+        assert lo <= first and hi > last
+        assert np.max(np.abs(out[lo:hi] - exact[lo:hi])) <= 1e-13 * peak
+        outside = np.concatenate([exact[:lo], exact[hi:]])
+        assert outside.size == 0 or np.abs(outside).max() <= 4 * WINDOW_TOL * peak
+        if where == "middle":  # the couplings' far rows are inside; the track's ends are not
+            assert lo <= first - 6 - far and hi > last + 6 + far and hi - lo < n // 2
