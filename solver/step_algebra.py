@@ -287,6 +287,26 @@ def band_solve_local(f, r, out, first, last, tol):
     return i, hi
 
 
+@njit(cache=True, error_model="numpy", fastmath={"contract"})
+def segment_columns(f, basis, tol, r, col, z):
+    """z[:, k] = A0⁻¹ e_basis[k], each by :func:`band_solve_local` on the rows where it is not
+    negligible (``tol``), for a segment's basis (the cached columns, ``SpanCache``). ``z``: (n, d),
+    zero on entry, and left zero outside the returned rows (lo, hi) that some column reaches;
+    ``r`` (zero on entry and on return), ``col``: (n,) scratch. A column costs its window, not
+    the whole track."""
+    n = r.size
+    lo, hi = n, 0
+    for k in range(basis.size):
+        b = basis[k]
+        r[b] = 1.0
+        a, e = band_solve_local(f, r, col, b, b, tol)
+        r[b] = 0.0
+        for i in range(a, e):
+            z[i, k] = col[i]
+        lo, hi = min(lo, a), max(hi, e)
+    return lo, hi
+
+
 @njit(cache=True, error_model="numpy")
 def small_solve(a, b, m, k, p=-1):
     """Solve a[:m, :m] x = b[:m, :k] in place (Gaussian elimination, partial pivoting). False if singular.

@@ -51,8 +51,8 @@ from .step_algebra import (
     WINDOW_TOL,
     ContactSolveError,
     band_factor,
-    band_solve_many,
     local_dot,
+    segment_columns,
     static_displacement,
 )
 
@@ -184,6 +184,7 @@ class Stepper:
         self.status, self.message = "running", ""
         self.error: Exception | None = None
         self.segment_solves = 0
+        self._columns: tuple | None = None
         self._cand_store = CandidateStore()  #: the blocks' channel data, reused
         n = m.n_dof
         nb = m.fleet.n_bodies
@@ -289,8 +290,9 @@ class Stepper:
 
     def load_segment(self, seg: int, busy: np.ndarray, ahead: np.ndarray | None = None) -> None:
         """Solve Z = A0⁻¹ E_s for segment ``seg`` and for the uncached segments of ``ahead`` (as
-        many as the cache holds besides ``busy``, the segments in use), all in one banded solve
-        with many right-hand sides; keep each one's window of rows in a cache slot."""
+        many as the cache holds besides ``busy``, the segments in use), each column by a local
+        solve over its window (``step_algebra.segment_columns``); keep each one's window of rows
+        in a cache slot."""
         m = self.model
         cached = self._slot_seg[self._slot_seg >= 0]
         want = [int(seg)]
@@ -300,26 +302,24 @@ class Stepper:
             extra = order[~np.isin(order, np.concatenate([cached, [seg]]))]
             room = self.n_cache_slots - np.isin(cached, busy).sum() - 1
             want += [int(x) for x in extra[: max(0, min(room, 63))]]
-        bases = [m.segment_dofs[s, : m.segment_size[s]] for s in want]
-        z = np.zeros((m.n_dof, sum(len(x) for x in bases)))
-        j = 0
-        for basis in bases:
-            z[basis, np.arange(j, j + len(basis))] = 1.0
-            j += len(basis)
-        tr = self.track
-        band_solve_many(tr.factor, z)
         keep = np.concatenate([np.asarray(busy).ravel(), want])
-        j = 0
-        for s, basis in zip(want, bases, strict=True):
-            self._store(s, basis, z[:, j : j + len(basis)], keep)
-            j += len(basis)
+        if self._columns is None:  # scratch of the column solves, zero between loads
+            self._columns = (np.zeros(m.n_dof), np.zeros(m.n_dof), np.zeros((m.n_dof, m.width)))
+        r, col, z = self._columns
+        for s in want:
+            basis = m.segment_dofs[s, : m.segment_size[s]]
+            lo, hi = segment_columns(self.track.factor, basis, self.WINDOW_TOL, r, col, z)
+            self._store(s, basis, z[lo:hi, : basis.size], lo, keep)
+            z[lo:hi] = 0.0
         self.segment_solves += len(want)
 
-    def _store(self, seg: int, basis: np.ndarray, z: np.ndarray, busy: np.ndarray) -> None:
+    def _store(self, seg: int, basis: np.ndarray, z: np.ndarray, row0: int, busy: np.ndarray) -> None:
+        """Keep the window of segment ``seg``'s columns ``z`` (rows ``row0``, ``row0 + 1``, ...;
+        zero elsewhere) in a cache slot."""
         m, cache = self.model, self.cache
         n = m.n_dof
         big = np.abs(z).max(axis=0)
-        keep = np.nonzero(np.any(np.abs(z) > self.WINDOW_TOL * big[None, :], axis=1))[0]
+        keep = row0 + np.nonzero(np.any(np.abs(z) > self.WINDOW_TOL * big[None, :], axis=1))[0]
         lo, hi = int(min(keep[0], basis[0])), int(max(keep[-1], basis[-1])) + 1
         free = np.nonzero(self._slot_seg < 0)[0]
         if free.size:
@@ -335,7 +335,7 @@ class Stepper:
             grown[:, : pool.shape[1]] = pool
             pool = grown
             self.cache = cache = cache._replace(pool=pool)
-        pool[slot, : hi - lo, : len(basis)] = z[lo:hi]
+        pool[slot, : hi - lo, : len(basis)] = z[lo - row0 : hi - row0]
         pool[slot, : hi - lo, len(basis):] = 0.0
         cache.lo[slot], cache.hi[slot] = lo, hi
         self._slot_seg[slot] = seg
