@@ -46,6 +46,7 @@ from .step_algebra import (
     solve_compressions,
     wheel_recursion,
     woodbury,
+    woodbury_terms,
 )
 from .vehicle import vehicle_advance, vehicle_free_increment
 
@@ -237,13 +238,14 @@ def finish_step(track, ch, st, cache, m, z, sc):
                     + local_dot(track, ch.seg[c], ch.t_local[c], z))
         for b in range(m):
             sc.tz[a, b] = sc.tt[a, b]
-    nh = woodbury(track, ch, act, m, z, sc.tq, sc.qq, sc.tz, sc.ty, sc.sol, sc.work, bw)
+    nh, ps = woodbury(track, ch, act, m, z, sc.tq, sc.qq, sc.tz, sc.ty, sc.sol, sc.work, bw)
     if nh < 0:
         return SINGULAR, 0.0
-    status, value = _contact(track, ch, st, act, m, sc.ty, sc.tz, sc.old, sc.delta, sc.pbar, sc.work, sc.dq)
+    status, value = _contact(track, ch, st, m, sc, ps)
     if status != OK:
         return status, value
-    apply_increment(track, ch, act, m, sc.pbar, sc.sol, nh, cache, z, sc.rhs, sc.dy, sc.work)
+    woodbury_terms(track, ch, act, m, sc.tq, sc.pbar, sc.sol, nh, bw, sc.work)
+    apply_increment(track, ch, act, m, sc.pbar, sc.work.beta, nh, cache, z, sc.rhs, sc.dy, sc.work)
     return OK, 0.0
 
 
@@ -279,35 +281,47 @@ def run_steps(track, cand, ch, st, cache, rows, n_steps, step0, every, lp):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _contact(track, ch, st, act, m, ty, tz, old, delta, pbar, work, dq):
+def _contact(track, ch, st, m, sc, ps):
     """Newton on the compressions of the active channels; returns (status, residual).
 
     A lone wheel's free increment is Δt v + Δt²/2 W/m_b and its channels are coupled through
     1/m_b; a vehicle's wheel takes its row of the vehicle's free increment ``dq`` and is coupled
-    to every channel of the same vehicle through A_v⁻¹ (``solver.vehicle``)."""
+    to every channel of the same vehicle through A_v⁻¹ (``solver.vehicle``). The rail couples
+    channels up to ``ps`` apart (``woodbury``); a wheel's or a vehicle's channels are adjacent
+    among the active ones (a vehicle's wheels are numbered in a row), and S's band covers them."""
     if m == 0:
         return OK, 0.0
+    act, work = sc.act, sc.work
     dt = track.dt
     half = 0.5 * dt * dt
     nr = track.n_rails
     r0, s = work.r0, work.s
+    first = 0  # the first active channel of the current wheel or vehicle
+    for a in range(m):
+        i = act[a] // nr
+        veh = track.wheel_veh[i]
+        j = act[first] // nr
+        if not (j == i or (veh >= 0 and track.wheel_veh[j] == veh)):
+            first = a
+        ps = max(ps, a - first)
     for a in range(m):
         c = act[a]
         i = c // nr
         veh = track.wheel_veh[i]
         if veh < 0:
-            r0[a] = st.u[i] + dt * st.v[i] + half * track.wheel_weight[i] / track.wheel_mass[i] - ty[a] + ch.offset[c]
+            r0[a] = (st.u[i] + dt * st.v[i] + half * track.wheel_weight[i] / track.wheel_mass[i] - sc.ty[a]
+                     + ch.offset[c])
         else:
-            r0[a] = st.u[i] + dq[track.veh_ptr[veh] + track.wheel_vdof[i]] - ty[a] + ch.offset[c]
-        for b in range(m):
-            s[a, b] = half * tz[a, b]
+            r0[a] = st.u[i] + sc.dq[track.veh_ptr[veh] + track.wheel_vdof[i]] - sc.ty[a] + ch.offset[c]
+        for b in range(max(0, a - ps), min(m, a + ps + 1)):
+            s[a, b] = half * sc.tz[a, b]
             j = act[b] // nr
             if veh < 0:
                 if j == i:  # two channels of one wheel are coupled through its mass
                     s[a, b] += half / track.wheel_mass[i]
             elif track.wheel_veh[j] == veh:  # wheels of one vehicle, through its suspension
                 s[a, b] += half * track.veh_ainv[veh, track.wheel_vdof[i], track.wheel_vdof[j]]
-    its, status, value = solve_compressions(track, ch, act, m, old, r0, s, delta, pbar, work)
+    its, status, value = solve_compressions(track, ch, act, m, sc.old, r0, s, sc.delta, sc.pbar, work, ps)
     st.counters[0] += its
     return status, value
 

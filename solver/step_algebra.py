@@ -58,12 +58,15 @@ class Work(NamedTuple):
     """Scratch arrays of the step algebra, allocated once per kernel call (n_slots channels)."""
 
     vec: tuple  #: 10 arrays (n_slots,): Newton's tolerances, residuals, trial values, ...
-    jac: np.ndarray  #: (n_slots, n_slots) Newton Jacobian, then the Woodbury capacitance
+    jac: np.ndarray  #: (n_slots, n_slots) Newton Jacobian
     rhs: np.ndarray  #: (n_slots, 1)
     hats: np.ndarray  #: (n_slots,) int: positions of the channels with a hat
     coef: np.ndarray  #: (width,) one channel's update on its segment's basis
     r0: np.ndarray  #: (n_slots,) right-hand side of the contact equations
-    s: np.ndarray  #: (n_slots, n_slots) their compliance matrix S
+    s: np.ndarray  #: (n_slots, n_slots) their compliance matrix S (its band, :func:`woodbury`)
+    cnt: np.ndarray  #: (n_slots + 1,) int: cnt[a] = the number of hats among the first a channels
+    col: np.ndarray  #: (n_slots,) one column of the capacitance's inverse times the channels' couplings
+    beta: np.ndarray  #: (n_slots,) the hat amplitudes' Woodbury terms, by hat
 
 
 @njit(cache=True, error_model="numpy")
@@ -71,7 +74,8 @@ def make_work(n_slots, width):
     v = (np.empty(n_slots), np.empty(n_slots), np.empty(n_slots), np.empty(n_slots), np.empty(n_slots),
          np.empty(n_slots), np.empty(n_slots), np.empty(n_slots), np.empty(n_slots), np.empty(n_slots))
     return Work(v, np.empty((n_slots, n_slots)), np.empty((n_slots, 1)), np.empty(n_slots, dtype=np.int64),
-                np.empty(width), np.empty(n_slots), np.empty((n_slots, n_slots)))
+                np.empty(width), np.empty(n_slots), np.empty((n_slots, n_slots)), np.zeros(n_slots + 1, dtype=np.int64),
+                np.empty(n_slots), np.empty(n_slots))
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -614,69 +618,161 @@ def gram(track, ch, act, m, cache, tt, tq, qq):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def woodbury(track, ch, act, m, z, tq, qq, tz, ty, sol, work, bw):
-    """Correct tz = Tᵀ A0⁻¹ T and ty = Tᵀ (y + z) for the hats (A_M = A0 - Σ_h Δt²/4 C_h q_h q_hᵀ).
-
-    Returns the number of hats (-1 if the capacitance is singular); ``sol[h, 0]`` and
-    ``sol[h, 1 + b]`` hold the hat amplitudes' response to Δy* and to unit loads of channel b.
-    ``bw`` is the bandwidth of tq and qq (``gram``): the capacitance is a band matrix, solved in
-    O(n_h bw²), and the correction of tz costs O(m² bw).
-    """
-    dt = track.dt
-    hats = work.hats
-    nh = 0
-    for a in range(m):
-        if ch.compliance[act[a]] > 0.0:
-            hats[nh] = a
-            nh += 1
-    if nh == 0:
-        return 0
-    cap = work.jac
-    for h1 in range(nh):
-        a1 = hats[h1]
-        for h2 in range(nh):
-            cap[h1, h2] = -qq[a1, hats[h2]]
-        cap[h1, h1] += 4.0 / (dt * dt * ch.compliance[act[a1]])
-        sol[h1, 0] = local_dot(track, ch.seg[act[a1]], ch.q_local[act[a1]], z)
-        for b in range(m):
-            sol[h1, 1 + b] = tq[b, a1]
-    if not small_solve(cap, sol, nh, 1 + m, bw):
-        return -1
-    for a in range(m):
-        for h in range(nh):
-            if abs(hats[h] - a) > bw:  # tq[a, hats[h]] is an exact zero
-                continue
-            t = tq[a, hats[h]]
-            ty[a] += t * sol[h, 0]
-            for b in range(m):
-                tz[a, b] += t * sol[h, 1 + b]
-    # sol rows by channel: beta of channel a = sol[h(a)]
-    for h in range(nh - 1, -1, -1):
-        a = hats[h]
-        if a != h:
-            for q in range(1 + m):
-                sol[a, q] = sol[h, q]
-                sol[h, q] = 0.0
-    return nh
+def band_cholesky(a, n, p):
+    """a[:n, :n] = L Lᵀ in place for a symmetric a of bandwidth p (its lower band read, L written
+    there). False unless a is positive definite."""
+    for j in range(n):
+        d = a[j, j]
+        for k in range(max(0, j - p), j):
+            d -= a[j, k] * a[j, k]
+        if not d > 0.0:
+            return False
+        d = math.sqrt(d)
+        a[j, j] = d
+        for i in range(j + 1, min(n, j + p + 1)):
+            t = a[i, j]
+            for k in range(max(0, i - p), j):
+                t -= a[i, k] * a[j, k]
+            a[i, j] = t / d
+    return True
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def solve_compressions(track, ch, act, m, old, r0, s, delta, pbar, work):
-    """Newton with backtracking on h(δ) + S P̄(δ; δ_old) = r0 for the active channels.
+def _cholesky_forward(l, p, x, i):
+    """Row i of L y = x in place (rows i - p .. i - 1 of y already in x)."""
+    t = x[i]
+    for k in range(max(0, i - p), i):
+        t -= l[i, k] * x[k]
+    x[i] = t / l[i, i]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _cholesky_backward(l, p, x, i, end):
+    """Row i of Lᵀ u = y in place (rows i + 1 .. i + p of u already in x; rows from ``end`` zero)."""
+    t = x[i]
+    for k in range(i + 1, min(end, i + p + 1)):
+        t -= l[k, i] * x[k]
+    x[i] = t / l[i, i]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def cholesky_solve(l, p, n, x):
+    """x := (L Lᵀ)⁻¹ x for the factor of :func:`band_cholesky`."""
+    for i in range(n):
+        _cholesky_forward(l, p, x, i)
+    for i in range(n - 1, -1, -1):
+        _cholesky_backward(l, p, x, i, n)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def woodbury(track, ch, act, m, z, tq, qq, tz, ty, sol, work, bw):
+    """Correct tz = Tᵀ A0⁻¹ T and ty = Tᵀ (y + z) for the hats (A_M = A0 - Σ_h Δt²/4 C_h q_h q_hᵀ).
+
+    The capacitance Cap = 4/(Δt² C) - qᵀ A0⁻¹ q of the hats is a band matrix of bandwidth ``bw``
+    (``gram``: the channels' windows meet only that far), positive definite (A_M is): its banded
+    Cholesky factor goes to ``sol[:, 1:]``, and ``sol[h, 0]`` = (Cap⁻¹ qᵀ Δy*)_h. The correction
+    of tz, X Cap⁻¹ Xᵀ with X[h, b] = tq[b, h], is taken through Y = Cap⁻¹ Xᵀ (in ``work.jac``),
+    whose substitutions run along the rows of Y for all its columns at once. Returns (the number
+    of hats, -1 if Cap is not positive definite; the bandwidth of S = Tᵀ A_M⁻¹ T beyond which
+    its entries are below WINDOW_TOL √(S_aa S_bb), the criterion of the cached columns).
+    """
+    dt = track.dt
+    hats, cnt = work.hats, work.cnt
+    nh = 0
+    for a in range(m):
+        cnt[a] = nh
+        if ch.compliance[act[a]] > 0.0:
+            hats[nh] = a
+            nh += 1
+    cnt[m] = nh
+    if nh == 0:
+        return 0, band_of(tz, m, WINDOW_TOL, bw)
+    lf = sol[:, 1:]
+    for h1 in range(nh):  # hats h1, h2 whose windows meet have |h1 - h2| <= bw
+        a1 = hats[h1]
+        for h2 in range(max(0, h1 - bw), h1 + 1):
+            lf[h1, h2] = -qq[a1, hats[h2]]
+        lf[h1, h1] += 4.0 / (dt * dt * ch.compliance[act[a1]])
+        sol[h1, 0] = local_dot(track, ch.seg[act[a1]], ch.q_local[act[a1]], z)
+    if not band_cholesky(lf, nh, bw):
+        return -1, 0
+    r = sol[:, 0]
+    cholesky_solve(lf, bw, nh, r)
+    for a in range(m):  # tq[a, hats[h]] vanishes unless |a - hats[h]| <= bw
+        for h in range(cnt[max(0, a - bw)], cnt[min(m, a + bw + 1)]):
+            ty[a] += tq[a, hats[h]] * r[h]
+    y = work.jac
+    for h in range(nh):  # Y = Cap⁻¹ Xᵀ: L G = Xᵀ (row h of G vanishes beyond column hats[h] + bw) ...
+        end = min(m, hats[h] + bw + 1)
+        for b in range(end):
+            y[h, b] = tq[b, hats[h]] if b >= hats[h] - bw else 0.0
+        for k in range(max(0, h - bw), h):
+            _row_axpy(y, h, k, -lf[h, k], end)
+        _row_scale(y, h, 1.0 / lf[h, h], end, m)
+    for h in range(nh - 1, -1, -1):  # ... then Lᵀ Y = G
+        for k in range(h + 1, min(nh, h + bw + 1)):
+            _row_axpy(y, h, k, -lf[k, h], m)
+        _row_scale(y, h, 1.0 / lf[h, h], m, m)
+    for a in range(m):  # tz += X Y on and above the diagonal (it is symmetric)
+        for h in range(cnt[max(0, a - bw)], cnt[min(m, a + bw + 1)]):
+            t = tq[a, hats[h]]
+            for b in range(a, m):
+                tz[a, b] += t * y[h, b]
+        for b in range(a + 1, m):
+            tz[b, a] = tz[a, b]
+    return nh, band_of(tz, m, WINDOW_TOL, m - 1)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _row_axpy(y, h, k, f, end):
+    """y[h, :end] += f y[k, :end]."""
+    for b in range(end):
+        y[h, b] += f * y[k, b]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _row_scale(y, h, f, end, m):
+    """y[h, :end] *= f and y[h, end:m] = 0."""
+    for b in range(end):
+        y[h, b] *= f
+    for b in range(end, m):
+        y[h, b] = 0.0
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def woodbury_terms(track, ch, act, m, tq, pbar, sol, nh, bw, work):
+    """The hats' Woodbury terms β = Cap⁻¹ qᵀ (Δy* + Δt²/2 A0⁻¹ T P̄) into ``work.beta`` (by hat):
+    ``sol[:, 0]`` plus one solve with the capacitance's factor (:func:`woodbury`)."""
+    hats, beta = work.hats, work.beta
+    for h in range(nh):
+        t = 0.0
+        b0 = hats[h]
+        for b in range(max(0, b0 - bw), min(m, b0 + bw + 1)):
+            t += tq[b, b0] * pbar[b]
+        beta[h] = 0.5 * track.dt * track.dt * t
+    cholesky_solve(sol[:, 1:], bw, nh, beta)
+    for h in range(nh):
+        beta[h] += sol[h, 0]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def solve_compressions(track, ch, act, m, old, r0, s, delta, pbar, work, ps):
+    """Newton with backtracking on h(δ) + S P̄(δ; δ_old) = r0 for the active channels, S of
+    bandwidth ``ps`` (its entries beyond are not read).
 
     Returns (iterations, status, residual); ``delta`` and ``pbar`` hold the solution.
     """
     tol, g, dpb, dh, gt, pbt, dpbt, dht, trial, dd = work.vec
     jac, rhs = work.jac, work.rhs
-    p = jacobian_band(s, m)
+    p = jacobian_band(s, m, ps)
     for a in range(m):
         delta[a] = old[a]
         tol[a] = 8 * _EPS * (abs(r0[a]) + abs(old[a]) + 1e-9)
-    _residual(track, ch, act, m, delta, old, s, r0, g, pbar, dpb, dh)
+    _residual(track, ch, act, m, delta, old, s, r0, g, pbar, dpb, dh, ps)
     for it in range(NEWTON_MAX_ITER):
-        for a in range(m):
-            for b in range(m):
-                jac[a, b] = s[a, b] * dpb[b]
+        for a in range(m):  # the band small_solve reads: p below, 2p above (row exchanges)
+            for b in range(max(0, a - p), min(m, a + 2 * p + 1)):
+                jac[a, b] = s[a, b] * dpb[b] if abs(a - b) <= ps else 0.0
             jac[a, a] += dh[a]
             rhs[a, 0] = g[a]
         if not small_solve(jac, rhs, m, 1, p):
@@ -690,7 +786,7 @@ def solve_compressions(track, ch, act, m, old, r0, s, delta, pbar, work):
         while True:
             for a in range(m):
                 trial[a] = delta[a] + lam * dd[a]
-            _residual(track, ch, act, m, trial, old, s, r0, gt, pbt, dpbt, dht)
+            _residual(track, ch, act, m, trial, old, s, r0, gt, pbt, dpbt, dht, ps)
             gtn = 0.0
             small = True
             for a in range(m):
@@ -720,35 +816,44 @@ JACOBIAN_CUT = 1e-13
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def jacobian_band(s, m):
-    """The bandwidth of S beyond which |S[a, b]| < JACOBIAN_CUT √(S[a, a] S[b, b]) (S = Tᵀ A_M⁻¹ T:
-    the coupling of channels far apart along the track decays fast)."""
+def band_of(s, m, cut, pmax):
+    """The bandwidth of S (at most ``pmax``) beyond which |S[a, b]| < cut √(S[a, a] S[b, b]):
+    S = Tᵀ A_M⁻¹ T, the coupling of channels far apart along the track, decays fast."""
     p = 0
+    c2 = cut * cut
     for a in range(m):
-        for b in range(m - 1, a + p, -1):
-            if abs(s[a, b]) + abs(s[b, a]) > JACOBIAN_CUT * math.sqrt(abs(s[a, a] * s[b, b])):
+        for b in range(min(m - 1, a + pmax), a + p, -1):
+            t = abs(s[a, b]) + abs(s[b, a])
+            if t * t > c2 * abs(s[a, a] * s[b, b]):
                 p = b - a
                 break
     return p
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _residual(track, ch, act, m, d, old, s, r0, g, pbar, dpbar, dh):
-    """g = h(δ) + S P̄ - r0, with P̄, ∂P̄/∂δ and h'(δ) of every active channel."""
+def jacobian_band(s, m, ps):
+    """The bandwidth of S's entries above JACOBIAN_CUT (:func:`band_of`), within its band ``ps``."""
+    return band_of(s, m, JACOBIAN_CUT, ps)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _residual(track, ch, act, m, d, old, s, r0, g, pbar, dpbar, dh, ps):
+    """g = h(δ) + S P̄ - r0, with P̄, ∂P̄/∂δ and h'(δ) of every active channel (S of bandwidth ps)."""
     for a in range(m):
         c = act[a]
         pbar[a], dpbar[a], g[a], dh[a] = step_force(track.law, ch.coef[c], ch.alpha[c], d[a], old[a],
                                                     ch.compliance[c], track.radius, ch.dx2[c])
     for a in range(m):
         t = 0.0
-        for b in range(m):
+        for b in range(max(0, a - ps), min(m, a + ps + 1)):
             t += s[a, b] * pbar[b]
         g[a] += t - r0[a]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def apply_increment(track, ch, act, m, pbar, sol, nh, cache, z, rhs, dy, work):
-    """z += A0⁻¹ Σ_c (Δt²/2 P̄_c T_c + β_c q_c), β the hat amplitudes' Woodbury terms: through the
+def apply_increment(track, ch, act, m, pbar, beta, nh, cache, z, rhs, dy, work):
+    """z += A0⁻¹ Σ_c (Δt²/2 P̄_c T_c + β_c q_c), β the hat amplitudes' Woodbury terms (by hat,
+    :func:`woodbury_terms`): through the
     cached columns, or, when the windows are long, one more banded solve on the rows the loads
     reach (:func:`band_solve_local`)."""
     half = 0.5 * track.dt * track.dt
@@ -770,20 +875,20 @@ def apply_increment(track, ch, act, m, pbar, sol, nh, cache, z, rhs, dy, work):
     acc = dy if windows else rhs
     for r in range(r_lo if windows else first, r_hi if windows else last + 1):
         acc[r] = 0.0
+    h = 0
     for a in range(m):
         c = act[a]
         seg = ch.seg[c]
-        beta = 0.0
+        amp = 0.0
         if nh > 0 and ch.compliance[c] > 0.0:
-            beta = sol[a, 0]
-            for b in range(m):
-                beta += half * sol[a, 1 + b] * pbar[b]
+            amp = beta[h]
+            h += 1
         sl = cache.slot_of[seg]
         lo = cache.lo[sl]
         d = track.seg_size[seg]
         coef = work.coef
         for q in range(d):
-            coef[q] = half * pbar[a] * ch.t_local[c, q] + beta * ch.q_local[c, q]
+            coef[q] = half * pbar[a] * ch.t_local[c, q] + amp * ch.q_local[c, q]
         if windows:
             window_update(cache.pool[sl], coef, d, lo, cache.hi[sl] - lo, dy)
         else:

@@ -230,3 +230,64 @@ def test_local_solve_equals_dense_solve_where_it_is_not_negligible(where: str) -
         assert outside.size == 0 or np.abs(outside).max() <= 4 * WINDOW_TOL * peak
         if where == "middle":  # the couplings' far rows are inside; the track's ends are not
             assert lo <= first - 6 - far and hi > last + 6 + far and hi - lo < n // 2
+
+
+def test_woodbury_gives_the_band_of_s_and_the_hat_terms_of_a_direct_solve() -> None:
+    """``woodbury`` and ``woodbury_terms`` for 12 wheels 1.2 m apart: S = Tᵀ A_M⁻¹ T within the band
+    it returns, Tᵀ A_M⁻¹ A0 z, and the hats' terms β = Cap⁻¹ qᵀ (z + Δt²/2 A0⁻¹ T P̄), against a
+    direct sparse solve with the step matrix A_M = A0 - Σ_h Δt²/4 C_h q_h q_hᵀ; beyond the band,
+    the exact S is below WINDOW_TOL √(S_aa S_bb), and the band is narrower than the wheels."""
+    import dataclasses
+
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    from solver import koro_table2
+    from solver.model import TrackModel
+    from solver.step_algebra import WINDOW_TOL, gram, make_work, woodbury, woodbury_terms
+    from solver.stepper import Stepper
+
+    base = koro_table2()
+    track = dataclasses.replace(base.track, n_sleepers=41)
+    x0 = track.sleeper_positions[5] + 0.1
+    sc = base.replace(track=track,
+                      wheels=dataclasses.replace(base.wheels, positions=tuple(x0 + 1.2 * i for i in range(12))),
+                      run=dataclasses.replace(base.run, duration=100 * base.discretisation.dt, end_position=None))
+    model = TrackModel(sc)
+    s = Stepper(model)
+    s.advance(40)
+    ch, tr = s.ch, s.track
+    act = np.nonzero(ch.active)[0].astype(np.int64)
+    m, nc, n, dt = act.size, ch.active.size, model.n_dof, model.dt
+    assert m == 12
+    tt, tq, qq = (np.zeros((nc, nc)) for _ in range(3))
+    bw = gram(tr, ch, act, m, s.cache, tt, tq, qq)
+    rng = np.random.default_rng(5)
+    z = rng.standard_normal(n)
+    t_full, q_full = np.zeros((n, m)), np.zeros((n, m))
+    for k, c in enumerate(act):
+        d = tr.seg_size[ch.seg[c]]
+        t_full[tr.seg_dofs[ch.seg[c], :d], k] = ch.t_local[c, :d]
+        q_full[tr.seg_dofs[ch.seg[c], :d], k] = ch.q_local[c, :d]
+    tz, ty, sol, work = tt.copy(), t_full.T @ z, np.zeros((nc, 1 + nc)), make_work(nc, tr.seg_dofs.shape[1])
+    ty = np.concatenate([ty, np.zeros(nc - m)])
+    nh, ps = woodbury(tr, ch, act, m, z, tq, qq, tz, ty, sol, work, bw)
+    assert nh == m and bw <= ps < m - 1
+
+    kappa = 0.25 * dt * dt * ch.compliance[act]
+    a0 = (model.mass + (dt * dt / 4) * model.stiffness + (dt / 2) * model.damping).tocsc()
+    a_m = (a0 - sp.csc_matrix(q_full) @ sp.diags(kappa) @ sp.csc_matrix(q_full).T).tocsc()
+    s_exact = t_full.T @ spla.spsolve(a_m, t_full)
+    near = np.abs(np.subtract.outer(np.arange(m), np.arange(m))) <= ps
+    np.testing.assert_allclose(tz[:m, :m][near], s_exact[near], rtol=0, atol=1e-12 * np.abs(s_exact).max())
+    d = np.sqrt(np.outer(np.diag(s_exact), np.diag(s_exact)))
+    assert np.all(np.abs(s_exact[~near]) <= 4 * WINDOW_TOL * d[~near])
+    ty_exact = t_full.T @ spla.spsolve(a_m, a0 @ z)
+    np.testing.assert_allclose(ty[:m], ty_exact, rtol=0, atol=1e-12 * np.abs(ty_exact).max())
+
+    pbar = np.concatenate([rng.uniform(5e4, 9e4, m), np.zeros(nc - m)])
+    woodbury_terms(tr, ch, act, m, tq, pbar, sol, nh, bw, work)
+    z_t, z_q = spla.spsolve(a0, t_full), spla.spsolve(a0, q_full)
+    cap = np.diag(1.0 / kappa) - q_full.T @ z_q
+    beta = np.linalg.solve(cap, q_full.T @ (z + 0.5 * dt * dt * z_t @ pbar[:m]))
+    np.testing.assert_allclose(work.beta[:m], beta, rtol=0, atol=1e-12 * np.abs(beta).max())
