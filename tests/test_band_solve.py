@@ -155,37 +155,49 @@ def test_the_loops_callees_compile_without_reference_counting() -> None:
     assert np.allclose(dy, expect, rtol=0, atol=1e-14)
 
 
-def test_gram_from_the_cached_columns_equals_a_direct_solve() -> None:
-    """``gram`` (compiled with its own fastmath flags, and again without reference counting as the
-    loops call it) gives Tᵀ A0⁻¹ T, Tᵀ A0⁻¹ q and qᵀ A0⁻¹ q of four wheels from the cached windows of
-    A0⁻¹ E_s. The oracle is a direct sparse solve with A0 = M + Δt²/4 K + Δt/2 C of the model."""
+def wheels_stepped(spacing: float, n_wheels: int, n_sleepers: int = 21):
+    """The Table 2 track (``n_sleepers``) with ``n_wheels`` wheels ``spacing`` apart, after 40 steps:
+    (model, stepper, active channels, A0, and their load vectors T and hat couplings q as (n, m))."""
     import dataclasses
-
-    import scipy.sparse.linalg as spla
-    from numba import njit
 
     from solver import koro_table2
     from solver.model import TrackModel
-    from solver.step_algebra import gram
     from solver.stepper import Stepper
 
     base = koro_table2()
-    x0 = base.wheels.positions[0]
-    sc = base.replace(wheels=dataclasses.replace(base.wheels, positions=tuple(x0 + 0.9 * i for i in range(4))),
-                    run=dataclasses.replace(base.run, duration=100 * base.discretisation.dt, end_position=None))
+    track = dataclasses.replace(base.track, n_sleepers=n_sleepers)
+    x0 = track.sleeper_positions[min(5, n_sleepers // 4)] + 0.1
+    wheels = dataclasses.replace(base.wheels, positions=tuple(x0 + spacing * i for i in range(n_wheels)))
+    sc = base.replace(track=track, wheels=wheels,
+                      run=dataclasses.replace(base.run, duration=100 * base.discretisation.dt, end_position=None))
     model = TrackModel(sc)
     s = Stepper(model)
     s.advance(40)
     ch, tr = s.ch, s.track
     act = np.nonzero(ch.active)[0].astype(np.int64)
-    m, nc, n = act.size, ch.active.size, model.n_dof
+    assert act.size == n_wheels
     dt = model.dt
     a0 = (model.mass + (dt * dt / 4) * model.stiffness + (dt / 2) * model.damping).tocsc()
-    t_full, q_full = np.zeros((n, m)), np.zeros((n, m))
+    t_full, q_full = np.zeros((model.n_dof, act.size)), np.zeros((model.n_dof, act.size))
     for k, c in enumerate(act):
         d = tr.seg_size[ch.seg[c]]
         t_full[tr.seg_dofs[ch.seg[c], :d], k] = ch.t_local[c, :d]
         q_full[tr.seg_dofs[ch.seg[c], :d], k] = ch.q_local[c, :d]
+    return model, s, act, a0, t_full, q_full
+
+
+def test_gram_from_the_cached_columns_equals_a_direct_solve() -> None:
+    """``gram`` (compiled with its own fastmath flags, and again without reference counting as the
+    loops call it) gives Tᵀ A0⁻¹ T, Tᵀ A0⁻¹ q and qᵀ A0⁻¹ q of four wheels from the cached windows of
+    A0⁻¹ E_s. The oracle is a direct sparse solve with A0 = M + Δt²/4 K + Δt/2 C of the model."""
+    import scipy.sparse.linalg as spla
+    from numba import njit
+
+    from solver.step_algebra import gram
+
+    _, s, act, a0, t_full, q_full = wheels_stepped(0.9, 4)
+    ch, tr = s.ch, s.track
+    m, nc = act.size, ch.active.size
     z_t, z_q = spla.spsolve(a0, t_full), spla.spsolve(a0, q_full)
     for f in (gram, njit(_nrt=False, error_model="numpy", fastmath={"contract", "reassoc", "nsz"})(gram.py_func)):
         tt, tq, qq = (np.zeros((nc, nc)) for _ in range(3))
@@ -237,45 +249,24 @@ def test_woodbury_gives_the_band_of_s_and_the_hat_terms_of_a_direct_solve() -> N
     it returns, Tᵀ A_M⁻¹ A0 z, and the hats' terms β = Cap⁻¹ qᵀ (z + Δt²/2 A0⁻¹ T P̄), against a
     direct sparse solve with the step matrix A_M = A0 - Σ_h Δt²/4 C_h q_h q_hᵀ; beyond the band,
     the exact S is below WINDOW_TOL √(S_aa S_bb), and the band is narrower than the wheels."""
-    import dataclasses
-
     import scipy.sparse as sp
     import scipy.sparse.linalg as spla
 
-    from solver import koro_table2
-    from solver.model import TrackModel
     from solver.step_algebra import WINDOW_TOL, gram, make_work, woodbury, woodbury_terms
-    from solver.stepper import Stepper
 
-    base = koro_table2()
-    track = dataclasses.replace(base.track, n_sleepers=41)
-    x0 = track.sleeper_positions[5] + 0.1
-    sc = base.replace(track=track,
-                      wheels=dataclasses.replace(base.wheels, positions=tuple(x0 + 1.2 * i for i in range(12))),
-                      run=dataclasses.replace(base.run, duration=100 * base.discretisation.dt, end_position=None))
-    model = TrackModel(sc)
-    s = Stepper(model)
-    s.advance(40)
+    model, s, act, a0, t_full, q_full = wheels_stepped(1.2, 12, n_sleepers=41)
     ch, tr = s.ch, s.track
-    act = np.nonzero(ch.active)[0].astype(np.int64)
     m, nc, n, dt = act.size, ch.active.size, model.n_dof, model.dt
-    assert m == 12
     tt, tq, qq = (np.zeros((nc, nc)) for _ in range(3))
     bw = gram(tr, ch, act, m, s.cache, tt, tq, qq)
     rng = np.random.default_rng(5)
     z = rng.standard_normal(n)
-    t_full, q_full = np.zeros((n, m)), np.zeros((n, m))
-    for k, c in enumerate(act):
-        d = tr.seg_size[ch.seg[c]]
-        t_full[tr.seg_dofs[ch.seg[c], :d], k] = ch.t_local[c, :d]
-        q_full[tr.seg_dofs[ch.seg[c], :d], k] = ch.q_local[c, :d]
     tz, ty, sol, work = tt.copy(), t_full.T @ z, np.zeros((nc, 1 + nc)), make_work(nc, tr.seg_dofs.shape[1])
     ty = np.concatenate([ty, np.zeros(nc - m)])
     nh, ps = woodbury(tr, ch, act, m, z, tq, qq, tz, ty, sol, work, bw)
     assert nh == m and bw <= ps < m - 1
 
     kappa = 0.25 * dt * dt * ch.compliance[act]
-    a0 = (model.mass + (dt * dt / 4) * model.stiffness + (dt / 2) * model.damping).tocsc()
     a_m = (a0 - sp.csc_matrix(q_full) @ sp.diags(kappa) @ sp.csc_matrix(q_full).T).tocsc()
     s_exact = t_full.T @ spla.spsolve(a_m, t_full)
     near = np.abs(np.subtract.outer(np.arange(m), np.arange(m))) <= ps
