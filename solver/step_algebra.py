@@ -768,7 +768,7 @@ def solve_compressions(track, ch, act, m, old, r0, s, delta, pbar, work, ps):
     for a in range(m):
         delta[a] = old[a]
         tol[a] = 8 * _EPS * (abs(r0[a]) + abs(old[a]) + 1e-9)
-    _residual(track, ch, act, m, delta, old, s, r0, g, pbar, dpb, dh, ps)
+    _residual(track, ch, act, m, delta, old, s, r0, ps, (g, pbar, dpb, dh))
     for it in range(NEWTON_MAX_ITER):
         for a in range(m):  # the band small_solve reads: p below, 2p above (row exchanges)
             for b in range(max(0, a - p), min(m, a + 2 * p + 1)):
@@ -786,7 +786,7 @@ def solve_compressions(track, ch, act, m, old, r0, s, delta, pbar, work, ps):
         while True:
             for a in range(m):
                 trial[a] = delta[a] + lam * dd[a]
-            _residual(track, ch, act, m, trial, old, s, r0, gt, pbt, dpbt, dht, ps)
+            _residual(track, ch, act, m, trial, old, s, r0, ps, (gt, pbt, dpbt, dht))
             gtn = 0.0
             small = True
             for a in range(m):
@@ -837,8 +837,10 @@ def jacobian_band(s, m, ps):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _residual(track, ch, act, m, d, old, s, r0, g, pbar, dpbar, dh, ps):
-    """g = h(δ) + S P̄ - r0, with P̄, ∂P̄/∂δ and h'(δ) of every active channel (S of bandwidth ps)."""
+def _residual(track, ch, act, m, d, old, s, r0, ps, out):
+    """g = h(δ) + S P̄ - r0, with P̄, ∂P̄/∂δ and h'(δ) of every active channel (S of bandwidth ps),
+    into ``out`` = (g, P̄, ∂P̄/∂δ, h')."""
+    g, pbar, dpbar, dh = out
     for a in range(m):
         c = act[a]
         pbar[a], dpbar[a], g[a], dh[a] = step_force(track.law, ch.coef[c], ch.alpha[c], d[a], old[a],
