@@ -248,7 +248,8 @@ class Batch:
                 cur = self._compact(cur, np.setdiff1d(np.arange(b_now), done))
         for c in cur:  # cancelled (or, if the loop ended otherwise, failed)
             self._finish(int(c), sinks[c], None, on_done, stopped)
-        self._cand_store = CandidateStore()  # the reused channel data are let go
+        self._cand_store = CandidateStore()  # the reused channel data and scratch are let go
+        self.steppers[0].release_scratch()
         out = [self._results[c] for c in range(nb)]
         for res in out:
             res.elapsed = (time.perf_counter() - t0) / nb

@@ -421,9 +421,15 @@ class Stepper:
             self.status, self.message, self.error = "failed", str(err), err
         elif self.step_index >= self.n_steps:
             self.status = "finished"
-        if self.status != "running":  # no more blocks: the reused channel data are let go
-            self._cand_store = CandidateStore()
+        if self.status != "running":  # no more blocks
+            self.release_scratch()
         return Chunk(K.Rows(*(v[:n_rows] for v in rows)), xs[:n_rows], err)
+
+    def release_scratch(self) -> None:
+        """Let go of the storage reused from block to block (the channel data, the scratch of the
+        column solves); a later block allocates it again."""
+        self._cand_store = CandidateStore()
+        self._columns = None
 
     def step(self) -> StepState:
         """One step (slow per step: use :meth:`advance` for many); raises on failure."""

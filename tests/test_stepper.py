@@ -134,3 +134,15 @@ def test_setup_cache_rejects_a_slot_count_below_one():
             s.setup_cache(bad)
     s.setup_cache(1)
     assert s.n_cache_slots == 1
+
+
+def test_a_finished_run_lets_its_block_scratch_go():
+    """The column solves' scratch (n x width) and the channel data are reused from block to block
+    while a run goes on, and let go when it has finished: a finished stepper does not hold them."""
+    sc = koro_table2()
+    s = Stepper(TrackModel(sc))
+    s.advance(50)
+    assert s._columns is not None and s._columns[2].shape == (s.model.n_dof, s.model.width)
+    while s.status == "running":
+        s.advance(4000)
+    assert s.status == "finished" and s._columns is None
