@@ -296,14 +296,14 @@ def _contact(track, ch, st, m, sc, ps):
     half = 0.5 * dt * dt
     nr = track.n_rails
     r0, s = work.r0, work.s
-    first = 0  # the first active channel of the current wheel or vehicle
+    first = work.cnt  # (free after woodbury) the first active channel of each channel's wheel or vehicle
     for a in range(m):
         i = act[a] // nr
         veh = track.wheel_veh[i]
-        j = act[first] // nr
-        if not (j == i or (veh >= 0 and track.wheel_veh[j] == veh)):
-            first = a
-        ps = max(ps, a - first)
+        f = first[a - 1] if a > 0 else 0
+        j = act[f] // nr
+        first[a] = f if (j == i or (veh >= 0 and track.wheel_veh[j] == veh)) else a
+        ps = max(ps, a - first[a])
     for a in range(m):
         c = act[a]
         i = c // nr
@@ -315,12 +315,16 @@ def _contact(track, ch, st, m, sc, ps):
             r0[a] = st.u[i] + sc.dq[track.veh_ptr[veh] + track.wheel_vdof[i]] - sc.ty[a] + ch.offset[c]
         for b in range(max(0, a - ps), min(m, a + ps + 1)):
             s[a, b] = half * sc.tz[a, b]
-            j = act[b] // nr
+        for b in range(first[a], a + 1):  # the channels of one wheel (through its mass) or one vehicle
             if veh < 0:
-                if j == i:  # two channels of one wheel are coupled through its mass
-                    s[a, b] += half / track.wheel_mass[i]
-            elif track.wheel_veh[j] == veh:  # wheels of one vehicle, through its suspension
-                s[a, b] += half * track.veh_ainv[veh, track.wheel_vdof[i], track.wheel_vdof[j]]
+                s[a, b] += half / track.wheel_mass[i]
+                if b != a:
+                    s[b, a] += half / track.wheel_mass[i]
+            else:
+                vi, vj = track.wheel_vdof[i], track.wheel_vdof[act[b] // nr]
+                s[a, b] += half * track.veh_ainv[veh, vi, vj]
+                if b != a:
+                    s[b, a] += half * track.veh_ainv[veh, vj, vi]
     its, status, value = solve_compressions(track, ch, act, m, sc.old, r0, s, sc.delta, sc.pbar, work, ps)
     st.counters[0] += its
     return status, value

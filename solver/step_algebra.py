@@ -64,8 +64,8 @@ class Work(NamedTuple):
     coef: np.ndarray  #: (width,) one channel's update on its segment's basis
     r0: np.ndarray  #: (n_slots,) right-hand side of the contact equations
     s: np.ndarray  #: (n_slots, n_slots) their compliance matrix S (its band, :func:`woodbury`)
-    cnt: np.ndarray  #: (n_slots + 1,) int: cnt[a] = the number of hats among the first a channels
-    col: np.ndarray  #: (n_slots,) one column of the capacitance's inverse times the channels' couplings
+    cnt: np.ndarray  #: (n_slots + 1,) int: the number of hats among the first a channels (``woodbury``), then scratch
+    col: np.ndarray  #: (n_slots,) scratch (``band_of``)
     beta: np.ndarray  #: (n_slots,) the hat amplitudes' Woodbury terms, by hat
 
 
@@ -619,21 +619,21 @@ def gram(track, ch, act, m, cache, tt, tq, qq):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def band_cholesky(a, n, p):
-    """a[:n, :n] = L Lᵀ in place for a symmetric a of bandwidth p (its lower band read, L written
-    there). False unless a is positive definite."""
+    """a[:n, :n] = L Lᵀ in place for a symmetric a of bandwidth p: its lower band read, L written
+    there with its diagonal inverted (the solves multiply by it). False unless a is positive definite."""
     for j in range(n):
         d = a[j, j]
         for k in range(max(0, j - p), j):
             d -= a[j, k] * a[j, k]
         if not d > 0.0:
             return False
-        d = math.sqrt(d)
-        a[j, j] = d
+        inv = 1.0 / math.sqrt(d)
+        a[j, j] = inv
         for i in range(j + 1, min(n, j + p + 1)):
             t = a[i, j]
             for k in range(max(0, i - p), j):
                 t -= a[i, k] * a[j, k]
-            a[i, j] = t / d
+            a[i, j] = t * inv
     return True
 
 
@@ -643,7 +643,7 @@ def _cholesky_forward(l, p, x, i):
     t = x[i]
     for k in range(max(0, i - p), i):
         t -= l[i, k] * x[k]
-    x[i] = t / l[i, i]
+    x[i] = t * l[i, i]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -652,7 +652,7 @@ def _cholesky_backward(l, p, x, i, end):
     t = x[i]
     for k in range(i + 1, min(end, i + p + 1)):
         t -= l[k, i] * x[k]
-    x[i] = t / l[i, i]
+    x[i] = t * l[i, i]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -686,7 +686,7 @@ def woodbury(track, ch, act, m, z, tq, qq, tz, ty, sol, work, bw):
             nh += 1
     cnt[m] = nh
     if nh == 0:
-        return 0, band_of(tz, m, WINDOW_TOL, bw)
+        return 0, band_of(tz, m, WINDOW_TOL, bw, work.col)
     lf = sol[:, 1:]
     for h1 in range(nh):  # hats h1, h2 whose windows meet have |h1 - h2| <= bw
         a1 = hats[h1]
@@ -703,24 +703,22 @@ def woodbury(track, ch, act, m, z, tq, qq, tz, ty, sol, work, bw):
             ty[a] += tq[a, hats[h]] * r[h]
     y = work.jac
     for h in range(nh):  # Y = Cap⁻¹ Xᵀ: L G = Xᵀ (row h of G vanishes beyond column hats[h] + bw) ...
-        end = min(m, hats[h] + bw + 1)
-        for b in range(end):
-            y[h, b] = tq[b, hats[h]] if b >= hats[h] - bw else 0.0
+        b0, end = max(0, hats[h] - bw), min(m, hats[h] + bw + 1)
+        for b in range(b0):
+            y[h, b] = 0.0
+        for b in range(b0, end):
+            y[h, b] = tq[b, hats[h]]
         for k in range(max(0, h - bw), h):
             _row_axpy(y, h, k, -lf[h, k], end)
-        _row_scale(y, h, 1.0 / lf[h, h], end, m)
+        _row_scale(y, h, lf[h, h], end, m)
     for h in range(nh - 1, -1, -1):  # ... then Lᵀ Y = G
         for k in range(h + 1, min(nh, h + bw + 1)):
             _row_axpy(y, h, k, -lf[k, h], m)
-        _row_scale(y, h, 1.0 / lf[h, h], m, m)
-    for a in range(m):  # tz += X Y on and above the diagonal (it is symmetric)
+        _row_scale(y, h, lf[h, h], m, m)
+    for a in range(m):  # tz += X Y, by rows
         for h in range(cnt[max(0, a - bw)], cnt[min(m, a + bw + 1)]):
-            t = tq[a, hats[h]]
-            for b in range(a, m):
-                tz[a, b] += t * y[h, b]
-        for b in range(a + 1, m):
-            tz[b, a] = tz[a, b]
-    return nh, band_of(tz, m, WINDOW_TOL, m - 1)
+            _row_axpy2(tz, a, y, h, tq[a, hats[h]], m)
+    return nh, band_of(tz, m, WINDOW_TOL, m - 1, work.col)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -728,6 +726,13 @@ def _row_axpy(y, h, k, f, end):
     """y[h, :end] += f y[k, :end]."""
     for b in range(end):
         y[h, b] += f * y[k, b]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _row_axpy2(tz, a, y, h, f, m):
+    """tz[a, :m] += f y[h, :m]."""
+    for b in range(m):
+        tz[a, b] += f * y[h, b]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -764,15 +769,17 @@ def solve_compressions(track, ch, act, m, old, r0, s, delta, pbar, work, ps):
     """
     tol, g, dpb, dh, gt, pbt, dpbt, dht, trial, dd = work.vec
     jac, rhs = work.jac, work.rhs
-    p = jacobian_band(s, m, ps)
+    p = jacobian_band(s, m, ps, work.col)
     for a in range(m):
         delta[a] = old[a]
         tol[a] = 8 * _EPS * (abs(r0[a]) + abs(old[a]) + 1e-9)
     _residual(track, ch, act, m, delta, old, s, r0, ps, (g, pbar, dpb, dh))
     for it in range(NEWTON_MAX_ITER):
         for a in range(m):  # the band small_solve reads: p below, 2p above (row exchanges)
-            for b in range(max(0, a - p), min(m, a + 2 * p + 1)):
-                jac[a, b] = s[a, b] * dpb[b] if abs(a - b) <= ps else 0.0
+            for b in range(max(0, a - p), min(m, a + p + 1)):
+                jac[a, b] = s[a, b] * dpb[b]
+            for b in range(min(m, a + p + 1), min(m, a + 2 * p + 1)):
+                jac[a, b] = 0.0
             jac[a, a] += dh[a]
             rhs[a, 0] = g[a]
         if not small_solve(jac, rhs, m, 1, p):
@@ -816,24 +823,26 @@ JACOBIAN_CUT = 1e-13
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def band_of(s, m, cut, pmax):
-    """The bandwidth of S (at most ``pmax``) beyond which |S[a, b]| < cut √(S[a, a] S[b, b]):
-    S = Tᵀ A_M⁻¹ T, the coupling of channels far apart along the track, decays fast."""
-    p = 0
-    c2 = cut * cut
+def band_of(s, m, cut, pmax, diag):
+    """The bandwidth of a symmetric S (at most ``pmax``) beyond which |S[a, b]| < cut √(S[a, a] S[b, b])
+    (S = Tᵀ A_M⁻¹ T: the coupling of channels far apart along the track decays fast); every entry
+    of a row's upper part is tested, whatever the channels' order (``diag``: (m,) scratch)."""
     for a in range(m):
-        for b in range(min(m - 1, a + pmax), a + p, -1):
-            t = abs(s[a, b]) + abs(s[b, a])
-            if t * t > c2 * abs(s[a, a] * s[b, b]):
-                p = b - a
-                break
+        diag[a] = cut * abs(s[a, a])
+    p = 0
+    for a in range(m):
+        far = a
+        for b in range(a + 1, min(m, a + pmax + 1)):  # (a select, not a branch: it vectorises)
+            t = s[a, b]
+            far = b if t * t > diag[a] * diag[b] else far
+        p = max(p, far - a)
     return p
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def jacobian_band(s, m, ps):
+def jacobian_band(s, m, ps, diag):
     """The bandwidth of S's entries above JACOBIAN_CUT (:func:`band_of`), within its band ``ps``."""
-    return band_of(s, m, JACOBIAN_CUT, ps)
+    return band_of(s, m, JACOBIAN_CUT, ps, diag)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
