@@ -147,10 +147,12 @@ def band_solve(f, r, out):
     n = r.size
     for j in range(min(2, n)):  # Uᵀ g = r
         _forward_row(f, r, out, j)
-    forward_rows(f, r, out, 2, n, 0.0)
+    if n > 2:
+        forward_rows(f, r, out, 2, n, 0.0)
     for i in range(n - 1, max(n - 3, -1), -1):  # U x = g
         _backward_row(f, out, i)
-    backward_rows(f, out, n - 2, 0, 0.0)
+    if n > 2:
+        backward_rows(f, out, n - 2, 0, 0.0)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
