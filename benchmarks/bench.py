@@ -7,7 +7,9 @@
 For every case, on the same model (``solver.model.TrackModel``) in the same run:
 
 * ``fast``   — the compiled step loop (``Stepper(model).advance(n)``, ``solver.kernel.run_steps``:
-  stepping only, no recorded rows), µs per step and steps per second;
+  stepping only, no recorded rows, the new segments' cached columns included), µs per step and
+  steps per second: the least of three runs, each from a fresh stepper (the floor below is also
+  the least of three);
 * ``ref``    — the reference engine, ``Stepper(model, engine="reference")``: since the one-model
   rewrite this is the *same* step loop run interpreted (``run_steps.py_func``, calling the
   compiled equation functions), no longer a separate numpy stepper; timed on a short run
@@ -254,13 +256,15 @@ def bench_case(sc, fast_steps: int, ref_steps: int, naive_steps: int, check: boo
     model = TrackModel(sc)
     n = model.n_dof
     out = {"case": sc.name, "n_dof": n, "bandwidth": model.step_factor.bandwidth, "wheels": sc.wheels.n}
-    t0 = time.perf_counter()
-    fs = Stepper(model)
-    out["setup_s"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    ch = fs.advance(fast_steps, every=fast_steps + 1)  # stepping only: no step is recorded
-    t_fast = (time.perf_counter() - t0) / fast_steps
-    assert ch.error is None and ch.n_rows == 0 and fs.step_index == fast_steps, (ch.error, ch.n_rows)
+    t_fast = np.inf
+    for _ in range(3):  # the least of three runs from a fresh stepper (as the floor is the least of three)
+        t0 = time.perf_counter()
+        fs = Stepper(model)
+        out.setdefault("setup_s", time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        ch = fs.advance(fast_steps, every=fast_steps + 1)  # stepping only: no step is recorded
+        t_fast = min(t_fast, (time.perf_counter() - t0) / fast_steps)
+        assert ch.error is None and ch.n_rows == 0 and fs.step_index == fast_steps, (ch.error, ch.n_rows)
     out.update(fast_us=1e6 * t_fast, steps_per_s=1.0 / t_fast, segment_solves=fs.segment_solves,
                window_rows=fs.window_rows, newton_per_step=fs.newton_iterations / fast_steps)
     ref = Stepper(model, engine="reference")
