@@ -146,3 +146,25 @@ def test_a_finished_run_lets_its_block_scratch_go():
     while s.status == "running":
         s.advance(4000)
     assert s.status == "finished" and s._columns is None
+
+
+def test_the_wheels_order_does_not_matter():
+    """Eight wheels 1.2 m apart, numbered along the track and then shuffled: the same forces for the
+    same wheels (relabelling is a symmetry). The step algebra's band matrices (Gram, capacitance, S)
+    are banded in the channels' order only when it follows the track; shuffled, their bands widen
+    and every coupling must still be kept."""
+    import dataclasses
+
+    base = koro_table2()
+    track = dataclasses.replace(base.track, n_sleepers=41)
+    x0 = track.sleeper_positions[4] + 0.13
+    pos = [x0 + 1.2 * i for i in range(8)]
+    perm = [5, 0, 7, 2, 6, 1, 4, 3]
+    forces = []
+    for p in (pos, [pos[i] for i in perm]):
+        sc = base.replace(track=track, wheels=dataclasses.replace(base.wheels, positions=tuple(p)),
+                          run=dataclasses.replace(base.run, duration=1500 * base.discretisation.dt, end_position=None))
+        forces.append(Simulation(sc).run().contact_force)
+    in_order, shuffled = forces
+    assert np.abs(in_order).max() > 1e4  # the wheels are loaded
+    np.testing.assert_allclose(shuffled, in_order[:, perm], rtol=0, atol=1e-11 * np.abs(in_order).max())
