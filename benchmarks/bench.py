@@ -78,9 +78,9 @@ from solver.stepper import Stepper
 
 # ---------------------------------------------------------------------- scenarios
 def continuous(n_sleepers: int, n_e: int, n_wheels: int = 1, steps: int = 1000, spacing_spans: float = 2.0,
-               output_every: int = 1):
+               output_every: int = 1, element: str = "tim7-hat"):
     """A koro_table2-like scenario (Table 2 track, Hertz, 50 km/h, Δt = 1/16000 s)."""
-    base = koro_table2(n_e)
+    base = koro_table2(n_e, element=element)
     t = base.track
     track = Track(n_sleepers=n_sleepers, span=t.span, overhang=t.overhang, pad_stiffness=t.pad_stiffness,
                   pad_damping=t.pad_damping, sleeper_mass=t.sleeper_mass, support_stiffness=t.support_stiffness,
@@ -252,21 +252,36 @@ def floor_times(model: TrackModel, reps: int) -> tuple[float, float]:
     return t_pb, t_gb
 
 
+def fast_time(model: TrackModel, steps: int) -> tuple[float, Stepper, float]:
+    """The least of three stepping-only runs from a fresh stepper (as the floor is the least of three):
+    (s per step, the last stepper, its set-up time)."""
+    best, setup = np.inf, np.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        fs = Stepper(model)
+        setup = min(setup, time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        ch = fs.advance(steps, every=steps + 1)  # stepping only: no step is recorded
+        best = min(best, (time.perf_counter() - t0) / steps)
+        assert ch.error is None and ch.n_rows == 0 and fs.step_index == steps, (ch.error, ch.n_rows)
+    return best, fs, setup
+
+
 def bench_case(sc, fast_steps: int, ref_steps: int, naive_steps: int, check: bool = True) -> dict:
     model = TrackModel(sc)
     n = model.n_dof
     out = {"case": sc.name, "n_dof": n, "bandwidth": model.step_factor.bandwidth, "wheels": sc.wheels.n}
-    t_fast = np.inf
-    for _ in range(3):  # the least of three runs from a fresh stepper (as the floor is the least of three)
-        t0 = time.perf_counter()
-        fs = Stepper(model)
-        out.setdefault("setup_s", time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        ch = fs.advance(fast_steps, every=fast_steps + 1)  # stepping only: no step is recorded
-        t_fast = min(t_fast, (time.perf_counter() - t0) / fast_steps)
-        assert ch.error is None and ch.n_rows == 0 and fs.step_index == fast_steps, (ch.error, ch.n_rows)
+    t_fast, fs, out["setup_s"] = fast_time(model, fast_steps)
     out.update(fast_us=1e6 * t_fast, steps_per_s=1.0 / t_fast, segment_solves=fs.segment_solves,
                window_rows=fs.window_rows, newton_per_step=fs.newton_iterations / fast_steps)
+    # the naive stepper assembles the massless hat: it and its check run on the tim7-hat-static twin, whose
+    # fast time, measured here in turn, gives what the hat's inertia costs (docs/model.md §6.1-6.2)
+    static = model
+    if sc.discretisation.element == "tim7-hat":
+        static = TrackModel(sc.replace(discretisation=dataclasses.replace(sc.discretisation,
+                                                                          element="tim7-hat-static")))
+        out["fast_static_us"] = 1e6 * fast_time(static, fast_steps)[0]
+        out["inertia_cost"] = out["fast_us"] / out["fast_static_us"]
     ref = Stepper(model, engine="reference")
     ref.step()  # warm-up: the first segments' cached columns
     t0 = time.perf_counter()
@@ -274,8 +289,8 @@ def bench_case(sc, fast_steps: int, ref_steps: int, naive_steps: int, check: boo
     out["ref_us"] = 1e6 * (time.perf_counter() - t0) / ref_steps
     assert ch.error is None and ref.step_index == ref_steps + 1, ch.error
     if check:  # the naive stepper is the same scheme: compare with the fast engine on its first steps
-        out["naive_check_force"], out["naive_check_y"] = naive_check(model)
-    naive = NaiveStepper(model, Stepper(model))
+        out["naive_check_force"], out["naive_check_y"] = naive_check(static)
+    naive = NaiveStepper(static, Stepper(static))
     out["naive_us"] = 1e6 * time_per_call(naive.step, naive_steps)
     reps = int(np.clip(2e7 / n, 20, 20000))
     t_pb, t_gb = floor_times(model, reps)
@@ -429,7 +444,7 @@ def main() -> int:
 
     print(f"trackviz benchmark — python {sys.version.split()[0]}, numpy {np.__version__}, scipy {scipy.__version__}, "
           f"numba {numba.__version__}, {os.cpu_count()} cores")
-    print("scenario: Table 2 track (Hertz, 50 km/h, dt = 1/16000 s), tim7-hat; times per step\n")
+    print("scenario: Table 2 track (Hertz, 50 km/h, dt = 1/16000 s), tim7-hat (inertial hat); times per step\n")
 
     # warm the kernel (the compile time is measured separately below)
     Simulation(continuous(21, 3, steps=10)).run()
@@ -446,7 +461,7 @@ def main() -> int:
     results = []
     hdr = (f"{'sleepers':>8} {'el/span':>7} {'wheels':>6} {'DOFs':>6} {'fast us':>9} {'steps/s':>9} {'ref us':>9} "
            f"{'naive us':>10} {'pbtrs us':>9} {'gbtrs us':>9} {'naive/fast':>10} {'fast/floor':>10} {'peak MB':>8} "
-           f"{'check':>8}")
+           f"{'check':>8} {'inertia':>7}")
     print(hdr)
     print("-" * len(hdr))
     ref_steps = 50 if q else 200
@@ -462,9 +477,10 @@ def main() -> int:
         print(f"{ns:>8} {ne:>7} {nw:>6} {r['n_dof']:>6} {r['fast_us']:>9.1f} {r['steps_per_s']:>9.0f} "
               f"{r['ref_us']:>9.0f} {r['naive_us']:>10.0f} {r['floor_pbtrs_us']:>9.1f} {r['floor_gbtrs_us']:>9.1f} "
               f"{r['speedup_vs_naive']:>10.0f} {r['fast_over_floor']:>10.2f} {r['peak_mem_mb']:>8.1f} "
-              f"{chk:>8.1e}", flush=True)
+              f"{chk:>8.1e} {r.get('inertia_cost', float('nan')):>7.2f}", flush=True)
     print("(check: naive vs fast engine over the first 5 steps, max relative difference of the contact-force "
-          "history and of y)")
+          "history and of y, on the tim7-hat-static twin, the massless hat the naive stepper assembles; "
+          "inertia: the fast time of tim7-hat over that of tim7-hat-static, measured in turn)")
 
     by = {(r["sleepers"], r["el_per_span"], r["wheels"]): r for r in results}
     print("\ntargets (issue 5 §2):")
@@ -476,6 +492,12 @@ def main() -> int:
           f"fast/floor {r['fast_over_floor']:.2f}")
     worst = max(results, key=lambda x: x["fast_over_floor"])
     print(f"  fast/floor (pbtrs), worst case:             {worst['fast_over_floor']:.2f}  ({worst['case']})")
+    one = [x for x in results if x["wheels"] == 1]
+    worst1 = max(one, key=lambda x: x["fast_over_floor"])
+    print(f"  fast/floor, one wheel, worst case:          {worst1['fast_over_floor']:.2f}  ({worst1['case']}; "
+          f"target <= 2 with the inertial hat)")
+    print(f"  the hat's inertia, one wheel:               {min(x['inertia_cost'] for x in one):.2f}-"
+          f"{max(x['inertia_cost'] for x in one):.2f}x the time of tim7-hat-static")
     if (2001, 3, 1) in by:
         for ne in (1, 3, 8):
             g = by[(2001, ne, 1)]["fast_us"] / by[(101, ne, 1)]["fast_us"]

@@ -11,9 +11,11 @@ Prints
 2. the relative error |H_FE − H_exact|/|H_exact| at 100 Hz, at the exact pinned–pinned peak and at
    2 kHz for 1/2/3/4/8 elements per span and all three elements, over the middle sleeper and at the
    mid-span after it. The exact solution is the independent oracle of tests/test_frequency.py;
-3. the characteristic frequencies of the Table 2 track (exact, and tim7-hat / tim7 at 3 per span);
+3. the characteristic frequencies of the Table 2 track (exact, and tim7-hat / tim7-hat-static / tim7 at 3 per
+   span);
 
-and writes docs/img/receptance_table2.png (exact, tim7-hat and tim7 at 1/3/8 elements per span).
+and writes docs/img/receptance_table2.png (exact; tim7-hat, tim7-hat-static and tim7 at 3 and 8 elements
+per span).
 """
 
 from __future__ import annotations
@@ -45,7 +47,7 @@ from solver.frequency import (  # noqa: E402
 )
 from solver.model import TrackModel  # noqa: E402
 
-ELEMENTS = ("tim7-hat", "tim7", "hermite")
+ELEMENTS = ("tim7-hat", "tim7-hat-static", "tim7", "hermite")
 MESHES = (1, 2, 3, 4, 8)
 
 
@@ -99,12 +101,12 @@ def convergence(track) -> float:
     for where, x in (("over the middle sleeper", xs), ("at mid-span", xm)):
         ex = exact_receptance(track, x, [x], freqs)[:, 0]
         print(f"\n  {where} (x = {x:.3f} m)")
-        print(f"  {'element':<9} {'el/span':>7} {'100 Hz':>10} {f'{f_pp:.0f} Hz (p-p)':>14} {'2 kHz':>10}")
+        print(f"  {'element':<15} {'el/span':>7} {'100 Hz':>10} {f'{f_pp:.0f} Hz (p-p)':>14} {'2 kHz':>10}")
         for el in ELEMENTS:
             for n in MESHES:
                 h = receptance(TrackModel(scenario(el, n)), [x], freqs).value[:, 0]
                 e = np.abs(h - ex) / np.abs(ex)
-                print(f"  {el:<9} {n:>7} {e[0]:>10.2e} {e[1]:>14.2e} {e[2]:>10.2e}")
+                print(f"  {el:<15} {n:>7} {e[0]:>10.2e} {e[1]:>14.2e} {e[2]:>10.2e}")
     return f_pp
 
 
@@ -120,10 +122,10 @@ def frequencies(track, f_pp_exact: float) -> dict[str, float]:
     anti = float(f[np.argmin(mag)])
     print(f"  exact: full-track resonance {full:.2f}, pinned–pinned peak (mid-span) {f_pp_exact:.2f}, "
           f"p-p antiresonance over the sleeper ≈ {anti:.1f} (0.5 Hz grid)")
-    for el, n in (("tim7-hat", 3), ("tim7", 3), ("tim7", 8)):
+    for el, n in (("tim7-hat", 3), ("tim7-hat-static", 3), ("tim7", 3), ("tim7", 8)):
         cf = characteristic_frequencies(TrackModel(scenario(el, n)))
-        anti = "none" if cf.antiresonance is None else f"{cf.antiresonance:.2f}"
-        print(f"  {el} {n}/span: full-track {cf.full_track:.2f}, antiresonance {anti}, pinned–pinned "
+        low = "none" if cf.antiresonance is None else f"{cf.antiresonance:.2f}"
+        print(f"  {el} {n}/span: full-track {cf.full_track:.2f}, antiresonance {low}, pinned–pinned "
               f"{cf.pinned_pinned:.2f}, p-p antiresonance {cf.pinned_pinned_antiresonance:.2f}")
     return {"full-track": full, "pinned–pinned": f_pp_exact, "p-p antiresonance": anti}
 
@@ -139,12 +141,13 @@ def figure(path: Path, marks: dict[str, float]) -> None:
     f = np.geomspace(10.0, 3000.0, 800)
     ex = product_exact(sc0.track, sc0.rail, [xs, xm], f)
     fig, axes = plt.subplots(2, 2, figsize=(11, 7.5), sharex=True, height_ratios=[2, 1], layout="constrained")
-    shades = {"tim7-hat": ((1.0, 0.55, 0.55), (0.85, 0.2, 0.2), (0.5, 0.0, 0.0)),
-              "tim7": ((0.55, 0.7, 1.0), (0.15, 0.4, 0.9), (0.0, 0.15, 0.5))}
+    shades = {"tim7-hat": ((0.95, 0.45, 0.45), (0.65, 0.0, 0.0)),
+              "tim7-hat-static": ((0.6, 0.85, 0.6), (0.1, 0.5, 0.1)),
+              "tim7": ((0.55, 0.7, 1.0), (0.0, 0.15, 0.6))}
     for c, (title, x) in enumerate((("over the middle sleeper", xs), ("at mid-span", xm))):
         am, ap = axes[0, c], axes[1, c]
-        for el in ("tim7-hat", "tim7"):
-            for n, colour in zip((1, 3, 8), shades[el], strict=True):
+        for el in ("tim7-hat", "tim7-hat-static", "tim7"):
+            for n, colour in zip((3, 8), shades[el], strict=True):
                 r = receptance(TrackModel(scenario(el, n)), [x], f)
                 am.loglog(f, r.magnitude[:, 0], color=colour, lw=1.1, label=f"{el}, {n} el/span")
                 ap.semilogx(f, r.phase_deg[:, 0], color=colour, lw=1.1)
@@ -156,7 +159,7 @@ def figure(path: Path, marks: dict[str, float]) -> None:
             am.annotate(f"{name}\n{fm:.1f} Hz", (fm, 1.0), xycoords=("data", "axes fraction"), fontsize=7,
                         ha="right" if k == 1 else "left", va="top", xytext=(-2 if k == 1 else 2, -2 - 20 * (k == 2)),
                         textcoords="offset points")
-        note = "; tim7-hat = tim7 here (no hat)" if c == 0 else ""
+        note = "; both hats = tim7 here (no hat)" if c == 0 else ""
         am.set_title(f"Table 2 track, {title}, x = {x:.2f} m{note}", fontsize=9)
         am.grid(True, which="both", alpha=0.25)
         ap.grid(True, which="both", alpha=0.25)

@@ -49,6 +49,8 @@ class Candidates(NamedTuple):
     seg_length: np.ndarray
     x_c: np.ndarray
     offset: np.ndarray  #: rail-surface height under the wheel
+    m_local: np.ndarray  #: the hat's mass coupling m (``hat.hat_mass``)
+    mass: np.ndarray  #: m_hh (0: no hat, or a massless one)
 
 
 class Channels(NamedTuple):
@@ -58,8 +60,8 @@ class Channels(NamedTuple):
     mode: np.ndarray  #: NONE / NORMAL / EDGE / PLANE
     seg: np.ndarray
     t_local: np.ndarray  #: (n_slots, width) load/observation vector T = N - C q on the segment's basis
-    q_local: np.ndarray
-    compliance: np.ndarray
+    q_local: np.ndarray  #: the hat's vector in the step matrix (k + 4/Δt² m; k for a massless hat)
+    compliance: np.ndarray  #: C = 1/(k_hh + 4/Δt² m_hh), the Woodbury coefficient (0: no hat)
     dx2: np.ndarray  #: squared horizontal distance wheel centre - edge (edge contact), else 0
     offset: np.ndarray
     coef: np.ndarray
@@ -68,13 +70,35 @@ class Channels(NamedTuple):
     seg_length: np.ndarray
     x_c: np.ndarray
     delta: np.ndarray  #: compression δ, NaN where there is no channel
+    # the inertial hat (``tim7-hat``, ``solver.hat_state``): its matrices, its state, its transfer
+    k_local: np.ndarray  #: (n_slots, width) the hat's stiffness coupling k = GAK ∫ w' B
+    m_local: np.ndarray  #: (n_slots, width) its mass coupling m = rho A ∫ w N
+    hat_mass: np.ndarray  #: m_hh (0: no inertial hat in the slot)
+    hat_stiffness: np.ndarray  #: k_hh
+    eta: np.ndarray  #: the hat's amplitude Δu
+    eta_v: np.ndarray  #: its velocity
+    hat_r: np.ndarray  #: the hat row's right-hand side of the step (without P̄)
+    hat_b: np.ndarray  #: the part of the contact point's deflection fixed at the step's start
+    zk: np.ndarray  #: (n_slots, n) K⁻¹ k of the slot's hat (zero outside its window)
+    zm: np.ndarray  #: (n_slots, n) M⁻¹ m
+    z_win: np.ndarray  #: (n_slots, 4) int: the rows [lo, hi) of zk, then of zm, beyond which they are zero
+    prev_seg: np.ndarray  #: the slot's hat of the last step: segment, x_c, m_hh, k, m
+    prev_xc: np.ndarray
+    prev_mass: np.ndarray
+    prev_k: np.ndarray
+    prev_m: np.ndarray
 
 
-def empty_channels(n_slots: int, width: int) -> Channels:
-    z = [np.zeros(n_slots) for _ in range(10)]
+def empty_channels(n_slots: int, width: int, n: int = 0) -> Channels:
+    """Channels of ``n_slots`` slots on segment bases of ``width`` DOFs, on a model of ``n`` DOFs
+    (the inertial hat's columns; 0 without it)."""
+    z = [np.zeros(n_slots) for _ in range(18)]
+    zw = [np.zeros((n_slots, width)) for _ in range(6)]
     return Channels(np.zeros(n_slots, dtype=np.bool_), np.zeros(n_slots, dtype=np.int64),
-                    np.zeros(n_slots, dtype=np.int64), np.zeros((n_slots, width)), np.zeros((n_slots, width)),
-                    *z[:8], np.full(n_slots, np.nan))
+                    np.zeros(n_slots, dtype=np.int64), zw[0], zw[1],
+                    *z[:8], np.full(n_slots, np.nan), zw[2], zw[3], *z[8:14], np.zeros((n_slots, n)),
+                    np.zeros((n_slots, n)), np.zeros((n_slots, 4), dtype=np.int64),
+                    np.full(n_slots, -1, dtype=np.int64), z[14], z[15], zw[4], zw[5])
 
 
 class CandidateStore:
@@ -121,7 +145,8 @@ def candidates_at(model: object, x: np.ndarray, store: CandidateStore | None = N
     alpha.fill(1.5)
     hr = HatArrays(take("seg", shape, np.int64), take("n_local", (*shape, width), np.float64),
                  take("q_local", (*shape, width), np.float64),
-                 *(take(f, shape, np.float64) for f in ("compliance", "x_c", "start", "length")))
+                 *(take(f, shape, np.float64) for f in ("compliance", "x_c", "start", "length")),
+                 take("m_local", (*shape, width), np.float64), take("mass", shape, np.float64))
     off = take("offset", shape, np.float64)
     off.fill(0.0)
     flat_depth = m.wheel_flat_depth(x)  # (the same on every rail)
@@ -144,22 +169,36 @@ def candidates_at(model: object, x: np.ndarray, store: CandidateStore | None = N
     flat = (kk, nw * nr)
     return Candidates(x, *(v.reshape(flat) for v in (valid, dist, coef, alpha, hr.seg)),
                       hr.n_local.reshape(*flat, width), hr.q_local.reshape(*flat, width),
-                      *(v.reshape(flat) for v in (hr.compliance, hr.start, hr.length, hr.x_c, off)))
+                      *(v.reshape(flat) for v in (hr.compliance, hr.start, hr.length, hr.x_c, off)),
+                      hr.m_local.reshape(*flat, width), hr.mass.reshape(flat))
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def hat_amplitude(track, ch, st, c):
-    """Δu = C (P - qᵀy) of slot c's hat (0 without one)."""
+    """Δu of slot c's hat (0 without one): the inertial hat's state, or the massless hat's
+    equilibrium Δu = (P - kᵀy)/k_hh."""
     if not ch.active[c] or ch.compliance[c] <= 0.0:
         return 0.0
+    if ch.hat_mass[c] > 0.0:
+        return ch.eta[c]
     p = force(track.law, ch.coef[c], ch.alpha[c], ch.delta[c])
     return ch.compliance[c] * (p - local_dot(track, ch.seg[c], ch.q_local[c], st.y))
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def rail_deflection(track, ch, st, c):
+    """The rail's deflection at slot c's contact point from the current state, less the massless
+    hat's series term C P: Tᵀy, plus C qᵀy + Δu = the full N(x)ᵀy + Δu for an inertial hat."""
+    u = local_dot(track, ch.seg[c], ch.t_local[c], st.y)
+    if ch.hat_mass[c] > 0.0:
+        u += ch.compliance[c] * local_dot(track, ch.seg[c], ch.q_local[c], st.y) + ch.eta[c]
+    return u
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def kinematic_compression(track, ch, st, c):
-    """δ of slot c from the current state, without the hat's series term."""
-    s = st.u[c // track.n_rails] - local_dot(track, ch.seg[c], ch.t_local[c], st.y) + ch.offset[c]
+    """δ of slot c from the current state, without the massless hat's series term."""
+    s = st.u[c // track.n_rails] - rail_deflection(track, ch, st, c) + ch.offset[c]
     return edge_compression(track.radius, ch.dx2[c], s)
 
 
@@ -206,10 +245,7 @@ def classify(track, cand, ch, st, k):
         ch.mode[c] = mode
         if mode == NORMAL:
             ch.seg[c] = cand.seg[k, c]
-            ch.compliance[c] = cand.compliance[k, c]
-            for q in range(width):
-                ch.q_local[c, q] = cand.q_local[k, c, q]
-                ch.t_local[c, q] = cand.n_local[k, c, q] - ch.compliance[c] * ch.q_local[c, q]
+            hat_terms(track.dt, cand, ch, k, c)
             ch.dx2[c] = 0.0
             ch.offset[c] = cand.offset[k, c]
             ch.seg_start[c], ch.seg_length[c], ch.x_c[c] = cand.seg_start[k, c], cand.seg_length[k, c], cand.x_c[k, c]
@@ -218,17 +254,46 @@ def classify(track, cand, ch, st, k):
             dx = cand.x[k, c // nr] - track.edge_x[r]
             ch.seg[c] = track.edge_seg[r]
             ch.compliance[c] = 0.0
+            ch.hat_mass[c] = 0.0
+            ch.hat_stiffness[c] = 0.0
             for q in range(width):
                 ch.q_local[c, q] = 0.0
+                ch.k_local[c, q] = 0.0
+                ch.m_local[c, q] = 0.0
                 ch.t_local[c, q] = track.edge_u[r, q] + (dx * track.edge_t[r, q] if mode == PLANE else 0.0)
             ch.dx2[c] = dx * dx if mode == EDGE else 0.0
             ch.offset[c] = track.edge_off[r]
+        elif ch.hat_mass[c] > 0.0:  # no channel: no hat
+            ch.hat_mass[c] = 0.0
+            ch.compliance[c] = 0.0
         ch.coef[c] = cand.coef[k, c]
         ch.alpha[c] = cand.alpha[k, c]
         if mode != before:
             changes += 1
     return changes
 
+
+@njit(cache=True, error_model="numpy", inline="always")
+def hat_terms(dt, cand, ch, k, c):
+    """Slot c's normal contact at step k of the block: its hat's k, m, k_hh and m_hh, the vector q
+    and coefficient C of the hat in the step matrix and the load vector T = N - C q.
+
+    With the hat's mass (``tim7-hat``), the hat's row of A = M + Δt²/4 K is (m + Δt²/4 k,
+    m_hh + Δt²/4 k_hh) = Δt²/4 (q, 1/C) with q = k + 4/Δt² m and C = 1/(k_hh + 4/Δt² m_hh):
+    eliminating the hat from the step leaves A0 - Δt²/4 C q qᵀ, as the massless hat (m = 0,
+    C = 1/k_hh) does (docs/model.md §4, §6)."""
+    cs = cand.compliance[k, c]  # 1/k_hh
+    lam = cand.mass[k, c] if cs > 0.0 else 0.0
+    g = 4.0 / (dt * dt)
+    ch.hat_mass[c] = lam
+    ch.hat_stiffness[c] = 1.0 / cs if cs > 0.0 else 0.0
+    ch.compliance[c] = cs / (1.0 + g * lam * cs)
+    for q in range(ch.q_local.shape[1]):
+        kq, mq = cand.q_local[k, c, q], cand.m_local[k, c, q]
+        ch.k_local[c, q] = kq
+        ch.m_local[c, q] = mq
+        ch.q_local[c, q] = kq + g * mq
+        ch.t_local[c, q] = cand.n_local[k, c, q] - ch.compliance[c] * ch.q_local[c, q]
 
 def law_kind(model: object) -> int:
     """The law of every channel: the scenario's, or the modified Hertz (power) law at a joint."""

@@ -172,8 +172,10 @@ class HarmonicSolver:
         rhs = np.zeros((n, m + len(hats)))
         for j, p in enumerate(points):
             rhs[p.load.n_idx, j] += p.load.n_val
+        w2 = omega * omega
         for h, i in enumerate(hats):
-            rhs[points[i].load.q_idx, m + h] += points[i].load.q_val
+            ld = points[i].load
+            rhs[ld.q_idx, m + h] += ld.q_val - w2 * ld.m_val if ld.mass > 0 else ld.q_val
         z = self.solve(omega, rhs)
         amp = np.zeros((m, m), dtype=complex)
         if not hats:
@@ -181,9 +183,11 @@ class HarmonicSolver:
         zn, zq = z[:, :m], z[:, m:]
         qt = np.zeros((len(hats), n))
         for h, i in enumerate(hats):
-            qt[h, points[i].load.q_idx] = points[i].load.q_val
-        # bordered system [[D, Q], [Qᵀ, diag(k_hh)]] [Y; Δu] = [N F; F]: the hats' Schur complement
-        schur = np.diag([1.0 / points[i].load.compliance for i in hats]) - qt @ zq
+            ld = points[i].load
+            qt[h, ld.q_idx] = ld.q_val - w2 * ld.m_val if ld.mass > 0 else ld.q_val
+        # bordered system [[D, Q], [Qᵀ, diag(k_hh − ω² m_hh)]] [Y; Δu] = [N F; F], Q = q − ω² m (the
+        # hat's stiffness and mass couplings): the hats' Schur complement
+        schur = np.diag([1.0 / points[i].load.compliance - w2 * points[i].load.mass for i in hats]) - qt @ zq
         own = np.zeros((len(hats), m))
         own[np.arange(len(hats)), hats] = 1.0
         rhs_h = own - qt @ zn

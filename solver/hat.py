@@ -1,18 +1,21 @@
-"""The moving hat function under a wheel (docs/model.md §4), condensed as a quasi-static DOF.
+"""The moving hat function under a wheel (docs/model.md §4): its shape and its matrices.
 
 For a wheel at x = a + x_c in the hat segment [a, a + L0] (a sleeper span, or the piece
 between a sleeper, a tie spring and a rail end) the hat is w = (x - a)/x_c left of the wheel
-and (a + L0 - x)/(L0 - x_c) right of it; u ≈ N U + w Δu. The hat enters the shear energy
-only (its inertia is neglected: carrying its amplitude and velocity from step to step
-diverges on fine meshes, docs/model.md §4). With
+and (a + L0 - x)/(L0 - x_c) right of it; u ≈ N U + w Δu (ψ unchanged). The hat enters the
+shear energy and, in ``tim7-hat``, the kinetic energy (the paper's Eq. (3)):
 
-    q    = GAK ∫ w' [N', -phi] dx          (coupling of Δu to the rail DOFs)
+    q    = GAK ∫ w' [N', -phi] dx          (stiffness coupling of Δu to the rail DOFs)
     k_hh = GAK ∫ w'^2 dx = GAK (1/x_c + 1/(L0 - x_c))
+    m    = rho A ∫ w N dx                  (mass coupling, on the deflection DOFs)
+    m_hh = rho A ∫ w^2 dx = rho A L0/3
 
-equilibrium of the hat, k_hh Δu + qᵀU = P, condenses exactly into a rank-one change of the
-rail stiffness K - q qᵀ/k_hh, a load vector T = N(x) - q/k_hh and a series compliance 1/k_hh
-under the wheel: u(x_wheel) = Tᵀ U + P/k_hh. As x_c -> 0 or L0, 1/k_hh -> 0 and the hat fades
-out continuously (the slope jump over a sleeper is carried by the double node).
+``tim7-hat-static`` leaves the mass out (rho A = 0 here): equilibrium of the hat,
+k_hh Δu + qᵀU = P, then condenses exactly into a rank-one change of the rail stiffness
+K - q qᵀ/k_hh, a load vector T = N(x) - q/k_hh and a series compliance 1/k_hh under the wheel.
+``tim7-hat`` keeps Δu as a DOF with its own mass and velocity (``solver.hat_state``). As
+x_c -> 0 or L0, 1/k_hh -> 0 and the hat fades out continuously (the slope jump over a sleeper
+is carried by the double node).
 
 :func:`hat_load` (compiled, on a rail's :class:`HatData`) builds N and q of one wheel position on
 the DOFs of its segment; :meth:`HatBuilder.block` of many positions at once (the step kernel's
@@ -21,7 +24,7 @@ load data), :meth:`HatBuilder.at` of one as a :class:`PointLoad`. :func:`hat_val
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
@@ -53,6 +56,27 @@ def hat_slope(s, span, x_c):
 
 
 @njit(cache=True, error_model="numpy")
+def hat_overlap(span, xa, xb):
+    """(∫ w_a w_b dx, ∫ w_a' w_b' dx) of two hats on one segment of length ``span``, peaking at xa
+    and xb: the pieces between 0, the peaks and ``span`` are linear in both, so Simpson's rule
+    (products) and the midpoint rule (slopes) are exact. With xa = xb: (L0/3, 1/x_c + 1/(L0 - x_c))."""
+    lo, hi = min(xa, xb), max(xa, xb)
+    m = 0.0
+    k = 0.0
+    p0 = 0.0
+    for p1 in (lo, hi, span):
+        length = p1 - p0
+        if length > 0.0:
+            mid = 0.5 * (p0 + p1)
+            m += length / 6.0 * (hat_value(p0, span, xa) * hat_value(p0, span, xb)
+                                 + 4.0 * hat_value(mid, span, xa) * hat_value(mid, span, xb)
+                                 + hat_value(p1, span, xa) * hat_value(p1, span, xb))
+            k += length * hat_slope(mid, span, xa) * hat_slope(mid, span, xb)
+        p0 = p1
+    return m, k
+
+
+@njit(cache=True, error_model="numpy")
 def hat_values(s, span, x_c, out):
     """out[r, g] = w(s[g] - a_r) for rows r of hats (span[r], x_c[r]) on grid offsets s[r, g]."""
     for r in range(s.shape[0]):
@@ -65,7 +89,8 @@ class PointLoad:
     """Sparse load/observation vector of a wheel and, with the hat, its condensed terms.
 
     ``n_idx, n_val``: N(x) on the deflection DOFs. ``q_idx, q_val``: the hat coupling q
-    (empty without a hat). ``compliance``: 1/k_hh (0 without a hat).
+    (empty without a hat), ``m_val``: the hat's mass coupling on the same DOFs. ``compliance``:
+    1/k_hh (0 without a hat); ``mass``: m_hh = rho A L0/3 (0 for a massless hat).
     """
 
     x: float
@@ -76,6 +101,8 @@ class PointLoad:
     compliance: float
     segment: int  #: hat segment index (``RailMesh.segment_bounds``)
     x_c: float
+    m_val: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    mass: float = 0.0
 
     @property
     def has_hat(self) -> bool:
@@ -98,6 +125,16 @@ class HatBlock:
     q_local: np.ndarray  #: (r, d) the hat coupling q (0 without a hat)
     compliance: np.ndarray  #: (r,) 1/k_hh (0 without a hat)
     x_c: np.ndarray  #: (r,) position inside the segment
+    m_local: np.ndarray  #: (r, d) the hat's mass coupling m (0 without a hat or its mass)
+    mass: np.ndarray  #: (r,) m_hh
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def series_compliance(ch, c):
+    """The compliance in series with slot c's contact spring: the massless hat's 1/k_hh (its
+    deflection under the wheel follows the force at once), 0 for an inertial hat (its amplitude is
+    a DOF of the step) and without a hat."""
+    return ch.compliance[c] if ch.hat_mass[c] == 0.0 else 0.0
 
 
 class HatData(NamedTuple):
@@ -117,14 +154,18 @@ class HatData(NamedTuple):
     full: np.ndarray  #: (n_seg, element DOFs) ∫ B over a whole element of the segment
     xg: np.ndarray  #: Gauss points and weights on [0, 1] (``BeamElement.shear_quadrature_order``)
     wg: np.ndarray
+    rho_a: float  #: rho A of the hat's mass (0: the massless hat, ``tim7-hat-static``)
+    mg: np.ndarray  #: 3-point Gauss points and weights on [0, 1] (exact for ∫ w N: degree 4)
+    mw: np.ndarray
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def hat_load(hd, x, nloc, qloc, w, part):
-    """N and the hat coupling q of a wheel at ``x`` on its segment's basis, into ``nloc`` and
-    ``qloc`` (rows of the basis width); returns (segment, 1/k_hh, x_c). The coupling is the
-    integral of w' B, piecewise: 1/x_c left of the wheel, -1/(L0 - x_c) right of it.
-    ``w`` ((4, 4)), ``part`` ((3, element DOFs)): scratch."""
+def hat_load(hd, x, nloc, qloc, mloc, w, part):
+    """N, the hat coupling q and the hat's mass coupling m of a wheel at ``x`` on its segment's
+    basis, into ``nloc``, ``qloc`` and ``mloc`` (rows of the basis width); returns (segment,
+    1/k_hh, x_c, m_hh). The coupling is the integral of w' B, piecewise: 1/x_c left of the wheel,
+    -1/(L0 - x_c) right of it (m: :func:`hat_mass`). ``w`` ((4, 4)), ``part`` ((3, element
+    DOFs)): scratch."""
     e, xi = element_at(hd.node_x, x)
     he = hd.node_x[e + 1] - hd.node_x[e]
     j = segment_at(hd.seg_lo, x)
@@ -134,12 +175,13 @@ def hat_load(hd, x, nloc, qloc, w, part):
     for d in range(nloc.size):
         nloc[d] = 0.0
         qloc[d] = 0.0
+        mloc[d] = 0.0
     k_in = min(max(e - hd.seg_first[j], 0), hd.seg_count[j] - 1)
     hermite_at(xi, he, w[0], w[1])
     for d in range(N_U):
         nloc[hd.elem_local[j, k_in, d]] = w[0, d]
     if not (hd.with_hat and xc > hd.on_sleeper * span and span - xc > hd.on_sleeper * span):
-        return j, 0.0, xc
+        return j, 0.0, xc, 0.0
     h = hd.seg_h[j]
     n_e = hd.seg_count[j]
     kh = min(int(xc // h), n_e - 1)  # the element holding the wheel
@@ -161,16 +203,45 @@ def hat_load(hd, x, nloc, qloc, w, part):
             qloc[hd.elem_local[j, k, d]] += v
     for d in range(qloc.size):
         qloc[d] *= hd.GAK
-    return j, 1.0 / (hd.GAK * (wl - wr)), xc
+    lam = 0.0
+    if hd.rho_a > 0.0:
+        hat_mass(hd, j, xc, mloc, w)
+        lam = hd.rho_a * hat_overlap(span, xc, xc)[0]
+    return j, 1.0 / (hd.GAK * (wl - wr)), xc, lam
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def hat_mass(hd, j, xc, mloc, w):
+    """mloc += rho A ∫ w N dx over segment j for a hat peaking at x_c (on the segment's basis):
+    each element by 3-point Gauss, the wheel's element in its two pieces (w is linear on each, so
+    the rule is exact). ``w``: (4, 4) scratch."""
+    a = hd.seg_lo[j]
+    span = hd.seg_hi[j] - a
+    h = hd.seg_h[j]
+    n_e = hd.seg_count[j]
+    kh = min(int(xc // h), n_e - 1)
+    for k in range(n_e):
+        s0 = k * h
+        cut = xc - s0 if k == kh else h  # the wheel's element in two pieces
+        for piece in range(2 if k == kh else 1):
+            lo, length = (0.0, cut) if piece == 0 else (cut, h - cut)
+            if length <= 0.0:
+                continue
+            for g in range(hd.mg.size):
+                xe = lo + length * hd.mg[g]
+                f = hd.rho_a * hd.mw[g] * length * hat_value(s0 + xe, span, xc)
+                hermite_at(xe, h, w[0], w[1])
+                for d in range(N_U):
+                    mloc[hd.elem_local[j, k, d]] += f * w[0, d]
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
-def hat_block(hd, x, seg, nloc, qloc, cmpl, xc, w, part):
+def hat_block(hd, x, seg, nloc, qloc, mloc, cmpl, xc, lam, w, part):
     """:func:`hat_load` of every position x[r] into row r of the outputs. Compiled without
     reference counting (as the step loops, ``kernel.Loop``): a view per row would otherwise cost
     more than the row's shape functions."""
     for r in range(x.size):
-        seg[r], cmpl[r], xc[r] = hat_load(hd, x[r], nloc[r], qloc[r], w, part)
+        seg[r], cmpl[r], xc[r], lam[r] = hat_load(hd, x[r], nloc[r], qloc[r], mloc[r], w, part)
 
 
 class HatArrays(NamedTuple):
@@ -183,6 +254,8 @@ class HatArrays(NamedTuple):
     x_c: np.ndarray
     start: np.ndarray  #: the segment's bounds: its start and length
     length: np.ndarray
+    m_local: np.ndarray
+    mass: np.ndarray
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
@@ -194,9 +267,11 @@ def hat_fill(hd, x, on, rail, seg_first, out, w, part):
     for k in range(x.shape[0]):
         for i in range(x.shape[1]):
             if on[k, i]:
-                j, c, xc = hat_load(hd, x[k, i], out.n_local[k, i, rail], out.q_local[k, i, rail], w, part)
+                j, c, xc, lam = hat_load(hd, x[k, i], out.n_local[k, i, rail], out.q_local[k, i, rail],
+                                         out.m_local[k, i, rail], w, part)
                 out.seg[k, i, rail] = j + seg_first
                 out.compliance[k, i, rail] = c
+                out.mass[k, i, rail] = lam
                 out.x_c[k, i, rail] = xc
                 out.start[k, i, rail] = hd.seg_lo[j]
                 out.length[k, i, rail] = hd.seg_hi[j] - hd.seg_lo[j]
@@ -204,15 +279,18 @@ def hat_fill(hd, x, on, rail, seg_first, out, w, part):
                 for d in range(out.n_local.shape[3]):
                     out.n_local[k, i, rail, d] = 0.0
                     out.q_local[k, i, rail, d] = 0.0
+                    out.m_local[k, i, rail, d] = 0.0
                 out.seg[k, i, rail] = -1
                 out.compliance[k, i, rail] = 0.0
+                out.mass[k, i, rail] = 0.0
                 out.x_c[k, i, rail] = 0.0
                 out.start[k, i, rail] = 0.0
                 out.length[k, i, rail] = 0.0
 
 
 class HatBuilder:
-    """Hat data on ``mesh``; ``with_hat`` selects `tim7-hat` (else only N).
+    """Hat data on ``mesh``; ``with_hat`` selects a hat (else only N), ``rho_a`` its mass per
+    length (``tim7-hat``; 0: the massless hat of ``tim7-hat-static``).
 
     Each hat segment has a DOF basis (the sorted unique DOFs of its elements, ``basis[j]``),
     padded to a common width ``width`` for the kernel.
@@ -221,7 +299,7 @@ class HatBuilder:
     #: x_c closer than this fraction of a segment to its end counts as on the sleeper
     ON_SLEEPER = 1e-12
 
-    def __init__(self, mesh: RailMesh, GAK: float, with_hat: bool) -> None:
+    def __init__(self, mesh: RailMesh, GAK: float, with_hat: bool, rho_a: float = 0.0) -> None:
         self.mesh = mesh
         self.GAK = GAK
         self.with_hat = with_hat
@@ -243,7 +321,8 @@ class HatBuilder:
         sb = mesh.segment_bounds
         self.data = HatData(el.kind, float(GAK), bool(with_hat), self.ON_SLEEPER, np.ascontiguousarray(mesh.node_x),
                             np.ascontiguousarray(sb[:, 0]), np.ascontiguousarray(sb[:, 1]), first.astype(np.int64),
-                            count.astype(np.int64), seg_h, elem_local, full, *gauss_legendre(el.shear_quadrature_order))
+                            count.astype(np.int64), seg_h, elem_local, full, *gauss_legendre(el.shear_quadrature_order),
+                            float(rho_a) if with_hat else 0.0, *gauss_legendre(3))
 
     def segment_of(self, x: np.ndarray) -> np.ndarray:
         """Hat segment of each x (the last segment includes its end; ``mesh.segment_at``)."""
@@ -254,10 +333,10 @@ class HatBuilder:
         x = np.ascontiguousarray(np.ravel(np.asarray(x, dtype=float)))
         r = x.size
         seg = np.empty(r, dtype=np.int64)
-        nloc, qloc = np.empty((r, self.width)), np.empty((r, self.width))
-        cmpl, xc = np.empty(r), np.empty(r)
-        hat_block(self.data, x, seg, nloc, qloc, cmpl, xc, *self.scratch())
-        return HatBlock(seg, nloc, qloc, cmpl, xc)
+        nloc, qloc, mloc = np.empty((r, self.width)), np.empty((r, self.width)), np.empty((r, self.width))
+        cmpl, xc, lam = np.empty(r), np.empty(r), np.empty(r)
+        hat_block(self.data, x, seg, nloc, qloc, mloc, cmpl, xc, lam, *self.scratch())
+        return HatBlock(seg, nloc, qloc, cmpl, xc, mloc, lam)
 
     def fill(self, x: np.ndarray, on: np.ndarray, rail: int, seg_first: int, out: HatArrays) -> None:
         """:func:`hat_fill`: the rows of the wheels at x (K, n_wheels) over this rail (``on``)."""
@@ -277,4 +356,6 @@ class HatBuilder:
         nz = nv != 0.0
         empty_i, empty_v = np.empty(0, dtype=np.int64), np.empty(0)
         q_idx, q_val = (basis, qv.copy()) if c > 0.0 else (empty_i, empty_v)
-        return PointLoad(float(x), basis[nz], nv[nz].copy(), q_idx, q_val, c, j, float(blk.x_c[0]))
+        m_val = blk.m_local[0, : len(basis)].copy() if c > 0.0 else empty_v
+        return PointLoad(float(x), basis[nz], nv[nz].copy(), q_idx, q_val, c, j, float(blk.x_c[0]), m_val,
+                         float(blk.mass[0]) if c > 0.0 else 0.0)

@@ -25,8 +25,10 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from .channels import NORMAL, Candidates, Channels, classify, hat_amplitude, kinematic_compression
+from .channels import NORMAL, Candidates, Channels, classify, hat_amplitude, kinematic_compression, rail_deflection
 from .contact import force
+from .hat import series_compliance
+from .hat_state import free_increment, hat_advance, hat_rhs, save_hats, transfer_hats
 from .step_algebra import (
     MISS,
     NONFINITE,
@@ -37,10 +39,8 @@ from .step_algebra import (
     advance_state,
     apply_increment,
     band_solve_many,
-    free_increment,
     free_rhs,
     gram,
-    hat_rhs,
     local_dot,
     make_work,
     solve_compressions,
@@ -89,6 +89,8 @@ class TrackArrays(NamedTuple):
     obs_ptr: np.ndarray  #: CSR of the observation O (``TrackModel.observation``): what a row records of y
     obs_ind: np.ndarray
     obs_val: np.ndarray
+    k_factor: BandFactor  #: K's and M's Cholesky factors, for the inertial hat's transfer (``hat_state``)
+    m_factor: BandFactor
 
 
 _NO_BODIES = np.zeros(0)
@@ -211,9 +213,13 @@ def make_loop(track, n, nb, nc, width):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def begin_step(track, cand, ch, st, k, sc):
-    """The channels of step k (``channels.classify``), the active ones in ``sc.act`` and their
-    compressions at the step's start in ``sc.old``; returns how many are active."""
+    """The channels of step k (``channels.classify``), the state moved to their hats
+    (``hat_state.transfer_hats``), the active ones in ``sc.act`` and their compressions at the
+    step's start in ``sc.old``; returns how many are active (-1: a transfer's matrix is singular)."""
+    save_hats(ch)
     st.counters[1] += classify(track, cand, ch, st, k)
+    if not transfer_hats(track, ch, st, sc.work, sc.rhs):
+        return -1
     m = 0
     for c in range(ch.active.size):
         if ch.active[c]:
@@ -246,6 +252,7 @@ def finish_step(track, ch, st, cache, m, z, sc):
         return status, value
     woodbury_terms(track, ch, act, m, sc.tq, sc.pbar, sc.sol, nh, bw, sc.work)
     apply_increment(track, ch, act, m, sc.pbar, sc.work.beta, nh, cache, z, sc.rhs, sc.dy, sc.work)
+    hat_advance(track, ch, act, m, sc.pbar, z)
     return OK, 0.0
 
 
@@ -267,6 +274,8 @@ def run_steps(track, cand, ch, st, cache, rows, n_steps, step0, every, lp):
         if seg >= 0:
             return k, MISS, n_rows, seg, 0.0
         m = begin_step(track, cand, ch, st, k, sc)
+        if m < 0:
+            return k, SINGULAR, n_rows, step, 0.0
         free_increment(track, st, ch, sc.act, m, sc.rhs, z)
         status, value = finish_step(track, ch, st, cache, m, z, sc)
         if status != OK:
@@ -315,6 +324,9 @@ def _contact(track, ch, st, m, sc, ps):
             r0[a] = st.u[i] + sc.dq[track.veh_ptr[veh] + track.wheel_vdof[i]] - sc.ty[a] + ch.offset[c]
         for b in range(max(0, a - ps), min(m, a + ps + 1)):
             s[a, b] = half * sc.tz[a, b]
+        if ch.hat_mass[c] > 0.0:  # the inertial hat's increment under the wheel (``hat_state.hat_row``)
+            r0[a] -= ch.hat_b[c]
+            s[a, a] += 2.0 * ch.compliance[c]
         for b in range(first[a], a + 1):  # the channels of one wheel (through its mass) or one vehicle
             if veh < 0:
                 s[a, b] += half / track.wheel_mass[i]
@@ -369,8 +381,7 @@ def record(track, ch, st, rows, row, step):
         p = force(track.law, ch.coef[c], ch.alpha[c], ch.delta[c])
         rows.force[row, c] = p
         if ch.mode[c] == NORMAL:
-            rows.rail_u_under_wheel[row, c // nr] = local_dot(track, ch.seg[c], ch.t_local[c], st.y) + (
-                ch.compliance[c] * p)
+            rows.rail_u_under_wheel[row, c // nr] = rail_deflection(track, ch, st, c) + series_compliance(ch, c) * p
         rows.hat_amplitude[row, c] = hat_amplitude(track, ch, st, c)
         rows.seg_start[row, c], rows.seg_length[row, c], rows.x_c[row, c] = ch.seg_start[c], ch.seg_length[c], ch.x_c[c]
     for j in range(st.qb.size):
@@ -402,14 +413,17 @@ def case_state(st, b):
 @njit(cache=True, error_model="numpy", inline="always")
 def case_channels(ch, b):
     return Channels(ch.active[b], ch.mode[b], ch.seg[b], ch.t_local[b], ch.q_local[b], ch.compliance[b], ch.dx2[b],
-                    ch.offset[b], ch.coef[b], ch.alpha[b], ch.seg_start[b], ch.seg_length[b], ch.x_c[b], ch.delta[b])
+                    ch.offset[b], ch.coef[b], ch.alpha[b], ch.seg_start[b], ch.seg_length[b], ch.x_c[b], ch.delta[b],
+                    ch.k_local[b], ch.m_local[b], ch.hat_mass[b], ch.hat_stiffness[b], ch.eta[b], ch.eta_v[b],
+                    ch.hat_r[b], ch.hat_b[b], ch.zk[b], ch.zm[b], ch.z_win[b], ch.prev_seg[b], ch.prev_xc[b],
+                    ch.prev_mass[b], ch.prev_k[b], ch.prev_m[b])
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def case_candidates(cand, b):
     return Candidates(cand.x[b], cand.valid[b], cand.edge_distance[b], cand.coef[b], cand.alpha[b], cand.seg[b],
                       cand.n_local[b], cand.q_local[b], cand.compliance[b], cand.seg_start[b], cand.seg_length[b],
-                      cand.x_c[b], cand.offset[b])
+                      cand.x_c[b], cand.offset[b], cand.m_local[b], cand.mass[b])
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -456,12 +470,17 @@ def run_steps_batch(track, cand, ch, st, cache, rows, k0, n_steps, step0, every,
                 seg = missing_segment(case_candidates(cand, b), track, cache, kc)
                 if seg >= 0:
                     return k, MISS, b, seg
+        for b in range(nb):  # (the hats' transfer changes y and w: before the free increments)
+            if on[b]:
+                ms[b] = begin_step(track, case_candidates(cand, b), case_channels(ch, b), case_state(st, b), kc,
+                                   case_scratch(sc, per, b))
+                if ms[b] < 0:
+                    _stop(ctl, on, b, SINGULAR, step, 0.0)
         free_rhs(track, st.y, st.w, z, v)
         for b in range(nb):
             if on[b]:
                 stb, chb, scb = case_state(st, b), case_channels(ch, b), case_scratch(sc, per, b)
-                ms[b] = begin_step(track, case_candidates(cand, b), chb, stb, kc, scb)
-                hat_rhs(track, chb, scb.act, ms[b], stb.y, z[:, b])
+                hat_rhs(track, chb, scb.act, ms[b], stb, z[:, b])
         band_solve_many(track.factor, z)
         add_velocity_step(track, st.w, z)
         for b in range(nb):

@@ -149,7 +149,10 @@ class TrackModel:
         dt = self.dt
         #: A0 = M + Δt²/4 K + Δt/2 C (the step matrix without the hats), factorised once
         self.step_factor = BandedCholesky(self.mass + (dt * dt / 4) * self.stiffness + (dt / 2) * self.damping)
-        self.hats = tuple(HatBuilder(r.mesh, sc.rail.GAK, with_hat=d.moving_hat) for r in self.rails)
+        rho_a = sc.rail.rhoA if d.hat_inertia else 0.0
+        self.hats = tuple(HatBuilder(r.mesh, sc.rail.GAK, with_hat=d.moving_hat, rho_a=rho_a) for r in self.rails)
+        #: K and M factorised once for the inertial hat's basis transfer (``solver.hat_state``)
+        self.transfer_factors = (BandedCholesky(self.stiffness), BandedCholesky(self.mass)) if d.hat_inertia else None
         self._segments()
         self.edges = self._edges()
         w = sc.wheels

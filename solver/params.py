@@ -28,7 +28,9 @@ from .validation import (
 from .vehicle import Vehicle
 from .wheel_flat import WheelFlat
 
-ELEMENT_CHOICES = ("tim7-hat", "tim7", "hermite")
+ELEMENT_CHOICES = ("tim7-hat", "tim7-hat-static", "tim7", "hermite")
+#: the elements with a moving hat under each wheel (docs/model.md §4)
+HAT_ELEMENTS = ("tim7-hat", "tim7-hat-static")
 CONTACT_LAWS = ("hertz", "linear")
 START_CHOICES = ("static", "rest")
 MAX_ELEMENTS_PER_SPAN = 32
@@ -285,6 +287,20 @@ class Discretisation:
 
     @property
     def moving_hat(self) -> bool:
+        """A moving hat under each wheel (``tim7-hat`` or ``tim7-hat-static``)."""
+        return self.element in HAT_ELEMENTS
+
+    @property
+    def refinement_note(self) -> str:
+        """Why refining this element's mesh cannot reveal its dynamic error ("" when it can)."""
+        if self.element == "tim7-hat-static":
+            return ("tim7-hat-static's massless hat does not converge in dynamics inside a span (docs/model.md §14), "
+                    "so refining its mesh cannot show that error: compare with tim7-hat")
+        return ""
+
+    @property
+    def hat_inertia(self) -> bool:
+        """The hat carries its consistent mass (``tim7-hat``; ``tim7-hat-static`` is massless)."""
         return self.element == "tim7-hat"
 
 

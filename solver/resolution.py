@@ -1,4 +1,4 @@
-"""Is the discretisation fine enough for what the model can do? Warnings before a run (docs/model.md §6.1).
+"""Is the discretisation fine enough for what the model can do? Warnings before a run (docs/model.md §6.3).
 
 The trapezoidal rule is unconditionally stable, so a coarse time step never blows up: it distorts
 silently. It steps an undamped oscillation of angular frequency ω with the phase 2 arctan(ωΔt/2)

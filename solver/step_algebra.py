@@ -33,6 +33,7 @@ import scipy.sparse.linalg as spla
 from numba import njit
 
 from .contact import step_force
+from .hat import series_compliance
 
 OK = 0
 MISS = 1  #: a channel is on a segment without cached columns (info: the segment)
@@ -445,19 +446,6 @@ def free_rhs(track, y, w, rhs, v):
             rhs[r, b] -= cv * w[c, b]
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def hat_rhs(track, ch, act, m, y, rhs):
-    """rhs += Σ_h Δt²/2 C_h (q_hᵀ y) q_h: the condensed hats' part of -Δt²/2 K̃ y (one case)."""
-    half = 0.5 * track.dt * track.dt
-    for a in range(m):
-        c = act[a]
-        if ch.compliance[c] > 0.0:
-            seg = ch.seg[c]
-            f = half * ch.compliance[c] * local_dot(track, seg, ch.q_local[c], y)
-            for q in range(track.seg_size[seg]):
-                rhs[track.seg_dofs[seg, q]] += f * ch.q_local[c, q]
-
-
 @njit(cache=True, error_model="numpy", fastmath={"contract"})
 def band_solve_many(f, rhs):
     """rhs := A0⁻¹ rhs for the columns of an (n, B) array, in place (``f``: the :class:`BandFactor`):
@@ -500,17 +488,6 @@ def _row_many(val, p0, pe, base, d, rhs, row, n4):
         for t in range(pe - p0):
             a0 -= val[p0 + t] * rhs[base + t, b]
         rhs[row, b] = flush(a0)
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def free_increment(track, st, ch, act, m, rhs, z):
-    """z = A0⁻¹ (Δt M w - Δt²/2 K̃ y), written (A0 = M + Δt²/4 K + Δt/2 C) as
-    z = Δt w - A0⁻¹ (Δt²/2 K (y + Δt/2 w) + Δt²/2 C w - Σ_h Δt²/2 C_h (q_hᵀ y) q_h) (one case)."""
-    n = st.y.size
-    free_rhs(track, st.y.reshape((n, 1)), st.w.reshape((n, 1)), rhs.reshape((n, 1)), z.reshape((n, 1)))
-    hat_rhs(track, ch, act, m, st.y, rhs)
-    band_solve(track.factor, rhs, z)
-    add_velocity_step(track, st.w.reshape((n, 1)), z.reshape((n, 1)))
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -855,7 +832,7 @@ def _residual(track, ch, act, m, d, old, s, r0, ps, out):
     for a in range(m):
         c = act[a]
         pbar[a], dpbar[a], g[a], dh[a] = step_force(track.law, ch.coef[c], ch.alpha[c], d[a], old[a],
-                                                    ch.compliance[c], track.radius, ch.dx2[c])
+                                                    series_compliance(ch, c), track.radius, ch.dx2[c])
     for a in range(m):
         t = 0.0
         for b in range(max(0, a - ps), min(m, a + ps + 1)):
@@ -936,9 +913,10 @@ def wheel_recursion(u, v, force, mass, dt):
 
 
 # ---------------------------------------------------------------- statics (once per run)
-def static_displacement(stiffness: sp.spmatrix, loads: list, forces: np.ndarray) -> np.ndarray:
+def static_displacement(stiffness: sp.spmatrix, loads: list, forces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """y with K̃ y = Σ T_i F_i: the bordered system [[K, Q], [Qᵀ, diag(k_hh)]] [y; Δu] = [Σ N F; F]
-    for :class:`~solver.hat.PointLoad` ``loads`` (global DOFs)."""
+    for :class:`~solver.hat.PointLoad` ``loads`` (global DOFs); returns y and each load's Δu (0
+    without a hat)."""
     hats = [ld for ld in loads if ld.has_hat]
     n = stiffness.shape[0]
     nh = len(hats)
@@ -959,4 +937,6 @@ def static_displacement(stiffness: sp.spmatrix, loads: list, forces: np.ndarray)
     sol = spla.spsolve(k, rhs)
     if not np.all(np.isfinite(sol)):
         raise np.linalg.LinAlgError("static equilibrium has no solution: is the track supported?")
-    return sol[:n].copy()
+    amp = np.zeros(len(loads))
+    amp[[i for i, ld in enumerate(loads) if ld.has_hat]] = sol[n:]
+    return sol[:n].copy(), amp

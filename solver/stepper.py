@@ -35,12 +35,14 @@ from .channels import (
     edge_slope,
     empty_channels,
     law_kind,
+    rail_deflection,
 )
 from .channels import kinematic_compression as _kinematic
 from .contact import energy as contact_energy
 from .contact import force as contact_force
 from .contact import inverse_force
-from .hat import PointLoad
+from .hat import PointLoad, series_compliance
+from .hat_state import hat_columns
 from .model import TrackModel
 from .step_algebra import (
     MISS,
@@ -118,6 +120,8 @@ def track_arrays(model: TrackModel) -> K.TrackArrays:
             raise RuntimeError("a rail edge's DOFs are not in its segment")
         e_seg[r], e_u[r, loc], e_t[r, loc] = seg, e.u_row[1], e.slope_row[1]
     k_band, k_row, k_col, k_half = band_rows(model.stiffness, half)
+    tf = model.transfer_factors
+    k_fac, m_fac = (band_factor(f.factor) for f in tf) if tf is not None else (band_factor(_NO_FACTOR),) * 2
     fl = model.fleet
     if len(model.rails) > 2:  # pragma: no cover - channels.classify holds the rails' edge slopes in two scalars
         raise ValueError(f"a track has one or two rails, got {len(model.rails)}")
@@ -137,7 +141,12 @@ def track_arrays(model: TrackModel) -> K.TrackArrays:
         wheel_veh=fl.wheel_veh, veh_ainv=fl.ainv, veh_aim=fl.aim, veh_aik=fl.aik, veh_aif=fl.aif,
         obs_ptr=model.observation.indptr.astype(np.int64), obs_ind=model.observation.indices.astype(np.int64),
         obs_val=model.observation.data.astype(float),
+        k_factor=k_fac, m_factor=m_fac,
     )
+
+
+#: the transfer factors of a model without an inertial hat (never read)
+_NO_FACTOR = np.ones((1, 1))
 
 
 def band_rows(a: sp.spmatrix, scale: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -190,7 +199,7 @@ class Stepper:
         nb = m.fleet.n_bodies
         self.st = K.State(np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(nw), np.zeros(nw), np.zeros(nw),
                           np.zeros(2, dtype=np.int64), np.zeros(nb), np.zeros(nb))
-        self.ch = empty_channels(self.n_slots, m.width)
+        self.ch = empty_channels(self.n_slots, m.width, n if m.transfer_factors is not None else 0)
         self._loop = K.make_loop(self.track, n, 1, self.n_slots, m.width)
         self.setup_cache()
         if (start or m.base.run.start) == "static":
@@ -223,13 +232,14 @@ class Stepper:
                                  "use run.start='rest' for a wheel at the joint")
             carrying.append(i * nr + int(normal[0]))
         W = m.static_wheel_load
-        y = static_displacement(m.stiffness, [self._point_load(c) for c in carrying], W)
+        y, amp = static_displacement(m.stiffness, [self._point_load(c) for c in carrying], W)
         st.y[:] = np.where(np.abs(y) >= TINY, y, 0.0)  # no subnormal numbers (step_algebra.TINY)
         tr = self.track
         for i, c in enumerate(carrying):
+            ch.eta[c] = amp[i] if ch.hat_mass[c] > 0 else 0.0  # the inertial hat's amplitude is a DOF
             d = inverse_force(tr.law, ch.coef[c], ch.alpha[c], W[i])
             ch.delta[c] = d
-            st.u[i] = local_dot(tr, ch.seg[c], ch.t_local[c], st.y) + ch.compliance[c] * W[i] + d - ch.offset[c]
+            st.u[i] = rail_deflection(tr, ch, st, c) + series_compliance(ch, c) * W[i] + d - ch.offset[c]
         st.step_force[:] = W
         st.qb[:] = m.fleet.bodies_at(st.u)
         for c in np.nonzero(ch.active)[0]:  # the other rail's edge, in the static state
@@ -239,6 +249,12 @@ class Stepper:
                     raise ValueError("run.start='static': the wheel also touches the other rail; use run.start='rest'")
                 ch.delta[c] = d
         classify(tr, candidates(m, np.array([0])), ch, st, 0)
+        self._start_hats()
+
+    def _start_hats(self) -> None:
+        """The inertial hats' columns K⁻¹ k and M⁻¹ m at the start (``hat_state.hat_columns``)."""
+        for c in np.nonzero(self.ch.active & (self.ch.hat_mass > 0))[0]:
+            hat_columns(self.track, self.ch, int(c), np.zeros(self.model.n_dof))
 
     def _rest_start(self) -> None:
         """Just touching (or lifted by ``wheels.initial_lift``) where the wheel is closest to the rail;
@@ -252,6 +268,7 @@ class Stepper:
         self._classify_at_start()
         for c in np.nonzero(ch.active)[0]:
             ch.delta[c] = _kinematic(self.track, ch, st, int(c))
+        self._start_hats()
 
     def _point_load(self, c: int) -> PointLoad:
         """Slot c's channel as a :class:`PointLoad` on global DOFs."""
@@ -261,8 +278,11 @@ class Stepper:
         idx = tr.seg_dofs[seg, :d]
         cm = float(ch.compliance[c])
         n_val = ch.t_local[c, :d] + cm * ch.q_local[c, :d]
-        q = (idx, ch.q_local[c, :d].copy()) if cm > 0 else (idx[:0], np.empty(0))
-        return PointLoad(0.0, idx, n_val, *q, cm, int(seg), float(ch.x_c[c]))
+        k_hh = float(ch.hat_stiffness[c])
+        q = (idx, ch.k_local[c, :d].copy()) if cm > 0 else (idx[:0], np.empty(0))
+        m_val = ch.m_local[c, :d].copy() if cm > 0 else np.empty(0)
+        return PointLoad(0.0, idx, n_val, *q, 1.0 / k_hh if cm > 0 else 0.0, int(seg), float(ch.x_c[c]), m_val,
+                         float(ch.hat_mass[c]))
 
     # ------------------------------------------------------------------ cached columns
     def setup_cache(self, slots: int | None = None) -> None:
@@ -493,7 +513,12 @@ class Stepper:
         e += m.fleet.energy(st.u, st.v, st.qb, st.wb)
         for c in np.nonzero(ch.active)[0]:
             e += contact_energy(tr.law, ch.coef[c], ch.alpha[c], ch.delta[c])
-            if ch.compliance[c] > 0:
+            if ch.hat_mass[c] > 0:  # the inertial hat: its rows of the bordered M and K
+                seg = ch.seg[c]
+                eta, eta_v = ch.eta[c], ch.eta_v[c]
+                e += (eta_v * local_dot(tr, seg, ch.m_local[c], w) + 0.5 * ch.hat_mass[c] * eta_v**2
+                      + eta * local_dot(tr, seg, ch.k_local[c], y) + 0.5 * ch.hat_stiffness[c] * eta**2)
+            elif ch.compliance[c] > 0:
                 p = contact_force(tr.law, ch.coef[c], ch.alpha[c], ch.delta[c])
                 qy = local_dot(tr, ch.seg[c], ch.q_local[c], y)
                 e += 0.5 * ch.compliance[c] * (p * p - qy * qy)

@@ -264,7 +264,7 @@ def test_woodbury_gives_the_band_of_s_and_the_hat_terms_of_a_direct_solve() -> N
     tz, ty, sol, work = tt.copy(), t_full.T @ z, np.zeros((nc, 1 + nc)), make_work(nc, tr.seg_dofs.shape[1])
     ty = np.concatenate([ty, np.zeros(nc - m)])
     nh, ps = woodbury(tr, ch, act, m, z, tq, qq, tz, ty, sol, work, bw)
-    assert nh == m and bw <= ps < m - 1
+    assert nh == m and ps < m - 1
 
     kappa = 0.25 * dt * dt * ch.compliance[act]
     a_m = (a0 - sp.csc_matrix(q_full) @ sp.diags(kappa) @ sp.csc_matrix(q_full).T).tocsc()

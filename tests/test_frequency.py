@@ -44,13 +44,14 @@ from solver.frequency import (
     receptance_matrix,
     transfer_receptance,
 )
+from solver.hat_state import free_increment
 from solver.kernel import State
 from solver.model import TrackModel
 from solver.params import RailSection, Track
-from solver.step_algebra import band_solve, free_increment
+from solver.step_algebra import band_solve
 from solver.stepper import Stepper, track_arrays
 
-ELEMENTS = ("tim7-hat", "tim7", "hermite")
+ELEMENTS = ("tim7-hat", "tim7-hat-static", "tim7", "hermite")
 RAIL = RailSection()
 
 
@@ -215,26 +216,54 @@ def test_receptance_converges_to_the_exact_solution(element, x, f_pp):
     assert err[-1].max() < bound, err
 
 
-def test_tim7_hat_over_a_sleeper_is_tim7(f_pp):
-    """Over a sleeper no hat is built: tim7-hat equals tim7 and converges with it."""
+@pytest.mark.parametrize("element", ["tim7-hat", "tim7-hat-static"])
+def test_hat_over_a_sleeper_is_tim7(element, f_pp):
+    """Over a sleeper no hat is built: both hats equal tim7 there and converge with it."""
     f = [100.0, f_pp, 2000.0]
     for n in (1, 3):
-        a = receptance(TrackModel(table2("tim7-hat", n)), [X_SLEEPER], f).value
+        a = receptance(TrackModel(table2(element, n)), [X_SLEEPER], f).value
         b = receptance(TrackModel(table2("tim7", n)), [X_SLEEPER], f).value
         np.testing.assert_allclose(a, b, rtol=1e-12)
-    assert fe_errors("tim7-hat", 8, f, X_SLEEPER).max() < 1e-3
+    assert fe_errors(element, 8, f, X_SLEEPER).max() < 1e-3
+
+
+#: 40 frequencies from 10 Hz to 2 kHz, log-spaced, with the pinned–pinned range dense
+SWEEP = np.unique(np.concatenate([np.geomspace(10.0, 2000.0, 30), np.linspace(950.0, 1050.0, 11)]))
+
+
+@pytest.mark.parametrize("x", [X_SLEEPER, X_MID, float(A0[10] + 0.29 * 0.7)])
+def test_inertial_hat_converges_in_span(x):
+    """tim7-hat, the hat with its consistent mass (docs/model.md §4), against the exact track over a
+    sleeper, at mid-span and off-centre: within 2 % from 10 Hz to 2 kHz at 8 elements per span, within
+    5 % up to 1 kHz at 3, and the largest error falls from 3 to 8 to 16 elements per span."""
+    err = {n: fe_errors("tim7-hat", n, SWEEP, x) for n in (3, 8, 16)}
+    assert err[8].max() < 0.02, err[8].max()
+    assert err[3][SWEEP <= 1000.0].max() < 0.05, err[3].max()
+    worst = [err[n].max() for n in (3, 8, 16)]
+    assert worst[1] < worst[0] / 4 and worst[2] < worst[1] / 4, worst
+
+
+def test_inertial_hat_pinned_pinned_peak(f_pp):
+    """The mid-span pinned–pinned peak of tim7-hat at 3 elements per span within 0.5 % of the exact one
+    (the massless hat puts it 4–5 % high at every mesh)."""
+    m = TrackModel(table2("tim7-hat", 3))
+    cf = characteristic_frequencies(m)
+    exact = exact_peak(TRACK0, cf.x_midspan, 900.0, 1100.0)
+    assert abs(cf.pinned_pinned / exact - 1) < 5e-3, (cf.pinned_pinned, exact)
+    static = characteristic_frequencies(TrackModel(table2("tim7-hat-static", 3))).pinned_pinned
+    assert static / exact - 1 > 0.02  # what the inertia cures
 
 
 def test_massless_hat_does_not_converge_in_span():
-    """The mechanism behind tim7-hat's mid-span error: the massless hat's compliance C (the span's static
-    shear compliance) stays in series at every frequency, so at 2 kHz the error does not fall with the mesh
-    while tim7's does, and the FE receptance is off by the order of C."""
+    """The mechanism behind tim7-hat-static's mid-span error: the massless hat's compliance C (the span's
+    static shear compliance) stays in series at every frequency, so at 2 kHz the error does not fall with
+    the mesh while tim7's does, and the FE receptance is off by the order of C."""
     x = float(A0[10] + 0.29 * 0.7)
     c = 0.29 * 0.7 * 0.29 * 1.3 / (RAIL.GAK * 0.58)
-    e4, e16 = (fe_errors("tim7-hat", n, [2000.0], x)[0] for n in (4, 16))
+    e4, e16 = (fe_errors("tim7-hat-static", n, [2000.0], x)[0] for n in (4, 16))
     assert e16 > 1.0 and abs(e16 / e4 - 1) < 0.1
     assert fe_errors("tim7", 16, [2000.0], x)[0] < 0.05
-    m = TrackModel(table2("tim7-hat", 16))
+    m = TrackModel(table2("tim7-hat-static", 16))
     h = receptance(m, [x], [2000.0]).value[0, 0]
     ex = exact_receptance(TRACK0, x, [x], [2000.0])[0, 0]
     assert 0.5 * c < abs(h - ex) < 2 * c
@@ -367,7 +396,7 @@ def harmonic_steady_state(model: TrackModel, x: float, f: float, periods: int = 
     return 2 * acc / (total - ramp)
 
 
-@pytest.mark.parametrize("element,x", [("tim7", X_SLEEPER), ("tim7", X_MID), ("tim7-hat", float(A0[10] + 0.2))])
+@pytest.mark.parametrize("element,x", [("tim7", X_SLEEPER), ("tim7", X_MID), ("tim7-hat-static", float(A0[10] + 0.2))])
 def test_time_domain_matches_receptance_at_the_warped_frequency(element, x):
     """The trapezoidal rule maps e^{iωt} to s̃ = (2/Δt) i tan(ωΔt/2): its steady state at ω is the
     receptance at ω̃ = (2/Δt) tan(ωΔt/2). Δt = 1/4000 s, 500 Hz: ω̃/ω = 1.055, which moves the receptance

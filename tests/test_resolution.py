@@ -1,4 +1,4 @@
-"""Artefact warnings from the discretisation (solver/resolution.py, docs/model.md §6.1).
+"""Artefact warnings from the discretisation (solver/resolution.py, docs/model.md §6.3).
 
 Oracles: the trapezoidal rule stepped by hand on an undamped oscillator (its period counted from the
 steps, not from the formula), the simply supported span's lowest mode from the FE model's eigenvalues
@@ -67,7 +67,7 @@ def test_linearised_hertz_stiffness_at_the_static_load():
 
 
 def test_default_criteria_values():
-    """The numbers behind the thresholds for the paper's tracks (reported in docs/model.md §6.1)."""
+    """The numbers behind the thresholds for the paper's tracks (reported in docs/model.md §6.3)."""
     r = resolution(koro_joint())
     k_c = koro_joint().base.contact.stiffness  # the preset's Hertz constant (docs/model.md §9)
     f_c = math.sqrt(1.5 * k_c ** (2 / 3) * W ** (1 / 3) / 697.5) / (2 * math.pi)

@@ -13,7 +13,7 @@ from solver import Contact, Discretisation, Simulation, Wheels, kmh, koro_table2
 from solver.model import TrackModel
 from solver.stepper import Stepper
 
-ELEMENTS = ["tim7-hat", "tim7", "hermite"]
+ELEMENTS = ["tim7-hat", "tim7-hat-static", "tim7", "hermite"]
 G = 9.81
 M_B, P_B = 697.5, 56_050.0
 W = M_B * G + P_B

@@ -18,6 +18,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from solver import Scenario
+from solver.params import ELEMENT_CHOICES
 from solver.resolution import check_time_step
 
 from . import flat_study, study_map
@@ -73,7 +74,7 @@ def _add_scenario_args(p: argparse.ArgumentParser, discretisation: bool = True) 
     _add_joint_args(p)
     _add_vehicle_args(p)
     if discretisation:
-        p.add_argument("--element", choices=("tim7-hat", "tim7", "hermite"), help="rail element formulation")
+        p.add_argument("--element", choices=ELEMENT_CHOICES, help="rail element formulation")
         p.add_argument("--elements-per-span", type=_positive_int, metavar="N", help="elements per sleeper span")
     p.add_argument("--dt", type=_positive_float, metavar="S", help="time step [s]")
     g = p.add_mutually_exclusive_group()
@@ -129,8 +130,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="colour the 3D rail by deflection, bending moment or shear force")
     cmp_ = sub.add_parser("compare", help="run several formulations / meshes / speeds into one recording")
     _add_scenario_args(cmp_, discretisation=False)
-    cmp_.add_argument("--elements", type=_csv_list(str), default=["tim7-hat", "tim7", "hermite"],
-                      help="comma-separated formulations (default tim7-hat,tim7,hermite)")
+    cmp_.add_argument("--elements", type=_csv_list(str), default=list(ELEMENT_CHOICES),
+                      help=f"comma-separated formulations (default {','.join(ELEMENT_CHOICES)})")
     cmp_.add_argument("--meshes", type=_csv_list(_positive_int), default=[3],
                       help="comma-separated elements per span (default 3)")
     cmp_.add_argument("--speeds", type=_csv_list(_nonneg_float), default=None, help="comma-separated speeds [km/h]")
@@ -400,8 +401,8 @@ def cmd_compare(a: argparse.Namespace, command: str) -> int:
     if not isinstance(base, Scenario):
         raise UsageError("trackviz compare: a jointed scenario: compare speeds and gaps with `trackviz study`")
     for el in a.elements:
-        if el not in ("tim7-hat", "tim7", "hermite"):
-            raise UsageError(f"trackviz compare: --elements: unknown formulation {el!r} (tim7-hat, tim7, hermite)")
+        if el not in ELEMENT_CHOICES:
+            raise UsageError(f"trackviz compare: --elements: unknown formulation {el!r} ({', '.join(ELEMENT_CHOICES)})")
     try:
         runs = plan(base, a.elements, a.meshes, a.speeds, _reference_mesh(a.reference_mesh))
     except ValueError as err:

@@ -36,7 +36,7 @@ from .recorder import (
 )
 from .runner import tool_properties
 
-ELEMENT_ORDER = ("tim7-hat", "tim7", "hermite")
+ELEMENT_ORDER = ("tim7-hat", "tim7-hat-static", "tim7", "hermite")
 
 
 @dataclass

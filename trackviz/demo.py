@@ -2,7 +2,7 @@
 
 Continuous track (available now):
 
-* ``demo-fictitious-response.rrd`` — koro-table1 (paper §3): ``tim7-hat``, ``tim7``, ``hermite``
+* ``demo-fictitious-response.rrd`` — koro-table1 (paper §3): ``tim7-hat``, ``tim7-hat-static``, ``tim7``, ``hermite``
   at 3 elements per span against ``tim7-hat`` at 12; the main teaching view, with the lesson
   (:mod:`trackviz.lesson`: ΔP against x over three spans, the markers, the RMS table, the text).
 * ``demo-mesh-convergence.rrd`` — koro-table1: ``tim7`` at 1, 2, 4, 8 elements per span against
@@ -33,7 +33,7 @@ from pathlib import Path
 
 from solver import RunControl, Scenario, koro_table1, koro_table2
 from solver.joint import JointScenario
-from solver.params import Excitation
+from solver.params import ELEMENT_CHOICES, Excitation
 from solver.presets import koro_table2_car
 from solver.roughness import Roughness
 from solver.wheel_flat import WheelFlat
@@ -59,8 +59,8 @@ class DemoCase:
 
 
 CASES: tuple[DemoCase, ...] = (
-    DemoCase("fictitious-response", "koro-table1: tim7-hat / tim7 / hermite at 3 per span vs tim7-hat at 12",
-             lambda: plan(koro_table1(), ("tim7-hat", "tim7", "hermite"), (3,), None, 12)),
+    DemoCase("fictitious-response", "koro-table1: tim7-hat / tim7-hat-static / tim7 / hermite at 3 per span vs "
+             "tim7-hat at 12", lambda: plan(koro_table1(), ELEMENT_CHOICES, (3,), None, 12)),
     DemoCase("mesh-convergence", "koro-table1: tim7 at 1, 2, 4, 8 per span vs tim7-hat at 12",
              lambda: plan(koro_table1(), ("tim7",), (1, 2, 4, 8), None, 12)),
     DemoCase("speeds", "koro-table2: tim7-hat at 50, 100, 150 km/h",

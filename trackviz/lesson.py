@@ -96,6 +96,25 @@ def lesson_markdown(reference: str | None, sc: Scenario, meshes: Sequence[int]) 
 **Scrub to** (time panel, timeline `wheel_x_mm`): a ▲ (wheel over a sleeper), then a ● between two ▲
 (an element boundary), then midway between two ●: ΔP of `tim7` swings between them, `tim7-hat`'s does
 not. The 3D tabs show each run's rail at that moment. **RMS table**: the size of each wave.
+
+## A cure that makes another fictitious response
+
+`tim7-hat-static` is the same hat **without mass**. It removes the element-scale wave just as well, but
+its hat spans the whole sleeper span whatever the mesh, so it puts the span's static shear compliance
+under the wheel with none of the span's inertia. That is a second fictitious response, at the span's
+scale, and refining the mesh does not remove it (docs/model.md §4, §14):
+
+* **Receptance** (`trackviz receptance --compare-elements tim7-hat,tim7-hat-static,tim7`): at mid-span the
+  massless hat is off the exact curve by about 100 % at 1 kHz and 330 % at 2 kHz at 3, 8 and 16 elements
+  per span alike, with its pinned–pinned peak 4–5 % high; `tim7-hat` is within 2 % at 3 per span.
+* **Corrugation** (5 µm-class, 50 km/h, Table 2 track): the force amplitude at 463 Hz is 14.7 % too high
+  with the massless hat at 3 per span; `tim7-hat` at 3 per span is within 0.01 % of `tim7` at 32.
+* **A flat's landing** after loss of contact: the massless hat over-predicts it by about a fifth.
+
+In the plot above, the massless hat's ΔP against the converged reference is flat at the element scale but
+does not vanish: it is the second response. **How convergence exposes it**: refine `tim7-hat-static` and
+its error stays; refine `tim7-hat` or `tim7` and theirs falls. A refinement check is only as good as the
+element's convergence in dynamics.
 """
 
 

@@ -40,6 +40,7 @@ from solver.frequency import (
     receptance,
 )
 from solver.model import TrackModel
+from solver.params import ELEMENT_CHOICES
 
 from . import entities as E
 from . import scenarios as S
@@ -408,7 +409,7 @@ def record_receptance(out: Outputs, path: Path, name: str, command: str = "") ->
 def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", nargs="?", default=None,
                    help=f"a preset ({', '.join(sorted(S.ALL_PRESETS))}) or a .toml scenario file")
-    p.add_argument("--element", choices=("tim7-hat", "tim7", "hermite"), help="rail element formulation")
+    p.add_argument("--element", choices=ELEMENT_CHOICES, help="rail element formulation")
     p.add_argument("--elements-per-span", type=positive_int, metavar="N", help="elements per sleeper span")
     p.add_argument("--gap", type=nonneg_float, metavar="MM", help="a rail joint with this gap [mm] in the middle")
     p.add_argument("--set", action="append", default=[], metavar="PART.FIELD=VALUE", dest="settings",
@@ -423,7 +424,7 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
                    help=f"log-spaced frequencies (default {DEFAULT_POINTS})")
     p.add_argument("--exact", action="store_true", help="also the exact solution (continuous tracks)")
     p.add_argument("--compare-elements", type=csv_list(str), default=None, metavar="E,...",
-                   help="one plot: these formulations (tim7-hat,tim7,hermite) at the first position")
+                   help=f"one plot: these formulations ({','.join(ELEMENT_CHOICES)}) at the first position")
     p.add_argument("--compare-meshes", type=csv_list(positive_int), default=None, metavar="N,...",
                    help="one plot: these elements per span at the first position")
     p.add_argument("--shapes", type=csv_list(positive_float), default=None, metavar="HZ,...",
@@ -442,9 +443,9 @@ def _request(a: argparse.Namespace, sc: object) -> Request:
     if not 2 <= a.points <= MAX_POINTS:
         raise S.ScenarioError(f"trackviz receptance: --points {a.points}: allowed 2 to {MAX_POINTS}")
     for el in a.compare_elements or ():
-        if el not in ("tim7-hat", "tim7", "hermite"):
+        if el not in ELEMENT_CHOICES:
             raise S.ScenarioError(f"trackviz receptance: --compare-elements: unknown formulation {el!r} "
-                                  "(tim7-hat, tim7, hermite)")
+                                  f"({', '.join(ELEMENT_CHOICES)})")
     x = tuple(a.x) if a.x is not None else tuple(default_positions(sc))
     length = base.track.length
     for v in x:
@@ -481,9 +482,9 @@ def cmd_receptance(a: argparse.Namespace, command: str) -> int:
         print(f"{'antiresonance':<30} none below the pinned–pinned range (the supports' damping smooths it out)")
     if out.note:
         print(f"note        {out.note}")
-    if d.element == "tim7-hat" and not (req.compare_elements or req.compare_meshes):
-        print("note        tim7-hat: the hat is massless (docs/model.md §4, §14), so inside a span the receptance "
-              "is not converged above a few hundred Hz; --element tim7 converges")
+    if d.element == "tim7-hat-static" and not (req.compare_elements or req.compare_meshes):
+        print("note        tim7-hat-static: the hat is massless (docs/model.md §4, §14), so inside a span the "
+              "receptance is not converged above a few hundred Hz; the default tim7-hat converges")
     if out.decay is not None:
         print("decay rate  " + ", ".join(f"{c:g} Hz: {v:.2f}" for c, v in zip(out.decay.band_centre, out.decay.value,
                                                                                strict=True)) + " dB/m")

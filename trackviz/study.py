@@ -33,6 +33,7 @@ import rerun.blueprint as rrb
 
 from solver import Result, kmh
 from solver.joint import PAPER_GAPS_MM, PAPER_SPEEDS_KMH, JointScenario, RailJoint, study_cases
+from solver.params import ELEMENT_CHOICES
 
 from . import palette as C
 from . import scenarios as S
@@ -338,7 +339,7 @@ def add_where_arguments(p: argparse.ArgumentParser) -> None:
 
 def add_case_arguments(p: argparse.ArgumentParser) -> None:
     """What every case of a grid shares besides its speed and gap (:func:`base_case`)."""
-    p.add_argument("--element", choices=("tim7-hat", "tim7", "hermite"), help="rail element formulation")
+    p.add_argument("--element", choices=ELEMENT_CHOICES, help="rail element formulation")
     p.add_argument("--elements-per-span", type=positive_int, metavar="N", help="elements per sleeper span")
     p.add_argument("--dt", type=positive_float, metavar="S", help="time step [s]")
     p.add_argument("--output-every", type=positive_int, metavar="K", help="record every K-th solver step")

@@ -60,6 +60,8 @@ class StudyResult:
         if check:
             lines.append("refined: twice the elements per span (at most 32) and half the time step; "
                          "change: refined vs peak lower")
+            notes = {sc.base.discretisation.refinement_note for sc in self.scenarios} - {""}
+            lines += [f"note: {n}" for n in sorted(notes)]
         lines += [f"warning at {r.speed_kmh:g} km/h, {r.gap_mm:g} mm: {r.warning}" for r in self.rows if r.warning]
         return "\n".join(lines)
 

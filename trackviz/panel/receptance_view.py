@@ -79,7 +79,7 @@ class ReceptanceView:
     data: Receptance  #: at (over the sleeper, mid-span) [m/N]
     frequencies: TrackFrequencies | None  #: None: not found (``note`` says why)
     seconds: float  #: model build and solves
-    moving_hat: bool = False  #: ``tim7-hat``: the mid-span curve carries the hat's error (docs/model.md §14)
+    moving_hat: bool = False  #: ``tim7-hat-static``: the mid-span curve carries the massless hat's error (§14)
     note: str = ""
 
 
@@ -105,7 +105,7 @@ def compute(scenario: object, cancel: threading.Event | None = None) -> Receptan
         return None
     data = receptance(model, middle_points(model), frequency_grid(tf))
     return ReceptanceView(track_key(scenario), describe(scenario), data, tf, time.perf_counter() - t0,
-                          base_scenario(scenario).discretisation.moving_hat, note)
+                          base_scenario(scenario).discretisation.element == "tim7-hat-static", note)
 
 
 def chart_data(view: ReceptanceView | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -144,7 +144,7 @@ def summary(view: ReceptanceView) -> str:
         head = (f"Full-track resonance **{tf.full_track:.1f} Hz**{anti} · pinned–pinned "
                 f"**{tf.pinned_pinned:.1f} Hz** (mid-span peak)")
     xs, xm = view.data.x
-    hat = (" The tim7-hat mid-span curve carries the massless hat's error above a few hundred Hz "
+    hat = (" The tim7-hat-static mid-span curve carries the massless hat's error above a few hundred Hz "
            "(docs/model.md §14)." if view.moving_hat else "")
     return (f"{head}<br>{view.description}: over the sleeper at x = {xs:.2f} m and at mid-span x = {xm:.2f} m, "
             f"unit harmonic force; 1 {UNIT} = 10⁻¹² m/N; computed in {view.seconds:.2f} s.{hat}")
