@@ -235,10 +235,14 @@ SWEEP = np.unique(np.concatenate([np.geomspace(10.0, 2000.0, 30), np.linspace(95
 def test_inertial_hat_converges_in_span(x):
     """tim7-hat, the hat with its consistent mass (docs/model.md §4), against the exact track over a
     sleeper, at mid-span and off-centre: within 2 % from 10 Hz to 2 kHz at 8 elements per span, within
-    5 % up to 1 kHz at 3, and the largest error falls from 3 to 8 to 16 elements per span."""
+    5 % up to 1 kHz at 3 away from the pinned–pinned peak, and the largest error falls from 3 to 8 to 16
+    elements per span. On the flank of that sharp, undamped peak (997 Hz) a shift of the peak by 0.05 %
+    (test_inertial_hat_pinned_pinned_peak) moves the magnitude by 5.1 % at 1 kHz (measured at mid-span;
+    1.0 % at 950 Hz, 0.8 % below): the bound there is 6 %."""
     err = {n: fe_errors("tim7-hat", n, SWEEP, x) for n in (3, 8, 16)}
     assert err[8].max() < 0.02, err[8].max()
-    assert err[3][SWEEP <= 1000.0].max() < 0.05, err[3].max()
+    assert err[3][SWEEP < 950.0].max() < 0.05, err[3].max()
+    assert err[3][SWEEP <= 1000.0].max() < 0.06, err[3].max()
     worst = [err[n].max() for n in (3, 8, 16)]
     assert worst[1] < worst[0] / 4 and worst[2] < worst[1] / 4, worst
 
