@@ -13,7 +13,9 @@ not the ``0o600`` of a temporary file.
 from __future__ import annotations
 
 import os
+import signal
 import tempfile
+import threading
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -63,12 +65,18 @@ class Pending:
         os.close(fd)
         return cls(path, Path(tmp))
 
-    def commit(self, path: Path | None = None) -> Path:
+    def prepare(self) -> None:
+        """Give the complete temporary file its final mode and push its data to the disk (before
+        the name: a crash right after the rename finds a whole file)."""
+        os.chmod(self.tmp, 0o666 & ~_umask())
+        with open(self.tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+
+    def commit(self, path: Path | None = None, prepared: bool = False) -> Path:
         """Rename the complete temporary file to ``path`` (default: its final name)."""
         target = self.path if path is None else path
-        os.chmod(self.tmp, 0o666 & ~_umask())
-        with open(self.tmp, "rb+") as fh:  # the data reaches the disk before the name does
-            os.fsync(fh.fileno())
+        if not prepared:
+            self.prepare()
         self.existed = target.exists()
         os.replace(self.tmp, target)
         self.path, self.done = target, True
@@ -100,15 +108,69 @@ def write_atomic(path: str | Path, write: Callable[[Path], object]) -> Path:
     return f.path
 
 
+STOP_SIGNALS = frozenset(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
+
+
+@contextmanager
+def signals_held() -> Iterator[None]:
+    """SIGINT, SIGTERM and SIGHUP wait (blocked, not lost) until the block ends: a few renames are
+    never split by a Ctrl-C. Only the main thread receives Python's signal handlers; elsewhere a no-op."""
+    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 def commit_all(files: Sequence[Pending]) -> None:
-    """Rename every (complete) temporary file into place, as close together as the OS allows."""
+    """Rename every (complete) temporary file into place: all data on the disk first, then the
+    renames one after the other with the stop signals held, so a signal leaves the earlier set or
+    the new one, never a mix (only SIGKILL or a power cut between two renames can)."""
     for f in files:
-        f.commit()
+        f.prepare()
+    with signals_held():
+        for f in files:
+            f.commit(prepared=True)
 
 
 def discard_all(files: Sequence[Pending]) -> None:
     for f in files:
         f.discard()
+
+
+class OutputSet:
+    """Files replaced together: ``with OutputSet() as s: write(s.add(path).tmp); ...`` puts every
+    file in place at the end of the block (:func:`commit_all`), and none if the block fails or is
+    interrupted (the earlier set stays as it was). :meth:`adopt` takes a file created elsewhere
+    (a deferred recording's :class:`Pending`)."""
+
+    def __init__(self) -> None:
+        self.files: list[Pending] = []
+
+    def add(self, path: str | Path) -> Pending:
+        f = Pending.create(path)
+        self.files.append(f)
+        return f
+
+    def adopt(self, pending: Pending) -> Pending:
+        self.files.append(pending)
+        return pending
+
+    def __enter__(self) -> OutputSet:
+        return self
+
+    def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
+        if exc_type is not None:
+            discard_all(self.files)
+            return
+        try:
+            commit_all(self.files)
+        except BaseException:
+            discard_all(self.files)
+            raise
 
 
 def free_name(path: Path, tag: str) -> Path:

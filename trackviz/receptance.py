@@ -13,7 +13,8 @@ track's middle and at the mid-span after it (away from a joint). Written into ``
   shape at each characteristic frequency in 3D, animated over one period (timeline ``phase_deg``);
 * ``<name>-decay.csv`` with ``--decay-rate``: the track decay rate per one-third-octave band [dB/m].
 
-Every file is written under a unique temporary name and renamed when complete.
+Every file is written under a unique temporary name, and all are renamed together once all are complete
+(an interrupted run leaves the earlier set whole).
 """
 
 from __future__ import annotations
@@ -44,7 +45,7 @@ from solver.model import TrackModel
 from . import entities as E
 from . import scenarios as S
 from .argtypes import csv_list, nonneg_float, positive_float, positive_int
-from .atomic import write_atomic
+from .atomic import OutputSet, Pending, write_atomic
 from .viewer import view_hint
 
 if TYPE_CHECKING:
@@ -94,7 +95,16 @@ def _column_stem(label: str, x: float) -> str:
     return f"{label}_x{x:.3f}m"
 
 
-def write_receptance_csv(curves: Sequence[Curve], path: Path) -> Path:
+def _write(path: Path, write: object, atomic: bool) -> Path:
+    """``write(path)`` under a temporary name (:func:`~trackviz.atomic.write_atomic`), or straight to
+    ``path`` when it is already one (``atomic=False``: a file of an :class:`~trackviz.atomic.OutputSet`)."""
+    if atomic:
+        return write_atomic(path, write)
+    write(path)
+    return path
+
+
+def write_receptance_csv(curves: Sequence[Curve], path: Path, atomic: bool = True) -> Path:
     """``frequency_Hz`` and, per curve and position, the magnitude [m/N] and phase [deg]."""
     f = curves[0].data.frequency
     names, cols = ["frequency_Hz"], [f]
@@ -103,14 +113,14 @@ def write_receptance_csv(curves: Sequence[Curve], path: Path) -> Path:
             names += [f"{_column_stem(c.label, x)}_abs_m_per_N", f"{_column_stem(c.label, x)}_phase_deg"]
             cols += [c.data.magnitude[:, i], c.data.phase_deg[:, i]]
     data = np.column_stack(cols)
-    return write_atomic(path, lambda p: np.savetxt(p, data, delimiter=",", header=",".join(names), comments="",
-                                                   fmt="%.10g"))
+    return _write(path, lambda p: np.savetxt(p, data, delimiter=",", header=",".join(names), comments="",
+                                             fmt="%.10g"), atomic)
 
 
-def write_decay_csv(dr: DecayRate, path: Path) -> Path:
+def write_decay_csv(dr: DecayRate, path: Path, atomic: bool = True) -> Path:
     data = np.column_stack([dr.band_centre, dr.value])
-    return write_atomic(path, lambda p: np.savetxt(p, data, delimiter=",", header="band_centre_Hz,decay_rate_dB_per_m",
-                                                   comments="", fmt="%.6g"))
+    return _write(path, lambda p: np.savetxt(p, data, delimiter=",", header="band_centre_Hz,decay_rate_dB_per_m",
+                                             comments="", fmt="%.6g"), atomic)
 
 
 # --- computing --------------------------------------------------------------------------------------------
@@ -214,7 +224,7 @@ def _curve_colour(c: Curve, i: int) -> np.ndarray:
     return np.array(c.colour if c.colour is not None else E.palette(i)) / 255
 
 
-def receptance_figure(out: Outputs, path: Path, title: str) -> Path:
+def receptance_figure(out: Outputs, path: Path, title: str, atomic: bool = True) -> Path:
     """PNG: |u/F| [m/N] (log–log) above the phase [deg] (log frequency), characteristic frequencies marked."""
     import matplotlib
 
@@ -242,8 +252,10 @@ def receptance_figure(out: Outputs, path: Path, title: str) -> Path:
     ap.set_xlabel("frequency [Hz]")
     ap.set_ylim(-185, 5 if np.nanmax([np.nanmax(c.data.phase_deg) for c in out.curves]) < 5 else 185)
     ap.grid(True, which="both", alpha=0.25)
-    write_atomic(path, lambda p: fig.savefig(p, dpi=110, format="png"))
-    plt.close(fig)
+    try:
+        _write(path, lambda p: fig.savefig(p, dpi=110, format="png"), atomic)
+    finally:
+        plt.close(fig)
     return path
 
 
@@ -386,11 +398,14 @@ def receptance_blueprint(out: Outputs, bounds: tuple[list[float], list[float]]) 
                          collapse_panels=False)
 
 
-def record_receptance(out: Outputs, path: Path, name: str, command: str = "") -> Path:
-    """The ``.rrd``: curves, marks, shapes, the scenario as recording properties."""
+def record_receptance(out: Outputs, path: Path, name: str, command: str = "",
+                      deferred: list[Pending] | None = None) -> Path:
+    """The ``.rrd``: curves, marks, shapes, the scenario as recording properties. With ``deferred``,
+    the complete file stays under its temporary name and its :class:`~trackviz.atomic.Pending` is
+    appended there, to be put in place with the other files."""
     from .recorder import RecordingFile, send_properties, send_scenario_properties
 
-    with RecordingFile(path, name=name) as rf:
+    with RecordingFile(path, name=name, defer=deferred is not None) as rf:
         bounds = _log_plots(rf.rec, out)
         for sh in out.shapes:
             _log_shape(rf.rec, sh, f"/shapes/{sh.slug}")
@@ -401,6 +416,8 @@ def record_receptance(out: Outputs, path: Path, name: str, command: str = "") ->
             props[label.split()[0].replace("–", "-") + "_Hz"] = f
         send_properties(rf.rec, "receptance", props)
         rf.status = "finished"  # a complete recording may replace an earlier file
+    if deferred is not None:
+        deferred.append(rf.pending)
     return rf.path
 
 
@@ -489,16 +506,38 @@ def cmd_receptance(a: argparse.Namespace, command: str) -> int:
                                                                                strict=True)) + " dB/m")
     title = (f"{sc.name}: receptance u/F" + ("" if req.compare_elements or req.compare_meshes
                                             else f" ({d.element}, {d.elements_per_span} el/span)"))
-    a.out_dir.mkdir(parents=True, exist_ok=True)
-    print(f"csv         {write_receptance_csv(out.curves, a.out_dir / f'{name}.csv')}")
-    print(f"figure      {receptance_figure(out, a.out_dir / f'{name}.png', title)}")
-    if out.decay is not None:
-        print(f"decay csv   {write_decay_csv(out.decay, a.out_dir / f'{name}-decay.csv')}")
-    if not a.no_recording:
-        rrd = record_receptance(out, a.out_dir / f"{name}.rrd", name, command)
-        print(f"recording   {rrd} ({rrd.stat().st_size / 1e6:.1f} MB); look at it: {view_hint(rrd)}")
+    write_outputs(out, a, name, title, command)
     return 0
 
 
+def write_outputs(out: Outputs, a: argparse.Namespace, name: str, title: str, command: str) -> None:
+    """The CSV, PNG, decay CSV and ``.rrd`` as one set (:class:`~trackviz.atomic.OutputSet`): each is
+    written under a temporary name and all are renamed once all are complete, so an interrupted run
+    leaves the earlier set, whole."""
+    a.out_dir.mkdir(parents=True, exist_ok=True)
+    rows = []
+    with OutputSet() as files:
+        csv = files.add(a.out_dir / f"{name}.csv")
+        write_receptance_csv(out.curves, csv.tmp, atomic=False)
+        rows.append(("csv", csv, ""))
+        png = files.add(a.out_dir / f"{name}.png")
+        receptance_figure(out, png.tmp, title, atomic=False)
+        rows.append(("figure", png, ""))
+        if out.decay is not None:
+            dec = files.add(a.out_dir / f"{name}-decay.csv")
+            write_decay_csv(out.decay, dec.tmp, atomic=False)
+            rows.append(("decay csv", dec, ""))
+        if not a.no_recording:
+            deferred: list[Pending] = []
+            record_receptance(out, a.out_dir / f"{name}.rrd", name, command, deferred=deferred)
+            rows.append(("recording", files.adopt(deferred[0]), "rrd"))
+    for what, f, kind in rows:
+        note = f"; replaced the earlier {f.path.name}" if f.existed else ""
+        if kind == "rrd":
+            print(f"recording   {f.path} ({f.path.stat().st_size / 1e6:.1f} MB){note}; look at it: {view_hint(f.path)}")
+        else:
+            print(f"{what:<11} {f.path}{note}")
+
+
 __all__ = ["Curve", "Outputs", "Request", "Shape", "cmd_receptance", "compute", "configure_parser",
-           "receptance_figure", "record_receptance", "write_receptance_csv"]
+           "receptance_figure", "record_receptance", "write_outputs", "write_receptance_csv"]

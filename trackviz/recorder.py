@@ -120,7 +120,11 @@ class RecordingFile:
     def __exit__(
         self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
     ) -> None:
-        self.close()
+        try:
+            self.close()
+        finally:
+            if exc_type is not None and self.defer:  # nobody will commit it: no stale partial file
+                self._pending.discard()
 
 
 # --- recording properties ---------------------------------------------------------------------------
