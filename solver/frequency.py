@@ -42,6 +42,7 @@ from scipy.linalg import lapack
 from .hat import PointLoad
 from .model import LOWER, UPPER, Sampler, TrackModel
 from .params import RailSection
+from .validation import instance_of, number_array, real_number, whole_number
 
 #: 10 log10(e): the decay rate's constant, DR = 4.343 / Σ (|A_n|²/|A_0|²) Δx_n [dB]
 DB_PER_NEPER_POWER = 10.0 / np.log(10.0)
@@ -78,6 +79,27 @@ class LoadedPoint:
         return self.load.hat_shape(np.asarray(x, dtype=float), self.length, self.start)
 
 
+def _check_model(model: object) -> TrackModel:
+    return instance_of("model", model, TrackModel, "a solver.model.TrackModel (TrackModel(scenario))")
+
+
+def _on_rail(model: TrackModel, name: str, x: object) -> float:
+    """A position [m] named ``name`` on the track: a finite number in [0, track length]."""
+    v = real_number(name, x)
+    length = model.base.track.length
+    if not 0.0 <= v <= length:
+        raise ValueError(f"{name}={v:g} m is not on the rail: allowed [0, {length:g}] m")
+    return v
+
+
+def _positions(name: str, x: object) -> np.ndarray:
+    """Positions [m]: a TypeError for text or ``None``, before NumPy turns them into a message of its own."""
+    arr = number_array(name, x, "positions on the rail [m]") if x is not None else None
+    if arr is None:
+        raise TypeError(f"{name} must be positions on the rail [m], got None")
+    return np.atleast_1d(arr)
+
+
 def rail_of(model: TrackModel, x: float) -> int:
     """The rail holding x (a jointed track: upper before the gap, lower after it)."""
     length = model.base.track.length
@@ -102,11 +124,12 @@ def loaded_point(model: TrackModel, x: float) -> LoadedPoint:
     return LoadedPoint(float(x), r, pl, float(a), float(b - a))
 
 
-def _points(model: TrackModel, x: Sequence[float] | np.ndarray, together: bool) -> list[LoadedPoint]:
-    xs = np.atleast_1d(np.asarray(x, dtype=float))
+def _points(model: TrackModel, x: Sequence[float] | np.ndarray, together: bool, name: str = "x") -> list[LoadedPoint]:
+    _check_model(model)
+    xs = _positions(name, x)
     if xs.ndim != 1 or xs.size == 0:
-        raise ValueError("x must be one or more positions on the rail [m]")
-    pts = [loaded_point(model, float(v)) for v in xs]
+        raise ValueError(f"{name} must be one or more positions on the rail [m]")
+    pts = [loaded_point(model, _on_rail(model, name, v)) for v in xs]
     if together:
         seen: dict[tuple[int, float], float] = {}
         for p in pts:
@@ -121,7 +144,9 @@ def _points(model: TrackModel, x: Sequence[float] | np.ndarray, together: bool) 
 
 
 def _check_frequencies(frequency: Sequence[float] | np.ndarray | float) -> np.ndarray:
-    f = np.atleast_1d(np.asarray(frequency, dtype=float))
+    if frequency is None:
+        raise TypeError("frequency must be one or more frequencies [Hz], got None")
+    f = np.atleast_1d(number_array("frequency", frequency, "one or more frequencies [Hz]"))
     if f.ndim != 1 or f.size == 0 or not np.all(np.isfinite(f)) or np.any(f < 0):
         raise ValueError("frequency must be one or more finite values >= 0 Hz")
     return f
@@ -348,9 +373,9 @@ def transfer_receptance(model: TrackModel, x_force: float, x: Sequence[float] | 
                         frequency: Sequence[float] | np.ndarray) -> Transfer:
     """The rail profile u(x)/F at x (the force's hat included, as in a run's profile) under a force at x_force."""
     f = _check_frequencies(frequency)
-    pts = _points(model, [x_force], together=False)
+    pts = _points(model, [_on_rail(_check_model(model), "x_force", x_force)], together=False)
     rd = _Readout(model, pts)
-    xs = np.atleast_1d(np.asarray(x, dtype=float))
+    xs = _positions("x", x)
     su, w = rd.profile(xs)
 
     def read(r: UnitResponses) -> np.ndarray:
@@ -367,10 +392,10 @@ def operating_shape(model: TrackModel, x_force: float, frequency: float,
     ``x`` defaults to the model's output grid (``run.grid_points_per_span`` per span)."""
     f = _check_frequencies(frequency)
     if f.size != 1:
-        raise ValueError("operating_shape takes one frequency [Hz]")
-    pts = _points(model, [x_force], together=False)
+        raise ValueError("frequency: operating_shape takes one frequency [Hz]")
+    pts = _points(model, [_on_rail(_check_model(model), "x_force", x_force)], together=False)
     rd = _Readout(model, pts)
-    xs = model.grid if x is None else np.atleast_1d(np.asarray(x, dtype=float))
+    xs = model.grid if x is None else _positions("x", x)
     su, w = rd.profile(xs)
     r = HarmonicSolver(model).unit_responses(2 * np.pi * float(f[0]), pts, False)
     y = r.y[:, 0]
@@ -419,19 +444,19 @@ def decay_rate(model: TrackModel, x_force: float | None = None, x: Sequence[floa
     stops at the last sleeper, so a band whose vibration has not decayed by then is overestimated
     against an infinite track, and the waves reflected at the rail ends distort it (docs/model.md §14).
     """
-    a = model.base.track.sleeper_positions
+    a = _check_model(model).base.track.sleeper_positions
     span = model.base.track.span
-    if x_force is None:
-        x_force = middle_points(model)[1]
+    x_force = middle_points(model)[1] if x_force is None else _on_rail(model, "x_force", x_force)
+    real_number("f_low", f_low, low=0.0, low_open=True)
+    real_number("f_high", f_high, low=0.0, low_open=True)
+    whole_number("per_band", per_band, low=1, high=1000)
     if x is None:
         x = x_force + 0.5 * span * np.arange(int((a[-1] - x_force) / (0.5 * span) + 1e-9) + 1)
         x = x[x <= a[-1] + 1e-9]
         if model.joint is not None:  # a position in the joint gap moves to the nearer rail end
             e0, e1 = model.gap_edges
             x = np.where((x > e0) & (x < e1), np.where(x - e0 < e1 - x, e0, e1), x)
-    xs = np.asarray(x, dtype=float)
-    if per_band < 1:
-        raise ValueError(f"per_band={per_band}: allowed >= 1 frequency per band")
+    xs = _positions("x", x)
     centres, edges = third_octave_bands(f_low, f_high)
     f = np.concatenate([np.geomspace(lo, hi, per_band + 2)[1:-1] for lo, hi in edges])
     tr = transfer_receptance(model, x_force, xs, f)
@@ -446,7 +471,8 @@ def pinned_pinned_frequency(rail: RailSection, span: float) -> float:
     The rail's wave of length 2 × span has its nodes at every sleeper, so no railpad works on it. With
     u = U sin kx, ψ = Ψ cos kx, k = π/span, docs/model.md §2 gives the lower root ω² of
     ρAρI ω⁴ − (ρA EI k² + ρA GAK + ρI GAK k²) ω² + EI GAK k⁴ = 0."""
-    k = np.pi / span
+    instance_of("rail", rail, RailSection, "a solver.RailSection")
+    k = np.pi / real_number("span", span, low=0.0, low_open=True)
     a = rail.rhoA * rail.rhoI
     b = rail.rhoA * rail.EI * k**2 + rail.rhoA * rail.GAK + rail.rhoI * rail.GAK * k**2
     c = rail.EI * rail.GAK * k**4
@@ -481,7 +507,8 @@ def characteristic_frequencies(model: TrackModel, n: int = 400) -> TrackFrequenc
     * pinned–pinned: the largest mid-span maximum in [0.6, 1.6] f_pp, and the smallest value over the
       sleeper there (its antiresonance).
     """
-    sc = model.base
+    sc = _check_model(model).base
+    n = whole_number("n", n, low=8, high=100_000)
     xs, xm = middle_points(model)
     f_ss = pinned_pinned_frequency(sc.rail, sc.track.span)
     solver = HarmonicSolver(model)

@@ -120,6 +120,9 @@ class TrackModel:
     """Everything constant over a run of ``scenario`` (a continuous or jointed track), built once."""
 
     def __init__(self, scenario: object) -> None:
+        from .simulation import check_scenario
+
+        check_scenario(scenario)
         self.scenario = scenario
         self.base: Scenario = getattr(scenario, "base", scenario)  # a JointScenario's continuous part
         self.joint = getattr(scenario, "joint", None)

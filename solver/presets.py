@@ -26,7 +26,18 @@ import math
 import numpy as np
 
 from .hertz import HERTZ_K_JENKINS, HERTZ_K_TABLE2
-from .params import Contact, Discretisation, RailSection, RunControl, Scenario, Track, Wheels
+from .params import ELEMENT_CHOICES as ELEMENTS
+from .params import (
+    MAX_ELEMENTS_PER_SPAN,
+    Contact,
+    Discretisation,
+    RailSection,
+    RunControl,
+    Scenario,
+    Track,
+    Wheels,
+)
+from .validation import real_number, whole_number
 from .vehicle import MANCHESTER_WHEEL_MASS, Vehicle
 
 __all__ = ["HERTZ_K_JENKINS", "HERTZ_K_TABLE2", "PRESETS", "SPAN", "kmh", "koro_table1", "koro_table2"]
@@ -41,11 +52,21 @@ def kmh(v: float) -> float:
     return v / 3.6
 
 
+def _check_preset_arguments(elements_per_span: object, element: object, speed_kmh: object) -> None:
+    """A preset's own arguments, by their names (the scenario then checks its fields)."""
+    whole_number("elements_per_span", elements_per_span, low=1, high=MAX_ELEMENTS_PER_SPAN)
+    if not isinstance(element, str) or element not in ELEMENTS:
+        raise ValueError(f"element={element!r:.40} is not one of {', '.join(map(repr, ELEMENTS))}")
+    kmh(speed_kmh)
+    real_number("speed_kmh", speed_kmh, low=0.0)
+
+
 def koro_table1(elements_per_span: int = 3, element: str = "tim7-hat", speed_kmh: float = 100.0) -> Scenario:
     """Section 3, the fictitious-response study: one wheel, linear contact k_c = 2000 MN/m.
 
     45 sleepers up to about 130 km/h; faster runs get as many more as keep 5 spans of margin.
     """
+    _check_preset_arguments(elements_per_span, element, speed_kmh)
     travel_spans = kmh(speed_kmh) * 5000 / 8000 / SPAN
     n_sleepers = max(45, math.ceil(5 + travel_spans + 5) + 1)
     track = Track(
@@ -72,6 +93,7 @@ def koro_table1(elements_per_span: int = 3, element: str = "tim7-hat", speed_kmh
 
 def koro_table2(elements_per_span: int = 3, element: str = "tim7-hat", speed_kmh: float = 50.0) -> Scenario:
     """Section 4's continuous track and wheel (JIS 50 kg N, Table 2), Hertz contact."""
+    _check_preset_arguments(elements_per_span, element, speed_kmh)
     track = Track(
         n_sleepers=21,
         span=SPAN,

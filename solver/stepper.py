@@ -55,6 +55,7 @@ from .step_algebra import (
     segment_columns,
     static_displacement,
 )
+from .validation import check_advance, check_stepper, check_wheel_positions, flag, whole_number
 
 ENGINES = ("fast", "reference")
 
@@ -171,8 +172,7 @@ class Stepper:
     BLOCK_VALUES = 2_000_000
 
     def __init__(self, model: TrackModel, start: str | None = None, engine: str = "fast") -> None:
-        if engine not in ENGINES:
-            raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
+        check_stepper(model, start, engine, ENGINES)
         self.model = m = model
         self.engine = engine
         self._run = K.run_steps if engine == "fast" else K.run_steps.py_func
@@ -381,6 +381,7 @@ class Stepper:
     def advance(self, n_steps: int, every: int = 1, keep_states: bool = False, state_every: int = 1) -> Chunk:
         """Take up to ``n_steps`` steps (fewer at the end or on failure), recording every ``every``-th;
         with ``keep_states``, the states of every ``state_every``-th recorded row as well."""
+        n_steps, every = check_advance(n_steps, every, keep_states, state_every)
         if self.status != "running":
             raise RuntimeError(f"attempt to step a stepper that has {self.status}")
         n_steps = max(0, min(n_steps, self.n_steps - self.step_index))
@@ -451,6 +452,7 @@ class Stepper:
 
     def snapshot(self, keep_state: bool = True) -> Chunk:
         """The current state as a one-row :class:`Chunk` (``kernel.record``, as the kernel records)."""
+        flag("keep_state", keep_state)
         rows = self._rows(1, keep_state)
         K.record(self.track, self.ch, self.st, rows, 0, self.step_index)
         return Chunk(rows, self.model.wheel_positions(self.time)[None, :])
@@ -467,6 +469,7 @@ class Stepper:
 
     def channels_at(self, x: np.ndarray) -> list[ChannelView]:
         """The channels wheels at positions ``x`` would have in the current state (nothing changes)."""
+        x = check_wheel_positions(x, len(self.model.wheel_x0))
         ch = Channels(*(v.copy() for v in self.ch))
         classify(self.track, candidates_at(self.model, np.atleast_2d(x)), ch, self.st, 0)
         nr = len(self.model.rails)
@@ -475,6 +478,7 @@ class Stepper:
 
     def edge_slope(self, rail: int) -> float:
         """u'(x_E) at a rail's edge in the current state, the hats included (the edge test's slope)."""
+        rail = whole_number("rail", rail, high=len(self.model.rails) - 1)
         return float(edge_slope(self.track, self.ch, self.st, rail))
 
     @property

@@ -94,3 +94,81 @@ def per_item_array(
     for i, v in enumerate(arr):
         check(f"{name}[{i}]", v, allow_inf=allow_inf)
     return arr
+
+
+# --- public API arguments: a TypeError for a wrong type, a ValueError for a value out of range, both naming
+# the argument, before any compiled code sees it (a float where the step loop wants an integer would compile
+# a new specialisation; a negative stride corrupts memory).
+INT64_SAFE = 2**31  #: counts and strides above this are refused (their products must fit an int64)
+
+
+def whole_number(name: str, value: object, *, low: int = 0, high: int = INT64_SAFE) -> int:
+    """``value`` as an ``int`` if it is an integer type (``int``, ``numpy.integer``; not ``bool``, not a
+    float, not even 10.0) in ``low``..``high``."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer):
+        raise TypeError(f"{name} must be an integer, got {type(value).__name__} {value!r:.40}")
+    v = int(value)
+    if not low <= v <= high:
+        raise ValueError(f"{name}={v} is out of range: allowed integers {low}..{high}")
+    return v
+
+
+def flag(name: str, value: object) -> bool:
+    """``value`` if it is a ``bool`` (or ``numpy.bool_``)."""
+    if not isinstance(value, bool | np.bool_):
+        raise TypeError(f"{name} must be True or False, got {type(value).__name__} {value!r:.40}")
+    return bool(value)
+
+
+def real_number(name: str, value: object, *, low: float = -math.inf, high: float = math.inf,
+                low_open: bool = False) -> float:
+    """``value`` as a finite ``float`` in [``low``, ``high``] (``(low, high]`` with ``low_open``): a
+    ``TypeError`` for text, ``None``, booleans, sequences; a ``ValueError`` for NaN, ±inf or out of range."""
+    if not _is_real(value):
+        raise TypeError(f"{name} must be a number, got {type(value).__name__} {value!r:.40}")
+    return check_range(name, value, low=low, high=high, low_open=low_open)
+
+
+def instance_of(name: str, value: object, kind: type | tuple[type, ...], what: str) -> object:
+    """``value`` if it is a ``kind``, else a ``TypeError`` saying ``what`` it must be."""
+    if not isinstance(value, kind):
+        raise TypeError(f"{name} must be {what}, got {type(value).__name__} {value!r:.40}")
+    return value
+
+
+def check_advance(n_steps: object, every: object, keep_states: object, state_every: object) -> tuple[int, int]:
+    """``Stepper.advance``'s arguments: ``n_steps`` an integer >= 0 (any size: the run's end bounds it),
+    ``every`` and ``state_every`` integers >= 1, ``keep_states`` a bool. Returns (n_steps, every)."""
+    if isinstance(n_steps, bool | np.bool_) or not isinstance(n_steps, int | np.integer):
+        raise TypeError(f"n_steps must be an integer, got {type(n_steps).__name__} {n_steps!r:.40}")
+    if n_steps < 0:
+        raise ValueError(f"n_steps={int(n_steps)} is out of range: allowed integers >= 0")
+    flag("keep_states", keep_states)
+    ev = whole_number("every", every, low=1)
+    whole_number("state_every", state_every, low=1)
+    return int(n_steps), ev
+
+
+def check_stepper(model: object, start: object, engine: object, engines: Sequence[str]) -> None:
+    """``Stepper``'s arguments: a ``TrackModel``, ``start`` None, "static" or "rest", a known ``engine``."""
+    from .model import TrackModel
+    from .params import START_CHOICES
+
+    instance_of("model", model, TrackModel, "a solver.model.TrackModel (TrackModel(scenario))")
+    if start is not None:
+        instance_of("start", start, str, f"None or one of {', '.join(map(repr, START_CHOICES))}")
+        check_choice("start", start, START_CHOICES)
+    if not isinstance(engine, str) or engine not in engines:
+        raise ValueError(f"engine must be one of {tuple(engines)}, got {engine!r:.40}")
+
+
+def check_wheel_positions(x: object, n_wheels: int) -> np.ndarray:
+    """Wheel positions [m]: finite numbers, one per wheel (shape (n_wheels,) or (k, n_wheels))."""
+    if not _numbers_only(x):
+        raise TypeError(f"x must be wheel positions [m] (numbers), got {type(x).__name__} {x!r:.40}")
+    arr = np.atleast_2d(number_array("x", x, "wheel positions [m]"))
+    if arr.ndim != 2 or arr.shape[1] != n_wheels or arr.shape[0] == 0:
+        raise ValueError(f"x must hold {n_wheels} wheel position(s) per row, got shape {np.shape(x)}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError("x must be finite wheel positions [m], got NaN or inf")
+    return arr

@@ -7,11 +7,13 @@ from __future__ import annotations
 
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from conftest import old_output_set
 
@@ -77,3 +79,230 @@ def test_a_finished_receptance_replaces_the_whole_set(tmp_path, capsys):
     out = capsys.readouterr().out
     assert all(p.read_bytes()[:4] != b"old " for p in old.values())
     assert out.count("replaced the earlier") == 3 and not partials(tmp_path)
+
+
+# --- 2. every public API entry checks its arguments before compiled code runs -------------------------------------
+NAN, INF = float("nan"), float("inf")
+NOT_INTEGERS = [None, "10", 2.5, np.float64(10), NAN, INF, True, [1], object()]
+NOT_NUMBERS = [None, "1", NAN, INF, -INF, True, [1.0], object()]
+
+
+def _api_cases():
+    """(label, call(value), argument name, bad values): every argument of the public entries."""
+    from conftest import run_for, short_track
+
+    from solver import Simulation, Stepper, koro_table2
+    from solver.frequency import (
+        characteristic_frequencies,
+        decay_rate,
+        operating_shape,
+        pinned_pinned_frequency,
+        receptance,
+    )
+    from solver.hertz import hertz_ellipse
+    from solver.model import TrackModel
+
+    sc = koro_table2().replace(track=short_track(), run=run_for(0.002))
+    model = TrackModel(sc)
+    st = Stepper(model)
+    sim = Simulation(sc)
+    rail = sc.rail
+    f = [100.0, 200.0]
+    xm = 0.58 * 4.5
+    return [
+        ("advance", lambda v: st.advance(v), "n_steps", [*NOT_INTEGERS, -5, -1]),
+        ("advance", lambda v: st.advance(5, every=v), "every", [*NOT_INTEGERS, -1, 0, 2 ** 40]),
+        ("advance", lambda v: st.advance(5, keep_states=True, state_every=v), "state_every",
+         [*NOT_INTEGERS, 0, -3, 2 ** 40]),
+        ("advance", lambda v: st.advance(5, keep_states=v), "keep_states", ["yes", 1, None, NAN, [True]]),
+        ("Stepper", lambda v: Stepper(model, start=v), "start", ["later", "", 5, NAN, ["static"]]),
+        ("Stepper", lambda v: Stepper(model, engine=v), "engine", ["slow", None, 5]),
+        ("Stepper", lambda v: Stepper(v), "model", [None, "koro-table2", 5, sc]),
+        ("edge_slope", lambda v: st.edge_slope(v), "rail", [-1, 2, 2.5, "0", None, NAN]),
+        ("channels_at", lambda v: st.channels_at(v), "x", [None, "a", NAN, [NAN], [1.0, 2.0, 3.0], [], INF]),
+        ("snapshot", lambda v: st.snapshot(v), "keep_state", ["yes", None, 1]),
+        ("setup_cache", lambda v: st.setup_cache(v), "slots", [0, -1, 2.5, "3", NAN]),
+        ("pinned_pinned_frequency", lambda v: pinned_pinned_frequency(rail, v), "span",
+         [*NOT_NUMBERS, -1.0, 0.0, -0.6]),
+        ("pinned_pinned_frequency", lambda v: pinned_pinned_frequency(v, 0.6), "rail", [None, "uic60", 5]),
+        ("receptance", lambda v: receptance(model, [xm], v), "frequency", [NAN, -1.0, "a", None, [], INF, [[1.0]]]),
+        ("receptance", lambda v: receptance(model, v, f), "x", [NAN, -5.0, 1e9, "a", None, []]),
+        ("receptance", lambda v: receptance(v, [xm], f), "model", ["x", None, sc]),
+        ("characteristic_frequencies", lambda v: characteristic_frequencies(model, v), "n",
+         [0, -1, 2.5, "400", None, NAN, 10**12]),
+        ("operating_shape", lambda v: operating_shape(model, v, 100.0), "x_force", [NAN, "a", None, -1e9]),
+        ("operating_shape", lambda v: operating_shape(model, xm, v), "frequency", [NAN, -1.0, [1.0, 2.0], "a", None]),
+        ("decay_rate", lambda v: decay_rate(model, f_low=v), "f_low", [NAN, -1.0, "a", None]),
+        ("decay_rate", lambda v: decay_rate(model, per_band=v), "per_band", [0, 2.5, "a"]),
+        ("decay_rate", lambda v: decay_rate(model, x_force=v), "x_force", [NAN, "a", -1e9]),
+        ("Simulation", lambda v: Simulation(sc, engine=v), "engine", ["slow", None, 5]),
+        ("Simulation", lambda v: Simulation(v), "scenario", ["koro-table2", None, 5, model]),
+        ("Simulation.run", lambda v: sim.run(chunk_rows=v), "chunk_rows", [0, -1, 2.5, "1", NAN, None]),
+        ("Simulation.run", lambda v: sim.run(keep=v), "keep", ["some", 5]),
+        ("Simulation.run", lambda v: sim.run(profile_every=v), "profile_every", [0, 2.5, "1", NAN]),
+        ("Simulation.run", lambda v: sim.run(cancel=v), "cancel", ["yes", 5]),
+        ("Simulation.run", lambda v: sim.run(on_chunk=v), "on_chunk", ["f", 5]),
+        ("koro_table2", lambda v: koro_table2(elements_per_span=v), "elements_per_span", [0, -1, 2.5, "3", NAN]),
+        ("koro_table2", lambda v: koro_table2(element=v), "element", ["tim9", None, 5]),
+        ("koro_table2", lambda v: koro_table2(speed_kmh=v), "speed_kmh", ["50", NAN, -50.0, INF, None]),
+        ("hertz_ellipse", lambda v: hertz_ellipse(v, 0.43, 0.3), "load", [-1.0, 0.0, NAN, "1", None]),
+        ("hertz_ellipse", lambda v: hertz_ellipse(1e5, v, 0.3), "wheel_radius", [-1.0, NAN, "1", None]),
+        ("TrackModel", lambda v: TrackModel(v), "scenario", ["x", None, 5]),
+    ]
+
+
+def test_the_public_api_refuses_bad_arguments_by_name():
+    """Wrong types, NaN, negative and huge values for every argument: each a TypeError or ValueError naming
+    the argument, the process alive, the stepper still usable afterwards."""
+    import re
+
+    cases = [(label, call, name, v) for label, call, name, values in _api_cases() for v in values]
+    assert len(cases) >= 100
+    wrong = []
+    for label, call, name, v in cases:
+        try:
+            call(v)
+        except (TypeError, ValueError) as err:
+            if not re.search(rf"(?<![\w.]){re.escape(name)}\b", str(err)):
+                wrong.append(f"{label}({name}={v!r:.30}): {type(err).__name__}: {str(err)[:120]}")
+        except Exception as err:
+            wrong.append(f"{label}({name}={v!r:.30}): {type(err).__name__}: {str(err)[:120]}")
+        else:
+            wrong.append(f"{label}({name}={v!r:.30}): accepted")
+    assert not wrong, f"{len(wrong)} of {len(cases)}:\n" + "\n".join(wrong)
+
+
+def test_numpy_integers_are_counts_and_a_refused_call_changes_nothing(table2_short):
+    from solver import Stepper
+    from solver.model import TrackModel
+
+    st = Stepper(TrackModel(table2_short))
+    for bad in (-1, 2.5, np.float64(10)):
+        with pytest.raises((TypeError, ValueError), match="every"):
+            st.advance(10, every=bad)
+    assert st.step_index == 0 and st.status == "running"
+    ch = st.advance(np.int64(4), every=np.int64(2))
+    assert st.step_index == 4 and ch.rows.step.tolist() == [2, 4]
+
+
+# --- 3. beyond loopback the panel needs a secret --------------------------------------------------------------------
+def test_loopback_names():
+    from trackviz.panel.guard import is_loopback
+
+    assert all(is_loopback(h) for h in ("127.0.0.1", "127.1.2.3", "::1", "[::1]", "localhost", "LOCALHOST"))
+    assert not any(is_loopback(h) for h in ("0.0.0.0", "::", "192.168.1.5", "example.com", ""))
+
+
+@pytest.fixture
+def token_panel(tmp_path):
+    from trackviz.panel import Panel
+
+    p = Panel(port=0, out_dir=tmp_path, run_at_start=False, token="s3cret-token")
+    yield p
+    p.close()
+
+
+def _http_get(url: str, cookie: str | None = None) -> tuple[int, dict]:
+    import urllib.error
+    import urllib.request
+
+    req = urllib.request.Request(url, headers={"Cookie": cookie} if cookie else {})
+    try:
+        with urllib.request.urlopen(req, timeout=10) as r:
+            return r.status, dict(r.headers)
+    except urllib.error.HTTPError as err:
+        return err.code, dict(err.headers)
+
+
+def test_the_panel_with_a_token_refuses_every_request_without_it(token_panel):
+    import viser
+    from websockets.exceptions import InvalidStatus
+    from websockets.sync.client import connect
+
+    base = f"http://127.0.0.1:{token_panel.port}/"
+    assert token_panel.url.endswith("/?token=s3cret-token")
+    assert _http_get(base)[0] == 403
+    assert _http_get(base + "?token=wrong")[0] == 403
+    assert _http_get(base, cookie="trackviz_token=wrong")[0] == 403
+    status, headers = _http_get(base + "?token=s3cret-token")
+    assert status == 200 and "trackviz_token=s3cret-token" in headers.get("Set-Cookie", "")
+    assert "HttpOnly" in headers["Set-Cookie"] and "SameSite=Strict" in headers["Set-Cookie"]
+    assert _http_get(base, cookie="trackviz_token=s3cret-token")[0] == 200  # the page's own assets
+    ws, proto = f"ws://127.0.0.1:{token_panel.port}", [f"viser-v{viser.__version__}"]
+    for origin in (None, f"http://127.0.0.1:{token_panel.port}"):  # no Origin, or the panel's own: no token, no entry
+        with pytest.raises(InvalidStatus) as err:
+            connect(ws, origin=origin, subprotocols=proto, open_timeout=10)
+        assert err.value.response.status_code == 403
+    with connect(ws + "/?token=s3cret-token", subprotocols=proto, open_timeout=10) as c:
+        assert c.subprotocol == proto[0]
+    with connect(ws, additional_headers={"Cookie": "trackviz_token=s3cret-token"}, subprotocols=proto,
+                 open_timeout=10) as c:
+        assert c.subprotocol == proto[0]
+    with pytest.raises(InvalidStatus):  # the token does not let a foreign page in
+        connect(ws + "/?token=s3cret-token", origin="http://evil.example.com", subprotocols=proto, open_timeout=10)
+
+
+def _serve(args: list[str]) -> tuple[subprocess.Popen, list[str]]:
+    """``trackviz serve --no-viewer`` started, and its stderr lines up to "Ctrl-C to stop"."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    proc = subprocess.Popen([TRACKVIZ, "serve", "--no-viewer", "--port", str(port), *args], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True, env=ENV)
+    lines = []
+    for line in proc.stderr:
+        lines.append(line)
+        if "Ctrl-C to stop" in line:
+            break
+    return proc, lines
+
+
+@pytest.mark.parametrize("extra", [[], ["--no-token"]])
+def test_serve_beyond_loopback_warns_and_prints_a_token_and_exits_130(extra):
+    proc, lines = _serve(["--host", "0.0.0.0", *extra])
+    try:
+        text = "".join(lines)
+        assert "warning" in text and "0.0.0.0" in text, text
+        url = next(ln.split()[-1] for ln in lines if "trackviz panel:" in ln)
+        if extra:
+            assert "token" not in url and "ANYONE" in text
+        else:
+            token = url.split("?token=")[1]
+            assert len(token) >= 20
+            port = url.split(":")[2].split("/")[0]
+            assert _http_get(f"http://127.0.0.1:{port}/")[0] == 403
+            assert _http_get(f"http://127.0.0.1:{port}/?token={token}")[0] == 200
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130
+
+
+# --- 4. signals ------------------------------------------------------------------------------------------------------
+def _dead_pid() -> int:
+    p = subprocess.Popen([sys.executable, "-c", "pass"])
+    p.wait()
+    return p.pid
+
+
+def test_stale_partial_files_of_dead_processes_are_removed_at_start(tmp_path, capsys):
+    from trackviz.atomic import PID_MARK, Pending, partial_owner
+
+    live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        dead = tmp_path / f".r.{_dead_pid()}{PID_MARK}abc123.partial.rrd"
+        alive = tmp_path / f".r.{live.pid}{PID_MARK}def456.partial.rrd"
+        foreign = tmp_path / ".r.notours.partial.rrd"  # no process id: not ours to judge
+        for p in (dead, alive, foreign):
+            p.write_text("half")
+        own = Pending.create(tmp_path / "x.csv")
+        assert partial_owner(own.tmp) == os.getpid()
+        own.discard()
+        assert not dead.exists() and alive.exists() and foreign.exists()
+        dead.write_text("half")  # and at the start of a command, before any work
+        assert main(["study", "--out-dir", str(tmp_path), "--speeds", "1e9"]) == 2
+        assert not dead.exists() and alive.exists()
+    finally:
+        live.kill()
+        live.wait()

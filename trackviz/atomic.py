@@ -1,7 +1,8 @@
 """Writing output files so that nothing a user already has is lost.
 
 Every output is written under a unique hidden temporary name in its own folder
-(``.<name>.<random>.partial<suffix>``) and renamed over the final name only when it is complete.
+(``.<name>.<pid>-pid.<random>.partial<suffix>``; the temporary files of a process that is gone are removed
+when the next one writes there, :func:`remove_stale_partials`) and renamed over the final name only when it is complete.
 Two runs writing the same path never share a temporary file, a run that fails or is interrupted
 never replaces an earlier file, and a set of files (a study's CSV, PNG and RRD) is replaced
 together, after all of them are complete.
@@ -30,12 +31,15 @@ def _umask() -> int:
 
 def check_writable_folder(path: str | Path, what: str) -> Path:
     """``path`` if files can be created in it (or, for a folder still to be made, in its nearest
-    existing parent), else an ``OSError`` naming ``what``. Nothing is created. Called before long
-    work, so that it does not fail only at the end."""
+    existing parent), else an ``OSError`` naming ``what``. Nothing is created; the temporary files of
+    processes that are gone are removed (:func:`remove_stale_partials`). Called before long work, so
+    that it does not fail only at the end."""
     folder = Path(path)
     if folder.exists() and not folder.is_dir():
         raise NotADirectoryError(f"{what} {folder} is not a folder")
     existing = next(p for p in (folder.absolute(), *folder.absolute().parents) if p.exists())
+    if existing == folder.absolute():
+        remove_stale_partials(existing)  # at the start of a command: what killed runs left behind
     if not existing.is_dir():  # a file where a folder should be: one clear message
         raise NotADirectoryError(f"{what} {folder}: {existing} is a file, not a folder")
     try:
@@ -45,6 +49,48 @@ def check_writable_folder(path: str | Path, what: str) -> Path:
     except OSError as err:
         raise OSError(f"{what} {folder}: cannot write there ({err.strerror or err})") from None
     return folder
+
+
+PID_MARK = "-pid."  #: a temporary name is ``.<stem>.<pid>-pid.<random>.partial<suffix>``
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process: alive
+        return True
+    return True
+
+
+def partial_owner(path: Path) -> int | None:
+    """The process id in a temporary name of :class:`Pending` (None for any other name)."""
+    name = path.name
+    if not (name.startswith(".") and ".partial" in name and PID_MARK in name):
+        return None
+    head = name[: name.index(PID_MARK)]
+    pid = head.rsplit(".", 1)[-1]
+    return int(pid) if pid.isdigit() else None
+
+
+def remove_stale_partials(folder: str | Path) -> list[Path]:
+    """Remove the temporary files in ``folder`` whose writing process is gone (killed by SIGKILL, a
+    power cut, a second Ctrl-C at a bad moment); a live process's files are left alone. Returns them."""
+    removed = []
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return removed
+    for e in entries:
+        pid = partial_owner(Path(e.path))
+        if pid is not None and pid != os.getpid() and not _alive(pid):
+            try:
+                os.unlink(e.path)
+                removed.append(Path(e.path))
+            except OSError:
+                pass
+    return removed
 
 
 @dataclass
@@ -61,7 +107,9 @@ class Pending:
         path = Path(path)
         check_writable_folder(path.parent, "output folder")
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".partial{path.suffix}", dir=path.parent)
+        remove_stale_partials(path.parent)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.{os.getpid()}{PID_MARK}", suffix=f".partial{path.suffix}",
+                                   dir=path.parent)
         os.close(fd)
         return cls(path, Path(tmp))
 

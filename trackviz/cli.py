@@ -155,6 +155,9 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument("--grpc-port", type=_port, default=9876, help="Rerun gRPC port, on 127.0.0.1")
     serve.add_argument("--out-dir", type=Path, default=DEFAULT_DIR, help="where 'Save current run' writes <name>.rrd")
     serve.add_argument("--no-viewer", action="store_true", help="no Rerun web viewer (runs are still recorded)")
+    serve.add_argument("--no-token", action="store_true",
+                       help="with a --host beyond loopback: let anyone who can reach it connect, without the "
+                            "random token the URL otherwise carries (not recommended)")
     study = sub.add_parser("study", help="rail-joint impact study: speeds x gaps in parallel (table, CSV, PNG, .rrd)")
     study_configure_parser(study)
     study_map.configure_parser(sub.add_parser(
@@ -532,7 +535,7 @@ def cmd_serve(a: argparse.Namespace) -> int:
 
     try:
         return serve(host=a.host, port=a.port, web_port=a.web_port, grpc_port=a.grpc_port, out_dir=a.out_dir,
-                     viewer=not a.no_viewer)
+                     viewer=not a.no_viewer, token=False if a.no_token else None)
     except ViewerError as err:
         raise UsageError(f"trackviz serve: {err}") from None
 

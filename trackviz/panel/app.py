@@ -32,7 +32,7 @@ from ..signals import interrupts
 from ..viewer import Viewer
 from . import chart
 from .blas import limit_blas_threads
-from .guard import check_bindable, own_origin_only
+from .guard import check_bindable, is_loopback, new_token, own_origin_only
 from .params import BOUNDS, SCENARIOS, PanelParams
 from .receptance_view import ReceptanceChart
 from .run import RunRecord, record_panel_run
@@ -68,6 +68,7 @@ class Panel:
         iframe and as a link. ``None``: no live viewer (runs are still recorded).
     out_dir : where "Save current run" writes ``<name>.rrd``.
     run_at_start : start a run of the default parameters at once.
+    token : a secret every request must present (:mod:`trackviz.panel.guard`); :attr:`url` carries it.
     """
 
     def __init__(
@@ -80,6 +81,7 @@ class Panel:
         debounce_s: float = DEBOUNCE_S,
         run_at_start: bool = True,
         defaults: PanelParams | None = None,
+        token: str | None = None,
     ) -> None:
         limit_blas_threads(1)  # see trackviz.panel.blas
         self.viewer = viewer
@@ -94,7 +96,8 @@ class Panel:
         self._last_chart = 0.0
         check_bindable(host, port)
         self._run_dir = Path(tempfile.mkdtemp(prefix="trackviz-panel-"))
-        with own_origin_only(host):
+        self.token = token
+        with own_origin_only(host, token):
             self.server = viser.ViserServer(host=host, port=port, verbose=False)
         self._build_gui()
         self._runner: LatestRunner[RunRequest] = LatestRunner(self._execute, on_error=self._on_worker_error)
@@ -174,7 +177,8 @@ class Panel:
 
     @property
     def url(self) -> str:
-        return f"http://{self.server.get_host()}:{self.port}/"
+        url = f"http://{self.server.get_host()}:{self.port}/"
+        return url if self.token is None else f"{url}?token={self.token}"
 
     def params(self) -> PanelParams:
         """A snapshot of the controls."""
@@ -347,6 +351,9 @@ class Panel:
         self.close()
 
 
+EXIT_INTERRUPTED = 130  #: the CLI's exit code after a stop signal
+
+
 def serve(
     host: str = "127.0.0.1",
     port: int = 8080,
@@ -354,17 +361,28 @@ def serve(
     grpc_port: int = 9876,
     out_dir: Path = Path("recordings"),
     viewer: bool = True,
+    token: bool | None = None,
 ) -> int:
-    """``trackviz serve``: the panel on ``host:port`` and a Rerun web viewer on 127.0.0.1 until Ctrl-C.
+    """``trackviz serve``: the panel on ``host:port`` and a Rerun web viewer on 127.0.0.1 until Ctrl-C
+    (then 130, as every command a signal stops).
+
+    ``token``: whether every request must present a random secret that the printed URL carries
+    (default: when ``host`` is not a loopback address); a panel beyond loopback always prints a warning.
 
     The viewer is the ``rerun`` CLI started with ``--bind 127.0.0.1`` (``rr.serve_grpc`` /
     ``rr.serve_web_viewer`` would bind every interface). Raises :class:`trackviz.viewer.ViewerError`.
     """
     check_bindable(host, port)  # before the viewer starts: a bad host fails at once
+    secret = new_token() if (token if token is not None else not is_loopback(host)) else None
+    if not is_loopback(host):
+        print(f"trackviz serve: warning: --host {host} listens beyond this machine: "
+              + ("only a browser with the token in the URL below may connect" if secret else
+                 "--no-token: ANYONE who can reach this address can run the solver and save files"),
+              file=sys.stderr, flush=True)
     panel = v = None
     try:
         v = Viewer.serve(web_port=web_port, grpc_port=grpc_port) if viewer else None
-        panel = Panel(host=host, port=port, viewer=v, out_dir=out_dir)
+        panel = Panel(host=host, port=port, viewer=v, out_dir=out_dir, token=secret)
         print(f"trackviz panel:     {panel.url}", file=sys.stderr)
         if v is not None:
             print(f"rerun web viewer:   {v.web_url}", file=sys.stderr)
@@ -374,9 +392,10 @@ def serve(
                 time.sleep(3600)
     except KeyboardInterrupt:
         print("trackviz: panel stopped", file=sys.stderr)
+        return EXIT_INTERRUPTED
     finally:
         if panel is not None:
             panel.close()
         if v is not None:
             v.stop()
-    return 0
+    return 0  # pragma: no cover - the loop above ends by a signal only

@@ -9,12 +9,20 @@
   accepted; any other site gets HTTP 403 and no connection, so a page open in the same browser
   cannot change values, start runs or save. A client that sends no ``Origin`` is not a browser
   page (browsers always send it) and is let through.
+* Beyond loopback (``--host`` other than 127.0.0.1, ::1 or localhost) anyone on the network could
+  connect without an Origin, so the panel also needs a secret: :func:`new_token` makes a random one,
+  the printed URL carries it (``?token=...``), and every HTTP request and websocket handshake must
+  present it, in the URL or in the cookie the panel sets on the first page it serves with the token
+  (``HttpOnly``, ``SameSite=Strict``: another site's page cannot send it). Without it: HTTP 403.
 """
 
 from __future__ import annotations
 
 import errno
+import hmac
 import http
+import ipaddress
+import secrets
 import socket
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -22,6 +30,60 @@ from contextlib import contextmanager
 import websockets.asyncio.server as ws_server
 
 LOOPBACK_NAMES = ("127.0.0.1", "localhost", "[::1]")
+TOKEN_COOKIE = "trackviz_token"
+
+
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` names this machine only (127.0.0.0/8, ::1, localhost)."""
+    name = host.strip("[]").lower()
+    if name == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(name).is_loopback
+    except ValueError:
+        return False
+
+
+def new_token() -> str:
+    """A random secret for the panel's URL (128 bits)."""
+    return secrets.token_urlsafe(16)
+
+
+def presented_token(request: object) -> tuple[str | None, bool]:
+    """The token a request presents, and whether it came in the URL (``?token=``) rather than the cookie."""
+    from urllib.parse import parse_qs, urlsplit
+
+    query = parse_qs(urlsplit(request.path).query)  # type: ignore[attr-defined]
+    if query.get("token"):
+        return query["token"][0], True
+    for part in request.headers.get("Cookie", "").split(";"):  # type: ignore[attr-defined]
+        name, _, value = part.strip().partition("=")
+        if name == TOKEN_COOKIE:
+            return value, False
+    return None, False
+
+
+def token_check(token: str | None) -> tuple[Callable, Callable]:
+    """websockets ``process_request`` and ``process_response`` hooks: every request (HTTP or a websocket
+    handshake) without ``token`` gets 403; a page requested with it in the URL sets the cookie.
+    ``token=None``: no check."""
+
+    def valid(request: object) -> tuple[bool, bool]:
+        got, in_url = presented_token(request)
+        return got is not None and hmac.compare_digest(got.encode(), str(token).encode()), in_url
+
+    def check(connection: ws_server.ServerConnection, request: object) -> object:
+        if token is None or valid(request)[0]:
+            return None
+        return connection.respond(http.HTTPStatus.FORBIDDEN, "trackviz panel: open the URL with the token that "
+                                  "`trackviz serve` printed\n")
+
+    def respond(connection: ws_server.ServerConnection, request: object, response: object) -> None:
+        if token is not None and all(valid(request)):
+            response.headers["Set-Cookie"] = (  # type: ignore[attr-defined]
+                f"{TOKEN_COOKIE}={token}; HttpOnly; SameSite=Strict; Path=/")
+
+    return check, respond
 
 
 def check_bindable(host: str, port: int) -> None:
@@ -65,21 +127,28 @@ def origin_check(host: str) -> Callable:
 
 
 @contextmanager
-def own_origin_only(host: str) -> Iterator[None]:
+def own_origin_only(host: str, token: str | None = None) -> Iterator[None]:
     """While the block runs (construct the ``viser.ViserServer`` in it), websocket servers started
-    through ``websockets.asyncio.server.serve`` refuse foreign origins before viser's own request
-    handler runs. viser 1.1 has no hook of its own for this."""
+    through ``websockets.asyncio.server.serve`` refuse foreign origins, and without ``token`` (if
+    given) any request, before viser's own request handler runs. viser 1.1 has no hook of its own for this."""
     original = ws_server.serve
     check = origin_check(host)
+    secret, set_cookie = token_check(token)
 
-    def serve(*args: object, process_request: Callable | None = None, **kwargs: object) -> object:
+    def serve(*args: object, process_request: Callable | None = None, process_response: Callable | None = None,
+              **kwargs: object) -> object:
         def guarded(connection: ws_server.ServerConnection, request: object) -> object:
-            refused = check(connection, request)
+            refused = secret(connection, request) or check(connection, request)
             if refused is not None:
                 return refused
             return process_request(connection, request) if process_request is not None else None
 
-        return original(*args, process_request=guarded, **kwargs)  # type: ignore[arg-type]
+        def answered(connection: ws_server.ServerConnection, request: object, response: object) -> object:
+            set_cookie(connection, request, response)
+            return process_response(connection, request, response) if process_response is not None else None
+
+        return original(*args, process_request=guarded, process_response=answered,  # type: ignore[arg-type]
+                        **kwargs)
 
     ws_server.serve = serve  # type: ignore[assignment]
     try:
