@@ -306,3 +306,43 @@ def test_stale_partial_files_of_dead_processes_are_removed_at_start(tmp_path, ca
     finally:
         live.kill()
         live.wait()
+
+
+def test_a_signal_during_the_imports_exits_130_with_a_message():
+    proc = subprocess.Popen([TRACKVIZ, "info", "/nonexistent.rrd"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True, env=ENV)
+
+    def importing_numpy() -> bool:  # the imports have begun (numpy comes long before the CLI is ready)
+        try:
+            return "numpy" in Path(f"/proc/{proc.pid}/maps").read_text()
+        except OSError:
+            return False
+
+    try:
+        assert wait_for(importing_numpy, 60, proc, poll=0.001)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130 and "interrupted" in err and "Traceback" not in err, err
+
+
+def test_a_second_ctrl_c_ends_a_run_at_once_with_a_complete_file(tmp_path):
+    from trackviz.readback import has_footer
+
+    out = tmp_path / "twice.rrd"
+    proc = subprocess.Popen([TRACKVIZ, "run", "--speed", "0", "--duration", "20", "-o", str(out)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=ENV)
+    try:
+        assert wait_for(lambda: sum(p.stat().st_size for p in partials(tmp_path)) > 100_000, 120, proc)  # stepping
+        proc.send_signal(signal.SIGINT)
+        assert "stopping" in proc.stderr.readline() + proc.stderr.readline()
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+        took = time.monotonic() - t0
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    assert took < 15, took  # completing the file and stopping; no interpreter shutdown after it
+    assert has_footer(out) and not partials(tmp_path)

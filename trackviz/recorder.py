@@ -28,7 +28,7 @@ from solver import Result, Scenario
 
 from . import entities as E
 from . import palette as C
-from .atomic import Pending, free_name
+from .atomic import Pending, free_name, signals_held
 from .events import EventDetector
 from .palette import shade
 from .vehicle_view import VehicleView
@@ -75,22 +75,33 @@ class RecordingFile:
         self.replaced = False
         self._pending = Pending.create(self.path)
         self.tmp_path = self._pending.tmp
-        self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id or f"{name}-{secrets.token_hex(4)}")
-        self.rec.set_log_time_enabled(False)
-        sinks: list = [rr.FileSink(str(self.tmp_path))]
-        if grpc_url is not None:
-            sinks.append(rr.GrpcSink(grpc_url))
-        try:
-            self.rec.set_sinks(*sinks)
-        except RuntimeError as err:  # rerun's "Failed to create file": the folder cannot be written
-            self._pending.discard()
-            raise OSError(f"cannot write to {self.path.parent} ({str(err).split(',')[0]})") from None
-        self.rec.send_recording_name(name)
-        if blueprint is not None:
-            self.rec.send_blueprint(blueprint, make_active=True, make_default=True)
         self._closed = False
+        try:
+            with signals_held():  # a half-built stream cannot be closed: a signal waits until it is whole
+                self.rec = rr.RecordingStream(APPLICATION_ID,
+                                              recording_id=recording_id or f"{name}-{secrets.token_hex(4)}")
+                self.rec.set_log_time_enabled(False)
+                sinks: list = [rr.FileSink(str(self.tmp_path))]
+                if grpc_url is not None:
+                    sinks.append(rr.GrpcSink(grpc_url))
+                try:
+                    self.rec.set_sinks(*sinks)
+                except RuntimeError as err:  # rerun's "Failed to create file": the folder cannot be written
+                    raise OSError(f"cannot write to {self.path.parent} ({str(err).split(',')[0]})") from None
+            self.rec.send_recording_name(name)
+            if blueprint is not None:
+                self.rec.send_blueprint(blueprint, make_active=True, make_default=True)
+        except BaseException:  # an interrupt or an error before the block: no temporary file left behind
+            self._pending.discard()
+            raise
 
     def close(self) -> Path:
+        """Complete the file and put it in place. The stop signals wait until this is done (a second
+        Ctrl-C then ends the command at once, with the file whole)."""
+        with signals_held():
+            return self._close()
+
+    def _close(self) -> Path:
         if not self._closed:
             self._closed = True
             self.rec.disconnect()
