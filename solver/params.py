@@ -19,9 +19,11 @@ from .roughness import Corrugation, Roughness
 from .validation import (
     check_choice,
     check_int,
+    check_name,
     check_nonnegative,
     check_positive,
     check_range,
+    few,
     number_array,
     per_item_array,
 )
@@ -320,6 +322,10 @@ class RunControl:
             g = number_array("run.x_grid", self.x_grid, "x values [m]")
             if g.ndim != 1 or g.size < 1 or not np.all(np.isfinite(g)):
                 raise ValueError("run.x_grid must be a non-empty sequence of finite x values [m]")
+            if np.any(np.diff(g) <= 0):
+                k = int(np.argmax(np.diff(g) <= 0))
+                raise ValueError(f"run.x_grid must increase (x values [m] along the rail, each once): x_grid[{k + 1}]"
+                                 f"={g[k + 1]:g} m follows {g[k]:g} m; sort them")
             object.__setattr__(self, "x_grid", tuple(g.tolist()))
 
 
@@ -345,6 +351,7 @@ class Scenario:
                 raise TypeError(f"Scenario.{part} must be a solver.{kind.__name__}, got {type(value).__name__}")
         if not isinstance(self.name, str) or not self.name.strip():
             raise ValueError(f"name={self.name!r} must be a non-empty text (the scenario's name)")
+        check_name("name", self.name)
         elements = self.track.n_sleepers * self.discretisation.elements_per_span
         if elements > MAX_ELEMENTS:
             raise ValueError(
@@ -453,7 +460,7 @@ class Scenario:
         }
         unknown = set(d) - {*parts, "name", "vehicles"}
         if unknown:
-            raise ValueError(f"scenario: unknown table(s) {', '.join(sorted(unknown))}; allowed: {', '.join(parts)}")
+            raise ValueError(f"scenario: unknown table(s) {few(sorted(unknown))}; allowed: {', '.join(parts)}")
         kw: dict = {}
         for key, part in parts.items():
             given = d.get(key, {})

@@ -48,6 +48,16 @@ MIN_WHEEL_LOAD = 1e3
 MIN_GAP = 1e-4
 #: κ is a factor near 1; tens are per cent
 MAX_KAPPA = 5.0
+#: gravity on earth is 9.81 m/s²; beyond [1, 30] m/s² it was given in cm/s² (981) or in g (1)
+GRAVITY_RANGE = (1.0, 30.0)
+#: a wheel flat, a rail step or a dip shallower than 0.01 mm is below the rail's roughness: mm given as m
+MIN_DEFECT_DEPTH = 1e-5
+#: corrugation is 1–100 µm deep; below 0.01 µm (1e-8 m) it was given in m to a µm option, or in µm as m
+MIN_CORRUGATION = 1e-8
+#: a sleeper weighs 50–350 kg (0 = no sleeper mass); below 10 kg: tonnes given as kg
+MIN_SLEEPER_MASS = 10.0
+#: railpad and ballast damping is 1e4–1e6 N·s/m (0 = none); below 1000 N·s/m: kN·s/m given as N·s/m
+MIN_DAMPING = 1e3
 
 
 def _outside(name: str, value: float, bounds: tuple[float, float], unit: str, hint: str) -> list[str]:
@@ -89,9 +99,36 @@ def scenario_warnings(scenario: object) -> list[str]:
         k = np.asarray(getattr(sc.track, name), dtype=float)
         if np.any(k < MIN_SPRING):
             out.append(f"track.{name}={float(k.min()):g} N/m is below 1e6 N/m: kN/m or MN/m given as N/m?")
+    out += _more_unit_warnings(sc)
     joint = getattr(scenario, "joint", None)
     if joint is not None:
         out += _joint_warnings(joint)
+    return out
+
+
+def _more_unit_warnings(sc: object) -> list[str]:
+    """Gravity, sleeper mass, damping, flats and corrugation (issue 24's unit slips)."""
+    out = []
+    g = sc.run.gravity
+    if g > 0 and not GRAVITY_RANGE[0] <= g <= GRAVITY_RANGE[1]:
+        out.append(f"run.gravity={g:g} m/s² is far from 9.81 m/s²: cm/s² (981) or g (1) given as m/s²?")
+    m = np.asarray(sc.track.sleeper_mass, dtype=float)
+    if np.any((m > 0) & (m < MIN_SLEEPER_MASS)):
+        out.append(f"track.sleeper_mass={float(m[m > 0].min()):g} kg is below {MIN_SLEEPER_MASS:g} kg (a sleeper: "
+                   "50–350 kg): tonnes given as kg? (80 kg = 80, not 0.08)")
+    for name in ("pad_damping", "support_damping"):
+        c = np.asarray(getattr(sc.track, name), dtype=float)
+        if np.any((c > 0) & (c < MIN_DAMPING)):
+            out.append(f"track.{name}={float(c[c > 0].min()):g} N·s/m is below {MIN_DAMPING:g} N·s/m: kN·s/m given "
+                       "as N·s/m? (98 kN·s/m = 98e3)")
+    for k, f in enumerate(sc.excitation.flats):
+        if f.depth < MIN_DEFECT_DEPTH:
+            out.append(f"excitation.flats[{k}].depth={f.depth:g} m ({f.depth * 1e3:g} mm) is below 0.01 mm: a depth "
+                       "in m given in mm? (`--flat` is in mm: --flat 1 is a 1 mm flat)")
+    cor = sc.excitation.corrugation
+    if cor is not None and 0 < cor.amplitude < MIN_CORRUGATION:
+        out.append(f"excitation.corrugation.amplitude={cor.amplitude:g} m ({cor.amplitude * 1e6:g} µm) is below "
+                   "0.01 µm: an amplitude in m given in µm? (`--corrugation-um` is in µm: 10 is 10 µm)")
     return out
 
 
@@ -104,6 +141,11 @@ def _joint_warnings(j: object) -> list[str]:
         out.append(f"joint.bar.E={j.bar.E:g} Pa is below 1 GPa: GPa given as Pa? (206 GPa = 206e9 Pa)")
     if j.bolts.stiffness < MIN_SPRING:
         out.append(f"joint.bolts.stiffness={j.bolts.stiffness:g} N/m is below 1e6 N/m: kN/m or MN/m given as N/m?")
+    for name, value in (("height_mismatch", j.height_mismatch), ("dip_depth", j.dip_depth)):
+        if 0 < abs(value) < MIN_DEFECT_DEPTH:
+            option = "--step-mm" if name == "height_mismatch" else "--dip-mm"
+            out.append(f"joint.{name}={value:g} m ({value * 1e3:g} mm) is below 0.01 mm: a height in m given in mm? "
+                       f"(`{option}` is in mm: {option} 1 is 1 mm)")
     kappa = max(j.edge_table.kappa)
     if kappa > MAX_KAPPA:
         out.append(f"joint.edge_table: κ up to {kappa:g}, a stiffness factor near 1: per cent given as a factor?")

@@ -172,3 +172,28 @@ def check_wheel_positions(x: object, n_wheels: int) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise ValueError("x must be finite wheel positions [m], got NaN or inf")
     return arr
+
+
+def few(names: Sequence[str], n: int = 5) -> str:
+    """At most ``n`` of ``names``, then how many more: an error message stays one short line."""
+    names = list(names)
+    shown = ", ".join(repr(x)[:40] if not isinstance(x, str) else x[:40] for x in names[:n])
+    return shown + (f" and {len(names) - n} more" if len(names) > n else "")
+
+
+def control_characters(text: str) -> list[str]:
+    """The control (and other unprintable) characters in ``text``, as escapes (``\\x01``)."""
+    import unicodedata
+
+    return [repr(c)[1:-1] for c in text if unicodedata.category(c) in ("Cc", "Cf", "Cs", "Co", "Cn")]
+
+
+def check_name(name: str, value: object) -> str:
+    """A name (a scenario's, a file stem): text without control characters."""
+    if not isinstance(value, str) or not value.strip():
+        raise ValueError(f"{name}={value!r:.60} must be a non-empty text")
+    bad = control_characters(value)
+    if bad:
+        raise ValueError(f"{name}={value!r:.60} holds control characters ({few(sorted(set(bad)), 3)}): "
+                         "use letters, digits, '-', '_' and '.'")
+    return value

@@ -220,7 +220,7 @@ def test_sigterm_stops_a_study_and_its_pool_workers(tmp_path):
 
 def _start_run(args: list[str], out: Path) -> subprocess.Popen:
     """A long run (a standing wheel for 20 s), waited for until it writes its temporary file."""
-    proc = subprocess.Popen([TRACKVIZ, "run", "--speed", "0", "--duration", "20", "-o", str(out), "-q", *args],
+    proc = subprocess.Popen([TRACKVIZ, "run", "--speed", "0", "--duration", "20", "-o", str(out), "-q", "--yes", *args],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=ENV)
     t_end = time.monotonic() + 60
     while not partials(out.parent) and time.monotonic() < t_end:

@@ -331,7 +331,7 @@ def test_a_second_ctrl_c_ends_a_run_at_once_with_a_complete_file(tmp_path):
     from trackviz.readback import has_footer
 
     out = tmp_path / "twice.rrd"
-    proc = subprocess.Popen([TRACKVIZ, "run", "--speed", "0", "--duration", "20", "-o", str(out)],
+    proc = subprocess.Popen([TRACKVIZ, "run", "--speed", "0", "--duration", "20", "--yes", "-o", str(out)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=ENV)
     try:
         assert wait_for(lambda: sum(p.stat().st_size for p in partials(tmp_path)) > 100_000, 120, proc)  # stepping
@@ -346,3 +346,139 @@ def test_a_second_ctrl_c_ends_a_run_at_once_with_a_complete_file(tmp_path):
     assert proc.returncode == 130, err
     assert took < 15, took  # completing the file and stopping; no interpreter shutdown after it
     assert has_footer(out) and not partials(tmp_path)
+
+
+def test_a_signal_while_study_writes_exits_130_and_keeps_the_earlier_set(tmp_path):
+    from solver.joint import jointed_table2
+
+    xj = jointed_table2().joint_centre
+    toml = tmp_path / "tiny.toml"
+    toml.write_text(f'preset = "koro-joint"\nname = "tiny"\n[wheels]\npositions = [{xj - 0.02!r}]\n'
+                    f'[run]\nend_position = {xj + 0.02!r}\n')
+    old = old_output_set(tmp_path, "study")
+    proc = subprocess.Popen([TRACKVIZ, "study", str(toml), "--speeds", "150", "--gaps", "6", "--workers", "1",
+                             "--out-dir", str(tmp_path), "-q"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True, env=ENV)
+    try:
+        assert wait_for(lambda: [p for p in partials(tmp_path) if p.suffix == ".rrd"], 240, proc)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130 and "interrupted" in err, err
+    assert {n: p.read_bytes()[:8] for n, p in old.items()} == {n: f"old {n}".encode() for n in old}
+    assert not partials(tmp_path)
+
+
+# --- 5. a long run is stated before it starts; inputs are read with limits --------------------------------------------
+def test_a_long_run_is_refused_without_yes_and_a_short_one_is_stated(tmp_path, capsys):
+    out = tmp_path / "long.rrd"
+    t0 = time.monotonic()
+    assert main(["run", "-q", "--dt", "1e-7", "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "--yes" in err and "min" in err and "MB" in err and len(err.strip().splitlines()) == 1, err
+    assert time.monotonic() - t0 < 60 and not out.exists() and not partials(tmp_path)
+    assert main(["run", "--duration", "0.005", "-o", str(tmp_path / "short.rrd")]) == 0
+    err = capsys.readouterr().err
+    assert "estimate    about" in err and "80 steps" in err, err
+
+
+def test_the_run_estimate_scales_with_steps_and_unknowns():
+    from conftest import run_for, short_track
+
+    from solver import Simulation
+    from trackviz.runner import DOF_STEPS_PER_S, run_estimate
+
+    sc = __import__("solver").koro_table2().replace(track=short_track(), run=run_for(0.01))
+    sim = Simulation(sc)
+    seconds, size = run_estimate(sim, 10)
+    assert seconds == pytest.approx(sc.n_steps * sim.model.n_dof / DOF_STEPS_PER_S)
+    sim2 = Simulation(sc.replace(run=run_for(0.02)))
+    assert run_estimate(sim2, 10)[0] == pytest.approx(2 * seconds, rel=0.02)
+    assert run_estimate(sim2, 10)[1] == pytest.approx(2 * size, rel=0.05)
+
+
+@pytest.mark.parametrize(("make", "words"), [
+    (lambda p: p.symlink_to("/dev/zero"), "not a regular file"),
+    (lambda p: p.write_bytes(b"# " + b"x" * 2_000_000 + b"\n"), "larger than 1 MB"),
+    (lambda p: p.write_text("".join(f"k{i} = {i}\n" for i in range(50_000))), "and 49995 more"),
+])
+def test_a_scenario_file_is_read_with_limits(tmp_path, capsys, make, words):
+    path = tmp_path / "bad.toml"
+    make(path)
+    t0 = time.monotonic()
+    assert main(["run", str(path), "-o", str(tmp_path / "x.rrd")]) == 2
+    err = capsys.readouterr().err
+    assert words in err and len(err) < 600 and time.monotonic() - t0 < 20, err[:600]
+
+
+def test_a_scenario_file_with_a_byte_order_mark_is_read(tmp_path):
+    from trackviz import scenarios as S
+
+    path = tmp_path / "bom.toml"
+    path.write_bytes("\ufeffname = \"bom\"\n[wheels]\nload = 50000.0\n".encode())
+    sc = S.load(str(path))
+    assert sc.name == "bom" and sc.wheels.load == 50000.0
+
+
+@pytest.mark.parametrize("argv", [
+    ["study", "--name", "a\x01b"],
+    ["receptance", "--name", "tab\there"],
+    ["edge-table", "--name", "bell\x07"],
+    ["run", "SCENARIO", "--duration", "0.001", "-o"],
+])
+def test_control_characters_in_names_are_refused(tmp_path, capsys, argv):
+    out = tmp_path / "out"
+    toml = tmp_path / "ctl.toml"
+    toml.write_text('name = "a\\u001bb"\n')  # a scenario named with an escape character
+    argv = [str(toml) if v == "SCENARIO" else v for v in argv]
+    assert main([*argv, str(out / "x.rrd") if argv[-1] == "-o" else "--out-dir", *([] if argv[-1] == "-o" else
+                                                                                   [str(out)])]) == 2
+    err = capsys.readouterr().err
+    assert "control characters" in err and len(err.strip().splitlines()) == 1, err
+    assert not out.exists()
+
+
+# --- 6. the unit-slip table grows ------------------------------------------------------------------------------------
+def _cli_warnings(argv: list[str], tmp_path: Path, capsys) -> str:
+    """The stderr of a very short ``trackviz run`` with ``argv``."""
+    assert main(["run", *argv, "--duration", "0.001", "-q", "-o", str(tmp_path / "w.rrd")]) == 0
+    return capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("argv", "words"), [
+    (["--set", "run.gravity=981"], ["run.gravity", "cm/s²"]),
+    (["--flat", "0.001"], ["excitation.flats[0].depth", "mm"]),
+    (["--corrugation", "50", "--corrugation-um", "0.00001"], ["excitation.corrugation.amplitude", "µm"]),
+    (["--gap", "6", "--step-mm", "0.001"], ["joint.height_mismatch", "--step-mm"]),
+    (["--set", "track.sleeper_mass=0.08"], ["track.sleeper_mass", "tonnes"]),
+    (["--set", "track.pad_damping=98"], ["track.pad_damping", "kN·s/m"]),
+])
+def test_more_unit_slips_warn_naming_the_parameter_and_the_likely_unit(argv, words, tmp_path, capsys):
+    err = _cli_warnings(argv, tmp_path, capsys)
+    line = next((ln for ln in err.splitlines() if words[0] in ln), "")
+    assert all(w in line for w in words), err
+
+
+def test_the_paper_values_raise_none_of_the_new_warnings(tmp_path, capsys):
+    paper = ["--flat", "1", "--corrugation", "50", "--corrugation-um", "10", "--gap", "6", "--step-mm", "1"]
+    err = _cli_warnings(paper, tmp_path, capsys)
+    assert "warning" not in err, err
+
+
+def test_an_unsorted_x_grid_is_refused_by_name():
+    from solver import RunControl
+
+    with pytest.raises(ValueError, match=r"run.x_grid must increase.*x_grid\[2\]=1 m follows 2 m"):
+        RunControl(x_grid=(0.5, 2.0, 1.0))
+    assert RunControl(x_grid=(0.5, 1.0, 2.0)).x_grid == (0.5, 1.0, 2.0)
+
+
+@pytest.mark.parametrize(("argv", "option"), [(["--f-max", "1e12"], "--f-max"), (["--shapes", "1e9"], "--shapes"),
+                                              (["--shapes", "100,2e5"], "--shapes")])
+def test_receptance_refuses_frequencies_beyond_the_model(argv, option, tmp_path, capsys):
+    t0 = time.monotonic()
+    assert main(["receptance", *argv, "--out-dir", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert option in err and "Hz" in err and len(err.strip().splitlines()) == 1, err
+    assert time.monotonic() - t0 < 30 and list(tmp_path.iterdir()) == []

@@ -39,7 +39,7 @@ from .progress import Progress
 from .receptance import cmd_receptance
 from .receptance import configure_parser as receptance_configure_parser
 from .recorder import DEFAULT_EXAGGERATION, DEFAULT_GEOMETRY_EVERY
-from .runner import record_run
+from .runner import LARGE_FILE_BYTES, LONG_RUN_S, record_run, run_estimate
 from .signals import first_signal_cancels, interrupts
 from .spectrum import check_png_path, write_spectrum
 from .study import cmd_study, run_and_record
@@ -127,6 +127,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--spectrum", type=Path, metavar="FILE.png", help="also write the contact-force spectrum")
     run.add_argument("--colour-by", choices=("none", "deflection", "moment", "shear"), default="none",
                      help="colour the 3D rail by deflection, bending moment or shear force")
+    run.add_argument("--yes", action="store_true",
+                     help=f"start a run estimated to take over {LONG_RUN_S / 60:g} min or to write over "
+                          f"{LARGE_FILE_BYTES / 1e9:g} GB (refused otherwise)")
     cmp_ = sub.add_parser("compare", help="run several formulations / meshes / speeds into one recording")
     _add_scenario_args(cmp_, discretisation=False)
     cmp_.add_argument("--elements", type=_csv_list(str), default=["tim7-hat", "tim7", "hermite"],
@@ -270,6 +273,24 @@ def _finish_viewer(v: Viewer | None, serve: bool, stopped: bool = False) -> None
         v.stop()
 
 
+def _state_the_run(sim, a: argparse.Namespace) -> None:
+    """Say how long the run will take and how large its file will be; refuse a long or large one
+    without ``--yes`` (before any file is opened)."""
+    seconds, size = run_estimate(sim, a.geometry_every)
+    text = (f"about {_duration(seconds)} and a {size / 1e6:.3g} MB recording "
+            f"({sim.n_steps} steps × {sim.model.n_dof} unknowns)")
+    if (seconds > LONG_RUN_S or size > LARGE_FILE_BYTES) and not a.yes:
+        raise UsageError(f"trackviz run: this run would take {text}: add --yes to start it, or make it smaller "
+                         "(a larger --dt, a shorter --duration, --output-every, --geometry-every)")
+    if seconds > 10 or not a.quiet:
+        print(f"estimate    {text}", file=sys.stderr, flush=True)
+
+
+def _duration(seconds: float) -> str:
+    return f"{seconds:.0f} s" if seconds < 120 else f"{seconds / 60:.0f} min" if seconds < 7200 else \
+        f"{seconds / 3600:.1f} h"
+
+
 def _replaced_note(path: Path, requested: Path | None, replaced: bool) -> str:
     if requested is not None and path != requested:
         return f"; the run did not finish, so the earlier {requested} was kept"
@@ -310,7 +331,8 @@ def _run_with(a: argparse.Namespace, sc, out: Path, command: str, viewer: Viewer
         with _ctrl_c_cancels() as cancel:
             o = record_run(sc, out, exaggeration=a.exaggeration, geometry_every=a.geometry_every,
                            grpc_url=viewer.grpc_url if viewer else None, cancel=cancel, on_progress=bar.update,
-                           command=command, colour_by=a.colour_by)
+                           command=command, colour_by=a.colour_by,
+                           before_start=lambda sim: _state_the_run(sim, a))
             stopped = cancel.is_set()
     finally:
         bar.close()

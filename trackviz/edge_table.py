@@ -43,6 +43,7 @@ from solver.rail_end_contact import (
     table_csv,
 )
 
+from . import scenarios as S
 from .argtypes import csv_list, positive_float, positive_int
 from .atomic import write_atomic
 from .recorder import RecordingFile
@@ -90,8 +91,10 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
 
 def _inputs(a: argparse.Namespace) -> tuple[EdgeGeometry, GridSpec]:
     """The geometry and grid, or an :class:`EdgeTableError` naming the option and its range."""
-    if not a.name or any(c in a.name for c in "/\\") or a.name.startswith("."):
-        raise EdgeTableError(f"trackviz edge-table: --name must be a plain file stem, got {a.name!r}")
+    try:
+        S.check_stem(a.name, "trackviz edge-table")
+    except S.ScenarioError as err:
+        raise EdgeTableError(str(err)) from None
     if a.out_dir.exists() and not a.out_dir.is_dir():
         raise EdgeTableError(f"trackviz edge-table: --out-dir {a.out_dir} is not a folder")
     for opt, v in (("--nu", a.nu), ("--rail-nu", a.rail_nu)):

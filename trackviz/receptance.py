@@ -54,6 +54,7 @@ if TYPE_CHECKING:
 
 DEFAULT_F_MIN, DEFAULT_F_MAX, DEFAULT_POINTS = 10.0, 3000.0, 500
 MAX_POINTS = 20_000
+MAX_FREQUENCY = 1e5  #: [Hz]: far beyond what a few elements per span resolve (a few kHz); above it, a unit slip
 SHAPE_HEIGHT = 0.15  #: the peak rail deflection of an operating shape is drawn this high in 3D [m]
 PHASE_STEP_DEG = 10
 LINESTYLES = ("-", "--", ":", "-.", (0, (5, 1)), (0, (3, 1, 1, 1)))
@@ -454,6 +455,12 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
 
 def _request(a: argparse.Namespace, sc: object) -> Request:
     base = _base(sc)
+    for option, values in (("--f-min", [a.f_min]), ("--f-max", [a.f_max]), ("--shapes", a.shapes or [])):
+        for v in values:
+            if v > MAX_FREQUENCY:
+                raise S.ScenarioError(f"trackviz receptance: {option} {v:g} Hz is above {MAX_FREQUENCY / 1e3:g} kHz, "
+                                      "far beyond what the model resolves (a few kHz): a frequency in Hz was meant? "
+                                      "(3 kHz = 3000)")
     if a.f_max <= a.f_min:
         raise S.ScenarioError(f"trackviz receptance: --f-max {a.f_max:g} must exceed --f-min {a.f_min:g} Hz")
     if not 2 <= a.points <= MAX_POINTS:
@@ -477,8 +484,7 @@ def cmd_receptance(a: argparse.Namespace, command: str) -> int:
     sc = S.apply(S.load(a.scenario), ov)
     req = _request(a, sc)
     name = a.name or "receptance_" + S.output_name(sc, ov)
-    if not name or any(c in name for c in "/\\") or name.startswith("."):
-        raise S.ScenarioError(f"trackviz receptance: --name must be a plain file stem, got {name!r}")
+    S.check_stem(name, "trackviz receptance")
     if a.out_dir.exists() and not a.out_dir.is_dir():
         raise S.ScenarioError(f"trackviz receptance: --out-dir {a.out_dir} is not a folder")
     t0 = time.perf_counter()

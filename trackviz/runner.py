@@ -79,6 +79,20 @@ def recording_bytes(sim: Simulation, geometry_every: int) -> int:
     return int(n_rows * 4 * wheels + n_rows / max(geometry_every, 1) * 3 * fields)
 
 
+#: the step loop's speed with recording, in unknowns × steps per second: measured on the default run
+#: (koro-table2, 301 unknowns, 8687 steps with recording in 6.5 s, 1343 steps/s, on the 2 shared cores of
+#: the development machine); a faster machine only makes the estimate cautious
+DOF_STEPS_PER_S = 4.0e5
+LONG_RUN_S = 120.0  #: a run estimated longer than this is refused without --yes
+LARGE_FILE_BYTES = 2e9  #: a recording estimated larger than this is refused without --yes
+
+
+def run_estimate(sim: Simulation, geometry_every: int) -> tuple[float, int]:
+    """About how long ``sim`` takes with its recording [s] (:data:`DOF_STEPS_PER_S`) and how large
+    the ``.rrd`` will be [bytes] (:func:`recording_bytes`)."""
+    return sim.n_steps * max(sim.model.n_dof, 1) / DOF_STEPS_PER_S, recording_bytes(sim, geometry_every)
+
+
 def check_disk(sim: Simulation, path: Path, geometry_every: int) -> None:
     """A ``ValueError`` (before any file is opened) if the recording will not fit on its disk."""
     need = recording_bytes(sim, geometry_every)
@@ -102,11 +116,14 @@ def record_run(
     on_progress: Callable[[int], None] | None = None,
     command: str | None = None,
     colour_by: str = "none",
+    before_start: Callable[[Simulation], object] | None = None,
 ) -> RunOutcome:
     """Run ``scenario`` and log it to ``path``; always leaves a complete file (status in properties).
 
     ``on_progress(step)`` is called after each logged chunk. Logging runs on the solver's thread:
     a worker thread was measured to be no faster (the GIL is the bottleneck on both sides).
+    ``before_start(sim)`` is called once the run is built and checked, before the file is opened (the
+    CLI states the run's estimated time and size there, and refuses a long one).
     """
     if not (isinstance(exaggeration, int | float) and 0 < exaggeration <= MAX_EXAGGERATION):
         raise ValueError(f"exaggeration must be in (0, {MAX_EXAGGERATION:g}], got {exaggeration!r}")
@@ -117,6 +134,8 @@ def record_run(
     sim = Simulation(scenario)
     sim.check(streamed=True, chunk_rows=chunk_rows)  # a refused run writes nothing
     check_disk(sim, Path(path), geometry_every)
+    if before_start is not None:
+        before_start(sim)
     with RecordingFile(path, name=scenario.name, blueprint=run_blueprint(scenario, exaggeration, jointed=jointed),
                        grpc_url=grpc_url) as rf:
         props = tool_properties("run", exaggeration, geometry_every, command)

@@ -64,6 +64,7 @@ from solver import PRESETS, Discretisation, RunControl, Scenario, kmh
 from solver.joint import JointScenario, RailJoint, jointed_table2
 from solver.joint.params import MAX_GAP
 from solver.presets import on_vehicle
+from solver.validation import check_name, few
 from solver.vehicle import Vehicle
 
 from .joint import edge_table, joint_from_dict
@@ -193,6 +194,35 @@ def _joint(base: Scenario, joint: RailJoint) -> JointScenario:
         raise ScenarioError(str(err).splitlines()[0]) from None
 
 
+MAX_SCENARIO_BYTES = 1_000_000  #: a scenario file is a few kB; a larger one is a mistake (or /dev/zero)
+
+
+def read_text_limited(path: Path, source: str) -> str:
+    """The UTF-8 text of a scenario file (a byte-order mark is allowed): a regular file of at most
+    :data:`MAX_SCENARIO_BYTES`, read without ever taking more (a device or a pipe fails at once)."""
+    import stat
+
+    st = path.stat()  # follows a symlink: /dev/zero behind a link is still a device
+    if not stat.S_ISREG(st.st_mode):
+        raise ScenarioError(f"{source}: not a regular file (a TOML scenario is a text file)")
+    with open(path, "rb") as fh:
+        data = fh.read(MAX_SCENARIO_BYTES + 1)
+    if len(data) > MAX_SCENARIO_BYTES:
+        raise ScenarioError(f"{source}: larger than {MAX_SCENARIO_BYTES / 1e6:g} MB; a scenario file is a few kB")
+    return data.decode("utf-8-sig")
+
+
+def check_stem(name: str, prog: str) -> str:
+    """``--name``: a plain file stem (no folder, not hidden, no control characters)."""
+    if not name or any(c in name for c in "/\\") or name.startswith("."):
+        raise ScenarioError(f"{prog}: --name must be a plain file stem, got {name!r}")
+    try:
+        check_name("--name", name)
+    except ValueError as err:
+        raise ScenarioError(f"{prog}: {err}") from None
+    return name
+
+
 def load(source: str | None, speed_kmh: float | None = None) -> Scenario | JointScenario:
     """A preset name, or a path to a ``.toml`` scenario file (None: the default preset).
 
@@ -206,7 +236,7 @@ def load(source: str | None, speed_kmh: float | None = None) -> Scenario | Joint
     if path.suffix.lower() != ".toml":
         return preset(source, speed_kmh)
     try:
-        d = tomllib.loads(path.read_text(encoding="utf-8"))
+        d = tomllib.loads(read_text_limited(path, source))
     except OSError as err:
         raise ScenarioError(f"cannot read scenario file {source}: {err.strerror}") from None
     except UnicodeDecodeError:
@@ -217,7 +247,7 @@ def load(source: str | None, speed_kmh: float | None = None) -> Scenario | Joint
     unknown = sorted(set(d) - known - {"preset", "joint"})
     if unknown:
         allowed = ", ".join(["joint", "preset", *sorted(known)])
-        raise ScenarioError(f"{source}: unknown key(s) {', '.join(unknown)} (allowed: {allowed})")
+        raise ScenarioError(f"{source}: unknown key(s) {few(unknown)} (allowed: {allowed})")
     base_name = d.pop("preset", None)
     joint_table = d.pop("joint", None)
     start = preset(base_name, speed_kmh) if base_name is not None else Scenario()

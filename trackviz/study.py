@@ -357,8 +357,7 @@ def base_case(a: argparse.Namespace) -> JointScenario:
 
 def check_outputs(a: argparse.Namespace, prog: str) -> None:
     """``--name`` a plain file stem and ``--out-dir`` writable, before any work."""
-    if not a.name or any(c in a.name for c in "/\\") or a.name.startswith("."):
-        raise S.ScenarioError(f"{prog}: --name must be a plain file stem, got {a.name!r}")
+    S.check_stem(a.name, prog)
     try:
         check_writable_folder(a.out_dir, "--out-dir")
     except OSError as err:  # before the work, not after it
