@@ -336,7 +336,7 @@ def test_a_second_ctrl_c_ends_a_run_at_once_with_a_complete_file(tmp_path):
     try:
         assert wait_for(lambda: sum(p.stat().st_size for p in partials(tmp_path)) > 100_000, 120, proc)  # stepping
         proc.send_signal(signal.SIGINT)
-        assert "stopping" in proc.stderr.readline() + proc.stderr.readline()
+        assert any("stopping" in proc.stderr.readline() for _ in range(5))  # the first one was heard
         t0 = time.monotonic()
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=60)
@@ -482,3 +482,37 @@ def test_receptance_refuses_frequencies_beyond_the_model(argv, option, tmp_path,
     err = capsys.readouterr().err
     assert option in err and "Hz" in err and len(err.strip().splitlines()) == 1, err
     assert time.monotonic() - t0 < 30 and list(tmp_path.iterdir()) == []
+
+
+# --- smaller problems -----------------------------------------------------------------------------------------------
+def test_info_on_a_truncated_file_is_one_line_without_a_warning(tmp_path, capsys):
+    from conftest import run_for, short_track
+
+    from trackviz import record_run
+
+    good = tmp_path / "good.rrd"
+    record_run(__import__("solver").koro_table2().replace(track=short_track(), run=run_for(0.002)), good)
+    cut = tmp_path / "cut.rrd"
+    cut.write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    assert main(["info", str(cut)]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "truncated" in err and "Warning" not in err, err
+
+
+def test_serve_refuses_an_unwritable_out_dir_at_start(capsys):
+    t0 = time.monotonic()
+    assert main(["serve", "--out-dir", "/proc/x", "--no-viewer"]) == 2
+    err = capsys.readouterr().err
+    assert "/proc/x" in err and len(err.strip().splitlines()) == 1 and time.monotonic() - t0 < 20, err
+
+
+def test_demo_duration_cuts_only_runs_longer_than_it():
+    from trackviz.demo import CASES, StudyPlan, shorten
+
+    case = next(c for c in CASES if c.name == "speeds")
+    item = case.build()
+    cut = shorten(item, 0.3)  # the fastest run is shorter than 0.3 s: it keeps its own length (no error)
+    runs = [sc for _, sc in cut.runs] if isinstance(cut, StudyPlan) else [r.scenario for r in cut]
+    full = [sc for _, sc in item.runs] if isinstance(item, StudyPlan) else [r.scenario for r in item]
+    assert [sc.duration for sc in runs] == pytest.approx([min(0.3, sc.duration) for sc in full])
+    assert any(sc.duration < 0.3 for sc in full)

@@ -453,11 +453,19 @@ def cmd_info(a: argparse.Namespace) -> int:
 
     if not a.file.is_file():
         raise UsageError(f"trackviz info: no such file: {a.file}")
+    import warnings
+
     try:
-        rinfo = recording_info(a.file)
-        props = properties(a.file)
+        with warnings.catch_warnings(record=True) as caught:  # rerun's RerunWarning: one line from us instead
+            warnings.simplefilter("always")
+            rinfo = recording_info(a.file)
+            props = properties(a.file)
     except Exception as err:  # rerun raises various errors on files that are not .rrd
-        raise UsageError(f"trackviz info: {a.file} is not a readable .rrd recording ({type(err).__name__})") from None
+        footer = any("no footer" in str(w.message) for w in caught)
+        why = "no footer: the file is truncated or was not finished" if footer else type(err).__name__
+        raise UsageError(f"trackviz info: {a.file} is not a readable .rrd recording ({why})") from None
+    for w in caught:
+        print(f"trackviz info: note: {str(w.message).splitlines()[0]}", file=sys.stderr)
     if a.json:
         print(json.dumps({"recording": rinfo, "properties": props}, indent=2, default=str))
         return EXIT_OK
@@ -553,6 +561,7 @@ def cmd_demo(a: argparse.Namespace, command: str) -> int:
 
 
 def cmd_serve(a: argparse.Namespace) -> int:
+    _writable(a.out_dir, "trackviz serve: --out-dir")  # before the panel starts, not at the first Save
     from .panel import serve  # imports viser: only for this command
 
     try:

@@ -87,11 +87,14 @@ PENDING: tuple[str, ...] = ()
 
 
 def shorten(item, duration: float):
-    """The same case with every run cut to ``duration`` seconds (for tests and quick looks)."""
+    """The same case with every run cut to ``duration`` seconds (for tests and quick looks); a run
+    already shorter keeps its own length (a fast run's track ends where its run ends)."""
 
     def cut(sc):
         if isinstance(sc, JointScenario):
             return sc.replace(base=cut(sc.base))
+        if sc.duration <= duration:
+            return sc
         return sc.replace(run=RunControl(**{**sc.run.__dict__, "duration": duration, "end_position": None}))
 
     if isinstance(item, Scenario | JointScenario):
