@@ -237,7 +237,7 @@ def test_demo_writes_the_teaching_set(tmp_path, capsys):
 def test_ctrl_c_stops_the_run_and_leaves_a_complete_file(tmp_path):
     out = tmp_path / "long.rrd"
     # a standing wheel for 20 s (320 000 steps): far longer than the test waits
-    proc = subprocess.Popen([TRACKVIZ, "run", "--speed", "0", "--duration", "20", "-o", str(out), "-q"],
+    proc = subprocess.Popen([TRACKVIZ, "run", "--speed", "0", "--duration", "20", "-o", str(out), "-q", "--yes"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     t_end = time.monotonic() + 30
     while not any(is_partial(q) for q in out.parent.iterdir()) and time.monotonic() < t_end:
