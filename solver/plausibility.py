@@ -9,24 +9,97 @@ from .result import Result
 
 #: a loaded rail deflects by a few millimetres; 20 mm means a support or a modulus is far too soft
 MAX_DEFLECTION = 0.02
-#: even a wheel flat or a battered joint stays below a few times the static load
-MAX_FORCE_RATIO = 20.0
+#: without a declared defect (flat, step, dip, gap, corrugation, lift), the contact force of a rolling
+#: wheel stays within a few times its static load (a sudden start from rest: twice)
+BASE_FORCE_RATIO = 3.0
+#: a defect's impact is judged against twice the rigid-rail bound of :func:`impact_force` (the rail's
+#: own rebound and the sleepers are not in the bound)
+IMPACT_MARGIN = 2.0
 
 
-def plausibility_warnings(res: Result) -> list[str]:
+def impact_force(law: str, stiffness: float, mass: float, velocity: float) -> float:
+    """The peak contact force [N] of a mass ``mass`` [kg] meeting a rigid rail at ``velocity`` [m/s]
+    through the contact spring (energy balance, ½ m v² = the spring's energy at the peak): Hertz
+    P = k δ^{3/2} gives δ = (5 m v² / 4k)^{2/5}, P = k δ^{3/2}; a linear spring P = v √(k m).
+    No rail mass or track compliance takes part, so a real impact is smaller."""
+    if velocity <= 0 or mass <= 0 or stiffness <= 0:
+        return 0.0
+    if law == "linear":
+        return float(velocity * np.sqrt(stiffness * mass))
+    delta = (5 * mass * velocity**2 / (4 * stiffness)) ** 0.4
+    return float(stiffness * delta**1.5)
+
+
+def approach_velocity(scenario: object) -> float:
+    """The largest vertical speed [m/s] at which the wheel and the rail surface can meet, from the
+    defects the scenario declares: a surface that rises at speed V × slope (the steepest slope of a
+    flat, a step, a dip, a gap's edge, a corrugation, the roughness profile) plus a fall of the defect's depth under the
+    wheel's load, √(2 a h), a = (m g + P)/m (a lifted wheel: the fall alone). 0 without a defect."""
+    sc = getattr(scenario, "base", scenario)
+    w = sc.wheels
+    mass = float(np.max(w.mass_array()))
+    accel = float(np.max(w.mass_array() * sc.run.gravity + w.load_array())) / mass
+    v = abs(w.speed)
+
+    def fall(h: float) -> float:
+        return float(np.sqrt(2 * accel * max(h, 0.0)))
+
+    found = [fall(w.initial_lift)]
+    for f in sc.excitation.flats:
+        # a new flat's circle meets the round wheel at slope (L/2)/(R − d); a rounded flat's cosine: π d / L
+        slope = 0.5 * f.chord / (f.radius - f.depth) if f.kind == "new" else np.pi * f.depth / f.flat_length
+        found.append(v * slope + fall(f.depth))
+    if sc.excitation.roughness is not None:  # the synthesised profile's steepest slope and its full height
+        xs, rs = sc.excitation.roughness.profile(sc.track.length)
+        if xs.size > 1:
+            found.append(v * float(np.max(np.abs(np.diff(rs) / np.diff(xs)))) + fall(float(np.ptp(rs))))
+    cor = sc.excitation.corrugation
+    if cor is not None:
+        found.append(v * 2 * np.pi * cor.amplitude / cor.wavelength + fall(2 * cor.amplitude))
+    j = getattr(scenario, "joint", None)
+    if j is not None:
+        radius = float(j.wheel_radius)
+        s = abs(j.height_mismatch)
+        found.append(v * np.sqrt(2 * s / radius) + fall(s))
+        found.append(v * j.gap / (2 * radius) + fall(j.gap**2 / (8 * radius)))
+        if j.dip_depth > 0 and j.dip_length > 0:
+            found.append(v * np.pi * j.dip_depth / j.dip_length + fall(j.dip_depth))
+    return max(found)
+
+
+def peak_force_bound(scenario: object) -> float:
+    """The contact force [N] above which a run is implausible: the larger of
+    :data:`BASE_FORCE_RATIO` × the static wheel load W and W + :data:`IMPACT_MARGIN` × the rigid-rail
+    impact (:func:`impact_force`) at the :func:`approach_velocity` of the defects declared. 0 when
+    no wheel carries a static load (nothing to judge)."""
+    sc = getattr(scenario, "base", scenario)
+    weight = float(np.max(sc.wheels.mass_array() * sc.run.gravity + sc.wheels.load_array()))
+    if weight <= 0:
+        return 0.0
+    hit = impact_force(sc.contact.law, sc.contact.stiffness, float(np.max(sc.wheels.mass_array())),
+                       approach_velocity(scenario))
+    return max(BASE_FORCE_RATIO * weight, weight + IMPACT_MARGIN * hit)
+
+
+def plausibility_warnings(res: Result, scenario: object | None = None) -> list[str]:
     """One warning if the rail under a wheel deflects more than 20 mm or a contact force exceeds
-    20 × the static wheel load (m g + P); none for a plausible run."""
+    :func:`peak_force_bound` (what the declared defects of ``scenario``, default ``res.scenario``, can
+    give; pass a jointed run's ``JointScenario``: its result holds the continuous part only); none for a
+    plausible run."""
     if res.n_rows == 0:
         return []
-    sc = res.scenario
+    scenario = res.scenario if scenario is None else scenario
+    sc = getattr(scenario, "base", scenario)
     weight = float(np.max(sc.wheels.mass_array() * sc.run.gravity + sc.wheels.load_array()))
+    bound = peak_force_bound(scenario)
     under = np.abs(res.rail_u_under_wheel[: res.n_rows])  # NaN where no normal contact
     u = float(np.max(under[np.isfinite(under)], initial=0.0))
     p = float(np.nanmax(res.contact_force[: res.n_rows]))
-    too_heavy = weight > 0 and p > MAX_FORCE_RATIO * weight  # (no static load: no ratio to judge)
+    too_heavy = bound > 0 and p > bound  # (no static load: no ratio to judge)
     if u <= MAX_DEFLECTION and not too_heavy:
         return []
-    ratio = f" ({p / weight:.3g} × the static wheel load)" if weight > 0 else ""
+    ratio = (f" ({p / weight:.3g} × the static wheel load; the declared flats, steps, dips and roughness "
+             f"can give about {bound / 1e3:.4g} kN at most)") if weight > 0 else ""
     return [f"implausible for a railway track: the rail under a wheel deflects up to {u * 1e3:.3g} mm and the "
             f"contact force reaches {p / 1e3:.4g} kN{ratio}; check the units of the stiffnesses and moduli "
             "(SI: N/m, Pa) and the irregularity (m)"]

@@ -234,7 +234,7 @@ def check_memory(scenario: object, m: TrackModel, keep: str, streamed: bool = Fa
 def run_warnings(scenario: object, res: Result) -> list[str]:
     """The unit-slip warnings on the inputs, the discretisation's resolution, the plausibility
     warnings on the result, and at a joint the edge table's reach warnings."""
-    out = scenario_warnings(scenario) + resolution_warnings(scenario) + plausibility_warnings(res)
+    out = scenario_warnings(scenario) + resolution_warnings(scenario) + plausibility_warnings(res, scenario)
     if getattr(scenario, "joint", None) is not None:
         from .joint.simulation import edge_table_reach_warnings
 

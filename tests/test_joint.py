@@ -236,8 +236,11 @@ def test_contact_cut_by_the_edge_table_is_reported():
     sparse = sc.replace(base=sc.base.replace(run=RunControl(end_position=sc.base.run.end_position, output_every=100)))
     assert simulate_joint(sparse).extra["warnings"] == []  # sparse output must not invent a cut
     sag = simulate_joint(sc.replace(joint=RailJoint(gap=0.006, bolts=Bolts(offsets=(-0.195, 0.195)))))
-    (warning,) = sag.extra["warnings"]
+    warning, *rest = sag.extra["warnings"]
     assert "lower rail" in warning and "-45 mm" in warning
+    # the sag lifts the lower rail's edge like an undeclared step: 5.5 W exceeds what the declared
+    # 6 mm gap can give (solver.plausibility.peak_force_bound), and the result is judged implausible too
+    assert len(rest) <= 1 and all("implausible" in w for w in rest)
     f = sag.rail_contact_force[:, 0, LOWER]
     k = int(np.argmax(f > 0))
     assert sag.wheel_x[k, 0] - (sc.joint_centre + 0.003) == pytest.approx(-0.045, abs=1e-3) and f[k] > 2 * W

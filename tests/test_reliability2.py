@@ -516,3 +516,51 @@ def test_demo_duration_cuts_only_runs_longer_than_it():
     full = [sc for _, sc in item.runs] if isinstance(item, StudyPlan) else [r.scenario for r in item]
     assert [sc.duration for sc in runs] == pytest.approx([min(0.3, sc.duration) for sc in full])
     assert any(sc.duration < 0.3 for sc in full)
+
+
+# --- the peak-force judge comes from the declared defects ---------------------------------------------
+def test_the_impact_bound_is_the_energy_balance_of_a_mass_on_the_contact_spring():
+    """Independent: integrate m x'' = -P(x) from x = 0, x' = v and take the largest force."""
+    from scipy.integrate import solve_ivp
+
+    from solver.plausibility import impact_force
+
+    m, v = 697.5, 2.0
+    for law, k, p in (("hertz", 9.07e10, lambda x: 9.07e10 * max(x, 0.0) ** 1.5), ("linear", 2e9, lambda x: 2e9 * x)):
+        sol = solve_ivp(lambda t, y, p=p: [y[1], -p(y[0]) / m], (0, 5e-3), [0.0, v], max_step=1e-7, rtol=1e-10)
+        assert impact_force(law, k, m, v) == pytest.approx(max(p(x) for x in sol.y[0]), rel=1e-4)
+
+
+def test_the_peak_force_bound_follows_the_deepest_defect():
+    from solver import koro_table2
+    from solver.params import Excitation
+    from solver.plausibility import BASE_FORCE_RATIO, approach_velocity, peak_force_bound
+    from solver.wheel_flat import WheelFlat
+
+    sc = koro_table2(speed_kmh=150)
+    w = sc.wheels
+    weight = w.mass * sc.run.gravity + w.load
+    assert approach_velocity(sc) == 0 and peak_force_bound(sc) == pytest.approx(BASE_FORCE_RATIO * weight)
+    flat = WheelFlat(depth=4e-3, kind="new")
+    s = np.linspace(0, 1e-4, 3)  # the flat's slope at its leading edge, by finite differences
+    slope = float(np.gradient(flat.depth_at(s + flat.position), s)[0])
+    fall = np.sqrt(2 * weight / w.mass * 4e-3)
+    with_flat = sc.replace(excitation=Excitation(flats=(flat,)))
+    assert approach_velocity(with_flat) == pytest.approx(w.speed * slope + fall, rel=1e-3)
+    shallow = sc.replace(excitation=Excitation(flats=(WheelFlat(depth=0.5e-3, kind="new"),)))
+    assert BASE_FORCE_RATIO * weight < peak_force_bound(shallow) < peak_force_bound(with_flat)
+
+
+def test_an_impact_beyond_what_the_defects_give_is_flagged(table2_short):
+    from solver import simulate
+    from solver.params import Excitation
+    from solver.plausibility import plausibility_warnings
+    from solver.wheel_flat import WheelFlat
+
+    res = simulate(table2_short)
+    weight = table2_short.wheels.mass * table2_short.run.gravity + table2_short.wheels.load
+    assert plausibility_warnings(res) == []
+    res.contact_force[1] = 3.5 * weight  # no defect declared: 3.5 × static is no railway force
+    assert "implausible" in plausibility_warnings(res)[0]
+    flat = table2_short.replace(excitation=Excitation(flats=(WheelFlat(depth=2e-3, kind="new"),)))
+    assert plausibility_warnings(res, flat) == []  # a 2 mm flat can give that
