@@ -293,6 +293,7 @@ class Stepper:
         many as the cache holds besides ``busy``, the segments in use), each column by a local
         solve over its window (``step_algebra.segment_columns``); keep each one's window of rows
         in a cache slot."""
+        seg = whole_number("seg", seg, high=len(self.model.segment_bounds) - 1)
         m = self.model
         cached = self._slot_seg[self._slot_seg >= 0]
         want = [int(seg)]

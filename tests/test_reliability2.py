@@ -122,6 +122,7 @@ def _api_cases():
         ("channels_at", lambda v: st.channels_at(v), "x", [None, "a", NAN, [NAN], [1.0, 2.0, 3.0], [], INF]),
         ("snapshot", lambda v: st.snapshot(v), "keep_state", ["yes", None, 1]),
         ("setup_cache", lambda v: st.setup_cache(v), "slots", [0, -1, 2.5, "3", NAN]),
+        ("load_segment", lambda v: st.load_segment(v, np.array([0])), "seg", [-1, 10**6, 2.5, "0", None, NAN]),
         ("pinned_pinned_frequency", lambda v: pinned_pinned_frequency(rail, v), "span",
          [*NOT_NUMBERS, -1.0, 0.0, -0.6]),
         ("pinned_pinned_frequency", lambda v: pinned_pinned_frequency(v, 0.6), "rail", [None, "uic60", 5]),
