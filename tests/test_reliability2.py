@@ -565,3 +565,20 @@ def test_an_impact_beyond_what_the_defects_give_is_flagged(table2_short):
     assert "implausible" in plausibility_warnings(res)[0]
     flat = table2_short.replace(excitation=Excitation(flats=(WheelFlat(depth=2e-3, kind="new"),)))
     assert plausibility_warnings(res, flat) == []  # a 2 mm flat can give that
+
+
+def test_an_interrupted_edge_table_leaves_the_earlier_set(tmp_path, monkeypatch):
+    from conftest import interrupted
+
+    import trackviz.edge_table as et
+
+    old = old_output_set(tmp_path, "edge-table")
+    monkeypatch.setattr(et, "record_patches", interrupted)  # the CSV and PNG are complete by then
+    from trackviz.cli import build_parser
+
+    a = build_parser().parse_args(["edge-table", "--s-mm=-5,10", "--n-delta", "3", "--grid", "coarse",
+                                   "--out-dir", str(tmp_path), "-q"])
+    with pytest.raises(KeyboardInterrupt):
+        et.cmd_edge_table(a, "test")
+    assert {n: p.read_bytes()[:8] for n, p in old.items()} == {n: f"old {n}".encode() for n in old}
+    assert not partials(tmp_path)

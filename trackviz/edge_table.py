@@ -45,7 +45,7 @@ from solver.rail_end_contact import (
 
 from . import scenarios as S
 from .argtypes import csv_list, positive_float, positive_int
-from .atomic import write_atomic
+from .atomic import OutputSet, Pending, write_atomic
 from .recorder import RecordingFile
 
 #: grids by name: (cells along the rail, cells across half the patch region)
@@ -120,7 +120,7 @@ def _inputs(a: argparse.Namespace) -> tuple[EdgeGeometry, GridSpec]:
     return geometry, GridSpec(cells[0], cells[1], correction=a.correction)
 
 
-def table_figure(tables: dict[str, Sequence[LawFit]], path: Path, title: str = "") -> Path:
+def table_figure(tables: dict[str, Sequence[LawFit]], path: Path, title: str = "", atomic: bool = True) -> Path:
     """PNG: κ(s) (top) and α(s) (bottom) of each table, and the earlier assumed table (dotted)."""
     import matplotlib
 
@@ -147,8 +147,13 @@ def table_figure(tables: dict[str, Sequence[LawFit]], path: Path, title: str = "
     aa.set_xlabel("s: wheel centre from the rail end [mm] (< 0: over the gap)")
     ak.legend(fontsize=8)
     ak.set_title(title or "Modified Hertz law at a rail end: P = κ k_c δ_ref^1.5 (δ/δ_ref)^α", fontsize=10)
-    write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
-    plt.close(fig)
+    try:
+        if atomic:
+            write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+        else:  # ``path`` is already a temporary name (a file of an OutputSet)
+            fig.savefig(path, dpi=110, format="png")
+    finally:
+        plt.close(fig)
     return path
 
 
@@ -197,8 +202,10 @@ def patch_image(patch: Patch, s: float, vmax: float, window: tuple[float, float,
     return img
 
 
-def record_patches(table: EdgeTable, path: Path, *, name: str, command: str | None = None) -> Path:
-    """The pressure patch at δ_ref for every s, on the timeline ``s_mm`` (module docstring)."""
+def record_patches(table: EdgeTable, path: Path, *, name: str, command: str | None = None,
+                   deferred: list[Pending] | None = None) -> Path:
+    """The pressure patch at δ_ref for every s, on the timeline ``s_mm`` (module docstring). With
+    ``deferred``, the complete file stays under its temporary name and its Pending is appended there."""
     from .recorder import send_properties
 
     patches = table.patches
@@ -216,7 +223,7 @@ def record_patches(table: EdgeTable, path: Path, *, name: str, command: str | No
         rrb.TimePanel(timeline="s_mm"),
         collapse_panels=True,
     )
-    with RecordingFile(path, name=name, blueprint=blueprint) as rf:
+    with RecordingFile(path, name=name, blueprint=blueprint, defer=deferred is not None) as rf:
         rec = rf.rec
         send_properties(rec, "edge_table", {"command": command or "", "wheel_load_N": table.wheel_load,
                                             "k_c": table.k_c, "delta_ref_m": table.delta_ref,
@@ -234,6 +241,8 @@ def record_patches(table: EdgeTable, path: Path, *, name: str, command: str | No
             rec.log("/edge/alpha", rr.Scalars(fit.alpha))
             rec.log("/edge/load", rr.Scalars(patch.load / 1e3))
         rf.status = "finished"
+    if deferred is not None:
+        deferred.append(rf.pending)
     return rf.path
 
 
@@ -262,13 +271,19 @@ def cmd_edge_table(a: argparse.Namespace, command: str) -> int:
     for f in table.fits:
         print(f"{f.s * 1e3:8g} {f.kappa:8.4f} {f.alpha:8.4f} {100 * f.max_error:7.2f}%")
     out = a.out_dir
-    csv = write_atomic(out / f"{a.name}.csv", lambda tmp: tmp.write_text(csv_text))
-    print(f"csv         {csv}")
     label = f"{spec.correction}, {spec.cells_x} x {spec.cells_y} cells"
-    png = table_figure({label: table.fits}, out / f"{a.name}.png")
-    print(f"figure      {png}")
+    with OutputSet() as files:  # the CSV, PNG and RRD are replaced together, after all are complete
+        csv = files.add(out / f"{a.name}.csv")
+        csv.tmp.write_text(csv_text)
+        png = files.add(out / f"{a.name}.png")
+        table_figure({label: table.fits}, png.tmp, atomic=False)
+        if not a.no_recording:
+            deferred: list[Pending] = []
+            record_patches(table, out / f"{a.name}.rrd", name=a.name, command=command, deferred=deferred)
+            files.adopt(deferred[0])
+    print(f"csv         {csv.path}")
+    print(f"figure      {png.path}")
     if not a.no_recording:
-        rrd = record_patches(table, out / f"{a.name}.rrd", name=a.name, command=command)
-        print(f"recording   {rrd}; open with: rerun {rrd}")
+        print(f"recording   {files.files[-1].path}; open with: rerun {files.files[-1].path}")
     print(f"run time    {time.perf_counter() - t0:.1f} s")
     return 0 if all(math.isfinite(f.kappa) for f in table.fits) else 1
