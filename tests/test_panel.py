@@ -383,7 +383,7 @@ def test_trackviz_serve_binds_loopback_and_stops_on_sigterm(tmp_path):
         proc.wait(timeout=20)
         reader.join(5)
     err = "".join(lines)
-    assert proc.returncode == 0, err
+    assert proc.returncode == 130, err  # stopped by a signal: 130, as every command (issue 24)
     assert f"http://127.0.0.1:{port}/" in err and f"http://127.0.0.1:{web}/?url=" in err
     with socket.socket() as s:
         assert s.connect_ex(("127.0.0.1", web)) != 0  # the viewer was stopped with the panel
