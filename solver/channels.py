@@ -82,23 +82,21 @@ class Channels(NamedTuple):
     zk: np.ndarray  #: (n_slots, n) K⁻¹ k of the slot's hat (zero outside its window)
     zm: np.ndarray  #: (n_slots, n) M⁻¹ m
     z_win: np.ndarray  #: (n_slots, 4) int: the rows [lo, hi) of zk, then of zm, beyond which they are zero
-    prev_seg: np.ndarray  #: the slot's hat of the last step: segment, x_c, m_hh, k, m
+    prev_seg: np.ndarray  #: the slot's hat of the last step: segment, x_c and m_hh (0: none)
     prev_xc: np.ndarray
     prev_mass: np.ndarray
-    prev_k: np.ndarray
-    prev_m: np.ndarray
 
 
 def empty_channels(n_slots: int, width: int, n: int = 0) -> Channels:
     """Channels of ``n_slots`` slots on segment bases of ``width`` DOFs, on a model of ``n`` DOFs
     (the inertial hat's columns; 0 without it)."""
-    z = [np.zeros(n_slots) for _ in range(18)]
-    zw = [np.zeros((n_slots, width)) for _ in range(6)]
+    z = [np.zeros(n_slots) for _ in range(16)]
+    zw = [np.zeros((n_slots, width)) for _ in range(4)]
     return Channels(np.zeros(n_slots, dtype=np.bool_), np.zeros(n_slots, dtype=np.int64),
                     np.zeros(n_slots, dtype=np.int64), zw[0], zw[1],
                     *z[:8], np.full(n_slots, np.nan), zw[2], zw[3], *z[8:14], np.zeros((n_slots, n)),
                     np.zeros((n_slots, n)), np.zeros((n_slots, 4), dtype=np.int64),
-                    np.full(n_slots, -1, dtype=np.int64), z[14], z[15], zw[4], zw[5])
+                    np.full(n_slots, -1, dtype=np.int64), z[14], z[15])
 
 
 class CandidateStore:

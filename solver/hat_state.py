@@ -32,16 +32,14 @@ from .step_algebra import WINDOW_TOL, add_velocity_step, band_solve, band_solve_
 
 @njit(cache=True, error_model="numpy", inline="always")
 def save_hats(ch):
-    """Keep each slot's hat (segment, x_c, m_hh, k, m) as the last step's, before the channels change."""
+    """Keep each slot's hat (segment, x_c, m_hh) as the last step's, before the channels change (its
+    K⁻¹ k and M⁻¹ m stay in ``zk``, ``zm`` until the transfer has used them)."""
     for c in range(ch.active.size):
         lam = ch.hat_mass[c] if ch.active[c] else 0.0
         ch.prev_mass[c] = lam
         if lam > 0.0:
             ch.prev_seg[c] = ch.seg[c]
             ch.prev_xc[c] = ch.x_c[c]
-            for q in range(ch.k_local.shape[1]):
-                ch.prev_k[c, q] = ch.k_local[c, q]
-                ch.prev_m[c, q] = ch.m_local[c, q]
 
 
 @njit(cache=True, error_model="numpy")

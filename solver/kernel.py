@@ -416,7 +416,7 @@ def case_channels(ch, b):
                     ch.offset[b], ch.coef[b], ch.alpha[b], ch.seg_start[b], ch.seg_length[b], ch.x_c[b], ch.delta[b],
                     ch.k_local[b], ch.m_local[b], ch.hat_mass[b], ch.hat_stiffness[b], ch.eta[b], ch.eta_v[b],
                     ch.hat_r[b], ch.hat_b[b], ch.zk[b], ch.zm[b], ch.z_win[b], ch.prev_seg[b], ch.prev_xc[b],
-                    ch.prev_mass[b], ch.prev_k[b], ch.prev_m[b])
+                    ch.prev_mass[b])
 
 
 @njit(cache=True, error_model="numpy", inline="always")

@@ -320,3 +320,27 @@ def test_flat_landing_at_three_elements_per_span():
     assert lost > 5 and lost_ref > 5  # the wheel really left the rail
     assert peak == pytest.approx(ref, rel=0.02)
     assert _flat_peak("tim7-hat-static", 3, 100.0)[0] > 1.1 * ref
+
+
+def _ripple(element: str, n_e: int) -> float:
+    """Peak-to-peak contact force [N] over the middle four spans at 100 km/h (the sleeper passing)."""
+    from solver import Simulation
+
+    sc = koro_table2(speed_kmh=100.0, element=element, elements_per_span=n_e)
+    r = Simulation(sc).run()
+    a = sc.track.sleeper_positions
+    x = r.wheel_x[:, 0]
+    f = r.contact_force[(x > a[8]) & (x < a[12]), 0]
+    return float(f.max() - f.min())
+
+
+@pytest.mark.slow
+def test_sleeper_passing_ripple_at_three_elements_per_span():
+    """The element-scale fictitious response stays removed: tim7-hat's sleeper-passing ripple at 100 km/h
+    at 3 elements per span within 3 % of the converged value, taken from tim7 (no hat) at 16 and 32 per
+    span extrapolated at its order at the load, h¹ (measured: 7.15 kN against 7.27 kN; the massless hat
+    6.97 kN at 3 per span and 6.87 kN at 32)."""
+    t16, t32 = _ripple("tim7", 16), _ripple("tim7", 32)
+    converged = 2 * t32 - t16
+    assert abs(t32 / t16 - 1) < 0.03  # in the asymptotic range
+    assert _ripple("tim7-hat", 3) == pytest.approx(converged, rel=0.03)
