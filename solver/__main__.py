@@ -36,7 +36,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"scenario      {sc.name}: {sc.discretisation.element}, {sc.discretisation.elements_per_span}/span, "
           f"dt = {sc.discretisation.dt:.3g} s, {w.speed * 3.6:g} km/h, {sc.n_steps} steps")
     print(f"model         {sim.model.n_dof} DOFs, half-bandwidth {sim.model.step_factor.bandwidth}")
-    print(f"static load   {sim.model.wheel_weight[0] / 1e3:.2f} kN per wheel")
+    print(f"static load   {sim.model.static_wheel_load[0] / 1e3:.2f} kN on wheel 0")
     print(f"peak force    {pk['force'] / 1e3:.2f} kN at t = {pk['time']:.4f} s, x = {pk['position']:.3f} m")
     print(f"min force     {res.contact_force[:, 0].min() / 1e3:.2f} kN")
     print(f"max rail u    {np.nanmax(res.rail_u_under_wheel) * 1e3:.3f} mm under the wheel")

@@ -30,6 +30,7 @@ from .contact import LAW_KINDS
 from .hat import HatBuilder, hat_values
 from .mesh import RailMesh, build_rail_mesh
 from .params import RailSection, Scenario
+from .static_load import lone_wheel_weights, static_wheel_loads
 from .vehicle import Fleet
 
 UPPER, LOWER = 0, 1
@@ -155,11 +156,11 @@ class TrackModel:
         w = sc.wheels
         self.wheel_x0 = np.asarray(w.positions, dtype=float)
         self.wheel_mass = w.mass_array()
-        self.wheel_weight = w.mass_array() * sc.run.gravity + w.load_array()  #: m_b g + P_b
+        self.wheel_weight = lone_wheel_weights(w, sc.run.gravity)  #: m_b g + P_b (the lone wheels' applied force)
         #: the vehicles above the wheels (``solver.vehicle``), their step matrices factorised once
         self.fleet = Fleet(sc.vehicles, self.wheel_mass, sc.run.gravity, self.dt)
         #: static load of every wheel [N]: m_b g + P_b for a lone wheel, its vehicle's share otherwise
-        self.static_wheel_load = self.fleet.static_loads(self.wheel_weight)
+        self.static_wheel_load = static_wheel_loads(sc)
         self.law_kind = LAW_KINDS[sc.contact.law]
         self.wheel_radius = float(self.joint.wheel_radius) if self.joint is not None else 0.43
         self._grid_setup()

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from .result import Result
+from .static_load import static_wheel_loads
 
 #: a loaded rail deflects by a few millimetres; 20 mm means a support or a modulus is far too soft
 MAX_DEFLECTION = 0.02
@@ -15,11 +16,11 @@ MAX_FORCE_RATIO = 20.0
 
 def plausibility_warnings(res: Result) -> list[str]:
     """One warning if the rail under a wheel deflects more than 20 mm or a contact force exceeds
-    20 × the static wheel load (m g + P); none for a plausible run."""
+    20 × the static wheel load (m g + P, or the vehicle's share); none for a plausible run."""
     if res.n_rows == 0:
         return []
     sc = res.scenario
-    weight = float(np.max(sc.wheels.mass_array() * sc.run.gravity + sc.wheels.load_array()))
+    weight = float(np.max(static_wheel_loads(sc)))
     under = np.abs(res.rail_u_under_wheel[: res.n_rows])  # NaN where no normal contact
     u = float(np.max(under[np.isfinite(under)], initial=0.0))
     p = float(np.nanmax(res.contact_force[: res.n_rows]))
@@ -60,7 +61,7 @@ def _outside(name: str, value: float, bounds: tuple[float, float], unit: str, hi
 def static_compression(scenario: object) -> float:
     """The largest static contact compression of the scenario's wheels [m] (Hertz or linear law)."""
     sc = getattr(scenario, "base", scenario)
-    weight = float(np.max(sc.wheels.mass_array() * sc.run.gravity + sc.wheels.load_array()))
+    weight = float(np.max(static_wheel_loads(sc)))
     k = sc.contact.stiffness
     if weight <= 0 or k <= 0:
         return 0.0

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 from .contact import LAW_KINDS, LINEAR, force_slope, inverse_force
 from .params import RailSection, Scenario
+from .static_load import static_wheel_loads
 
 #: largest accepted relative frequency error of the trapezoidal rule at a relevant frequency
 MAX_FREQUENCY_ERROR = 0.05
@@ -111,7 +112,7 @@ def resolution(scenario: object) -> Resolution:
     """The scales of a continuous :class:`Scenario` or a jointed one (``scenario.base`` and ``.joint``)."""
     sc: Scenario = getattr(scenario, "base", scenario)
     w = sc.wheels
-    loads = w.mass_array() * sc.run.gravity + w.load_array()  # W = m_b g + P_b (docs/model.md §1)
+    loads = static_wheel_loads(sc)  # W = m_b g + P_b, or the vehicle's share (docs/model.md §1, §15)
     masses = w.mass_array()
     f_c = 0.0
     for load, mass in zip(loads, masses, strict=True):

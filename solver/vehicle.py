@@ -284,13 +284,6 @@ class Fleet:
     def bodies_of(self, k: int) -> slice:
         return slice(self.body_first[k], self.body_first[k] + len(self.matrices[k].mass) - self.vehicles[k].n_wheels)
 
-    def static_loads(self, lone_weight: np.ndarray) -> np.ndarray:
-        """Every wheel's static load [N]: its weight and load for a lone wheel, the vehicle's share otherwise."""
-        w = np.array(lone_weight, dtype=float)
-        for k, mt in enumerate(self.matrices):
-            w[self.wheels_of(k)] = static_wheel_loads(mt)[1]
-        return w
-
     def bodies_at(self, wheel_u: np.ndarray, loaded: bool = True) -> np.ndarray:
         """Body DOFs of every vehicle in equilibrium with the wheels (:func:`body_displacement`)."""
         qb = np.zeros(self.n_bodies)

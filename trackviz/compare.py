@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from solver import Discretisation, Result, Scenario, Simulation, kmh
+from solver.static_load import static_wheel_loads
 
 from .blueprint import compare_blueprint
 from .entities import Paths, palette, profile_m_per_mm
@@ -168,8 +169,7 @@ def log_rms_table(rec, runs: Sequence[CompareRun]) -> None:
     done = [r for r in runs if r.result is not None and r.result.n_rows]
     if not done:
         return
-    w = done[0].scenario.wheels
-    static = float(w.mass_array()[0] * done[0].scenario.run.gravity + w.load_array()[0])  # W = m_b g + P_b
+    static = float(static_wheel_loads(done[0].scenario)[0])  # W = m_b g + P_b, or the vehicle's share
     rows = [(r.label, r.reference, float(np.nanmax(r.result.contact_force[:, 0])), r.max_abs_diff, r.rms_diff)
             for r in done]
     log_text(rec, RMS, rms_markdown(rows, static))

@@ -26,7 +26,7 @@ as a label in the scene)::
     P/series/sleeper_u                  Scalars [mm], one series per sleeper
     P/series/pad_force                  Scalars [kN], railpad force per sleeper (compression positive)
     P/series/support_force              Scalars [kN], support force per sleeper
-    P/series/static_load                Scalars [kN]: reference lines, the static wheel load W = m g + P and 0
+    P/series/static_load                Scalars [kN]: the static wheel load W (m g + P, or its vehicle share), 0 kN
     P/series/peak                       Scalars [kN] drawn as points: the largest contact force per wheel
     P/wheels/<i>/force                  Arrows3D: the contact force, pointing down onto the rail, length
                                         ARROW_M_PER_KN per kN, in front of the wheel (y = FRONT_Y)

@@ -25,6 +25,7 @@ from rerun.components import LineStrip2DBatch, LineStrip3DBatch
 from rerun.encodings import Vec2DBatch, Vec3DBatch
 
 from solver import Result, Scenario
+from solver.static_load import static_wheel_loads
 
 from . import entities as E
 from . import palette as C
@@ -435,8 +436,9 @@ class RunLogger:
         """Reference lines (the static wheel load, 0 kN), the peak marker's style, the bar views' colours."""
         rec, P, sc = self.rec, self.paths, self.scenario
         w = sc.wheels
-        loads = sorted({float(v) for v in w.mass_array() * sc.run.gravity + w.load_array()})  # W = m_b g + P_b
-        names = [f"static wheel load W = m g + P = {v / 1e3:.1f} kN [kN]" for v in loads] + ["no contact, P = 0 [kN]"]
+        loads = sorted({float(v) for v in static_wheel_loads(sc)})  # W = m_b g + P_b, or the vehicle's share
+        what = "the vehicle's share" if sc.vehicles else "m g + P"
+        names = [f"static wheel load W = {what} = {v / 1e3:.1f} kN [kN]" for v in loads] + ["no contact, P = 0 [kN]"]
         colours = [C.REFERENCE] * len(loads) + [C.UNDEFORMED]
         rec.log(P.static_load, rr.SeriesLines(names=names, colors=colours, widths=1.0), static=True)
         x0, T = float(w.positions[0]), sc.n_steps * sc.discretisation.dt
@@ -647,8 +649,7 @@ class RunLogger:
     def log_peak(self, res: Result) -> None:
         """Each wheel's largest contact force: a point on the force plot (``P/series/peak``) and an event."""
         sc = self.scenario
-        w = sc.wheels
-        loads = w.mass_array() * sc.run.gravity + w.load_array()
+        loads = static_wheel_loads(sc)
         nw = res.contact_force.shape[1]
         for i in range(nw):
             if not np.any(np.isfinite(res.contact_force[:, i])):

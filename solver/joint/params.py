@@ -43,6 +43,7 @@ import numpy as np
 
 from ..params import RunControl, Scenario, Wheels
 from ..presets import koro_table2
+from ..static_load import static_wheel_loads
 from ..validation import check_choice, check_int, check_nonnegative, check_positive, check_range, number_array
 
 LOCATIONS = ("suspended", "supported")
@@ -287,8 +288,8 @@ class JointScenario:
                 raise ValueError("joint.position: a suspended joint's rail ends must not sit on a sleeper")
         if self.base.contact.law != "hertz":
             raise ValueError("contact.law must be 'hertz' on a jointed track (the modified Hertz law of the joint)")
-        w = self.base.wheels
-        if np.any(w.mass_array() * self.base.run.gravity + w.load_array() <= 0):
+        loads = static_wheel_loads(self.base)
+        if np.any(loads <= 0):
             raise ValueError("wheels.load: a jointed track needs a positive wheel weight + load (it scales the "
                              "modified Hertz law); allowed > 0 N")
         j = self.joint
@@ -298,10 +299,10 @@ class JointScenario:
         # the wheel meets a raised rail end (or leaves a lowered one) √(2R(|h| + δ)) before (after)
         # its edge: that must lie inside the κ/α table, which gives no force beyond s_min
         k_c = self.base.contact.stiffness
-        delta = float(np.max(w.mass_array() * self.base.run.gravity + w.load_array()) / k_c) ** (2 / 3)
+        delta = float(np.max(loads) / k_c) ** (2 / 3)
         reach = j.edge_table.s_min**2 / (2 * j.wheel_radius)
         if delta >= reach:
-            w_max = float(np.max(w.mass_array() * self.base.run.gravity + w.load_array()))
+            w_max = float(np.max(loads))
             raise ValueError(
                 f"contact.stiffness={k_c:g}: the static Hertz compression {delta:.3g} m is deeper than the edge "
                 f"table reaches ({reach:.3g} m at s_min): allowed > {w_max / reach**1.5:.3g} N/m^1.5"

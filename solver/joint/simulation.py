@@ -9,6 +9,7 @@ import numpy as np
 from ..model import LOWER, UPPER
 from ..result import Result
 from ..simulation import Simulation
+from ..static_load import static_wheel_loads
 from .params import JointScenario
 
 #: the simulation of a jointed scenario (the one :class:`~solver.Simulation`)
@@ -28,7 +29,7 @@ def edge_table_reach_warnings(scenario: JointScenario, res: Result, share: float
     x_up, x_lo = scenario.joint_centre - j.gap / 2, scenario.joint_centre + j.gap / 2
     # one recorded step of travel, at most 1 mm (sparser output can miss a cut; it must not invent one)
     reach = min(base.wheels.speed * base.discretisation.dt * base.run.output_every, 1e-3) + 1e-9
-    weight = base.wheels.mass_array() * base.run.gravity + base.wheels.load_array()
+    weight = static_wheel_loads(base)
     out = []
     for i in range(base.wheels.n):
         x = res.wheel_x[: res.n_rows, i]

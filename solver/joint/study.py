@@ -22,6 +22,7 @@ from ..batch import run_batch
 from ..model import LOWER, UPPER
 from ..params import MAX_ELEMENTS_PER_SPAN
 from ..result import Result
+from ..static_load import static_wheel_loads
 from ..validation import check_int, check_range
 from .params import JointScenario, RailJoint, jointed_table2
 from .simulation import simulate_joint
@@ -57,8 +58,7 @@ class StudyRow:
 def summarise(scenario: JointScenario, res: Result) -> StudyRow:
     """The study's table row of one run."""
     f = res.rail_contact_force[:, 0]
-    wheels = scenario.base.wheels
-    static = float(wheels.mass_array()[0] * scenario.base.run.gravity + wheels.load_array()[0])
+    static = float(static_wheel_loads(scenario.base)[0])
     i = int(np.argmax(f[:, LOWER]))
     loaded = np.nonzero(f[:, UPPER] > 0)[0]
     j = int(loaded[-1]) if loaded.size else -1
