@@ -1,4 +1,9 @@
-"""Shared small scenarios for the solver tests."""
+"""Shared small scenarios for the solver tests, and waiting for a condition (never a fixed time)."""
+
+import subprocess
+import time
+from collections.abc import Callable
+from pathlib import Path
 
 import pytest
 
@@ -31,6 +36,41 @@ def old_output_set(folder, stem: str) -> dict:
     for n, p in old.items():
         p.write_text(f"old {n}")
     return old
+
+
+#: s: a generous bound for a subprocess to reach a state on a busy machine (it is met in about a second)
+PROCESS_TIMEOUT = 120.0
+
+
+def wait_until(cond: Callable[[], object], what: str, timeout: float = PROCESS_TIMEOUT, poll: float = 0.05):
+    """Poll ``cond`` until it is true (returns its value); fail naming ``what`` after ``timeout`` seconds."""
+    t_end = time.monotonic() + timeout
+    while True:
+        value = cond()
+        if value:
+            return value
+        assert time.monotonic() < t_end, f"timed out after {timeout:g} s waiting for {what}"
+        time.sleep(poll)
+
+
+def growing_partial(folder: Path, is_partial: Callable[[Path], bool], what: str,
+                    timeout: float = PROCESS_TIMEOUT, proc: subprocess.Popen | None = None) -> Path:
+    """Wait until a run's temporary (partial) file in ``folder`` has grown since it was first seen:
+    the run is past its set-up and writing steps (its signal handlers are in place). Fails at once
+    if ``proc`` has ended."""
+    first: dict[Path, int] = {}
+
+    def grown() -> Path | None:
+        if proc is not None and proc.poll() is not None:
+            raise AssertionError(f"the process ended while waiting for {what}: {proc.communicate()[1]}")
+        for q in folder.iterdir():
+            if is_partial(q):
+                size = q.stat().st_size if q.exists() else 0
+                if first.setdefault(q, size) < size:
+                    return q
+        return None
+
+    return wait_until(grown, what, timeout)
 
 
 def interrupted(*args, **kwargs):

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import rerun as rr
+from conftest import growing_partial
 
 from solver import Discretisation, RunControl, koro_table1, koro_table2, simulate
 from trackviz.cli import main
@@ -239,10 +240,7 @@ def test_ctrl_c_stops_the_run_and_leaves_a_complete_file(tmp_path):
     # a standing wheel for 20 s (320 000 steps): far longer than the test waits
     proc = subprocess.Popen([TRACKVIZ, "run", "--speed", "0", "--duration", "20", "-o", str(out), "-q"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    t_end = time.monotonic() + 30
-    while not any(is_partial(q) for q in out.parent.iterdir()) and time.monotonic() < t_end:
-        time.sleep(0.05)
-    time.sleep(0.5)
+    growing_partial(out.parent, is_partial, "the run to write steps into its temporary file")
     assert proc.poll() is None, proc.communicate()
     assert not out.exists()  # still running: only the partial file
     os.kill(proc.pid, signal.SIGINT)
@@ -270,7 +268,7 @@ def test_serve_binds_localhost_prints_the_url_and_stops_on_ctrl_c(tmp_path):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         url = None
-        t_end = time.monotonic() + 30
+        t_end = time.monotonic() + 120
         while url is None and time.monotonic() < t_end:
             line = proc.stderr.readline()
             if line.startswith("serving at "):

@@ -116,13 +116,17 @@ def test_latest_runner_survives_an_exception():
 
 
 def test_debouncer_calls_once_after_a_burst():
+    """Ten triggers in a burst (well within the delay, also on a busy machine) give one call, and none
+    of the superseded timers calls later: checked once every timer thread has ended."""
     calls = []
-    d = Debouncer(0.05, lambda: calls.append(time.perf_counter()))
+    d = Debouncer(1.0, lambda: calls.append(time.perf_counter()))
     for _ in range(10):
         d.trigger()
-        time.sleep(0.005)
-    assert d.wait(2)
-    time.sleep(0.1)
+    assert d.wait(60)
+    t_end = time.monotonic() + 60
+    while any(isinstance(t, threading.Timer) and t.is_alive() for t in threading.enumerate()):
+        assert time.monotonic() < t_end, "the debouncer's timers did not end"
+        time.sleep(0.05)
     assert len(calls) == 1
 
 
@@ -130,7 +134,7 @@ def test_debouncer_calls_once_after_a_burst():
 def test_slider_change_reruns_with_the_new_values_and_the_recording_holds_them(panel):
     panel.gui_speed.value = 80.0
     panel.gui_elements.value = 4
-    assert panel.wait_idle(30)
+    assert panel.wait_idle(120)
     runs = _finished(panel)
     assert len(runs) == 1, [(r.label, r.status) for r in panel.runs]
     r = runs[0]
@@ -156,7 +160,7 @@ def test_rapid_changes_end_with_exactly_one_finished_run_carrying_the_last_value
         panel.gui_speed.value = v
         panel.gui_contact.value = law
         time.sleep(0.08)  # some of these runs start and are cancelled by the next change
-    assert panel.wait_idle(30)
+    assert panel.wait_idle(120)
     statuses = [r.status for r in panel.runs]
     assert statuses.count("finished") == 1 and statuses[-1] == "finished", statuses
     assert set(statuses[:-1]) <= {"cancelled"}
@@ -187,7 +191,7 @@ def test_run_button_runs_at_once_and_two_tabs_cannot_corrupt_a_run(panel):
         t.start()
     for t in threads:
         t.join()
-    assert panel.wait_idle(30)
+    assert panel.wait_idle(120)
     runs = [r for r in panel.runs if r.path is not None]
     assert runs and panel.runs[-1].status == "finished"
     assert panel.runs[-1].params == PanelParams(speed_kmh=140.0, elements_per_span=3)
@@ -208,13 +212,13 @@ def test_run_button_runs_at_once_and_two_tabs_cannot_corrupt_a_run(panel):
 
 def test_bad_value_goes_to_the_status_line_and_the_server_keeps_running(panel):
     panel.gui_dt.value = 1e9
-    assert panel.wait_idle(30)
+    assert panel.wait_idle(120)
     assert panel.runs[-1].status == "invalid"
     assert "invalid input" in panel.gui_status.content and "discretisation.dt" in panel.gui_status.content
     with urllib.request.urlopen(panel.url, timeout=5) as resp:
         assert resp.status == 200
     panel.gui_dt.value = 62.5
-    assert panel.wait_idle(30)
+    assert panel.wait_idle(120)
     assert panel.runs[-1].status == "finished"
 
 
@@ -227,7 +231,7 @@ def test_a_solver_failure_goes_to_the_status_line(panel, monkeypatch):
 
     monkeypatch.setattr(run_mod, "Simulation", Broken)
     panel.run_now()
-    assert panel.wait_idle(30)
+    assert panel.wait_idle(120)
     assert panel.runs[-1].status == "failed"
     assert "failed" in panel.gui_status.content and "positive definite" in panel.gui_status.content
 
@@ -245,7 +249,7 @@ def test_a_run_warning_goes_to_the_status_line(panel, monkeypatch):
 
     monkeypatch.setattr(run_mod, "Simulation", Warned)
     panel.run_now()
-    assert panel.wait_idle(30)
+    assert panel.wait_idle(120)
     assert panel.runs[-1].status == "finished"
     assert "**warning:** implausible" in panel.gui_status.content
 
@@ -254,7 +258,7 @@ def test_save_current_run(panel):
     with pytest.raises(ValueError, match="no complete run"):
         panel.save_current()
     panel.run_now()
-    assert panel.wait_idle(30)
+    assert panel.wait_idle(120)
     p = panel.save_current()
     assert p == panel.out_dir / "continuous_v50_tim7-hat_e3_hertz_dt62.5us.rrd"
     assert properties(p)["panel"]["speed_kmh"] == 50.0
@@ -267,7 +271,7 @@ def test_save_current_run(panel):
     assert not list(panel.out_dir.glob(".*partial*"))
 
 
-def _after_new_run(panel, n_before: int, timeout: float = 30.0):
+def _after_new_run(panel, n_before: int, timeout: float = 120.0):
     """The run started after ``n_before`` runs, once it is done (a slider's callback may be delivered
     a moment after the value is set)."""
     t_end = time.monotonic() + timeout
@@ -279,7 +283,7 @@ def _after_new_run(panel, n_before: int, timeout: float = 30.0):
 
 def test_compare_keeps_previous_runs_in_the_chart_and_the_recording(panel):
     panel.run_now()
-    assert panel.wait_idle(30)
+    assert panel.wait_idle(120)
     first = panel.runs[-1]
     assert first.status == "finished", (first.status, first.message)
     panel.gui_compare.value = True
@@ -344,7 +348,7 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _wait_port(port: int, timeout: float = 20.0) -> None:
+def _wait_port(port: int, timeout: float = 60.0) -> None:
     t_end = time.monotonic() + timeout
     while time.monotonic() < t_end:
         with socket.socket() as s:
@@ -364,7 +368,7 @@ def test_trackviz_serve_binds_loopback_and_stops_on_sigterm(tmp_path):
     reader = threading.Thread(target=lambda: lines.extend(iter(proc.stderr.readline, "")), daemon=True)
     reader.start()
     try:
-        t_end = time.monotonic() + 30
+        t_end = time.monotonic() + 120
         while not any("Ctrl-C to stop" in line for line in lines) and time.monotonic() < t_end:
             assert proc.poll() is None, "".join(lines)
             time.sleep(0.05)

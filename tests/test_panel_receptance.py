@@ -23,9 +23,14 @@ def panel(tmp_path):
     p.close()
 
 
-def _settle(p: Panel) -> None:
-    time.sleep(0.05)  # viser calls the input callbacks on its thread pool
-    assert p.receptance.wait_idle(30)
+def _settle(p: Panel, timeout: float = 60.0) -> None:
+    """Wait until the last control change has reached the receptance (viser calls the input callbacks
+    on its thread pool) and its computation is done."""
+    t_end = time.monotonic() + timeout
+    while p.receptance.requested != p.params():
+        assert time.monotonic() < t_end, f"timed out after {timeout:g} s waiting for the input callback"
+        time.sleep(0.01)
+    assert p.receptance.wait_idle(max(0.0, t_end - time.monotonic())), "timed out waiting for the receptance"
 
 
 def _shown(p: Panel) -> tuple[np.ndarray, ...]:

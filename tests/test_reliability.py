@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 import viser
-from conftest import interrupted, old_output_set, run_for, short_track
+from conftest import growing_partial, interrupted, old_output_set, run_for, short_track, wait_until
 from websockets.exceptions import InvalidStatus
 from websockets.sync.client import connect
 
@@ -76,7 +76,7 @@ def alive(pids: set[int]) -> set[int]:
     return out
 
 
-def wait_gone(pids: set[int], timeout: float = 10.0) -> set[int]:
+def wait_gone(pids: set[int], timeout: float = 60.0) -> set[int]:
     t_end = time.monotonic() + timeout
     while alive(pids) and time.monotonic() < t_end:
         time.sleep(0.05)
@@ -178,8 +178,8 @@ def test_the_panel_refuses_a_time_step_below_its_minimum_on_the_server():
 def test_serve_on_an_unusable_host_fails_at_once(host, tmp_path):
     t0 = time.monotonic()
     r = subprocess.run([TRACKVIZ, "serve", "--host", host, "--no-viewer", "--port", str(free_port()),
-                        "--out-dir", str(tmp_path)], capture_output=True, text=True, timeout=30)
-    assert r.returncode == 2 and time.monotonic() - t0 < 15
+                        "--out-dir", str(tmp_path)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and time.monotonic() - t0 < 60  # a bind that hung would wait minutes (TCP)
     assert "--host" in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
 
 
@@ -204,12 +204,12 @@ def test_sigterm_stops_a_study_and_its_pool_workers(tmp_path):
     proc = subprocess.Popen([TRACKVIZ, "study", str(toml), "--speeds", "50,100", "--gaps", "3,6", "--workers", "2",
                              "--out-dir", str(tmp_path), "--no-recording"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=ENV)
-    t_end = time.monotonic() + 60
-    while len(children(proc.pid)) < 2 and time.monotonic() < t_end:
-        time.sleep(0.05)
+    def two_workers() -> bool:
+        assert proc.poll() is None, f"the study ended before the signal: {proc.stderr.read()}"
+        return len(children(proc.pid)) >= 2
+
+    wait_until(two_workers, "the study's two pool workers")
     workers = children(proc.pid)
-    assert len(workers) >= 2, proc.stderr.read() if proc.poll() is not None else "no workers"
-    time.sleep(0.5)
     assert proc.poll() is None, "the study ended before the signal"
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=30)
@@ -219,14 +219,11 @@ def test_sigterm_stops_a_study_and_its_pool_workers(tmp_path):
 
 
 def _start_run(args: list[str], out: Path) -> subprocess.Popen:
-    """A long run (a standing wheel for 20 s), waited for until it writes its temporary file."""
+    """A long run (a standing wheel for 20 s), waited for until it writes steps into its temporary file."""
     proc = subprocess.Popen([TRACKVIZ, "run", "--speed", "0", "--duration", "20", "-o", str(out), "-q", *args],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=ENV)
-    t_end = time.monotonic() + 60
-    while not partials(out.parent) and time.monotonic() < t_end:
-        assert proc.poll() is None, proc.communicate()[1]
-        time.sleep(0.05)
-    time.sleep(0.3)
+    growing_partial(out.parent, lambda q: q in partials(out.parent), "the run to write steps into its temporary file",
+                    proc=proc)
     return proc
 
 

@@ -25,7 +25,7 @@ from trackviz.webshot import CHROMIUM, shoot, time_bar_extent
 
 ARTIFACTS = Path(__file__).resolve().parents[1] / "test-artifacts"
 pytestmark = [pytest.mark.slow,
-              pytest.mark.skipif(not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} missing: run scripts/setup.sh")]
+              pytest.mark.skipif(not Path(CHROMIUM).exists(), reason=f"{CHROMIUM} missing: scripts/setup.sh --test")]
 FORCE_PLOT = (slice(55, 335), slice(975, 1595))  #: rows, columns of the force plot in the 1600x1000 layout
 
 

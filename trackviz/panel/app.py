@@ -188,9 +188,9 @@ class Panel:
     def _on_input(self, event) -> None:
         if event.target is self.gui_scenario:
             self.gui_gap.disabled = self.gui_scenario.value != "jointed"
-        self.receptance.request(self.params())
         if self.gui_auto.value:
             self.request_run()
+        self.receptance.request(self.params())  # last: once it is seen, the whole callback has run
 
     def request_run(self) -> None:
         """Debounced re-run: the run in progress stops now, the new one starts after a quiet spell."""

@@ -170,9 +170,11 @@ class ReceptanceChart:
         self._cache: OrderedDict[str, ReceptanceView] = OrderedDict()
         self._cache_size = int(cache_size)
         self._runner: LatestRunner[PanelParams] = LatestRunner(self._work, on_error=self._on_error)
+        self.requested: PanelParams | None = None  #: the last request (tests wait for it to be the controls' values)
 
     def request(self, params: PanelParams) -> None:
         """Show the receptance of ``params``' track (computed if it is not the one shown or cached)."""
+        self.requested = params
         self._runner.submit(params)
 
     def wait_idle(self, timeout: float = 30.0) -> bool:
