@@ -1,24 +1,54 @@
 #!/usr/bin/env bash
-# Creates .venv and installs trackviz with the test extras. Safe to run again.
-# The panel's browser test (tests/test_panel_browser.py) drives Debian's Chromium with Playwright
-# (no browser download): install the chromium package when /usr/bin/chromium is missing.
+# Creates .venv and installs what a run needs (trackviz and its dependencies), then compiles the step
+# loop once. Safe to run again. Prints one line per phase with its time.
+#   bash scripts/setup.sh          what ./scripts/run.sh needs
+#   bash scripts/setup.sh --test   also the test extras (pytest, ruff, Playwright) and, as root with apt,
+#                                  Debian's chromium and mesa's Vulkan drivers for the browser tests
+#                                  (./scripts/test.sh; CI starts from a fresh machine)
 set -euo pipefail
 cd "$(dirname "$0")/.."
+source scripts/phase.sh
 PY=${PYTHON:-python3}
-# The viewer's browser test and scripts/screenshot.py run the Rerun web viewer in it under software
-# rendering; mesa's Vulkan drivers are what this machine had when that was checked.
-if [ ! -x /usr/bin/chromium ] || ! dpkg -s mesa-vulkan-drivers >/dev/null 2>&1; then
+TEST=0
+case "${1:-}" in
+  --test) TEST=1 ;;
+  "") ;;
+  *) echo "setup.sh: unknown option $1 (allowed: --test)" >&2; exit 2 ;;
+esac
+
+browser_packages() {
+  # The panel's browser test drives Debian's Chromium with Playwright (no browser download); the viewer's
+  # browser test and scripts/screenshot.py run the Rerun web viewer in it under software rendering
+  # (mesa's Vulkan drivers are what this machine had when that was checked).
+  if [ -x /usr/bin/chromium ] && dpkg -s mesa-vulkan-drivers >/dev/null 2>&1; then
+    return 0
+  fi
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
     apt-get update -qq
     DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium mesa-vulkan-drivers >/dev/null
   else
-    echo "setup: chromium or mesa-vulkan-drivers is missing (apt-get install -y chromium mesa-vulkan-drivers as root); without chromium the browser tests skip" >&2
+    echo "setup: chromium or mesa-vulkan-drivers is missing (apt-get install -y chromium mesa-vulkan-drivers" \
+         "as root); without chromium the browser tests skip" >&2
   fi
+}
+
+python_packages() {
+  .venv/bin/python -m pip install -q --upgrade pip
+  if [ "$TEST" = 1 ]; then
+    .venv/bin/python -m pip install -q -e ".[test]"
+  else
+    .venv/bin/python -m pip install -q -e .
+  fi
+}
+
+if [ "$TEST" = 1 ]; then
+  phase "setup: chromium and mesa (apt, for the browser tests)" browser_packages
 fi
 if [ ! -x .venv/bin/python ]; then
-  "$PY" -m venv .venv
+  phase "setup: .venv" "$PY" -m venv .venv
 fi
-.venv/bin/python -m pip install -q --upgrade pip
-.venv/bin/python -m pip install -q -e ".[test]"
-# compile the step loop once now, so that no first run waits for it (numba caches it in solver/__pycache__)
-.venv/bin/python -c 'from solver.jit_cache import main; main()'
+phase "setup: python packages" python_packages
+# compile the step loop once now, so that no first run waits for it (numba caches it in solver/__pycache__;
+# the loop of cases stepped together compiles on the first batch)
+phase "setup: step loop compiled (cached after the first time)" \
+  .venv/bin/python -c 'from solver.jit_cache import main; main()'
