@@ -307,7 +307,7 @@ def memory_vs_steps(steps_list: list[int], every: int) -> list[tuple[int, float,
     return rows
 
 
-#: a 20-step continuous and a 20-step jointed run in one process, in the order of argv[1]
+#: a 20-step continuous and a 20-step jointed run in one process, in the order of argv[1]: wall and CPU seconds
 JIT_SNIPPET = """
 import json, sys, time
 t0 = time.perf_counter()
@@ -321,10 +321,11 @@ cases["jointed"] = jt.replace(base=jt.base.replace(run=RunControl(duration=20 * 
 t1 = time.perf_counter()
 out = {"import_s": t1 - t0}
 for name in sys.argv[1].split(","):
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     res = Simulation(cases[name]).run()
     assert res.status == "finished", res.message
     out[name] = time.perf_counter() - t
+    out[name + "_cpu"] = time.process_time() - c  # the compile is single-threaded: CPU time is robust to load
 print(json.dumps(out))
 """
 
@@ -497,8 +498,8 @@ def main() -> int:
     jit = first_use(full=not q)
     c, w = jit["cold"], jit["warm"]
     print("\nJIT (fresh processes, 20-step runs incl. model setup; one step loop for both track kinds):")
-    print(f"  empty numba cache: continuous first {c['continuous']:.1f} s (compile), then jointed "
-          f"{c['jointed']:.2f} s in the same process (import solver {c['import_s']:.1f} s)")
+    print(f"  empty numba cache: continuous first {c['continuous']:.1f} s (compile; CPU {c['continuous_cpu']:.1f} s), "
+          f"then jointed {c['jointed']:.2f} s in the same process (import solver {c['import_s']:.1f} s)")
     print(f"  warm cache:        continuous {w['continuous']:.2f} s (cached kernel load + 20 steps), then jointed "
           f"{w['jointed']:.2f} s (import solver {w['import_s']:.1f} s)")
     if "cold_jointed_first" in jit:

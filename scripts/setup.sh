@@ -24,21 +24,18 @@ browser_packages() {
     return 0
   fi
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
-    apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium mesa-vulkan-drivers >/dev/null
+    apt-get update -qq &&
+      DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium mesa-vulkan-drivers >/dev/null
   else
     echo "setup: chromium or mesa-vulkan-drivers is missing (apt-get install -y chromium mesa-vulkan-drivers" \
          "as root); without chromium the browser tests skip" >&2
   fi
 }
 
-python_packages() {
-  .venv/bin/python -m pip install -q --upgrade pip
-  if [ "$TEST" = 1 ]; then
-    .venv/bin/python -m pip install -q -e ".[test]"
-  else
-    .venv/bin/python -m pip install -q -e .
-  fi
+python_packages() {  # (errexit does not reach into a function run by `phase`: each step is chained)
+  local what=.
+  [ "$TEST" = 1 ] && what=".[test]"
+  .venv/bin/python -m pip install -q --upgrade pip && .venv/bin/python -m pip install -q -e "$what"
 }
 
 if [ "$TEST" = 1 ]; then
