@@ -4,7 +4,7 @@ numba keys a cached function on its own file only: after an edit of ``step_algeb
 cached ``kernel.run_steps`` (which calls it) would still be loaded, silently running the old
 equations. At import, :func:`check` hashes every solver source with compiled functions and, when
 the hash differs from the one stored beside the cache, deletes the cached machine code so that it
-is compiled again. :func:`main` compiles everything once (``scripts/setup.sh``).
+is compiled again. :func:`main` compiles the step loop once (``scripts/setup.sh``).
 """
 
 from __future__ import annotations
@@ -41,14 +41,15 @@ def check() -> None:
 
 
 def warm_up() -> float:
-    """Compile the step loop for both track kinds (a few steps each) and the loop of cases stepped
-    together (``solver.batch``); returns the seconds taken."""
+    """Compile the step loop for both track kinds and a vehicle (a few steps each); returns the seconds
+    taken. The loop of cases stepped together (``solver.batch``, ``kernel.run_steps_batch``) is not
+    compiled here: it compiles (and is cached) on the first batch, so that a user who never runs a
+    sweep never waits for it."""
     import time
 
-    from .batch import run_batch
     from .joint import jointed_table2
     from .params import RunControl
-    from .presets import koro_table2
+    from .presets import koro_table2, koro_table2_car
     from .simulation import simulate
 
     t0 = time.perf_counter()
@@ -56,7 +57,7 @@ def warm_up() -> float:
     simulate(koro_table2().replace(run=short))
     jt = jointed_table2()
     simulate(jt.replace(base=jt.base.replace(run=short)))
-    run_batch([koro_table2(speed_kmh=v).replace(run=short) for v in (50.0, 60.0)])
+    simulate(koro_table2_car().replace(run=short))
     return time.perf_counter() - t0
 
 
