@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from .result import Result
+from .static_load import static_wheel_loads
 
 #: a loaded rail deflects by a few millimetres; 20 mm means a support or a modulus is far too soft
 MAX_DEFLECTION = 0.02
@@ -34,11 +35,11 @@ def approach_velocity(scenario: object) -> float:
     """The largest vertical speed [m/s] at which the wheel and the rail surface can meet, from the
     defects the scenario declares: a surface that rises at speed V × slope (the steepest slope of a
     flat, a step, a dip, a gap's edge, a corrugation, the roughness profile) plus a fall of the defect's depth under the
-    wheel's load, √(2 a h), a = (m g + P)/m (a lifted wheel: the fall alone). 0 without a defect."""
+    wheel's load, √(2 a h), a = W/m with W the static wheel load (a lifted wheel: the fall alone). 0 without a
+    defect."""
     sc = getattr(scenario, "base", scenario)
     w = sc.wheels
-    mass = float(np.max(w.mass_array()))
-    accel = float(np.max(w.mass_array() * sc.run.gravity + w.load_array())) / mass
+    accel = float(np.max(static_wheel_loads(sc) / w.mass_array()))
     v = abs(w.speed)
 
     def fall(h: float) -> float:
@@ -73,7 +74,7 @@ def peak_force_bound(scenario: object) -> float:
     impact (:func:`impact_force`) at the :func:`approach_velocity` of the defects declared. 0 when
     no wheel carries a static load (nothing to judge)."""
     sc = getattr(scenario, "base", scenario)
-    weight = float(np.max(sc.wheels.mass_array() * sc.run.gravity + sc.wheels.load_array()))
+    weight = float(np.max(static_wheel_loads(sc)))
     if weight <= 0:
         return 0.0
     hit = impact_force(sc.contact.law, sc.contact.stiffness, float(np.max(sc.wheels.mass_array())),
@@ -90,7 +91,7 @@ def plausibility_warnings(res: Result, scenario: object | None = None) -> list[s
         return []
     scenario = res.scenario if scenario is None else scenario
     sc = getattr(scenario, "base", scenario)
-    weight = float(np.max(sc.wheels.mass_array() * sc.run.gravity + sc.wheels.load_array()))
+    weight = float(np.max(static_wheel_loads(sc)))
     bound = peak_force_bound(scenario)
     under = np.abs(res.rail_u_under_wheel[: res.n_rows])  # NaN where no normal contact
     u = float(np.max(under[np.isfinite(under)], initial=0.0))
@@ -143,7 +144,7 @@ def _outside(name: str, value: float, bounds: tuple[float, float], unit: str, hi
 def static_compression(scenario: object) -> float:
     """The largest static contact compression of the scenario's wheels [m] (Hertz or linear law)."""
     sc = getattr(scenario, "base", scenario)
-    weight = float(np.max(sc.wheels.mass_array() * sc.run.gravity + sc.wheels.load_array()))
+    weight = float(np.max(static_wheel_loads(sc)))
     k = sc.contact.stiffness
     if weight <= 0 or k <= 0:
         return 0.0
