@@ -229,7 +229,7 @@ def test_demo_writes_the_teaching_set(tmp_path, capsys):
     impact = entity_paths(tmp_path / "demo-joint-impact.rrd")
     for v in (50, 100, 150):  # joint impact at several speeds and gaps
         for g in (3, 6, 14):
-            assert f"/runs/v{v}-g{g}/series/contact_force_per_rail" in impact
+            assert f"/runs/v{v}-g{g}/series/contact_by_rail" in impact
     assert "/track/joint/bolts" in entity_paths(tmp_path / "demo-joint-150kmh-14mm.rrd")
     assert "not yet" not in capsys.readouterr().out
 

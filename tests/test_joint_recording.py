@@ -70,9 +70,9 @@ def recorded(tmp_path_factory) -> tuple[JointScenario, Path, Result]:
     return sc, path, ref
 
 
-def test_contact_force_per_rail_at_every_step_equals_the_solver(recorded):
+def test_contact_by_rail_at_every_step_equals_the_solver(recorded):
     _, path, ref = recorded
-    steps, F = read_scalars(path, "/series/contact_force_per_rail")
+    steps, F = read_scalars(path, "/series/contact_by_rail")
     np.testing.assert_array_equal(steps, ref.step)
     assert F.shape == (ref.n_rows, 2)  # one wheel: [upper, lower]
     f = ref.rail_contact_force[:, 0, :]
@@ -80,7 +80,7 @@ def test_contact_force_per_rail_at_every_step_equals_the_solver(recorded):
     _, total = read_scalars(path, "/series/contact_force")
     np.testing.assert_allclose(total[:, 0], ref.rail_contact_force[:, 0].sum(axis=1) * 1e-3, rtol=1e-12, atol=1e-12)
     # the per-rail series names say which rail is which
-    _, names = read_component(path, "/series/contact_force_per_rail", "SeriesLines:names", index=None)
+    _, names = read_component(path, "/series/contact_by_rail", "SeriesLines:names", index=None)
     assert [n.split(":")[-1].strip() for n in names.to_pylist()[-1]] == [
         "contact force on the upper rail [kN]", "contact force on the lower rail [kN]"]
 

@@ -308,7 +308,7 @@ def test_jointed_run(panel):
     props = properties(r.path)
     assert props["panel"]["gap_mm"] == 3.0 and props["joint"]["gap_mm"] == pytest.approx(3.0)
     paths = entity_paths(r.path)  # the joint's own entities, as for `trackviz run`
-    assert "/track/joint/bar" in paths and "/series/contact_force_per_rail" in paths
+    assert "/track/joint/bar" in paths and "/series/contact_by_rail" in paths
 
 
 def test_chart_data_resamples_runs_onto_one_grid():

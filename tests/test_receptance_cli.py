@@ -7,6 +7,7 @@ here, and from the static limit (the receptance at 10 Hz is within 2 % of the st
 from __future__ import annotations
 
 import csv
+import re
 from pathlib import Path
 
 import numpy as np
@@ -80,6 +81,68 @@ def test_png_and_recording(outputs):
     ods = operating_shape(TrackModel(sc), float(a[10] + 0.29), f_pp)
     want = -ods.rail.real / np.abs(ods.rail).max() * 0.15  # peak drawn 0.15 m, u down -> z up
     np.testing.assert_allclose(z0, want, atol=2e-6)
+
+
+def _static(rrd: Path, entity: str, component: str) -> list:
+    _, v = read_component(rrd, entity, component, index=None)
+    return v.to_pylist()[-1]
+
+
+def _vertices(rrd: Path, entity: str) -> np.ndarray:
+    return np.concatenate([np.array(s) for s in _static(rrd, entity, "LineStrips2D:strips")])
+
+
+def test_recording_names_fe_and_exact_in_a_legend_and_draws_them_differently(outputs):
+    """FE solid in the run colours, exact dashed in black, each named once in a legend off the curves."""
+    rrd = outputs / "r.rrd"
+    paths = entity_paths(rrd)
+    entries = sorted(p for p in paths if re.fullmatch(r"/receptance/magnitude/legend/\d+", p))
+    names = [_static(rrd, f"{p}/name", "Points2D:labels")[0] for p in entries]
+    assert len(names) == 4 and len(set(names)) == 4
+    assert sum(n.startswith("FE tim7 e3") for n in names) == 2 and sum(n.startswith("exact") for n in names) == 2
+    assert sum("mid-span" in n for n in names) == 2 and sum("over a sleeper" in n for n in names) == 2
+    colour = {n: _static(rrd, p, "LineStrips2D:colors")[0] for n, p in zip(names, entries, strict=True)}
+    fe = [colour[n] for n in names if n.startswith("FE")]
+    exact = [colour[n] for n in names if n.startswith("exact")]
+    assert len(set(fe)) == 2 and len(set(exact)) == 1 and not set(fe) & set(exact)
+    for i in (0, 1):
+        fe_strips = _static(rrd, f"/receptance/magnitude/curves/tim7_e3/x{i}", "LineStrips2D:strips")
+        ex_strips = _static(rrd, f"/receptance/magnitude/curves/exact/x{i}", "LineStrips2D:strips")
+        assert len(fe_strips) == 1 and len(ex_strips) > 20  # solid; dashed
+        assert _static(rrd, f"/receptance/magnitude/curves/exact/x{i}", "LineStrips2D:colors")[0] == exact[0]
+        assert _static(rrd, f"/receptance/magnitude/curves/tim7_e3/x{i}", "LineStrips2D:colors")[0] in fe
+    # the legend (samples and the room their names take) holds no curve point
+    samples = np.concatenate([_vertices(rrd, p) for p in entries])
+    curves = np.concatenate([_vertices(rrd, p) for p in paths if p.startswith("/receptance/magnitude/curves/")])
+    x0, x1 = samples[:, 0].min() - 0.6, samples[:, 0].max() + 0.6
+    y0, y1 = samples[:, 1].min() - 0.02, samples[:, 1].max() + 0.1
+    inside = (curves[:, 0] > x0) & (curves[:, 0] < x1) & (curves[:, 1] > y0) & (curves[:, 1] < y1)
+    assert not np.any(inside)
+
+
+def test_characteristic_frequencies_are_marked_on_the_exact_curve(outputs):
+    """The pinned–pinned mark sits on the exact mid-span curve at the exact curve's own peak (not at the FE
+    model's frequency), the full-track one on the exact curve over the sleeper; the labels are on rows of
+    their own above every curve, so none overlaps another."""
+    rrd = outputs / "r.rrd"
+    sc = koro_table2()
+    xm = float(sc.track.sleeper_positions[10] + 0.29)
+    f = np.linspace(850.0, 1150.0, 3001)
+    f_peak = f[np.argmax(exact_receptance(sc.track, sc.rail, [xm], f).magnitude[:, 0])]
+    pos = np.array(_static(rrd, "/receptance/magnitude/marks/pinned-pinned", "Points2D:positions")[0])
+    assert 10 ** pos[0] == pytest.approx(f_peak, rel=1e-3)
+    label = _static(rrd, "/receptance/magnitude/marks/pinned-pinned/label", "Points2D:labels")[0]
+    assert f"{f_peak:.0f} Hz exact" in label
+    for slug, curve in (("pinned-pinned", "exact/x1"), ("full-track", "exact/x0")):
+        p = np.array(_static(rrd, f"/receptance/magnitude/marks/{slug}", "Points2D:positions")[0])
+        v = _vertices(rrd, f"/receptance/magnitude/curves/{curve}")
+        assert np.min(np.hypot(*(v - p).T)) < 1e-6, slug  # a vertex of the drawn curve
+    marks = sorted({p.split("/")[4] for p in entity_paths(rrd) if p.startswith("/receptance/magnitude/marks/")})
+    assert len(marks) >= 3
+    rows = [_static(rrd, f"/receptance/magnitude/marks/{m}/label", "Points2D:positions")[0][1] for m in marks]
+    curves = np.concatenate([_vertices(rrd, p) for p in entity_paths(rrd)
+                             if p.startswith("/receptance/magnitude/curves/")])
+    assert np.min(np.diff(sorted(rows))) > 0.1 and max(rows) < curves[:, 1].min()  # (the view's y points down)
 
 
 def test_compare_and_jointed(tmp_path, capsys):

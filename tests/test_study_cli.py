@@ -95,9 +95,9 @@ def test_study_recording_has_every_run_and_an_overlay_blueprint(study_run):
     paths = set(entity_paths(rrd))
     for k, (v, g) in enumerate((v, g) for v in SPEEDS for g in GAPS):
         lab = f"v{v:g}-g{g:g}"
-        assert {f"/runs/{lab}/series/contact_force_per_rail", f"/runs/{lab}/track/joint/bar",
+        assert {f"/runs/{lab}/series/contact_by_rail", f"/runs/{lab}/track/joint/bar",
                 f"/runs/{lab}/track/joint/bolts", f"/runs/{lab}/events"} <= paths
-        steps, F = read_scalars(rrd, f"/runs/{lab}/series/contact_force_per_rail")
+        steps, F = read_scalars(rrd, f"/runs/{lab}/series/contact_by_rail")
         res = expected.results[k]
         np.testing.assert_array_equal(steps, res.step)
         f = res.rail_contact_force[:, 0]

@@ -24,7 +24,7 @@ from solver.joint import jointed_table2
 from trackviz import palette as C
 from trackviz.compare import plan, record_compare
 from trackviz.entities import ARROW_M_PER_KN
-from trackviz.readback import entity_paths, read_component, read_scalars
+from trackviz.readback import blueprint_view_contents, entity_paths, path_order_key, read_component, read_scalars
 from trackviz.recorder import DEFAULT_EXAGGERATION
 from trackviz.runner import record_run
 
@@ -68,12 +68,24 @@ def static_names(path, entity: str) -> list[str]:
 def test_every_series_keeps_min_and_max(jointed):
     _, path, _ = jointed
     lines = [e for e in series_entities(path) if static_names(path, e) and e != "/series/peak"]
-    assert {"/series/contact_force", "/series/contact_force_per_rail", "/series/pad_force"} <= set(lines)
+    assert {"/series/contact_force", "/series/contact_by_rail", "/series/pad_force"} <= set(lines)
     for e in lines:
         if e == "/series/static_load":
             continue  # two points a line
         _, pol = read_component(path, e, "SeriesLines:aggregation_policy", index=None)
         assert len(pol) and set(pol.to_pylist()[-1]) == {rr.components.AggregationPolicy.MinMax.value}, e
+
+
+def test_the_total_force_is_drawn_over_the_per_rail_forces(jointed):
+    """At full zoom-out the per-rail lines must not hide the total: the total's path is the last line series of
+    the force plot in the order the viewer draws them (rerun 0.41: entity-path order)."""
+    _, path, _ = jointed
+    force = next(q for name, q in blueprint_view_contents(path).items() if name.startswith("Contact force"))
+    assert "/series/contact_force" in force and "/series/contact_by_rail" in force
+    refs = {"/series/peak", "/series/static_load"}  # the peak marker and the thin reference lines may go over it
+    lines = [e for e in force if e in series_entities(path) and static_names(path, e) and e not in refs]
+    assert "/series/contact_by_rail" in lines
+    assert max(lines, key=path_order_key) == "/series/contact_force"
 
 
 def test_every_series_name_has_a_unit(jointed):
@@ -89,7 +101,7 @@ def test_nothing_is_zero_where_it_does_not_exist(jointed):
     over_gap = np.abs(x) < sc.joint.gap / 2 - 3e-3  # the wheel's centre over the gap, > 3 mm from both ends
     assert over_gap.sum() >= 3
     assert np.all(np.isnan(ru[over_gap, 0])) and not np.any(ru[:, 0] == 0.0)
-    _, per_rail = read_scalars(path, "/series/contact_force_per_rail")  # [upper, lower]
+    _, per_rail = read_scalars(path, "/series/contact_by_rail")  # [upper, lower]
     assert np.all(np.isnan(per_rail[x > sc.joint.gap, 0]))  # the upper rail, once the wheel is on the lower one
     assert np.all(np.isnan(per_rail[x < -sc.joint.gap, 1]))  # the lower rail before the wheel reaches it
     assert not np.any(per_rail == 0.0)
@@ -129,11 +141,14 @@ def test_one_colour_per_quantity():
 
     # runs share plots with the forces, the rail, the wheel and the reference lines: keep them apart
     assert min(distance(r, q) for r in C.RUNS for q in quantities[:6]) > 60
+    # nor may a run look like the sleepers (their markers on the plots against x), the exact receptance or the
+    # receptance's frequency marks, which share views with the runs
+    assert min(distance(r, q) for r in C.RUNS for q in (C.SLEEPER, C.MARKER_SLEEPER, C.EXACT, C.FREQUENCY_MARK)) > 60
 
 
 def test_joint_series_use_the_quantity_colours(jointed):
     _, path, _ = jointed
-    _, col = read_component(path, "/series/contact_force_per_rail", "SeriesLines:colors", index=None)
+    _, col = read_component(path, "/series/contact_by_rail", "SeriesLines:colors", index=None)
     _, tot = read_component(path, "/series/contact_force", "SeriesLines:colors", index=None)
 
     def rgb(packed):

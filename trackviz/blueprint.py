@@ -123,7 +123,7 @@ def _series(name: str, contents: Sequence[str] | str, legend: bool = True,
 def run_blueprint(scenario: object, exaggeration: float, paths: Paths | None = None,
                   jointed: bool = False, extra_force: Sequence[str] = (), force_note: str = "") -> rrb.Blueprint:
     """``scenario``: a continuous or a jointed scenario (a jointed one opens on its joint); ``jointed``: the
-    force plot also shows the contact force on each rail (``contact_force_per_rail``; set by itself for a
+    force plot also shows the contact force on each rail (``contact_by_rail``; set by itself for a
     jointed scenario); ``extra_force``: more entity paths in the force plot (the panel's kept runs),
     ``force_note`` its title suffix."""
     P = paths or Paths()
@@ -134,7 +134,7 @@ def run_blueprint(scenario: object, exaggeration: float, paths: Paths | None = N
     if jointed:
         force = _series("Contact force: total and per rail [kN] (red total, orange upper rail, purple lower rail; "
                         "◆ peak; grey: static load and 0)" + force_note,
-                        [P.series("contact_force"), P.series("contact_force_per_rail"), *refs, *extra_force],
+                        [P.series("contact_force"), P.series("contact_by_rail"), *refs, *extra_force],
                         legend=legend)
     else:
         force = _series("Contact force [kN] (red; ◆ peak; grey: static load and 0)" + force_note,

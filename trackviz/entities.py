@@ -42,7 +42,8 @@ as a label in the scene)::
     /runs/<label>/diff/contact_force    (compare only) Scalars [kN]: this run minus the finest run
 
 The jointed track (:mod:`trackviz.joint`) adds ``P/track/joint/bar``, ``P/track/joint/bolts`` and
-``P/series/contact_force_per_rail`` (per wheel: upper, lower rail) without changing the paths above;
+``P/series/contact_by_rail`` (per wheel: upper, lower rail; it sorts before ``contact_force`` because
+rerun 0.41 draws a plot's series in entity-path order, so the total is drawn on top) without changing the paths above;
 its two rails are two strips of ``P/track/rail`` (and of the profile).
 
 Timelines: ``step`` (sequence), ``sim_time`` (duration), ``wheel_x_mm`` (sequence: x of wheel 0 in

@@ -10,9 +10,10 @@ Under the run's prefix ``P`` (see :mod:`trackviz.entities`) a jointed run adds::
                                         to the bar (x_b, BAR_Y, BAR_Z − e·u_bar)
     P/track/joint/label                 Points3D, static: "joint: gap g mm, <location>" over the joint centre
     P/track/joint/gap                   LineStrips3D: the two rail ends as short vertical bars (in front of the rail)
-    P/series/contact_force_per_rail     Scalars [kN]: per wheel, [upper, lower] (wheel-major), from
+    P/series/contact_by_rail            Scalars [kN]: per wheel, [upper, lower] (wheel-major), from
                                         ``Result.rail_contact_force``; NaN (absent) while the wheel does not
-                                        touch that rail
+                                        touch that rail. Named to sort before ``contact_force``: rerun 0.41
+                                        draws a plot's series in entity-path order, so the total is on top
     P/profile/rail_u                    two strips per row (the gap is not bridged)
     P/events                            also: wheel crosses the joint gap (its centre passes x_J), two-point
                                         contact begins / ends, first load on the lower rail
@@ -250,7 +251,7 @@ class JointRunLogger(RunLogger):
                 else:  # the run's (or wheel's) colour, lighter for the upper rail
                     c = self.colour or E.palette(i)
                     colours.append(_lighter(c) if r == UPPER else tuple(c))
-        rec.log(P.series("contact_force_per_rail"), rr.SeriesLines(names=names, colors=colours, widths=1.5,
+        rec.log(P.series("contact_by_rail"), rr.SeriesLines(names=names, colors=colours, widths=1.5,
                                                                    aggregation_policy=E.AGGREGATION), static=True)
 
     def on_chunk(self, chunk: Result) -> None:
@@ -261,7 +262,7 @@ class JointRunLogger(RunLogger):
         idx = self._indexes(chunk)
         f = chunk.rail_contact_force
         f = np.where(f > 0, f, np.nan)  # a rail the wheel does not touch carries no contact force: absent, not 0
-        self._send_scalars(self.paths.series("contact_force_per_rail"), idx, f.reshape(len(f), -1) * 1e-3)
+        self._send_scalars(self.paths.series("contact_by_rail"), idx, f.reshape(len(f), -1) * 1e-3)
         mask = (chunk.step // self.scenario.run.output_every) % self.geometry_every == 0
         super().on_chunk(chunk)
         if np.any(mask):

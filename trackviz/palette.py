@@ -38,13 +38,15 @@ REFERENCE: RGB = (120, 120, 120)  #: reference lines: the static wheel load
 DIFFERENCE: RGB = (215, 40, 40)  #: a run's contact force minus the reference (a contact force)
 MARKER_SLEEPER: RGB = (150, 105, 65)  #: sleeper positions marked on plots against x
 MARKER_ELEMENT: RGB = (120, 120, 120)  #: element boundaries marked on plots against x
+EXACT: RGB = (20, 20, 20)  #: the exact (continuous-beam) receptance: black, dashed, beside the FE curves' run colours
+FREQUENCY_MARK: RGB = (95, 95, 95)  #: characteristic frequencies marked on a receptance (point, leader, label)
 
 # --- runs in a comparison ------------------------------------------------------------------------------
 RUNS: tuple[RGB, ...] = (
     (0, 150, 140),  # teal
     (215, 70, 160),  # magenta
     (120, 150, 0),  # olive
-    (140, 85, 35),  # brown
+    (160, 110, 230),  # violet (not brown: brown is the sleepers)
     (25, 45, 120),  # navy
     (190, 190, 0),  # mustard
     (0, 100, 45),  # dark green
@@ -57,7 +59,7 @@ SCALE_ZERO: RGB = (150, 150, 150)
 SCALE_POSITIVE: RGB = (255, 40, 30)
 
 
-RUN_NAMES = ("teal", "magenta", "olive", "brown", "navy", "mustard", "dark green", "sky")
+RUN_NAMES = ("teal", "magenta", "olive", "violet", "navy", "mustard", "dark green", "sky")
 
 
 def run_colour_name(i: int) -> str:

@@ -99,6 +99,31 @@ def blueprint_view_names(path: str | Path) -> list[str]:
     return sorted(names)
 
 
+def blueprint_view_contents(path: str | Path) -> dict[str, list[str]]:
+    """Each view's display name and its contents' query expressions (``/series/contact_force``, ``/runs/**``)."""
+    r = RrdReader(str(path))
+    names: dict[str, str] = {}
+    queries: dict[str, list[str]] = {}
+    for bp in r.blueprints():
+        for c in r.stream(store=bp).to_chunks():
+            rb = c.to_record_batch()
+            if "ViewBlueprint:display_name" in rb.schema.names:
+                v = [x for x in rb.column("ViewBlueprint:display_name").to_pylist() if x]
+                if v:
+                    names[c.entity_path] = v[-1][0]
+            if "ViewContents:query" in rb.schema.names:
+                v = [x for x in rb.column("ViewContents:query").to_pylist() if x]
+                if v:
+                    queries[c.entity_path.removesuffix("/ViewContents")] = list(v[-1])
+    return {name: queries.get(view, []) for view, name in names.items()}
+
+
+def path_order_key(entity: str) -> tuple[str, ...]:
+    """The order rerun 0.41 draws a time-series view's series in: the entity tree's, part by part (a later
+    path is drawn over an earlier one, whatever the view's contents order; checked in the web viewer)."""
+    return tuple(entity.strip("/").split("/"))
+
+
 def recording_info(path: str | Path) -> dict[str, object]:
     r = RrdReader(str(path))
     recs = r.recordings()

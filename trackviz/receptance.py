@@ -21,7 +21,7 @@ from __future__ import annotations
 import argparse
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -42,6 +42,7 @@ from solver.frequency import (
 from solver.model import TrackModel
 
 from . import entities as E
+from . import palette as C
 from . import scenarios as S
 from .argtypes import csv_list, nonneg_float, positive_float, positive_int
 from .atomic import write_atomic
@@ -87,6 +88,27 @@ class Outputs:
     shapes: list[Shape]
     decay: DecayRate | None = None
     note: str = ""  #: why the characteristic frequencies are missing, if they are
+    marks: list[Mark] = field(default_factory=list)  #: the characteristic frequencies as drawn on a curve
+
+
+@dataclass(frozen=True)
+class Mark:
+    """A characteristic frequency as marked on a curve: on the exact one (its own extremum, near the FE
+    model's) if there is one, else on the first FE curve at the FE model's frequency."""
+
+    slug: str  #: entity path part
+    name: str  #: "full-track resonance", ...
+    fe_frequency: float  #: the FE model's [Hz] (:func:`solver.frequency.characteristic_frequencies`)
+    frequency: float  #: where the mark sits [Hz]
+    magnitude: float  #: |u/F| of the curve there [m/N]
+    curve: str  #: the curve's label ("exact", "tim7_e3")
+    position: int  #: the curve's position index
+
+    @property
+    def text(self) -> str:
+        if self.curve == "exact":
+            return f"{self.name}: {self.frequency:.0f} Hz exact ({self.fe_frequency:.0f} Hz FE)"
+        return f"{self.name}: {self.fe_frequency:.1f} Hz"
 
 
 # --- files -----------------------------------------------------------------------------------------------
@@ -180,8 +202,7 @@ def compute(scenario: object, req: Request) -> Outputs:
         from solver.exact import exact_receptance
 
         xs = req.x[:1] if compare else req.x
-        curves.append(Curve("exact", exact_receptance(base.track, base.rail, xs, req.frequency),
-                            (0, 0, 0) if compare else None, "--"))
+        curves.append(Curve("exact", exact_receptance(base.track, base.rail, xs, req.frequency), C.EXACT, "--"))
     tf, note = None, ""
     try:
         tf = characteristic_frequencies(model)
@@ -194,10 +215,10 @@ def compute(scenario: object, req: Request) -> Outputs:
         shapes = shape_list(model, tf) if tf is not None else []
     f_lo, f_hi = float(req.frequency.min()), float(req.frequency.max())
     dr = decay_rate(model, f_low=max(50.0, f_lo), f_high=min(5000.0, f_hi)) if req.decay else None
-    return Outputs(scenario, curves, tf, shapes, dr, note)
+    return Outputs(scenario, curves, tf, shapes, dr, note, curve_marks(base, curves, tf))
 
 
-def marks(tf: TrackFrequencies | None) -> list[tuple[str, float]]:
+def marks(tf: TrackFrequencies | None) -> list[tuple[str, float]]:  # the FE model's
     """(label, frequency) of the characteristic frequencies that exist."""
     if tf is None:
         return []
@@ -209,9 +230,83 @@ def marks(tf: TrackFrequencies | None) -> list[tuple[str, float]]:
     return out
 
 
+#: each mark: its name, slug, whether it is a maximum, and whether it is taken at mid-span (else over the sleeper)
+_MARK_KINDS = {"full-track resonance": ("full-track", True, False), "antiresonance": ("antiresonance", False, False),
+               "pinned–pinned (mid-span)": ("pinned-pinned", True, True),
+               "p–p antiresonance (sleeper)": ("pp-antiresonance", False, False)}
+MARK_SEARCH = 1.25  #: the exact curve's extremum is looked for within this factor of the FE model's frequency
+
+
+def _exact_extremum(base: Scenario, x: float, f0: float, maximum: bool) -> tuple[float, float] | None:
+    """The exact receptance's extremum near ``f0`` at ``x``: ``(f, |u/F|)``, or None if it lies on the window's
+    edge (no extremum of that kind nearby)."""
+    from solver.exact import exact_receptance
+
+    f = np.geomspace(f0 / MARK_SEARCH, f0 * MARK_SEARCH, 161)
+    for _ in range(2):  # a coarse look, then a fine one around the best
+        v = exact_receptance(base.track, base.rail, [x], f).magnitude[:, 0]
+        j = int(np.argmax(v) if maximum else np.argmin(v))
+        if j in (0, len(f) - 1):
+            return None
+        f = np.geomspace(f[j - 1], f[j + 1], 41)
+    return float(f[j]), float(v[j])
+
+
+def curve_marks(base: Scenario, curves: Sequence[Curve], tf: TrackFrequencies | None) -> list[Mark]:
+    """The characteristic frequencies placed on the exact curve at their positions, if it was computed there,
+    else on the first curve (the FE model's frequency, interpolated on it)."""
+    out = []
+    for name, f_fe in marks(tf):
+        slug, maximum, midspan = _MARK_KINDS[name]
+        x = tf.x_midspan if midspan else tf.x_sleeper
+        exact = next((c for c in curves if c.label == "exact"), None)
+        i = int(np.argmin(np.abs(exact.data.x - x))) if exact is not None else -1
+        if exact is not None and abs(exact.data.x[i] - x) < 1e-6:
+            found = _exact_extremum(base, float(exact.data.x[i]), f_fe, maximum)
+            if found is not None:
+                out.append(Mark(slug, name, f_fe, found[0], found[1], "exact", i))
+                continue
+        c = curves[0]
+        i = int(np.argmin(np.abs(c.data.x - x)))
+        v = 10 ** np.interp(np.log10(f_fe), np.log10(c.data.frequency), np.log10(c.data.magnitude[:, i]))
+        out.append(Mark(slug, name, f_fe, f_fe, float(v), c.label, i))
+    return out
+
+
 # --- the figure -------------------------------------------------------------------------------------------
+def curve_rgb(c: Curve, i: int) -> tuple[int, int, int]:
+    """A curve's colour at its i-th position: the comparison's colour, the exact solution's black, else the
+    i-th run colour (FE curves at several positions)."""
+    return tuple(c.colour) if c.colour is not None else E.palette(i)  # type: ignore[return-value]
+
+
 def _curve_colour(c: Curve, i: int) -> np.ndarray:
-    return np.array(c.colour if c.colour is not None else E.palette(i)) / 255
+    return np.array(curve_rgb(c, i)) / 255
+
+
+#: the exact solution's dash pattern per position (all black): dashed, dotted, dash-dot
+EXACT_DASHES = ((0.022, 0.012), (0.006, 0.008), (0.022, 0.008))
+_EXACT_MPL = ("--", ":", "-.")
+
+
+def _linestyle(c: Curve, i: int) -> object:
+    """matplotlib's line style of a curve: the exact solution's per position (as :data:`EXACT_DASHES`)."""
+    return _EXACT_MPL[i % len(_EXACT_MPL)] if c.label == "exact" and c.colour == C.EXACT else c.linestyle
+
+
+def _where(x: float, tf: TrackFrequencies | None) -> str:
+    """"over a sleeper, 6.090 m" / "mid-span, 6.380 m" at the default positions, else ``x = … m``."""
+    if tf is not None and abs(x - tf.x_sleeper) < 1e-6:
+        return f"over a sleeper, {x:.3f} m"
+    if tf is not None and abs(x - tf.x_midspan) < 1e-6:
+        return f"mid-span, {x:.3f} m"
+    return f"x = {x:.3f} m"
+
+
+def curve_name(c: Curve, i: int, tf: TrackFrequencies | None) -> str:
+    """The legend's name of curve ``c`` at its i-th position: "FE tim7 e3, mid-span, 9.890 m", "exact, …"."""
+    who = "exact" if c.label == "exact" else "FE " + c.label.replace("_e", " e")
+    return f"{who}, {_where(float(c.data.x[i]), tf)}"
 
 
 def receptance_figure(out: Outputs, path: Path, title: str) -> Path:
@@ -223,17 +318,17 @@ def receptance_figure(out: Outputs, path: Path, title: str) -> Path:
 
     fig, (am, ap) = plt.subplots(2, 1, figsize=(8.5, 7.5), sharex=True, height_ratios=[2, 1], layout="constrained")
     for c in out.curves:
-        for i, x in enumerate(c.data.x):
-            colour = _curve_colour(c, i) * (0.6 if c.label == "exact" and c.colour is None else 1.0)
-            kw = dict(color=colour, ls=c.linestyle, lw=1.3 if c.label != "exact" else 1.0)
-            name = c.label if len(c.data.x) == 1 else f"{c.label}, x = {x:.3f} m"
-            am.loglog(c.data.frequency, c.data.magnitude[:, i], label=name, **kw)
+        for i in range(len(c.data.x)):
+            kw = dict(color=_curve_colour(c, i), ls=_linestyle(c, i), lw=1.3 if c.label != "exact" else 1.0)
+            am.loglog(c.data.frequency, c.data.magnitude[:, i], label=curve_name(c, i, out.frequencies), **kw)
             ap.semilogx(c.data.frequency, c.data.phase_deg[:, i], **kw)
-    for k, (name, f) in enumerate(marks(out.frequencies)):
+    grey = C.mpl(C.FREQUENCY_MARK)
+    for k, m in enumerate(sorted(out.marks, key=lambda m: m.frequency)):
         for ax in (am, ap):
-            ax.axvline(f, color="0.45", lw=0.7, ls=":")
-        am.annotate(f"{name}\n{f:.1f} Hz", (f, 1.0), xycoords=("data", "axes fraction"), fontsize=7,
-                    ha="left", va="top", xytext=(2, -2 - 22 * (k % 2)), textcoords="offset points")
+            ax.axvline(m.frequency, color=grey, lw=0.7, ls=":")
+        am.plot([m.frequency], [m.magnitude], "o", color=grey, ms=4)
+        am.annotate(m.text.replace(": ", "\n", 1), (m.frequency, 1.0), xycoords=("data", "axes fraction"),
+                    fontsize=7, color=grey, ha="left", va="top", xytext=(2, -2 - 22 * k), textcoords="offset points")
     am.set_ylabel("receptance |u/F| [m/N]")
     am.set_title(title, fontsize=10)
     am.grid(True, which="both", alpha=0.25)
@@ -249,13 +344,142 @@ def receptance_figure(out: Outputs, path: Path, title: str) -> Path:
 
 # --- the recording ----------------------------------------------------------------------------------------
 def _plot_xy(f: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """2D-view coordinates of a log–log curve: x = log10 f [Hz], y = −log10 |u/F| [m/N] (the view's y
+    """2D-view coordinates of a log–log curve: x = log10 f [Hz], y = −YS·log10 |u/F| [m/N] (the view's y
     points down, so a larger receptance is drawn higher)."""
-    return np.c_[np.log10(f), -np.log10(v)]
+    return np.c_[np.log10(f), -YS * np.log10(v)]
 
 
 def _decades(lo: float, hi: float) -> np.ndarray:
     return 10.0 ** np.arange(np.floor(np.log10(lo)), np.ceil(np.log10(hi)) + 1)
+
+
+#: a 2D view keeps x and y to one scale: a decade of |u/F| is drawn YS as high as a decade of frequency, and
+#: 180° of phase PHASE_UNIT high, so that each plot fills its view
+YS = 0.4
+PHASE_UNIT = 0.6
+ROW = 0.16  #: vertical spacing of the marks' label rows and the legend's entries [plot units]
+LEGEND_HALF_WIDTH = 0.6  #: the room a legend entry's name takes each side of its sample line [decades of f]
+PHASE_LIMIT = 1.05 * PHASE_UNIT  #: the phase grid's half height (±180° and a little)
+
+
+def _phase_y(deg: np.ndarray | float) -> np.ndarray | float:
+    """The phase plot's y of a phase [deg] (the view's y points down: +180° at the top)."""
+    return -np.asarray(deg) / 180.0 * PHASE_UNIT
+
+
+def dashed(points: np.ndarray, on: float, off: float, scale: Sequence[float],
+           keep: Sequence[int] = ()) -> list[np.ndarray]:
+    """The polyline ``points (n, 2)`` cut into dashes ``on`` long with gaps ``off`` long, lengths measured after
+    dividing x and y by ``scale`` (the view's extent, so the dashes look alike along the whole curve); a dash
+    is centred on each point of ``keep`` (indices) too, so that those points are drawn."""
+    q = points / np.asarray(scale, dtype=float)
+    s = np.r_[0.0, np.cumsum(np.hypot(*np.diff(q, axis=0).T))]
+    spans = [(a, min(a + on, s[-1])) for a in np.arange(0.0, s[-1], on + off)]
+    spans += [(max(s[k] - on / 2, 0.0), min(s[k] + on / 2, s[-1])) for k in keep]
+    out = []
+    for a, b in spans:
+        inner = points[(s >= a) & (s <= b)]
+        ends = [np.array([np.interp(v, s, points[:, 0]), np.interp(v, s, points[:, 1])]) for v in (a, b)]
+        out.append(np.vstack([ends[0], inner, ends[1]]))
+    return out
+
+
+def _strips(c: Curve, i: int, xy: np.ndarray, scale: Sequence[float], keep: Sequence[int] = ()) -> list[np.ndarray]:
+    """A curve as drawn: solid (FE), or dashed in the position's pattern (the exact solution), with a dash
+    around each point of ``keep``."""
+    if c.label == "exact" and c.colour == C.EXACT:
+        on, off = EXACT_DASHES[i % len(EXACT_DASHES)]
+        return dashed(xy, on, off, scale, keep)
+    return [xy]
+
+
+def _with_marks(c: Curve, i: int, out: Outputs) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The curve's frequencies and magnitudes with the marks on it inserted (a peak keeps its height), and the
+    marks' indices."""
+    f, v = c.data.frequency, c.data.magnitude[:, i]
+    extra = [(m.frequency, m.magnitude) for m in out.marks if m.curve == c.label and m.position == i]
+    if not extra:
+        return f, v, np.array([], dtype=int)
+    fe, ve = np.array(extra).T
+    order = np.argsort(np.r_[f, fe], kind="stable")
+    return np.r_[f, fe][order], np.r_[v, ve][order], np.nonzero(order >= len(f))[0]
+
+
+def _log_grid(rec: rr.RecordingStream, fx: np.ndarray, hy: Sequence[float], mag_range: Sequence[float]) -> None:
+    """Decade lines of frequency and receptance; their labels along the bottom and the left edge, off the curves."""
+    import rerun as rr
+
+    for dec in _decades(10 ** fx[0], 10 ** fx[1]):
+        lx = float(np.log10(dec))
+        if fx[0] - 1e-9 <= lx <= fx[1] + 1e-9:
+            lab = f"{dec / 1e3:g} kHz" if dec >= 1e3 else f"{dec:g} Hz"
+            for plot, (y0, y1) in (("magnitude", (hy[0], hy[1])), ("phase", (-PHASE_LIMIT, PHASE_LIMIT))):
+                rec.log(f"/receptance/{plot}/grid/f{dec:g}", rr.LineStrips2D([[[lx, y0], [lx, y1]]], colors=[E.GREY],
+                        radii=0.003), static=True)
+                rec.log(f"/receptance/{plot}/grid/f{dec:g}/label", rr.Points2D(
+                    [[lx, y1 + 0.06]], radii=0.001, colors=[E.GREY], labels=[lab], show_labels=True), static=True)
+    for dec in _decades(*mag_range):
+        ly = -YS * float(np.log10(dec))
+        if hy[0] - 1e-9 <= ly <= hy[1] + 1e-9:
+            rec.log(f"/receptance/magnitude/grid/h{-ly:g}", rr.LineStrips2D([[[fx[0], ly], [fx[1], ly]]],
+                    colors=[E.GREY], radii=0.003), static=True)
+            rec.log(f"/receptance/magnitude/grid/h{-ly:g}/label", rr.Points2D(
+                [[fx[0] - 0.22, ly - 0.07]], radii=0.001, colors=[E.GREY], labels=[f"{dec:.0e} m/N"],
+                show_labels=True), static=True)
+    for deg in (-180, -90, 0, 90, 180):
+        rec.log(f"/receptance/phase/grid/p{deg}", rr.LineStrips2D([[[fx[0], _phase_y(deg)], [fx[1], _phase_y(deg)]]],
+                colors=[E.GREY], radii=0.003), static=True)
+        rec.log(f"/receptance/phase/grid/p{deg}/label", rr.Points2D(
+            [[fx[0] - 0.12, _phase_y(deg) - 0.05]], radii=0.001, colors=[E.GREY], labels=[f"{deg}°"], show_labels=True),
+            static=True)
+
+
+def legend_box(out: Outputs, fx: Sequence[float], hy: Sequence[float]) -> tuple[float, float, float, float]:
+    """Where the legend goes, ``(x0, x1, y0, y1)`` in plot coordinates: right of the curves, from their top (a 2D
+    view keeps x and y to one scale, so the plot leaves room beside it in a wide view)."""
+    n = sum(len(c.data.x) for c in out.curves)
+    x0 = fx[1] + 0.12
+    return x0, x0 + 2 * LEGEND_HALF_WIDTH, hy[0], hy[0] + ROW * n + 0.05
+
+
+def _log_legend(rec: rr.RecordingStream, out: Outputs, box: Sequence[float], scale: Sequence[float]) -> None:
+    """One entry per curve and position: a sample of its line (colour and dashes) with its name under it."""
+    import rerun as rr
+
+    x0, x1, y0, _ = box
+    xc = 0.5 * (x0 + x1)
+    k = 0
+    for c in out.curves:
+        for i in range(len(c.data.x)):
+            y = y0 + ROW * k + 0.03
+            sample = np.array([[xc - 0.22, y], [xc + 0.22, y]])
+            col = curve_rgb(c, i)
+            strips = _strips(c, i, np.linspace(sample[0], sample[1], 12), scale)
+            rec.log(f"/receptance/magnitude/legend/{k}", rr.LineStrips2D(strips, colors=[col], radii=0.006),
+                    static=True)
+            rec.log(f"/receptance/magnitude/legend/{k}/name", rr.Points2D(
+                [[xc, y + 0.015]], radii=0.001, colors=[col], labels=[curve_name(c, i, out.frequencies)],
+                show_labels=True), static=True)
+            k += 1
+
+
+def _log_marks(rec: rr.RecordingStream, out: Outputs, top: float) -> float:
+    """Each characteristic frequency: a point on its curve (the exact one if there is one), a leader up to its
+    label, the labels one row each above the curves (in frequency order), so no two overlap; returns the
+    highest row's y."""
+    import rerun as rr
+
+    y = top
+    for k, m in enumerate(sorted(out.marks, key=lambda m: m.frequency)):
+        pos = _plot_xy(np.array([m.frequency]), np.array([m.magnitude]))[0]
+        y = top - ROW * (len(out.marks) - k)
+        slug = f"/receptance/magnitude/marks/{m.slug}"
+        rec.log(slug, rr.Points2D([pos], radii=0.02, colors=[C.FREQUENCY_MARK]), static=True)
+        rec.log(f"{slug}/leader", rr.LineStrips2D([[pos, [pos[0], y]]], colors=[C.FREQUENCY_MARK], radii=0.002),
+                static=True)
+        rec.log(f"{slug}/label", rr.Points2D([[pos[0], y]], radii=0.001, colors=[C.FREQUENCY_MARK],
+                                             labels=[m.text], show_labels=True), static=True)
+    return min(y, top) if out.marks else top
 
 
 def _log_plots(rec: rr.RecordingStream, out: Outputs) -> tuple[list[float], list[float]]:
@@ -263,44 +487,28 @@ def _log_plots(rec: rr.RecordingStream, out: Outputs) -> tuple[list[float], list
     import rerun as rr
 
     f = out.curves[0].data.frequency
-    mags = np.concatenate([c.data.magnitude.ravel() for c in out.curves])
+    mags = np.concatenate([c.data.magnitude.ravel() for c in out.curves] + [np.array([m.magnitude for m in out.marks])])
     mags = mags[mags > 0]
-    fx, hy = np.log10([f.min(), f.max()]), -np.log10([mags.max(), mags.min()])
-    for dec in _decades(f.min(), f.max()):
-        lx = float(np.log10(dec))
-        if fx[0] - 1e-9 <= lx <= fx[1] + 1e-9:
-            lab = f"{dec / 1e3:g} kHz" if dec >= 1e3 else f"{dec:g} Hz"
-            rec.log(f"/receptance/magnitude/grid/f{dec:g}", rr.LineStrips2D([[[lx, hy[0] - 0.1], [lx, hy[1] + 0.1]]],
-                    colors=[E.GREY], radii=0.003, labels=[lab], show_labels=True), static=True)
-            rec.log(f"/receptance/phase/grid/f{dec:g}", rr.LineStrips2D([[[lx, -2.1], [lx, 2.1]]], colors=[E.GREY],
-                    radii=0.003, labels=[lab], show_labels=True), static=True)
-    for dec in _decades(mags.min(), mags.max()):
-        ly = -float(np.log10(dec))
-        if hy[0] - 1.0 <= ly <= hy[1] + 1.0:
-            rec.log(f"/receptance/magnitude/grid/h{-ly:g}", rr.LineStrips2D(
-                [[[fx[0], ly], [fx[1], ly]]], colors=[E.GREY], radii=0.003, labels=[f"{dec:.0e} m/N"],
-                show_labels=True), static=True)
-    for deg in (-180, -90, 0, 90, 180):
-        rec.log(f"/receptance/phase/grid/p{deg}", rr.LineStrips2D([[[fx[0], -deg / 90], [fx[1], -deg / 90]]],
-                colors=[E.GREY], radii=0.003, labels=[f"{deg}°"], show_labels=True), static=True)
+    fx, hy = np.log10([f.min(), f.max()]), [-YS * np.log10(mags.max()) - 0.05, -YS * np.log10(mags.min()) + 0.05]
+    box = legend_box(out, fx, hy)
+    label_top = hy[0] - ROW * len(out.marks) - 0.08
+    bounds = ([float(fx[0]) - 0.4, float(box[1]) + 0.05], [float(label_top) - 0.1, float(max(hy[1], box[3])) + 0.2])
+    scale = (bounds[0][1] - bounds[0][0], bounds[1][1] - bounds[1][0])
+    _log_grid(rec, fx, hy, (mags.min(), mags.max()))
     for c in out.curves:
-        for i, x in enumerate(c.data.x):
-            col = c.colour or E.palette(i)
-            name = c.label if len(c.data.x) == 1 else f"{c.label} x={x:.3f} m"
+        for i in range(len(c.data.x)):
+            col = curve_rgb(c, i)
             key = f"{c.label}/x{i}"
+            fm, vm, at = _with_marks(c, i, out)
             rec.log(f"/receptance/magnitude/curves/{key}", rr.LineStrips2D(
-                [_plot_xy(c.data.frequency, c.data.magnitude[:, i])], colors=[col], radii=0.006, labels=[name],
-                show_labels=False), static=True)
+                _strips(c, i, _plot_xy(fm, vm), scale, at), colors=[col], radii=0.006), static=True)
             rec.log(f"/receptance/phase/curves/{key}", rr.LineStrips2D(
-                [np.c_[np.log10(c.data.frequency), -c.data.phase_deg[:, i] / 90]], colors=[col], radii=0.006,
-                labels=[name], show_labels=False), static=True)
-    first = out.curves[0].data
-    for name, fm in marks(out.frequencies):
-        j = int(np.argmin(np.abs(first.frequency - fm)))
-        pos = _plot_xy(np.array([fm]), np.array([first.magnitude[j].max()]))
-        rec.log(f"/receptance/magnitude/marks/{name.split()[0]}", rr.Points2D(
-            pos, radii=0.02, colors=[E.CONTACT], labels=[f"{name}: {fm:.1f} Hz"], show_labels=True), static=True)
-    return [float(fx[0]) - 0.05, float(fx[1]) + 0.05], [float(hy[0]) - 0.3, float(hy[1]) + 0.3]
+                _strips(c, i, np.c_[np.log10(c.data.frequency), _phase_y(c.data.phase_deg[:, i])],
+                        (scale[0], 2.2 * PHASE_LIMIT)),
+                colors=[col], radii=0.006), static=True)
+    _log_legend(rec, out, box, scale)
+    _log_marks(rec, out, hy[0] - 0.05)
+    return bounds[0], bounds[1]
 
 
 def _runs(mask: np.ndarray) -> list[int]:
@@ -374,13 +582,16 @@ def receptance_blueprint(out: Outputs, bounds: tuple[list[float], list[float]]) 
             eye_controls=rrb.EyeControls3D(position=[xc - 2.0, -4.5, 1.4], look_target=[xc, 0, -0.2],
                                            eye_up=[0, 0, 1])))
     plots = rrb.Vertical(
-        rrb.Spatial2DView(name="Receptance |u/F| [m/N] vs frequency [Hz], log–log (grid: decades)",
+        rrb.Spatial2DView(name="Receptance |u/F| [m/N] vs frequency [Hz], log–log (grid: decades; ● characteristic "
+                               "frequencies)",
                           origin="/receptance/magnitude",
                           visual_bounds=rrb.VisualBounds2D(x_range=bounds[0], y_range=bounds[1])),
-        rrb.Spatial2DView(name="Phase of u/F [deg] vs frequency [Hz] (log)", origin="/receptance/phase",
-                          visual_bounds=rrb.VisualBounds2D(x_range=bounds[0], y_range=[-2.2, 2.2])),
+        rrb.Spatial2DView(name="Phase of u/F [deg] vs frequency [Hz] (log; curves as above)",
+                          origin="/receptance/phase",
+                          visual_bounds=rrb.VisualBounds2D(x_range=bounds[0],
+                                                           y_range=[-PHASE_LIMIT - 0.1, PHASE_LIMIT + 0.1])),
         row_shares=[3, 2])
-    main = rrb.Horizontal(plots, rrb.Tabs(*views3d), column_shares=[2, 3]) if views3d else plots
+    main = rrb.Horizontal(plots, rrb.Tabs(*views3d), column_shares=[3, 2]) if views3d else plots
     return rrb.Blueprint(main, rrb.TimePanel(timeline="phase_deg", play_state="playing", loop_mode="all"),
                          rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
                          collapse_panels=False)

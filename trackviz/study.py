@@ -104,7 +104,7 @@ def study_blueprint(runs: Sequence[tuple[str, JointScenario]], exaggeration: flo
         end=rrb.TimeRangeBoundary.absolute(seq=round(xj * 1e3 + WINDOW_MM[1]))))
     per_rail = rrb.TimeSeriesView(name="Contact force per rail, all runs [kN] against wheel x [mm] "
                                   "(lighter: upper rail)",
-                                  contents=[p.series("contact_force_per_rail") for p in paths.values()],
+                                  contents=[p.series("contact_by_rail") for p in paths.values()],
                                   axis_x=around, axis_y=rrb.ScalarAxis(zoom_lock=False),
                                   plot_legend=rrb.PlotLegend(visible=True))
     total = rrb.TimeSeriesView(name="Total contact force, all runs [kN] against wheel x [mm]",
