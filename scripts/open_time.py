@@ -30,6 +30,8 @@ from trackviz.webshot import ARGS, CHROMIUM, VIEWPORT, free_port, png_array, tim
 #: where the top bar shows "NN s latency" while data lags behind (1600 px wide page), right of the
 #: "Software rasterizer" notice
 LATENCY_BOX = (slice(6, 30), slice(215, 520))
+STABLE_LOOKS = 3  #: looks in a row with the drawing's ink within STABLE_FRACTION of each other
+STABLE_FRACTION = 0.02
 
 
 def latency_shown(img) -> bool:
@@ -38,7 +40,17 @@ def latency_shown(img) -> bool:
     return int(((patch.sum(axis=2)) < 400).sum()) > 15
 
 
-def measure(rrd: Path, timeout: float, poll: float = 2.0, frames: Path | None = None) -> dict[str, float | None]:
+def ink(img) -> int:
+    """Pixels drawn in colour or dark below the top bar: what the views show."""
+    body = img[40:960].astype(int)
+    spread = body.max(axis=2) - body.min(axis=2)
+    return int(((spread > 60) | (body.sum(axis=2) < 300)).sum())
+
+
+def measure(rrd: Path, timeout: float, poll: float = 3.0, frames: Path | None = None,
+            trace: list | None = None) -> dict[str, float | None]:
+    """``started``: the time bar is drawn; ``loaded``: the latency notice has come and gone and the views' ink
+    has stopped growing (STABLE_LOOKS looks within STABLE_FRACTION; the first of them is the time given)."""
     from playwright.sync_api import TimeoutError as PlaywrightTimeout
     from playwright.sync_api import sync_playwright
 
@@ -47,6 +59,7 @@ def measure(rrd: Path, timeout: float, poll: float = 2.0, frames: Path | None = 
     viewer = Viewer.serve_file(rrd, web_port=free_port(), grpc_port=free_port())
     profile = tempfile.mkdtemp(prefix="trackviz-chromium-")
     out: dict[str, float | None] = {"started": None, "loaded": None}
+    looks: list[tuple[float, int, bool]] = []
     try:
         with sync_playwright() as pw:
             ctx = pw.chromium.launch_persistent_context(profile, executable_path=CHROMIUM, headless=True, args=ARGS,
@@ -55,7 +68,7 @@ def measure(rrd: Path, timeout: float, poll: float = 2.0, frames: Path | None = 
                 page = ctx.new_page()
                 t0 = time.monotonic()
                 page.goto(viewer.web_url, wait_until="load")
-                clear = 0
+                seen_latency = False
                 while time.monotonic() - t0 < timeout:
                     try:  # a busy page can take long to paint a screenshot
                         png = page.screenshot(timeout=max(timeout - (time.monotonic() - t0), 1.0) * 1e3)
@@ -69,13 +82,19 @@ def measure(rrd: Path, timeout: float, poll: float = 2.0, frames: Path | None = 
                             out["started"] = t
                         except RuntimeError:
                             pass
-                    if out["started"] is not None:
-                        clear = 0 if latency_shown(img) else clear + 1
-                        if clear >= 2:
-                            out["loaded"] = t
-                            if frames is not None:
-                                frames.write_bytes(png)
-                            break
+                    lat = latency_shown(img)
+                    seen_latency |= lat
+                    looks.append((t, ink(img), lat))
+                    if trace is not None:
+                        trace.append(looks[-1])
+                    last = looks[-STABLE_LOOKS:]
+                    if (out["started"] is not None and seen_latency and len(last) == STABLE_LOOKS
+                            and not any(v[2] for v in last)
+                            and max(v[1] for v in last) <= (1 + STABLE_FRACTION) * min(v[1] for v in last)):
+                        out["loaded"] = last[0][0]
+                        if frames is not None:
+                            frames.write_bytes(png)
+                        break
                     time.sleep(poll)
             finally:
                 ctx.close()
@@ -89,6 +108,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("rrd", nargs="+", type=Path)
     ap.add_argument("--timeout", type=float, default=900.0, help="give up after this many seconds (default 900)")
+    ap.add_argument("--trace", action="store_true", help="print each look: time, ink pixels, L = latency shown")
     ap.add_argument("--shot-dir", type=Path, default=None, help="save the page as loaded here (<stem>.png)")
     a = ap.parse_args()
     if not Path(CHROMIUM).exists():
@@ -102,7 +122,10 @@ def main() -> int:
         shot = a.shot_dir / f"{p.stem}.png" if a.shot_dir else None
         if shot:
             shot.parent.mkdir(parents=True, exist_ok=True)
-        r = measure(p, a.timeout, frames=shot)
+        trace: list = []
+        r = measure(p, a.timeout, frames=shot, trace=trace)
+        if a.trace:
+            print("  " + " ".join(f"{t:.0f}s:{n}{'L' if lat else ''}" for t, n, lat in trace), flush=True)
         fmt = lambda v: f"{v:6.1f} s" if v is not None else f"> {a.timeout:g} s"  # noqa: E731
         print(f"{p.name:<28} {p.stat().st_size / 1e6:6.2f} MB {n_ent:4d} entities {len(chunks):5d} chunks  "
               f"started {fmt(r['started'])}  loaded {fmt(r['loaded'])}  (load average {os.getloadavg()[0]:.1f})",

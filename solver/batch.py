@@ -96,7 +96,8 @@ def run_batch(
     gives (the same to round-off). ``on_done(k, result)`` is called as case k's result is
     complete; ``cancel`` is checked between blocks of steps. A case that fails stops with its
     message and the others go on. ``engine="reference"`` runs the cases one after another on the
-    interpreted loop. ``Result.elapsed`` is the batch's time shared over its cases."""
+    interpreted loop. ``Result.elapsed`` is the batch's time until the case finished, shared over
+    its cases (set before ``on_done`` sees the result)."""
     scenarios = list(scenarios)
     if not scenarios:
         raise ValueError("run_batch: give at least one scenario")
@@ -190,7 +191,7 @@ class Batch:
             on_done: Callable[[int, Result], object] | None = None) -> list[Result]:
         """Step every case to its end (blocks of steps; a case that is done leaves the batch at
         the end of its block, so that the long cases do not carry the short ones' columns)."""
-        t0 = time.perf_counter()
+        self._t0 = time.perf_counter()
         nb, m0 = len(self.scenarios), self.models[0]
         every = m0.base.run.output_every
         last = np.array([sc.n_steps for sc in self.scenarios], dtype=np.int64)
@@ -250,10 +251,7 @@ class Batch:
             self._finish(int(c), sinks[c], None, on_done, stopped)
         self._cand_store = CandidateStore()  # the reused channel data and scratch are let go
         self.steppers[0].release_scratch()
-        out = [self._results[c] for c in range(nb)]
-        for res in out:
-            res.elapsed = (time.perf_counter() - t0) / nb
-        return out
+        return [self._results[c] for c in range(nb)]
 
     def _candidates(self, cur: np.ndarray, steps: np.ndarray) -> Candidates:
         """The channel data of cases ``cur`` at ``steps``, (B, K, ...): one vectorised call over all
@@ -290,6 +288,7 @@ class Batch:
         res.extra["contact_changes"] = s.contact_changes
         res.extra["batch_size"] = len(self.scenarios)
         res.extra["warnings"] = run_warnings(sc, res)
+        res.elapsed = (time.perf_counter() - self._t0) / len(self.scenarios)  # (set before on_done sees it)
         self._results[b] = res
         if on_done is not None:
             on_done(b, res)

@@ -8,6 +8,7 @@ every field kept, and when one case of the batch fails.
 """
 
 import dataclasses
+import time
 
 import numpy as np
 import pytest
@@ -129,8 +130,15 @@ def test_more_cases_than_one_batch_run_as_further_batches_in_order(monkeypatch):
 
     monkeypatch.setattr(B, "BATCH_CASES", 2)
     cases = [short(sc, 150) for sc in speeds(koro_table2(), [60, 80, 100, 120, 140])]
-    seen = []
-    out = run_batch(cases, on_done=lambda k, r: seen.append((k, r.scenario.name)))
+    seen, times = [], []
+    t0 = time.perf_counter()
+    out = run_batch(cases, on_done=lambda k, r: (seen.append((k, r.scenario.name)), times.append(r.elapsed)))
+    wall = time.perf_counter() - t0
     assert sorted(seen) == [(k, sc.name) for k, sc in enumerate(cases)]
+    # each case's share of its batch's time is known when on_done sees it (the study prints it), and the
+    # shares add up to no more than the wall time
+    assert all(t > 0 for t in times) and sum(times) <= wall
+    by_case = dict(zip([k for k, _ in seen], times, strict=True))
+    assert [r.elapsed for r in out] == [by_case[k] for k in range(len(cases))]  # the same value afterwards
     assert [r.extra["batch_size"] for r in out] == [2, 2, 2, 2, 1]
     assert_same(out, [Simulation(sc).run(keep="wheels") for sc in cases])

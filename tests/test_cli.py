@@ -231,7 +231,11 @@ def test_demo_writes_the_teaching_set(tmp_path, capsys):
         for g in (3, 6, 14):
             assert f"/runs/v{v}-g{g}/series/contact_by_rail" in impact
     assert "/track/joint/bolts" in entity_paths(tmp_path / "demo-joint-150kmh-14mm.rrd")
-    assert "not yet" not in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "not yet" not in out
+    # -q: a line naming each case and one with its file, no tables
+    lines = out.strip().splitlines()
+    assert len(lines) == 2 * len(names) and all(ln.startswith(("== ", "   -> ")) for ln in lines), out
 
 
 def test_ctrl_c_stops_the_run_and_leaves_a_complete_file(tmp_path):

@@ -7,6 +7,10 @@ The expected κ, α come from :func:`solver.rail_end_contact.compute_table` call
 
 from __future__ import annotations
 
+import contextlib
+import io
+from pathlib import Path
+
 import numpy as np
 import pytest
 import rerun as rr
@@ -23,16 +27,28 @@ S_MM = (-5.0, 10.0)
 def edge_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("edge")
     rr.set_strict_mode(True)
+    printed = io.StringIO()
     try:
-        code = main(["edge-table", "--s-mm=" + ",".join(f"{s:g}" for s in S_MM), "--n-delta", "3",
-                     "--grid", "coarse", "--out-dir", str(out), "-q"])
+        with contextlib.redirect_stdout(printed):
+            code = main(["edge-table", "--s-mm=" + ",".join(f"{s:g}" for s in S_MM), "--n-delta", "3",
+                         "--grid", "coarse", "--out-dir", str(out), "-q"])
     finally:
         rr.set_strict_mode(False)
-    return code, out
+    return code, out, printed.getvalue()
+
+
+def test_edge_table_says_how_to_open_the_recording_from_any_shell(edge_run):
+    """Not `rerun FILE` (the venv's rerun is not on PATH outside it): `trackviz view` by its full path."""
+    _, out, printed = edge_run
+    line = next(ln for ln in printed.splitlines() if ln.startswith("recording"))
+    assert "open with: rerun" not in line
+    cmd = line.split("look at it: ", 1)[1].split()
+    assert Path(cmd[0]).is_absolute() and Path(cmd[0]).exists() and "view" in cmd
+    assert Path(cmd[-1]) == (out / "edge-table.rrd").absolute()
 
 
 def test_edge_table_writes_the_solvers_table(edge_run):
-    code, out = edge_run
+    code, out, _ = edge_run
     assert code == 0
     table = EdgeContactTable.from_file(out / "edge-table.csv")
     expected = compute_table(EdgeGeometry(), S_MM, GridSpec(24, 10), n_delta=3)
@@ -47,7 +63,7 @@ def test_edge_table_writes_the_solvers_table(edge_run):
 
 
 def test_edge_table_recording_has_a_pressure_image_per_position(edge_run):
-    _, out = edge_run
+    _, out, _ = edge_run
     rrd = out / "edge-table.rrd"
     assert has_footer(rrd)
     assert {"/edge/pressure", "/edge/kappa", "/edge/alpha", "/edge/load", "/edge/table"} <= set(entity_paths(rrd))

@@ -209,8 +209,14 @@ def test_cli_run_toml_joint_with_csv_columns_per_rail(tmp_path, capsys):
     np.testing.assert_array_equal(np.isnan(rail_u), np.isnan(ref.rail_u_under_wheel[:, 0]))
     over_gap = np.abs(ref.wheel_x[:, 0] - sc.joint_centre) < sc.joint.gap / 2 - 3e-3  # > 3 mm from both ends
     assert np.all(np.isnan(rail_u[over_gap])) and over_gap.sum() >= 3  # no rail under a wheel over the gap
-    np.testing.assert_array_equal(data[:, head.index("w0_contact_force_upper_N")], ref.rail_contact_force[:, 0, 0])
-    np.testing.assert_array_equal(data[:, head.index("w0_contact_force_lower_N")], ref.rail_contact_force[:, 0, 1])
+    # a rail the wheel does not touch carries no force: an empty field, not 0 (docs/usage.md)
+    x = ref.wheel_x[:, 0] - sc.joint_centre
+    for r, name, away in ((0, "upper", x > sc.joint.gap), (1, "lower", x < -sc.joint.gap)):
+        col = data[:, head.index(f"w0_contact_force_{name}_N")]
+        f = ref.rail_contact_force[:, 0, r]
+        assert away.sum() >= 3 and np.all(np.isnan(col[away])) and not np.any(col == 0.0)
+        np.testing.assert_array_equal(col[f > 0], f[f > 0])
+        assert np.all(np.isnan(col[f <= 0]))
     # coloured rail: two-point segments, none bridging the gap
     _, strips = read_component(out, "/track/rail", "LineStrips3D:strips")
     segs = np.array(strips.to_pylist()[0])

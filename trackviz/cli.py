@@ -170,7 +170,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--only", type=_csv_list(str), default=None,
                       help=f"comma-separated cases ({', '.join(c.name for c in CASES)})")
     demo.add_argument("--duration", type=_positive_float, default=None, help="cut every run to S seconds (quick look)")
-    demo.add_argument("-q", "--quiet", action="store_true")
+    demo.add_argument("-q", "--quiet", action="store_true", help="one line per recording: no progress, no tables")
     return ap
 
 
@@ -511,7 +511,8 @@ def cmd_demo(a: argparse.Namespace, command: str) -> int:
             ok = "finished" if all(r.status == "finished" for r in study.rows) else "failed"
         elif isinstance(item, list):
             outcome = _compare_into(item, out, f"demo-{case.name}", a, command)
-            _print_compare(outcome)
+            if not a.quiet:
+                _print_compare(outcome)
             ok = outcome.status
         else:
             bar = Progress(item.n_steps, case.name, enabled=False if a.quiet else None)

@@ -46,6 +46,7 @@ from solver.rail_end_contact import (
 from .argtypes import csv_list, positive_float, positive_int
 from .atomic import write_atomic
 from .recorder import RecordingFile
+from .viewer import view_hint
 
 #: grids by name: (cells along the rail, cells across half the patch region)
 GRIDS = {"coarse": (24, 10), "fine": (48, 20)}
@@ -266,6 +267,6 @@ def cmd_edge_table(a: argparse.Namespace, command: str) -> int:
     print(f"figure      {png}")
     if not a.no_recording:
         rrd = record_patches(table, out / f"{a.name}.rrd", name=a.name, command=command)
-        print(f"recording   {rrd}; open with: rerun {rrd}")
+        print(f"recording   {rrd} ({rrd.stat().st_size / 1e6:.1f} MB); look at it: {view_hint(rrd)}")
     print(f"run time    {time.perf_counter() - t0:.1f} s")
     return 0 if all(math.isfinite(f.kappa) for f in table.fits) else 1

@@ -38,6 +38,7 @@ from solver.joint import Bolts, EdgeContactTable, JointBar, JointScenario, RailJ
 from . import entities as E
 from . import palette as C
 from .events import Event, EventDetector
+from .export import rail_force_or_absent
 from .recorder import RunLogger, _interp_columns, send_properties, strips_column
 
 UPPER, LOWER = 0, 1
@@ -261,7 +262,7 @@ class JointRunLogger(RunLogger):
             self.log_static(chunk.x_grid, chunk.sleeper_x)
         idx = self._indexes(chunk)
         f = chunk.rail_contact_force
-        f = np.where(f > 0, f, np.nan)  # a rail the wheel does not touch carries no contact force: absent, not 0
+        f = rail_force_or_absent(f)  # a rail the wheel does not touch carries no contact force: absent, not 0
         self._send_scalars(self.paths.series("contact_by_rail"), idx, f.reshape(len(f), -1) * 1e-3)
         mask = (chunk.step // self.scenario.run.output_every) % self.geometry_every == 0
         super().on_chunk(chunk)

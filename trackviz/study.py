@@ -198,7 +198,7 @@ def log_result(rec: rr.RecordingStream, sc: JointScenario, res: Result, paths: P
 def run_and_record(runs: Sequence[tuple[str, JointScenario]], path: str | Path, *, name: str = "study",
                    workers: int | None = None, scheduler: str | None = None, quiet: bool = False,
                    command: str | None = None, **kwargs: object) -> StudyResult:
-    """Run a planned study (progress on stderr), print its table, and record it into ``path``."""
+    """Run a planned study (progress on stderr), print its table (not if ``quiet``), and record it into ``path``."""
     t0 = time.perf_counter()
     labels = [lab for lab, _ in runs]
     done: list[float] = []  #: solver time of every finished run
@@ -211,9 +211,10 @@ def run_and_record(runs: Sequence[tuple[str, JointScenario]], path: str | Path, 
                   f"{time.perf_counter() - t0:.1f} s elapsed)", file=sys.stderr, flush=True)
 
     study = run_study([sc for _, sc in runs], workers=workers, scheduler=scheduler, on_done=on_done)
-    print(study.table())
-    print(f"wall time   {study.wall_time_s:.1f} s on {study.engine}, {batch_note(study)} "
-          f"(sum of solver times {sum(done):.1f} s)")
+    if not quiet:
+        print(study.table())
+        print(f"wall time   {study.wall_time_s:.1f} s on {study.engine}, {batch_note(study)} "
+              f"(sum of solver times {sum(done):.1f} s)")
     record_study(study, labels, path, name=name, command=command, **kwargs)  # type: ignore[arg-type]
     return study
 
