@@ -32,6 +32,9 @@ from trackviz.webshot import ARGS, CHROMIUM, VIEWPORT, free_port, png_array, tim
 LATENCY_BOX = (slice(6, 30), slice(215, 520))
 STABLE_LOOKS = 3  #: looks in a row with the drawing's ink within STABLE_FRACTION of each other
 STABLE_FRACTION = 0.02
+#: the layout with its titles but no data draws about 10 500 ink pixels (measured): a file small enough to be in
+#: before the first look never shows the latency notice, so more ink than this also counts as data drawn
+EMPTY_LAYOUT_INK = 25_000
 
 
 def latency_shown(img) -> bool:
@@ -88,7 +91,8 @@ def measure(rrd: Path, timeout: float, poll: float = 3.0, frames: Path | None = 
                     if trace is not None:
                         trace.append(looks[-1])
                     last = looks[-STABLE_LOOKS:]
-                    if (out["started"] is not None and seen_latency and len(last) == STABLE_LOOKS
+                    data = seen_latency or min(v[1] for v in last) > EMPTY_LAYOUT_INK
+                    if (out["started"] is not None and data and len(last) == STABLE_LOOKS
                             and not any(v[2] for v in last)
                             and max(v[1] for v in last) <= (1 + STABLE_FRACTION) * min(v[1] for v in last)):
                         out["loaded"] = last[0][0]

@@ -112,6 +112,12 @@ def test_joint_bar_and_bolts_follow_the_solver(recorded):
     sc, path, ref = recorded
     paths = entity_paths(path)
     assert {"/track/joint/bar", "/track/joint/bolts", "/track/joint/label"} <= set(paths)
+    # the joint's label stands clear of the force arrow and its label: well below the arrow's lower end
+    _, lab = read_component(path, "/track/joint/label", "Points3D:positions", index=None)
+    _, org = read_component(path, "/wheels/0/force", "Arrows3D:origins")
+    _, vec = read_component(path, "/wheels/0/force", "Arrows3D:vectors")
+    tip = np.array([o[0][2] + v[0][2] for o, v in zip(org.to_pylist(), vec.to_pylist(), strict=True)])
+    assert lab.to_pylist()[-1][0][2] < tip.min() - 0.3
     rows = np.nonzero(ref.step % GEOM_EVERY == 0)[0]
     steps, bar = read_component(path, "/track/joint/bar", "LineStrips3D:strips")
     np.testing.assert_array_equal(steps, ref.step[rows])

@@ -108,7 +108,7 @@ def test_study_recording_has_every_run_and_an_overlay_blueprint(study_run):
     assert "/study/table" in paths
     _, doc = read_component(rrd, "/study/table", "TextDocument:text", index=None)
     assert "v150-g6" in doc.to_pylist()[-1][0]
-    view = "Contact force per rail, all runs [kN] against wheel x [mm] (lighter: upper rail)"
+    view = "Contact force per rail, all runs [kN] against wheel x [mm]"
     assert view in blueprint_view_names(rrd)
     assert properties(rrd)["trackviz"]["kind"] == "study"
 

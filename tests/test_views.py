@@ -24,7 +24,15 @@ from solver.joint import jointed_table2
 from trackviz import palette as C
 from trackviz.compare import plan, record_compare
 from trackviz.entities import ARROW_M_PER_KN
-from trackviz.readback import blueprint_view_contents, entity_paths, path_order_key, read_component, read_scalars
+from trackviz.readback import (
+    blueprint_legends,
+    blueprint_view_contents,
+    blueprint_view_names,
+    entity_paths,
+    path_order_key,
+    read_component,
+    read_scalars,
+)
 from trackviz.recorder import DEFAULT_EXAGGERATION
 from trackviz.runner import record_run
 
@@ -86,6 +94,23 @@ def test_the_total_force_is_drawn_over_the_per_rail_forces(jointed):
     lines = [e for e in force if e in series_entities(path) and static_names(path, e) and e not in refs]
     assert "/series/contact_by_rail" in lines
     assert max(lines, key=path_order_key) == "/series/contact_force"
+
+
+COLOUR_WORDS = re.compile(r"\b(red|orange|purple|violet|green|blue|ochre|brown|grey|gray|black|teal|magenta|olive|"
+                          r"navy|mustard|sky|dark|lighter)\b", re.IGNORECASE)
+
+
+def test_titles_carry_no_colour_key_and_plots_with_several_series_have_a_legend(jointed, compared):
+    """A colour key in a title gets cut off ("browr" at 1600 px); the viewer's legend names the colours."""
+    for path in (jointed[1], compared[1]):
+        names = blueprint_view_names(path)
+        assert names and not [n for n in names if COLOUR_WORDS.search(n)], [n for n in names if COLOUR_WORDS.search(n)]
+        legends = blueprint_legends(path)
+        force = [n for n in legends if n.startswith("Contact force")]
+        assert force and all(legends[n][0] for n in force)
+    legends = blueprint_legends(jointed[1])
+    assert legends["Wheel and rail under the wheel [mm, down +]"][0]
+    assert any(n.startswith("Railpad and support forces") and v[0] for n, v in legends.items())
 
 
 def test_every_series_name_has_a_unit(jointed):

@@ -16,7 +16,6 @@ import rerun.blueprint as rrb
 from solver import Scenario
 
 from .entities import Paths, profile_m_per_mm
-from .palette import run_colour_name
 
 #: a recording opens playing and loops its most informative stretch; it plays from the start, so the speed is
 #: set to reach that stretch after at most REACH_SECONDS, and to take at least LOOP_SECONDS per loop [wall s]
@@ -77,7 +76,7 @@ def _eye(scenario: Scenario, follow: str | None = None) -> rrb.EyeControls3D:
 def _view3d(paths: Paths, scenario: Scenario, exaggeration: float, name: str | None = None,
             follow: bool = False) -> rrb.Spatial3DView:
     return rrb.Spatial3DView(
-        name=name or f"Track 3D (vertical × {exaggeration:g}; red arrow: contact force, 1 m = 100 kN)",
+        name=name or f"Track 3D (vertical × {exaggeration:g}; arrow: contact force, 1 m = 100 kN)",
         origin=paths.root,
         contents=[f"{paths.track}/**", f"{paths.wheels}/**"],
         eye_controls=_eye(scenario, paths.camera_frame(0) if follow else None),
@@ -94,10 +93,11 @@ def _x_range_mm(lo_m: float, hi_m: float) -> rrb.TimeAxis:
 
 
 def bars_view(paths: Paths) -> rrb.BarChartView:
-    """Railpad and support forces at the current moment, one bar pair per sleeper, against x [m]."""
-    return rrb.BarChartView(name="Railpad (green) and support (ochre) forces now [kN] against sleeper x [m]",
+    """Railpad and support forces at the current moment, one bar pair per sleeper, against x [m]; the legend in
+    the top-left corner (the bars are tallest under the wheel, which the camera follows to the middle)."""
+    return rrb.BarChartView(name="Railpad and support forces now [kN] against sleeper x [m]",
                             origin=paths.bars_root, contents=[paths.bars("pad_force"), paths.bars("support_force")],
-                            plot_legend=rrb.PlotLegend(visible=False))
+                            plot_legend=rrb.PlotLegend(visible=True, corner=rrb.Corner2D.LeftTop))
 
 
 def _profile_bounds(scenario: Scenario) -> rrb.VisualBounds2D:
@@ -110,13 +110,15 @@ def _profile_name(scenario: Scenario, what: str) -> str:
 
 
 def _series(name: str, contents: Sequence[str] | str, legend: bool = True,
-            axis_x: rrb.TimeAxis | None = None) -> rrb.TimeSeriesView:
+            axis_x: rrb.TimeAxis | None = None, corner: rrb.Corner2D = rrb.Corner2D.LeftBottom) -> rrb.TimeSeriesView:
+    """A time series view; ``corner``: where its legend goes, the corner its data leave empty (a contact force
+    sits around the static load, so the lower left, above the 0 line, is free)."""
     return rrb.TimeSeriesView(
         name=name,
         contents=list(contents) if not isinstance(contents, str) else contents,
         axis_y=rrb.ScalarAxis(zoom_lock=False),
         axis_x=axis_x,
-        plot_legend=rrb.PlotLegend(visible=legend, corner=rrb.Corner2D.LeftBottom),
+        plot_legend=rrb.PlotLegend(visible=legend, corner=corner),
     )
 
 
@@ -130,19 +132,15 @@ def run_blueprint(scenario: object, exaggeration: float, paths: Paths | None = N
     base = getattr(scenario, "base", scenario)
     jointed = jointed or hasattr(scenario, "joint_centre")
     refs = [P.static_load, P.peak]
-    legend = bool(extra_force)  # the title names the colours; kept runs need the legend
-    if jointed:
-        force = _series("Contact force: total and per rail [kN] (red total, orange upper rail, purple lower rail; "
-                        "◆ peak; grey: static load and 0)" + force_note,
-                        [P.series("contact_force"), P.series("contact_by_rail"), *refs, *extra_force],
-                        legend=legend)
+    if jointed:  # (the legend names the colours; a title never does)
+        force = _series("Contact force, total and on each rail [kN]" + force_note,
+                        [P.series("contact_force"), P.series("contact_by_rail"), *refs, *extra_force])
     else:
-        force = _series("Contact force [kN] (red; ◆ peak; grey: static load and 0)" + force_note,
-                        [P.series("contact_force"), *refs, *extra_force], legend=legend)
+        force = _series("Contact force [kN]" + force_note, [P.series("contact_force"), *refs, *extra_force])
     right = rrb.Vertical(
         force,
-        _series("Wheel (dark) and rail under the wheel (blue) [mm, down +]",
-                [P.series("wheel_u"), P.series("rail_u_under_wheel")], legend=False),
+        _series("Wheel and rail under the wheel [mm, down +]",
+                [P.series("wheel_u"), P.series("rail_u_under_wheel")], corner=rrb.Corner2D.LeftTop),
         rrb.Tabs(bars_view(P), _series("Railpad forces [kN] (hover for the sleeper)", P.series("pad_force"),
                                        legend=False)),
         row_shares=[3, 2, 2],
@@ -178,28 +176,25 @@ def compare_blueprint(
     paths = {label: Paths(f"/runs/{label}") for label, _ in runs}
     sc0 = runs[0][1]
     first = next(iter(paths.values()))
-    key = ", ".join(f"{run_colour_name(k)} {label}" for k, (label, _) in enumerate(runs))
     whole = _x_range_mm(min(sc.wheels.positions[0] for _, sc in runs),
                         max(sc.wheels.positions[0] + sc.wheels.speed * sc.duration for _, sc in runs))
-    forces = _series(f"Contact force [kN] against wheel x [mm]: {key}; grey: static load and 0",
-                     [*(p.series("contact_force") for p in paths.values()), first.static_load], legend=False,
-                     axis_x=whole)
+    forces = _series("Contact force [kN] against wheel x [mm]",
+                     [*(p.series("contact_force") for p in paths.values()), first.static_load], axis_x=whole)
     top: list = []
     if reference is not None:
         diffs = [p.diff_contact_force for label, p in paths.items() if label != reference]
         if diffs:
-            dkey = ", ".join(f"{run_colour_name(k)} {label}" for k, (label, _) in enumerate(runs) if label != reference)
             top.append(_series(f"ΔP = contact force minus {reference}'s [kN] against wheel x [mm], 3 spans "
-                               f"(zoom out for all): {dkey}; ▲ sleepers, ● element boundaries",
-                               [*diffs, SLEEPERS, *(elements_path(n) for n in meshes)], legend=False,
-                               axis_x=_x_range_mm(*lesson_window(sc0))))
+                               "(zoom out for all; ▲ sleepers, ● element boundaries)",
+                               [*diffs, SLEEPERS, *(elements_path(n) for n in meshes)],
+                               axis_x=_x_range_mm(*lesson_window(sc0)), corner=rrb.Corner2D.RightTop))
     lesson = rrb.Vertical(rrb.TextDocumentView(name="What you see", origin=TEXT),
                           rrb.TextDocumentView(name="RMS of ΔP", origin=RMS), row_shares=[5, 3])
     profile = rrb.Spatial2DView(name=_profile_name(sc0, "Rail deflection, all runs"), origin="/runs",
                                 contents=[f"{p.profile}/**" for p in paths.values()],
                                 visual_bounds=_profile_bounds(sc0))
     tabs = rrb.Tabs(*[_view3d(paths[label], sc, exaggeration, name=f"3D {label}") for label, sc in runs])
-    displ = _series("Rail under the wheel [mm, down +] against wheel x [mm], colours as above",
+    displ = _series("Rail under the wheel [mm, down +] against wheel x [mm] (runs as above)",
                     [p.series("rail_u_under_wheel") for p in paths.values()], legend=False, axis_x=whole)
     rows = [rrb.Horizontal(top[0] if top else forces, lesson, column_shares=[3, 2])]
     rows.append(rrb.Horizontal(forces, displ, column_shares=[1, 1]) if top else displ)

@@ -8,7 +8,8 @@ Under the run's prefix ``P`` (see :mod:`trackviz.entities`) a jointed run adds::
                                         rail (y = BAR_Y, z = BAR_Z − e·u_bar)
     P/track/joint/bolts                 LineStrips3D: one segment per bolt, from the rail (x_b, 0, −e·u_rail)
                                         to the bar (x_b, BAR_Y, BAR_Z − e·u_bar)
-    P/track/joint/label                 Points3D, static: "joint: gap g mm, <location>" over the joint centre
+    P/track/joint/label                 Points3D, static: "joint: gap g mm, <location>" under the joint centre
+                                        (below the ground, clear of the force arrow's label)
     P/track/joint/gap                   LineStrips3D: the two rail ends as short vertical bars (in front of the rail)
     P/series/contact_by_rail            Scalars [kN]: per wheel, [upper, lower] (wheel-major), from
                                         ``Result.rail_contact_force``; NaN (absent) while the wheel does not
@@ -238,8 +239,8 @@ class JointRunLogger(RunLogger):
         rec.log(f"{self.joint_path}/bar", rr.LineStrips3D.from_fields(colors=[BAR], radii=BAR_RADIUS), static=True)
         rec.log(f"{self.joint_path}/bolts", rr.LineStrips3D.from_fields(colors=[BOLT], radii=BOLT_RADIUS), static=True)
         rec.log(f"{self.joint_path}/gap", rr.LineStrips3D.from_fields(colors=[C.GAP], radii=0.008), static=True)
-        rec.log(f"{self.joint_path}/label", rr.Points3D(
-            [[self.centre, BAR_Y, 0.25]], radii=0.001, show_labels=True,
+        rec.log(f"{self.joint_path}/label", rr.Points3D(  # under the track: the force arrow's label is above it
+            [[self.centre, BAR_Y, E.GROUND_Z - 0.15]], radii=0.001, show_labels=True,
             labels=[f"joint: gap {j.gap * 1e3:g} mm, {j.location}"]), static=True)
         nw = self.scenario.wheels.n
         names, colours = [], []

@@ -118,6 +118,27 @@ def blueprint_view_contents(path: str | Path) -> dict[str, list[str]]:
     return {name: queries.get(view, []) for view, name in names.items()}
 
 
+def blueprint_legends(path: str | Path) -> dict[str, tuple[bool, int | None]]:
+    """Each plot view's display name: (legend visible, legend corner as ``rrb.Corner2D``'s value or None)."""
+    r = RrdReader(str(path))
+    names: dict[str, str] = {}
+    legend: dict[str, dict[str, object]] = {}
+    for bp in r.blueprints():
+        for c in r.stream(store=bp).to_chunks():
+            rb = c.to_record_batch()
+            if "ViewBlueprint:display_name" in rb.schema.names:
+                v = [x for x in rb.column("ViewBlueprint:display_name").to_pylist() if x]
+                if v:
+                    names[c.entity_path] = v[-1][0]
+            for col in ("PlotLegend:visible", "PlotLegend:corner"):
+                if col in rb.schema.names:
+                    v = [x for x in rb.column(col).to_pylist() if x]
+                    if v:
+                        legend.setdefault(c.entity_path.removesuffix("/PlotLegend"), {})[col] = v[-1][0]
+    return {names[view]: (bool(d.get("PlotLegend:visible", True)), d.get("PlotLegend:corner"))
+            for view, d in legend.items() if view in names}
+
+
 def path_order_key(entity: str) -> tuple[str, ...]:
     """The order rerun 0.41 draws a time-series view's series in: the entity tree's, part by part (a later
     path is drawn over an earlier one, whatever the view's contents order; checked in the web viewer)."""

@@ -102,14 +102,12 @@ def study_blueprint(runs: Sequence[tuple[str, JointScenario]], exaggeration: flo
     around = rrb.TimeAxis(view_range=rrb.TimeRange(
         start=rrb.TimeRangeBoundary.absolute(seq=round(xj * 1e3 + WINDOW_MM[0])),
         end=rrb.TimeRangeBoundary.absolute(seq=round(xj * 1e3 + WINDOW_MM[1]))))
-    per_rail = rrb.TimeSeriesView(name="Contact force per rail, all runs [kN] against wheel x [mm] "
-                                  "(lighter: upper rail)",
-                                  contents=[p.series("contact_by_rail") for p in paths.values()],
-                                  axis_x=around, axis_y=rrb.ScalarAxis(zoom_lock=False),
-                                  plot_legend=rrb.PlotLegend(visible=True))
-    total = rrb.TimeSeriesView(name="Total contact force, all runs [kN] against wheel x [mm]",
-                               contents=[p.series("contact_force") for p in paths.values()], axis_x=around,
-                               axis_y=rrb.ScalarAxis(zoom_lock=False), plot_legend=rrb.PlotLegend(visible=True))
+    # legends top left: before the joint the forces sit at the static load, below the impact's peaks
+    per_rail = _series("Contact force per rail, all runs [kN] against wheel x [mm]",
+                       [p.series("contact_by_rail") for p in paths.values()], axis_x=around,
+                       corner=rrb.Corner2D.LeftTop)
+    total = _series("Total contact force, all runs [kN] against wheel x [mm]",
+                    [p.series("contact_force") for p in paths.values()], axis_x=around, corner=rrb.Corner2D.LeftTop)
     wheel = _series("Wheel displacement, all runs [mm, down +] against wheel x [mm]",
                     [p.series("wheel_u") for p in paths.values()], axis_x=around)
     table = rrb.TextDocumentView(name="Study table", origin="/study/table")
