@@ -182,10 +182,23 @@ def test_info_prints_how_the_file_was_made(tmp_path, capsys):
     assert main(["info", "--full", str(out)]) == 0
     text = capsys.readouterr().out
     assert "koro-table2" in text and "exaggeration" in text and "123" in text
-    assert "blueprint     stored; footer yes" in text and "Contact force [kN] (" in text
+    assert "blueprint     stored; footer yes" in text and "Contact force [kN]" in text
     assert main(["info", str(out), "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     assert d["properties"]["result"]["status"] == "finished"
+
+
+def test_info_names_the_vehicle_and_the_excitations(tmp_path, capsys):
+    out = tmp_path / "x.rrd"
+    assert main(["run", "koro-table2-bogie", "--duration", "0.002", "--roughness", "3", "--flat", "0.5",
+                 "--corrugation", "20", "--corrugation-um", "15", "-o", str(out), "-q"]) == 0
+    capsys.readouterr()
+    assert main(["info", str(out)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert any(ln.startswith("vehicle      half-car on wheels 0–1, body 16 t") for ln in lines), lines
+    line = next(ln for ln in lines if ln.startswith("excitation"))
+    assert "roughness ISO 3095, seed 3" in line and "flat 0.5 mm" in line and "on wheel 0" in line
+    assert "corrugation 15 µm, wavelength 20 mm" in line
 
 
 def test_view_dry_run_prints_a_command_that_runs_without_the_venv(tmp_path, capsys, monkeypatch):

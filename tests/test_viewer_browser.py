@@ -1,10 +1,10 @@
 """A jointed recording in the real Rerun web viewer (Debian's headless Chromium, Playwright): the impact
-peak survives the fully zoomed-out force plot.
+peak survives the fully zoomed-out force plot, and the total is drawn over the per-rail lines at the joint.
 
 The viewer draws on a canvas, so the check reads the screenshot. The force plot's scale comes from its
 own two grey reference lines, the static wheel load W = m g + P (an independent closed form) at one
 height and 0 kN at another; the plotted peak is where the peak marker (red diamond) sits and how high
-the lower rail's purple line reaches. Averaging many steps into one pixel (the viewer's default before
+the total's red line reaches. Averaging many steps into one pixel (the viewer's default before
 min/max aggregation was set) drew this 6-step spike at about 91 % of its value.
 """
 
@@ -69,8 +69,23 @@ def test_impact_peak_is_drawn_at_full_zoom_out(tmp_path):
     marker = (ys <= top + 12) & (np.abs(xs - xs[ys.argmin()]) <= 8)  # the diamond: the topmost red blob
     y_marker = ys[marker].mean()
     assert kn(y_marker) == pytest.approx(peak / 1e3, rel=0.03)
+    # the total's line (drawn over the per-rail lines) runs up into the marker without a gap
+    x_marker = xs[marker].mean()
+    rows = np.unique(ys[np.abs(xs - x_marker) <= 3])
+    below = rows[rows >= ys[marker].max()]
+    assert below.size and below.min() <= ys[marker].max() + 2, "the line does not reach the peak marker"
+    run_end = below[np.nonzero(np.diff(below) > 2)[0][0]] if np.any(np.diff(below) > 2) else below.max()
+    assert kn(run_end) <= 0.8 * peak / 1e3, "no line under the marker"
+    # at the joint the per-rail lines fall to 0 (the wheel leaves one rail, then loads the other), the total
+    # never below 25 kN: in the columns where a per-rail line dips under 10 kN, the total's red shows above
+    # 20 kN (it is drawn on top). Right of the legend (lower left corner), which also has the colours.
     r, g, b = plot[..., 0], plot[..., 1], plot[..., 2]
     purple = ((b - g) > 60) & ((r - g) > 30) & (b > r)  # the lower rail's line, also blended with white
-    y_line = np.nonzero(purple)[0].min()
-    assert y_line <= ys[marker].max() + 2, "the line does not reach the peak marker"
-    assert kn(y_line) >= 0.95 * peak / 1e3
+    orange = np.all(np.abs(plot - np.array(C.FORCE_UPPER)) <= 40, axis=-1)
+    y_kn = kn(np.arange(plot.shape[0]))[:, None]
+    dip = np.any((purple | orange) & (y_kn < 10.0), axis=0)
+    dip[:320] = False
+    cols = np.nonzero(dip)[0]
+    assert cols.size >= 1, "no per-rail dip found near the joint"
+    total_there = np.any(red[:, cols] & (y_kn > 20.0), axis=0)
+    assert total_there.mean() >= 0.8, f"the total is hidden in {np.sum(~total_there)} of {cols.size} columns"

@@ -36,6 +36,35 @@ def scenario_line(props: dict[str, dict], base: str = "scenario") -> str:
             f"{_json(c.get('law'), '?')} contact, {n} steps")
 
 
+def vehicle_excitation_lines(props: dict[str, dict], base: str = "scenario") -> list[str]:
+    """``vehicle  car (Manchester benchmark) on wheels 0–3`` and ``excitation  roughness ISO 3095, seed 3;
+    flat 1 mm (rounded) on wheel 0``, where the scenario has them."""
+    d = _json(props.get(base, {}).get("json"), {}) or {}
+    if not isinstance(d, dict):
+        return []
+    out = []
+    for v in d.get("vehicles") or []:
+        first = int(v.get("first_wheel", 0))
+        n = {"car": 4, "bogie": 2, "half-car": 2}.get(v.get("kind"), 0)
+        wheels = f" on wheels {first}–{first + n - 1}" if n > 1 else ""
+        out.append(f"vehicle      {v.get('kind', '?')}{wheels}, body {_float(v.get('body_mass')) / 1e3:.3g} t")
+    ex = d.get("excitation") or {}
+    parts = []
+    if ex.get("roughness"):
+        r = ex["roughness"]
+        parts.append(f"roughness {str(r.get('spectrum', '?')).upper().replace('ISO', 'ISO ')}, seed {r.get('seed')}"
+                     + (f", {_float(r.get('level_offset_db')):+g} dB" if _float(r.get("level_offset_db")) else ""))
+    if ex.get("corrugation"):
+        c = ex["corrugation"]
+        parts.append(f"corrugation {_float(c.get('amplitude')) * 1e6:.3g} µm, "
+                     f"wavelength {_float(c.get('wavelength')) * 1e3:.3g} mm")
+    for f in ex.get("flats") or []:
+        parts.append(f"flat {_float(f.get('depth')) * 1e3:.3g} mm ({f.get('kind', '?')}) on wheel {f.get('wheel', 0)}")
+    if parts:
+        out.append("excitation   " + "; ".join(parts))
+    return out
+
+
 def result_line(r: dict) -> str:
     """``finished; peak contact force 110.98 kN at t = 0.0559 s, x = 6.391 m; solver 0.12 s``."""
     if not r:
@@ -64,6 +93,7 @@ def summary_lines(path: Path, size: str, props: dict[str, dict], info: dict) -> 
     if kind in ("run", "panel"):
         lines.append(f"scenario     {props.get('scenario', {}).get('name', '?')} ({tv.get('track', 'continuous')} "
                      f"track): {scenario_line(props)}")
+        lines += vehicle_excitation_lines(props)
         j = props.get("joint")
         if j:
             lines.append(f"joint        gap {_float(j.get('gap_mm')):.3g} mm, {j.get('location', '?')}, at x = "
