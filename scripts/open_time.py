@@ -5,8 +5,11 @@
 For each file: its size, its entities and chunks, and the wall time from opening the page until
 
 * ``started``: the viewer's time bar is drawn (the wasm viewer runs and knows the recording);
-* ``loaded``: the viewer has taken in all the data: the top bar no longer shows its "… s latency" notice
-  (drawn while the data it is given lags behind), on two looks in a row, 2 s apart.
+* ``loaded``: the viewer has taken in the data and drawn it: the plots' line colours (contact force, the
+  forces per rail, the run colours) cover at least 1500 pixels, no "… s latency" notice shows (the viewer's
+  sign that the data it is given lags behind), and what the views draw has stopped growing (three looks,
+  3 s apart, within 2 %; the first of them is the time given). ``--trace`` prints every look; ``--shot-dir``
+  keeps the page as it was then, to check by eye.
 
 The machine's load average is printed with each time: on a shared machine the viewer's CPU share, not the
 file alone, sets the time, so compare files measured one after the other in one sitting.
@@ -22,9 +25,12 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from trackviz import palette as C  # noqa: E402
 from trackviz.webshot import ARGS, CHROMIUM, VIEWPORT, free_port, png_array, time_bar_extent  # noqa: E402
 
 #: where the top bar shows "NN s latency" while data lags behind (1600 px wide page), right of the
@@ -32,9 +38,19 @@ from trackviz.webshot import ARGS, CHROMIUM, VIEWPORT, free_port, png_array, tim
 LATENCY_BOX = (slice(6, 30), slice(215, 520))
 STABLE_LOOKS = 3  #: looks in a row with the drawing's ink within STABLE_FRACTION of each other
 STABLE_FRACTION = 0.02
-#: the layout with its titles but no data draws about 10 500 ink pixels (measured): a file small enough to be in
-#: before the first look never shows the latency notice, so more ink than this also counts as data drawn
-EMPTY_LAYOUT_INK = 25_000
+#: the plotted lines' colours (a run's quantities, the runs of a comparison): the plots are drawn when this many
+#: pixels have one of them (the empty layout and the static 3D scene have none)
+PLOT_COLOURS = (C.CONTACT_FORCE, C.FORCE_UPPER, C.FORCE_LOWER, *C.RUNS)
+PLOT_PIXELS = 1500
+
+
+def plotted(img) -> int:
+    """Pixels of a plotted line's colour below the top bar."""
+    body = img[40:960].astype(int)
+    hit = np.zeros(body.shape[:2], dtype=bool)
+    for c in PLOT_COLOURS:
+        hit |= np.all(np.abs(body - np.array(c)) <= 25, axis=-1)
+    return int(hit.sum())
 
 
 def latency_shown(img) -> bool:
@@ -52,8 +68,9 @@ def ink(img) -> int:
 
 def measure(rrd: Path, timeout: float, poll: float = 3.0, frames: Path | None = None,
             trace: list | None = None) -> dict[str, float | None]:
-    """``started``: the time bar is drawn; ``loaded``: the latency notice has come and gone and the views' ink
-    has stopped growing (STABLE_LOOKS looks within STABLE_FRACTION; the first of them is the time given)."""
+    """``started``: the time bar is drawn; ``loaded``: PLOT_PIXELS of plotted colours, no latency notice, and the
+    views' ink has stopped growing (STABLE_LOOKS looks within STABLE_FRACTION; the first of them is the time
+    given)."""
     from playwright.sync_api import TimeoutError as PlaywrightTimeout
     from playwright.sync_api import sync_playwright
 
@@ -62,7 +79,7 @@ def measure(rrd: Path, timeout: float, poll: float = 3.0, frames: Path | None = 
     viewer = Viewer.serve_file(rrd, web_port=free_port(), grpc_port=free_port())
     profile = tempfile.mkdtemp(prefix="trackviz-chromium-")
     out: dict[str, float | None] = {"started": None, "loaded": None}
-    looks: list[tuple[float, int, bool]] = []
+    looks: list[tuple[float, int, bool, int]] = []
     try:
         with sync_playwright() as pw:
             ctx = pw.chromium.launch_persistent_context(profile, executable_path=CHROMIUM, headless=True, args=ARGS,
@@ -71,7 +88,6 @@ def measure(rrd: Path, timeout: float, poll: float = 3.0, frames: Path | None = 
                 page = ctx.new_page()
                 t0 = time.monotonic()
                 page.goto(viewer.web_url, wait_until="load")
-                seen_latency = False
                 while time.monotonic() - t0 < timeout:
                     try:  # a busy page can take long to paint a screenshot
                         png = page.screenshot(timeout=max(timeout - (time.monotonic() - t0), 1.0) * 1e3)
@@ -85,14 +101,12 @@ def measure(rrd: Path, timeout: float, poll: float = 3.0, frames: Path | None = 
                             out["started"] = t
                         except RuntimeError:
                             pass
-                    lat = latency_shown(img)
-                    seen_latency |= lat
-                    looks.append((t, ink(img), lat))
+                    lat = out["started"] is not None and latency_shown(img)  # (the loading screen is dark too)
+                    looks.append((t, ink(img), lat, plotted(img)))
                     if trace is not None:
                         trace.append(looks[-1])
                     last = looks[-STABLE_LOOKS:]
-                    data = seen_latency or min(v[1] for v in last) > EMPTY_LAYOUT_INK
-                    if (out["started"] is not None and data and len(last) == STABLE_LOOKS
+                    if (out["started"] is not None and last[0][3] >= PLOT_PIXELS and len(last) == STABLE_LOOKS
                             and not any(v[2] for v in last)
                             and max(v[1] for v in last) <= (1 + STABLE_FRACTION) * min(v[1] for v in last)):
                         out["loaded"] = last[0][0]
@@ -112,7 +126,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("rrd", nargs="+", type=Path)
     ap.add_argument("--timeout", type=float, default=900.0, help="give up after this many seconds (default 900)")
-    ap.add_argument("--trace", action="store_true", help="print each look: time, ink pixels, L = latency shown")
+    ap.add_argument("--trace", action="store_true",
+                    help="print each look: time, ink / plotted-colour pixels, L = latency shown")
     ap.add_argument("--shot-dir", type=Path, default=None, help="save the page as loaded here (<stem>.png)")
     a = ap.parse_args()
     if not Path(CHROMIUM).exists():
@@ -123,13 +138,13 @@ def main() -> int:
     for p in a.rrd:
         chunks = _stream(p).to_chunks()
         n_ent = len({c.entity_path for c in chunks})
-        shot = a.shot_dir / f"{p.stem}.png" if a.shot_dir else None
+        shot = a.shot_dir / f"{p.parent.name}-{p.stem}.png" if a.shot_dir else None
         if shot:
             shot.parent.mkdir(parents=True, exist_ok=True)
         trace: list = []
         r = measure(p, a.timeout, frames=shot, trace=trace)
         if a.trace:
-            print("  " + " ".join(f"{t:.0f}s:{n}{'L' if lat else ''}" for t, n, lat in trace), flush=True)
+            print("  " + " ".join(f"{t:.0f}s:{n}/{k}{'L' if lat else ''}" for t, n, lat, k in trace), flush=True)
         fmt = lambda v: f"{v:6.1f} s" if v is not None else f"> {a.timeout:g} s"  # noqa: E731
         print(f"{p.name:<28} {p.stat().st_size / 1e6:6.2f} MB {n_ent:4d} entities {len(chunks):5d} chunks  "
               f"started {fmt(r['started'])}  loaded {fmt(r['loaded'])}  (load average {os.getloadavg()[0]:.1f})",

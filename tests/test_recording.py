@@ -254,3 +254,20 @@ def test_rail_coloured_by_deflection_is_reddest_under_the_wheel(tmp_path):
     u = ref.rail_u[steps]
     assert props["rail_colour"]["full_scale"] == pytest.approx(1.25e3 * np.max(np.abs(0.5 * (u[:, 1:] + u[:, :-1]))),
                                                                rel=1e-9)
+
+
+def test_default_recording_sends_3d_at_a_coarser_stride_and_every_scalar_row(tmp_path):
+    """What makes a file slow to open is its 3D strips (rail, railpads, supports: most of its bytes): by default
+    they go at one row in 16, while the plotted histories and the force arrow keep every row, so no peak is
+    lost."""
+    sc = short(0.03)
+    path = tmp_path / "d.rrd"
+    res = record_run(sc, path).result
+    steps, force = read_scalars(path, "/series/contact_force")
+    np.testing.assert_array_equal(steps, res.step)
+    assert np.nanmax(force) == pytest.approx(res.peak()["force"] / 1e3, rel=1e-12)
+    arrow_steps, _ = read_component(path, "/wheels/0/force", "Arrows3D:vectors")
+    np.testing.assert_array_equal(arrow_steps, res.step)
+    rail_steps, _ = read_component(path, "/track/rail", "LineStrips3D:strips")
+    assert 0 < len(rail_steps) <= math.ceil(len(res.step) / 16)
+    assert np.all(np.diff(rail_steps) >= 16 * sc.run.output_every)

@@ -38,7 +38,7 @@ from .export import write_csv
 from .progress import Progress
 from .receptance import cmd_receptance
 from .receptance import configure_parser as receptance_configure_parser
-from .recorder import DEFAULT_EXAGGERATION, DEFAULT_GEOMETRY_EVERY
+from .recorder import DEFAULT_EXAGGERATION, DEFAULT_GEOMETRY_EVERY, OVERLAY_GEOMETRY_EVERY
 from .runner import record_run
 from .signals import first_signal_cancels, interrupts
 from .spectrum import check_png_path, write_spectrum
@@ -82,8 +82,9 @@ def _add_scenario_args(p: argparse.ArgumentParser, discretisation: bool = True) 
     p.add_argument("--output-every", type=_positive_int, metavar="K", help="record every K-th solver step")
     p.add_argument("--set", action="append", default=[], metavar="PART.FIELD=VALUE", dest="settings",
                    help="any scenario field, e.g. --set track.pad_stiffness=80e6 (repeatable)")
-    p.add_argument("--geometry-every", type=_positive_int, default=DEFAULT_GEOMETRY_EVERY, metavar="K",
-                   help=f"log 3D geometry every K-th recorded step (default {DEFAULT_GEOMETRY_EVERY})")
+    p.add_argument("--geometry-every", type=_positive_int, default=None, metavar="K",
+                   help=f"log 3D geometry every K-th recorded step (default {DEFAULT_GEOMETRY_EVERY}; "
+                        f"compare: {OVERLAY_GEOMETRY_EVERY})")
     p.add_argument("--exaggeration", type=exaggeration, default=DEFAULT_EXAGGERATION, metavar="X",
                    help=f"vertical exaggeration of displacements in 3D (default {DEFAULT_EXAGGERATION:g})")
     p.add_argument("-o", "--out", type=Path, metavar="FILE.rrd", help="output file (default recordings/<name>.rrd)")
@@ -305,7 +306,8 @@ def _run_with(a: argparse.Namespace, sc, out: Path, command: str, viewer: Viewer
     bar = Progress(sc.n_steps, sc.name, enabled=False if a.quiet else None)
     try:
         with _ctrl_c_cancels() as cancel:
-            o = record_run(sc, out, exaggeration=a.exaggeration, geometry_every=a.geometry_every,
+            o = record_run(sc, out, exaggeration=a.exaggeration,
+                           geometry_every=a.geometry_every or DEFAULT_GEOMETRY_EVERY,
                            grpc_url=viewer.grpc_url if viewer else None, cancel=cancel, on_progress=bar.update,
                            command=command, colour_by=a.colour_by)
             stopped = cancel.is_set()
@@ -383,7 +385,7 @@ def _compare_into(runs: list[CompareRun], out: Path, name: str, a: argparse.Name
     try:
         with _ctrl_c_cancels() as cancel:
             return record_compare(runs, out, name=name, exaggeration=getattr(a, "exaggeration", DEFAULT_EXAGGERATION),
-                                  geometry_every=getattr(a, "geometry_every", DEFAULT_GEOMETRY_EVERY),
+                                  geometry_every=getattr(a, "geometry_every", None) or OVERLAY_GEOMETRY_EVERY,
                                   grpc_url=viewer.grpc_url if viewer else None, cancel=cancel, on_run=on_run,
                                   command=command)
     finally:

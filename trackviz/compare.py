@@ -27,7 +27,7 @@ from .entities import Paths, palette, profile_m_per_mm
 from .lesson import RMS, TEXT, coarse_meshes, lesson_markdown, log_markers, log_text, rms_markdown
 from .recorder import (
     DEFAULT_EXAGGERATION,
-    DEFAULT_GEOMETRY_EVERY,
+    OVERLAY_GEOMETRY_EVERY,
     RecordingFile,
     RunLogger,
     result_summary,
@@ -104,7 +104,7 @@ def record_compare(
     *,
     name: str = "compare",
     exaggeration: float = DEFAULT_EXAGGERATION,
-    geometry_every: int = DEFAULT_GEOMETRY_EVERY,
+    geometry_every: int = OVERLAY_GEOMETRY_EVERY,
     chunk_rows: int = 1024,
     grpc_url: str | None = None,
     cancel: threading.Event | None = None,

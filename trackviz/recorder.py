@@ -35,7 +35,12 @@ from .vehicle_view import VehicleView
 
 APPLICATION_ID = "trackviz"
 DEFAULT_EXAGGERATION = 200.0
-DEFAULT_GEOMETRY_EVERY = 8  #: 0.5 ms at the default Δt; ≈ 7 mm of wheel travel at 50 km/h
+#: 3D geometry, bars and the profile every k-th recorded row (the scalars and the force arrow: every row). 16: 1 ms at
+#: the default Δt, ≈ 14 mm of wheel travel at 50 km/h; the web viewer takes in the 3D strips (rail, railpads,
+#: supports) as most of a file's bytes, and half of them as before (8) draws the same plots
+DEFAULT_GEOMETRY_EVERY = 16
+#: the same for a comparison or a study: many runs, one 3D tab shown at a time; the plots are what they are for
+OVERLAY_GEOMETRY_EVERY = 32
 
 
 def is_partial(path: Path) -> bool:

@@ -43,7 +43,7 @@ from .entities import Paths, palette
 from .joint import LOWER, UPPER, JointRunLogger, send_joint_properties
 from .recorder import (
     DEFAULT_EXAGGERATION,
-    DEFAULT_GEOMETRY_EVERY,
+    OVERLAY_GEOMETRY_EVERY,
     RecordingFile,
     result_summary,
     send_properties,
@@ -151,7 +151,7 @@ def record_study(
     *,
     name: str = "study",
     exaggeration: float = DEFAULT_EXAGGERATION,
-    geometry_every: int = DEFAULT_GEOMETRY_EVERY,
+    geometry_every: int = OVERLAY_GEOMETRY_EVERY,
     chunk_rows: int = 1024,
     command: str | None = None,
     deferred: list[Pending] | None = None,
@@ -310,8 +310,8 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out-dir", type=Path, default=Path("recordings"), help="output folder (default recordings/)")
     p.add_argument("--name", default="study", help="file stem of the outputs (default study)")
     p.add_argument("--no-recording", action="store_true", help="skip the .rrd (table, CSV and PNG only)")
-    p.add_argument("--geometry-every", type=positive_int, default=DEFAULT_GEOMETRY_EVERY, metavar="K",
-                   help=f"log 3D geometry every K-th recorded step (default {DEFAULT_GEOMETRY_EVERY})")
+    p.add_argument("--geometry-every", type=positive_int, default=OVERLAY_GEOMETRY_EVERY, metavar="K",
+                   help=f"log 3D geometry every K-th recorded step (default {OVERLAY_GEOMETRY_EVERY})")
     p.add_argument("--exaggeration", type=exaggeration, default=DEFAULT_EXAGGERATION, metavar="X",
                    help=f"vertical exaggeration in 3D (default {DEFAULT_EXAGGERATION:g})")
     p.add_argument("--check-convergence", action="store_true",
