@@ -89,3 +89,19 @@ def test_bad_edge_table_input_is_one_line_naming_the_option(args, needle, tmp_pa
     assert main(["edge-table", *args, "--out-dir", str(tmp_path), "-q"]) == 2
     err = capsys.readouterr().err.strip()
     assert needle in err and "\n" not in err and "Traceback" not in err
+
+
+def test_pressure_scale_is_set_by_the_hertz_patches_not_the_edge_singularity():
+    """A patch at the rail end with a 20 000 MPa singularity and one 80 mm onto the rail peaking at 1 100 MPa:
+    the scale's top is 1.5 × 1 100 MPa, so the Hertz patch fills two thirds of it instead of 5 %."""
+    from solver.rail_end_contact import Patch
+    from trackviz.edge_table import pressure_scale
+
+    hertz = np.full((12, 12), np.nan)
+    hertz[1:11, 1:11] = np.linspace(300e6, 1100e6, 100).reshape(10, 10)  # a patch of 100 cells, as the solver's
+    edge = hertz.copy()
+    edge[1, 1] = 20_000e6
+    patches = [Patch(1.0, 0.0, 0.0, edge, None), Patch(1.0, 0.0, 0.0, hertz, None)]
+    assert pressure_scale([0.0, 0.08], patches) == pytest.approx(1650.0)
+    # none clear of the edge: the 98th percentile, so one cell's singularity does not set it
+    assert pressure_scale([0.0], patches[:1]) < 1100.0 * 1.01

@@ -10,7 +10,8 @@ wheel positions s from 45 mm over the gap to 80 mm onto the rail, fits P = κ k_
   with ``--edge-table FILE`` or ``EdgeContactTable.from_file``;
 * ``<name>.png`` — κ(s) and α(s), with the project's previous assumed table for comparison;
 * ``<name>.rrd`` — the pressure patch at δ = δ_ref as the wheel moves over the rail end: one
-  image per s on the timeline ``s_mm``, on one colour scale for every s, and κ, α and the
+  image per s on the timeline ``s_mm``, on one colour scale for every s (set by the Hertz-like patches
+  clear of the edge, :func:`pressure_scale`), and κ, α and the
   load as series on the same timeline.
 
 Every file is written under a temporary name and renamed when complete.
@@ -158,8 +159,9 @@ def _unfold(patch: Patch) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def patch_image(patch: Patch, s: float, vmax: float, window: tuple[float, float, float]) -> np.ndarray:
-    """An RGB image of the pressure patch [MPa] on the fixed scale 0..vmax, axes in mm, the rail
-    end marked and the gap left blank (there is no rail there)."""
+    """An RGB image of the pressure patch [MPa] on the fixed scale 0..vmax (:func:`pressure_scale`; more is drawn
+    in its top colour, the colour bar's arrow), axes in mm, the rail end marked and the gap left blank (there is
+    no rail there)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -188,11 +190,28 @@ def patch_image(patch: Patch, s: float, vmax: float, window: tuple[float, float,
     ax.set_ylabel("y across the rail [mm]")
     load = patch.load / 1e3
     ax.set_title(f"s = {s * 1e3:+g} mm, δ = {patch.delta * 1e6:.1f} µm, P = {load:.1f} kN", fontsize=9)
-    fig.colorbar(mesh, ax=ax, label="contact pressure [MPa]", shrink=0.9)
+    fig.colorbar(mesh, ax=ax, label="contact pressure [MPa]", shrink=0.9,
+                 extend="max" if float(np.nanmax(p)) > vmax else "neither")
     fig.canvas.draw()
     img = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
     plt.close(fig)
     return img
+
+
+CLEAR_OF_EDGE = 0.02  #: a wheel centre this far onto the rail [m] has a Hertz-like patch, no edge singularity
+SCALE_HEADROOM = 1.5  #: the colour scale's top, over the largest pressure of those patches
+
+
+def pressure_scale(s: Sequence[float], patches: Sequence[Patch]) -> float:
+    """The top of the pressure colour scale [MPa]: set by the informative range, not by the edge's singularity
+    (it reaches 20 000 MPa at the rail end and would leave the Hertz patch black): 1.5 × the largest pressure
+    of the patches with the wheel centre at least 20 mm onto the rail, else the 98th percentile of every
+    pressure. Larger pressures show in the scale's top colour (the colour bar's arrow)."""
+    clear = [p for v, p in zip(s, patches, strict=True) if v >= CLEAR_OF_EDGE]
+    if clear:
+        return SCALE_HEADROOM * max(float(np.nanmax(p.pressure)) for p in clear) / 1e6
+    q = np.concatenate([p.pressure[np.isfinite(p.pressure) & (p.pressure > 0)].ravel() for p in patches])
+    return float(np.percentile(q, 98)) / 1e6 if q.size else 1.0
 
 
 def record_patches(table: EdgeTable, path: Path, *, name: str, command: str | None = None) -> Path:
@@ -200,7 +219,7 @@ def record_patches(table: EdgeTable, path: Path, *, name: str, command: str | No
     from .recorder import send_properties
 
     patches = table.patches
-    vmax = max(float(np.nanmax(p.pressure)) for p in patches) / 1e6
+    vmax = pressure_scale([f.s for f in table.fits], patches)
     blueprint = rrb.Blueprint(
         rrb.Horizontal(
             rrb.Spatial2DView(name="Pressure patch at δ_ref [MPa]", origin="/edge/pressure"),
