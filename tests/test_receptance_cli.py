@@ -145,6 +145,21 @@ def test_characteristic_frequencies_are_marked_on_the_exact_curve(outputs):
     assert np.min(np.diff(sorted(rows))) > 0.1 and max(rows) < curves[:, 1].min()  # (the view's y points down)
 
 
+def test_compared_meshes_are_told_apart_by_their_dashes(tmp_path):
+    """One element at two meshes: one colour, solid and dashed, in the recording as in the PNG."""
+    assert main(["receptance", "--compare-meshes", "1,2", "--element", "tim7", "--points", "30", "--out-dir",
+                 str(tmp_path), "--name", "m"]) == 0
+    rrd = tmp_path / "m.rrd"
+    one = _static(rrd, "/receptance/magnitude/curves/tim7_e1/x0", "LineStrips2D:strips")
+    two = _static(rrd, "/receptance/magnitude/curves/tim7_e2/x0", "LineStrips2D:strips")
+    assert len(one) == 1 and len(two) > 10
+    colours = {_static(rrd, f"/receptance/magnitude/curves/tim7_e{n}/x0", "LineStrips2D:colors")[0] for n in (1, 2)}
+    assert len(colours) == 1
+    names = [_static(rrd, f"{p}/name", "Points2D:labels")[0] for p in entity_paths(rrd)
+             if re.fullmatch(r"/receptance/magnitude/legend/\d+", p)]
+    assert sorted(n.split(",")[0] for n in names) == ["FE tim7 e1", "FE tim7 e2"]
+
+
 def test_compare_and_jointed(tmp_path, capsys):
     code = main(["receptance", "--compare-elements", "tim7,hermite", "--compare-meshes", "1,2", "--points", "20",
                  "--out-dir", str(tmp_path), "--name", "c", "--no-recording"])

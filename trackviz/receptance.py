@@ -384,11 +384,18 @@ def dashed(points: np.ndarray, on: float, off: float, scale: Sequence[float],
     return out
 
 
+#: the recording's dash pattern (on, off) of each of LINESTYLES after the first (solid): a comparison's meshes
+MESH_DASHES = ((0.022, 0.012), (0.006, 0.008), (0.022, 0.008), (0.035, 0.006), (0.015, 0.005))
+
+
 def _strips(c: Curve, i: int, xy: np.ndarray, scale: Sequence[float], keep: Sequence[int] = ()) -> list[np.ndarray]:
-    """A curve as drawn: solid (FE), or dashed in the position's pattern (the exact solution), with a dash
-    around each point of ``keep``."""
+    """A curve as drawn: the exact solution dashed in the position's pattern, a comparison's curve in its mesh's
+    pattern (as its PNG line style), else solid; with a dash around each point of ``keep``."""
     if c.label == "exact" and c.colour == C.EXACT:
         on, off = EXACT_DASHES[i % len(EXACT_DASHES)]
+        return dashed(xy, on, off, scale, keep)
+    if c.linestyle in LINESTYLES[1:]:
+        on, off = MESH_DASHES[LINESTYLES.index(c.linestyle) - 1]
         return dashed(xy, on, off, scale, keep)
     return [xy]
 
