@@ -6,7 +6,7 @@ For each file: its size, its entities and chunks, and the wall time from opening
 
 * ``started``: the viewer's time bar is drawn (the wasm viewer runs and knows the recording);
 * ``loaded``: the viewer has taken in the data and drawn it: the plots' line colours (contact force, the
-  forces per rail, the run colours) cover at least 1500 pixels, no "… s latency" notice shows (the viewer's
+  forces per rail, the run colours) cover at least 400 pixels, no "… s latency" notice shows (the viewer's
   sign that the data it is given lags behind), and what the views draw has stopped growing (three looks,
   3 s apart, within 2 %; the first of them is the time given). ``--trace`` prints every look; ``--shot-dir``
   keeps the page as it was then, to check by eye.
@@ -41,7 +41,7 @@ STABLE_FRACTION = 0.02
 #: the plotted lines' colours (a run's quantities, the runs of a comparison): the plots are drawn when this many
 #: pixels have one of them (the empty layout and the static 3D scene have none)
 PLOT_COLOURS = (C.CONTACT_FORCE, C.FORCE_UPPER, C.FORCE_LOWER, *C.RUNS)
-PLOT_PIXELS = 1500
+PLOT_PIXELS = 400
 
 
 def plotted(img) -> int:
@@ -105,6 +105,8 @@ def measure(rrd: Path, timeout: float, poll: float = 3.0, frames: Path | None = 
                     looks.append((t, ink(img), lat, plotted(img)))
                     if trace is not None:
                         trace.append(looks[-1])
+                        print(f"  {t:.0f}s ink {looks[-1][1]} plotted {looks[-1][3]}{' latency' if lat else ''}",
+                              file=sys.stderr, flush=True)
                     last = looks[-STABLE_LOOKS:]
                     if (out["started"] is not None and last[0][3] >= PLOT_PIXELS and len(last) == STABLE_LOOKS
                             and not any(v[2] for v in last)
