@@ -109,7 +109,6 @@ def test_titles_carry_no_colour_key_and_plots_with_several_series_have_a_legend(
         force = [n for n in legends if n.startswith("Contact force")]
         assert force and all(legends[n][0] for n in force)
     legends = blueprint_legends(jointed[1])
-    assert legends["Wheel and rail under the wheel [mm, down +]"][0]
     assert any(n.startswith("Railpad and support forces") and v[0] for n, v in legends.items())
 
 

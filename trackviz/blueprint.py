@@ -139,8 +139,10 @@ def run_blueprint(scenario: object, exaggeration: float, paths: Paths | None = N
         force = _series("Contact force [kN]" + force_note, [P.series("contact_force"), *refs, *extra_force])
     right = rrb.Vertical(
         force,
+        # no legend: the two lines fill the plot, any corner would cover them; they have the 3D scene's colours
+        # beside it (the wheel dark, the rail blue), and hovering names them
         _series("Wheel and rail under the wheel [mm, down +]",
-                [P.series("wheel_u"), P.series("rail_u_under_wheel")], corner=rrb.Corner2D.LeftTop),
+                [P.series("wheel_u"), P.series("rail_u_under_wheel")], legend=False),
         rrb.Tabs(bars_view(P), _series("Railpad forces [kN] (hover for the sleeper)", P.series("pad_force"),
                                        legend=False)),
         row_shares=[3, 2, 2],
