@@ -25,45 +25,24 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from trackviz import palette as C  # noqa: E402
-from trackviz.webshot import ARGS, CHROMIUM, VIEWPORT, free_port, png_array, time_bar_extent  # noqa: E402
+from trackviz.webshot import (  # noqa: E402
+    ARGS,
+    CHROMIUM,
+    PLOT_PIXELS,
+    VIEWPORT,
+    free_port,
+    ink,
+    latency_shown,
+    plotted,
+    png_array,
+    time_bar_extent,
+)
 
-#: where the top bar shows "NN s latency" while data lags behind (1600 px wide page), right of the
-#: "Software rasterizer" notice
-LATENCY_BOX = (slice(6, 30), slice(215, 520))
 STABLE_LOOKS = 3  #: looks in a row with the drawing's ink within STABLE_FRACTION of each other
 STABLE_FRACTION = 0.02
-#: the plotted lines' colours (a run's quantities, the runs of a comparison): the plots are drawn when this many
-#: pixels have one of them (the empty layout and the static 3D scene have none)
-PLOT_COLOURS = (C.CONTACT_FORCE, C.FORCE_UPPER, C.FORCE_LOWER, *C.RUNS)
-PLOT_PIXELS = 400
-
-
-def plotted(img) -> int:
-    """Pixels of a plotted line's colour below the top bar."""
-    body = img[40:960].astype(int)
-    hit = np.zeros(body.shape[:2], dtype=bool)
-    for c in PLOT_COLOURS:
-        hit |= np.all(np.abs(body - np.array(c)) <= 25, axis=-1)
-    return int(hit.sum())
-
-
-def latency_shown(img) -> bool:
-    """Dark text in the latency notice's place (the bar is light grey)."""
-    patch = img[LATENCY_BOX]
-    return int(((patch.sum(axis=2)) < 400).sum()) > 15
-
-
-def ink(img) -> int:
-    """Pixels drawn in colour or dark below the top bar: what the views show."""
-    body = img[40:960].astype(int)
-    spread = body.max(axis=2) - body.min(axis=2)
-    return int(((spread > 60) | (body.sum(axis=2) < 300)).sum())
 
 
 def measure(rrd: Path, timeout: float, poll: float = 3.0, frames: Path | None = None,

@@ -6,7 +6,7 @@
 Records ``recordings/koro-table2.rrd`` first if it is missing (``trackviz run``), serves it with the
 rerun-sdk's viewer on 127.0.0.1, opens it in Debian's Chromium through Playwright, moves the time
 cursor to the wheel in mid-track (the blueprint's informative window, or ``--at``), and saves the page.
-Takes about 75 s under software rendering (``--wait``: the viewer's loading time).
+Takes 1–4 min under software rendering on 2 shared cores (it waits until the views are drawn).
 """
 
 from __future__ import annotations
@@ -29,7 +29,8 @@ def main() -> int:
     ap.add_argument("rrd", nargs="?", type=Path, default=ROOT / "recordings" / "koro-table2.rrd")
     ap.add_argument("out", nargs="?", type=Path, default=ROOT / "docs" / "img" / "koro-table2.png")
     ap.add_argument("--at", type=float, default=None, help="time cursor [s] (default: mid-window of the blueprint)")
-    ap.add_argument("--wait", type=float, default=60.0, help="seconds to let the viewer load the file (default 60)")
+    ap.add_argument("--wait", type=float, default=400.0,
+                    help="at most this many seconds for the viewer to draw the file (default 400)")
     a = ap.parse_args()
     if not a.rrd.exists():
         subprocess.run([sys.executable, "-m", "trackviz", "run", "koro-table2", "-o", str(a.rrd), "-q"], check=True,

@@ -108,7 +108,8 @@ def test_study_recording_has_every_run_and_an_overlay_blueprint(study_run):
     assert "/study/table" in paths
     _, doc = read_component(rrd, "/study/table", "TextDocument:text", index=None)
     assert "v150-g6" in doc.to_pylist()[-1][0]
-    view = "Contact force per rail, all runs [kN] against wheel x [mm]"
+    assert "| v100-g0 | teal |" in doc.to_pylist()[-1][0]  # the table names each run's colour (no legend)
+    view = "Contact force per rail, all runs [kN] against wheel x [mm] (runs: see the table)"
     assert view in blueprint_view_names(rrd)
     assert properties(rrd)["trackviz"]["kind"] == "study"
 

@@ -41,6 +41,7 @@ from .atomic import Pending, check_writable_folder, commit_all, discard_all
 from .blueprint import _series, _view3d
 from .entities import Paths, palette
 from .joint import LOWER, UPPER, JointRunLogger, send_joint_properties
+from .palette import run_colour_name
 from .recorder import (
     DEFAULT_EXAGGERATION,
     OVERLAY_GEOMETRY_EVERY,
@@ -102,14 +103,14 @@ def study_blueprint(runs: Sequence[tuple[str, JointScenario]], exaggeration: flo
     around = rrb.TimeAxis(view_range=rrb.TimeRange(
         start=rrb.TimeRangeBoundary.absolute(seq=round(xj * 1e3 + WINDOW_MM[0])),
         end=rrb.TimeRangeBoundary.absolute(seq=round(xj * 1e3 + WINDOW_MM[1]))))
-    # legends top left: before the joint the forces sit at the static load, below the impact's peaks
-    per_rail = _series("Contact force per rail, all runs [kN] against wheel x [mm]",
-                       [p.series("contact_by_rail") for p in paths.values()], axis_x=around,
-                       corner=rrb.Corner2D.LeftTop)
+    # no legends: with a line or two per run a legend covers any corner of these plots (18 entries for 9 runs);
+    # the study table names each run's colour (hovering names a line)
+    per_rail = _series("Contact force per rail, all runs [kN] against wheel x [mm] (runs: see the table)",
+                       [p.series("contact_by_rail") for p in paths.values()], axis_x=around, legend=False)
     total = _series("Total contact force, all runs [kN] against wheel x [mm]",
-                    [p.series("contact_force") for p in paths.values()], axis_x=around, corner=rrb.Corner2D.LeftTop)
+                    [p.series("contact_force") for p in paths.values()], axis_x=around, legend=False)
     wheel = _series("Wheel displacement, all runs [mm, down +] against wheel x [mm]",
-                    [p.series("wheel_u") for p in paths.values()], axis_x=around)
+                    [p.series("wheel_u") for p in paths.values()], axis_x=around, legend=False)
     table = rrb.TextDocumentView(name="Study table", origin="/study/table")
     events = rrb.TextLogView(name="Events, all runs", origin="/runs", contents=[p.events for p in paths.values()])
     tabs = rrb.Tabs(*[_view3d(paths[lab], sc.base, exaggeration, name=f"3D {lab}") for lab, sc in runs])
@@ -129,16 +130,18 @@ def study_blueprint(runs: Sequence[tuple[str, JointScenario]], exaggeration: flo
 
 def markdown_table(study: StudyResult, labels: Sequence[str]) -> str:
     check = study.checked
-    head = ("| run | speed [km/h] | gap [mm] | peak lower [kN] | ratio | t peak [s] | x peak [mm] "
+    head = ("| run | colour | speed [km/h] | gap [mm] | peak lower [kN] | ratio | t peak [s] | x peak [mm] "
             "| upper off [s] | x off [mm] |" + (" refined [kN] | change [%] |" if check else "") + " status |")
-    lines = [head, "|" + "---|" * (12 if check else 10)]
-    for lab, r in zip(labels, study.rows, strict=True):
+    lines = [head, "|" + "---|" * (13 if check else 11)]
+    for k, (lab, r) in enumerate(zip(labels, study.rows, strict=True)):
         extra = f" {r.peak_force_lower_refined_kN:.2f} | {r.refinement_change_pct:+.1f} |" if check else ""
-        lines.append(f"| {lab} | {r.speed_kmh:g} | {r.gap_mm:g} | {r.peak_force_lower_kN:.2f} | {r.peak_ratio:.3f} "
+        lines.append(f"| {lab} | {run_colour_name(k)} | {r.speed_kmh:g} | {r.gap_mm:g} | {r.peak_force_lower_kN:.2f} "
+                     f"| {r.peak_ratio:.3f} "
                      f"| {r.peak_time_s:.4f} | {r.peak_position_mm:.1f} | {r.upper_unloading_time_s:.4f} "
                      f"| {r.upper_unloading_position_mm:.1f} |{extra} {r.status} |")
     lines.append("")
-    lines.append("x: wheel position from the joint centre. Ratio: peak / static wheel load. "
+    lines.append("Colour: the run's in every plot and its wheel in 3D (the upper rail's force lighter). "
+                 "x: wheel position from the joint centre. Ratio: peak / static wheel load. "
                  + ("Refined: twice the elements per span, half the time step. " if check else "")
                  + f"Engine: {study.engine}; wall time {study.wall_time_s:.1f} s.")
     return "\n".join(lines)

@@ -32,7 +32,7 @@ ARGS = ["--headless", "--no-sandbox", "--use-gl=angle", "--use-angle=swiftshader
 VIEWPORT = (1600, 1000)
 TIME_BAR_Y = 985  #: the time bar's row in a 1000 px high page (collapsed time panel)
 PLAY_BUTTON = (26, 985)  #: the play / pause toggle
-START_SECONDS = 30.0  #: the wasm viewer's start under software rendering on 2 cores
+START_SECONDS = 400.0  #: at most this long for the viewer to draw a recording (2 shared cores: 1–4 min)
 
 
 def free_port() -> int:
@@ -71,16 +71,80 @@ def is_playing(img: np.ndarray) -> bool:
     return bool(np.any((patch[..., 2] > 180) & (patch[..., 0] < 120)))
 
 
+#: where the top bar shows "NN s latency" while the data the viewer is given lag behind (1600 px wide page)
+LATENCY_BOX = (slice(6, 30), slice(215, 520))
+PLOT_PIXELS = 400  #: a plot is drawn when this many pixels have a plotted line's colour
+
+
+def latency_shown(img: np.ndarray) -> bool:
+    """Dark text in the latency notice's place (the bar is light grey)."""
+    return int((img[LATENCY_BOX].sum(axis=2) < 400).sum()) > 15
+
+
+def ink(img: np.ndarray) -> int:
+    """Pixels drawn in colour or dark below the top bar: what the views show."""
+    body = img[40:960].astype(int)
+    spread = body.max(axis=2) - body.min(axis=2)
+    return int(((spread > 60) | (body.sum(axis=2) < 300)).sum())
+
+
+def plotted(img: np.ndarray) -> int:
+    """Pixels below the top bar in a plotted line's colour (a run's quantities, the runs of a comparison)."""
+    from . import palette as C
+
+    body = img[40:960].astype(int)
+    hit = np.zeros(body.shape[:2], dtype=bool)
+    for c in (C.CONTACT_FORCE, C.FORCE_UPPER, C.FORCE_LOWER, *C.RUNS):
+        hit |= np.all(np.abs(body - np.array(c)) <= 25, axis=-1)
+    return int(hit.sum())
+
+
+def started(img: np.ndarray) -> bool:
+    try:
+        time_bar_extent(img)
+    except RuntimeError:
+        return False
+    return True
+
+
+def drawn(looks: list[np.ndarray], n: int = 3, fraction: float = 0.02) -> bool:
+    """The viewer has taken in the data and drawn it, judged from the last ``n`` screenshots: its time bar is
+    there, no latency notice, the plots show their lines and the views' ink has stopped growing."""
+    last = looks[-n:]
+    if len(last) < n or not all(started(i) for i in last) or any(latency_shown(i) for i in last):
+        return False
+    inks = [ink(i) for i in last]
+    return plotted(last[0]) >= PLOT_PIXELS and max(inks) <= (1 + fraction) * min(inks)
+
+
 @dataclass
 class Shot:
     path: Path
     image: np.ndarray  #: RGB pixels
 
 
+def wait_until_drawn(page, timeout: float, poll: float = 2.0) -> None:
+    """Look at the page every ``poll`` s until :func:`drawn` (``TimeoutError`` after ``timeout`` s)."""
+    from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
+    t_end = time.monotonic() + timeout
+    looks: list[np.ndarray] = []
+    while time.monotonic() < t_end:
+        try:  # a busy page can take long to paint a screenshot
+            looks.append(png_array(page.screenshot(timeout=max(t_end - time.monotonic(), 1.0) * 1e3)))
+        except PlaywrightTimeout:
+            continue
+        if drawn(looks):
+            return
+        time.sleep(poll)
+    raise TimeoutError(f"the web viewer had not drawn the recording after {timeout:g} s")
+
+
 def shoot(rrd: str | Path, out: str | Path, *, at: float | None = None, time_range: tuple[float, float] | None = None,
           wait: float = START_SECONDS, settle: float = 6.0) -> Shot:
-    """Open ``rrd`` in the web viewer, optionally move the time cursor to ``at`` (seconds on the active
-    timeline, whose data spans ``time_range``), and save a screenshot to ``out``."""
+    """Open ``rrd`` in the web viewer, wait until it is drawn (:func:`wait_until_drawn`, at most ``wait`` s),
+    optionally move the time cursor to ``at`` (seconds on the active timeline, whose data spans
+    ``time_range``), and save a screenshot to ``out``."""
     if not Path(CHROMIUM).exists():
         raise RuntimeError(f"{CHROMIUM} not found: install Debian's chromium (scripts/setup.sh) "
                            "or set TRACKVIZ_CHROMIUM")
@@ -97,9 +161,9 @@ def shoot(rrd: str | Path, out: str | Path, *, at: float | None = None, time_ran
             try:
                 page = ctx.new_page()
                 page.goto(viewer.web_url, wait_until="load")
-                time.sleep(wait)
+                wait_until_drawn(page, wait)
                 if at is not None:
-                    img = png_array(page.screenshot())
+                    img = png_array(page.screenshot(timeout=120_000))
                     if is_playing(img):
                         page.mouse.move(*PLAY_BUTTON)
                         page.mouse.click(*PLAY_BUTTON)
