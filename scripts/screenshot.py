@@ -6,7 +6,8 @@
 Records ``recordings/koro-table2.rrd`` first if it is missing (``trackviz run``), serves it with the
 rerun-sdk's viewer on 127.0.0.1, opens it in Debian's Chromium through Playwright, moves the time
 cursor to the wheel in mid-track (the blueprint's informative window, or ``--at``), and saves the page.
-Takes about 75 s under software rendering; it waits for the viewer to draw, at most ``--timeout`` s.
+Takes 1–4 min under software rendering on 2 shared cores; it waits for the viewer to draw, at most
+``--timeout`` s.
 """
 
 from __future__ import annotations

@@ -70,9 +70,9 @@ def recorded(tmp_path_factory) -> tuple[JointScenario, Path, Result]:
     return sc, path, ref
 
 
-def test_contact_force_per_rail_at_every_step_equals_the_solver(recorded):
+def test_contact_by_rail_at_every_step_equals_the_solver(recorded):
     _, path, ref = recorded
-    steps, F = read_scalars(path, "/series/contact_force_per_rail")
+    steps, F = read_scalars(path, "/series/contact_by_rail")
     np.testing.assert_array_equal(steps, ref.step)
     assert F.shape == (ref.n_rows, 2)  # one wheel: [upper, lower]
     f = ref.rail_contact_force[:, 0, :]
@@ -80,7 +80,7 @@ def test_contact_force_per_rail_at_every_step_equals_the_solver(recorded):
     _, total = read_scalars(path, "/series/contact_force")
     np.testing.assert_allclose(total[:, 0], ref.rail_contact_force[:, 0].sum(axis=1) * 1e-3, rtol=1e-12, atol=1e-12)
     # the per-rail series names say which rail is which
-    _, names = read_component(path, "/series/contact_force_per_rail", "SeriesLines:names", index=None)
+    _, names = read_component(path, "/series/contact_by_rail", "SeriesLines:names", index=None)
     assert [n.split(":")[-1].strip() for n in names.to_pylist()[-1]] == [
         "contact force on the upper rail [kN]", "contact force on the lower rail [kN]"]
 
@@ -112,6 +112,12 @@ def test_joint_bar_and_bolts_follow_the_solver(recorded):
     sc, path, ref = recorded
     paths = entity_paths(path)
     assert {"/track/joint/bar", "/track/joint/bolts", "/track/joint/label"} <= set(paths)
+    # the joint's label stands clear of the force arrow and its label: well below the arrow's lower end
+    _, lab = read_component(path, "/track/joint/label", "Points3D:positions", index=None)
+    _, org = read_component(path, "/wheels/0/force", "Arrows3D:origins")
+    _, vec = read_component(path, "/wheels/0/force", "Arrows3D:vectors")
+    tip = np.array([o[0][2] + v[0][2] for o, v in zip(org.to_pylist(), vec.to_pylist(), strict=True)])
+    assert lab.to_pylist()[-1][0][2] < tip.min() - 0.3
     rows = np.nonzero(ref.step % GEOM_EVERY == 0)[0]
     steps, bar = read_component(path, "/track/joint/bar", "LineStrips3D:strips")
     np.testing.assert_array_equal(steps, ref.step[rows])
@@ -209,8 +215,14 @@ def test_cli_run_toml_joint_with_csv_columns_per_rail(tmp_path, capsys):
     np.testing.assert_array_equal(np.isnan(rail_u), np.isnan(ref.rail_u_under_wheel[:, 0]))
     over_gap = np.abs(ref.wheel_x[:, 0] - sc.joint_centre) < sc.joint.gap / 2 - 3e-3  # > 3 mm from both ends
     assert np.all(np.isnan(rail_u[over_gap])) and over_gap.sum() >= 3  # no rail under a wheel over the gap
-    np.testing.assert_array_equal(data[:, head.index("w0_contact_force_upper_N")], ref.rail_contact_force[:, 0, 0])
-    np.testing.assert_array_equal(data[:, head.index("w0_contact_force_lower_N")], ref.rail_contact_force[:, 0, 1])
+    # a rail the wheel does not touch carries no force: an empty field, not 0 (docs/usage.md)
+    x = ref.wheel_x[:, 0] - sc.joint_centre
+    for r, name, away in ((0, "upper", x > sc.joint.gap), (1, "lower", x < -sc.joint.gap)):
+        col = data[:, head.index(f"w0_contact_force_{name}_N")]
+        f = ref.rail_contact_force[:, 0, r]
+        assert away.sum() >= 3 and np.all(np.isnan(col[away])) and not np.any(col == 0.0)
+        np.testing.assert_array_equal(col[f > 0], f[f > 0])
+        assert np.all(np.isnan(col[f <= 0]))
     # coloured rail: two-point segments, none bridging the gap
     _, strips = read_component(out, "/track/rail", "LineStrips3D:strips")
     segs = np.array(strips.to_pylist()[0])

@@ -95,9 +95,9 @@ def test_study_recording_has_every_run_and_an_overlay_blueprint(study_run):
     paths = set(entity_paths(rrd))
     for k, (v, g) in enumerate((v, g) for v in SPEEDS for g in GAPS):
         lab = f"v{v:g}-g{g:g}"
-        assert {f"/runs/{lab}/series/contact_force_per_rail", f"/runs/{lab}/track/joint/bar",
+        assert {f"/runs/{lab}/series/contact_by_rail", f"/runs/{lab}/track/joint/bar",
                 f"/runs/{lab}/track/joint/bolts", f"/runs/{lab}/events"} <= paths
-        steps, F = read_scalars(rrd, f"/runs/{lab}/series/contact_force_per_rail")
+        steps, F = read_scalars(rrd, f"/runs/{lab}/series/contact_by_rail")
         res = expected.results[k]
         np.testing.assert_array_equal(steps, res.step)
         f = res.rail_contact_force[:, 0]
@@ -108,7 +108,8 @@ def test_study_recording_has_every_run_and_an_overlay_blueprint(study_run):
     assert "/study/table" in paths
     _, doc = read_component(rrd, "/study/table", "TextDocument:text", index=None)
     assert "v150-g6" in doc.to_pylist()[-1][0]
-    view = "Contact force per rail, all runs [kN] against wheel x [mm] (lighter: upper rail)"
+    assert "| v100-g0 | teal |" in doc.to_pylist()[-1][0]  # the table names each run's colour (no legend)
+    view = "Contact force per rail, all runs [kN] against wheel x [mm] (runs: see the table)"
     assert view in blueprint_view_names(rrd)
     assert properties(rrd)["trackviz"]["kind"] == "study"
 

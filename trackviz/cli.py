@@ -39,7 +39,7 @@ from .export import write_csv
 from .progress import Progress
 from .receptance import cmd_receptance
 from .receptance import configure_parser as receptance_configure_parser
-from .recorder import DEFAULT_EXAGGERATION, DEFAULT_GEOMETRY_EVERY
+from .recorder import DEFAULT_EXAGGERATION, DEFAULT_GEOMETRY_EVERY, OVERLAY_GEOMETRY_EVERY
 from .runner import LARGE_FILE_BYTES, LONG_RUN_S, record_run, run_estimate
 from .signals import first_signal_cancels, interrupts
 from .spectrum import check_png_path, write_spectrum
@@ -83,8 +83,9 @@ def _add_scenario_args(p: argparse.ArgumentParser, discretisation: bool = True) 
     p.add_argument("--output-every", type=_positive_int, metavar="K", help="record every K-th solver step")
     p.add_argument("--set", action="append", default=[], metavar="PART.FIELD=VALUE", dest="settings",
                    help="any scenario field, e.g. --set track.pad_stiffness=80e6 (repeatable)")
-    p.add_argument("--geometry-every", type=_positive_int, default=DEFAULT_GEOMETRY_EVERY, metavar="K",
-                   help=f"log 3D geometry every K-th recorded step (default {DEFAULT_GEOMETRY_EVERY})")
+    p.add_argument("--geometry-every", type=_positive_int, default=None, metavar="K",
+                   help=f"log 3D geometry every K-th recorded step (default {DEFAULT_GEOMETRY_EVERY}; "
+                        f"compare: {OVERLAY_GEOMETRY_EVERY})")
     p.add_argument("--exaggeration", type=exaggeration, default=DEFAULT_EXAGGERATION, metavar="X",
                    help=f"vertical exaggeration of displacements in 3D (default {DEFAULT_EXAGGERATION:g})")
     p.add_argument("-o", "--out", type=Path, metavar="FILE.rrd", help="output file (default recordings/<name>.rrd)")
@@ -177,7 +178,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--only", type=_csv_list(str), default=None,
                       help=f"comma-separated cases ({', '.join(c.name for c in CASES)})")
     demo.add_argument("--duration", type=_positive_float, default=None, help="cut every run to S seconds (quick look)")
-    demo.add_argument("-q", "--quiet", action="store_true")
+    demo.add_argument("-q", "--quiet", action="store_true", help="one line per recording: no progress, no tables")
     return ap
 
 
@@ -330,7 +331,8 @@ def _run_with(a: argparse.Namespace, sc, out: Path, command: str, viewer: Viewer
     bar = Progress(sc.n_steps, sc.name, enabled=False if a.quiet else None)
     try:
         with _ctrl_c_cancels() as cancel:
-            o = record_run(sc, out, exaggeration=a.exaggeration, geometry_every=a.geometry_every,
+            o = record_run(sc, out, exaggeration=a.exaggeration,
+                           geometry_every=a.geometry_every or DEFAULT_GEOMETRY_EVERY,
                            grpc_url=viewer.grpc_url if viewer else None, cancel=cancel, on_progress=bar.update,
                            command=command, colour_by=a.colour_by,
                            before_start=lambda sim: _state_the_run(sim, a))
@@ -409,7 +411,7 @@ def _compare_into(runs: list[CompareRun], out: Path, name: str, a: argparse.Name
     try:
         with _ctrl_c_cancels() as cancel:
             return record_compare(runs, out, name=name, exaggeration=getattr(a, "exaggeration", DEFAULT_EXAGGERATION),
-                                  geometry_every=getattr(a, "geometry_every", DEFAULT_GEOMETRY_EVERY),
+                                  geometry_every=getattr(a, "geometry_every", None) or OVERLAY_GEOMETRY_EVERY,
                                   grpc_url=viewer.grpc_url if viewer else None, cancel=cancel, on_run=on_run,
                                   command=command)
     finally:
@@ -545,7 +547,8 @@ def cmd_demo(a: argparse.Namespace, command: str) -> int:
             ok = "finished" if all(r.status == "finished" for r in study.rows) else "failed"
         elif isinstance(item, list):
             outcome = _compare_into(item, out, f"demo-{case.name}", a, command)
-            _print_compare(outcome)
+            if not a.quiet:
+                _print_compare(outcome)
             ok = outcome.status
         else:
             bar = Progress(item.n_steps, case.name, enabled=False if a.quiet else None)

@@ -8,11 +8,13 @@ Under the run's prefix ``P`` (see :mod:`trackviz.entities`) a jointed run adds::
                                         rail (y = BAR_Y, z = BAR_Z − e·u_bar)
     P/track/joint/bolts                 LineStrips3D: one segment per bolt, from the rail (x_b, 0, −e·u_rail)
                                         to the bar (x_b, BAR_Y, BAR_Z − e·u_bar)
-    P/track/joint/label                 Points3D, static: "joint: gap g mm, <location>" over the joint centre
+    P/track/joint/label                 Points3D, static: "joint: gap g mm, <location>" under the joint centre
+                                        (below the ground, clear of the force arrow's label)
     P/track/joint/gap                   LineStrips3D: the two rail ends as short vertical bars (in front of the rail)
-    P/series/contact_force_per_rail     Scalars [kN]: per wheel, [upper, lower] (wheel-major), from
+    P/series/contact_by_rail            Scalars [kN]: per wheel, [upper, lower] (wheel-major), from
                                         ``Result.rail_contact_force``; NaN (absent) while the wheel does not
-                                        touch that rail
+                                        touch that rail. Named to sort before ``contact_force``: rerun 0.41
+                                        draws a plot's series in entity-path order, so the total is on top
     P/profile/rail_u                    two strips per row (the gap is not bridged)
     P/events                            also: wheel crosses the joint gap (its centre passes x_J), two-point
                                         contact begins / ends, first load on the lower rail
@@ -37,6 +39,7 @@ from solver.joint import Bolts, EdgeContactTable, JointBar, JointScenario, RailJ
 from . import entities as E
 from . import palette as C
 from .events import Event, EventDetector
+from .export import rail_force_or_absent
 from .recorder import RunLogger, _interp_columns, send_properties, strips_column
 
 UPPER, LOWER = 0, 1
@@ -236,8 +239,8 @@ class JointRunLogger(RunLogger):
         rec.log(f"{self.joint_path}/bar", rr.LineStrips3D.from_fields(colors=[BAR], radii=BAR_RADIUS), static=True)
         rec.log(f"{self.joint_path}/bolts", rr.LineStrips3D.from_fields(colors=[BOLT], radii=BOLT_RADIUS), static=True)
         rec.log(f"{self.joint_path}/gap", rr.LineStrips3D.from_fields(colors=[C.GAP], radii=0.008), static=True)
-        rec.log(f"{self.joint_path}/label", rr.Points3D(
-            [[self.centre, BAR_Y, 0.25]], radii=0.001, show_labels=True,
+        rec.log(f"{self.joint_path}/label", rr.Points3D(  # under the track: the force arrow's label is above it
+            [[self.centre, BAR_Y, E.GROUND_Z - 0.15]], radii=0.001, show_labels=True,
             labels=[f"joint: gap {j.gap * 1e3:g} mm, {j.location}"]), static=True)
         nw = self.scenario.wheels.n
         names, colours = [], []
@@ -250,7 +253,7 @@ class JointRunLogger(RunLogger):
                 else:  # the run's (or wheel's) colour, lighter for the upper rail
                     c = self.colour or E.palette(i)
                     colours.append(_lighter(c) if r == UPPER else tuple(c))
-        rec.log(P.series("contact_force_per_rail"), rr.SeriesLines(names=names, colors=colours, widths=1.5,
+        rec.log(P.series("contact_by_rail"), rr.SeriesLines(names=names, colors=colours, widths=1.5,
                                                                    aggregation_policy=E.AGGREGATION), static=True)
 
     def on_chunk(self, chunk: Result) -> None:
@@ -260,8 +263,8 @@ class JointRunLogger(RunLogger):
             self.log_static(chunk.x_grid, chunk.sleeper_x)
         idx = self._indexes(chunk)
         f = chunk.rail_contact_force
-        f = np.where(f > 0, f, np.nan)  # a rail the wheel does not touch carries no contact force: absent, not 0
-        self._send_scalars(self.paths.series("contact_force_per_rail"), idx, f.reshape(len(f), -1) * 1e-3)
+        f = rail_force_or_absent(f)  # a rail the wheel does not touch carries no contact force: absent, not 0
+        self._send_scalars(self.paths.series("contact_by_rail"), idx, f.reshape(len(f), -1) * 1e-3)
         mask = (chunk.step // self.scenario.run.output_every) % self.geometry_every == 0
         super().on_chunk(chunk)
         if np.any(mask):

@@ -42,9 +42,10 @@ from .atomic import Pending, check_writable_folder, commit_all, discard_all
 from .blueprint import _series, _view3d
 from .entities import Paths, palette
 from .joint import LOWER, UPPER, JointRunLogger, send_joint_properties
+from .palette import run_colour_name
 from .recorder import (
     DEFAULT_EXAGGERATION,
-    DEFAULT_GEOMETRY_EVERY,
+    OVERLAY_GEOMETRY_EVERY,
     RecordingFile,
     result_summary,
     send_properties,
@@ -103,16 +104,14 @@ def study_blueprint(runs: Sequence[tuple[str, JointScenario]], exaggeration: flo
     around = rrb.TimeAxis(view_range=rrb.TimeRange(
         start=rrb.TimeRangeBoundary.absolute(seq=round(xj * 1e3 + WINDOW_MM[0])),
         end=rrb.TimeRangeBoundary.absolute(seq=round(xj * 1e3 + WINDOW_MM[1]))))
-    per_rail = rrb.TimeSeriesView(name="Contact force per rail, all runs [kN] against wheel x [mm] "
-                                  "(lighter: upper rail)",
-                                  contents=[p.series("contact_force_per_rail") for p in paths.values()],
-                                  axis_x=around, axis_y=rrb.ScalarAxis(zoom_lock=False),
-                                  plot_legend=rrb.PlotLegend(visible=True))
-    total = rrb.TimeSeriesView(name="Total contact force, all runs [kN] against wheel x [mm]",
-                               contents=[p.series("contact_force") for p in paths.values()], axis_x=around,
-                               axis_y=rrb.ScalarAxis(zoom_lock=False), plot_legend=rrb.PlotLegend(visible=True))
+    # no legends: with a line or two per run a legend covers any corner of these plots (18 entries for 9 runs);
+    # the study table names each run's colour (hovering names a line)
+    per_rail = _series("Contact force per rail, all runs [kN] against wheel x [mm] (runs: see the table)",
+                       [p.series("contact_by_rail") for p in paths.values()], axis_x=around, legend=False)
+    total = _series("Total contact force, all runs [kN] against wheel x [mm]",
+                    [p.series("contact_force") for p in paths.values()], axis_x=around, legend=False)
     wheel = _series("Wheel displacement, all runs [mm, down +] against wheel x [mm]",
-                    [p.series("wheel_u") for p in paths.values()], axis_x=around)
+                    [p.series("wheel_u") for p in paths.values()], axis_x=around, legend=False)
     table = rrb.TextDocumentView(name="Study table", origin="/study/table")
     events = rrb.TextLogView(name="Events, all runs", origin="/runs", contents=[p.events for p in paths.values()])
     tabs = rrb.Tabs(*[_view3d(paths[lab], sc.base, exaggeration, name=f"3D {lab}") for lab, sc in runs])
@@ -132,16 +131,18 @@ def study_blueprint(runs: Sequence[tuple[str, JointScenario]], exaggeration: flo
 
 def markdown_table(study: StudyResult, labels: Sequence[str]) -> str:
     check = study.checked
-    head = ("| run | speed [km/h] | gap [mm] | peak lower [kN] | ratio | t peak [s] | x peak [mm] "
+    head = ("| run | colour | speed [km/h] | gap [mm] | peak lower [kN] | ratio | t peak [s] | x peak [mm] "
             "| upper off [s] | x off [mm] |" + (" refined [kN] | change [%] |" if check else "") + " status |")
-    lines = [head, "|" + "---|" * (12 if check else 10)]
-    for lab, r in zip(labels, study.rows, strict=True):
+    lines = [head, "|" + "---|" * (13 if check else 11)]
+    for k, (lab, r) in enumerate(zip(labels, study.rows, strict=True)):
         extra = f" {r.peak_force_lower_refined_kN:.2f} | {r.refinement_change_pct:+.1f} |" if check else ""
-        lines.append(f"| {lab} | {r.speed_kmh:g} | {r.gap_mm:g} | {r.peak_force_lower_kN:.2f} | {r.peak_ratio:.3f} "
+        lines.append(f"| {lab} | {run_colour_name(k)} | {r.speed_kmh:g} | {r.gap_mm:g} | {r.peak_force_lower_kN:.2f} "
+                     f"| {r.peak_ratio:.3f} "
                      f"| {r.peak_time_s:.4f} | {r.peak_position_mm:.1f} | {r.upper_unloading_time_s:.4f} "
                      f"| {r.upper_unloading_position_mm:.1f} |{extra} {r.status} |")
     lines.append("")
-    lines.append("x: wheel position from the joint centre. Ratio: peak / static wheel load. "
+    lines.append("Colour: the run's in every plot and its wheel in 3D (the upper rail's force lighter). "
+                 "x: wheel position from the joint centre. Ratio: peak / static wheel load. "
                  + ("Refined: twice the elements per span, half the time step. " if check else "")
                  + f"Engine: {study.engine}; wall time {study.wall_time_s:.1f} s.")
     return "\n".join(lines)
@@ -154,7 +155,7 @@ def record_study(
     *,
     name: str = "study",
     exaggeration: float = DEFAULT_EXAGGERATION,
-    geometry_every: int = DEFAULT_GEOMETRY_EVERY,
+    geometry_every: int = OVERLAY_GEOMETRY_EVERY,
     chunk_rows: int = 1024,
     command: str | None = None,
     deferred: list[Pending] | None = None,
@@ -199,7 +200,7 @@ def log_result(rec: rr.RecordingStream, sc: JointScenario, res: Result, paths: P
 def run_and_record(runs: Sequence[tuple[str, JointScenario]], path: str | Path, *, name: str = "study",
                    workers: int | None = None, scheduler: str | None = None, quiet: bool = False,
                    command: str | None = None, **kwargs: object) -> StudyResult:
-    """Run a planned study (progress on stderr), print its table, and record it into ``path``."""
+    """Run a planned study (progress on stderr), print its table (not if ``quiet``), and record it into ``path``."""
     t0 = time.perf_counter()
     labels = [lab for lab, _ in runs]
     done: list[float] = []  #: solver time of every finished run
@@ -212,9 +213,10 @@ def run_and_record(runs: Sequence[tuple[str, JointScenario]], path: str | Path, 
                   f"{time.perf_counter() - t0:.1f} s elapsed)", file=sys.stderr, flush=True)
 
     study = run_study([sc for _, sc in runs], workers=workers, scheduler=scheduler, on_done=on_done)
-    print(study.table())
-    print(f"wall time   {study.wall_time_s:.1f} s on {study.engine}, {batch_note(study)} "
-          f"(sum of solver times {sum(done):.1f} s)")
+    if not quiet:
+        print(study.table())
+        print(f"wall time   {study.wall_time_s:.1f} s on {study.engine}, {batch_note(study)} "
+              f"(sum of solver times {sum(done):.1f} s)")
     record_study(study, labels, path, name=name, command=command, **kwargs)  # type: ignore[arg-type]
     return study
 
@@ -312,8 +314,8 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out-dir", type=Path, default=Path("recordings"), help="output folder (default recordings/)")
     p.add_argument("--name", default="study", help="file stem of the outputs (default study)")
     p.add_argument("--no-recording", action="store_true", help="skip the .rrd (table, CSV and PNG only)")
-    p.add_argument("--geometry-every", type=positive_int, default=DEFAULT_GEOMETRY_EVERY, metavar="K",
-                   help=f"log 3D geometry every K-th recorded step (default {DEFAULT_GEOMETRY_EVERY})")
+    p.add_argument("--geometry-every", type=positive_int, default=OVERLAY_GEOMETRY_EVERY, metavar="K",
+                   help=f"log 3D geometry every K-th recorded step (default {OVERLAY_GEOMETRY_EVERY})")
     p.add_argument("--exaggeration", type=exaggeration, default=DEFAULT_EXAGGERATION, metavar="X",
                    help=f"vertical exaggeration in 3D (default {DEFAULT_EXAGGERATION:g})")
     p.add_argument("--check-convergence", action="store_true",

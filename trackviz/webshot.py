@@ -91,6 +91,34 @@ def is_playing(img: np.ndarray) -> bool:
     return bool(np.any((patch[..., 2] > 180) & (patch[..., 0] < 120)))
 
 
+#: where the top bar shows "NN s latency" while the data the viewer is given lag behind (1600 px wide page)
+LATENCY_BOX = (slice(6, 30), slice(215, 520))
+PLOT_PIXELS = 400  #: a plot is drawn when this many pixels have a plotted line's colour
+
+
+def latency_shown(img: np.ndarray) -> bool:
+    """Dark text in the latency notice's place (the bar is light grey)."""
+    return int((img[LATENCY_BOX].sum(axis=2) < 400).sum()) > 15
+
+
+def ink(img: np.ndarray) -> int:
+    """Pixels drawn in colour or dark below the top bar: what the views show."""
+    body = img[40:960].astype(int)
+    spread = body.max(axis=2) - body.min(axis=2)
+    return int(((spread > 60) | (body.sum(axis=2) < 300)).sum())
+
+
+def plotted(img: np.ndarray) -> int:
+    """Pixels below the top bar in a plotted line's colour (a run's quantities, the runs of a comparison)."""
+    from . import palette as C
+
+    body = img[40:960].astype(int)
+    hit = np.zeros(body.shape[:2], dtype=bool)
+    for c in (C.CONTACT_FORCE, C.FORCE_UPPER, C.FORCE_LOWER, *C.RUNS):
+        hit |= np.all(np.abs(body - np.array(c)) <= 25, axis=-1)
+    return int(hit.sum())
+
+
 class ViewerTimeout(RuntimeError):
     """The web viewer did not reach a condition within the timeout."""
 
