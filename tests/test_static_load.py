@@ -24,7 +24,7 @@ import pytest
 from conftest import run_for
 
 from solver.model import TrackModel
-from solver.plausibility import MAX_FORCE_RATIO, plausibility_warnings, static_compression
+from solver.plausibility import BASE_FORCE_RATIO, peak_force_bound, plausibility_warnings, static_compression
 from solver.presets import koro_table2_bogie, koro_table2_car
 from solver.resolution import resolution
 from solver.simulation import simulate
@@ -76,10 +76,12 @@ def test_plausibility_threshold_and_static_compression_use_the_cars_load(car):
         f[-1, 0] = p
         return dataclasses.replace(res, contact_force=f)
 
-    # 15 W is plausible for the car; with the lone wheel's 8.89 kN it would be 92 × the load
-    assert plausibility_warnings(with_peak(15 * w)) == []
-    (msg,) = plausibility_warnings(with_peak(1.05 * MAX_FORCE_RATIO * w))
-    assert f"({1.05 * MAX_FORCE_RATIO:.3g} × the static wheel load)" in msg
+    # no defect declared: the bound is 3 W of the car's own load; 2.5 W is plausible, which with the lone
+    # wheel's 8.89 kN would be 15 × the load
+    assert peak_force_bound(car) == pytest.approx(BASE_FORCE_RATIO * w, rel=1e-9)
+    assert plausibility_warnings(with_peak(2.5 * w)) == []
+    (msg,) = plausibility_warnings(with_peak(1.05 * BASE_FORCE_RATIO * w))
+    assert f"({1.05 * BASE_FORCE_RATIO:.3g} × the static wheel load" in msg
 
 
 def test_the_recordings_static_load_line_and_peak_ratio_are_the_cars(car, tmp_path):
