@@ -220,7 +220,8 @@ class Stepper:
         """Every wheel carries its static load W_i in normal contact on one rail: K̃ y = Σ T_i W_i.
 
         W_i is m_b g + P_b for a lone wheel and the vehicle's own equilibrium share for a vehicle's
-        wheel (``Fleet.static_loads``); the vehicles' bodies then sit in equilibrium on the wheels."""
+        wheel (``solver.static_load.static_wheel_loads``); the vehicles' bodies then sit in equilibrium on the
+        wheels."""
         m, ch, st, nr = self.model, self.ch, self.st, len(self.model.rails)
         self._classify_at_start()
         carrying = []
