@@ -19,9 +19,7 @@ from __future__ import annotations
 
 import argparse
 import os
-import shutil
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -29,16 +27,14 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from trackviz.webshot import (  # noqa: E402
-    ARGS,
     CHROMIUM,
     PLOT_PIXELS,
-    VIEWPORT,
-    free_port,
     ink,
     latency_shown,
     plotted,
     png_array,
     time_bar_extent,
+    viewer_page,
 )
 
 STABLE_LOOKS = 3  #: looks in a row with the drawing's ink within STABLE_FRACTION of each other
@@ -51,55 +47,39 @@ def measure(rrd: Path, timeout: float, poll: float = 3.0, frames: Path | None = 
     views' ink has stopped growing (STABLE_LOOKS looks within STABLE_FRACTION; the first of them is the time
     given)."""
     from playwright.sync_api import TimeoutError as PlaywrightTimeout
-    from playwright.sync_api import sync_playwright
 
-    from trackviz.viewer import Viewer
-
-    viewer = Viewer.serve_file(rrd, web_port=free_port(), grpc_port=free_port())
-    profile = tempfile.mkdtemp(prefix="trackviz-chromium-")
     out: dict[str, float | None] = {"started": None, "loaded": None}
     looks: list[tuple[float, int, bool, int]] = []
-    try:
-        with sync_playwright() as pw:
-            ctx = pw.chromium.launch_persistent_context(profile, executable_path=CHROMIUM, headless=True, args=ARGS,
-                                                        viewport={"width": VIEWPORT[0], "height": VIEWPORT[1]})
-            try:
-                page = ctx.new_page()
-                t0 = time.monotonic()
-                page.goto(viewer.web_url, wait_until="load")
-                while time.monotonic() - t0 < timeout:
-                    try:  # a busy page can take long to paint a screenshot
-                        png = page.screenshot(timeout=max(timeout - (time.monotonic() - t0), 1.0) * 1e3)
-                    except PlaywrightTimeout:
-                        continue
-                    t = time.monotonic() - t0
-                    img = png_array(png)
-                    if out["started"] is None:
-                        try:
-                            time_bar_extent(img)
-                            out["started"] = t
-                        except RuntimeError:
-                            pass
-                    lat = out["started"] is not None and latency_shown(img)  # (the loading screen is dark too)
-                    looks.append((t, ink(img), lat, plotted(img)))
-                    if trace is not None:
-                        trace.append(looks[-1])
-                        print(f"  {t:.0f}s ink {looks[-1][1]} plotted {looks[-1][3]}{' latency' if lat else ''}",
-                              file=sys.stderr, flush=True)
-                    last = looks[-STABLE_LOOKS:]
-                    if (out["started"] is not None and last[0][3] >= PLOT_PIXELS and len(last) == STABLE_LOOKS
-                            and not any(v[2] for v in last)
-                            and max(v[1] for v in last) <= (1 + STABLE_FRACTION) * min(v[1] for v in last)):
-                        out["loaded"] = last[0][0]
-                        if frames is not None:
-                            frames.write_bytes(png)
-                        break
-                    time.sleep(poll)
-            finally:
-                ctx.close()
-    finally:
-        shutil.rmtree(profile, ignore_errors=True)
-        viewer.stop()
+    with viewer_page(rrd, timeout) as page:
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < timeout:
+            try:  # a busy page can take long to paint a screenshot
+                png = page.screenshot(timeout=max(timeout - (time.monotonic() - t0), 1.0) * 1e3)
+            except PlaywrightTimeout:
+                continue
+            t = time.monotonic() - t0
+            img = png_array(png)
+            if out["started"] is None:
+                try:
+                    time_bar_extent(img)
+                    out["started"] = t
+                except RuntimeError:
+                    pass
+            lat = out["started"] is not None and latency_shown(img)  # (the loading screen is dark too)
+            looks.append((t, ink(img), lat, plotted(img)))
+            if trace is not None:
+                trace.append(looks[-1])
+                print(f"  {t:.0f}s ink {looks[-1][1]} plotted {looks[-1][3]}{' latency' if lat else ''}",
+                      file=sys.stderr, flush=True)
+            last = looks[-STABLE_LOOKS:]
+            if (out["started"] is not None and last[0][3] >= PLOT_PIXELS and len(last) == STABLE_LOOKS
+                    and not any(v[2] for v in last)
+                    and max(v[1] for v in last) <= (1 + STABLE_FRACTION) * min(v[1] for v in last)):
+                out["loaded"] = last[0][0]
+                if frames is not None:
+                    frames.write_bytes(png)
+                break
+            time.sleep(poll)
     return out
 
 

@@ -99,6 +99,14 @@ def blueprint_view_names(path: str | Path) -> list[str]:
     return sorted(names)
 
 
+def _view_name(chunk, batch, names: dict[str, str]) -> None:
+    """names[view entity] = the view's latest display name, if this blueprint chunk holds one."""
+    if "ViewBlueprint:display_name" in batch.schema.names:
+        v = [x for x in batch.column("ViewBlueprint:display_name").to_pylist() if x]
+        if v:
+            names[chunk.entity_path] = v[-1][0]
+
+
 def blueprint_view_contents(path: str | Path) -> dict[str, list[str]]:
     """Each view's display name and its contents' query expressions (``/series/contact_force``, ``/runs/**``)."""
     r = RrdReader(str(path))
@@ -107,10 +115,7 @@ def blueprint_view_contents(path: str | Path) -> dict[str, list[str]]:
     for bp in r.blueprints():
         for c in r.stream(store=bp).to_chunks():
             rb = c.to_record_batch()
-            if "ViewBlueprint:display_name" in rb.schema.names:
-                v = [x for x in rb.column("ViewBlueprint:display_name").to_pylist() if x]
-                if v:
-                    names[c.entity_path] = v[-1][0]
+            _view_name(c, rb, names)
             if "ViewContents:query" in rb.schema.names:
                 v = [x for x in rb.column("ViewContents:query").to_pylist() if x]
                 if v:
@@ -126,10 +131,7 @@ def blueprint_legends(path: str | Path) -> dict[str, tuple[bool, int | None]]:
     for bp in r.blueprints():
         for c in r.stream(store=bp).to_chunks():
             rb = c.to_record_batch()
-            if "ViewBlueprint:display_name" in rb.schema.names:
-                v = [x for x in rb.column("ViewBlueprint:display_name").to_pylist() if x]
-                if v:
-                    names[c.entity_path] = v[-1][0]
+            _view_name(c, rb, names)
             for col in ("PlotLegend:visible", "PlotLegend:corner"):
                 if col in rb.schema.names:
                     v = [x for x in rb.column(col).to_pylist() if x]

@@ -17,6 +17,7 @@ the same picture below the top bar (the file is loaded and drawn), all within on
 
 from __future__ import annotations
 
+import contextlib
 import io
 import os
 import shutil
@@ -186,6 +187,30 @@ class _Waiter:
         return False
 
 
+@contextlib.contextmanager
+def viewer_page(rrd: str | Path, timeout: float):
+    """A headless Chromium page (Debian's, :data:`CHROMIUM`) on the Rerun web viewer serving ``rrd``, loaded;
+    the viewer, the browser and its profile are gone on exit."""
+    from playwright.sync_api import sync_playwright
+
+    viewer = Viewer.serve_file(rrd, web_port=free_port(), grpc_port=free_port())
+    profile = tempfile.mkdtemp(prefix="trackviz-chromium-")
+    try:
+        with sync_playwright() as pw:
+            ctx = pw.chromium.launch_persistent_context(profile, executable_path=CHROMIUM, headless=True, args=ARGS,
+                                                        viewport={"width": VIEWPORT[0], "height": VIEWPORT[1]})
+            try:
+                page = ctx.new_page()
+                page.set_default_timeout(timeout * 1e3)
+                page.goto(viewer.web_url, wait_until="load")
+                yield page
+            finally:
+                ctx.close()
+    finally:
+        shutil.rmtree(profile, ignore_errors=True)
+        viewer.stop()
+
+
 def shoot(rrd: str | Path, out: str | Path, *, at: float | None = None, time_range: tuple[float, float] | None = None,
           timeout: float = READY_TIMEOUT) -> Shot:
     """Open ``rrd`` in the web viewer, pause it once it has loaded and drawn, optionally move the time
@@ -197,39 +222,23 @@ def shoot(rrd: str | Path, out: str | Path, *, at: float | None = None, time_ran
                            "or set TRACKVIZ_CHROMIUM")
     if not timeout > 0:
         raise ValueError(f"shoot: timeout must be > 0 s, got {timeout!r}")
-    from playwright.sync_api import sync_playwright
-
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    viewer = Viewer.serve_file(rrd, web_port=free_port(), grpc_port=free_port())
-    profile = tempfile.mkdtemp(prefix="trackviz-chromium-")
-    try:
-        with sync_playwright() as pw:
-            ctx = pw.chromium.launch_persistent_context(profile, executable_path=CHROMIUM, headless=True, args=ARGS,
-                                                        viewport={"width": VIEWPORT[0], "height": VIEWPORT[1]})
-            try:
-                page = ctx.new_page()
-                page.set_default_timeout(timeout * 1e3)
-                page.goto(viewer.web_url, wait_until="load")
-                wait = _Waiter(page, timeout)
-                wait.until(has_time_bar, "its time bar (the viewer has not started)")
-                _, img = wait.steady("the loaded recording to be drawn, paused")
-                if at is not None:
-                    x0, x1 = time_bar_extent(img)
-                    t0, t1 = time_range if time_range is not None else (0.0, 1.0)
-                    x = x0 + (x1 - x0) * (at - t0) / (t1 - t0)
-                    page.mouse.move(x, TIME_BAR_Y)
-                    page.mouse.down()
-                    page.mouse.up()
-                    wait.changed_from(img, CLICK_SECONDS)
-                    png, _ = wait.steady("the page to be drawn at the time cursor")
-                else:
-                    png = wait.shot()[0]
-            finally:
-                ctx.close()
-    finally:
-        shutil.rmtree(profile, ignore_errors=True)
-        viewer.stop()
+    with viewer_page(rrd, timeout) as page:
+        wait = _Waiter(page, timeout)
+        wait.until(has_time_bar, "its time bar (the viewer has not started)")
+        _, img = wait.steady("the loaded recording to be drawn, paused")
+        if at is not None:
+            x0, x1 = time_bar_extent(img)
+            t0, t1 = time_range if time_range is not None else (0.0, 1.0)
+            x = x0 + (x1 - x0) * (at - t0) / (t1 - t0)
+            page.mouse.move(x, TIME_BAR_Y)
+            page.mouse.down()
+            page.mouse.up()
+            wait.changed_from(img, CLICK_SECONDS)
+            png, _ = wait.steady("the page to be drawn at the time cursor")
+        else:
+            png = wait.shot()[0]
     tmp = out.with_name(f".{out.name}.{os.getpid()}.partial")
     tmp.write_bytes(png)
     os.replace(tmp, out)
