@@ -109,12 +109,17 @@ def started(img: np.ndarray) -> bool:
 
 def drawn(looks: list[np.ndarray], n: int = 3, fraction: float = 0.02) -> bool:
     """The viewer has taken in the data and drawn it, judged from the last ``n`` screenshots: its time bar is
-    there, no latency notice, the plots show their lines and the views' ink has stopped growing."""
+    there, no latency notice, the plots show their lines, and the views' ink or the lines have stopped growing."""
     last = looks[-n:]
     if len(last) < n or not all(started(i) for i in last) or any(latency_shown(i) for i in last):
         return False
-    inks = [ink(i) for i in last]
-    return plotted(last[0]) >= PLOT_PIXELS and max(inks) <= (1 + fraction) * min(inks)
+    inks, lines = [ink(i) for i in last], [plotted(i) for i in last]
+
+    def steady(v: list[int]) -> bool:
+        return max(v) <= (1 + fraction) * min(v)
+
+    # (the lines alone for an animated 3D view: the receptance's operating shapes move all the time)
+    return lines[0] >= PLOT_PIXELS and (steady(inks) or steady(lines))
 
 
 @dataclass
