@@ -107,11 +107,12 @@ def started(img: np.ndarray) -> bool:
     return True
 
 
-def drawn(looks: list[np.ndarray], n: int = 3, fraction: float = 0.02) -> bool:
+def drawn(looks: list[np.ndarray], n: int = 3, fraction: float = 0.02, time_bar: bool = True) -> bool:
     """The viewer has taken in the data and drawn it, judged from the last ``n`` screenshots: its time bar is
-    there, no latency notice, the plots show their lines, and the views' ink or the lines have stopped growing."""
+    there (``time_bar``: a layout with the time panel collapsed), no latency notice, the plots show their lines,
+    and the views' ink or the lines have stopped growing."""
     last = looks[-n:]
-    if len(last) < n or not all(started(i) for i in last) or any(latency_shown(i) for i in last):
+    if len(last) < n or (time_bar and not all(started(i) for i in last)) or any(latency_shown(i) for i in last):
         return False
     inks, lines = [ink(i) for i in last], [plotted(i) for i in last]
 
@@ -128,7 +129,7 @@ class Shot:
     image: np.ndarray  #: RGB pixels
 
 
-def wait_until_drawn(page, timeout: float, poll: float = 2.0) -> None:
+def wait_until_drawn(page, timeout: float, poll: float = 2.0, time_bar: bool = True) -> None:
     """Look at the page every ``poll`` s until :func:`drawn` (``TimeoutError`` after ``timeout`` s)."""
     from playwright.sync_api import TimeoutError as PlaywrightTimeout
 
@@ -139,14 +140,14 @@ def wait_until_drawn(page, timeout: float, poll: float = 2.0) -> None:
             looks.append(png_array(page.screenshot(timeout=max(t_end - time.monotonic(), 1.0) * 1e3)))
         except PlaywrightTimeout:
             continue
-        if drawn(looks):
+        if drawn(looks, time_bar=time_bar):
             return
         time.sleep(poll)
     raise TimeoutError(f"the web viewer had not drawn the recording after {timeout:g} s")
 
 
 def shoot(rrd: str | Path, out: str | Path, *, at: float | None = None, time_range: tuple[float, float] | None = None,
-          wait: float = START_SECONDS, settle: float = 6.0) -> Shot:
+          wait: float = START_SECONDS, settle: float = 6.0, time_bar: bool = True) -> Shot:
     """Open ``rrd`` in the web viewer, wait until it is drawn (:func:`wait_until_drawn`, at most ``wait`` s),
     optionally move the time cursor to ``at`` (seconds on the active timeline, whose data spans
     ``time_range``), and save a screenshot to ``out``."""
@@ -166,7 +167,7 @@ def shoot(rrd: str | Path, out: str | Path, *, at: float | None = None, time_ran
             try:
                 page = ctx.new_page()
                 page.goto(viewer.web_url, wait_until="load")
-                wait_until_drawn(page, wait)
+                wait_until_drawn(page, wait, time_bar=time_bar or at is not None)
                 if at is not None:
                     img = png_array(page.screenshot(timeout=120_000))
                     if is_playing(img):
