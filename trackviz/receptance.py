@@ -596,7 +596,7 @@ def receptance_blueprint(out: Outputs, bounds: tuple[list[float], list[float]]) 
         rrb.Spatial2DView(name="Phase of u/F [deg] vs frequency [Hz] (log; curves as above)",
                           origin="/receptance/phase",
                           visual_bounds=rrb.VisualBounds2D(x_range=bounds[0],
-                                                           y_range=[-PHASE_LIMIT - 0.1, PHASE_LIMIT + 0.1])),
+                                                           y_range=[-PHASE_LIMIT - 0.1, PHASE_LIMIT + 0.2])),
         row_shares=[3, 2])
     main = rrb.Horizontal(plots, rrb.Tabs(*views3d), column_shares=[3, 2]) if views3d else plots
     return rrb.Blueprint(main, rrb.TimePanel(timeline="phase_deg", play_state="playing", loop_mode="all"),
