@@ -278,7 +278,7 @@ def _finish_viewer(v: Viewer | None, serve: bool, stopped: bool = False) -> None
 def _state_the_run(sim, a: argparse.Namespace) -> None:
     """Say how long the run will take and how large its file will be; refuse a long or large one
     without ``--yes`` (before any file is opened)."""
-    seconds, size = run_estimate(sim, a.geometry_every)
+    seconds, size = run_estimate(sim, a.geometry_every or DEFAULT_GEOMETRY_EVERY)
     text = (f"about {_duration(seconds)} and a {size / 1e6:.3g} MB recording "
             f"({sim.n_steps} steps × {sim.model.n_dof} unknowns)")
     if (seconds > LONG_RUN_S or size > LARGE_FILE_BYTES) and not a.yes:
