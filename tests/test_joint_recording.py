@@ -178,7 +178,7 @@ def test_properties_hold_the_joint_parameters(recorded, capsys):
     assert stored["gap"] == sc.joint.gap and stored["bar"] == dataclasses.asdict(sc.joint.bar)
     assert stored["edge_table"]["kappa"] == list(sc.joint.edge_table.kappa)
     assert props["trackviz"]["track"] == "jointed"
-    assert any(v.startswith("Contact force: total and per rail [kN]") for v in blueprint_view_names(path))
+    assert any(v.startswith("Contact force, total and on each rail [kN]") for v in blueprint_view_names(path))
     assert main(["info", str(path)]) == 0
     assert "joint        gap 14 mm, suspended" in capsys.readouterr().out
     assert main(["info", "--full", str(path)]) == 0

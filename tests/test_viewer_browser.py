@@ -29,19 +29,20 @@ pytestmark = [pytest.mark.slow,
 FORCE_PLOT = (slice(55, 335), slice(975, 1595))  #: rows, columns of the force plot in the 1600x1000 layout
 
 
-def grey_line(img: np.ndarray, colour, tol: float = 25.0, frac: float = 0.3) -> float:
-    """The (sub-pixel) row of a horizontal 1-px line of the grey ``colour`` that crosses at least
-    ``frac`` of the width. Antialiasing splits a line between two rows into two lighter greys; their
-    darknesses (255 - level) add up to the line's own, and weight its position."""
-    level = 255.0 - colour[0]
+def grey_lines(img: np.ndarray, frac: float = 0.3) -> tuple[float, float]:
+    """The (sub-pixel) rows of the two horizontal neutral-grey lines that cross at least ``frac`` of the
+    plot's width, upper then lower: the static wheel load and 0 kN (the light gridlines are left out).
+    Antialiasing spreads a line over one or two rows, by how much depends on where it falls between
+    pixel rows; its darkness (255 − level) weights its position."""
     grey = (np.ptp(img, axis=-1) <= 6) & (img.mean(axis=-1) < 225)  # neutral greys, not the light gridlines
     rows = np.nonzero(grey.mean(axis=1) > frac)[0]
     runs = np.split(rows, np.nonzero(np.diff(rows) > 1)[0] + 1) if rows.size else []
+    found = []
     for run in runs:
         dark = np.array([255.0 - np.median(img[r][grey[r]].mean(axis=-1)) for r in run])
-        if abs(dark.sum() - level) <= tol:
-            return float(np.sum(run * dark) / dark.sum())
-    raise AssertionError(f"no horizontal line of {colour} in the plot")
+        found.append(float(np.sum(run * dark) / dark.sum()))
+    assert len(found) == 2, f"expected the static-load and the 0 kN lines, found grey lines at rows {found}"
+    return found[0], found[1]
 
 
 def test_impact_peak_is_drawn_at_full_zoom_out(tmp_path):
@@ -58,7 +59,7 @@ def test_impact_peak_is_drawn_at_full_zoom_out(tmp_path):
     (ARTIFACTS / "joint_force_plot.png").write_bytes(shot.path.read_bytes())
     time_bar_extent(shot.image)  # the viewer is up
     plot = shot.image[FORCE_PLOT]
-    y_w, y_0 = grey_line(plot, C.REFERENCE), grey_line(plot, C.UNDEFORMED)
+    y_w, y_0 = grey_lines(plot)  # the static load W (C.REFERENCE) above 0 kN (C.UNDEFORMED)
 
     def kn(y: float) -> float:
         return W / 1e3 * (y_0 - y) / (y_0 - y_w)

@@ -22,6 +22,8 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
+from .signals import STOP_SIGNALS, check_interrupted
+
 
 def _umask() -> int:
     mask = os.umask(0)
@@ -156,7 +158,6 @@ def write_atomic(path: str | Path, write: Callable[[Path], object]) -> Path:
     return f.path
 
 
-STOP_SIGNALS = frozenset(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
 
 
 @contextmanager
@@ -180,6 +181,7 @@ def commit_all(files: Sequence[Pending]) -> None:
     for f in files:
         f.prepare()
     with signals_held():
+        check_interrupted()  # a signal whose KeyboardInterrupt was swallowed: keep the earlier set
         for f in files:
             f.commit(prepared=True)
 

@@ -35,18 +35,35 @@ def _restore(old: dict) -> None:
         signal.signal(sig, h)
 
 
+#: the stop signals received inside :func:`interrupts`: Python only prints an exception raised in a
+#: ``__del__`` or a weakref callback, so a signal that lands there would otherwise be lost
+_RECEIVED: list[int] = []
+
+
 def _raise_interrupt(signum: int, frame: object) -> None:
+    _RECEIVED.append(signum)
     raise KeyboardInterrupt
+
+
+def check_interrupted() -> None:
+    """Raise ``KeyboardInterrupt`` if a stop signal arrived inside :func:`interrupts`, even one whose
+    exception was swallowed (a commit of outputs calls this before it renames anything)."""
+    if _RECEIVED:
+        raise KeyboardInterrupt
 
 
 @contextmanager
 def interrupts() -> Iterator[None]:
-    """SIGINT, SIGTERM and SIGHUP raise ``KeyboardInterrupt`` inside the block."""
+    """SIGINT, SIGTERM and SIGHUP raise ``KeyboardInterrupt`` inside the block; a block that ends normally
+    after one of them (its exception swallowed where Python ignores exceptions) raises it at its end."""
+    _RECEIVED.clear()
     old = _install(_raise_interrupt)
     try:
         yield
+        check_interrupted()
     finally:
         _restore(old)
+        _RECEIVED.clear()
 
 
 @contextmanager
