@@ -54,13 +54,12 @@ def check_interrupted() -> None:
 
 @contextmanager
 def interrupts() -> Iterator[None]:
-    """SIGINT, SIGTERM and SIGHUP raise ``KeyboardInterrupt`` inside the block; a block that ends normally
-    after one of them (its exception swallowed where Python ignores exceptions) raises it at its end."""
+    """SIGINT, SIGTERM and SIGHUP raise ``KeyboardInterrupt`` inside the block (and are remembered for
+    :func:`check_interrupted`, in case Python swallowed that exception)."""
     _RECEIVED.clear()
     old = _install(_raise_interrupt)
     try:
         yield
-        check_interrupted()
     finally:
         _restore(old)
         _RECEIVED.clear()
