@@ -24,6 +24,9 @@ Then the hat's row of the step (:func:`hat_rhs`) and, after the contact, its upd
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
+import numpy as np
 from numba import njit
 
 from .hat import hat_overlap
@@ -76,10 +79,23 @@ def _overlap_ratio(ch, n, o, stiffness):
     return cross[1] / own[1] if stiffness else cross[0] / own[0]
 
 
+class Projection(NamedTuple):
+    """One of the transfer's two projections (:func:`transfer_hats`): the field and the hats' amplitudes
+    it moves, the hats' columns K⁻¹k (or M⁻¹m), vectors k (m) and diagonal k_hh (m_hh)."""
+
+    x: np.ndarray  #: y (or w)
+    amp: np.ndarray  #: η (or η̇), by slot
+    cols: np.ndarray  #: ``Channels.zk`` (``zm``)
+    vec: np.ndarray  #: ``Channels.k_local`` (``m_local``)
+    diag: np.ndarray  #: ``Channels.hat_stiffness`` (``hat_mass``)
+    stiffness: bool  #: K's projection (else M's)
+
+
 @njit(cache=True, error_model="numpy", inline="always")
-def _project_out(track, ch, x, amp, cols, vec, diag, old, n_old, new, n_new, b, stiffness):
-    """The old hats' part of a projection: b_n (module docstring) and x += Σ_o cols_o η_o
-    (``stiffness``: K's, else M's; a column is added over its window, ``Channels.z_win``)."""
+def _project_out(track, ch, pr, old, n_old, new, n_new, b):
+    """The old hats' part of a projection ``pr``: b_n (module docstring) and x += Σ_o cols_o η_o (a
+    column is added over its window, ``Channels.z_win``)."""
+    x, amp, cols, vec, diag, stiffness = pr
     for i in range(n_new):
         n = new[i]
         t = 0.0
@@ -98,8 +114,9 @@ def _project_out(track, ch, x, amp, cols, vec, diag, old, n_old, new, n_new, b, 
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _project_in(track, ch, x, amp, cols, vec, diag, new, n_new, b, jac, rhs, stiffness):
-    """The new hats' part: S η' = b, x -= Σ_n cols_n η'_n; returns False if S is singular."""
+def _project_in(track, ch, pr, new, n_new, b, jac, rhs):
+    """The new hats' part of ``pr``: S η' = b, x -= Σ_n cols_n η'_n; returns False if S is singular."""
+    x, amp, cols, vec, diag, stiffness = pr
     for i in range(n_new):
         n = new[i]
         for j in range(n_new):
@@ -142,15 +159,15 @@ def transfer_hats(track, ch, st, work, scratch):
     if not moved:
         return True
     bk, bm = work.vec[0], work.vec[1]
-    _project_out(track, ch, st.y, ch.eta, ch.zk, ch.k_local, ch.hat_stiffness, old, n_old, new, n_new, bk, True)
-    _project_out(track, ch, st.w, ch.eta_v, ch.zm, ch.m_local, ch.hat_mass, old, n_old, new, n_new, bm, False)
+    pk = Projection(st.y, ch.eta, ch.zk, ch.k_local, ch.hat_stiffness, True)
+    pm = Projection(st.w, ch.eta_v, ch.zm, ch.m_local, ch.hat_mass, False)
+    _project_out(track, ch, pk, old, n_old, new, n_new, bk)
+    _project_out(track, ch, pm, old, n_old, new, n_new, bm)
     for i in range(n_new):
         hat_columns(track, ch, new[i], scratch)
-    if not _project_in(track, ch, st.y, ch.eta, ch.zk, ch.k_local, ch.hat_stiffness, new, n_new, bk, work.jac,
-                       work.rhs, True):
+    if not _project_in(track, ch, pk, new, n_new, bk, work.jac, work.rhs):
         return False
-    return _project_in(track, ch, st.w, ch.eta_v, ch.zm, ch.m_local, ch.hat_mass, new, n_new, bm, work.jac, work.rhs,
-                       False)
+    return _project_in(track, ch, pm, new, n_new, bm, work.jac, work.rhs)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
