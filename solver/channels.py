@@ -23,10 +23,10 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
 from .contact import POWER, edge_compression, force
 from .hat import HatArrays, hat_slope
+from .jit import kernel
 from .step_algebra import local_dot
 
 NONE, NORMAL, EDGE, PLANE = 0, 1, 2, 3
@@ -171,7 +171,7 @@ def candidates_at(model: object, x: np.ndarray, store: CandidateStore | None = N
                       hr.m_local.reshape(*flat, width), hr.mass.reshape(flat))
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel(inline=True)
 def hat_amplitude(track, ch, st, c):
     """Δu of slot c's hat (0 without one): the inertial hat's state, or the massless hat's
     equilibrium Δu = (P - kᵀy)/k_hh."""
@@ -183,7 +183,7 @@ def hat_amplitude(track, ch, st, c):
     return ch.compliance[c] * (p - local_dot(track, ch.seg[c], ch.q_local[c], st.y))
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel(inline=True)
 def rail_deflection(track, ch, st, c):
     """The rail's deflection at slot c's contact point from the current state, less the massless
     hat's series term C P: Tᵀy, plus C qᵀy + Δu = the full N(x)ᵀy + Δu for an inertial hat."""
@@ -193,14 +193,14 @@ def rail_deflection(track, ch, st, c):
     return u
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel(inline=True)
 def kinematic_compression(track, ch, st, c):
     """δ of slot c from the current state, without the massless hat's series term."""
     s = st.u[c // track.n_rails] - rail_deflection(track, ch, st, c) + ch.offset[c]
     return edge_compression(track.radius, ch.dx2[c], s)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel(inline=True)
 def edge_slope(track, ch, st, r):
     """Rail r's slope u'(x_E) at its edge in the start-of-step state: N'(x_E) y plus the slopes of
     the hats on that rail (a hat tilts its segment)."""
@@ -213,7 +213,7 @@ def edge_slope(track, ch, st, r):
     return th
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel
 def classify(track, cand, ch, st, k):
     """Set the channels of step k of the block ``cand`` from the start-of-step state; returns the
     number of slots whose channel appeared, disappeared or changed kind."""
@@ -271,7 +271,7 @@ def classify(track, cand, ch, st, k):
     return changes
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel
 def hat_terms(dt, cand, ch, k, c):
     """Slot c's normal contact at step k of the block: its hat's k, m, k_hh and m_hh, the vector q
     and coefficient C of the hat in the step matrix and the load vector T = N - C q.

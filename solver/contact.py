@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from .jit import compiled
 
 LINEAR, POWER = 0, 1
 #: law kinds by scenario name (``Contact.law``)
@@ -39,7 +39,7 @@ LAW_KINDS = {"linear": LINEAR, "hertz": POWER}
 
 
 # ---------------------------------------------------------------- the laws
-@njit(cache=True, error_model="numpy")
+@compiled
 def force(kind, c, alpha, d):
     """P(δ)."""
     if kind == LINEAR:
@@ -50,7 +50,7 @@ def force(kind, c, alpha, d):
     return c * max(d, 0.0) ** alpha
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def force_slope(kind, c, alpha, d):
     """P'(δ)."""
     if kind == LINEAR:
@@ -62,7 +62,7 @@ def force_slope(kind, c, alpha, d):
     return c * alpha * d ** (alpha - 1.0)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def energy(kind, c, alpha, d):
     """Φ(δ) = ∫ P dδ."""
     if kind == LINEAR:
@@ -70,7 +70,7 @@ def energy(kind, c, alpha, d):
     return c * max(d, 0.0) ** (alpha + 1.0) / (alpha + 1.0)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def inverse_force(kind, c, alpha, p):
     """δ with P(δ) = p (p >= 0 for a power law)."""
     if kind == LINEAR:
@@ -78,7 +78,7 @@ def inverse_force(kind, c, alpha, p):
     return (max(p, 0.0) / c) ** (1.0 / alpha)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def power_quotient(a, b, p):
     """(a^p - b^p)/(a - b) for x^p := 0 at x <= 0, and its a-derivative.
 
@@ -104,7 +104,7 @@ def power_quotient(a, b, p):
     return 0.0, 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def hertz_quotients(k, a, b):
     """D_Φ, ∂D_Φ/∂a, D_P, ∂D_P/∂a of P = k δ^{3/2}, in s = √a, t = √b (no cancellation)."""
     if a > 0.0 and b > 0.0:
@@ -126,7 +126,7 @@ def hertz_quotients(k, a, b):
     return 0.0, 0.0, 0.0, 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def quotients(kind, c, alpha, a, b):
     """D_Φ, ∂D_Φ/∂a, D_P, ∂D_P/∂a of the law between a = δ_M and b = δ_{M-1}."""
     if kind == LINEAR:
@@ -140,7 +140,7 @@ def quotients(kind, c, alpha, a, b):
 
 
 # ---------------------------------------------------------------- the rail-edge geometry
-@njit(cache=True, error_model="numpy")
+@compiled
 def edge_kinematic(radius, dx2, d):
     """s = g(δ) = R - √((R - δ)² - dx²) for a wheel of radius R whose centre is dx from a rail
     edge (s: wheel minus edge displacement, both down; dx = 0 gives g(δ) = δ), and g'(δ)."""
@@ -151,7 +151,7 @@ def edge_kinematic(radius, dx2, d):
     return d + dx2 / (r + root), r / root
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def edge_compression(radius, dx2, s):
     """δ = g⁻¹(s) = s - dx² / ((R - s) + √(dx² + (R - s)²))."""
     if dx2 == 0.0:
@@ -160,7 +160,7 @@ def edge_compression(radius, dx2, s):
     return s - dx2 / (r + math.sqrt(dx2 + r * r))
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def edge_quotient(radius, dx2, a, b):
     """(g(a) - g(b))/(a - b) and its a-derivative, in a form that does not cancel."""
     if dx2 == 0.0:
@@ -174,7 +174,7 @@ def edge_quotient(radius, dx2, a, b):
 
 
 # ---------------------------------------------------------------- the step force
-@njit(cache=True, error_model="numpy")
+@compiled
 def step_force(kind, c, alpha, a, b, compliance, radius, dx2):
     """P̄, ∂P̄/∂a, h(a) = g(a) + C P(a) and h'(a) of one contact over a step (module docstring)."""
     dphi, ddphi, dp, ddp = quotients(kind, c, alpha, a, b)

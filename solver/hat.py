@@ -28,14 +28,14 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
 from .elements import gauss_legendre
 from .elements.shapes import N_U, hermite_at, shear_integral
+from .jit import compiled, kernel
 from .mesh import RailMesh, element_at, segment_at
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def hat_value(s, span, x_c):
     """w at s = x - a (zero outside the segment [0, span])."""
     if 0.0 <= s <= x_c:
@@ -45,7 +45,7 @@ def hat_value(s, span, x_c):
     return 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def hat_slope(s, span, x_c):
     """w' at s = x - a (zero outside the segment)."""
     if 0.0 <= s <= x_c:
@@ -55,7 +55,7 @@ def hat_slope(s, span, x_c):
     return 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def hat_overlap(span, xa, xb):
     """(∫ w_a w_b dx, ∫ w_a' w_b' dx) of two hats on one segment of length ``span``, peaking at xa
     and xb: the pieces between 0, the peaks and ``span`` are linear in both, so Simpson's rule
@@ -76,7 +76,7 @@ def hat_overlap(span, xa, xb):
     return m, k
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def hat_values(s, span, x_c, out):
     """out[r, g] = w(s[g] - a_r) for rows r of hats (span[r], x_c[r]) on grid offsets s[r, g]."""
     for r in range(s.shape[0]):
@@ -129,7 +129,7 @@ class HatBlock:
     mass: np.ndarray  #: (r,) m_hh
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel(inline=True)
 def series_compliance(ch, c):
     """The compliance in series with slot c's contact spring: the massless hat's 1/k_hh (its
     deflection under the wheel follows the force at once), 0 for an inertial hat (its amplitude is
@@ -159,7 +159,7 @@ class HatData(NamedTuple):
     mw: np.ndarray
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel
 def hat_load(hd, x, nloc, qloc, mloc, w, part):
     """N, the hat coupling q and the hat's mass coupling m of a wheel at ``x`` on its segment's
     basis, into ``nloc``, ``qloc`` and ``mloc`` (rows of the basis width); returns (segment,
@@ -210,7 +210,7 @@ def hat_load(hd, x, nloc, qloc, mloc, w, part):
     return j, 1.0 / (hd.GAK * (wl - wr)), xc, lam
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel
 def hat_mass(hd, j, xc, mloc, w):
     """mloc += rho A ∫ w N dx over segment j for a hat peaking at x_c (on the segment's basis):
     each element by 3-point Gauss, the wheel's element in its two pieces (w is linear on each, so
@@ -235,7 +235,7 @@ def hat_mass(hd, j, xc, mloc, w):
                     mloc[hd.elem_local[j, k, d]] += f * w[0, d]
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@compiled(nrt=False)
 def hat_block(hd, x, seg, nloc, qloc, mloc, cmpl, xc, lam, w, part):
     """:func:`hat_load` of every position x[r] into row r of the outputs. Compiled without
     reference counting (as the step loops, ``kernel.Loop``): a view per row would otherwise cost
@@ -258,7 +258,7 @@ class HatArrays(NamedTuple):
     mass: np.ndarray
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@compiled(nrt=False)
 def hat_fill(hd, x, on, rail, seg_first, out, w, part):
     """:func:`hat_load` of the wheels at x (K, n_wheels) that are over rail ``rail`` (``on``)
     into their rows of ``out`` (:class:`HatArrays`; ``seg_first``: the rail's first global

@@ -27,13 +27,13 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
 from .hat import hat_overlap
+from .jit import kernel
 from .step_algebra import WINDOW_TOL, add_velocity_step, band_solve, band_solve_local, free_rhs, local_dot, small_solve
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel(inline=True)
 def save_hats(ch):
     """Keep each slot's hat (segment, x_c, m_hh) as the last step's, before the channels change (its
     K⁻¹ k and M⁻¹ m stay in ``zk``, ``zm`` until the transfer has used them)."""
@@ -45,7 +45,7 @@ def save_hats(ch):
             ch.prev_xc[c] = ch.x_c[c]
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def hat_columns(track, ch, c, r):
     """K⁻¹ k and M⁻¹ m of slot c's hat into ``ch.zk[c]``, ``ch.zm[c]``, and their windows into
     ``ch.z_win[c]``: local banded solves with the factors of K and M (``TrackArrays.k_factor``,
@@ -68,7 +68,7 @@ def hat_columns(track, ch, c, r):
         ch.z_win[c, 2 * which], ch.z_win[c, 2 * which + 1] = lo, hi
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel(inline=True)
 def _overlap_ratio(ch, n, o, stiffness):
     """κ_no / k_hh,n (``stiffness``) or μ_no / m_hh,n: the hats' overlap relative to the new hat's own."""
     if ch.prev_seg[o] != ch.seg[n]:
@@ -91,7 +91,7 @@ class Projection(NamedTuple):
     stiffness: bool  #: K's projection (else M's)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel
 def _project_out(track, ch, pr, old, n_old, new, n_new, b):
     """The old hats' part of a projection ``pr``: b_n (module docstring) and x += Σ_o cols_o η_o (a
     column is added over its window, ``Channels.z_win``)."""
@@ -113,7 +113,7 @@ def _project_out(track, ch, pr, old, n_old, new, n_new, b):
         amp[o] = 0.0
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel
 def _project_in(track, ch, pr, new, n_new, b, jac, rhs):
     """The new hats' part of ``pr``: S η' = b, x -= Σ_n cols_n η'_n; returns False if S is singular."""
     x, amp, cols, vec, diag, stiffness = pr
@@ -135,7 +135,7 @@ def _project_in(track, ch, pr, new, n_new, b, jac, rhs):
     return True
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def transfer_hats(track, ch, st, work, scratch):
     """Move the state (y, w, η, η̇) from the last step's hats to this step's (module docstring).
     Nothing moves for hats that stand still; returns False if a projection's matrix is singular.
@@ -170,7 +170,7 @@ def transfer_hats(track, ch, st, work, scratch):
     return _project_in(track, ch, pm, new, n_new, bm, work.jac, work.rhs)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel
 def hat_row(track, ch, st, c, rhs):
     """The inertial hat of slot c in the step's right-hand side (one case).
 
@@ -192,7 +192,7 @@ def hat_row(track, ch, st, c, rhs):
                                         - cm * r0 * ch.q_local[c, q])
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel
 def hat_advance(track, ch, act, m, pbar, z):
     """The inertial hats to the step's end from the rail's increment ``z`` and the step forces:
     Δη = C (4/Δt² r_η + 2 P̄ − qᵀΔy) (:func:`hat_row`), η̇ = 2 Δη/Δt − η̇."""
@@ -206,7 +206,7 @@ def hat_advance(track, ch, act, m, pbar, z):
             ch.eta[c] += d
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel
 def hat_rhs(track, ch, act, m, st, rhs):
     """The hats' part of the step's right-hand side (one case): a massless hat's
     Δt²/2 C (qᵀy) q, the condensed part of -Δt²/2 K̃ y; an inertial hat's row (:func:`hat_row`)."""
@@ -222,7 +222,7 @@ def hat_rhs(track, ch, act, m, st, rhs):
                 rhs[track.seg_dofs[seg, q]] += f * ch.q_local[c, q]
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel
 def free_increment(track, st, ch, act, m, rhs, z):
     """z = A0⁻¹ (Δt M w - Δt²/2 K y + the hats' part), written (A0 = M + Δt²/4 K + Δt/2 C) as
     z = Δt w + A0⁻¹ (-Δt²/2 K (y + Δt/2 w) - Δt²/2 C w + the hats' part) (one case; the hats'

@@ -23,12 +23,12 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
 from .channels import NORMAL, Candidates, Channels, classify, hat_amplitude, kinematic_compression, rail_deflection
 from .contact import force
 from .hat import series_compliance
 from .hat_state import free_increment, hat_advance, hat_rhs, save_hats, transfer_hats
+from .jit import compiled, kernel
 from .step_algebra import (
     MISS,
     NONFINITE,
@@ -141,7 +141,7 @@ class Rows(NamedTuple):
     state_steps: np.ndarray  #: (R,) int: the states y, y_prev are copied on steps that are multiples of it
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel
 def missing_segment(cand, track, cache, k):
     """A segment some channel of step k may need whose columns are not cached, else -1."""
     for c in range(cand.seg.shape[1]):
@@ -177,7 +177,7 @@ class Scratch(NamedTuple):
     work: object  #: ``step_algebra.Work``
 
 
-@njit(cache=True, error_model="numpy")
+@kernel(allocates=True)
 def make_scratch(track, n, nc, width):
     return Scratch(np.empty(nc, dtype=np.int64), np.empty(nc), np.empty(n), np.empty(n), np.empty((nc, nc)),
                    np.empty((nc, nc)), np.empty((nc, nc)), np.empty((nc, nc)), np.zeros((nc, 1 + nc)), np.empty(nc),
@@ -200,7 +200,7 @@ class Loop(NamedTuple):
     probe: np.ndarray  #: (B,) scratch of ``advance_state``
 
 
-@njit(cache=True, error_model="numpy")
+@kernel(allocates=True)
 def make_loop(track, n, nb, nc, width):
     """The :class:`Loop` of B = ``nb`` cases of n DOFs and ``nc`` channel slots of ``width`` DOFs."""
     sc = make_scratch(track, n, nc, width)
@@ -211,7 +211,7 @@ def make_loop(track, n, nb, nc, width):
                 np.zeros(nb, dtype=np.int64), np.zeros(nb))
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel
 def begin_step(track, cand, ch, st, k, sc):
     """The channels of step k (``channels.classify``), the state moved to their hats
     (``hat_state.transfer_hats``), the active ones in ``sc.act`` and their compressions at the
@@ -231,7 +231,7 @@ def begin_step(track, cand, ch, st, k, sc):
     return m
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel
 def finish_step(track, ch, st, cache, m, z, sc):
     """From the free increment ``z`` (hats not yet corrected) to the step's increment in ``z`` and
     the channels' compressions and forces in ``sc.delta``, ``sc.pbar``; returns (status, value)."""
@@ -256,7 +256,7 @@ def finish_step(track, ch, st, cache, m, z, sc):
     return OK, 0.0
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@compiled(nrt=False)
 def run_steps(track, cand, ch, st, cache, rows, n_steps, step0, every, lp):
     """Advance up to ``n_steps`` steps; returns (steps done, status, rows recorded, info, value).
     ``lp``: a one-case :class:`Loop` (``make_loop(track, n, 1, ...)``)."""
@@ -289,7 +289,7 @@ def run_steps(track, cand, ch, st, cache, rows, n_steps, step0, every, lp):
     return n_steps, OK, n_rows, 0, 0.0
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel
 def _contact(track, ch, st, m, sc, ps):
     """Newton on the compressions of the active channels; returns (status, residual).
 
@@ -342,7 +342,7 @@ def _contact(track, ch, st, m, sc, ps):
     return status, value
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel
 def advance_wheels(track, ch, st, m, sc):
     """The wheels and vehicles to the end of the step, and the channels' compressions."""
     act = sc.act
@@ -361,7 +361,7 @@ def advance_wheels(track, ch, st, m, sc):
         ch.delta[act[a]] = sc.delta[a]
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel
 def record(track, ch, st, rows, row, step):
     """Write the state after ``step`` into row ``row``."""
     rows.step[row] = step
@@ -403,14 +403,14 @@ def record(track, ch, st, rows, row, step):
 
 
 # ---------------------------------------------------------------- cases stepped together
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel(inline=True)
 def case_state(st, b):
     """Case b's :class:`State` in a batch's: its columns of the (n, B) arrays, its rows of the others."""
     return State(st.y[:, b], st.w[:, b], st.y_prev[:, b], st.u[b], st.v[b], st.step_force[b], st.counters[b],
                  st.qb[b], st.wb[b])
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel(inline=True)
 def case_channels(ch, b):
     return Channels(ch.active[b], ch.mode[b], ch.seg[b], ch.t_local[b], ch.q_local[b], ch.compliance[b], ch.dx2[b],
                     ch.offset[b], ch.coef[b], ch.alpha[b], ch.seg_start[b], ch.seg_length[b], ch.x_c[b], ch.delta[b],
@@ -419,14 +419,14 @@ def case_channels(ch, b):
                     ch.prev_mass[b])
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel(inline=True)
 def case_candidates(cand, b):
     return Candidates(cand.x[b], cand.valid[b], cand.edge_distance[b], cand.coef[b], cand.alpha[b], cand.seg[b],
                       cand.n_local[b], cand.q_local[b], cand.compliance[b], cand.seg_start[b], cand.seg_length[b],
                       cand.x_c[b], cand.offset[b], cand.m_local[b], cand.mass[b])
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel(inline=True)
 def case_rows(rows, b):
     return Rows(rows.step[b], rows.wheel_u[b], rows.wheel_v[b], rows.step_force[b], rows.rail_u_under_wheel[b],
                 rows.force[b], rows.delta[b], rows.mode[b], rows.hat_amplitude[b], rows.seg_start[b],
@@ -434,14 +434,14 @@ def case_rows(rows, b):
                 rows.obs[b], rows.obs_prev[b], rows.state_steps[b])
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel(inline=True)
 def case_scratch(sc, per, b):
     """The shared scratch ``sc`` with case b's own act, old, delta, pbar and dq (``per``: their (B, ...) stacks)."""
     return Scratch(per.act[b], per.old[b], sc.rhs, sc.dy, sc.tt, sc.tq, sc.qq, sc.tz, sc.sol, sc.ty, per.delta[b],
                    per.pbar[b], per.dq[b], sc.work)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@compiled(nrt=False)
 def run_steps_batch(track, cand, ch, st, cache, rows, k0, n_steps, step0, every, ctl, lp):
     """:func:`run_steps` for B cases of one model at once (``solver.batch``): the bundles hold the
     cases stacked (the state's vectors as columns of (n, B) arrays), and every step's free
@@ -514,7 +514,7 @@ class BatchControl(NamedTuple):
     nonfinite: np.ndarray  #: (B,) bool scratch
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _stop(ctl, on, b, status, step, value):
     on[b] = False
     ctl.live[b] = False

@@ -18,9 +18,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from .elements import ELEMENTS, BeamElement
+from .jit import compiled
 from .params import Track
 
 
@@ -62,7 +62,7 @@ class RailMesh:
         return int(segment_at(np.ascontiguousarray(self.segment_bounds[:, 0]), float(x)))
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@compiled(inline=True)
 def element_at(node_x, x):
     """(element, local coordinate) of x on the nodes ``node_x``, x clipped to the rail."""
     n_el = node_x.size - 1
@@ -71,13 +71,13 @@ def element_at(node_x, x):
     return e, xx - node_x[e]
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@compiled(inline=True)
 def segment_at(seg_lo, x):
     """The hat segment holding x, of segments starting at ``seg_lo`` (the last includes its end)."""
     return min(max(np.searchsorted(seg_lo, x, side="right") - 1, 0), seg_lo.size - 1)
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def _locate_many(node_x, x, e, xi):
     for i in range(x.size):
         e[i], xi[i] = element_at(node_x, x[i])

@@ -30,10 +30,10 @@ from typing import NamedTuple
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
-from numba import njit
 
 from .contact import step_force
 from .hat import series_compliance
+from .jit import compiled, kernel
 
 OK = 0
 MISS = 1  #: a channel is on a segment without cached columns (info: the segment)
@@ -70,7 +70,7 @@ class Work(NamedTuple):
     beta: np.ndarray  #: (n_slots,) the hat amplitudes' Woodbury terms, by hat
 
 
-@njit(cache=True, error_model="numpy")
+@kernel(allocates=True)
 def make_work(n_slots, width):
     v = (np.empty(n_slots), np.empty(n_slots), np.empty(n_slots), np.empty(n_slots), np.empty(n_slots),
          np.empty(n_slots), np.empty(n_slots), np.empty(n_slots), np.empty(n_slots), np.empty(n_slots))
@@ -79,7 +79,7 @@ def make_work(n_slots, width):
                 np.empty(n_slots), np.empty(n_slots))
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@compiled(inline=True)
 def flush(x):
     return x if abs(x) >= TINY else 0.0
 
@@ -137,7 +137,7 @@ def band_factor(cb: np.ndarray) -> BandFactor:
     return BandFactor(lo_ptr, lo_val, up_ptr, up_val, dinv, reach_lo, reach_hi)
 
 
-@njit(cache=True, error_model="numpy", fastmath={"contract"})
+@compiled(fastmath={"contract"})
 def band_solve(f, r, out):
     """Solve UᵀU x = r with A0's :class:`BandFactor` ``f`` (``out`` may be ``r``).
 
@@ -156,7 +156,7 @@ def band_solve(f, r, out):
         backward_rows(f, out, n - 2, 0, 0.0)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@compiled(inline=True)
 def _forward_row(f, r, out, j):
     """Row j of Uᵀ g = r by a plain loop (the first two rows, whose envelope is shorter)."""
     x = r[j] * f.dinv[j]
@@ -167,7 +167,7 @@ def _forward_row(f, r, out, j):
     out[j] = flush(x)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@compiled(inline=True)
 def _backward_row(f, out, i):
     """Row i of U x = g by a plain loop (the last two rows)."""
     n = out.size
@@ -178,7 +178,7 @@ def _backward_row(f, out, i):
     out[i] = flush(x)
 
 
-@njit(cache=True, error_model="numpy", fastmath={"contract"})
+@compiled(fastmath={"contract"})
 def forward_rows(f, r, out, j0, j1, thr):
     """Rows j0 <= j < j1 (j0 >= 2) of Uᵀ g = r, with g's earlier rows in ``out``; returns the
     largest |g_j| of these rows and the last row with |g_j| > ``thr`` (j0 - 1 if none). The two
@@ -205,7 +205,7 @@ def forward_rows(f, r, out, j0, j1, thr):
     return big, seen
 
 
-@njit(cache=True, error_model="numpy", fastmath={"contract"})
+@compiled(fastmath={"contract"})
 def backward_rows(f, out, i1, i0, thr):
     """Rows i1 > i >= i0 (descending; i1 <= n - 2) of U x = g in place, with x's later rows in
     ``out``; returns the largest |x_i| of these rows and the last (lowest) row with |x_i| > ``thr``
@@ -235,7 +235,7 @@ def backward_rows(f, out, i1, i0, thr):
 LOCAL_BLOCK = 16
 
 
-@njit(cache=True, error_model="numpy", fastmath={"contract"})
+@compiled(fastmath={"contract"})
 def band_solve_local(f, r, out, first, last, tol):
     """x = A0⁻¹ r for a load r on rows [first, last], on the rows where x is not negligible.
 
@@ -294,7 +294,7 @@ def band_solve_local(f, r, out, first, last, tol):
     return i, hi
 
 
-@njit(cache=True, error_model="numpy", fastmath={"contract"})
+@compiled(fastmath={"contract"})
 def segment_columns(f, basis, tol, r, col, z):
     """z[:, k] = A0⁻¹ e_basis[k], each by :func:`band_solve_local` on the rows where it is not
     negligible (``tol``), for a segment's basis (the cached columns, ``SpanCache``). ``z``: (n, d),
@@ -314,7 +314,7 @@ def segment_columns(f, basis, tol, r, col, z):
     return lo, hi
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def small_solve(a, b, m, k, p=-1):
     """Solve a[:m, :m] x = b[:m, :k] in place (Gaussian elimination, partial pivoting). False if singular.
 
@@ -356,7 +356,7 @@ def small_solve(a, b, m, k, p=-1):
     return True
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel(inline=True)
 def local_dot(track, seg, vec, v):
     """vecᵀ v[basis of segment seg] for a segment-local vector."""
     t = 0.0
@@ -366,7 +366,7 @@ def local_dot(track, seg, vec, v):
 
 
 # ---------------------------------------------------------------- the step
-@njit(cache=True, error_model="numpy", fastmath={"contract", "reassoc", "nsz"})
+@compiled(fastmath={"contract", "reassoc", "nsz"})
 def band_product(kb, v, out):
     """out = -K v for K in band rows, ``kb[r, k] = K[r, r - h + k]`` (half-bandwidth h, zeros
     outside K): contiguous rows and no index arrays, and each row's sum vectorised (with
@@ -387,7 +387,7 @@ def band_product(kb, v, out):
         _band_row_edge(kb, v, out, r)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@compiled(inline=True)
 def _band_row_edge(kb, v, out, r):
     n, width = kb.shape
     h = (width - 1) // 2
@@ -397,7 +397,7 @@ def _band_row_edge(kb, v, out, r):
     out[r] = -s
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel
 def free_rhs(track, y, w, rhs, v):
     """rhs = -(Δt²/2 K (y + Δt/2 w) + Δt²/2 C w) for the columns of (n, B) arrays (B cases; ``v``:
     (n, B) scratch). Δt²/2 K is held in band rows (``track.k_band``, :func:`band_product`) and a COO
@@ -446,7 +446,7 @@ def free_rhs(track, y, w, rhs, v):
             rhs[r, b] -= cv * w[c, b]
 
 
-@njit(cache=True, error_model="numpy", fastmath={"contract"})
+@compiled(fastmath={"contract"})
 def band_solve_many(f, rhs):
     """rhs := A0⁻¹ rhs for the columns of an (n, B) array, in place (``f``: the :class:`BandFactor`):
     the B substitutions interleaved row by row, four columns at a time with their sums in registers."""
@@ -467,7 +467,7 @@ def band_solve_many(f, rhs):
         _row_many(uv, u(upp[ui]), u(upp[ui + u(1)]), ui + u(1), dinv[ui], rhs, ui, n4)
 
 
-@njit(cache=True, error_model="numpy", fastmath={"contract"}, inline="always")
+@compiled(inline=True, fastmath={"contract"})
 def _row_many(val, p0, pe, base, d, rhs, row, n4):
     """rhs[row, :] = flush(d rhs[row, :] - Σ_t val[p0 + t] rhs[base + t, :]) (:func:`band_solve_many`;
     four columns at a time with their sums in registers, then the last B mod 4)."""
@@ -490,7 +490,7 @@ def _row_many(val, p0, pe, base, d, rhs, row, n4):
         rhs[row, b] = flush(a0)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel(inline=True)
 def add_velocity_step(track, w, z):
     """z += Δt w (columns of (n, B) arrays): the free increment from A0⁻¹ (...)."""
     n, nb = z.shape
@@ -499,7 +499,7 @@ def add_velocity_step(track, w, z):
             z[r, b] += track.dt * w[r, b]
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel(inline=True)
 def _advance_one(track, y, w, y_prev, z, live):
     """:func:`advance_state` for one case (contiguous vectors)."""
     finite = True
@@ -518,7 +518,7 @@ def _advance_one(track, y, w, y_prev, z, live):
     return 0
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel
 def advance_state(track, y, w, y_prev, z, live, probe):
     """y, w (columns of (n, B) arrays) to the end of the step: y += z, w = 2 z/Δt - w, for the
     columns with ``live[b]``; a column whose new state is not finite is left as it was and its
@@ -548,7 +548,7 @@ def advance_state(track, y, w, y_prev, z, live, probe):
     return bad
 
 
-@njit(cache=True, error_model="numpy", fastmath={"contract", "reassoc", "nsz"})
+@kernel(fastmath={"contract", "reassoc", "nsz"})
 def gram(track, ch, act, m, cache, tt, tq, qq):
     """tt = Tᵀ A0⁻¹ T, tq[a, b] = T_aᵀ A0⁻¹ q_b, qq = qᵀ A0⁻¹ q of the active channels, through
     the cached columns of each channel's segment. Channels whose windows do not meet have exact
@@ -596,7 +596,7 @@ def gram(track, ch, act, m, cache, tt, tq, qq):
     return bw
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@compiled(inline=True)
 def band_cholesky(a, n, p):
     """a[:n, :n] = L Lᵀ in place for a symmetric a of bandwidth p: its lower band read, L written
     there with its diagonal inverted (the solves multiply by it). False unless a is positive definite."""
@@ -616,7 +616,7 @@ def band_cholesky(a, n, p):
     return True
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@compiled(inline=True)
 def _cholesky_forward(l, p, x, i):
     """Row i of L y = x in place (rows i - p .. i - 1 of y already in x)."""
     t = x[i]
@@ -625,7 +625,7 @@ def _cholesky_forward(l, p, x, i):
     x[i] = t * l[i, i]
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@compiled(inline=True)
 def _cholesky_backward(l, p, x, i, end):
     """Row i of Lᵀ u = y in place (rows i + 1 .. i + p of u already in x; rows from ``end`` zero)."""
     t = x[i]
@@ -634,7 +634,7 @@ def _cholesky_backward(l, p, x, i, end):
     x[i] = t * l[i, i]
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@compiled(inline=True)
 def cholesky_solve(l, p, n, x):
     """x := (L Lᵀ)⁻¹ x for the factor of :func:`band_cholesky`."""
     for i in range(n):
@@ -643,7 +643,7 @@ def cholesky_solve(l, p, n, x):
         _cholesky_backward(l, p, x, i, n)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel
 def woodbury(track, ch, act, m, z, tq, qq, tz, ty, sol, work, bw):
     """Correct tz = Tᵀ A0⁻¹ T and ty = Tᵀ (y + z) for the hats (A_M = A0 - Σ_h Δt²/4 C_h q_h q_hᵀ).
 
@@ -700,21 +700,21 @@ def woodbury(track, ch, act, m, z, tq, qq, tz, ty, sol, work, bw):
     return nh, band_of(tz, m, WINDOW_TOL, m - 1, work.col)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@compiled(inline=True)
 def _row_axpy(y, h, k, f, end):
     """y[h, :end] += f y[k, :end]."""
     for b in range(end):
         y[h, b] += f * y[k, b]
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@compiled(inline=True)
 def _row_axpy2(tz, a, y, h, f, m):
     """tz[a, :m] += f y[h, :m]."""
     for b in range(m):
         tz[a, b] += f * y[h, b]
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@compiled(inline=True)
 def _row_scale(y, h, f, end, m):
     """y[h, :end] *= f and y[h, end:m] = 0."""
     for b in range(end):
@@ -723,7 +723,7 @@ def _row_scale(y, h, f, end, m):
         y[h, b] = 0.0
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel
 def woodbury_terms(track, ch, act, m, tq, pbar, sol, nh, bw, work):
     """The hats' Woodbury terms β = Cap⁻¹ qᵀ (Δy* + Δt²/2 A0⁻¹ T P̄) into ``work.beta`` (by hat):
     ``sol[:, 0]`` plus one solve with the capacitance's factor (:func:`woodbury`)."""
@@ -739,7 +739,7 @@ def woodbury_terms(track, ch, act, m, tq, pbar, sol, nh, bw, work):
         beta[h] += sol[h, 0]
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel
 def solve_compressions(track, ch, act, m, old, r0, s, delta, pbar, work, ps):
     """Newton with backtracking on h(δ) + S P̄(δ; δ_old) = r0 for the active channels, S of
     bandwidth ``ps`` (its entries beyond are not read).
@@ -801,7 +801,7 @@ def solve_compressions(track, ch, act, m, old, r0, s, delta, pbar, work, ps):
 JACOBIAN_CUT = 1e-13
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@compiled(inline=True)
 def band_of(s, m, cut, pmax, diag):
     """The bandwidth of a symmetric S (at most ``pmax``) beyond which |S[a, b]| < cut √(S[a, a] S[b, b])
     (S = Tᵀ A_M⁻¹ T: the coupling of channels far apart along the track decays fast); every entry
@@ -818,13 +818,13 @@ def band_of(s, m, cut, pmax, diag):
     return p
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@compiled(inline=True)
 def jacobian_band(s, m, ps, diag):
     """The bandwidth of S's entries above JACOBIAN_CUT (:func:`band_of`), within its band ``ps``."""
     return band_of(s, m, JACOBIAN_CUT, ps, diag)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel
 def _residual(track, ch, act, m, d, old, s, r0, ps, out):
     """g = h(δ) + S P̄ - r0, with P̄, ∂P̄/∂δ and h'(δ) of every active channel (S of bandwidth ps),
     into ``out`` = (g, P̄, ∂P̄/∂δ, h')."""
@@ -840,7 +840,7 @@ def _residual(track, ch, act, m, d, old, s, r0, ps, out):
         g[a] += t - r0[a]
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel
 def apply_increment(track, ch, act, m, pbar, beta, nh, cache, z, rhs, dy, work):
     """z += A0⁻¹ Σ_c (Δt²/2 P̄_c T_c + β_c q_c), β the hat amplitudes' Woodbury terms (by hat,
     :func:`woodbury_terms`): through the
@@ -891,7 +891,7 @@ def apply_increment(track, ch, act, m, pbar, beta, nh, cache, z, rhs, dy, work):
         z[ur] += dy[ur]
 
 
-@njit(cache=True, error_model="numpy", fastmath={"contract", "reassoc", "nsz"})
+@compiled(fastmath={"contract", "reassoc", "nsz"})
 def window_update(cols, coef, d, lo, rows, dy):
     """dy[lo + i] += Σ_q cols[i, q] coef[q] for the rows i < ``rows`` of a segment's cached columns
     (stored by rows, so each row's sum is one contiguous dot product, vectorised)."""
@@ -905,7 +905,7 @@ def window_update(cols, coef, d, lo, rows, dy):
         dy[ulo + ui] += s
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def wheel_recursion(u, v, force, mass, dt):
     """Exact integration of m ü = f over a step with f constant (Eq. (10) as a recursion)."""
     acc = force / mass

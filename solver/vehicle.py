@@ -35,8 +35,8 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
+from .jit import kernel
 from .validation import check_choice, check_int, check_nonnegative, check_positive
 
 VEHICLE_KINDS = ("bogie", "half-car", "car")
@@ -199,7 +199,7 @@ def vehicle_energy(mats: VehicleMatrices, q: np.ndarray, w: np.ndarray) -> float
 
 
 # ---------------------------------------------------------------- compiled step (kernel)
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel
 def vehicle_free_increment(track, st, dq):
     """dq = A_v⁻¹ (Δt M_v w − Δt²/2 K_v q + Δt²/2 F_g) of every vehicle: its increment for P̄ = 0."""
     dt = track.dt
@@ -219,7 +219,7 @@ def vehicle_free_increment(track, st, dq):
             dq[p0 + a] = s
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@kernel
 def vehicle_advance(track, st, dq, wheel_force):
     """Every vehicle to the end of the step: Δq = dq − Δt²/2 A_v⁻¹ J P̄, q += Δq, w = 2Δq/Δt − w."""
     dt = track.dt

@@ -10,13 +10,14 @@ Lagrange (ψ at 0, h/2, h), the Hermite element a cubic Hermite again.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from ..jit import compiled
 
 TIM7, HERMITE = 0, 1
 N_U = 4  #: deflection DOFs of every element (local DOFs 0..3)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@compiled(inline=True)
 def hermite_at(x, h, n, dn):
     """N1..N4 and their x-derivatives at x in [0, h] into n[:4], dn[:4]."""
     n[0] = (2 * x + h) * (x - h) ** 2 / h**3
@@ -29,7 +30,7 @@ def hermite_at(x, h, n, dn):
     dn[3] = x * (3 * x - 2 * h) / h**2
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@compiled(inline=True)
 def lagrange2_at(x, h, phi, dphi):
     """Quadratic Lagrange φ1..φ3 (nodes 0, h/2, h) and their x-derivatives into phi[:3], dphi[:3]."""
     phi[0] = (2 * x - h) * (x - h) / h**2
@@ -40,7 +41,7 @@ def lagrange2_at(x, h, phi, dphi):
     dphi[2] = (4 * x - h) / h**2
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@compiled(inline=True)
 def rotation_at(kind, x, h, phi, dphi):
     """The rotation shape functions of element ``kind`` and their derivatives at x."""
     if kind == TIM7:
@@ -49,7 +50,7 @@ def rotation_at(kind, x, h, phi, dphi):
         hermite_at(x, h, phi, dphi)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@compiled(inline=True)
 def shear_row(kind, x, h, w, b):
     """B(x) with γ = u' - ψ = B q into b[:n_dof]; ``w``: (4, 4) scratch (N, N', φ, φ')."""
     hermite_at(x, h, w[0], w[1])
@@ -60,7 +61,7 @@ def shear_row(kind, x, h, w, b):
         b[N_U + d] = -w[2, d]
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@compiled(inline=True)
 def shear_integral(kind, lo, length, h, xg, wg, w, b, out):
     """out = ∫ B(x) dx over [lo, lo + length] by Gauss–Legendre (points ``xg``, weights ``wg`` on
     [0, 1]; exact for B's polynomials); zero if length <= 0. The length is given, not a difference
@@ -77,7 +78,7 @@ def shear_integral(kind, lo, length, h, xg, wg, w, b, out):
         out[d] *= length
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def _fill(kind, part, x, h, v, dv, lo, xg, wg):
     w = np.empty((4, 4))
     for i in range(x.size):
