@@ -8,7 +8,15 @@ from solver import jit_cache
 
 def test_every_module_with_compiled_functions_is_hashed():
     root = Path(jit_cache.__file__).resolve().parent
-    compiled = {p.relative_to(root).as_posix() for p in root.rglob("*.py") if "@njit" in p.read_text()}
+    marks = ("@njit", "@compiled", "@kernel")  # solver/jit.py's decorators, and numba's own
+    compiled = {p.relative_to(root).as_posix() for p in root.rglob("*.py")
+                if any(m in p.read_text() for m in marks)}
+    assert {"kernel.py", "step_algebra.py", "contact.py"} <= compiled  # the marks still find the step loop
     missing = compiled - set(jit_cache.SOURCES)
     # modules whose compiled functions the step loop does not call may stay out; none does today
     assert not missing, f"add to jit_cache.SOURCES: {sorted(missing)}"
+
+
+def test_the_decorators_module_is_hashed():
+    """solver/jit.py holds the compile options of every step function: an edit must recompile them."""
+    assert "jit.py" in jit_cache.SOURCES
