@@ -122,7 +122,7 @@ def _project_in(track, ch, pr, new, n_new, b, jac, rhs):
         for j in range(n_new):
             jac[i, j] = (diag[n] if i == j else 0.0) - local_dot(track, ch.seg[n], vec[n], cols[new[j]])
         rhs[i, 0] = b[i]
-    if n_new > 0 and not small_solve(jac, rhs, n_new, 1):
+    if n_new > 0 and not small_solve(jac, rhs, n_new, 1, -1):
         return False
     for i in range(n_new):
         n = new[i]

@@ -23,7 +23,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from numba import njit
+from numba.core import types
 from numba.core.registry import CPUDispatcher
 
 __all__ = ["compiled", "kernel"]
@@ -46,13 +46,20 @@ def compiled(fn: Callable | None = None, *, inline: bool = False, fastmath: bool
     if not nrt:
         opts["_nrt"] = False
 
-    def deco(f: Callable) -> Any:
-        return njit(cache=True, **opts)(f)
-
-    return deco(fn) if fn is not None else deco
+    return _decorator(Compiled, opts, fn)
 
 
-class Kernel(CPUDispatcher):
+class Compiled(CPUDispatcher):
+    """numba's dispatcher, compiling one machine function per argument *type*: a call from compiled code
+    with a constant argument (``small_solve(a, b, m, 1)``) does not compile a version for the value 1,
+    as numba does by default (literal types), but takes the one for int64."""
+
+    def get_call_template(self, args: tuple, kws: dict) -> Any:
+        return super().get_call_template(tuple(types.unliteral(a) for a in args),
+                                         {k: types.unliteral(v) for k, v in kws.items()})
+
+
+class Kernel(Compiled):
     """A dispatcher without a CPython wrapper: called from Python, it runs the Python source."""
 
     def __call__(self, *args: Any, **kwargs: Any) -> Any:
@@ -66,10 +73,13 @@ def kernel(fn: Callable | None = None, *, inline: bool = False, fastmath: bool |
     opts.update(nopython=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
     if not allocates:
         opts["_nrt"] = False
+    return _decorator(Kernel, opts, fn)
 
+
+def _decorator(cls: type[Compiled], opts: dict[str, Any], fn: Callable | None) -> Any:
     def deco(f: Callable) -> Any:
-        d = Kernel(py_func=f, locals={}, targetoptions=opts)
-        d.enable_caching()
+        d = cls(py_func=f, locals={}, targetoptions={"nopython": True, **opts})
+        d.enable_caching()  # numba's on-disk cache (solver/jit_cache.py keeps it consistent)
         return d
 
     return deco(fn) if fn is not None else deco
