@@ -17,6 +17,7 @@ import rerun as rr
 from solver import Result, RunControl, Scenario, koro_table2, simulate
 from trackviz.events import EventDetector
 from trackviz.readback import (
+    blueprint_view_contents,
     blueprint_view_names,
     has_footer,
     properties,
@@ -136,7 +137,25 @@ def test_other_series_in_display_units(recorded):
     _, pad = read_scalars(path, "/series/pad_force")
     np.testing.assert_allclose(pad * 1e3, ref.pad_force, rtol=1e-12, atol=1e-9)
     _, wu = read_scalars(path, "/series/wheel_u")
-    np.testing.assert_allclose(wu * 1e-3, ref.wheel_u, rtol=1e-12)
+    np.testing.assert_allclose(-wu * 1e-3, ref.wheel_u, rtol=1e-12)  # plotted as −u (up +)
+
+
+def test_displacement_plot_draws_down_as_down_with_a_zero_line(recorded):
+    """The solver's u is down +; the plot's y axis points up, so the plot holds −u: the rail pressed down by the
+    static load (u > 0 under the wheel) is below the 0 mm line, on the same side as the 3D rail under the wheel."""
+    _, path, ref = recorded
+    _, ru = read_scalars(path, "/series/rail_u_under_wheel")
+    assert np.all(ref.rail_u_under_wheel[:, 0] > 0)  # a loaded rail is pushed down
+    assert np.all(ru[:, 0] < 0)  # ... and drawn below 0
+    g_steps, strips = read_component(path, "/track/rail", "LineStrips3D:strips")
+    pts = flat(strips, 3, 3)
+    z_under = np.array([np.interp(ref.wheel_x[s, 0], p[:, 0], p[:, 2]) for s, p in zip(g_steps, pts, strict=True)])
+    assert np.all(z_under < 0)  # the 3D rail under the wheel is below its rest line too
+    _, rest = read_scalars(path, "/series/at_rest")
+    assert rest.size and np.all(rest == 0.0)
+    views = blueprint_view_contents(path)
+    (name,) = [n for n in views if n.startswith("Wheel and rail under the wheel")]
+    assert "/series/at_rest" in views[name] and "down +" not in name and "−u" in name
 
 
 def test_blueprint_properties_and_verify(recorded):

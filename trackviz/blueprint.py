@@ -23,6 +23,9 @@ LOOP_SECONDS = 8.0
 REACH_SECONDS = 4.0
 #: around a joint: from this far before the joint centre to this far past it [m] (the impact is just past the gap)
 JOINT_WINDOW = (-0.10, 0.30)
+#: how a displacement plot's title says which way is down: rerun 0.41 cannot turn a plot's y axis over, so the
+#: solver's u (down +) is plotted as −u, and a deflection is drawn downward as in the 3D scene and the profile
+DISPLACEMENT_NOTE = "(−u: down is drawn down)"
 
 
 def focus_x(scenario: object) -> float:
@@ -140,9 +143,9 @@ def run_blueprint(scenario: object, exaggeration: float, paths: Paths | None = N
     right = rrb.Vertical(
         force,
         # no legend: the two lines fill the plot, any corner would cover them; they have the 3D scene's colours
-        # beside it (the wheel dark, the rail blue), and hovering names them
-        _series("Wheel and rail under the wheel [mm, down +]",
-                [P.series("wheel_u"), P.series("rail_u_under_wheel")], legend=False),
+        # beside it (the wheel dark, the rail blue), and hovering names them. Drawn as −u (DISPLACEMENT_NOTE)
+        _series(f"Wheel and rail under the wheel [mm] {DISPLACEMENT_NOTE}",
+                [P.series("wheel_u"), P.series("rail_u_under_wheel"), P.at_rest], legend=False),
         rrb.Tabs(bars_view(P), _series("Railpad forces [kN] (hover for the sleeper)", P.series("pad_force"),
                                        legend=False)),
         row_shares=[3, 2, 2],
@@ -196,8 +199,9 @@ def compare_blueprint(
                                 contents=[f"{p.profile}/**" for p in paths.values()],
                                 visual_bounds=_profile_bounds(sc0))
     tabs = rrb.Tabs(*[_view3d(paths[label], sc, exaggeration, name=f"3D {label}") for label, sc in runs])
-    displ = _series("Rail under the wheel [mm, down +] against wheel x [mm] (runs as above)",
-                    [p.series("rail_u_under_wheel") for p in paths.values()], legend=False, axis_x=whole)
+    displ = _series(f"Rail under the wheel [mm] {DISPLACEMENT_NOTE} against wheel x [mm] (runs as above)",
+                    [*(p.series("rail_u_under_wheel") for p in paths.values()), first.at_rest], legend=False,
+                    axis_x=whole)
     rows = [rrb.Horizontal(top[0] if top else forces, lesson, column_shares=[3, 2])]
     rows.append(rrb.Horizontal(forces, displ, column_shares=[1, 1]) if top else displ)
     rows.append(rrb.Horizontal(profile, tabs, column_shares=[1, 1]))

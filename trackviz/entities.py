@@ -20,14 +20,16 @@ as a label in the scene)::
     P/wheels/<i>/body                   Cylinders3D (static) moved by Transform3D (z = R − e·u_wheel)
     P/wheels/<i>/contact_point          Points3D on the deflected rail under wheel i, in front of the wheel
     P/series/contact_force              Scalars [kN], one series per wheel
-    P/series/wheel_u                    Scalars [mm], wheel displacement (down positive)
-    P/series/rail_u_under_wheel         Scalars [mm], rail deflection under each wheel
+    P/series/wheel_u                    Scalars [mm], wheel displacement as −u (up +: a wheel pushed down is drawn down)
+    P/series/rail_u_under_wheel         Scalars [mm], rail deflection under each wheel as −u (up +)
     P/series/compression                Scalars [µm], Hertz compression δ per wheel
-    P/series/sleeper_u                  Scalars [mm], one series per sleeper
+    P/series/sleeper_u                  Scalars [mm], one series per sleeper, as −u (up +)
     P/series/pad_force                  Scalars [kN], railpad force per sleeper (compression positive)
     P/series/support_force              Scalars [kN], support force per sleeper
     P/series/static_load                Scalars [kN]: the static wheel load W (m g + P, or its vehicle share), 0 kN
     P/series/peak                       Scalars [kN] drawn as points: the largest contact force per wheel
+    P/series/at_rest                    Scalars [mm]: 0 mm, the rail and wheel at rest (the displacement plots'
+                                        reference line: their y range reaches 0, so it has several ticks)
     P/wheels/<i>/force                  Arrows3D: the contact force, pointing down onto the rail, length
                                         ARROW_M_PER_KN per kN, in front of the wheel (y = FRONT_Y)
     P/bars/{pad_force,support_force}    BarChart [kN] against sleeper x [m]: the forces at the current time
@@ -188,6 +190,11 @@ class Paths:
     def peak(self) -> str:
         return self._p("series/peak")
 
+    @property
+    def at_rest(self) -> str:
+        """The 0 mm reference line of the displacement plots."""
+        return self._p("series/at_rest")
+
     def series(self, name: str) -> str:
         """``name`` is one of :data:`SERIES`."""
         return self._p(f"series/{name}")
@@ -217,13 +224,15 @@ class Paths:
         return self._p("diff/contact_force")
 
 
-#: time series logged per run: name -> (Result field, scale from SI, unit, "wheel" or "sleeper", legend label)
+#: time series logged per run: name -> (Result field, scale from SI, unit, "wheel" or "sleeper", legend label).
+#: Displacements are plotted as −u (up +): the solver's u points down, a plot's y axis up (rerun 0.41 cannot turn
+#: it over), so a rail pushed down is drawn downward, as in the 3D scene and the profile
 SERIES: dict[str, tuple[str, float, str, str, str]] = {
     "contact_force": ("contact_force", 1e-3, "kN", "wheel", "contact force"),
-    "wheel_u": ("wheel_u", 1e3, "mm", "wheel", "wheel u"),
-    "rail_u_under_wheel": ("rail_u_under_wheel", 1e3, "mm", "wheel", "rail u under the wheel"),
+    "wheel_u": ("wheel_u", -1e3, "mm", "wheel", "wheel −u (up +)"),
+    "rail_u_under_wheel": ("rail_u_under_wheel", -1e3, "mm", "wheel", "rail −u under the wheel (up +)"),
     "compression": ("compression", 1e6, "µm", "wheel", "compression δ"),
-    "sleeper_u": ("sleeper_u", 1e3, "mm", "sleeper", "sleeper"),
+    "sleeper_u": ("sleeper_u", -1e3, "mm", "sleeper", "sleeper −u (up +)"),
     "pad_force": ("pad_force", 1e-3, "kN", "sleeper", "railpad"),
     "support_force": ("support_force", 1e-3, "kN", "sleeper", "support"),
 }

@@ -453,7 +453,7 @@ class RunLogger:
         self._static_done = True
 
     def _log_static_extras(self, sleeper_x: np.ndarray) -> None:
-        """Reference lines (the static wheel load, 0 kN), the peak marker's style, the bar views' colours."""
+        """Reference lines (the static wheel load, 0 kN; 0 mm), the peak marker's style, the bar views' colours."""
         rec, P, sc = self.rec, self.paths, self.scenario
         w = sc.wheels
         loads = sorted({float(v) for v in static_wheel_loads(sc)})  # W = m_b g + P_b, or the vehicle's share
@@ -465,6 +465,9 @@ class RunLogger:
         idx = [rr.TimeColumn("step", sequence=[0, sc.n_steps]), rr.TimeColumn("sim_time", duration=[0.0, T]),
                rr.TimeColumn("wheel_x_mm", sequence=np.rint(np.array([x0, x0 + w.speed * T]) * 1e3).astype(np.int64))]
         self._send_scalars(P.static_load, idx, np.array([[*loads, 0.0]] * 2) * 1e-3)
+        rec.log(P.at_rest, rr.SeriesLines(names=["at rest, u = 0 [mm]"], colors=[C.UNDEFORMED], widths=1.0),
+                static=True)
+        self._send_scalars(P.at_rest, idx, np.zeros((2, 1)))
         nw = w.n
         rec.log(P.peak, rr.SeriesPoints(names=[f"{who}: peak contact force [kN]" for who in self._who(nw)],
                                         colors=[shade(self.colour or C.CONTACT_FORCE, i, nw) for i in range(nw)],

@@ -39,7 +39,7 @@ from . import palette as C
 from . import scenarios as S
 from .argtypes import exaggeration, positive_float, positive_int
 from .atomic import Pending, check_writable_folder, commit_all, discard_all
-from .blueprint import _series, _view3d
+from .blueprint import DISPLACEMENT_NOTE, _series, _view3d
 from .entities import Paths, palette
 from .joint import LOWER, UPPER, JointRunLogger, send_joint_properties
 from .palette import run_colour_name
@@ -110,8 +110,9 @@ def study_blueprint(runs: Sequence[tuple[str, JointScenario]], exaggeration: flo
                        [p.series("contact_by_rail") for p in paths.values()], axis_x=around, legend=False)
     total = _series("Total contact force, all runs [kN] against wheel x [mm]",
                     [p.series("contact_force") for p in paths.values()], axis_x=around, legend=False)
-    wheel = _series("Wheel displacement, all runs [mm, down +] against wheel x [mm]",
-                    [p.series("wheel_u") for p in paths.values()], axis_x=around, legend=False)
+    rest = [next(iter(paths.values())).at_rest] if paths else []  # the 0 mm line, once
+    wheel = _series(f"Wheel displacement, all runs [mm] {DISPLACEMENT_NOTE} against wheel x [mm]",
+                    [*(p.series("wheel_u") for p in paths.values()), *rest], axis_x=around, legend=False)
     table = rrb.TextDocumentView(name="Study table", origin="/study/table")
     events = rrb.TextLogView(name="Events, all runs", origin="/runs", contents=[p.events for p in paths.values()])
     tabs = rrb.Tabs(*[_view3d(paths[lab], sc.base, exaggeration, name=f"3D {lab}") for lab, sc in runs])

@@ -120,7 +120,8 @@ def summary_lines(path: Path, size: str, props: dict[str, dict], info: dict) -> 
             rms = _float(r.get("rms_diff_N"))
             lines.append(f"{lab:<22} {r.get('status', '?')!s:<10} {_float(r.get('peak_force_N')) / 1e3:>10.2f} "
                          f"{(f'{rms / 1e3:.3f}' if rms == rms else '-'):>12}  {scenario_line(props, f'runs/{lab}')}")
-    lines.append(f"units        forces kN, displacements mm (down +), 3D scene m with vertical × "
-                 f"{_float(tv.get('exaggeration')):g}; timelines sim_time [s], step, wheel_x_mm [mm]")
+    lines.append("units        forces kN, displacements mm (u down +, plotted as −u: down is drawn down), "
+                 f"3D scene m with vertical × {_float(tv.get('exaggeration')):g}; "
+                 "timelines sim_time [s], step, wheel_x_mm [mm]")
     lines.append(f"layout       {'stored' if info.get('blueprints') else 'none'}: {len(info.get('views', []))} views")
     return lines
