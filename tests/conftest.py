@@ -1,5 +1,6 @@
 """Shared small scenarios for the solver tests, and waiting for a condition (never a fixed time)."""
 
+import re
 import subprocess
 import time
 from collections.abc import Callable
@@ -76,3 +77,21 @@ def growing_partial(folder: Path, is_partial: Callable[[Path], bool], what: str,
 def interrupted(*args, **kwargs):
     """A stand-in for a writer that the user interrupts."""
     raise KeyboardInterrupt
+
+
+def assert_position_axes_have_units(path, note_entity: str) -> None:
+    """Every plot of a recording that runs against the wheel position names the axis' unit in its title, every
+    plot its y unit; the recording says once what the axis' "#12 190" labels are (rerun's sequence timeline)."""
+    from trackviz.blueprint import AGAINST_X, POSITION_NOTE
+    from trackviz.readback import blueprint_legends, blueprint_view_names, read_component
+
+    plots = [n for n, _ in blueprint_legends(path).items()]
+    assert plots
+    for name in plots:
+        if name.startswith("Railpad and support forces now"):  # the bar chart: against sleeper x [m]
+            continue
+        assert AGAINST_X in name and re.search(r"\[(kN|mm)\]", name), name
+    assert set(plots) <= set(blueprint_view_names(path))
+    _, text = read_component(path, note_entity, "TextDocument:text", index=None)
+    assert POSITION_NOTE in text.to_pylist()[-1][0]
+

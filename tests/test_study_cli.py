@@ -175,3 +175,9 @@ def test_study_on_a_dask_cluster_gives_the_same_rows(tmp_path, capsys):
     exp = run_study(expected_scenarios()[-1:], workers=1).rows[0]
     got = _rows(tmp_path / "study.csv")[0]
     assert float(got["peak_force_lower_kN"]) == exp.peak_force_lower_kN
+
+
+def test_study_plots_against_x_name_their_units(study_run):
+    from conftest import assert_position_axes_have_units
+
+    assert_position_axes_have_units(study_run[1] / "study.rrd", "/study/table")

@@ -249,3 +249,10 @@ def test_force_arrow_label_and_contact_point_at_every_row(jointed):
     ru, wu, d = res.rail_u_under_wheel[steps, 0], res.wheel_u[steps, 0], res.compression[steps, 0]
     u = np.where(np.isfinite(ru), ru, wu - np.where(np.isfinite(d), np.maximum(d, 0.0), 0.0))
     np.testing.assert_allclose(p[:, 2], -DEFAULT_EXAGGERATION * u, atol=2e-6)
+
+
+def test_compare_plots_against_x_name_their_units(compared):
+    from conftest import assert_position_axes_have_units
+
+    assert_position_axes_have_units(compared[1], "/lesson/text")
+

@@ -26,6 +26,12 @@ JOINT_WINDOW = (-0.10, 0.30)
 #: how a displacement plot's title says which way is down: rerun 0.41 cannot turn a plot's y axis over, so the
 #: solver's u (down +) is plotted as −u, and a deflection is drawn downward as in the 3D scene and the profile
 DISPLACEMENT_NOTE = "(−u: down is drawn down)"
+#: said once in a recording whose plots run against the wheel position (the comparison's lesson, the study table):
+#: rerun 0.41's sequence timeline carries no unit, so its axis reads "#12 190"; every such plot's title says
+#: "against wheel x [mm]"
+POSITION_NOTE = ("**Plots against x**: the x axis is the wheel position on rerun's timeline `wheel_x_mm`, which "
+                 "carries no unit of its own: a label **#12 190** is x = 12 190 mm = 12.19 m.")
+AGAINST_X = "against wheel x [mm]"  #: the title's unit of a plot on the wheel_x_mm timeline
 
 
 def focus_x(scenario: object) -> float:

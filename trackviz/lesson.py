@@ -22,6 +22,7 @@ import rerun as rr
 from solver import Scenario
 
 from . import palette as C
+from .blueprint import POSITION_NOTE
 
 TEXT, RMS, SLEEPERS = "/lesson/text", "/lesson/rms", "/lesson/sleepers"
 SPANS_SHOWN = 3
@@ -82,6 +83,7 @@ def lesson_markdown(reference: str | None, sc: Scenario, meshes: Sequence[int]) 
 **The plot**: each run's contact force minus {ref}'s, ΔP [kN], against the wheel position x [mm], over
 {SPANS_SHOWN} sleeper spans (zoom out for all). ▲ brown: sleepers; ● grey: element boundaries.
 **e3** in a run's name means 3 elements per sleeper span (element length h = {h}).
+{POSITION_NOTE}
 
 * **The slope jump under the load.** Under a point load the shear force jumps, so the rail's slope
   u′ = ψ + γ jumps by −P/(KGA) right under the wheel. `tim7` and `hermite` have a smooth (C¹)

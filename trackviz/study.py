@@ -39,7 +39,7 @@ from . import palette as C
 from . import scenarios as S
 from .argtypes import exaggeration, positive_float, positive_int
 from .atomic import Pending, check_writable_folder, commit_all, discard_all
-from .blueprint import DISPLACEMENT_NOTE, _series, _view3d
+from .blueprint import DISPLACEMENT_NOTE, POSITION_NOTE, _series, _view3d
 from .entities import Paths, palette
 from .joint import LOWER, UPPER, JointRunLogger, send_joint_properties
 from .palette import run_colour_name
@@ -146,6 +146,7 @@ def markdown_table(study: StudyResult, labels: Sequence[str]) -> str:
                  "x: wheel position from the joint centre. Ratio: peak / static wheel load. "
                  + ("Refined: twice the elements per span, half the time step. " if check else "")
                  + f"Engine: {study.engine}; wall time {study.wall_time_s:.1f} s.")
+    lines += ["", POSITION_NOTE]
     return "\n".join(lines)
 
 
