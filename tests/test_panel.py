@@ -391,3 +391,45 @@ def test_trackviz_serve_binds_loopback_and_stops_on_sigterm(tmp_path):
     assert f"http://127.0.0.1:{port}/" in err and f"http://127.0.0.1:{web}/?url=" in err
     with socket.socket() as s:
         assert s.connect_ex(("127.0.0.1", web)) != 0  # the viewer was stopped with the panel
+
+
+# --- typed numbers -------------------------------------------------------------------------------------------
+def test_a_value_may_grow_while_a_longer_one_in_range_can_follow():
+    from trackviz.panel.params import BOUNDS
+    from trackviz.panel.settle import decimals, may_grow
+
+    assert (decimals(0.5), decimals(5.0), decimals(0.25)) == (1, 0, 2)
+    speed, gap, dt = BOUNDS["speed_kmh"], BOUNDS["gap_mm"], BOUNDS["dt_us"]  # 10-300 km/h, 0-20 mm, 1-1000 µs
+    assert may_grow(1, speed, 5) and may_grow(15, speed, 5)  # on the way to 150 (1 is out of range)
+    assert not may_grow(150, speed, 5) and not may_grow(50, speed, 5)  # 1500, 500: out of range
+    assert not may_grow(400, speed, 5)  # out of range and stays so: plainly invalid
+    assert may_grow(1, gap, 0.5) and may_grow(14, gap, 0.5)  # 1 → 14 (10..19 in range) → 14.5 (step 0.5)
+    assert not may_grow(20, gap, 0.5) and not may_grow(6.5, gap, 0.5)  # 200, 20.5 out; all the step's decimals
+    assert may_grow(1, dt, 0.5) and may_grow(100, dt, 0.5)  # 1 → 10 → 100 → 1000
+    assert not may_grow(1000, dt, 0.5) and not may_grow(62.5, dt, 0.5)
+    assert may_grow(6.2, dt, 0.25) and not may_grow(6.25, dt, 0.25)
+
+
+def _type(panel, handle, text: str, pause: float) -> None:
+    """Type ``text`` into a number box as the browser sends it: the value after each key, ``pause`` s apart
+    (a typist's pace: longer than the panel's debounce, shorter than its typing wait)."""
+    for k in range(1, len(text) + 1):
+        handle.value = float(text[:k])
+        time.sleep(pause)
+
+
+def test_typing_a_number_runs_once_with_the_whole_value_and_never_shows_a_partial_one(tmp_path):
+    """Δt 1000 typed key by key must not first run Δt = 1, 10 or 100 µs; speed 150 must not first report
+    "invalid input … got 1" or run 15 km/h."""
+    with Panel(port=0, out_dir=tmp_path, debounce_s=0.05, typing_s=1.5, run_at_start=False) as p:
+        _type(p, p.gui_dt, "1000", pause=0.25)
+        assert p.wait_idle(120)
+        assert [r.params.dt_us for r in p.runs] == [1000.0], [(r.label, r.status) for r in p.runs]
+        assert p.runs[-1].status == "finished"
+        _type(p, p.gui_speed, "150", pause=0.25)
+        assert p.wait_idle(120)
+        assert [r.params.speed_kmh for r in p.runs[1:]] == [150.0], [(r.label, r.status) for r in p.runs]
+        assert "invalid" not in p.gui_status.content and p.runs[-1].status == "finished"
+        p.gui_speed.value = 400.0  # a complete value out of range is reported at once (after the debounce)
+        assert p.wait_idle(120)
+        assert p.runs[-1].status == "invalid" and "got 400" in p.gui_status.content

@@ -36,6 +36,7 @@ from .guard import check_bindable, is_loopback, new_token, own_origin_only
 from .params import BOUNDS, SCENARIOS, PanelParams
 from .receptance_view import ReceptanceChart
 from .run import RunRecord, record_panel_run
+from .settle import TYPING_S, may_grow
 from .worker import Debouncer, LatestRunner
 
 log = logging.getLogger(__name__)
@@ -69,6 +70,7 @@ class Panel:
     out_dir : where "Save current run" writes ``<name>.rrd``.
     run_at_start : start a run of the default parameters at once.
     token : a secret every request must present (:mod:`trackviz.panel.guard`); :attr:`url` carries it.
+    typing_s : the wait after a number that may still be typed on (:mod:`trackviz.panel.settle`).
     """
 
     def __init__(
@@ -82,8 +84,10 @@ class Panel:
         run_at_start: bool = True,
         defaults: PanelParams | None = None,
         token: str | None = None,
+        typing_s: float = TYPING_S,
     ) -> None:
         limit_blas_threads(1)  # see trackviz.panel.blas
+        self.typing_s = float(typing_s)
         self.viewer = viewer
         self.out_dir = Path(out_dir)
         self.defaults = defaults or PanelParams()
@@ -189,18 +193,40 @@ class Panel:
                            dt_us=float(self.gui_dt.value))
 
     # --- requests -----------------------------------------------------------------------------------------
+    @property
+    def typed(self) -> dict[int, tuple[object, str]]:
+        """The controls with a number box (``id(handle)``: (handle, its :data:`BOUNDS` field))."""
+        return {id(h): (h, f) for h, f in ((self.gui_speed, "speed_kmh"), (self.gui_gap, "gap_mm"),
+                                           (self.gui_elements, "elements_per_span"), (self.gui_dt, "dt_us"))}
+
+    def settle_s(self, handle) -> float:
+        """How long to wait after ``handle``'s new value before a run: :attr:`typing_s` if the value may be the
+        first digits of a longer one in range (:func:`~trackviz.panel.settle.may_grow`), else the debounce."""
+        h, field = self.typed.get(id(handle), (None, ""))
+        if h is None:
+            return self._debounce.delay
+        try:
+            value = float(h.value)
+        except (TypeError, ValueError):
+            return self._debounce.delay
+        step = float(getattr(h, "step", None) or 1.0)
+        return max(self._debounce.delay, self.typing_s) if may_grow(value, BOUNDS[field], step) \
+            else self._debounce.delay
+
     def _on_input(self, event) -> None:
         if event.target is self.gui_scenario:
             self.gui_gap.disabled = self.gui_scenario.value != "jointed"
         if self.gui_auto.value:
-            self.request_run()
+            self.request_run(self.settle_s(event.target))
         self.receptance.request(self.params())  # last: once it is seen, the whole callback has run
 
-    def request_run(self) -> None:
-        """Debounced re-run: the run in progress stops now, the new one starts after a quiet spell."""
+    def request_run(self, delay: float | None = None) -> None:
+        """Debounced re-run after a quiet spell of ``delay`` s (default: the debounce). A short wait stops the run
+        in progress now; a longer one (a number still being typed) lets it go on until the wait is over."""
         self._input_at = time.perf_counter()
-        self._runner.cancel_current()
-        self._debounce.trigger()
+        if delay is None or delay <= self._debounce.delay:
+            self._runner.cancel_current()
+        self._debounce.trigger(delay)
 
     def run_now(self, source: str = "api", requested_at: float | None = None) -> None:
         """Run the current controls now (cancelling the run in progress)."""

@@ -102,12 +102,13 @@ class Debouncer:
         self._idle = threading.Event()
         self._idle.set()
 
-    def trigger(self) -> None:
+    def trigger(self, delay: float | None = None) -> None:
+        """(Re)start the wait: ``delay`` seconds from now (default :attr:`delay`)."""
         with self._lock:
             if self._timer is not None:
                 self._timer.cancel()
             self._idle.clear()
-            self._timer = threading.Timer(self.delay, self._fire)
+            self._timer = threading.Timer(self.delay if delay is None else float(delay), self._fire)
             self._timer.daemon = True
             self._timer.start()
 
