@@ -287,7 +287,7 @@ def test_compare_keeps_previous_runs_in_the_chart_and_the_recording(panel):
     first = panel.runs[-1]
     assert first.status == "finished", (first.status, first.message)
     panel.gui_compare.value = True
-    assert len(panel.gui_chart.data) == 2  # the current run is not drawn twice
+    assert len(panel.gui_chart.data) == 3  # x, the current run (not drawn twice), the static load
     n = len(panel.runs)
     panel.gui_speed.value = 100.0
     second = _after_new_run(panel, n)
@@ -295,10 +295,10 @@ def test_compare_keeps_previous_runs_in_the_chart_and_the_recording(panel):
     assert compare_path(first.label) in entity_paths(second.path)
     _, kept_force = read_scalars(second.path, compare_path(first.label), index="sim_time")
     assert kept_force.max() == pytest.approx(first.peak()[0], rel=1e-9)
-    assert len(panel.gui_chart.data) == 3 and [s["label"] for s in panel.gui_chart.series[1:]] == [
-        second.label, first.label]
+    assert len(panel.gui_chart.data) == 4 and [s["label"] for s in panel.gui_chart.series[1:]] == [
+        second.label, first.label, "static wheel load W [kN]"]
     panel.gui_compare.value = False
-    assert len(panel.gui_chart.data) == 2
+    assert len(panel.gui_chart.data) == 3
 
 
 def test_jointed_run(panel):
@@ -433,3 +433,17 @@ def test_typing_a_number_runs_once_with_the_whole_value_and_never_shows_a_partia
         p.gui_speed.value = 400.0  # a complete value out of range is reported at once (after the debounce)
         assert p.wait_idle(120)
         assert p.runs[-1].status == "invalid" and "got 400" in p.gui_status.content
+
+
+def test_chart_starts_at_zero_and_draws_the_static_load(panel):
+    """The chart's y range starts at 0 kN (a 3 % ripple must not fill it) and holds the static-load line at
+    W = m g + P of the Table 2 wheel (Koro et al. 2004: 697.5 kg, 56.05 kN)."""
+    panel.run_now()
+    assert panel.wait_idle(120) and panel.runs[-1].status == "finished"
+    x, f, w = panel.gui_chart.data
+    W = (697.5 * 9.81 + 56_050.0) / 1e3
+    np.testing.assert_allclose(w, W, rtol=1e-12)
+    lo, hi = panel.gui_chart.scales["y"]["range"]
+    assert lo == 0.0 and hi > np.nanmax(f) > W
+    labels = [s["label"] for s in panel.gui_chart.series]
+    assert labels[-1] == "static wheel load W [kN]" and len(labels) == 3

@@ -311,11 +311,13 @@ class Panel:
             kept = [c for c in self._kept if record is None or c.label != record.label] \
                 if self.gui_compare.value else []
         current = record.curve if record is not None else None
-        labels = (current.label if current is not None else "", *[c.label for c in kept])
-        data = chart.chart_data(current, kept)
+        static = record.static_load_kN if record is not None else None
+        labels = (current.label if current is not None else "", *[c.label for c in kept],
+                  *([chart.STATIC_LABEL] if static is not None else []))
+        data = chart.with_static_load(chart.chart_data(current, kept), static)
         with self._chart_lock, self.server.atomic():
             if labels != self._chart_series:
-                self.gui_chart.series = chart.series(labels[0], labels[1:])
+                self.gui_chart.series = chart.series(labels[0], [c.label for c in kept], static=static is not None)
                 self._chart_series = labels
             self.gui_chart.scales = chart.scales(data)
             self.gui_chart.data = data

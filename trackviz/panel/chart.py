@@ -45,22 +45,38 @@ class Curve:
 
 def scales(data: tuple[np.ndarray, ...]) -> dict[str, viser.uplot.Scale]:
     """x is a position, not uPlot's default UNIX time; y gets a fixed range from the finite values
-    (uPlot's auto range turns NaN, i.e. when a run has no value at some x, into an empty plot)."""
+    (uPlot's auto range turns NaN, i.e. when a run has no value at some x, into an empty plot) that starts at
+    0 kN (or below, for a negative value), so a 3 % ripple around the static load looks like 3 %, not like
+    the whole plot."""
     ys = np.concatenate([np.asarray(d)[np.isfinite(d)] for d in data[1:]]) if len(data) > 1 else np.zeros(0)
-    lo, hi = (float(ys.min()), float(ys.max())) if ys.size else (0.0, 1.0)
+    lo, hi = (min(0.0, float(ys.min())), float(ys.max())) if ys.size else (0.0, 1.0)
     pad = 0.05 * (hi - lo) if hi > lo else max(1.0, abs(hi) * 0.05)
-    return {"x": viser.uplot.Scale(time=False), "y": viser.uplot.Scale(range=(lo - pad, hi + pad))}
+    return {"x": viser.uplot.Scale(time=False), "y": viser.uplot.Scale(range=(lo - pad if lo < 0 else 0.0, hi + pad))}
 
 
 AXES = (viser.uplot.Axis(label="wheel x [m]"), viser.uplot.Axis(label="contact force [kN]"))
 
 
-def series(current: str, kept: Sequence[str]) -> tuple[viser.uplot.Series, ...]:
+STATIC_LABEL = "static wheel load W [kN]"
+
+
+def series(current: str, kept: Sequence[str], static: bool = False) -> tuple[viser.uplot.Series, ...]:
+    """The chart's series: x, this run, the kept runs, and (``static``) the static-load line, grey and dashed
+    (the reference colour of the recordings)."""
     out = [viser.uplot.Series(label="wheel x [m]"),
            viser.uplot.Series(label=current or "contact force [kN]", stroke=CURRENT_COLOUR, width=2)]
     for i, label in enumerate(kept):
         out.append(viser.uplot.Series(label=label, stroke=C.hex_colour(C.run_colour(i)), width=1))
+    if static:
+        out.append(viser.uplot.Series(label=STATIC_LABEL, stroke=C.hex_colour(C.REFERENCE), width=1, dash=(6, 4)))
     return tuple(out)
+
+
+def with_static_load(data: tuple[np.ndarray, ...], static_kN: float | None) -> tuple[np.ndarray, ...]:
+    """``data`` with one more column, the static wheel load W [kN] at every x (none if ``static_kN`` is None)."""
+    if static_kN is None or not np.isfinite(static_kN):
+        return data
+    return (*data, np.full(len(data[0]), float(static_kN)))
 
 
 def chart_data(current: Curve | None, kept: Sequence[Curve] = (), points: int = POINTS) -> tuple[np.ndarray, ...]:

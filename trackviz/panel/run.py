@@ -22,6 +22,7 @@ import rerun as rr
 
 from solver import Result, Simulation
 from solver.result import OPTIONAL_ROW_FIELDS, ROW_FIELDS
+from solver.static_load import static_wheel_loads
 
 from ..entities import AGGREGATION, profile_m_per_mm
 from ..joint import has_joint, run_logger
@@ -62,6 +63,7 @@ class RunRecord:
     n_steps: int = 0
     steps_done: int = 0
     curve: Curve | None = None
+    static_load_kN: float | None = None  #: wheel 0's static load W (the chart's reference line)
     started_at: float = 0.0
     first_data_at: float | None = None  #: first chunk flushed to the sinks (viewer, file)
     finished_at: float | None = None
@@ -196,6 +198,7 @@ def record_panel_run(
         notify(record)
         return record
     base = base_scenario(sc)
+    record.static_load_kN = float(static_wheel_loads(base)[0]) * 1e-3
     record.n_steps = sc.n_steps
     record.curve = Curve(record.label, np.zeros(0), np.zeros(0), np.zeros(0))
     record.kept = tuple(c.label for c in kept)
