@@ -440,10 +440,48 @@ def test_chart_starts_at_zero_and_draws_the_static_load(panel):
     W = m g + P of the Table 2 wheel (Koro et al. 2004: 697.5 kg, 56.05 kN)."""
     panel.run_now()
     assert panel.wait_idle(120) and panel.runs[-1].status == "finished"
-    x, f, w = panel.gui_chart.data
+    _, f, w = panel.gui_chart.data
     W = (697.5 * 9.81 + 56_050.0) / 1e3
     np.testing.assert_allclose(w, W, rtol=1e-12)
     lo, hi = panel.gui_chart.scales["y"]["range"]
     assert lo == 0.0 and hi > np.nanmax(f) > W
     labels = [s["label"] for s in panel.gui_chart.series]
     assert labels[-1] == "static wheel load W [kN]" and len(labels) == 3
+
+
+def test_without_a_viewer_the_charts_fill_the_left_panel(panel, tmp_path):
+    """No live viewer: the charts sit in a wide panel docked left (where the viewer would be), not under the
+    controls beside an empty 3D canvas; with a viewer they stay with the controls."""
+    tab = panel.gui_charts_tab
+    assert panel.gui_charts_panel is not None and tab is not None
+    assert panel.gui_chart._impl.parent_container_id == tab._id
+    assert panel.receptance.gui_chart._impl.parent_container_id == tab._id
+
+    class FakeViewer:
+        web_url, grpc_url = "http://127.0.0.1:9/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A9%2Fproxy", None
+
+    with Panel(port=0, out_dir=tmp_path, viewer=FakeViewer(), run_at_start=False) as p:
+        assert p.gui_charts_panel is None and p.gui_viewer_frame is not None
+        assert p.gui_chart._impl.parent_container_id == "root"
+        p.gui_speed.value = 80.0
+        p.gui_speed.value = 90.0
+        assert p.wait_idle(120)
+        assert f"**#{p.runs[-1].number}**" in p.gui_viewer_link.content  # which run the viewer should show
+
+
+def test_the_software_rendering_notice_is_closed_by_its_viser_id():
+    """The id the panel closes is the one viser's page gives its "Software WebGL rendering detected" notice."""
+    import viser
+
+    from trackviz.panel.app import SOFTWARE_RENDERING_NOTICE, hide_software_rendering_notice
+
+    src = Path(viser.__file__).parent / "client" / "src" / "BrowserWarning.tsx"
+    assert f'id: "{SOFTWARE_RENDERING_NOTICE}"' in src.read_text()
+    sent = []
+
+    class Client:
+        class _websock_connection:
+            queue_message = staticmethod(sent.append)
+
+    hide_software_rendering_notice(Client())
+    assert [(type(m).__name__, m.uuid) for m in sent] == [("RemoveNotificationMessage", SOFTWARE_RENDERING_NOTICE)]

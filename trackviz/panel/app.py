@@ -11,6 +11,7 @@ overlap, so two browser tabs (which share the controls) cannot mix their values 
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import logging
 import re
@@ -46,6 +47,22 @@ MAX_KEPT = 5  #: runs kept in view with "compare"
 KEEP_RUN_FILES = 20  #: temporary run recordings kept on disk (older ones are deleted)
 CHART_EVERY_S = 0.2  #: chart redraws while a run streams
 _SAVE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
+LEFT_PANEL_PX = 1100  #: the left panel (the Rerun viewer, or the charts without one)
+#: the id of the notice viser's page shows when WebGL runs in software (viser 1.1.1, client/src/BrowserWarning.tsx):
+#: it never closes by itself and covers the lower right of the controls; the panel draws nothing in 3D
+SOFTWARE_RENDERING_NOTICE = "webgl-software-rendering"
+
+
+def hide_software_rendering_notice(client: viser.ClientHandle) -> None:
+    """Ask ``client``'s page to close viser's "Software WebGL rendering detected" notice (a panel that draws no
+    3D scene does not care). Through viser's own notification-removal message; nothing happens if viser's
+    internals differ from 1.1.1's."""
+    try:
+        from viser._messages import RemoveNotificationMessage
+
+        client._websock_connection.queue_message(RemoveNotificationMessage(SOFTWARE_RENDERING_NOTICE))
+    except Exception:  # another viser version: the notice stays, the panel works
+        log.debug("could not hide viser's software-rendering notice", exc_info=True)
 
 
 @dataclass(frozen=True)
@@ -136,10 +153,18 @@ class Panel:
             self.gui_run = g.add_button("Run", color="green", icon=viser.Icon.PLAYER_PLAY)
             self.gui_progress = g.add_progress_bar(0.0, animated=False)
             self.gui_status = g.add_markdown("**Status:** starting")
-        self.gui_chart = g.add_uplot(
-            data=chart.chart_data(None), series=chart.series("", []), scales=chart.scales(()), axes=chart.AXES,
-            title="Contact force, wheel 0", aspect=1.5)
-        self.receptance = ReceptanceChart(self.server)  # its own thread; recomputed when the track changes
+        live = self.viewer is not None and bool(self.viewer.web_url)
+        # without a live viewer the charts take the wide left panel the viewer would have (else viser's empty 3D
+        # canvas fills three quarters of the page)
+        self.gui_charts_panel = None if live else g.add_panel()
+        tab = (self.gui_charts_panel.add_tab("Charts", viser.Icon.CHART_LINE) if self.gui_charts_panel is not None
+               else contextlib.nullcontext())
+        with tab:
+            self.gui_chart = g.add_uplot(
+                data=chart.chart_data(None), series=chart.series("", []), scales=chart.scales(()), axes=chart.AXES,
+                title="Contact force, wheel 0", aspect=1.5 if live else 2.5)
+            self.receptance = ReceptanceChart(self.server)  # its own thread; recomputed when the track changes
+        self.gui_charts_tab = None if self.gui_charts_panel is None else tab
         with g.add_folder("Compare and save"):
             self.gui_compare = g.add_checkbox("Compare", initial_value=False,
                                               hint=f"keep up to {MAX_KEPT} earlier runs in the chart and the viewer")
@@ -160,8 +185,12 @@ class Panel:
                     f'<iframe src="{escape(self.viewer.web_url + "&renderer=webgl")}" title="Rerun viewer" '
                     'style="width:100%;height:calc(100vh - 7rem);border:0"></iframe>')
             panel.dock_left()
-            panel.set_width(1100)
+            panel.set_width(LEFT_PANEL_PX)
+        if self.gui_charts_panel is not None:
+            self.gui_charts_panel.dock_left()
+            self.gui_charts_panel.set_width(LEFT_PANEL_PX)
         g.main_panel.dock_right()
+        self.server.on_client_connect(hide_software_rendering_notice)
 
         for h in self.inputs:
             h.on_update(self._on_input)
@@ -261,6 +290,7 @@ class Panel:
         self.gui_progress.value = 0.0
         self.gui_progress.animated = True
         self._set_status(f"running {_md(record.label)} …")
+        self._show_viewer_run(record)
         self._last_chart = 0.0
         record_panel_run(record, self._run_dir, grpc_url=self.viewer.grpc_url if self.viewer else None,
                          cancel=cancel, kept=kept, on_update=self._on_progress)
@@ -273,6 +303,17 @@ class Panel:
                     self._kept = [*self._kept, record.curve][-MAX_KEPT:]
             self._draw_chart(record)
         self._prune_run_files()
+
+    def _show_viewer_run(self, record: RunRecord) -> None:
+        """Say which recording the live viewer should show: the newest, named ``#<number> <name>`` at its top
+        left. The viewer takes in the recordings in the order they were sent, the earlier (cancelled) runs'
+        too, so it may show an earlier one for a while."""
+        if self.viewer is None or not self.viewer.web_url:
+            return
+        self.gui_viewer_link.content = (
+            f"[Open the Rerun viewer]({self.viewer.web_url}): it should show **#{record.number}** (its name at the "
+            "viewer's top left). Each run is a new recording; the viewer takes in the earlier ones first, so "
+            "while it names an earlier number, it is still loading.")
 
     def _on_progress(self, record: RunRecord) -> None:
         if record.done:
