@@ -121,6 +121,7 @@ def test_study_prints_table_and_progress(tmp_path, capsys):
     cap = capsys.readouterr()
     assert "peak lower" in cap.out and "150.0" in cap.out and "wall time" in cap.out
     assert "[1/1] v150-g6" in cap.err
+    assert "solver" not in cap.err.split("[1/1]")[1].splitlines()[0]  # no per-case share of a batch's time
     assert (tmp_path / "one.csv").exists() and (tmp_path / "one.png").exists()
     assert not (tmp_path / "one.rrd").exists()
 

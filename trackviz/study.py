@@ -199,6 +199,14 @@ def log_result(rec: rr.RecordingStream, sc: JointScenario, res: Result, paths: P
     return logger
 
 
+def progress_line(row, k: int, n: int, which: str, t0: float) -> str:
+    """``[k/n] v150-g6: peak on the lower rail … kN, finished (12.3 s elapsed)``. No solver time per case: the
+    cases of a batch step together, and a case's share of the batch's time (``solver_time_s``) is not the time
+    it took (on a fast batch it printed as "solver 0.0 s"); the sum over the cases ends the study."""
+    return (f"[{k}/{n}] {label(row.speed_kmh, row.gap_mm)}{which}: peak on the lower rail "
+            f"{row.peak_force_lower_kN:.2f} kN, {row.status} ({time.perf_counter() - t0:.1f} s elapsed)")
+
+
 def run_and_record(runs: Sequence[tuple[str, JointScenario]], path: str | Path, *, name: str = "study",
                    workers: int | None = None, scheduler: str | None = None, quiet: bool = False,
                    command: str | None = None, **kwargs: object) -> StudyResult:
@@ -210,9 +218,7 @@ def run_and_record(runs: Sequence[tuple[str, JointScenario]], path: str | Path, 
     def on_done(row) -> None:
         done.append(row.solver_time_s)
         if not quiet:
-            print(f"[{len(done)}/{len(runs)}] {label(row.speed_kmh, row.gap_mm)}: peak on the lower rail "
-                  f"{row.peak_force_lower_kN:.2f} kN, {row.status} (solver {row.solver_time_s:.1f} s, "
-                  f"{time.perf_counter() - t0:.1f} s elapsed)", file=sys.stderr, flush=True)
+            print(progress_line(row, len(done), len(runs), "", t0), file=sys.stderr, flush=True)
 
     study = run_study([sc for _, sc in runs], workers=workers, scheduler=scheduler, on_done=on_done)
     if not quiet:
@@ -419,9 +425,7 @@ def cmd_study(a: argparse.Namespace, command: str) -> int:
         done.append(row.solver_time_s)
         if not a.quiet:
             which = " refined" if row.dt_s < base_dt else ""
-            print(f"[{len(done)}/{n}] {label(row.speed_kmh, row.gap_mm)}{which}: peak on the lower rail "
-                  f"{row.peak_force_lower_kN:.2f} kN, {row.status} (solver {row.solver_time_s:.1f} s, "
-                  f"{time.perf_counter() - t0:.1f} s elapsed)", file=sys.stderr, flush=True)
+            print(progress_line(row, len(done), n, which, t0), file=sys.stderr, flush=True)
 
     if not a.quiet:
         check = ", each also refined" if a.check_convergence else ""
