@@ -182,3 +182,12 @@ def test_study_plots_against_x_name_their_units(study_run):
     from conftest import assert_position_axes_have_units
 
     assert_position_axes_have_units(study_run[1] / "study.rrd", "/study/table")
+
+
+def test_study_3d_tabs_follow_their_own_wheel(study_run):
+    from trackviz.readback import blueprint_view_property
+
+    tracked = blueprint_view_property(study_run[1] / "study.rrd", "EyeControls3D:tracking_entity")
+    labels = [f"v{v:g}-g{g:g}" for v in SPEEDS for g in GAPS]
+    assert {n: t for n, t in tracked.items() if n.startswith("3D ")} == {
+        f"3D {lab}": f"/runs/{lab}/wheels/0/body/camera_frame" for lab in labels}

@@ -256,3 +256,15 @@ def test_compare_plots_against_x_name_their_units(compared):
 
     assert_position_axes_have_units(compared[1], "/lesson/text")
 
+
+def test_compare_3d_tabs_follow_their_own_wheel(compared):
+    """A comparison opens paused at the start: each 3D tab's camera tracks its run's wheel (the invisible frame
+    around it), so the wheel is in view, not the middle of the track."""
+    from trackviz.readback import blueprint_view_property
+
+    _, path, out = compared
+    tracked = blueprint_view_property(path, "EyeControls3D:tracking_entity")
+    assert {n: tracked.get(n) for n in tracked if n.startswith("3D ")} == {
+        f"3D {r.label}": f"/runs/{r.label}/wheels/0/body/camera_frame" for r in out.runs}
+    assert set(entity_paths(path)) >= set(tracked.values())  # the frames are there to follow
+

@@ -204,7 +204,9 @@ def compare_blueprint(
     profile = rrb.Spatial2DView(name=_profile_name(sc0, "Rail deflection, all runs"), origin="/runs",
                                 contents=[f"{p.profile}/**" for p in paths.values()],
                                 visual_bounds=_profile_bounds(sc0))
-    tabs = rrb.Tabs(*[_view3d(paths[label], sc, exaggeration, name=f"3D {label}") for label, sc in runs])
+    # each tab's camera follows its run's wheel (paused at the start, the middle of the path shows no wheel)
+    tabs = rrb.Tabs(*[_view3d(paths[label], sc, exaggeration, name=f"3D {label}", follow=True)
+                      for label, sc in runs])
     displ = _series(f"Rail under the wheel [mm] {DISPLACEMENT_NOTE} against wheel x [mm] (runs as above)",
                     [*(p.series("rail_u_under_wheel") for p in paths.values()), first.at_rest], legend=False,
                     axis_x=whole)

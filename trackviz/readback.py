@@ -123,6 +123,23 @@ def blueprint_view_contents(path: str | Path) -> dict[str, list[str]]:
     return {name: queries.get(view, []) for view, name in names.items()}
 
 
+def blueprint_view_property(path: str | Path, column: str) -> dict[str, object]:
+    """Each view's display name: the last value of one of its blueprint properties (``column``, e.g.
+    ``EyeControls3D:tracking_entity``), for the views that set it."""
+    r = RrdReader(str(path))
+    names: dict[str, str] = {}
+    values: dict[str, object] = {}
+    for bp in r.blueprints():
+        for c in r.stream(store=bp).to_chunks():
+            rb = c.to_record_batch()
+            _view_name(c, rb, names)
+            if column in rb.schema.names:
+                v = [x for x in rb.column(column).to_pylist() if x]
+                if v:
+                    values[c.entity_path.rsplit("/", 1)[0]] = v[-1][0]
+    return {names[view]: v for view, v in values.items() if view in names}
+
+
 def blueprint_legends(path: str | Path) -> dict[str, tuple[bool, int | None]]:
     """Each plot view's display name: (legend visible, legend corner as ``rrb.Corner2D``'s value or None)."""
     r = RrdReader(str(path))
