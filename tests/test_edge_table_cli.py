@@ -73,7 +73,9 @@ def test_edge_table_recording_has_a_pressure_image_per_position(edge_run):
     np.testing.assert_allclose(kappa[:, 0], table.kappa, atol=1e-4)
     s_img, _ = read_component(rrd, "/edge/pressure", "Image:buffer", index="s_mm")
     np.testing.assert_array_equal(s_img, S_MM)
-    assert "Pressure patch at δ_ref [MPa]" in blueprint_view_names(rrd)
+    names = blueprint_view_names(rrd)
+    assert "Pressure patch at δ_ref [MPa] (x as s [mm])" in names
+    assert all("against s [mm]" in n for n in names if n.startswith(("κ", "α", "load")))
 
 
 @pytest.mark.parametrize(("args", "needle"), [
@@ -105,3 +107,20 @@ def test_pressure_scale_is_set_by_the_hertz_patches_not_the_edge_singularity():
     assert pressure_scale([0.0, 0.08], patches) == pytest.approx(1650.0)
     # none clear of the edge: the 98th percentile, so one cell's singularity does not set it
     assert pressure_scale([0.0], patches[:1]) < 1100.0 * 1.01
+
+
+def test_patch_image_axis_is_s_so_a_hertz_patch_centres_on_the_wheel():
+    """Clear of the rail end the patch is Hertz's ellipse, symmetric about the point under the wheel centre:
+    on the image's x axis (the timeline's s, distance onto the rail) its pressure-weighted centre is at x = s,
+    not at −s; the gap (no rail) lies below 0."""
+    from trackviz.edge_table import PATCH_X_LABEL, _unfold
+
+    s_mm = 30.0
+    table = compute_table(EdgeGeometry(), [s_mm], GridSpec(24, 10), n_delta=3)
+    x, y, p = _unfold(table.patches[0])
+    assert np.all(np.diff(x) > 0) and x[0] >= 0.0  # the rail only: from its end onto it
+    xc = 0.5 * (x[1:] + x[:-1])
+    area = np.outer(np.diff(x), np.diff(y))
+    centre = float(np.sum(xc[:, None] * p * area) / np.sum(p * area))
+    assert centre == pytest.approx(s_mm, abs=0.5)  # cells here are ~1 mm
+    assert "as s" in PATCH_X_LABEL and "[mm]" in PATCH_X_LABEL

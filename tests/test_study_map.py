@@ -118,6 +118,16 @@ def test_map_recording_holds_the_heat_map_and_the_grid(map_run, capsys):
     _, doc = read_component(rrd, "/map/table", "TextDocument:text", index=None)
     assert f"{grid[1, 1]:.2f}" in doc.to_pylist()[-1][0]
     assert "Peak lower-rail force [kN] over speed [km/h] × gap [mm]" in blueprint_view_names(rrd)
+    # the tensor view's colour bar: the cells' range, low to high, on the cells' value range, ends named in kN
+    lo, hi = float(np.nanmin(grid)), float(np.nanmax(grid))
+    _, bar = read_component(rrd, "/map/colour_scale", "Tensor:data", index=None)
+    b = bar.to_pylist()[-1][0]
+    row = np.asarray(b["buffer"]).reshape(b["shape"])[0]
+    assert row[0] == pytest.approx(lo) and row[-1] == pytest.approx(hi) and np.all(np.diff(row) > 0)
+    for e in ("/map/colour_scale", "/map/peak_force_lower"):
+        _, vr = read_component(rrd, e, "Tensor:value_range", index=None)
+        assert vr.to_pylist()[-1][0] == pytest.approx([lo, hi])
+    assert f"Colour scale of the cells [kN]: {lo:.1f} (left) … {hi:.1f} (right)" in blueprint_view_names(rrd)
     props = properties(rrd)
     assert props["trackviz"]["kind"] == "study-map" and props["map"]["speeds_kmh"] == "80,160"
     capsys.readouterr()

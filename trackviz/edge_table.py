@@ -50,6 +50,8 @@ from .atomic import OutputSet, Pending, write_atomic
 from .recorder import RecordingFile
 from .viewer import view_hint
 
+#: the plots' x axis, rerun's sequence timeline s_mm (no unit of its own: #20 is s = 20 mm)
+AGAINST_S = "against s [mm] (wheel centre onto the rail; axis #20 = 20 mm)"
 #: grids by name: (cells along the rail, cells across half the patch region)
 GRIDS = {"coarse": (24, 10), "fine": (48, 20)}
 
@@ -160,16 +162,22 @@ def table_figure(tables: dict[str, Sequence[LawFit]], path: Path, title: str = "
 
 
 def _unfold(patch: Patch) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """x, y cell edges [mm] and the pressure [MPa] over the whole width (the solver keeps y >= 0)."""
+    """The patch on the axes of s: distance onto the rail from its end [mm] (the solver's −x, ascending; the
+    wheel centre at s, the gap below 0), y [mm] over the whole width (the solver keeps y >= 0), the pressure
+    [MPa], as cell edges and (n_x, n_y) cells."""
     g = patch.grid
     p = np.nan_to_num(patch.pressure) / 1e6
-    return g.x * 1e3, np.concatenate([-g.y[:0:-1], g.y]) * 1e3, np.concatenate([p[:, ::-1], p], axis=1)
+    return -g.x[::-1] * 1e3, np.concatenate([-g.y[:0:-1], g.y]) * 1e3, np.concatenate([p[:, ::-1], p], axis=1)[::-1]
+
+
+#: the patch image's x axis: the timeline's s, so the wheel centre is drawn at x = s
+PATCH_X_LABEL = "distance onto the rail from its end [mm] (as s; the gap below 0)"
 
 
 def patch_image(patch: Patch, s: float, vmax: float, window: tuple[float, float, float]) -> np.ndarray:
     """An RGB image of the pressure patch [MPa] on the fixed scale 0..vmax (:func:`pressure_scale`; more is drawn
-    in its top colour, the colour bar's arrow), axes in mm, the rail end marked and the gap left blank (there is
-    no rail there)."""
+    in its top colour, the colour bar's arrow), axes in mm on s's axis (:data:`PATCH_X_LABEL`), the rail end
+    marked and the gap left blank (there is no rail there). ``window``: (x_lo, x_hi, y_hi) [mm] on that axis."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -181,20 +189,20 @@ def patch_image(patch: Patch, s: float, vmax: float, window: tuple[float, float,
     ax.set_facecolor(cmap(0.0))  # the rail surface beyond the grid carries no pressure
     mesh = ax.pcolormesh(x, y, p.T, cmap=cmap, vmin=0.0, vmax=vmax, shading="flat")
     x_lo, x_hi, y_hi = window
-    if x_hi > 0.0:
-        ax.axvspan(0.0, x_hi, color="0.85", zorder=0)
-        ax.text(0.5 * x_hi, 0.8 * y_hi, "gap", ha="center", color="0.35", fontsize=9)
+    if x_lo < 0.0:
+        ax.axvspan(x_lo, 0.0, color="0.85", zorder=0)
+        ax.text(0.5 * x_lo, 0.8 * y_hi, "gap", ha="center", color="0.35", fontsize=9)
         ax.axvline(0.0, color="k", lw=1.0)
-    if x_lo < -s * 1e3 < x_hi:
-        ax.plot([-s * 1e3], [0.0], "r+", ms=10, label="wheel centre")
-        ax.legend(fontsize=7, loc="lower left")
+    if x_lo < s * 1e3 < x_hi:
+        ax.plot([s * 1e3], [0.0], "r+", ms=10, label="wheel centre (s)")
+        ax.legend(fontsize=7, loc="lower right")
     else:
-        ax.annotate(f"wheel centre {-s * 1e3:.0f} mm →", (0.98, 0.04), xycoords="axes fraction", ha="right",
+        ax.annotate(f"← wheel centre s = {s * 1e3:.0f} mm", (0.02, 0.04), xycoords="axes fraction", ha="left",
                     fontsize=8, color="r")
     ax.set_xlim(x_lo, x_hi)
     ax.set_ylim(-y_hi, y_hi)
     ax.set_aspect("equal")
-    ax.set_xlabel("x along the rail [mm] (rail end at 0)")
+    ax.set_xlabel(PATCH_X_LABEL)
     ax.set_ylabel("y across the rail [mm]")
     load = patch.load / 1e3
     ax.set_title(f"s = {s * 1e3:+g} mm, δ = {patch.delta * 1e6:.1f} µm, P = {load:.1f} kN", fontsize=9)
@@ -232,11 +240,11 @@ def record_patches(table: EdgeTable, path: Path, *, name: str, command: str | No
     vmax = pressure_scale([f.s for f in table.fits], patches)
     blueprint = rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial2DView(name="Pressure patch at δ_ref [MPa]", origin="/edge/pressure"),
+            rrb.Spatial2DView(name="Pressure patch at δ_ref [MPa] (x as s [mm])", origin="/edge/pressure"),
             rrb.Vertical(
-                rrb.TimeSeriesView(name="κ [–]", origin="/edge/kappa"),
-                rrb.TimeSeriesView(name="α [–]", origin="/edge/alpha"),
-                rrb.TimeSeriesView(name="load at δ_ref [kN]", origin="/edge/load"),
+                rrb.TimeSeriesView(name=f"κ [–] {AGAINST_S}", origin="/edge/kappa"),
+                rrb.TimeSeriesView(name=f"α [–] {AGAINST_S}", origin="/edge/alpha"),
+                rrb.TimeSeriesView(name=f"load at δ_ref [kN] {AGAINST_S}", origin="/edge/load"),
             ),
             column_shares=[3, 2],
         ),
@@ -254,9 +262,9 @@ def record_patches(table: EdgeTable, path: Path, *, name: str, command: str | No
         rec.log("/edge/load", rr.SeriesLines(names="load at δ_ref [kN]", colors=[44, 160, 44]), static=True)
         rec.log("/edge/table", rr.TextDocument(table_csv(table)), static=True)
         for fit, patch in zip(table.fits, patches, strict=True):
-            x_lo = min(-36.0, -fit.s * 1e3 - 16.0)  # one window size: at the rail end, or following the wheel
+            x_hi = max(36.0, fit.s * 1e3 + 16.0)  # one window size: at the rail end, or following the wheel
             rec.set_time("s_mm", sequence=round(fit.s * 1e3))
-            rec.log("/edge/pressure", rr.Image(patch_image(patch, fit.s, vmax, (x_lo, x_lo + 44.0, 10.0))))
+            rec.log("/edge/pressure", rr.Image(patch_image(patch, fit.s, vmax, (x_hi - 44.0, x_hi, 10.0))))
             rec.log("/edge/kappa", rr.Scalars(fit.kappa))
             rec.log("/edge/alpha", rr.Scalars(fit.alpha))
             rec.log("/edge/load", rr.Scalars(patch.load / 1e3))

@@ -14,7 +14,8 @@ together once all are complete (:mod:`trackviz.atomic`):
   force [kN], the value written in each cell; failed cases hatched grey (no colour), cases with a
   warning marked with a triangle;
 * ``<name>.rrd`` — the heat map as an image, the grid as a tensor (dims ``gap`` × ``speed``, NaN
-  where a case failed; shown with the gap upwards, as in the PNG) on the same colour scale, and the
+  where a case failed; shown with the gap upwards, as in the PNG) on the same colour scale, its colour
+  bar (a tensor of the scale's values, low left, high right, both ends in its view's name), and the
   grid as a table, a row per speed (:func:`record_map`).
 """
 
@@ -217,6 +218,22 @@ def markdown_grid(grid: MapGrid) -> str:
     return "\n".join(lines)
 
 
+#: the tensor view's colour bar (rerun's TensorView has none): the scale's values left to right, on the same range
+COLOUR_SCALE = "/map/colour_scale"
+COLOUR_SCALE_STEPS = 64
+
+
+def colour_scale_values(grid: MapGrid) -> np.ndarray:
+    """The colour bar as a tensor (8, COLOUR_SCALE_STEPS): from the scale's low end (left) to its top (right)."""
+    lo, hi = grid.value_range()
+    return np.tile(np.linspace(lo, hi, COLOUR_SCALE_STEPS), (8, 1))
+
+
+def colour_scale_name(grid: MapGrid) -> str:
+    lo, hi = grid.value_range()
+    return f"Colour scale of the cells [kN]: {lo:.1f} (left) … {hi:.1f} (right)"
+
+
 def map_blueprint(grid: MapGrid) -> rrb.Blueprint:
     g, v = grid.gaps_mm, grid.speeds_kmh
     return rrb.Blueprint(
@@ -229,8 +246,13 @@ def map_blueprint(grid: MapGrid) -> rrb.Blueprint:
                                    width=rr.encodings.TensorDimensionSelection(1),
                                    height=rr.encodings.TensorDimensionSelection(0, invert=True)),
                                scalar_mapping=rrb.archetypes.TensorScalarMapping(colormap="viridis")),
+                rrb.TensorView(name=colour_scale_name(grid), origin=COLOUR_SCALE,
+                               slice_selection=rrb.archetypes.TensorSliceSelection(
+                                   width=rr.encodings.TensorDimensionSelection(1),
+                                   height=rr.encodings.TensorDimensionSelection(0)),
+                               scalar_mapping=rrb.archetypes.TensorScalarMapping(colormap="viridis")),
                 rrb.TextDocumentView(name="Peak lower-rail force [kN], speeds × gaps", origin="/map/table"),
-                row_shares=[1, 2],
+                row_shares=[4, 1, 6],
             ),
             column_shares=[3, 2],
         ),
@@ -268,6 +290,8 @@ def record_map(grid: MapGrid, png: Path, path: str | Path, *, name: str, study: 
         rec.log("/map/heat_map", rr.EncodedImage(contents=Path(png).read_bytes(), media_type="image/png"), static=True)
         rec.log("/map/peak_force_lower", rr.Tensor(grid.peak_kN, dim_names=["gap", "speed"], value_range=(vmin, vmax)),
                 static=True)
+        rec.log(COLOUR_SCALE, rr.Tensor(colour_scale_values(grid), dim_names=["bar", "force"],
+                                        value_range=(vmin, vmax)), static=True)
         rec.log("/map/table", rr.TextDocument(markdown_grid(grid), media_type=rr.MediaType.MARKDOWN), static=True)
         rf.status = "finished"
     if deferred is not None:
