@@ -268,3 +268,50 @@ def test_compare_3d_tabs_follow_their_own_wheel(compared):
         f"3D {r.label}": f"/runs/{r.label}/wheels/0/body/camera_frame" for r in out.runs}
     assert set(entity_paths(path)) >= set(tracked.values())  # the frames are there to follow
 
+
+
+def test_series_in_no_view_are_sent_at_the_geometry_rows_and_say_so(jointed):
+    """What a view shows keeps every recorded row (peaks survive); a per-sleeper or per-wheel series that no view
+    of the layout shows is sent at the 3D geometry's rows only (the viewer takes in every row of a file), holds
+    the solver's values there, and its names say "1 row in 4"."""
+    from trackviz.recorder import SPARSE_SERIES
+
+    _, path, res = jointed
+    shown = {q for qs in blueprint_view_contents(path).values() for q in qs}
+    every = 4  # the fixture's geometry_every
+    geometry_rows = res.step[res.step % every == 0]
+    for name in ("contact_force", "wheel_u", "rail_u_under_wheel", "pad_force", *SPARSE_SERIES):
+        entity = f"/series/{name}"
+        steps, _ = read_scalars(path, entity)
+        if name in SPARSE_SERIES:
+            assert entity not in shown
+            np.testing.assert_array_equal(steps, geometry_rows)
+            assert all(n.endswith(f", 1 row in {every} [{n.rsplit('[', 1)[1]}") for n in static_names(path, entity))
+        else:
+            assert entity in shown or name == "pad_force"  # (the railpad plot sits in a tab: its view is there)
+            np.testing.assert_array_equal(steps, res.step)
+    _, sup = read_scalars(path, "/series/support_force")
+    np.testing.assert_allclose(sup * 1e3, res.support_force[res.step % every == 0], rtol=1e-12)
+
+
+def test_rigid_supports_log_the_sleepers_and_supports_once(compared):
+    """koro-table1's supports are rigid (k = ∞): its sleepers never move (u_s ≡ 0), so the supports' springs and
+    the sleepers are static scene geometry, at rest, with no rows on the timelines."""
+    from trackviz.entities import GROUND_Z, SLEEPER_HALF, SLEEPER_Z
+
+    base, path, out = compared
+    assert np.all(np.isinf(base.track.support_stiffness_array()))
+    assert all(np.all(r.result.sleeper_u == 0.0) for r in out.runs)  # the premise, from the solver
+    run = f"/runs/{out.runs[0].label}"
+    steps, _ = read_component(path, f"{run}/track/supports", "LineStrips3D:strips")
+    assert len(steps) == 0
+    _, strips = read_component(path, f"{run}/track/supports", "LineStrips3D:strips", index=None)
+    springs = [np.asarray(s) for s in strips.to_pylist()[-1]]
+    assert len(springs) == base.track.n_sleepers
+    for sx, spring in zip(base.track.sleeper_positions, springs, strict=True):
+        assert spring[0][2] == pytest.approx(SLEEPER_Z - SLEEPER_HALF[2]) and spring[-1][2] == pytest.approx(GROUND_Z)
+        assert spring[0][0] == pytest.approx(sx)
+    steps, _ = read_component(path, f"{run}/track/sleepers", "Boxes3D:centers")
+    assert len(steps) == 0
+    steps, _ = read_component(path, f"{run}/track/railpads", "LineStrips3D:strips")  # the pads still move
+    assert len(steps) > 0

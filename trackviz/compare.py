@@ -136,7 +136,7 @@ def record_compare(
             send_scenario_properties(rf.rec, run.scenario, base=f"runs/{run.label}")
             logger = RunLogger(rf.rec, run.scenario, Paths(f"/runs/{run.label}"), exaggeration=exaggeration,
                                geometry_every=geometry_every, colour=palette(k), label=run.label,
-                               reference=reference, reference_label=run.reference or "")
+                               reference=reference, reference_label=run.reference or "", overlay=True)
             logger.start()
             progress = on_run(run, k, len(runs)) if on_run is not None else None
 

@@ -11,9 +11,11 @@ as a label in the scene)::
     P/track/rail_undeformed             LineStrips3D, static: the rail at rest (z = 0)
     P/track/rail                        LineStrips3D: deflected rail, one strip per rail (z = −e·u); with
                                         --colour-by: two-point segments coloured by u, M or Q
-    P/track/sleepers                    Boxes3D: static size/colour, centres move (z = −0.30 m − e·u_s)
+    P/track/sleepers                    Boxes3D: static size/colour, centres move (z = −0.30 m − e·u_s); on rigid
+                                        supports (k = ∞, u_s ≡ 0) static only, at rest
     P/track/railpads                    LineStrips3D: one zig-zag spring per sleeper, rail → sleeper
-    P/track/supports                    LineStrips3D: one zig-zag spring per sleeper, sleeper → ground
+    P/track/supports                    LineStrips3D: one zig-zag spring per sleeper, sleeper → ground (static
+                                        on rigid supports)
     P/track/ground                      Boxes3D, static
     P/track/exaggeration                Points3D, static: a label "vertical displacements × e"
     P/track/joint/{bar,bolts,label}     jointed track only: joint bar, bolts (see trackviz.joint)
@@ -22,10 +24,11 @@ as a label in the scene)::
     P/series/contact_force              Scalars [kN], one series per wheel
     P/series/wheel_u                    Scalars [mm], wheel displacement as −u (up +: a wheel pushed down is drawn down)
     P/series/rail_u_under_wheel         Scalars [mm], rail deflection under each wheel as −u (up +)
-    P/series/compression                Scalars [µm], Hertz compression δ per wheel
-    P/series/sleeper_u                  Scalars [mm], one series per sleeper, as −u (up +)
-    P/series/pad_force                  Scalars [kN], railpad force per sleeper (compression positive)
-    P/series/support_force              Scalars [kN], support force per sleeper
+    P/series/compression                Scalars [µm], Hertz compression δ per wheel (1 row in k, see below)
+    P/series/sleeper_u                  Scalars [mm], one series per sleeper, as −u (up +) (1 row in k)
+    P/series/pad_force                  Scalars [kN], railpad force per sleeper (compression positive; compare
+                                        and study: 1 row in k)
+    P/series/support_force              Scalars [kN], support force per sleeper (1 row in k)
     P/series/static_load                Scalars [kN]: the static wheel load W (m g + P, or its vehicle share), 0 kN
     P/series/peak                       Scalars [kN] drawn as points: the largest contact force per wheel
     P/series/at_rest                    Scalars [mm]: 0 mm, the rail and wheel at rest (the displacement plots'
@@ -51,7 +54,8 @@ its two rails are two strips of ``P/track/rail`` (and of the profile).
 Timelines: ``step`` (sequence), ``sim_time`` (duration), ``wheel_x_mm`` (sequence: x of wheel 0 in
 mm, so a user can scrub by where the wheel is, and runs at different speeds line up; the default
 timeline of ``trackviz compare`` and the study). Scalars are logged at every recorded step; the 3D
-geometry and the profile every ``geometry_every``-th recorded step. A quantity that does not exist
+geometry and the profile every ``geometry_every``-th recorded step (k), and so are the series that no view
+of the recording's layout shows (:data:`trackviz.recorder.SPARSE_SERIES`; their names say "1 row in k"). A quantity that does not exist
 at a step is logged as NaN and drawn as a gap: the rail under a wheel without a normal contact
 (over a joint gap), the force on a rail the wheel does not touch. Every series is styled with
 min/max aggregation (:data:`AGGREGATION`) and its unit in its name.

@@ -42,6 +42,12 @@ DEFAULT_EXAGGERATION = 200.0
 DEFAULT_GEOMETRY_EVERY = 16
 #: the same for a comparison or a study: many runs, one 3D tab shown at a time; the plots are what they are for
 OVERLAY_GEOMETRY_EVERY = 32
+#: series no view of a run's layout shows (:func:`trackviz.blueprint.run_blueprint`): logged at the geometry rows
+#: only, and named so ("1 row in 16"); the web viewer takes in a file's rows whether a view shows them or not,
+#: and these three were 40 % of a default recording's rows of data. The plotted series keep every row
+SPARSE_SERIES = ("compression", "sleeper_u", "support_force")
+#: the same for a run overlaid with others (compare, study), whose layouts show no railpad-force plot either
+OVERLAY_SPARSE_SERIES = (*SPARSE_SERIES, "pad_force")
 
 
 def is_partial(path: Path) -> bool:
@@ -340,6 +346,8 @@ class RunLogger:
     label : series name prefix (comparison).
     reference : ``(time (n,), contact_force (n, nw))`` of the finest run: also log this run's
         difference to it under ``paths.diff_contact_force``.
+    overlay : one of several runs in one recording (compare, study): :data:`OVERLAY_SPARSE_SERIES` (else
+        :data:`SPARSE_SERIES`), the series its layout shows in no view, are logged at the geometry rows only.
     """
 
     def __init__(
@@ -355,6 +363,7 @@ class RunLogger:
         reference: tuple[np.ndarray, np.ndarray] | None = None,
         reference_label: str = "reference",
         colour_by: str = "none",
+        overlay: bool = False,
     ) -> None:
         if not (np.isfinite(exaggeration) and exaggeration > 0):
             raise ValueError(f"exaggeration must be a positive number, got {exaggeration!r}")
@@ -371,7 +380,11 @@ class RunLogger:
         self.reference = reference
         self.reference_label = reference_label
         self.colour_by = colour_by
+        #: series logged at the geometry rows only (in no view of the layout)
+        self.sparse = frozenset(OVERLAY_SPARSE_SERIES if overlay else SPARSE_SERIES)
         self.colour_scale: float | None = None  #: |value| drawn fully red/blue, fixed on the first chunk
+        #: every support rigid (k = ∞): the sleepers stay at rest (u_s ≡ 0), so they and the supports are static
+        self.fixed_sleepers = bool(np.all(np.isinf(scenario.track.support_stiffness_array())))
         self.events = EventDetector(scenario.track.sleeper_positions, contact_events=scenario.contact.law == "hertz")
         self.rows_logged = 0
         self.profile_scale = E.profile_m_per_mm(scenario.track.length)
@@ -390,11 +403,13 @@ class RunLogger:
         aggregation."""
         _, _, unit, per, quantity = E.SERIES[name]
         base = self.colour or E.SERIES_COLOUR[name]
+        k = self.geometry_every
+        every = f", 1 row in {k}" if name in self.sparse and k > 1 else ""  # (not every recorded row)
         if per == "wheel":
-            names = [f"{w}: {quantity} [{unit}]" for w in self._who(n)]
+            names = [f"{w}: {quantity}{every} [{unit}]" for w in self._who(n)]
         else:
             xs = sleeper_x if sleeper_x is not None else np.full(n, np.nan)
-            names = [f"{quantity} {j} at x = {x:.2f} m [{unit}]" for j, x in zip(range(n), xs, strict=True)]
+            names = [f"{quantity} {j} at x = {x:.2f} m{every} [{unit}]" for j, x in zip(range(n), xs, strict=True)]
         colours = [shade(base, i, n) for i in range(n)]
         return rr.SeriesLines(names=names, colors=colours, widths=1.5 if per == "wheel" else 1.0,
                               aggregation_policy=E.AGGREGATION)
@@ -413,7 +428,13 @@ class RunLogger:
             sleeper_x, 0 * sleeper_x, np.full(ns, E.SLEEPER_Z)], colors=[E.SLEEPER], fill_mode="solid"),
             static=True)
         rec.log(P.railpads, rr.LineStrips3D.from_fields(colors=[E.PAD], radii=0.008), static=True)
-        rec.log(P.supports, rr.LineStrips3D.from_fields(colors=[E.SUPPORT], radii=0.008), static=True)
+        if self.fixed_sleepers:  # rigid supports: the sleepers and their supports never move, logged once
+            half_z = E.SLEEPER_HALF[2]
+            rest = _springs(np.asarray(sleeper_x, float), np.full((1, ns), E.SLEEPER_Z - half_z),
+                            np.full((1, ns), E.GROUND_Z))
+            rec.log(P.supports, rr.LineStrips3D(rest, colors=[E.SUPPORT], radii=0.008), static=True)
+        else:
+            rec.log(P.supports, rr.LineStrips3D.from_fields(colors=[E.SUPPORT], radii=0.008), static=True)
         L = float(x_grid[-1] - x_grid[0]) if len(x_grid) else sc.track.length
         rec.log(P.ground, rr.Boxes3D(half_sizes=[[L / 2 + 0.3, 0.8, 0.02]],
                                      centers=[[float(x_grid[0]) + L / 2, 0.0, E.GROUND_Z - 0.02]],
@@ -465,8 +486,8 @@ class RunLogger:
         idx = [rr.TimeColumn("step", sequence=[0, sc.n_steps]), rr.TimeColumn("sim_time", duration=[0.0, T]),
                rr.TimeColumn("wheel_x_mm", sequence=np.rint(np.array([x0, x0 + w.speed * T]) * 1e3).astype(np.int64))]
         self._send_scalars(P.static_load, idx, np.array([[*loads, 0.0]] * 2) * 1e-3)
-        rec.log(P.at_rest, rr.SeriesLines(names=["at rest, u = 0 [mm]"], colors=[C.UNDEFORMED], widths=1.0),
-                static=True)
+        rec.log(P.at_rest, rr.SeriesLines(names=["at rest, u = 0 [mm]"], colors=[C.UNDEFORMED], widths=1.0,
+                                          aggregation_policy=E.AGGREGATION), static=True)
         self._send_scalars(P.at_rest, idx, np.zeros((2, 1)))
         nw = w.n
         rec.log(P.peak, rr.SeriesPoints(names=[f"{who}: peak contact force [kN]" for who in self._who(nw)],
@@ -568,9 +589,16 @@ class RunLogger:
             self.log_static(chunk.x_grid, chunk.sleeper_x)
         _rec, P, _e = self.rec, self.paths, self.exaggeration
         idx = self._indexes(chunk)
+        rows = chunk.step // self.scenario.run.output_every
+        mask = rows % self.geometry_every == 0
+        sparse_idx = self._indexes(chunk, mask) if np.any(mask) else None
         for name, (field, scale, *_) in E.SERIES.items():
             values = getattr(chunk, field) * scale
-            self._send_scalars(P.series(name), idx, np.where(np.isfinite(values), values, np.nan))  # absent: NaN
+            values = np.where(np.isfinite(values), values, np.nan)  # absent: NaN
+            if name not in self.sparse:
+                self._send_scalars(P.series(name), idx, values)
+            elif sparse_idx is not None:  # in no view: at the geometry rows only
+                self._send_scalars(P.series(name), sparse_idx, values[mask])
         if self.reference is not None:
             t_ref, f_ref = self.reference
             diff = np.stack([chunk.contact_force[:, i] - np.interp(chunk.time, t_ref, f_ref[:, i])
@@ -580,8 +608,6 @@ class RunLogger:
         evs = self.events.feed(chunk)
         if evs:
             self._send_events(evs)
-        rows = chunk.step // self.scenario.run.output_every
-        mask = rows % self.geometry_every == 0
         if np.any(mask):
             self._send_geometry(chunk, mask)
         self._send_force_arrows(idx, chunk)
@@ -601,17 +627,19 @@ class RunLogger:
         else:
             self._send_coloured_rail(chunk, mask, idx, strips)
         us = chunk.sleeper_u[mask]
-        centres = np.empty((G, ns, 3), np.float32)
-        centres[..., 0], centres[..., 1], centres[..., 2] = self._sx, 0.0, E.SLEEPER_Z - e * us
-        rec.send_columns(P.sleepers, indexes=idx,
-                         columns=[vectors_column(centres, rr.Boxes3D.descriptor_centers(), ns)])
+        if not self.fixed_sleepers:  # (fixed: the static boxes sit at rest)
+            centres = np.empty((G, ns, 3), np.float32)
+            centres[..., 0], centres[..., 1], centres[..., 2] = self._sx, 0.0, E.SLEEPER_Z - e * us
+            rec.send_columns(P.sleepers, indexes=idx,
+                             columns=[vectors_column(centres, rr.Boxes3D.descriptor_centers(), ns)])
         i0, i1, w = self._interp
         u_at_sleeper = u[:, i0] * (1 - w) + u[:, i1] * w
         half_z = E.SLEEPER_HALF[2]
         pads = _springs(self._sx, E.PAD_TOP - e * u_at_sleeper, E.SLEEPER_Z + half_z - e * us)
         rec.send_columns(P.railpads, indexes=idx, columns=[strips_column(pads, ns)])
-        sup = _springs(self._sx, E.SLEEPER_Z - half_z - e * us, np.full_like(us, E.GROUND_Z))
-        rec.send_columns(P.supports, indexes=idx, columns=[strips_column(sup, ns)])
+        if not self.fixed_sleepers:
+            sup = _springs(self._sx, E.SLEEPER_Z - half_z - e * us, np.full_like(us, E.GROUND_Z))
+            rec.send_columns(P.supports, indexes=idx, columns=[strips_column(sup, ns)])
         wx, wu = chunk.wheel_x[mask], chunk.wheel_u[mask]
         ru = self._contact_u(chunk, mask)
         z_contact = -e * ru

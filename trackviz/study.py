@@ -192,7 +192,7 @@ def record_study(
 def log_result(rec: rr.RecordingStream, sc: JointScenario, res: Result, paths: Paths, *, chunk_rows: int = 1024,
                **kwargs: object) -> JointRunLogger:
     """Log a finished jointed run (in chunks, as if streamed) under ``paths``."""
-    logger = JointRunLogger(rec, sc, paths, **kwargs)  # type: ignore[arg-type]
+    logger = JointRunLogger(rec, sc, paths, overlay=True, **kwargs)  # type: ignore[arg-type]
     logger.start()
     for a in range(0, res.n_rows, chunk_rows):
         logger.on_chunk(res.rows(a, min(a + chunk_rows, res.n_rows)))
