@@ -14,7 +14,7 @@ import pyarrow as pa
 import pytest
 import rerun as rr
 
-from solver import Result, RunControl, Scenario, koro_table2, simulate
+from solver import Result, RunControl, Scenario, Simulation, koro_table2, simulate
 from trackviz.events import EventDetector
 from trackviz.readback import (
     blueprint_view_contents,
@@ -290,3 +290,52 @@ def test_default_recording_sends_3d_at_a_coarser_stride_and_every_scalar_row(tmp
     rail_steps, _ = read_component(path, "/track/rail", "LineStrips3D:strips")
     assert 0 < len(rail_steps) <= math.ceil(len(res.step) / 16)
     assert np.all(np.diff(rail_steps) >= 16 * sc.run.output_every)
+
+
+def test_static_scene_reaches_the_stream_before_the_first_columns(tmp_path):
+    """``send_columns`` bypasses rerun's micro-batcher, ``log`` does not: without a flush after the static scene, a
+    run's first rail strips and sleeper centres reached the viewer before their static colours and box sizes (the
+    rail drawn in the viewer's fallback colour, with an error, until those came). In the file, as in the stream,
+    every entity's static chunk comes before its first temporal one."""
+    from trackviz.recorder import RecordingFile, RunLogger
+
+    sc = short(0.01)
+    path = tmp_path / "order.rrd"
+    with RecordingFile(path, name="order") as rf:
+        logger = RunLogger(rf.rec, sc, geometry_every=2)
+        Simulation(sc).run(on_chunk=logger.on_chunk, chunk_rows=64, profile_every=2)
+        rf.status = "finished"
+    from rerun.chunk import RrdReader
+
+    first: dict[str, tuple[int | None, int | None]] = {}
+    for i, c in enumerate(RrdReader(str(path)).stream().to_chunks()):
+        s, t = first.get(c.entity_path, (None, None))
+        first[c.entity_path] = (s if s is not None or not c.is_static else i, t if t is not None or c.is_static else i)
+    both = {e: st for e, st in first.items() if None not in st}
+    assert {"/track/rail", "/track/sleepers", "/track/railpads", "/wheels/0/body"} <= set(both)
+    late = {e: st for e, st in both.items() if st[0] > st[1]}
+    assert not late, late
+
+
+def test_jointed_static_scene_reaches_the_stream_before_the_first_columns(tmp_path):
+    from rerun.chunk import RrdReader
+
+    from solver.joint import JointSimulation, jointed_table2
+    from trackviz.joint import JointRunLogger
+    from trackviz.recorder import RecordingFile
+
+    sc = jointed_table2(speed_kmh=100, gap_mm=6)
+    b = sc.base
+    sc = sc.replace(base=b.replace(run=RunControl(duration=0.005, end_position=None)))
+    path = tmp_path / "order.rrd"
+    with RecordingFile(path, name="order") as rf:
+        logger = JointRunLogger(rf.rec, sc, geometry_every=2)
+        JointSimulation(sc).run(on_chunk=logger.on_chunk, chunk_rows=32, profile_every=2)
+        rf.status = "finished"
+    seen_static, late = set(), []
+    for c in RrdReader(str(path)).stream().to_chunks():
+        if c.is_static:
+            seen_static.add(c.entity_path)
+        elif c.entity_path.startswith(("/track", "/series", "/wheels")) and c.entity_path not in seen_static:
+            late.append(c.entity_path)
+    assert "/series/contact_by_rail" in seen_static and not late, late

@@ -259,8 +259,7 @@ class JointRunLogger(RunLogger):
     def on_chunk(self, chunk: Result) -> None:
         if chunk.n_rows == 0:
             return
-        if not self._static_done:
-            self.log_static(chunk.x_grid, chunk.sleeper_x)
+        self._ensure_static(chunk)
         idx = self._indexes(chunk)
         f = chunk.rail_contact_force
         f = rail_force_or_absent(f)  # a rail the wheel does not touch carries no contact force: absent, not 0

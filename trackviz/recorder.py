@@ -482,12 +482,13 @@ class RunLogger:
         names = [f"static wheel load W = {what} = {v / 1e3:.1f} kN [kN]" for v in loads] + ["no contact, P = 0 [kN]"]
         colours = [C.REFERENCE] * len(loads) + [C.UNDEFORMED]
         rec.log(P.static_load, rr.SeriesLines(names=names, colors=colours, widths=1.0), static=True)
+        rec.log(P.at_rest, rr.SeriesLines(names=["at rest, u = 0 [mm]"], colors=[C.UNDEFORMED], widths=1.0,
+                                          aggregation_policy=E.AGGREGATION), static=True)
+        rec.flush(timeout_sec=0)  # the styles before their values (send_columns passes the batcher: on_chunk)
         x0, T = float(w.positions[0]), sc.n_steps * sc.discretisation.dt
         idx = [rr.TimeColumn("step", sequence=[0, sc.n_steps]), rr.TimeColumn("sim_time", duration=[0.0, T]),
                rr.TimeColumn("wheel_x_mm", sequence=np.rint(np.array([x0, x0 + w.speed * T]) * 1e3).astype(np.int64))]
         self._send_scalars(P.static_load, idx, np.array([[*loads, 0.0]] * 2) * 1e-3)
-        rec.log(P.at_rest, rr.SeriesLines(names=["at rest, u = 0 [mm]"], colors=[C.UNDEFORMED], widths=1.0,
-                                          aggregation_policy=E.AGGREGATION), static=True)
         self._send_scalars(P.at_rest, idx, np.zeros((2, 1)))
         nw = w.n
         rec.log(P.peak, rr.SeriesPoints(names=[f"{who}: peak contact force [kN]" for who in self._who(nw)],
@@ -582,11 +583,19 @@ class RunLogger:
         col = rr.ComponentColumn(_SCALARS, _ArrowBatch(flat), lengths=np.full(n, k))
         self.rec.send_columns(path, indexes=idx, columns=[col])
 
+    def _ensure_static(self, chunk: Result) -> None:
+        """The static scene, once, on the first chunk, queued to the sinks before any column. ``log`` goes through
+        rerun's micro-batcher, ``send_columns`` straight to the sinks: without the flush the first columns reached
+        the viewer before the static colours and sizes (the rail drawn in the viewer's fallback colour, with an
+        error, until they came). ``flush(timeout_sec=0)`` queues them now and does not wait."""
+        if not self._static_done:
+            self.log_static(chunk.x_grid, chunk.sleeper_x)
+            self.rec.flush(timeout_sec=0)
+
     def on_chunk(self, chunk: Result) -> None:
         if chunk.n_rows == 0:
             return
-        if not self._static_done:
-            self.log_static(chunk.x_grid, chunk.sleeper_x)
+        self._ensure_static(chunk)
         _rec, P, _e = self.rec, self.paths, self.exaggeration
         idx = self._indexes(chunk)
         rows = chunk.step // self.scenario.run.output_every
