@@ -267,6 +267,11 @@ def test_compare_3d_tabs_follow_their_own_wheel(compared):
     assert {n: tracked.get(n) for n in tracked if n.startswith("3D ")} == {
         f"3D {r.label}": f"/runs/{r.label}/wheels/0/body/camera_frame" for r in out.runs}
     assert set(entity_paths(path)) >= set(tracked.values())  # the frames are there to follow
+    # near: a tab is a low strip of the page; the camera within 3 m of the wheel (a run's 3D view: 6.3 m)
+    eye = blueprint_view_property(path, "EyeControls3D:position")
+    target = blueprint_view_property(path, "EyeControls3D:look_target")
+    for name in tracked:
+        assert 1.0 < float(np.linalg.norm(np.subtract(eye[name], target[name]))) < 3.0, name
 
 
 

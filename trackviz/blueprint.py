@@ -74,21 +74,29 @@ def time_panel(timeline: str, window: tuple[float, float] | None, *, sequence: b
                          time_selection=rrb.components.AbsoluteTimeRange(min=lo, max=hi), playback_speed=speed)
 
 
-def _eye(scenario: Scenario, follow: str | None = None) -> rrb.EyeControls3D:
-    """Looking at the middle of the wheel's path (a joint) from the side, a few metres away; ``follow``: an
-    entity the camera tracks (the wheel)."""
-    xc = focus_x(scenario)
-    return rrb.EyeControls3D(position=[xc - 2.5, -5.5, 1.6], look_target=[xc, 0, -0.25], eye_up=[0, 0, 1],
+#: where the camera sits relative to what it looks at [m]: beside the track, in front of the wheel, above it
+EYE_OFFSET = (-2.5, -5.5, 1.85)
+#: the comparison's and the study's 3D tabs are a wide, low strip of the page: the camera comes this much nearer,
+#: so that the wheel is as large there as in a run's 3D view and its labels (force, joint) stand apart
+NEAR = 0.45
+
+
+def _eye(scenario: Scenario, follow: str | None = None, scale: float = 1.0) -> rrb.EyeControls3D:
+    """Looking at the middle of the wheel's path (a joint) from the side, a few metres away (``scale`` × the
+    offset); ``follow``: an entity the camera tracks (the wheel)."""
+    xc, zt = focus_x(scenario), -0.25
+    dx, dy, dz = (scale * v for v in EYE_OFFSET)
+    return rrb.EyeControls3D(position=[xc + dx, dy, zt + dz], look_target=[xc, 0, zt], eye_up=[0, 0, 1],
                              tracking_entity=follow)
 
 
 def _view3d(paths: Paths, scenario: Scenario, exaggeration: float, name: str | None = None,
-            follow: bool = False) -> rrb.Spatial3DView:
+            follow: bool = False, near: bool = False) -> rrb.Spatial3DView:
     return rrb.Spatial3DView(
         name=name or f"Track 3D (vertical × {exaggeration:g}; arrow: contact force, 1 m = 100 kN)",
         origin=paths.root,
         contents=[f"{paths.track}/**", f"{paths.wheels}/**"],
-        eye_controls=_eye(scenario, paths.camera_frame(0) if follow else None),
+        eye_controls=_eye(scenario, paths.camera_frame(0) if follow else None, NEAR if near else 1.0),
         line_grid=rrb.LineGrid3D(visible=False),
     )
 
@@ -205,7 +213,7 @@ def compare_blueprint(
                                 contents=[f"{p.profile}/**" for p in paths.values()],
                                 visual_bounds=_profile_bounds(sc0))
     # each tab's camera follows its run's wheel (paused at the start, the middle of the path shows no wheel)
-    tabs = rrb.Tabs(*[_view3d(paths[label], sc, exaggeration, name=f"3D {label}", follow=True)
+    tabs = rrb.Tabs(*[_view3d(paths[label], sc, exaggeration, name=f"3D {label}", follow=True, near=True)
                       for label, sc in runs])
     displ = _series(f"Rail under the wheel [mm] {DISPLACEMENT_NOTE} against wheel x [mm] (runs as above)",
                     [*(p.series("rail_u_under_wheel") for p in paths.values()), first.at_rest], legend=False,

@@ -115,8 +115,8 @@ def study_blueprint(runs: Sequence[tuple[str, JointScenario]], exaggeration: flo
                     [*(p.series("wheel_u") for p in paths.values()), *rest], axis_x=around, legend=False)
     table = rrb.TextDocumentView(name="Study table", origin="/study/table")
     events = rrb.TextLogView(name="Events, all runs", origin="/runs", contents=[p.events for p in paths.values()])
-    tabs = rrb.Tabs(*[_view3d(paths[lab], sc.base, exaggeration, name=f"3D {lab}", follow=True)  # on its wheel
-                      for lab, sc in runs])
+    tabs = rrb.Tabs(*[_view3d(paths[lab], sc.base, exaggeration, name=f"3D {lab}", follow=True, near=True)
+                      for lab, sc in runs])  # on its wheel, near
     return rrb.Blueprint(
         rrb.Vertical(
             rrb.Horizontal(per_rail, rrb.Vertical(table, events, row_shares=[2, 3]), column_shares=[3, 2]),
