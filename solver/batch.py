@@ -17,7 +17,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from . import kernel as K
-from .channels import Candidates, CandidateStore, Channels, candidates_at
+from .channels import Candidates, CandidateStore, Channels, candidates_at, law_positions, step_end_forces
 from .model import TrackModel
 from .result import Result
 from .simulation import (
@@ -258,7 +258,8 @@ class Batch:
         their wheel positions (the cases share the model, so only the positions differ)."""
         m0 = self.models[0]
         x = np.stack([self.models[c].wheel_positions(steps * m0.dt).reshape(len(steps), -1) for c in cur])
-        flat = candidates_at(m0, x.reshape(-1, x.shape[-1]), self._cand_store)
+        xl = np.stack([law_positions(self.models[c], steps) for c in cur])  # the law at mid-step (channels.candidates)
+        flat = candidates_at(m0, x.reshape(-1, x.shape[-1]), self._cand_store, xl.reshape(-1, xl.shape[-1]))
         return Candidates(*(f.reshape(len(cur), len(steps), *f.shape[1:]) for f in flat))
 
     def _compact(self, cur: np.ndarray, keep: np.ndarray) -> np.ndarray:
@@ -300,5 +301,7 @@ def _write(sink: RowSink, rows: K.Rows, x: np.ndarray, first_step: int) -> None:
     while i < total:
         k = min(sink.room, total - i)
         r = K.Rows(*(v[i : i + k] for v in rows))
-        sink.write(Chunk(r, x[r.step - first_step]))
+        xr = x[r.step - first_step]
+        step_end_forces(sink.m, xr, r.delta, r.mode, r.force)
+        sink.write(Chunk(r, xr))
         i += k

@@ -118,14 +118,58 @@ class CandidateStore:
 
 
 def candidates(model: object, steps: np.ndarray, store: CandidateStore | None = None) -> Candidates:
-    """Channel data of every wheel and rail at the given steps (vectorised over steps and wheels)."""
+    """Channel data of every wheel and rail at the given steps (vectorised over steps and wheels):
+    the geometry at the step's end t_k, the contact law (κ, α) at its middle (:func:`law_positions`)."""
     x = model.wheel_positions(np.asarray(steps) * model.dt).reshape(len(steps), -1)
-    return candidates_at(model, x, store)
+    return candidates_at(model, x, store, law_positions(model, steps))
 
 
-def candidates_at(model: object, x: np.ndarray, store: CandidateStore | None = None) -> Candidates:
+def law_positions(model: object, steps: np.ndarray) -> np.ndarray:
+    """The wheel positions (K, n_wheels) whose contact law a step uses: the step's middle t_k − Δt/2
+    (step 0, the start state, at t = 0). κ(s) and α(s) of a joint vary along the rail; held at the
+    step's end they lag the wheel by half a step, a first-order error in Δt; at the middle the
+    step's force is second order (docs/model.md §8, "The law over a step")."""
+    t = np.maximum(np.asarray(steps, dtype=float) - 0.5, 0.0) * model.dt
+    return model.wheel_positions(t).reshape(len(steps), -1)
+
+
+def edge_law(model: object, rail: int, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """c and α of the modified Hertz law P = c δ^α (c = κ k_c δ_ref^{3/2 − α}) of the wheels at
+    ``x`` (K, n_wheels) on rail ``rail`` of a joint (docs/model.md §8)."""
+    sc, e = model.base, model.edges[rail]
+    kap, alp = model.joint.edge_table.at((e.x - x) * e.direction)
+    # P = κ k_c δ_ref^{3/2} (δ/δ_ref)^α with δ_ref the static Hertz compression of the wheel
+    delta_ref = (model.static_wheel_load / sc.contact.stiffness) ** (2.0 / 3.0)
+    return kap * sc.contact.stiffness * delta_ref[None, :] ** (1.5 - alp), alp
+
+
+def step_end_forces(model: object, x: np.ndarray, delta: np.ndarray, mode: np.ndarray, out: np.ndarray) -> None:
+    """Recorded rows' forces P(δ_k) with the law at the step's end (the wheels at ``x``, (R, n_wheels)),
+    written into ``out`` (R, n_slots); ``delta`` and ``mode`` are the rows' compressions and kinds.
+    The kernel records P with the step's (mid-step) law; at a joint, whose law varies along the rail,
+    the force at t_k is the end's. A continuous track's law is constant: nothing to do."""
+    if not model.edges or len(x) == 0:
+        return
+    nr = len(model.rails)
+    coef, alpha = np.empty(delta.shape), np.empty(delta.shape)
+    for r in range(nr):
+        coef[:, r::nr], alpha[:, r::nr] = edge_law(model, r, x)
+    forces_at(POWER, coef, alpha, delta, mode, out)
+
+
+@njit(cache=True, error_model="numpy")
+def forces_at(law, coef, alpha, delta, mode, out):
+    """out = P(δ) (``contact.force``) where a channel is (mode != NONE), else 0."""
+    for i in range(delta.shape[0]):
+        for c in range(delta.shape[1]):
+            out[i, c] = force(law, coef[i, c], alpha[i, c], delta[i, c]) if mode[i, c] != NONE else 0.0
+
+
+def candidates_at(model: object, x: np.ndarray, store: CandidateStore | None = None,
+                  x_law: np.ndarray | None = None) -> Candidates:
     """Channel data of wheels at positions ``x`` (K, n_wheels), in ``store``'s arrays if given
-    (they hold the previous block's data until this call)."""
+    (they hold the previous block's data until this call); the law at a joint from the positions
+    ``x_law`` (default ``x``)."""
     m = model
     sc = m.base
     x = np.ascontiguousarray(x, dtype=float)
@@ -152,15 +196,10 @@ def candidates_at(model: object, x: np.ndarray, store: CandidateStore | None = N
         on = np.ones((kk, nw), dtype=bool)
         if m.edges:
             e = m.edges[r]
-            table = m.joint.edge_table
             s = (e.x - x) * e.direction
             dist[:, :, r] = s
-            valid[:, :, r] = s >= table.s_min
-            kap, alp = table.at(s)
-            alpha[:, :, r] = alp
-            # P = κ k_c δ_ref^{3/2} (δ/δ_ref)^α with δ_ref the static Hertz compression of the wheel
-            delta_ref = (m.static_wheel_load / sc.contact.stiffness) ** (2.0 / 3.0)
-            coef[:, :, r] = kap * sc.contact.stiffness * delta_ref[None, :] ** (1.5 - alp)
+            valid[:, :, r] = s >= m.joint.edge_table.s_min
+            coef[:, :, r], alpha[:, :, r] = edge_law(m, r, x if x_law is None else x_law)
             on = s >= 0
         hats.fill(x, on, r, int(m.segment_first[r]), hr)
         off[on, r] = m.surface_offset(x[on], r) - flat_depth[on]

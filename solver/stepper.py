@@ -36,6 +36,7 @@ from .channels import (
     empty_channels,
     law_kind,
     rail_deflection,
+    step_end_forces,
 )
 from .channels import kinematic_compression as _kinematic
 from .contact import energy as contact_energy
@@ -446,7 +447,9 @@ class Stepper:
             self.status = "finished"
         if self.status != "running":  # no more blocks
             self.release_scratch()
-        return Chunk(K.Rows(*(v[:n_rows] for v in rows)), xs[:n_rows], err)
+        out = K.Rows(*(v[:n_rows] for v in rows))
+        step_end_forces(self.model, xs[:n_rows], out.delta, out.mode, out.force)
+        return Chunk(out, xs[:n_rows], err)
 
     def release_scratch(self) -> None:
         """Let go of the storage reused from block to block (the channel data, the scratch of the
@@ -477,7 +480,9 @@ class Stepper:
         flag("keep_state", keep_state)
         rows = self._rows(1, keep_state)
         K.record(self.track, self.ch, self.st, rows, 0, self.step_index)
-        return Chunk(rows, self.model.wheel_positions(self.time)[None, :])
+        x = self.model.wheel_positions(self.time)[None, :]
+        step_end_forces(self.model, x, rows.delta, rows.mode, rows.force)
+        return Chunk(rows, x)
 
     @property
     def y(self) -> np.ndarray:

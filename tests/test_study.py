@@ -27,8 +27,13 @@ def check_rows(study, speeds, gaps):
     for r, res in zip(study.rows, study.results, strict=True):
         assert r.status == "finished"
         f = res.rail_contact_force[:, 0]
-        assert r.peak_force_lower_kN * 1e3 == pytest.approx(f[:, 1].max())
-        assert r.peak_ratio == pytest.approx(f[:, 1].max() / static)
+        # the peak of the history's interpolant: the vertex of the parabola through the largest sample
+        # and its neighbours (docs/model.md §8), at least the largest sample
+        k = int(np.argmax(f[:, 1]))
+        a, b, c = np.polyfit([-1.0, 0.0, 1.0], f[k - 1 : k + 2, 1], 2)
+        assert r.peak_force_lower_kN * 1e3 == pytest.approx(c - b * b / (4 * a), rel=1e-9)
+        assert f[:, 1].max() <= r.peak_force_lower_kN * 1e3 <= 1.02 * f[:, 1].max()
+        assert r.peak_ratio == pytest.approx(r.peak_force_lower_kN * 1e3 / static)
         # the wheel leaves the upper rail after passing its edge and before the lower rail's end of the gap + 45 mm
         assert -r.gap_mm / 2 <= r.upper_unloading_position_mm <= 45.0
         assert not math.isnan(r.upper_unloading_time_s)

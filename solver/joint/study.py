@@ -1,6 +1,7 @@
 """The rail-joint impact study (paper Section 4), one case at a time: its scenarios, one run, its row.
 
-A case reports the peak contact force on the lower rail, its ratio to the static wheel load, the
+A case reports the peak contact force on the lower rail (the peak of the history's continuous
+interpolant, :func:`solver.peaks.interpolated_peak`), its ratio to the static wheel load, the
 time and wheel position (relative to the joint centre) of the peak, and when the upper rail is
 unloaded (the last instant it carries the wheel). :func:`study_cases` builds the grid of speeds ×
 gaps, :func:`run_case` runs one case and :func:`summarise` makes its row; :func:`refined` and
@@ -21,6 +22,7 @@ import numpy as np
 from ..batch import run_batch
 from ..model import LOWER, UPPER
 from ..params import MAX_ELEMENTS_PER_SPAN
+from ..peaks import interpolated_peak
 from ..result import Result
 from ..static_load import static_wheel_loads
 from ..validation import check_int, check_range
@@ -38,7 +40,7 @@ MAX_GAP_MM = 50.0
 class StudyRow:
     speed_kmh: float
     gap_mm: float
-    peak_force_lower_kN: float
+    peak_force_lower_kN: float  #: the peak of the recorded history's interpolant (``solver.peaks``)
     peak_ratio: float  #: peak / static wheel load (m_b g + P_b)
     peak_time_s: float
     peak_position_mm: float  #: wheel position at the peak, from the joint centre
@@ -59,17 +61,17 @@ def summarise(scenario: JointScenario, res: Result) -> StudyRow:
     """The study's table row of one run."""
     f = res.rail_contact_force[:, 0]
     static = float(static_wheel_loads(scenario.base)[0])
-    i = int(np.argmax(f[:, LOWER]))
+    peak, t_peak, _ = interpolated_peak(res.time, f[:, LOWER])
     loaded = np.nonzero(f[:, UPPER] > 0)[0]
     j = int(loaded[-1]) if loaded.size else -1
     x = (res.wheel_x[:, 0] - scenario.joint_centre) * 1e3
     return StudyRow(
         speed_kmh=scenario.base.wheels.speed * 3.6,
         gap_mm=scenario.joint.gap * 1e3,
-        peak_force_lower_kN=float(f[i, LOWER]) / 1e3,
-        peak_ratio=float(f[i, LOWER]) / static,
-        peak_time_s=float(res.time[i]),
-        peak_position_mm=float(x[i]),
+        peak_force_lower_kN=peak / 1e3,
+        peak_ratio=peak / static,
+        peak_time_s=t_peak,
+        peak_position_mm=float(np.interp(t_peak, res.time, x)),
         upper_unloading_time_s=float(res.time[j]) if j >= 0 else math.nan,
         upper_unloading_position_mm=float(x[j]) if j >= 0 else math.nan,
         status=res.status,

@@ -1,0 +1,91 @@
+"""The jointed track's impact converges at second order in Δt (docs/model.md §8, "The law over a step").
+
+The modified Hertz law P = κ(s) k_c δ_ref^{3/2} (δ/δ_ref)^{α(s)} changes along the rail. A step
+holds it at the wheels' mid-step position (the midpoint rule in the law's explicit time
+dependence); held at the step's end, as before, it lagged the wheel by cΔt/2 and the peak at
+150 km/h over 14 mm converged at first order (105.0 → 107.8 → 109.2 kN at 1/16000 → 1/64000 s).
+The recorded force is P(δ) with the law at the step's end.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from solver import RunControl
+from solver.channels import candidates
+from solver.joint import jointed_table2, simulate_joint, summarise
+from solver.model import LOWER, TrackModel
+from solver.stepper import Stepper
+
+
+def short_150_14(dt: float):
+    """The paper's 150 km/h, 14 mm case from 0.15 m before the joint to 0.05 m after it."""
+    sc = jointed_table2(speed_kmh=150.0, gap_mm=14.0)
+    xj, b = sc.joint_centre, sc.base
+    return sc.replace(base=b.replace(wheels=dataclasses.replace(b.wheels, positions=(xj - 0.15,)),
+                                     run=RunControl(end_position=xj + 0.05),
+                                     discretisation=dataclasses.replace(b.discretisation, dt=dt)))
+
+
+def peak(dt: float) -> float:
+    sc = short_150_14(dt)
+    res = simulate_joint(sc, keep="wheels")
+    assert res.status == "finished"
+    return summarise(sc, res).peak_force_lower_kN
+
+
+def test_joint_peak_converges_at_second_order_in_dt():
+    """Observed order of the lower rail's peak from Δt = 1/8000, 1/16000, 1/32000 s against
+    1/256000 s: at least 1.7 for both pairs (first order, as measured before: 0.6 and 0.9);
+    at the default Δt the peak is within 1.5 % of the reference."""
+    ref = peak(1 / 256000)
+    err = [abs(peak(1 / n) - ref) for n in (8000, 16000, 32000)]
+    orders = [math.log2(err[i] / err[i + 1]) for i in range(2)]
+    assert min(orders) >= 1.7, (err, orders)
+    assert err[1] < 0.015 * ref
+
+
+def law(model: TrackModel, rail: int, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """c, α of the wheel at x on a rail, from the κ/α table directly (docs/model.md §8)."""
+    j, e = model.joint, model.edges[rail]
+    s = (e.x - x) * e.direction
+    kappa = np.interp(s, j.edge_table.s, j.edge_table.kappa, right=1.0)
+    alpha = np.interp(s, j.edge_table.s, j.edge_table.alpha, right=1.5)
+    kc = model.base.contact.stiffness
+    w = 697.5 * 9.81 + 56_050.0
+    d_ref = (w / kc) ** (2 / 3)
+    return kappa * kc * d_ref ** (1.5 - alpha), alpha
+
+
+def test_step_law_is_the_mid_step_one_and_the_recorded_force_the_end_one():
+    """A step's κ, α are the table's at the wheel position of t_k − Δt/2 (the start state's at
+    t = 0); the recorded force is P(δ_k) with the table's κ, α at the wheel position of t_k."""
+    dt = 1 / 16000
+    m = TrackModel(short_150_14(dt))
+    steps = np.arange(0, 80)
+    cand = candidates(m, steps)
+    x_mid = m.wheel_positions(np.maximum(steps - 0.5, 0.0) * dt)[:, 0]
+    for rail in (0, 1):
+        c, a = law(m, rail, x_mid)
+        np.testing.assert_allclose(cand.coef[:, rail], c, rtol=1e-12)
+        np.testing.assert_allclose(cand.alpha[:, rail], a, rtol=1e-12)
+    np.testing.assert_allclose(cand.x[:, 0], m.wheel_positions(steps * dt)[:, 0], rtol=1e-15)
+    st = Stepper(m)
+    chunk = st.advance(10**6)
+    r = chunk.rows
+    x_end = m.wheel_positions(r.step * dt)[:, 0]
+    np.testing.assert_allclose(chunk.wheel_x[:, 0], x_end, rtol=1e-15)
+    checked = 0
+    for rail in (0, 1):
+        c, a = law(m, rail, x_end)
+        on = r.mode[:, rail] > 0
+        expected = np.where(on, c * np.maximum(r.delta[:, rail], 0.0) ** a, 0.0)
+        np.testing.assert_allclose(r.force[:, rail], expected, rtol=1e-12, atol=1e-9)
+        checked += int(np.sum(on & (r.force[:, rail] > 0)))
+    assert checked > 50
+    # the row of the current state (``Stepper.state``) is the last recorded one
+    assert st.state.rail_force[0, LOWER] == pytest.approx(r.force[-1, LOWER], rel=1e-12)
