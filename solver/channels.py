@@ -150,11 +150,17 @@ def step_end_forces(model: object, x: np.ndarray, delta: np.ndarray, mode: np.nd
     the force at t_k is the end's. A continuous track's law is constant: nothing to do."""
     if not model.edges or len(x) == 0:
         return
+    coef, alpha = slot_law(model, x)
+    forces_at(POWER, coef, alpha, delta, mode, out)
+
+
+def slot_law(model: object, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """c and α (R, n_slots) of every channel slot of a joint's wheels at ``x`` (R, n_wheels)."""
     nr = len(model.rails)
-    coef, alpha = np.empty(delta.shape), np.empty(delta.shape)
+    coef, alpha = np.empty((len(x), x.shape[1] * nr)), np.empty((len(x), x.shape[1] * nr))
     for r in range(nr):
         coef[:, r::nr], alpha[:, r::nr] = edge_law(model, r, x)
-    forces_at(POWER, coef, alpha, delta, mode, out)
+    return coef, alpha
 
 
 @njit(cache=True, error_model="numpy")

@@ -36,6 +36,7 @@ from .channels import (
     empty_channels,
     law_kind,
     rail_deflection,
+    slot_law,
     step_end_forces,
 )
 from .channels import kinematic_compression as _kinematic
@@ -515,22 +516,26 @@ class Stepper:
     def energy(self) -> float:
         """Discrete total energy (kinetic, strain with the condensed hats, contact, wheel loads, vehicles);
         conserved by the scheme for standing wheels without dashpots as long as no channel changes
-        its kind (docs/model.md §7–8)."""
+        its kind (docs/model.md §7–8). A joint's contact law is that of the wheels' current
+        positions (the last step used its middle's)."""
         m, tr, ch, st = self.model, self.track, self.ch, self.st
+        coef, alpha = ch.coef, ch.alpha
+        if m.edges:
+            coef, alpha = (v[0] for v in slot_law(m, m.wheel_positions(self.time)[None, :]))
         y, w = st.y, st.w
         e = 0.5 * w @ (m.mass @ w) + 0.5 * y @ (m.stiffness @ y)
         lone = m.fleet.wheel_veh < 0
         e += float(np.sum((0.5 * m.wheel_mass * st.v**2 - m.wheel_weight * st.u)[lone]))
         e += m.fleet.energy(st.u, st.v, st.qb, st.wb)
         for c in np.nonzero(ch.active)[0]:
-            e += contact_energy(tr.law, ch.coef[c], ch.alpha[c], ch.delta[c])
+            e += contact_energy(tr.law, coef[c], alpha[c], ch.delta[c])
             if ch.hat_mass[c] > 0:  # the inertial hat: its rows of the bordered M and K
                 seg = ch.seg[c]
                 eta, eta_v = ch.eta[c], ch.eta_v[c]
                 e += (eta_v * local_dot(tr, seg, ch.m_local[c], w) + 0.5 * ch.hat_mass[c] * eta_v**2
                       + eta * local_dot(tr, seg, ch.k_local[c], y) + 0.5 * ch.hat_stiffness[c] * eta**2)
             elif ch.compliance[c] > 0:
-                p = contact_force(tr.law, ch.coef[c], ch.alpha[c], ch.delta[c])
+                p = contact_force(tr.law, coef[c], alpha[c], ch.delta[c])
                 qy = local_dot(tr, ch.seg[c], ch.q_local[c], y)
                 e += 0.5 * ch.compliance[c] * (p * p - qy * qy)
         return float(e)
