@@ -15,10 +15,11 @@ import math
 import numpy as np
 import pytest
 
-from solver import RunControl
+from solver import RunControl, simulate
 from solver.channels import candidates
 from solver.joint import jointed_table2, simulate_joint, summarise
 from solver.model import LOWER, TrackModel
+from solver.presets import koro_table2
 from solver.stepper import Stepper
 
 
@@ -40,7 +41,7 @@ def peak(dt: float) -> float:
 
 def test_joint_peak_converges_at_second_order_in_dt():
     """Observed order of the lower rail's peak from Δt = 1/8000, 1/16000, 1/32000 s against
-    1/256000 s: at least 1.7 for both pairs (first order, as measured before: 0.6 and 0.9);
+    1/256000 s: at least 1.7 for both pairs (with the law at the step's end: 0.7 and 0.8);
     at the default Δt the peak is within 1.5 % of the reference."""
     ref = peak(1 / 256000)
     err = [abs(peak(1 / n) - ref) for n in (8000, 16000, 32000)]
@@ -89,3 +90,18 @@ def test_step_law_is_the_mid_step_one_and_the_recorded_force_the_end_one():
     assert checked > 50
     # the row of the current state (``Stepper.state``) is the last recorded one
     assert st.state.rail_force[0, LOWER] == pytest.approx(r.force[-1, LOWER], rel=1e-12)
+
+
+def test_plain_track_law_is_hertz_at_every_step():
+    """A continuous track's law is the same everywhere: every step's c, α are k_c and 3/2, and the
+    recorded force is the Hertz force k_c δ^{3/2} of the recorded compression (nothing re-evaluated)."""
+    sc = koro_table2(speed_kmh=150.0).replace(run=RunControl(duration=60 / 16000, end_position=None))
+    m = TrackModel(sc)
+    cand = candidates(m, np.arange(0, 61))
+    assert np.all(cand.coef == sc.contact.stiffness) and np.all(cand.alpha == 1.5)
+    chunk = Stepper(m).advance(10**6)
+    d = chunk.rows.delta[:, 0]
+    assert chunk.n_rows == 60 and np.all(d > 0)
+    np.testing.assert_allclose(chunk.rows.force[:, 0], sc.contact.stiffness * d**1.5, rtol=1e-12)
+    res = simulate(sc)
+    np.testing.assert_array_equal(res.contact_force[1:, 0], chunk.rows.force[:, 0])
