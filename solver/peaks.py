@@ -5,7 +5,9 @@ up to ½|F''|(Δt/2)², which is second order in Δt but not smooth in it: the p
 the steps changes with Δt, and at the jointed track's impact (|F''| ≈ 3·10¹² N/s² at 150 km/h over
 a 14 mm gap) that is up to 1.5 kN at Δt = 1/16000 s. The vertex of the parabola through the
 largest sample and its two neighbours is the peak of the continuous interpolant, with an error of
-third order for a smooth peak.
+third order for a smooth peak. A peak sharper than the sampling (a landing after flight on a new
+wheel flat) is not a parabola: the vertex then overshoots the largest sample, by at most an eighth
+of the drop to its lower neighbour.
 """
 
 from __future__ import annotations
