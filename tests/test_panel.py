@@ -287,7 +287,7 @@ def test_compare_keeps_previous_runs_in_the_chart_and_the_recording(panel):
     first = panel.runs[-1]
     assert first.status == "finished", (first.status, first.message)
     panel.gui_compare.value = True
-    assert len(panel.gui_chart.data) == 2  # the current run is not drawn twice
+    assert len(panel.gui_chart.data) == 3  # x, the current run (not drawn twice), the static load
     n = len(panel.runs)
     panel.gui_speed.value = 100.0
     second = _after_new_run(panel, n)
@@ -295,10 +295,10 @@ def test_compare_keeps_previous_runs_in_the_chart_and_the_recording(panel):
     assert compare_path(first.label) in entity_paths(second.path)
     _, kept_force = read_scalars(second.path, compare_path(first.label), index="sim_time")
     assert kept_force.max() == pytest.approx(first.peak()[0], rel=1e-9)
-    assert len(panel.gui_chart.data) == 3 and [s["label"] for s in panel.gui_chart.series[1:]] == [
-        second.label, first.label]
+    assert len(panel.gui_chart.data) == 4 and [s["label"] for s in panel.gui_chart.series[1:]] == [
+        second.label, first.label, "static wheel load W [kN]"]
     panel.gui_compare.value = False
-    assert len(panel.gui_chart.data) == 2
+    assert len(panel.gui_chart.data) == 3
 
 
 def test_jointed_run(panel):
@@ -391,3 +391,97 @@ def test_trackviz_serve_binds_loopback_and_stops_on_sigterm(tmp_path):
     assert f"http://127.0.0.1:{port}/" in err and f"http://127.0.0.1:{web}/?url=" in err
     with socket.socket() as s:
         assert s.connect_ex(("127.0.0.1", web)) != 0  # the viewer was stopped with the panel
+
+
+# --- typed numbers -------------------------------------------------------------------------------------------
+def test_a_value_may_grow_while_a_longer_one_in_range_can_follow():
+    from trackviz.panel.params import BOUNDS
+    from trackviz.panel.settle import decimals, may_grow
+
+    assert (decimals(0.5), decimals(5.0), decimals(0.25)) == (1, 0, 2)
+    speed, gap, dt = BOUNDS["speed_kmh"], BOUNDS["gap_mm"], BOUNDS["dt_us"]  # 10-300 km/h, 0-20 mm, 1-1000 µs
+    assert may_grow(1, speed, 5) and may_grow(15, speed, 5)  # on the way to 150 (1 is out of range)
+    assert not may_grow(150, speed, 5) and not may_grow(50, speed, 5)  # 1500, 500: out of range
+    assert not may_grow(400, speed, 5)  # out of range and stays so: plainly invalid
+    assert may_grow(1, gap, 0.5) and may_grow(14, gap, 0.5)  # 1 → 14 (10..19 in range) → 14.5 (step 0.5)
+    assert not may_grow(20, gap, 0.5) and not may_grow(6.5, gap, 0.5)  # 200, 20.5 out; all the step's decimals
+    assert may_grow(1, dt, 0.5) and may_grow(100, dt, 0.5)  # 1 → 10 → 100 → 1000
+    assert not may_grow(1000, dt, 0.5) and not may_grow(62.5, dt, 0.5)
+    assert may_grow(6.2, dt, 0.25) and not may_grow(6.25, dt, 0.25)
+
+
+def _type(panel, handle, text: str, pause: float) -> None:
+    """Type ``text`` into a number box as the browser sends it: the value after each key, ``pause`` s apart
+    (a typist's pace: longer than the panel's debounce, shorter than its typing wait)."""
+    for k in range(1, len(text) + 1):
+        handle.value = float(text[:k])
+        time.sleep(pause)
+
+
+def test_typing_a_number_runs_once_with_the_whole_value_and_never_shows_a_partial_one(tmp_path):
+    """Δt 1000 typed key by key must not first run Δt = 1, 10 or 100 µs; speed 150 must not first report
+    "invalid input … got 1" or run 15 km/h."""
+    with Panel(port=0, out_dir=tmp_path, debounce_s=0.05, typing_s=1.5, run_at_start=False) as p:
+        _type(p, p.gui_dt, "1000", pause=0.25)
+        assert p.wait_idle(120)
+        assert [r.params.dt_us for r in p.runs] == [1000.0], [(r.label, r.status) for r in p.runs]
+        assert p.runs[-1].status == "finished"
+        _type(p, p.gui_speed, "150", pause=0.25)
+        assert p.wait_idle(120)
+        assert [r.params.speed_kmh for r in p.runs[1:]] == [150.0], [(r.label, r.status) for r in p.runs]
+        assert "invalid" not in p.gui_status.content and p.runs[-1].status == "finished"
+        p.gui_speed.value = 400.0  # a complete value out of range is reported at once (after the debounce)
+        assert p.wait_idle(120)
+        assert p.runs[-1].status == "invalid" and "got 400" in p.gui_status.content
+
+
+def test_chart_starts_at_zero_and_draws_the_static_load(panel):
+    """The chart's y range starts at 0 kN (a 3 % ripple must not fill it) and holds the static-load line at
+    W = m g + P of the Table 2 wheel (Koro et al. 2004: 697.5 kg, 56.05 kN)."""
+    panel.run_now()
+    assert panel.wait_idle(120) and panel.runs[-1].status == "finished"
+    _, f, w = panel.gui_chart.data
+    W = (697.5 * 9.81 + 56_050.0) / 1e3
+    np.testing.assert_allclose(w, W, rtol=1e-12)
+    lo, hi = panel.gui_chart.scales["y"]["range"]
+    assert lo == 0.0 and hi > np.nanmax(f) > W
+    labels = [s["label"] for s in panel.gui_chart.series]
+    assert labels[-1] == "static wheel load W [kN]" and len(labels) == 3
+
+
+def test_without_a_viewer_the_charts_fill_the_left_panel(panel, tmp_path):
+    """No live viewer: the charts sit in a wide panel docked left (where the viewer would be), not under the
+    controls beside an empty 3D canvas; with a viewer they stay with the controls."""
+    tab = panel.gui_charts_tab
+    assert panel.gui_charts_panel is not None and tab is not None
+    assert panel.gui_chart._impl.parent_container_id == tab._id
+    assert panel.receptance.gui_chart._impl.parent_container_id == tab._id
+
+    class FakeViewer:
+        web_url, grpc_url = "http://127.0.0.1:9/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A9%2Fproxy", None
+
+    with Panel(port=0, out_dir=tmp_path, viewer=FakeViewer(), run_at_start=False) as p:
+        assert p.gui_charts_panel is None and p.gui_viewer_frame is not None
+        assert p.gui_chart._impl.parent_container_id == "root"
+        p.gui_speed.value = 80.0
+        p.gui_speed.value = 90.0
+        assert p.wait_idle(120)
+        assert f"**#{p.runs[-1].number}**" in p.gui_viewer_link.content  # which run the viewer should show
+
+
+def test_the_software_rendering_notice_is_closed_by_its_viser_id():
+    """The id the panel closes is the one viser's page gives its "Software WebGL rendering detected" notice."""
+    import viser
+
+    from trackviz.panel.app import SOFTWARE_RENDERING_NOTICE, hide_software_rendering_notice
+
+    src = Path(viser.__file__).parent / "client" / "src" / "BrowserWarning.tsx"
+    assert f'id: "{SOFTWARE_RENDERING_NOTICE}"' in src.read_text()
+    sent = []
+
+    class Client:
+        class _websock_connection:
+            queue_message = staticmethod(sent.append)
+
+    hide_software_rendering_notice(Client())
+    assert [(type(m).__name__, m.uuid) for m in sent] == [("RemoveNotificationMessage", SOFTWARE_RENDERING_NOTICE)]

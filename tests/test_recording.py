@@ -14,9 +14,10 @@ import pyarrow as pa
 import pytest
 import rerun as rr
 
-from solver import Result, RunControl, Scenario, koro_table2, simulate
+from solver import Result, RunControl, Scenario, Simulation, koro_table2, simulate
 from trackviz.events import EventDetector
 from trackviz.readback import (
+    blueprint_view_contents,
     blueprint_view_names,
     has_footer,
     properties,
@@ -136,7 +137,25 @@ def test_other_series_in_display_units(recorded):
     _, pad = read_scalars(path, "/series/pad_force")
     np.testing.assert_allclose(pad * 1e3, ref.pad_force, rtol=1e-12, atol=1e-9)
     _, wu = read_scalars(path, "/series/wheel_u")
-    np.testing.assert_allclose(wu * 1e-3, ref.wheel_u, rtol=1e-12)
+    np.testing.assert_allclose(-wu * 1e-3, ref.wheel_u, rtol=1e-12)  # plotted as −u (up +)
+
+
+def test_displacement_plot_draws_down_as_down_with_a_zero_line(recorded):
+    """The solver's u is down +; the plot's y axis points up, so the plot holds −u: the rail pressed down by the
+    static load (u > 0 under the wheel) is below the 0 mm line, on the same side as the 3D rail under the wheel."""
+    _, path, ref = recorded
+    _, ru = read_scalars(path, "/series/rail_u_under_wheel")
+    assert np.all(ref.rail_u_under_wheel[:, 0] > 0)  # a loaded rail is pushed down
+    assert np.all(ru[:, 0] < 0)  # ... and drawn below 0
+    g_steps, strips = read_component(path, "/track/rail", "LineStrips3D:strips")
+    pts = flat(strips, 3, 3)
+    z_under = np.array([np.interp(ref.wheel_x[s, 0], p[:, 0], p[:, 2]) for s, p in zip(g_steps, pts, strict=True)])
+    assert np.all(z_under < 0)  # the 3D rail under the wheel is below its rest line too
+    _, rest = read_scalars(path, "/series/at_rest")
+    assert rest.size and np.all(rest == 0.0)
+    views = blueprint_view_contents(path)
+    (name,) = [n for n in views if n.startswith("Wheel and rail under the wheel")]
+    assert "/series/at_rest" in views[name] and "down +" not in name and "−u" in name
 
 
 def test_blueprint_properties_and_verify(recorded):
@@ -271,3 +290,52 @@ def test_default_recording_sends_3d_at_a_coarser_stride_and_every_scalar_row(tmp
     rail_steps, _ = read_component(path, "/track/rail", "LineStrips3D:strips")
     assert 0 < len(rail_steps) <= math.ceil(len(res.step) / 16)
     assert np.all(np.diff(rail_steps) >= 16 * sc.run.output_every)
+
+
+def test_static_scene_reaches_the_stream_before_the_first_columns(tmp_path):
+    """``send_columns`` bypasses rerun's micro-batcher, ``log`` does not: without a flush after the static scene, a
+    run's first rail strips and sleeper centres reached the viewer before their static colours and box sizes (the
+    rail drawn in the viewer's fallback colour, with an error, until those came). In the file, as in the stream,
+    every entity's static chunk comes before its first temporal one."""
+    from trackviz.recorder import RecordingFile, RunLogger
+
+    sc = short(0.01)
+    path = tmp_path / "order.rrd"
+    with RecordingFile(path, name="order") as rf:
+        logger = RunLogger(rf.rec, sc, geometry_every=2)
+        Simulation(sc).run(on_chunk=logger.on_chunk, chunk_rows=64, profile_every=2)
+        rf.status = "finished"
+    from rerun.chunk import RrdReader
+
+    first: dict[str, tuple[int | None, int | None]] = {}
+    for i, c in enumerate(RrdReader(str(path)).stream().to_chunks()):
+        s, t = first.get(c.entity_path, (None, None))
+        first[c.entity_path] = (s if s is not None or not c.is_static else i, t if t is not None or c.is_static else i)
+    both = {e: st for e, st in first.items() if None not in st}
+    assert {"/track/rail", "/track/sleepers", "/track/railpads", "/wheels/0/body"} <= set(both)
+    late = {e: st for e, st in both.items() if st[0] > st[1]}
+    assert not late, late
+
+
+def test_jointed_static_scene_reaches_the_stream_before_the_first_columns(tmp_path):
+    from rerun.chunk import RrdReader
+
+    from solver.joint import JointSimulation, jointed_table2
+    from trackviz.joint import JointRunLogger
+    from trackviz.recorder import RecordingFile
+
+    sc = jointed_table2(speed_kmh=100, gap_mm=6)
+    b = sc.base
+    sc = sc.replace(base=b.replace(run=RunControl(duration=0.005, end_position=None)))
+    path = tmp_path / "order.rrd"
+    with RecordingFile(path, name="order") as rf:
+        logger = JointRunLogger(rf.rec, sc, geometry_every=2)
+        JointSimulation(sc).run(on_chunk=logger.on_chunk, chunk_rows=32, profile_every=2)
+        rf.status = "finished"
+    seen_static, late = set(), []
+    for c in RrdReader(str(path)).stream().to_chunks():
+        if c.is_static:
+            seen_static.add(c.entity_path)
+        elif c.entity_path.startswith(("/track", "/series", "/wheels")) and c.entity_path not in seen_static:
+            late.append(c.entity_path)
+    assert "/series/contact_by_rail" in seen_static and not late, late

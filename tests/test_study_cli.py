@@ -121,6 +121,7 @@ def test_study_prints_table_and_progress(tmp_path, capsys):
     cap = capsys.readouterr()
     assert "peak lower" in cap.out and "150.0" in cap.out and "wall time" in cap.out
     assert "[1/1] v150-g6" in cap.err
+    assert "solver" not in cap.err.split("[1/1]")[1].splitlines()[0]  # no per-case share of a batch's time
     assert (tmp_path / "one.csv").exists() and (tmp_path / "one.png").exists()
     assert not (tmp_path / "one.rrd").exists()
 
@@ -175,3 +176,18 @@ def test_study_on_a_dask_cluster_gives_the_same_rows(tmp_path, capsys):
     exp = run_study(expected_scenarios()[-1:], workers=1).rows[0]
     got = _rows(tmp_path / "study.csv")[0]
     assert float(got["peak_force_lower_kN"]) == exp.peak_force_lower_kN
+
+
+def test_study_plots_against_x_name_their_units(study_run):
+    from conftest import assert_position_axes_have_units
+
+    assert_position_axes_have_units(study_run[1] / "study.rrd", "/study/table")
+
+
+def test_study_3d_tabs_follow_their_own_wheel(study_run):
+    from trackviz.readback import blueprint_view_property
+
+    tracked = blueprint_view_property(study_run[1] / "study.rrd", "EyeControls3D:tracking_entity")
+    labels = [f"v{v:g}-g{g:g}" for v in SPEEDS for g in GAPS]
+    assert {n: t for n, t in tracked.items() if n.startswith("3D ")} == {
+        f"3D {lab}": f"/runs/{lab}/wheels/0/body/camera_frame" for lab in labels}

@@ -23,6 +23,15 @@ LOOP_SECONDS = 8.0
 REACH_SECONDS = 4.0
 #: around a joint: from this far before the joint centre to this far past it [m] (the impact is just past the gap)
 JOINT_WINDOW = (-0.10, 0.30)
+#: how a displacement plot's title says which way is down: rerun 0.41 cannot turn a plot's y axis over, so the
+#: solver's u (down +) is plotted as −u, and a deflection is drawn downward as in the 3D scene and the profile
+DISPLACEMENT_NOTE = "(−u: down is drawn down)"
+#: said once in a recording whose plots run against the wheel position (the comparison's lesson, the study table):
+#: rerun 0.41's sequence timeline carries no unit, so its axis reads "#12 190"; every such plot's title says
+#: "against wheel x [mm]"
+POSITION_NOTE = ("**Plots against x**: the x axis is the wheel position on rerun's timeline `wheel_x_mm`, which "
+                 "carries no unit of its own: a label **#12 190** is x = 12 190 mm = 12.19 m.")
+AGAINST_X = "against wheel x [mm]"  #: the title's unit of a plot on the wheel_x_mm timeline
 
 
 def focus_x(scenario: object) -> float:
@@ -65,21 +74,29 @@ def time_panel(timeline: str, window: tuple[float, float] | None, *, sequence: b
                          time_selection=rrb.components.AbsoluteTimeRange(min=lo, max=hi), playback_speed=speed)
 
 
-def _eye(scenario: Scenario, follow: str | None = None) -> rrb.EyeControls3D:
-    """Looking at the middle of the wheel's path (a joint) from the side, a few metres away; ``follow``: an
-    entity the camera tracks (the wheel)."""
-    xc = focus_x(scenario)
-    return rrb.EyeControls3D(position=[xc - 2.5, -5.5, 1.6], look_target=[xc, 0, -0.25], eye_up=[0, 0, 1],
+#: where the camera sits relative to what it looks at [m]: beside the track, in front of the wheel, above it
+EYE_OFFSET = (-2.5, -5.5, 1.85)
+#: the comparison's and the study's 3D tabs are a wide, low strip of the page: the camera comes this much nearer,
+#: so that the wheel is as large there as in a run's 3D view and its labels (force, joint) stand apart
+NEAR = 0.45
+
+
+def _eye(scenario: Scenario, follow: str | None = None, scale: float = 1.0) -> rrb.EyeControls3D:
+    """Looking at the middle of the wheel's path (a joint) from the side, a few metres away (``scale`` × the
+    offset); ``follow``: an entity the camera tracks (the wheel)."""
+    xc, zt = focus_x(scenario), -0.25
+    dx, dy, dz = (scale * v for v in EYE_OFFSET)
+    return rrb.EyeControls3D(position=[xc + dx, dy, zt + dz], look_target=[xc, 0, zt], eye_up=[0, 0, 1],
                              tracking_entity=follow)
 
 
 def _view3d(paths: Paths, scenario: Scenario, exaggeration: float, name: str | None = None,
-            follow: bool = False) -> rrb.Spatial3DView:
+            follow: bool = False, near: bool = False) -> rrb.Spatial3DView:
     return rrb.Spatial3DView(
         name=name or f"Track 3D (vertical × {exaggeration:g}; arrow: contact force, 1 m = 100 kN)",
         origin=paths.root,
         contents=[f"{paths.track}/**", f"{paths.wheels}/**"],
-        eye_controls=_eye(scenario, paths.camera_frame(0) if follow else None),
+        eye_controls=_eye(scenario, paths.camera_frame(0) if follow else None, NEAR if near else 1.0),
         line_grid=rrb.LineGrid3D(visible=False),
     )
 
@@ -140,9 +157,9 @@ def run_blueprint(scenario: object, exaggeration: float, paths: Paths | None = N
     right = rrb.Vertical(
         force,
         # no legend: the two lines fill the plot, any corner would cover them; they have the 3D scene's colours
-        # beside it (the wheel dark, the rail blue), and hovering names them
-        _series("Wheel and rail under the wheel [mm, down +]",
-                [P.series("wheel_u"), P.series("rail_u_under_wheel")], legend=False),
+        # beside it (the wheel dark, the rail blue), and hovering names them. Drawn as −u (DISPLACEMENT_NOTE)
+        _series(f"Wheel and rail under the wheel [mm] {DISPLACEMENT_NOTE}",
+                [P.series("wheel_u"), P.series("rail_u_under_wheel"), P.at_rest], legend=False),
         rrb.Tabs(bars_view(P), _series("Railpad forces [kN] (hover for the sleeper)", P.series("pad_force"),
                                        legend=False)),
         row_shares=[3, 2, 2],
@@ -195,9 +212,12 @@ def compare_blueprint(
     profile = rrb.Spatial2DView(name=_profile_name(sc0, "Rail deflection, all runs"), origin="/runs",
                                 contents=[f"{p.profile}/**" for p in paths.values()],
                                 visual_bounds=_profile_bounds(sc0))
-    tabs = rrb.Tabs(*[_view3d(paths[label], sc, exaggeration, name=f"3D {label}") for label, sc in runs])
-    displ = _series("Rail under the wheel [mm, down +] against wheel x [mm] (runs as above)",
-                    [p.series("rail_u_under_wheel") for p in paths.values()], legend=False, axis_x=whole)
+    # each tab's camera follows its run's wheel (paused at the start, the middle of the path shows no wheel)
+    tabs = rrb.Tabs(*[_view3d(paths[label], sc, exaggeration, name=f"3D {label}", follow=True, near=True)
+                      for label, sc in runs])
+    displ = _series(f"Rail under the wheel [mm] {DISPLACEMENT_NOTE} against wheel x [mm] (runs as above)",
+                    [*(p.series("rail_u_under_wheel") for p in paths.values()), first.at_rest], legend=False,
+                    axis_x=whole)
     rows = [rrb.Horizontal(top[0] if top else forces, lesson, column_shares=[3, 2])]
     rows.append(rrb.Horizontal(forces, displ, column_shares=[1, 1]) if top else displ)
     rows.append(rrb.Horizontal(profile, tabs, column_shares=[1, 1]))

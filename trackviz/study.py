@@ -39,7 +39,7 @@ from . import palette as C
 from . import scenarios as S
 from .argtypes import exaggeration, positive_float, positive_int
 from .atomic import Pending, check_writable_folder, commit_all, discard_all
-from .blueprint import _series, _view3d
+from .blueprint import DISPLACEMENT_NOTE, POSITION_NOTE, _series, _view3d
 from .entities import Paths, palette
 from .joint import LOWER, UPPER, JointRunLogger, send_joint_properties
 from .palette import run_colour_name
@@ -110,11 +110,13 @@ def study_blueprint(runs: Sequence[tuple[str, JointScenario]], exaggeration: flo
                        [p.series("contact_by_rail") for p in paths.values()], axis_x=around, legend=False)
     total = _series("Total contact force, all runs [kN] against wheel x [mm]",
                     [p.series("contact_force") for p in paths.values()], axis_x=around, legend=False)
-    wheel = _series("Wheel displacement, all runs [mm, down +] against wheel x [mm]",
-                    [p.series("wheel_u") for p in paths.values()], axis_x=around, legend=False)
+    rest = [next(iter(paths.values())).at_rest] if paths else []  # the 0 mm line, once
+    wheel = _series(f"Wheel displacement, all runs [mm] {DISPLACEMENT_NOTE} against wheel x [mm]",
+                    [*(p.series("wheel_u") for p in paths.values()), *rest], axis_x=around, legend=False)
     table = rrb.TextDocumentView(name="Study table", origin="/study/table")
     events = rrb.TextLogView(name="Events, all runs", origin="/runs", contents=[p.events for p in paths.values()])
-    tabs = rrb.Tabs(*[_view3d(paths[lab], sc.base, exaggeration, name=f"3D {lab}") for lab, sc in runs])
+    tabs = rrb.Tabs(*[_view3d(paths[lab], sc.base, exaggeration, name=f"3D {lab}", follow=True, near=True)
+                      for lab, sc in runs])  # on its wheel, near
     return rrb.Blueprint(
         rrb.Vertical(
             rrb.Horizontal(per_rail, rrb.Vertical(table, events, row_shares=[2, 3]), column_shares=[3, 2]),
@@ -145,6 +147,7 @@ def markdown_table(study: StudyResult, labels: Sequence[str]) -> str:
                  "x: wheel position from the joint centre. Ratio: peak / static wheel load. "
                  + ("Refined: twice the elements per span, half the time step. " if check else "")
                  + f"Engine: {study.engine}; wall time {study.wall_time_s:.1f} s.")
+    lines += ["", POSITION_NOTE]
     return "\n".join(lines)
 
 
@@ -189,12 +192,20 @@ def record_study(
 def log_result(rec: rr.RecordingStream, sc: JointScenario, res: Result, paths: Paths, *, chunk_rows: int = 1024,
                **kwargs: object) -> JointRunLogger:
     """Log a finished jointed run (in chunks, as if streamed) under ``paths``."""
-    logger = JointRunLogger(rec, sc, paths, **kwargs)  # type: ignore[arg-type]
+    logger = JointRunLogger(rec, sc, paths, overlay=True, **kwargs)  # type: ignore[arg-type]
     logger.start()
     for a in range(0, res.n_rows, chunk_rows):
         logger.on_chunk(res.rows(a, min(a + chunk_rows, res.n_rows)))
     logger.finish(res)
     return logger
+
+
+def progress_line(row, k: int, n: int, which: str, t0: float) -> str:
+    """``[k/n] v150-g6: peak on the lower rail … kN, finished (12.3 s elapsed)``. No solver time per case: the
+    cases of a batch step together, and a case's share of the batch's time (``solver_time_s``) is not the time
+    it took (on a fast batch it printed as "solver 0.0 s"); the sum over the cases ends the study."""
+    return (f"[{k}/{n}] {label(row.speed_kmh, row.gap_mm)}{which}: peak on the lower rail "
+            f"{row.peak_force_lower_kN:.2f} kN, {row.status} ({time.perf_counter() - t0:.1f} s elapsed)")
 
 
 def run_and_record(runs: Sequence[tuple[str, JointScenario]], path: str | Path, *, name: str = "study",
@@ -208,9 +219,7 @@ def run_and_record(runs: Sequence[tuple[str, JointScenario]], path: str | Path, 
     def on_done(row) -> None:
         done.append(row.solver_time_s)
         if not quiet:
-            print(f"[{len(done)}/{len(runs)}] {label(row.speed_kmh, row.gap_mm)}: peak on the lower rail "
-                  f"{row.peak_force_lower_kN:.2f} kN, {row.status} (solver {row.solver_time_s:.1f} s, "
-                  f"{time.perf_counter() - t0:.1f} s elapsed)", file=sys.stderr, flush=True)
+            print(progress_line(row, len(done), len(runs), "", t0), file=sys.stderr, flush=True)
 
     study = run_study([sc for _, sc in runs], workers=workers, scheduler=scheduler, on_done=on_done)
     if not quiet:
@@ -417,9 +426,7 @@ def cmd_study(a: argparse.Namespace, command: str) -> int:
         done.append(row.solver_time_s)
         if not a.quiet:
             which = " refined" if row.dt_s < base_dt else ""
-            print(f"[{len(done)}/{n}] {label(row.speed_kmh, row.gap_mm)}{which}: peak on the lower rail "
-                  f"{row.peak_force_lower_kN:.2f} kN, {row.status} (solver {row.solver_time_s:.1f} s, "
-                  f"{time.perf_counter() - t0:.1f} s elapsed)", file=sys.stderr, flush=True)
+            print(progress_line(row, len(done), n, which, t0), file=sys.stderr, flush=True)
 
     if not a.quiet:
         check = ", each also refined" if a.check_convergence else ""

@@ -11,6 +11,7 @@ overlap, so two browser tabs (which share the controls) cannot mix their values 
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import logging
 import re
@@ -36,6 +37,7 @@ from .guard import check_bindable, is_loopback, new_token, own_origin_only
 from .params import BOUNDS, SCENARIOS, PanelParams
 from .receptance_view import ReceptanceChart
 from .run import RunRecord, record_panel_run
+from .settle import TYPING_S, may_grow
 from .worker import Debouncer, LatestRunner
 
 log = logging.getLogger(__name__)
@@ -45,6 +47,22 @@ MAX_KEPT = 5  #: runs kept in view with "compare"
 KEEP_RUN_FILES = 20  #: temporary run recordings kept on disk (older ones are deleted)
 CHART_EVERY_S = 0.2  #: chart redraws while a run streams
 _SAVE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
+LEFT_PANEL_PX = 1100  #: the left panel (the Rerun viewer, or the charts without one)
+#: the id of the notice viser's page shows when WebGL runs in software (viser 1.1.1, client/src/BrowserWarning.tsx):
+#: it never closes by itself and covers the lower right of the controls; the panel draws nothing in 3D
+SOFTWARE_RENDERING_NOTICE = "webgl-software-rendering"
+
+
+def hide_software_rendering_notice(client: viser.ClientHandle) -> None:
+    """Ask ``client``'s page to close viser's "Software WebGL rendering detected" notice (a panel that draws no
+    3D scene does not care). Through viser's own notification-removal message; nothing happens if viser's
+    internals differ from 1.1.1's."""
+    try:
+        from viser._messages import RemoveNotificationMessage
+
+        client._websock_connection.queue_message(RemoveNotificationMessage(SOFTWARE_RENDERING_NOTICE))
+    except Exception:  # another viser version: the notice stays, the panel works
+        log.debug("could not hide viser's software-rendering notice", exc_info=True)
 
 
 @dataclass(frozen=True)
@@ -69,6 +87,7 @@ class Panel:
     out_dir : where "Save current run" writes ``<name>.rrd``.
     run_at_start : start a run of the default parameters at once.
     token : a secret every request must present (:mod:`trackviz.panel.guard`); :attr:`url` carries it.
+    typing_s : the wait after a number that may still be typed on (:mod:`trackviz.panel.settle`).
     """
 
     def __init__(
@@ -82,8 +101,10 @@ class Panel:
         run_at_start: bool = True,
         defaults: PanelParams | None = None,
         token: str | None = None,
+        typing_s: float = TYPING_S,
     ) -> None:
         limit_blas_threads(1)  # see trackviz.panel.blas
+        self.typing_s = float(typing_s)
         self.viewer = viewer
         self.out_dir = Path(out_dir)
         self.defaults = defaults or PanelParams()
@@ -132,10 +153,18 @@ class Panel:
             self.gui_run = g.add_button("Run", color="green", icon=viser.Icon.PLAYER_PLAY)
             self.gui_progress = g.add_progress_bar(0.0, animated=False)
             self.gui_status = g.add_markdown("**Status:** starting")
-        self.gui_chart = g.add_uplot(
-            data=chart.chart_data(None), series=chart.series("", []), scales=chart.scales(()), axes=chart.AXES,
-            title="Contact force, wheel 0", aspect=1.5)
-        self.receptance = ReceptanceChart(self.server)  # its own thread; recomputed when the track changes
+        live = self.viewer is not None and bool(self.viewer.web_url)
+        # without a live viewer the charts take the wide left panel the viewer would have (else viser's empty 3D
+        # canvas fills three quarters of the page)
+        self.gui_charts_panel = None if live else g.add_panel()
+        tab = (self.gui_charts_panel.add_tab("Charts", viser.Icon.CHART_LINE) if self.gui_charts_panel is not None
+               else contextlib.nullcontext())
+        with tab:
+            self.gui_chart = g.add_uplot(
+                data=chart.chart_data(None), series=chart.series("", []), scales=chart.scales(()), axes=chart.AXES,
+                title="Contact force, wheel 0", aspect=1.5 if live else 2.5)
+            self.receptance = ReceptanceChart(self.server)  # its own thread; recomputed when the track changes
+        self.gui_charts_tab = None if self.gui_charts_panel is None else tab
         with g.add_folder("Compare and save"):
             self.gui_compare = g.add_checkbox("Compare", initial_value=False,
                                               hint=f"keep up to {MAX_KEPT} earlier runs in the chart and the viewer")
@@ -156,8 +185,12 @@ class Panel:
                     f'<iframe src="{escape(self.viewer.web_url + "&renderer=webgl")}" title="Rerun viewer" '
                     'style="width:100%;height:calc(100vh - 7rem);border:0"></iframe>')
             panel.dock_left()
-            panel.set_width(1100)
+            panel.set_width(LEFT_PANEL_PX)
+        if self.gui_charts_panel is not None:
+            self.gui_charts_panel.dock_left()
+            self.gui_charts_panel.set_width(LEFT_PANEL_PX)
         g.main_panel.dock_right()
+        self.server.on_client_connect(hide_software_rendering_notice)
 
         for h in self.inputs:
             h.on_update(self._on_input)
@@ -189,18 +222,40 @@ class Panel:
                            dt_us=float(self.gui_dt.value))
 
     # --- requests -----------------------------------------------------------------------------------------
+    @property
+    def typed(self) -> dict[int, tuple[object, str]]:
+        """The controls with a number box (``id(handle)``: (handle, its :data:`BOUNDS` field))."""
+        return {id(h): (h, f) for h, f in ((self.gui_speed, "speed_kmh"), (self.gui_gap, "gap_mm"),
+                                           (self.gui_elements, "elements_per_span"), (self.gui_dt, "dt_us"))}
+
+    def settle_s(self, handle) -> float:
+        """How long to wait after ``handle``'s new value before a run: :attr:`typing_s` if the value may be the
+        first digits of a longer one in range (:func:`~trackviz.panel.settle.may_grow`), else the debounce."""
+        h, field = self.typed.get(id(handle), (None, ""))
+        if h is None:
+            return self._debounce.delay
+        try:
+            value = float(h.value)
+        except (TypeError, ValueError):
+            return self._debounce.delay
+        step = float(getattr(h, "step", None) or 1.0)
+        return max(self._debounce.delay, self.typing_s) if may_grow(value, BOUNDS[field], step) \
+            else self._debounce.delay
+
     def _on_input(self, event) -> None:
         if event.target is self.gui_scenario:
             self.gui_gap.disabled = self.gui_scenario.value != "jointed"
         if self.gui_auto.value:
-            self.request_run()
+            self.request_run(self.settle_s(event.target))
         self.receptance.request(self.params())  # last: once it is seen, the whole callback has run
 
-    def request_run(self) -> None:
-        """Debounced re-run: the run in progress stops now, the new one starts after a quiet spell."""
+    def request_run(self, delay: float | None = None) -> None:
+        """Debounced re-run after a quiet spell of ``delay`` s (default: the debounce). A short wait stops the run
+        in progress now; a longer one (a number still being typed) lets it go on until the wait is over."""
         self._input_at = time.perf_counter()
-        self._runner.cancel_current()
-        self._debounce.trigger()
+        if delay is None or delay <= self._debounce.delay:
+            self._runner.cancel_current()
+        self._debounce.trigger(delay)
 
     def run_now(self, source: str = "api", requested_at: float | None = None) -> None:
         """Run the current controls now (cancelling the run in progress)."""
@@ -235,6 +290,7 @@ class Panel:
         self.gui_progress.value = 0.0
         self.gui_progress.animated = True
         self._set_status(f"running {_md(record.label)} …")
+        self._show_viewer_run(record)
         self._last_chart = 0.0
         record_panel_run(record, self._run_dir, grpc_url=self.viewer.grpc_url if self.viewer else None,
                          cancel=cancel, kept=kept, on_update=self._on_progress)
@@ -247,6 +303,17 @@ class Panel:
                     self._kept = [*self._kept, record.curve][-MAX_KEPT:]
             self._draw_chart(record)
         self._prune_run_files()
+
+    def _show_viewer_run(self, record: RunRecord) -> None:
+        """Say which recording the live viewer should show: the newest, named ``#<number> <name>`` at its top
+        left. The viewer takes in the recordings in the order they were sent, the earlier (cancelled) runs'
+        too, so it may show an earlier one for a while."""
+        if self.viewer is None or not self.viewer.web_url:
+            return
+        self.gui_viewer_link.content = (
+            f"[Open the Rerun viewer]({self.viewer.web_url}): it should show **#{record.number}** (its name at the "
+            "viewer's top left). Each run is a new recording; the viewer takes in the earlier ones first, so "
+            "while it names an earlier number, it is still loading.")
 
     def _on_progress(self, record: RunRecord) -> None:
         if record.done:
@@ -285,11 +352,13 @@ class Panel:
             kept = [c for c in self._kept if record is None or c.label != record.label] \
                 if self.gui_compare.value else []
         current = record.curve if record is not None else None
-        labels = (current.label if current is not None else "", *[c.label for c in kept])
-        data = chart.chart_data(current, kept)
+        static = record.static_load_kN if record is not None else None
+        labels = (current.label if current is not None else "", *[c.label for c in kept],
+                  *([chart.STATIC_LABEL] if static is not None else []))
+        data = chart.with_static_load(chart.chart_data(current, kept), static)
         with self._chart_lock, self.server.atomic():
             if labels != self._chart_series:
-                self.gui_chart.series = chart.series(labels[0], labels[1:])
+                self.gui_chart.series = chart.series(labels[0], [c.label for c in kept], static=static is not None)
                 self._chart_series = labels
             self.gui_chart.scales = chart.scales(data)
             self.gui_chart.data = data
