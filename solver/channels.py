@@ -26,7 +26,7 @@ import numpy as np
 
 from .contact import POWER, edge_compression, force
 from .hat import HatArrays, hat_slope
-from .jit import kernel
+from .jit import compiled, kernel
 from .step_algebra import local_dot
 
 NONE, NORMAL, EDGE, PLANE = 0, 1, 2, 3
@@ -163,7 +163,7 @@ def slot_law(model: object, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return coef, alpha
 
 
-@njit(cache=True, error_model="numpy")
+@compiled
 def forces_at(law, coef, alpha, delta, mode, out):
     """out = P(δ) (``contact.force``) where a channel is (mode != NONE), else 0."""
     for i in range(delta.shape[0]):
