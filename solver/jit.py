@@ -73,6 +73,8 @@ def kernel(fn: Callable | None = None, *, inline: bool = False, fastmath: bool |
     opts.update(nopython=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
     if not allocates:
         opts["_nrt"] = False
+    if not inline:
+        opts["forceinline"] = True
     return _decorator(Kernel, opts, fn)
 
 
