@@ -33,7 +33,10 @@ passage (paper Table 2) and the default jointed passage (``solver.joint.jointed_
 end on the fast engine, with the reference engine on a short piece (the first steps).
 
 Then, measured in the same run as ratios: the recording overhead of the default run against
-stepping alone (streamed rows, every row kept, ``trackviz.record_run``); the sweeps that batch
+stepping alone (streamed rows, every row kept, ``trackviz.record_run``); the full rows
+(:func:`row_costs`, issue 29: µs per step of stepping alone, the per-wheel scalars every step, every
+field of every row and of every 100th row at 101 × 1, 101 × 3 and 501 × 8; ``--rows-only`` runs
+just these); the sweeps that batch
 (``benchmarks/bench_batch.py``: the per-case cost per step of 1, 4, 16 and 64 speeds of one model
 stepped together, against the single-case ``dpbtrs`` floor, on the 101-sleeper track and the
 jointed track); and the panel's re-run latency (``benchmarks/bench_panel.py``).
@@ -433,13 +436,61 @@ def recording_overhead(repeat: int = 5) -> dict:
     return out
 
 
+#: the cases of the full-row costs (issue 29): sleepers, elements per span
+ROW_CASES = ((101, 1), (101, 3), (501, 8))
+
+
+def row_costs(n_sleepers: int, n_e: int, steps: int = 2000, repeat: int = 3, speed_kmh: float = 100.0) -> dict:
+    """µs per step of one case, four ways taking turns ``repeat`` times (each keeps its fastest, from
+    a Simulation built beforehand, so that only the run is timed): stepping alone (``Stepper.advance``
+    recording no row), the per-wheel scalars every step (``run(keep="wheels")``), every field of every
+    row (``run()``: ``output_every=1``, ``keep="all"``, ``profile_every=1``) and every field of every
+    100th row (``run.output_every=100``). Table 2 track at ``speed_kmh``, Δt = 1/16000 s."""
+    sc = continuous(n_sleepers, n_e, steps=steps)
+    sc = sc.replace(wheels=dataclasses.replace(sc.wheels, speed=speed_kmh / 3.6))
+    every100 = sc.replace(run=dataclasses.replace(sc.run, output_every=100))
+    ways = {
+        "stepping": (sc, lambda s: s.stepper().advance(s.n_steps, every=s.n_steps + 1)),
+        "scalars": (sc, lambda s: s.run(keep="wheels")),
+        "rows": (sc, lambda s: s.run()),
+        "rows_100": (every100, lambda s: s.run()),
+    }
+    out = dict.fromkeys(ways, np.inf)
+    Simulation(sc).run()  # warm: the cached kernel loaded, the pages of a first allocation
+    for _ in range(repeat):
+        for name, (case, f) in ways.items():
+            sim = Simulation(case)
+            t0 = time.perf_counter()
+            f(sim)
+            out[name] = min(out[name], 1e6 * (time.perf_counter() - t0) / sc.n_steps)
+    m = TrackModel(sc)
+    out.update(sleepers=n_sleepers, el_per_span=n_e, n_dof=m.n_dof, n_grid=len(m.grid), steps=sc.n_steps)
+    return out
+
+
+def print_row_costs(costs: list[dict]) -> None:
+    print("\nfull rows (issue 29; Table 2 track, 100 km/h, 2000 steps, dt = 1/16000 s; us per step, best of 3 "
+          "taking turns; ratios to stepping alone in the same run; target: full rows every step <= 2x):")
+    print(f"  {'sleepers':>8} {'el/span':>7} {'DOFs':>5} {'grid':>5} {'stepping':>9} {'scalars':>8} {'rows':>8} "
+          f"{'rows/100':>8} {'scalars/st':>10} {'rows/st':>8} {'rows100/st':>10} {'us/row':>7}")
+    for c in costs:
+        st = c["stepping"]
+        print(f"  {c['sleepers']:>8} {c['el_per_span']:>7} {c['n_dof']:>5} {c['n_grid']:>5} {st:>9.1f} "
+              f"{c['scalars']:>8.1f} {c['rows']:>8.1f} {c['rows_100']:>8.1f} {c['scalars'] / st:>10.2f} "
+              f"{c['rows'] / st:>8.2f} {c['rows_100'] / st:>10.2f} {c['rows'] - st:>7.1f}", flush=True)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true",
                     help="fewer steps; no 2001-sleeper cases, jointed-first compile or whole reference passages")
     ap.add_argument("--json", type=Path, help="also write the results as JSON")
+    ap.add_argument("--rows-only", action="store_true", help="only the full-row costs (issue 29)")
     args = ap.parse_args()
     q = args.quick
+    if args.rows_only:
+        print_row_costs([row_costs(ns, ne) for ns, ne in ROW_CASES])
+        return 0
     import numba
     import scipy
 
@@ -544,6 +595,8 @@ def main() -> int:
     print(f"  streamed rows (scalars + sleepers every step, profile every 8th): {ro['streamed'] / base:.2f}x")
     print(f"  every row of every history kept:                                 {ro['all_rows'] / base:.2f}x")
     print(f"  trackviz record_run (.rrd, 3D every 8th row):                    {ro['record_run'] / base:.2f}x")
+    rows = [row_costs(ns, ne, steps=1000 if q else 2000) for ns, ne in ROW_CASES]
+    print_row_costs(rows)
     from bench_batch import batch_costs
     from bench_batch import table as batch_table
 
@@ -556,7 +609,8 @@ def main() -> int:
     panel = panel_latency(q)
     if args.json:
         args.json.write_text(json.dumps({"cases": results, "memory": mem, "jit": jit, "default_passage": dp,
-                                         "jointed_passage": jp, "recording": ro, "batches": batches,
+                                         "jointed_passage": jp, "recording": ro, "full_rows": rows,
+                                         "batches": batches,
                                          "panel": panel}, indent=1))
     return 0
 

@@ -34,7 +34,7 @@ from .simulation import (
     run_warnings,
 )
 from .step_algebra import MISS
-from .stepper import Chunk, Stepper, kernel_error
+from .stepper import Chunk, Stepper, field_widths, kernel_error
 
 #: what may differ between the cases of one batch
 FREE_FIELDS = ("wheels.speed", "run.duration", "run.end_position", "name")
@@ -161,7 +161,7 @@ class Batch:
         self.models = [first] + [case_model(first, sc) for sc in self.scenarios[1:]]
         self.steppers = [Stepper(m) for m in self.models]
         self.track = self.steppers[0].track
-        self.starts = [s.snapshot() for s in self.steppers]
+        self.starts = [s.snapshot(keep_state=False, fields=True) for s in self.steppers]
         ss = [s.st for s in self.steppers]
         st = K.State(*(np.stack([getattr(x, f) for x in ss], axis=-1 if f in ("y", "w", "y_prev") else 0)
                        for f in K.State._fields))
@@ -202,7 +202,8 @@ class Batch:
             sinks.append(RowSink(m, allocate(sc, m, n_rows, fields=keep == "all"),
                                  lambda sc=sc, m=m, size=size: allocate(sc, m, size, fields=False), size, None))
             sinks[-1].write(start)
-        n, states = m0.n_dof, keep == "all"
+        n, fields = m0.n_dof, keep == "all"
+        field_values = sum(field_widths(m0))  # per row
         step, cur = 0, self.cur
         loop = None
         self._results: dict[int, Result] = {}
@@ -216,16 +217,16 @@ class Batch:
                 loop = K.make_loop(self.track, n, b_now, self.ch.active.shape[1], self.ch.t_local.shape[2])
             per_step = b_now * self.ch.t_local.shape[1] * self.ch.t_local.shape[2]  # channel data of a step
             block = min(4096, max(1, Stepper.BLOCK_VALUES // per_step))
-            if states:
-                block = min(block, Stepper.BUFFER_VALUES // max(1, b_now * n) * every)
+            if fields:
+                block = min(block, Stepper.BUFFER_VALUES // max(1, b_now * field_values) * every)
             block = max(every, block)
             ctl = K.BatchControl(last[cur].copy(), np.ones(b_now, dtype=np.bool_), np.zeros((b_now, 3)),
                                  np.zeros(b_now, dtype=np.int64), np.zeros(b_now, dtype=np.bool_))
             kk = int(min(block, last[cur].max() - step))
             steps = np.arange(step + 1, step + 1 + kk)
             cand = self._candidates(cur, steps)
-            one = self.steppers[0]._rows(int(np.sum(steps % every == 0)), states)
-            rows = K.Rows(*(np.repeat(f[None], b_now, axis=0) for f in one))
+            one = self.steppers[0]._rows(int(np.sum(steps % every == 0)), False, every, fields)
+            rows = K.map_rows(one, lambda f, b=b_now: np.repeat(f[None], b, axis=0))
             off = 0
             while off < kk:
                 k_done, status, _case, info = K.run_steps_batch(self.track, cand, self.ch, self.st, self.cache, rows,
@@ -241,7 +242,7 @@ class Batch:
                     break
             done = []
             for j, c in enumerate(cur):
-                _write(sinks[c], K.Rows(*(v[j, : ctl.n_rows[j]] for v in rows)), cand.x[j], steps[0])
+                _write(sinks[c], K.map_rows(rows, lambda v, j=j, r=ctl.n_rows[j]: v[j, :r]), cand.x[j], steps[0])
                 if not ctl.live[j] or step >= last[c]:
                     self._finish(int(c), sinks[c], ctl.fail[j] if not ctl.live[j] else None, on_done)
                     done.append(j)
@@ -299,6 +300,6 @@ def _write(sink: RowSink, rows: K.Rows, x: np.ndarray, first_step: int) -> None:
     i, total = 0, len(rows.step)
     while i < total:
         k = min(sink.room, total - i)
-        r = K.Rows(*(v[i : i + k] for v in rows))
+        r = K.map_rows(rows, lambda v, i=i, k=k: v[i : i + k])
         sink.write(Chunk(r, x[r.step - first_step]))
         i += k

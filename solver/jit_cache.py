@@ -15,7 +15,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 #: the modules whose numba functions call each other
 SOURCES = ("elements/shapes.py", "mesh.py", "contact.py", "hat.py", "channels.py", "step_algebra.py", "hat_state.py",
-           "vehicle.py", "kernel.py")
+           "vehicle.py", "voigt.py", "kernel.py")
 STAMP = HERE / "__pycache__" / "jit-sources.sha256"
 
 

@@ -27,7 +27,7 @@ from numba import njit
 
 from .channels import NORMAL, Candidates, Channels, classify, hat_amplitude, kinematic_compression, rail_deflection
 from .contact import force
-from .hat import series_compliance
+from .hat import hat_value, series_compliance
 from .hat_state import free_increment, hat_advance, hat_rhs, save_hats, transfer_hats
 from .step_algebra import (
     MISS,
@@ -49,6 +49,7 @@ from .step_algebra import (
     woodbury_terms,
 )
 from .vehicle import vehicle_advance, vehicle_free_increment
+from .voigt import voigt
 
 
 class TrackArrays(NamedTuple):
@@ -117,8 +118,27 @@ class SpanCache(NamedTuple):
     hi: np.ndarray
 
 
+class FieldOps(NamedTuple):
+    """The constant operators of a row's field histories (``stepper.field_ops``): the grid profiles
+    are one sparse operator P on the state, the sleeper outputs are the Voigt units' step forces
+    (``voigt``) on the observed rows O y, O y_prev summed per sleeper."""
+
+    prof_ptr: np.ndarray  #: CSR of P: rows [u on the grid | ψ on the grid | the joint bar's u on its grid]
+    prof_ind: np.ndarray
+    prof_val: np.ndarray
+    rail_ptr: np.ndarray  #: (n_rails + 1,): rail r's grid points are rail_col[rail_ptr[r]:rail_ptr[r + 1]] ...
+    rail_col: np.ndarray  #: ... (columns of the grid, in increasing x) ...
+    rail_x: np.ndarray  #: ... at these x [m]
+    cp_k: np.ndarray  #: (n_cp,) the Voigt units (the first n_cp rows of O): stiffness, damping ...
+    cp_c: np.ndarray
+    cp_pad: np.ndarray  #: ... the sleeper a railpad belongs to (-1: not a railpad) ...
+    cp_support: np.ndarray  #: ... and a support's (-1: not a support)
+    fixed: np.ndarray  #: (n_sleepers,) bool: fixed to the ground (its support force is its pad force)
+
+
 class Rows(NamedTuple):
-    """Recorded rows of one call (R rows)."""
+    """Recorded rows of one call (R rows). The field histories (sleeper_u ... bar_u) have R rows or 0
+    (none recorded); with them, ``record`` writes every field of a row in the loop."""
 
     step: np.ndarray  #: (R,)
     wheel_u: np.ndarray  #: (R, n_wheels)
@@ -138,7 +158,19 @@ class Rows(NamedTuple):
     body_v: np.ndarray
     obs: np.ndarray  #: (R, n_obs) O y and O y_prev (the sleeper outputs' data) on every row
     obs_prev: np.ndarray
-    state_steps: np.ndarray  #: (R,) int: the states y, y_prev are copied on steps that are multiples of it
+    state_steps: np.ndarray  #: (R,) int: the states y, y_prev and the grid profiles are recorded on its multiples
+    sleeper_u: np.ndarray  #: (R, n_sleepers) [m], on every row
+    pad_force: np.ndarray  #: (R, n_sleepers) step forces [N]
+    support_force: np.ndarray
+    rail_u: np.ndarray  #: (R, n_grid) [m] with the hats, on the rows of state_steps (NaN on the others)
+    rail_psi: np.ndarray  #: (R, n_grid) [rad]
+    bar_u: np.ndarray  #: (R, n_bar) [m] (n_bar = 0 without a joint bar)
+    ops: FieldOps  #: (constant: not per row)
+
+
+def map_rows(rows: Rows, f) -> Rows:
+    """``rows`` with ``f`` applied to each per-row array (``ops`` kept as it is)."""
+    return Rows(*(f(v) for v in rows[:-1]), rows.ops)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -396,10 +428,78 @@ def record(track, ch, st, rows, row, step):
             b += track.obs_val[p] * st.y_prev[j]
         rows.obs[row, i] = a
         rows.obs_prev[row, i] = b
-    if rows.y.shape[0] > row and step % rows.state_steps[row] == 0:
+    full = step % rows.state_steps[row] == 0
+    if rows.y.shape[0] > row and full:
         for r in range(st.y.size):
             rows.y[row, r] = st.y[r]
             rows.y_prev[row, r] = st.y_prev[r]
+    if rows.sleeper_u.shape[0] > row:
+        sleeper_fields(rows.ops, track.dt, rows.obs[row], rows.obs_prev[row], rows.sleeper_u[row],
+                       rows.pad_force[row], rows.support_force[row])
+        if full:
+            profile_fields(rows.ops, nr, st.y, rows.hat_amplitude[row], rows.seg_start[row], rows.seg_length[row],
+                           rows.x_c[row], rows.rail_u[row], rows.rail_psi[row], rows.bar_u[row])
+        else:  # absent, not 0
+            for g in range(rows.rail_u.shape[1]):
+                rows.rail_u[row, g] = np.nan
+                rows.rail_psi[row, g] = np.nan
+            for g in range(rows.bar_u.shape[1]):
+                rows.bar_u[row, g] = np.nan
+
+
+@njit(cache=True, error_model="numpy")
+def sleeper_fields(ops, dt, obs, obs_prev, u, pad, support):
+    """Every sleeper's displacement and railpad and support step forces (``voigt``) from a row's
+    observed O y, O y_prev (``TrackModel.observation``: the Voigt units' elongations, then the
+    sleepers' displacements); a sleeper fixed to the ground has its pad force as support force."""
+    n_cp = ops.cp_k.size
+    for s in range(u.size):
+        u[s] = obs[n_cp + s]
+        pad[s] = 0.0
+        support[s] = 0.0
+    for p in range(n_cp):
+        f = voigt(ops.cp_k[p], ops.cp_c[p], obs[p], obs_prev[p], dt)
+        if ops.cp_pad[p] >= 0:
+            pad[ops.cp_pad[p]] += f
+        elif ops.cp_support[p] >= 0:
+            support[ops.cp_support[p]] += f
+    for s in range(u.size):
+        if ops.fixed[s]:
+            support[s] = pad[s]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _csr_dot(ops, i, y):
+    a = 0.0
+    for p in range(ops.prof_ptr[i], ops.prof_ptr[i + 1]):
+        a += ops.prof_val[p] * y[np.uint64(ops.prof_ind[p])]
+    return a
+
+
+@njit(cache=True, error_model="numpy")
+def profile_fields(ops, n_rails, y, amplitude, start, length, x_c, u, psi, bar):
+    """The rail's deflection (with the hats: Δu w(x − a) of every slot's hat, on its rail's grid
+    points within the segment) and rotation on the grid, and the joint bar's deflection: P y."""
+    ng = u.size
+    for g in range(ng):
+        u[g] = _csr_dot(ops, g, y)
+    for g in range(ng):
+        psi[g] = _csr_dot(ops, ng + g, y)
+    for g in range(bar.size):
+        bar[g] = _csr_dot(ops, 2 * ng + g, y)
+    for c in range(amplitude.size):
+        a = amplitude[c]
+        if a == 0.0:  # no hat
+            continue
+        r = c % n_rails
+        lo, hi = ops.rail_ptr[r], ops.rail_ptr[r + 1]
+        k = lo + np.searchsorted(ops.rail_x[lo:hi], start[c])  # the first point with x - a >= 0
+        while k < hi:
+            s = ops.rail_x[k] - start[c]
+            if s > length[c]:
+                break
+            u[ops.rail_col[k]] += a * hat_value(s, length[c], x_c[c])
+            k += 1
 
 
 # ---------------------------------------------------------------- cases stepped together
@@ -431,7 +531,8 @@ def case_rows(rows, b):
     return Rows(rows.step[b], rows.wheel_u[b], rows.wheel_v[b], rows.step_force[b], rows.rail_u_under_wheel[b],
                 rows.force[b], rows.delta[b], rows.mode[b], rows.hat_amplitude[b], rows.seg_start[b],
                 rows.seg_length[b], rows.x_c[b], rows.y[b], rows.y_prev[b], rows.body_u[b], rows.body_v[b],
-                rows.obs[b], rows.obs_prev[b], rows.state_steps[b])
+                rows.obs[b], rows.obs_prev[b], rows.state_steps[b], rows.sleeper_u[b], rows.pad_force[b],
+                rows.support_force[b], rows.rail_u[b], rows.rail_psi[b], rows.bar_u[b], rows.ops)
 
 
 @njit(cache=True, error_model="numpy", inline="always")

@@ -32,6 +32,7 @@ from .mesh import RailMesh, build_rail_mesh
 from .params import RailSection, Scenario
 from .static_load import lone_wheel_weights, static_wheel_loads
 from .vehicle import Fleet
+from .voigt import voigt
 
 UPPER, LOWER = 0, 1
 #: coupling kinds
@@ -73,11 +74,6 @@ class Couplings:
     def matrix(self, coefficient: np.ndarray) -> sp.csr_matrix:
         """Σ coefficient_p v_p v_pᵀ."""
         return (self.rows.T @ sp.diags(coefficient) @ self.rows).tocsr()
-
-
-def voigt(k: np.ndarray, c: np.ndarray, new: np.ndarray, old: np.ndarray, dt: float) -> np.ndarray:
-    """Step force of a Voigt unit, Eqs. (16)–(17): k (Δ_M + Δ_M-1)/2 + η (Δ_M - Δ_M-1)/Δt."""
-    return 0.5 * k * (new + old) + c * (new - old) / dt
 
 
 @dataclass(frozen=True)
@@ -349,7 +345,7 @@ class TrackModel:
         the step loop records them, ``kernel.record``)."""
         cp, ns = self.couplings, self.base.track.n_sleepers
         nc = len(cp.k)
-        f = voigt(cp.k, cp.c, obs[:, :nc], obs_prev[:, :nc], self.dt)
+        f = voigt.py_func(cp.k, cp.c, obs[:, :nc], obs_prev[:, :nc], self.dt)  # (on arrays: not compiled)
         if getattr(self, "_sums", None) is None:  # each sleeper's pads and supports, summed
             cols = np.arange(nc)
             self._sums = [sp.csr_matrix((np.ones(int(k.sum())), (cp.sleeper[k], cols[k])), shape=(ns, nc))

@@ -28,12 +28,12 @@ from typing import Protocol
 
 import numpy as np
 
-from .model import HatRows, TrackModel
+from .model import TrackModel
 from .params import Scenario
 from .plausibility import plausibility_warnings, scenario_warnings
 from .resolution import resolution_warnings
 from .result import OPTIONAL_ROW_FIELDS, ROW_FIELDS, Result
-from .stepper import ENGINES, Chunk, Stepper, StepState, chunk_states, max_compression
+from .stepper import ENGINES, Chunk, FieldRows, Stepper, StepState, chunk_states, max_compression
 
 
 class CancelToken(Protocol):
@@ -101,6 +101,16 @@ class Simulation:
         with ``on_chunk``, which sees every field chunk by chunk). Memory is then bounded by
         ``chunk_rows`` rows, not by the step count. A run whose kept rows would not fit in the
         memory available is refused before it starts (:class:`OutputTooLarge`).
+
+        What the rows cost: the step loop computes every field of a row itself and writes it into
+        the Result's arrays. ``keep="wheels"`` (no field recorded) costs about the stepping alone;
+        ``keep="all"`` with every step recorded and ``profile_every=1`` (the defaults) adds the grid
+        profiles (two values per grid point, ``run.grid_points_per_span`` points per span) and the
+        sleeper outputs (three per sleeper) to every step: measured 1.3–1.7× the stepping alone at 8
+        points per span on the Table 2 track (``benchmarks/bench.py``, full rows), 8 + 16 bytes per grid
+        point and sleeper of memory a row. The profile's share falls as 1/``profile_every`` and the whole
+        row's as 1/``run.output_every``. When a row would cost more than the steps themselves
+        (:func:`row_cost`), ``extra["warnings"]`` says so and what to change.
         """
         _check_run_arguments(on_chunk, chunk_rows, cancel, keep, on_chunk is not None)
         if isinstance(profile_every, bool) or not isinstance(profile_every, int | np.integer) or profile_every < 1:
@@ -113,13 +123,15 @@ class Simulation:
         block = buffer_rows(m, n_rows, on_chunk is not None, chunk_rows)
         fields = keep == "all" or on_chunk is not None  # else nobody sees the fields: no states recorded
         sink = RowSink(m, allocate(self.scenario, m, n_rows, fields=keep == "all"),
-                       lambda: allocate(self.scenario, m, block, fields=fields), block, on_chunk, profile_every)
+                       lambda: allocate(self.scenario, m, block, fields=fields), block, on_chunk)
         st = self.stepper()
-        sink.write(st.snapshot(keep_state=fields))
+        sink.write(st.snapshot(keep_state=False, fields=sink.field_rows() or False), fields_written=True)
 
         def advance(k: int) -> Exception | None:
-            ch = st.advance(k, every=every, keep_states=fields, state_every=profile_every)
-            sink.write(ch)
+            # the step loop writes the fields straight into the sink's block (``kernel.record``);
+            # ``field_rows()`` is None (no fields recorded) when nobody sees them
+            ch = st.advance(k, every=every, state_every=profile_every, fields=sink.field_rows() or False)
+            sink.write(ch, fields_written=True)
             return ch.error
 
         n = m.n_dof
@@ -132,10 +144,39 @@ class Simulation:
         res.extra["newton_iterations"] = st.newton_iterations
         res.extra["contact_changes"] = st.contact_changes
         res.extra["warnings"] = run_warnings(self.scenario, res)
+        if fields:
+            res.extra["warnings"] += row_cost_warnings(m, profile_every)
         return res
 
 
 KEEP = ("all", "wheels")
+
+
+def row_cost(m: TrackModel, profile_every: int = 1) -> float:
+    """The work of recording every field of a row over that of a step, by operation count (multiply-adds
+    and values written): a row samples the grid profiles (the nonzeros of the samplers' rows, on every
+    ``profile_every``-th row) and observes O y and O y_prev for the sleeper outputs; a step passes
+    twice over the step matrix's band factor and once over K's band (n (2h + 1) each), which bound
+    its time. Measured against this estimate in ``benchmarks/bench.py`` (full rows)."""
+    smp = [*m.samplers, *([m.bar_sampler] if m.bar_sampler is not None else [])]
+    profile = sum(s.su.nnz + s.spsi.nnz + 2 * s.su.shape[0] for s in smp)
+    ns = len(m.base.track.sleeper_positions)
+    row = profile / profile_every + 2 * m.observation.nnz + 3 * ns
+    step = 3 * m.n_dof * (2 * m.step_factor.bandwidth + 1)
+    return row / step
+
+
+def row_cost_warnings(m: TrackModel, profile_every: int) -> list[str]:
+    """A note when recording every field of every row would cost more than the steps themselves
+    (:func:`row_cost` over ``run.output_every`` > 1)."""
+    every = m.base.run.output_every
+    r = row_cost(m, profile_every) / every
+    if r <= 1.0:
+        return []
+    return [f"recording: every field of every recorded row costs about {r:.1g}x the steps themselves (an operation "
+            f"count: the profile on {len(m.grid)} grid points every {profile_every} row(s), one row every {every} "
+            "step(s)); run(keep='wheels') keeps only the per-wheel histories, run(profile_every=k) samples the "
+            "profile on every k-th row, run.output_every records fewer rows"]
 
 
 def check_scenario(scenario: object) -> None:
@@ -262,12 +303,13 @@ def allocate(scenario: object, m: TrackModel, n_rows: int, fields: bool = True) 
     return res
 
 
-def write_rows(m: TrackModel, res: Result, row: int, ch: Chunk, profile_every: int = 1) -> int:
+def write_rows(m: TrackModel, res: Result, row: int, ch: Chunk, fields_written: bool = False) -> int:
     """Write a chunk's rows into ``res`` from ``row`` on; returns the next row.
 
-    The rail and bar profiles on the grid (``rail_u``, ``rail_psi``, ``bar_u``) are sampled only on
-    recorded rows r with r % ``profile_every`` == 0 and are NaN (absent) on the others: sampling
-    the grid is the costliest output, and the views draw it at their own rate."""
+    The step loop computes every field of a row (``kernel.record``: the sleeper outputs, and the
+    rail and bar profiles on the grid, ``rail_u``, ``rail_psi``, ``bar_u``, on the rows the stepper
+    was asked for, NaN on the others); ``fields_written``: it wrote them into ``res`` itself (the
+    chunk's field arrays are ``res``'s rows), else they are copied from the chunk."""
     nr_rows = ch.n_rows
     if nr_rows == 0:
         return row
@@ -288,17 +330,13 @@ def write_rows(m: TrackModel, res: Result, row: int, ch: Chunk, profile_every: i
         res.body_u[sl] = r.body_u
     if len(res.rail_u) == 0:  # the per-wheel histories only (``allocate(fields=False)``): no states needed
         return row + nr_rows
-    res.sleeper_u[sl], res.pad_force[sl], res.support_force[sl] = m.sleeper_outputs_observed(r.obs, r.obs_prev)
-    sel = slice(None) if profile_every == 1 else np.nonzero((r.step // m.base.run.output_every) % profile_every == 0)[0]
-    rail = np.broadcast_to(np.arange(r.force.shape[1]) % nr, r.force.shape)[sel]
-    hats = HatRows(rail, r.hat_amplitude[sel], r.seg_start[sel], r.seg_length[sel], r.x_c[sel])
-    profiles = [res.rail_u[sl], res.rail_psi[sl]] + ([res.bar_u[sl]] if res.bar_u is not None else [])
-    if profile_every > 1:
-        for a in profiles:
-            a[:] = np.nan
-    profiles[0][sel], profiles[1][sel] = m.rail_profile(r.y[sel], hats)
-    if res.bar_u is not None:
-        profiles[2][sel] = m.bar_profile(r.y[sel])
+    if not fields_written:
+        if len(r.rail_u) != nr_rows:
+            raise ValueError("write_rows: the chunk has no field histories (Stepper.advance(fields=True))")
+        for name in FieldRows._fields:
+            dest = getattr(res, name)
+            if dest is not None:
+                dest[sl] = getattr(r, name)
     return row + nr_rows
 
 
@@ -311,9 +349,8 @@ class RowSink:
     """
 
     def __init__(self, m: TrackModel, kept: Result, fresh: Callable[[], Result], size: int,
-                 on_chunk: Callable[[Result], object] | None, profile_every: int = 1) -> None:
+                 on_chunk: Callable[[Result], object] | None) -> None:
         self.m, self.kept, self.fresh, self.size, self.on_chunk = m, kept, fresh, size, on_chunk
-        self.profile_every = profile_every
         self.total = 0  #: rows handed on
         self.pending = 0  #: rows in the current block
         self._next_block()
@@ -328,8 +365,18 @@ class RowSink:
     def room(self) -> int:
         return len(self.block.step) - self.pending
 
-    def write(self, ch: Chunk) -> None:
-        self.pending = write_rows(self.m, self.block, self.pending, ch, self.profile_every)
+    def field_rows(self) -> FieldRows | None:
+        """Views of the current block's field histories from its first free row (for the step loop to
+        write into: ``Stepper.advance(fields=...)``); None if the block keeps no fields."""
+        b, k = self.block, self.pending
+        if len(b.rail_u) == 0:
+            return None
+        bar = b.bar_u[k:] if b.bar_u is not None else np.empty((self.room, 0))
+        return FieldRows(b.sleeper_u[k:], b.pad_force[k:], b.support_force[k:], b.rail_u[k:], b.rail_psi[k:], bar)
+
+    def write(self, ch: Chunk, fields_written: bool = False) -> None:
+        """Take a chunk's rows (``fields_written``: its fields are in the block already, from :meth:`field_rows`)."""
+        self.pending = write_rows(self.m, self.block, self.pending, ch, fields_written)
         if self.room <= 0:
             self.flush()
 

@@ -18,6 +18,7 @@ compiled equation functions), for stepping through it in a debugger.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
@@ -43,7 +44,7 @@ from .contact import force as contact_force
 from .contact import inverse_force
 from .hat import PointLoad, series_compliance
 from .hat_state import hat_columns
-from .model import TrackModel
+from .model import PAD, SUPPORT, TrackModel
 from .step_algebra import (
     MISS,
     NEWTON_FAIL,
@@ -102,6 +103,57 @@ class Chunk:
     @property
     def n_rows(self) -> int:
         return len(self.rows.step)
+
+
+class FieldRows(NamedTuple):
+    """Arrays the step loop writes the field histories of its recorded rows into (``kernel.record``),
+    each (R, ...) float64 and C-contiguous: the ``Result`` arrays of the same names (``bar_u``: (R, 0)
+    without a joint bar)."""
+
+    sleeper_u: np.ndarray  #: (R, n_sleepers)
+    pad_force: np.ndarray
+    support_force: np.ndarray
+    rail_u: np.ndarray  #: (R, n_grid)
+    rail_psi: np.ndarray
+    bar_u: np.ndarray  #: (R, n_bar)
+
+
+def field_widths(model: TrackModel) -> tuple[int, ...]:
+    """The widths of the :class:`FieldRows` arrays of ``model``."""
+    ns, ng = len(model.base.track.sleeper_positions), len(model.grid)
+    return ns, ns, ns, ng, ng, len(model.bar_grid) if model.bar_grid is not None else 0
+
+
+def field_ops(model: TrackModel) -> K.FieldOps:
+    """The constant operators of ``model``'s field histories (``kernel.FieldOps``): the samplers'
+    rows (``model.Sampler``, each row's entries in the same order) stacked in the grid's order into
+    one sparse P = [S_u; S_ψ; S_bar], each rail's grid points for its hats, and the Voigt units'
+    sleepers."""
+    n = model.n_dof
+
+    def widened(a: sp.csr_matrix) -> sp.csr_matrix:  # the same rows over all n DOFs
+        return sp.csr_matrix((a.data, a.indices, a.indptr), shape=(a.shape[0], n))
+
+    rail_cols = [np.nonzero(model.grid_rail == r)[0] for r in range(len(model.rails))]
+    stacked = np.concatenate(rail_cols)  # the samplers' rows, rail after rail
+    grid_order = np.empty_like(stacked)
+    grid_order[stacked] = np.arange(stacked.size)
+    blocks = [sp.vstack([widened(getattr(smp, f)) for smp in model.samplers], format="csr")[grid_order]
+              for f in ("su", "spsi")]
+    if model.bar_sampler is not None:
+        blocks.append(widened(model.bar_sampler.su))
+    p = sp.vstack(blocks, format="csr")
+    cp = model.couplings
+    return K.FieldOps(
+        prof_ptr=p.indptr.astype(np.int64), prof_ind=p.indices.astype(np.int64),
+        prof_val=np.ascontiguousarray(p.data, dtype=float),
+        rail_ptr=np.cumsum([0] + [c.size for c in rail_cols]).astype(np.int64),
+        rail_col=stacked.astype(np.int64), rail_x=np.ascontiguousarray(model.grid[stacked], dtype=float),
+        cp_k=np.ascontiguousarray(cp.k, dtype=float), cp_c=np.ascontiguousarray(cp.c, dtype=float),
+        cp_pad=np.where(cp.kind == PAD, cp.sleeper, -1).astype(np.int64),
+        cp_support=np.where(cp.kind == SUPPORT, cp.sleeper, -1).astype(np.int64),
+        fixed=np.ascontiguousarray(model.sleeper_dof < 0),
+    )
 
 
 def track_arrays(model: TrackModel) -> K.TrackArrays:
@@ -201,6 +253,7 @@ class Stepper:
                           np.zeros(2, dtype=np.int64), np.zeros(nb), np.zeros(nb))
         self.ch = empty_channels(self.n_slots, m.width, n if m.transfer_factors is not None else 0)
         self._loop = K.make_loop(self.track, n, 1, self.n_slots, m.width)
+        self.field_ops = field_ops(m)
         self.setup_cache()
         if (start or m.base.run.start) == "static":
             self._static_start()
@@ -385,9 +438,12 @@ class Stepper:
         """Channels that appeared, disappeared or changed kind (normal/edge/plane), summed over steps."""
         return int(self.st.counters[1])
 
-    def _rows(self, n_rows: int, keep_states: bool, state_steps: int = 1) -> K.Rows:
+    def _rows(self, n_rows: int, keep_states: bool, state_steps: int = 1,
+              fields: bool | FieldRows = False) -> K.Rows:
         """Empty rows; with ``keep_states`` the states are copied on steps that are multiples of
-        ``state_steps`` (the observed rows O y on every row)."""
+        ``state_steps`` (the observed rows O y on every row); with ``fields`` the field histories
+        are recorded too (the grid profiles on the same steps), into ``fields`` if it is a
+        :class:`FieldRows` (else into new arrays)."""
         nw, nc, n = len(self.model.wheel_x0), self.n_slots, self.model.n_dof
         # ``kernel.record`` writes every field of a row it records, but a hat's segment only for an
         # active channel and the states only on rows that keep them: those are zeros elsewhere
@@ -398,18 +454,37 @@ class Stepper:
                       np.empty((n_rows, nc), dtype=np.int64), np.empty((n_rows, nc)),
                       *(np.zeros((n_rows, nc)) for _ in range(3)), np.zeros((ys, n)), np.zeros((ys, n)),
                       np.empty((n_rows, nb)), np.empty((n_rows, nb)), np.empty((n_rows, no)), np.empty((n_rows, no)),
-                      np.full(n_rows, max(1, state_steps), dtype=np.int64))
+                      np.full(n_rows, max(1, state_steps), dtype=np.int64), *self._field_rows(n_rows, fields),
+                      self.field_ops)
 
-    def advance(self, n_steps: int, every: int = 1, keep_states: bool = False, state_every: int = 1) -> Chunk:
+    def _field_rows(self, n_rows: int, fields: bool | FieldRows) -> FieldRows:
+        widths = field_widths(self.model)
+        if isinstance(fields, FieldRows):
+            for name, a, w in zip(FieldRows._fields, fields, widths, strict=True):
+                ok = (isinstance(a, np.ndarray) and a.dtype == np.float64 and a.ndim == 2 and a.shape[1] == w
+                      and a.shape[0] >= n_rows and a.flags.c_contiguous)
+                if not ok:
+                    raise ValueError(f"fields.{name} must be a C-contiguous float64 array of at least "
+                                     f"({n_rows}, {w}), got {getattr(a, 'dtype', type(a).__name__)} "
+                                     f"{getattr(a, 'shape', '')}")
+            return FieldRows(*(a[:n_rows] for a in fields))
+        flag("fields", fields)
+        return FieldRows(*(np.empty((n_rows if fields else 0, w)) for w in widths))
+
+    def advance(self, n_steps: int, every: int = 1, keep_states: bool = False, state_every: int = 1,
+                fields: bool | FieldRows = False) -> Chunk:
         """Take up to ``n_steps`` steps (fewer at the end or on failure), recording every ``every``-th;
-        with ``keep_states``, the states of every ``state_every``-th recorded row as well."""
+        with ``keep_states``, the states of every ``state_every``-th recorded row as well. With
+        ``fields``, the loop also records every field history of a row (``FieldRows``: sleeper
+        outputs on every row, the grid profiles on every ``state_every``-th and NaN between), into
+        ``fields`` itself if it is a :class:`FieldRows` with room for the rows (written in place)."""
         n_steps, every = check_advance(n_steps, every, keep_states, state_every)
         if self.status != "running":
             raise RuntimeError(f"attempt to step a stepper that has {self.status}")
         n_steps = max(0, min(n_steps, self.n_steps - self.step_index))
         first = self.step_index + 1
         rec_steps = np.arange(-(-first // every) * every, first + n_steps, every)
-        rows = self._rows(rec_steps.size, keep_states, every * state_every)
+        rows = self._rows(rec_steps.size, keep_states, every * state_every, fields)
         xs = np.zeros((rec_steps.size, len(self.model.wheel_x0)))
         done = n_rows = 0
         block = max(1, min(4096, self.BLOCK_VALUES // max(1, self.n_slots * self.model.width)))
@@ -421,7 +496,7 @@ class Stepper:
             off = 0
             while off < kk:
                 part = Candidates(*(v[off:] for v in cand))
-                sub = K.Rows(*(v[n_rows:] for v in rows))
+                sub = K.map_rows(rows, lambda v, r=n_rows: v[r:])
                 k_done, status, got, info, value = self._run(self.track, part, self.ch, self.st, self.cache, sub,
                                                              kk - off, self.step_index, every, self._loop)
                 if got:
@@ -446,7 +521,7 @@ class Stepper:
             self.status = "finished"
         if self.status != "running":  # no more blocks
             self.release_scratch()
-        return Chunk(K.Rows(*(v[:n_rows] for v in rows)), xs[:n_rows], err)
+        return Chunk(K.map_rows(rows, lambda v: v[:n_rows]), xs[:n_rows], err)
 
     def release_scratch(self) -> None:
         """Let go of the storage reused from block to block (the channel data, the scratch of the
@@ -472,10 +547,11 @@ class Stepper:
     def _observe(self) -> StepState:
         return chunk_states(self.model, self.snapshot())[0]
 
-    def snapshot(self, keep_state: bool = True) -> Chunk:
-        """The current state as a one-row :class:`Chunk` (``kernel.record``, as the kernel records)."""
+    def snapshot(self, keep_state: bool = True, fields: bool | FieldRows = False) -> Chunk:
+        """The current state as a one-row :class:`Chunk` (``kernel.record``, as the kernel records;
+        ``fields`` as in :meth:`advance`)."""
         flag("keep_state", keep_state)
-        rows = self._rows(1, keep_state)
+        rows = self._rows(1, keep_state, 1, fields)
         K.record(self.track, self.ch, self.st, rows, 0, self.step_index)
         return Chunk(rows, self.model.wheel_positions(self.time)[None, :])
 
@@ -565,4 +641,5 @@ def kernel_error(status: int, step: int, value: float) -> Exception:
     return np.linalg.LinAlgError(f"singular matrix at step {step}")
 
 
-__all__ = ["ENGINES", "TINY", "Chunk", "ContactSolveError", "StepState", "Stepper", "kernel_error", "track_arrays"]
+__all__ = ["ENGINES", "TINY", "Chunk", "ContactSolveError", "FieldRows", "StepState", "Stepper", "field_ops",
+           "kernel_error", "track_arrays"]
