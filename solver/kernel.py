@@ -27,6 +27,7 @@ from numba import njit
 
 from .channels import NORMAL, Candidates, Channels, classify, hat_amplitude, kinematic_compression, rail_deflection
 from .contact import force
+from .elements.shapes import N_U
 from .hat import hat_value, series_compliance
 from .hat_state import free_increment, hat_advance, hat_rhs, save_hats, transfer_hats
 from .step_algebra import (
@@ -123,9 +124,8 @@ class FieldOps(NamedTuple):
     are one sparse operator P on the state, the sleeper outputs are the Voigt units' step forces
     (``voigt``) on the observed rows O y, O y_prev summed per sleeper."""
 
-    prof_ptr: np.ndarray  #: CSR of P: rows [u on the grid | ψ on the grid | the joint bar's u on its grid]
-    prof_ind: np.ndarray
-    prof_val: np.ndarray
+    prof_ind: np.ndarray  #: (rows, PROFILE_WIDTH) P by rows [u on the grid | ψ | the joint bar's u on its grid]:
+    prof_val: np.ndarray  #: row i is Σ_k prof_val[i, k] y[prof_ind[i, k]] (a short row padded with zeros)
     rail_ptr: np.ndarray  #: (n_rails + 1,): rail r's grid points are rail_col[rail_ptr[r]:rail_ptr[r + 1]] ...
     rail_col: np.ndarray  #: ... (columns of the grid, in increasing x) ...
     rail_x: np.ndarray  #: ... at these x [m]
@@ -134,6 +134,11 @@ class FieldOps(NamedTuple):
     cp_pad: np.ndarray  #: ... the sleeper a railpad belongs to (-1: not a railpad) ...
     cp_support: np.ndarray  #: ... and a support's (-1: not a support)
     fixed: np.ndarray  #: (n_sleepers,) bool: fixed to the ground (its support force is its pad force)
+
+
+#: the entries of a row of the profile operator: an element's deflection DOFs (its rotation has as
+#: many or fewer); a constant, so that the compiled row products are unrolled
+PROFILE_WIDTH = N_U
 
 
 class Rows(NamedTuple):
@@ -156,7 +161,7 @@ class Rows(NamedTuple):
     y_prev: np.ndarray
     body_u: np.ndarray  #: (R, n_bodies) vehicle body DOFs
     body_v: np.ndarray
-    obs: np.ndarray  #: (R, n_obs) O y and O y_prev (the sleeper outputs' data) on every row
+    obs: np.ndarray  #: (R, n_obs) O y and O y_prev (the sleeper outputs' data) on every row, or (0, n_obs)
     obs_prev: np.ndarray
     state_steps: np.ndarray  #: (R,) int: the states y, y_prev and the grid profiles are recorded on its multiples
     sleeper_u: np.ndarray  #: (R, n_sleepers) [m], on every row
@@ -419,7 +424,7 @@ def record(track, ch, st, rows, row, step):
     for j in range(st.qb.size):
         rows.body_u[row, j] = st.qb[j]
         rows.body_v[row, j] = st.wb[j]
-    for i in range(track.obs_ptr.size - 1):
+    for i in range(track.obs_ptr.size - 1 if rows.obs.shape[0] > row else 0):
         a = 0.0
         b = 0.0
         for p in range(track.obs_ptr[i], track.obs_ptr[i + 1]):
@@ -469,10 +474,10 @@ def sleeper_fields(ops, dt, obs, obs_prev, u, pad, support):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _csr_dot(ops, i, y):
+def _profile_row(ops, i, y):
     a = 0.0
-    for p in range(ops.prof_ptr[i], ops.prof_ptr[i + 1]):
-        a += ops.prof_val[p] * y[np.uint64(ops.prof_ind[p])]
+    for k in range(PROFILE_WIDTH):
+        a += ops.prof_val[i, k] * y[np.uint64(ops.prof_ind[i, k])]
     return a
 
 
@@ -482,11 +487,10 @@ def profile_fields(ops, n_rails, y, amplitude, start, length, x_c, u, psi, bar):
     points within the segment) and rotation on the grid, and the joint bar's deflection: P y."""
     ng = u.size
     for g in range(ng):
-        u[g] = _csr_dot(ops, g, y)
-    for g in range(ng):
-        psi[g] = _csr_dot(ops, ng + g, y)
+        u[g] = _profile_row(ops, g, y)
+        psi[g] = _profile_row(ops, ng + g, y)
     for g in range(bar.size):
-        bar[g] = _csr_dot(ops, 2 * ng + g, y)
+        bar[g] = _profile_row(ops, 2 * ng + g, y)
     for c in range(amplitude.size):
         a = amplitude[c]
         if a == 0.0:  # no hat

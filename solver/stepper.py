@@ -143,10 +143,17 @@ def field_ops(model: TrackModel) -> K.FieldOps:
     if model.bar_sampler is not None:
         blocks.append(widened(model.bar_sampler.su))
     p = sp.vstack(blocks, format="csr")
+    counts = np.diff(p.indptr)
+    if counts.max(initial=0) > K.PROFILE_WIDTH:  # pragma: no cover - every element's u has N_U DOFs, ψ as many or fewer
+        raise ValueError(f"a grid sampler row has {counts.max()} entries, more than {K.PROFILE_WIDTH}")
+    rows = np.repeat(np.arange(p.shape[0]), counts)
+    k = np.arange(p.nnz) - p.indptr[rows]  # each entry's place in its row, in the row's order
+    ind = np.zeros((p.shape[0], K.PROFILE_WIDTH), dtype=np.int64)  # padding: 0 y[0], which adds nothing
+    val = np.zeros((p.shape[0], K.PROFILE_WIDTH))
+    ind[rows, k], val[rows, k] = p.indices, p.data
     cp = model.couplings
     return K.FieldOps(
-        prof_ptr=p.indptr.astype(np.int64), prof_ind=p.indices.astype(np.int64),
-        prof_val=np.ascontiguousarray(p.data, dtype=float),
+        prof_ind=ind, prof_val=val,
         rail_ptr=np.cumsum([0] + [c.size for c in rail_cols]).astype(np.int64),
         rail_col=stacked.astype(np.int64), rail_x=np.ascontiguousarray(model.grid[stacked], dtype=float),
         cp_k=np.ascontiguousarray(cp.k, dtype=float), cp_c=np.ascontiguousarray(cp.c, dtype=float),
@@ -450,10 +457,11 @@ class Stepper:
         f = [np.empty((n_rows, nw)) for _ in range(4)]
         ys = n_rows if keep_states else 0
         nb, no = self.model.fleet.n_bodies, self.track.obs_ptr.size - 1
+        ro = n_rows if keep_states or fields is not False else 0  # O y, O y_prev: for the sleeper outputs
         return K.Rows(np.empty(n_rows, dtype=np.int64), *f, np.empty((n_rows, nc)), np.empty((n_rows, nc)),
                       np.empty((n_rows, nc), dtype=np.int64), np.empty((n_rows, nc)),
                       *(np.zeros((n_rows, nc)) for _ in range(3)), np.zeros((ys, n)), np.zeros((ys, n)),
-                      np.empty((n_rows, nb)), np.empty((n_rows, nb)), np.empty((n_rows, no)), np.empty((n_rows, no)),
+                      np.empty((n_rows, nb)), np.empty((n_rows, nb)), np.empty((ro, no)), np.empty((ro, no)),
                       np.full(n_rows, max(1, state_steps), dtype=np.int64), *self._field_rows(n_rows, fields),
                       self.field_ops)
 
