@@ -440,12 +440,34 @@ def recording_overhead(repeat: int = 5) -> dict:
 ROW_CASES = ((101, 1), (101, 3), (501, 8))
 
 
+def python_path_run(sim: Simulation) -> None:
+    """Every field of every row kept as before issue 29, for a baseline: the loop copies every row's
+    states (y, y_prev) and O y, and the fields are sampled from them in Python, chunk by chunk, by
+    scipy's sparse products and numpy (``TrackModel.sleeper_outputs_observed``, ``rail_profile``)."""
+    from solver.model import HatRows
+    from solver.simulation import allocate, write_rows
+
+    m, st = sim.model, sim.stepper()
+    res = allocate(sim.scenario, m, sim.n_steps + 1)
+    row, nr = 1, len(m.rails)
+    while st.status == "running":
+        ch = st.advance(max(1, Stepper.BUFFER_VALUES // m.n_dof), keep_states=True)
+        r, sl = ch.rows, slice(row, row + ch.n_rows)
+        row = write_rows(m, res, row, ch, fields_written=True)  # the per-wheel histories
+        res.sleeper_u[sl], res.pad_force[sl], res.support_force[sl] = m.sleeper_outputs_observed(r.obs, r.obs_prev)
+        rail = np.broadcast_to(np.arange(r.force.shape[1]) % nr, r.force.shape)
+        res.rail_u[sl], res.rail_psi[sl] = m.rail_profile(r.y, HatRows(rail, r.hat_amplitude, r.seg_start,
+                                                                      r.seg_length, r.x_c))
+
+
 def row_costs(n_sleepers: int, n_e: int, steps: int = 2000, repeat: int = 3, speed_kmh: float = 100.0) -> dict:
     """µs per step of one case, four ways taking turns ``repeat`` times (each keeps its fastest, from
     a Simulation built beforehand, so that only the run is timed): stepping alone (``Stepper.advance``
     recording no row), the per-wheel scalars every step (``run(keep="wheels")``), every field of every
-    row (``run()``: ``output_every=1``, ``keep="all"``, ``profile_every=1``) and every field of every
-    100th row (``run.output_every=100``). Table 2 track at ``speed_kmh``, Δt = 1/16000 s."""
+    row (``run()``: ``output_every=1``, ``keep="all"``, ``profile_every=1``), every field of every
+    100th row (``run.output_every=100``), and every field of every row the way it was recorded before
+    issue 29 (:func:`python_path_run`). Table 2 track at ``speed_kmh``, Δt = 1/16000 s. Also the
+    estimate of a row's cost against a step (``simulation.row_cost``)."""
     sc = continuous(n_sleepers, n_e, steps=steps)
     sc = sc.replace(wheels=dataclasses.replace(sc.wheels, speed=speed_kmh / 3.6))
     every100 = sc.replace(run=dataclasses.replace(sc.run, output_every=100))
@@ -454,6 +476,7 @@ def row_costs(n_sleepers: int, n_e: int, steps: int = 2000, repeat: int = 3, spe
         "scalars": (sc, lambda s: s.run(keep="wheels")),
         "rows": (sc, lambda s: s.run()),
         "rows_100": (every100, lambda s: s.run()),
+        "rows_python": (sc, python_path_run),  # the path before issue 29, for comparison
     }
     out = dict.fromkeys(ways, np.inf)
     Simulation(sc).run()  # warm: the cached kernel loaded, the pages of a first allocation
@@ -463,8 +486,11 @@ def row_costs(n_sleepers: int, n_e: int, steps: int = 2000, repeat: int = 3, spe
             t0 = time.perf_counter()
             f(sim)
             out[name] = min(out[name], 1e6 * (time.perf_counter() - t0) / sc.n_steps)
+    from solver.simulation import row_cost
+
     m = TrackModel(sc)
-    out.update(sleepers=n_sleepers, el_per_span=n_e, n_dof=m.n_dof, n_grid=len(m.grid), steps=sc.n_steps)
+    out.update(sleepers=n_sleepers, el_per_span=n_e, n_dof=m.n_dof, n_grid=len(m.grid), steps=sc.n_steps,
+               row_cost_estimate=row_cost(m))
     return out
 
 
@@ -472,12 +498,16 @@ def print_row_costs(costs: list[dict]) -> None:
     print("\nfull rows (issue 29; Table 2 track, 100 km/h, 2000 steps, dt = 1/16000 s; us per step, best of 3 "
           "taking turns; ratios to stepping alone in the same run; target: full rows every step <= 2x):")
     print(f"  {'sleepers':>8} {'el/span':>7} {'DOFs':>5} {'grid':>5} {'stepping':>9} {'scalars':>8} {'rows':>8} "
-          f"{'rows/100':>8} {'scalars/st':>10} {'rows/st':>8} {'rows100/st':>10} {'us/row':>7}")
+          f"{'rows/100':>8} {'python':>8} {'scalars/st':>10} {'rows/st':>8} {'rows100/st':>10} {'python/st':>9} "
+          f"{'us/row':>7} {'est.':>5}")
     for c in costs:
         st = c["stepping"]
         print(f"  {c['sleepers']:>8} {c['el_per_span']:>7} {c['n_dof']:>5} {c['n_grid']:>5} {st:>9.1f} "
-              f"{c['scalars']:>8.1f} {c['rows']:>8.1f} {c['rows_100']:>8.1f} {c['scalars'] / st:>10.2f} "
-              f"{c['rows'] / st:>8.2f} {c['rows_100'] / st:>10.2f} {c['rows'] - st:>7.1f}", flush=True)
+              f"{c['scalars']:>8.1f} {c['rows']:>8.1f} {c['rows_100']:>8.1f} {c['rows_python']:>8.1f} "
+              f"{c['scalars'] / st:>10.2f} {c['rows'] / st:>8.2f} {c['rows_100'] / st:>10.2f} "
+              f"{c['rows_python'] / st:>9.2f} {c['rows'] - st:>7.1f} {c['row_cost_estimate']:>5.2f}", flush=True)
+    print("  (python: every row kept as before issue 29, the states copied and sampled in Python; us/row: rows "
+          "less stepping; est.: simulation.row_cost, the operation-count estimate of a row over a step)")
 
 
 def main() -> int:
