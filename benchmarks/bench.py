@@ -460,7 +460,7 @@ def python_path_run(sim: Simulation) -> None:
                                                                       r.seg_length, r.x_c))
 
 
-def row_costs(n_sleepers: int, n_e: int, steps: int = 2000, repeat: int = 3, speed_kmh: float = 100.0) -> dict:
+def row_costs(n_sleepers: int, n_e: int, steps: int = 2000, repeat: int = 5, speed_kmh: float = 100.0) -> dict:
     """µs per step of one case, four ways taking turns ``repeat`` times (each keeps its fastest, from
     a Simulation built beforehand, so that only the run is timed): stepping alone (``Stepper.advance``
     recording no row), the per-wheel scalars every step (``run(keep="wheels")``), every field of every
@@ -495,7 +495,7 @@ def row_costs(n_sleepers: int, n_e: int, steps: int = 2000, repeat: int = 3, spe
 
 
 def print_row_costs(costs: list[dict]) -> None:
-    print("\nfull rows (issue 29; Table 2 track, 100 km/h, 2000 steps, dt = 1/16000 s; us per step, best of 3 "
+    print("\nfull rows (issue 29; Table 2 track, 100 km/h, 2000 steps, dt = 1/16000 s; us per step, best of 5 "
           "taking turns; ratios to stepping alone in the same run; target: full rows every step <= 2x):")
     print(f"  {'sleepers':>8} {'el/span':>7} {'DOFs':>5} {'grid':>5} {'stepping':>9} {'scalars':>8} {'rows':>8} "
           f"{'rows/100':>8} {'python':>8} {'scalars/st':>10} {'rows/st':>8} {'rows100/st':>10} {'python/st':>9} "

@@ -15,7 +15,8 @@ skipped (exit 0, one line saying so) unless ``--peer`` (or ``TRACKVIZ_PEER``) na
 adapter ``MODULE:FUNCTION``. The adapter is called as ``FUNCTION(case)`` with a :class:`PeerCase`,
 builds the other code's model of that case (its time is not counted) and returns a callable that
 runs the case's steps, recording its output every ``case.output_every``-th step; that call is
-timed.
+timed. ``--ours-only`` prints trackviz's side alone, with stepping alone and the rows as recorded
+before issue 29 measured in the same run.
 """
 
 from __future__ import annotations
@@ -111,6 +112,41 @@ def side_by_side(peer: Callable[[PeerCase], Callable[[], object]], rounds: int =
     return out
 
 
+def ours_only(rounds: int = 3, steps: int = 2000) -> list[dict]:
+    """trackviz's side of the table alone (no peer): median µs per step of the run, with stepping alone
+    and the path before issue 29 (``bench.python_path_run``) measured in turn."""
+    from bench import python_path_run
+
+    Simulation(trackviz_case(1, 1, 20)).run()
+    out = []
+    for n_e in ELEMENTS:
+        for every, label in OUTPUTS:
+            sc = trackviz_case(n_e, every, steps)
+            ways = {"trackviz_us": lambda s: s.run(),
+                    "stepping_us": lambda s: s.stepper().advance(s.n_steps, every=s.n_steps + 1)}
+            if every == 1:
+                ways["before_us"] = python_path_run
+            t = {k: [] for k in ways}
+            for _ in range(rounds):
+                for k, f in ways.items():
+                    sim = Simulation(sc)
+                    t0 = time.perf_counter()
+                    f(sim)
+                    t[k].append(1e6 * (time.perf_counter() - t0) / sc.n_steps)
+            out.append({"el_per_span": n_e, "output": label} | {k: float(np.median(v)) for k, v in t.items()})
+    return out
+
+
+def ours_table(rows: list[dict]) -> str:
+    lines = ["| el/span | output | trackviz µs/step | stepping alone µs/step | ratio | before (Python rows) µs/step |",
+             "|---|---|---|---|---|---|"]
+    for r in rows:
+        before = f"{r['before_us']:.1f}" if "before_us" in r else "–"
+        lines.append(f"| {r['el_per_span']} | {r['output']} | {r['trackviz_us']:.1f} | {r['stepping_us']:.1f} | "
+                     f"{r['trackviz_us'] / r['stepping_us']:.2f} | {before} |")
+    return "\n".join(lines)
+
+
 def table(rows: list[dict]) -> str:
     lines = ["| el/span | output | trackviz µs/step | other µs/step | speed-up |", "|---|---|---|---|---|"]
     lines += [f"| {r['el_per_span']} | {r['output']} | {r['trackviz_us']:.1f} | {r['other_us']:.0f} | "
@@ -123,7 +159,14 @@ def main() -> int:
     ap.add_argument("--peer", default=os.environ.get("TRACKVIZ_PEER"), help="the adapter, MODULE:FUNCTION")
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--json", type=Path, help="also write the rows as JSON")
+    ap.add_argument("--ours-only", action="store_true",
+                    help="no peer: trackviz's side of the table, with stepping alone and the rows as recorded before")
     args = ap.parse_args()
+    if args.ours_only:
+        print(f"101-sleeper Table 2 track, 100 km/h, 2000 steps of dt = 1/16000 s; {os.cpu_count()} cores; medians "
+              f"of {args.rounds} rounds taking turns")
+        print(ours_table(ours_only(rounds=args.rounds)))
+        return 0
     peer = load_peer(args.peer)
     if peer is None:
         return 0

@@ -106,11 +106,11 @@ class Simulation:
         the Result's arrays. ``keep="wheels"`` (no field recorded) costs about the stepping alone;
         ``keep="all"`` with every step recorded and ``profile_every=1`` (the defaults) adds the grid
         profiles (two values per grid point, ``run.grid_points_per_span`` points per span) and the
-        sleeper outputs (three per sleeper) to every step: measured 1.3–1.7× the stepping alone at 8
-        points per span on the Table 2 track (``benchmarks/bench.py``, full rows), 8 + 16 bytes per grid
-        point and sleeper of memory a row. The profile's share falls as 1/``profile_every`` and the whole
-        row's as 1/``run.output_every``. When a row would cost more than the steps themselves
-        (:func:`row_cost`), ``extra["warnings"]`` says so and what to change.
+        sleeper outputs (three per sleeper) to every step: measured 1.4–1.9× the stepping alone at 8
+        points per span on the Table 2 track (``benchmarks/bench.py``, full rows; docs/verification.md),
+        and 16 bytes per grid point and 24 per sleeper of memory a row. The profile's share falls as
+        1/``profile_every`` and the whole row's as 1/``run.output_every``. When a row would cost more
+        than the steps themselves (:func:`row_cost`), ``extra["warnings"]`` says so and what to change.
         """
         _check_run_arguments(on_chunk, chunk_rows, cancel, keep, on_chunk is not None)
         if isinstance(profile_every, bool) or not isinstance(profile_every, int | np.integer) or profile_every < 1:
