@@ -157,7 +157,10 @@ def row_cost(m: TrackModel, profile_every: int = 1) -> float:
     and values written): a row samples the grid profiles (the nonzeros of the samplers' rows, on every
     ``profile_every``-th row) and observes O y and O y_prev for the sleeper outputs; a step passes
     twice over the step matrix's band factor and once over K's band (n (2h + 1) each), which bound
-    its time. Measured against this estimate in ``benchmarks/bench.py`` (full rows)."""
+    its time. It counts arithmetic, not the first touch of the memory the kept rows fill, so it is
+    low: ``benchmarks/bench.py`` (full rows) prints it beside the measured cost, which was 3–9× the
+    estimate on the Table 2 track (0.24 against 0.78 at 101 sleepers, 1 element a span). A run it
+    warns about is one whose rows dominate its time."""
     smp = [*m.samplers, *([m.bar_sampler] if m.bar_sampler is not None else [])]
     profile = sum(s.su.nnz + s.spsi.nnz + 2 * s.su.shape[0] for s in smp)
     ns = len(m.base.track.sleeper_positions)
