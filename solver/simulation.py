@@ -158,7 +158,7 @@ def row_cost(m: TrackModel, profile_every: int = 1) -> float:
     ``profile_every``-th row) and observes O y and O y_prev for the sleeper outputs; a step passes
     twice over the step matrix's band factor and once over K's band (n (2h + 1) each), which bound
     its time. It counts arithmetic, not the first touch of the memory the kept rows fill, so it is
-    low: ``benchmarks/bench.py`` (full rows) prints it beside the measured cost, which was 3–9× the
+    low: ``benchmarks/bench.py`` (full rows) prints it beside the measured cost, which was 3–10× the
     estimate on the Table 2 track (0.24 against 0.78 at 101 sleepers, 1 element a span). A run it
     warns about is one whose rows dominate its time."""
     smp = [*m.samplers, *([m.bar_sampler] if m.bar_sampler is not None else [])]
