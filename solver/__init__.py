@@ -11,10 +11,11 @@ from . import jit_cache
 jit_cache.check()
 
 from .params import Contact, Discretisation, RailSection, RunControl, Scenario, Track, Wheels
-from .presets import PRESETS, kmh, koro_table1, koro_table2
+from .presets import PRESETS, koro_table1, koro_table2
 from .result import Result
 from .simulation import CancelToken, OutputTooLarge, Simulation, simulate
 from .stepper import ContactSolveError, Stepper, StepState
+from .units import kmh, mm, to_kmh, to_mm
 
 __all__ = [
     "PRESETS",
@@ -35,5 +36,8 @@ __all__ = [
     "kmh",
     "koro_table1",
     "koro_table2",
+    "mm",
     "simulate",
+    "to_kmh",
+    "to_mm",
 ]

@@ -11,6 +11,7 @@ import numpy as np
 
 from .presets import PRESETS
 from .simulation import Simulation
+from .units import to_kmh
 
 
 def _existing_parent(path: Path) -> Path:
@@ -34,7 +35,7 @@ def main(argv: list[str] | None = None) -> int:
     pk = res.peak()
     w = sc.wheels
     print(f"scenario      {sc.name}: {sc.discretisation.element}, {sc.discretisation.elements_per_span}/span, "
-          f"dt = {sc.discretisation.dt:.3g} s, {w.speed * 3.6:g} km/h, {sc.n_steps} steps")
+          f"dt = {sc.discretisation.dt:.3g} s, {to_kmh(w.speed):g} km/h, {sc.n_steps} steps")
     print(f"model         {sim.model.n_dof} DOFs, half-bandwidth {sim.model.step_factor.bandwidth}")
     print(f"static load   {sim.model.static_wheel_load[0] / 1e3:.2f} kN on wheel 0")
     print(f"peak force    {pk['force'] / 1e3:.2f} kN at t = {pk['time']:.4f} s, x = {pk['position']:.3f} m")

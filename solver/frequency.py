@@ -39,9 +39,9 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.linalg import lapack
 
+from .beam_modes import pinned_pinned_frequency
 from .hat import PointLoad
 from .model import LOWER, UPPER, Sampler, TrackModel
-from .params import RailSection
 from .validation import instance_of, number_array, real_number, whole_number
 
 #: 10 log10(e): the decay rate's constant, DR = 4.343 / Σ (|A_n|²/|A_0|²) Δx_n [dB]
@@ -467,21 +467,6 @@ def decay_rate(model: TrackModel, x_force: float | None = None, x: Sequence[floa
     mean_sq = (np.abs(tr.value) ** 2).reshape(len(centres), per_band, xs.size).mean(axis=1)
     ratio = mean_sq / mean_sq[:, :1]
     return DecayRate(centres, decay_rate_sum(np.abs(xs - x_force), ratio), float(x_force), xs, ratio)
-
-
-def pinned_pinned_frequency(rail: RailSection, span: float) -> float:
-    """The pinned–pinned frequency [Hz]: one span as a simply supported Rayleigh–Timoshenko beam.
-
-    The rail's wave of length 2 × span has its nodes at every sleeper, so no railpad works on it. With
-    u = U sin kx, ψ = Ψ cos kx, k = π/span, docs/model.md §2 gives the lower root ω² of
-    ρAρI ω⁴ − (ρA EI k² + ρA GAK + ρI GAK k²) ω² + EI GAK k⁴ = 0."""
-    instance_of("rail", rail, RailSection, "a solver.RailSection")
-    k = np.pi / real_number("span", span, low=0.0, low_open=True)
-    a = rail.rhoA * rail.rhoI
-    b = rail.rhoA * rail.EI * k**2 + rail.rhoA * rail.GAK + rail.rhoI * rail.GAK * k**2
-    c = rail.EI * rail.GAK * k**4
-    upper = (b + np.sqrt(b * b - 4 * a * c)) / (2 * a)
-    return float(np.sqrt(c / (a * upper)) / (2 * np.pi))
 
 
 def middle_points(model: TrackModel) -> tuple[float, float]:

@@ -31,6 +31,7 @@ from .hat import HatBuilder, hat_values
 from .mesh import RailMesh, build_rail_mesh
 from .params import RailSection, Scenario
 from .static_load import lone_wheel_weights, static_wheel_loads
+from .trapezoid import step_matrix
 from .vehicle import Fleet
 
 UPPER, LOWER = 0, 1
@@ -152,7 +153,7 @@ class TrackModel:
         self.damping = self.couplings.matrix(self.couplings.c)
         dt = self.dt
         #: A0 = M + Δt²/4 K + Δt/2 C (the step matrix without the hats), factorised once
-        self.step_factor = BandedCholesky(self.mass + (dt * dt / 4) * self.stiffness + (dt / 2) * self.damping)
+        self.step_factor = BandedCholesky(step_matrix(self.mass, self.stiffness, self.damping, dt))
         rho_a = sc.rail.rhoA if d.hat_inertia else 0.0
         self.hats = tuple(HatBuilder(r.mesh, sc.rail.GAK, with_hat=d.moving_hat, rho_a=rho_a) for r in self.rails)
         #: K and M factorised once for the inertial hat's basis transfer (``solver.hat_state``)
@@ -177,7 +178,7 @@ class TrackModel:
         d, track = sc.discretisation, sc.track
         a = track.sleeper_positions
         elastic = np.isfinite(track.support_stiffness_array())
-        h_max = track.span / d.elements_per_span
+        h_max = sc.element_length
 
         def rail_mesh(x0: float, x1: float, idx: np.ndarray, brk: np.ndarray | None = None) -> RailMesh:
             return build_rail_mesh(x0, x1, a[idx], elastic[idx], d.base_element, d.elements_per_span, h_max, brk)

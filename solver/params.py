@@ -14,8 +14,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .excitation import Excitation
 from .hertz import HERTZ_K_TABLE2, NAMED_STIFFNESS
-from .roughness import Corrugation, Roughness
+from .limits import MAX_ELEMENTS_PER_SPAN, MAX_SPEED
+from .units import kmh
 from .validation import (
     check_choice,
     check_int,
@@ -28,14 +30,12 @@ from .validation import (
     per_item_array,
 )
 from .vehicle import Vehicle
-from .wheel_flat import WheelFlat
 
 ELEMENT_CHOICES = ("tim7-hat", "tim7-hat-static", "tim7", "hermite")
 #: the elements with a moving hat under each wheel (docs/model.md §4)
 HAT_ELEMENTS = ("tim7-hat", "tim7-hat-static")
 CONTACT_LAWS = ("hertz", "linear")
 START_CHOICES = ("static", "rest")
-MAX_ELEMENTS_PER_SPAN = 32
 #: track.n_sleepers × discretisation.elements_per_span above this (about 1e6 unknowns, a few GB) is refused
 MAX_ELEMENTS = 250_000
 MAX_SLEEPERS = 100_000
@@ -139,6 +139,10 @@ class Track:
     def sleeper_positions(self) -> np.ndarray:
         return self.overhang + self.span * np.arange(self.n_sleepers)
 
+    def element_length(self, elements_per_span: int) -> float:
+        """h = span / n_e: the length of the elements in a sleeper span [m] (docs/model.md §3)."""
+        return self.span / elements_per_span
+
 
 @dataclass(frozen=True)
 class Wheels:
@@ -151,7 +155,7 @@ class Wheels:
     """
 
     positions: tuple[float, ...] = (2.03,)
-    speed: float = 50 / 3.6  #: c [m/s]
+    speed: float = kmh(50.0)  #: c [m/s]
     mass: float | Sequence[float] = 697.5  #: m_b [kg]
     load: float | Sequence[float] = 56_050.0  #: P_b [N]
     initial_lift: float = 0.0  #: [m], upwards
@@ -163,7 +167,7 @@ class Wheels:
         object.__setattr__(self, "positions", tuple(float(p) for p in pos))
         for i, p in enumerate(pos):
             check_range(f"wheels.positions[{i}]", p)
-        check_range("wheels.speed", self.speed, low=0.0, high=400 / 3.6 * 1.0000001)
+        check_range("wheels.speed", self.speed, low=0.0, high=MAX_SPEED * 1.0000001)
         per_item_array("wheels.mass", self.mass, self.n, positive=True)
         per_item_array("wheels.load", self.load, self.n)
         check_nonnegative("wheels.initial_lift", self.initial_lift)
@@ -224,50 +228,6 @@ class Contact:
             return np.zeros_like(np.asarray(x, dtype=float))
         xs, rs = self.irregularity
         return np.interp(x, xs, rs, left=0.0, right=0.0)
-
-
-@dataclass(frozen=True)
-class Excitation:
-    """What excites the wheels besides the sleepers and joints (docs/model.md §16): random rail
-    roughness, corrugation (both added to ``contact.irregularity``'s r(x)) and wheel flats."""
-
-    roughness: Roughness | None = None
-    corrugation: Corrugation | None = None
-    flats: tuple[WheelFlat, ...] = ()
-
-    def __post_init__(self) -> None:
-        for name, kind in (("roughness", Roughness), ("corrugation", Corrugation)):
-            v = getattr(self, name)
-            if isinstance(v, dict):
-                object.__setattr__(self, name, kind(**v))
-            elif v is not None and not isinstance(v, kind):
-                raise TypeError(f"excitation.{name} must be a solver.{kind.__name__} or a table of its fields")
-        flats = self.flats if isinstance(self.flats, list | tuple) else None
-        if flats is None:
-            raise TypeError("excitation.flats must be a list of WheelFlat tables")
-        object.__setattr__(self, "flats", tuple(WheelFlat(**f) if isinstance(f, dict) else f for f in flats))
-        if not all(isinstance(f, WheelFlat) for f in self.flats):
-            raise TypeError("excitation.flats must be a list of WheelFlat tables")
-
-    def flat_depth(self, x: np.ndarray, x0: np.ndarray) -> np.ndarray:
-        """Depth of every wheel's flats at its contact point, wheels at x (..., n_wheels) that started
-        at x0 (n_wheels,) [m] (``solver.wheel_flat``: the distance rolled is x − x0)."""
-        x = np.asarray(x, dtype=float)
-        f = np.zeros_like(x)
-        for flat in self.flats:
-            f[..., flat.wheel] += flat.depth_at(x[..., flat.wheel] - x0[flat.wheel])
-        return f
-
-    def rail_surface(self, x: np.ndarray, rail_end: float) -> np.ndarray:
-        """Roughness + corrugation height at x [m]."""
-        x = np.asarray(x, dtype=float)
-        r = np.zeros_like(x)
-        if self.roughness is not None:
-            xs, rs = self.roughness.profile(rail_end)
-            r = r + np.interp(x, xs, rs, left=0.0, right=0.0)
-        if self.corrugation is not None:
-            r = r + self.corrugation.at(x)
-        return r
 
 
 @dataclass(frozen=True)
@@ -448,6 +408,11 @@ class Scenario:
                 f"(at {self.wheels.positions[0]:g} m)"
             )
         return d
+
+    @property
+    def element_length(self) -> float:
+        """The length of the elements in a sleeper span [m] (:meth:`Track.element_length`)."""
+        return self.track.element_length(self.discretisation.elements_per_span)
 
     @property
     def n_steps(self) -> int:

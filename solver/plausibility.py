@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from .result import Result
-from .static_load import static_wheel_loads
+from .static_load import static_compressions, static_wheel_loads
 
 #: a loaded rail deflects by a few millimetres; 20 mm means a support or a modulus is far too soft
 MAX_DEFLECTION = 0.02
@@ -144,11 +144,9 @@ def _outside(name: str, value: float, bounds: tuple[float, float], unit: str, hi
 def static_compression(scenario: object) -> float:
     """The largest static contact compression of the scenario's wheels [m] (Hertz or linear law)."""
     sc = getattr(scenario, "base", scenario)
-    weight = float(np.max(static_wheel_loads(sc)))
-    k = sc.contact.stiffness
-    if weight <= 0 or k <= 0:
+    if sc.contact.stiffness <= 0:
         return 0.0
-    return weight / k if sc.contact.law == "linear" else (weight / k) ** (2 / 3)
+    return max(float(np.max(static_compressions(sc))), 0.0)
 
 
 def scenario_warnings(scenario: object) -> list[str]:

@@ -26,9 +26,9 @@ import math
 import numpy as np
 
 from .hertz import HERTZ_K_JENKINS, HERTZ_K_TABLE2
+from .limits import MAX_ELEMENTS_PER_SPAN
 from .params import ELEMENT_CHOICES as ELEMENTS
 from .params import (
-    MAX_ELEMENTS_PER_SPAN,
     Contact,
     Discretisation,
     RailSection,
@@ -37,19 +37,13 @@ from .params import (
     Track,
     Wheels,
 )
+from .units import kmh
 from .validation import real_number, whole_number
 from .vehicle import MANCHESTER_WHEEL_MASS, Vehicle
 
-__all__ = ["HERTZ_K_JENKINS", "HERTZ_K_TABLE2", "PRESETS", "SPAN", "kmh", "koro_table1", "koro_table2"]
+__all__ = ["HERTZ_K_JENKINS", "HERTZ_K_TABLE2", "PRESETS", "SPAN", "koro_table1", "koro_table2"]
 
 SPAN = 0.58
-
-
-def kmh(v: float) -> float:
-    """km/h -> m/s (a ``TypeError`` for anything but a number)."""
-    if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating):
-        raise TypeError(f"speed_kmh must be a number (km/h), got {type(v).__name__} {v!r}")
-    return v / 3.6
 
 
 def _check_preset_arguments(elements_per_span: object, element: object, speed_kmh: object) -> None:

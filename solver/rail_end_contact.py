@@ -86,7 +86,12 @@ import scipy.linalg as sla
 
 from .contact import edge_kinematic
 from .hertz import Materials, hertz_constant
+from .params import RunControl, Wheels
+from .static_load import contact_compression, lone_wheel_weights
 from .validation import check_choice, check_int, check_positive, check_range
+
+#: the static load of Koro et al.'s Table 2 wheel, m_b g + P_b [N] (the default wheels, :class:`solver.Wheels`)
+TABLE2_WHEEL_LOAD = float(lone_wheel_weights(Wheels(), RunControl().gravity)[0])
 
 CORRECTIONS = ("hetenyi", "mirror", "none")
 #: the fit's approaches, δ/δ_ref: from a light touch (P ≈ W/8 in Hertz contact) to the impact
@@ -486,14 +491,14 @@ class EdgeTable(NamedTuple):
 
     @property
     def delta_ref(self) -> float:
-        return (self.wheel_load / self.k_c) ** (2.0 / 3.0)
+        return contact_compression("hertz", self.k_c, self.wheel_load)
 
 
 def compute_table(
     geometry: EdgeGeometry = EdgeGeometry(),
     s_mm: Sequence[float] = TABLE_S_MM,
     spec: GridSpec = GridSpec(),
-    wheel_load: float = 697.5 * 9.81 + 56_050.0,
+    wheel_load: float = TABLE2_WHEEL_LOAD,
     k_c: float | None = None,
     n_delta: int = 7,
     on_row: Callable[[LawFit], object] | None = None,
@@ -504,7 +509,7 @@ def compute_table(
     check_positive("wheel_load", wheel_load)
     k_c = geometry.hertz_constant if k_c is None else check_positive("k_c", k_c)
     check_int("n_delta", n_delta, low=3, high=50)
-    d_ref = (wheel_load / k_c) ** (2.0 / 3.0)
+    d_ref = contact_compression("hertz", k_c, wheel_load)
     ratios = np.geomspace(*FIT_RANGE, n_delta)
     if not np.any(np.isclose(ratios, 1.0)):
         ratios = np.sort(np.append(ratios, 1.0))

@@ -29,13 +29,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .contact import LAW_KINDS, LINEAR, force_slope, inverse_force
-from .params import RailSection, Scenario
-from .static_load import static_wheel_loads
+from .beam_modes import pinned_pinned_frequency
+from .contact import force_slope
+from .params import Scenario
+from .static_load import contact_compression, law_parameters, static_wheel_loads
 
 #: largest accepted relative frequency error of the trapezoidal rule at a relevant frequency
 MAX_FREQUENCY_ERROR = 0.05
-HERTZ_EXPONENT = 1.5
 
 
 def trapezoidal_frequency_ratio(omega_dt: float) -> float:
@@ -54,29 +54,11 @@ def omega_dt_for_ratio(ratio: float) -> float:
     return 0.5 * (lo + hi)
 
 
-def simply_supported_omega(rail: RailSection, length: float, mode: int = 1) -> float:
-    """Angular frequency [rad/s] of flexural mode ``mode`` of a simply supported Rayleigh–Timoshenko beam.
-
-    With u = U sin kx, ψ = Ψ cos kx, k = nπ/L in GAK(u″ − ψ′) = ρA ü and EIψ″ + GAK(u′ − ψ) = ρI ψ̈
-    (docs/model.md §2), λ = ω² solves ρAρI λ² − (ρA EI k² + ρA GAK + ρI GAK k²) λ + EI GAK k⁴ = 0;
-    the flexural branch is the lower root, taken as the product of the roots over the upper one.
-    """
-    k = mode * math.pi / length
-    a = rail.rhoA * rail.rhoI
-    b = rail.rhoA * rail.EI * k**2 + rail.rhoA * rail.GAK + rail.rhoI * rail.GAK * k**2
-    c = rail.EI * rail.GAK * k**4
-    if a == 0.0:  # no rotary inertia: one root
-        return math.sqrt(c / b)
-    upper = (b + math.sqrt(b * b - 4.0 * a * c)) / (2.0 * a)
-    return math.sqrt(c / (a * upper))
-
-
 def contact_stiffness_at(law: str, stiffness: float, load: float) -> float:
     """dP/dδ [N/m] of the contact law at the compression that carries ``load`` (linear: the spring itself)."""
-    kind = LAW_KINDS[law]
-    alpha = 1.0 if kind == LINEAR else HERTZ_EXPONENT
-    # the laws' own (compiled) functions, called uncompiled: a scalar, no dispatcher to load
-    return force_slope.py_func(kind, stiffness, alpha, inverse_force.py_func(kind, stiffness, alpha, load))
+    kind, alpha = law_parameters(law)
+    # the law's own (compiled) function, called uncompiled: a scalar, no dispatcher to load
+    return force_slope.py_func(kind, stiffness, alpha, contact_compression(law, stiffness, load))
 
 
 @dataclass(frozen=True)
@@ -120,13 +102,13 @@ def resolution(scenario: object) -> Resolution:
             k_lin = contact_stiffness_at(sc.contact.law, sc.contact.stiffness, float(load))
             f_c = max(f_c, math.sqrt(k_lin / float(mass)) / (2.0 * math.pi))
     span = sc.track.span
-    h = span / sc.discretisation.elements_per_span
+    h = sc.element_length
     joint = getattr(scenario, "joint", None)
     return Resolution(
         dt=sc.discretisation.dt,
         frequencies={
             "contact resonance": f_c,
-            "pinned–pinned mode": simply_supported_omega(sc.rail, span) / (2.0 * math.pi),
+            "pinned–pinned mode": pinned_pinned_frequency(sc.rail, span),
             "element passage": abs(w.speed) / h,
         },
         travel_per_step=abs(w.speed) * sc.discretisation.dt,

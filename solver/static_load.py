@@ -11,11 +11,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from .contact import LAW_KINDS, LINEAR, inverse_force
 from .params import Scenario, Wheels
 from .vehicle import static_wheel_loads as vehicle_wheel_loads
 from .vehicle import vehicle_matrices
 
-__all__ = ["lone_wheel_weights", "static_wheel_loads"]
+__all__ = ["HERTZ_EXPONENT", "contact_compression", "law_parameters", "lone_wheel_weights", "static_compressions",
+           "static_wheel_loads"]
+
+HERTZ_EXPONENT = 1.5  #: α of the Hertz law P = k_c δ^α
 
 
 def lone_wheel_weights(wheels: Wheels, gravity: float) -> np.ndarray:
@@ -34,3 +38,23 @@ def static_wheel_loads(scenario: Scenario) -> np.ndarray:
         s = slice(v.first_wheel, v.first_wheel + v.n_wheels)
         loads[s] = vehicle_wheel_loads(vehicle_matrices(v, mass[s], g))[1]
     return loads
+
+
+def law_parameters(law: str) -> tuple[int, float]:
+    """``(kind, alpha)`` of the contact law named ``law`` (``Contact.law``) for :mod:`solver.contact`'s functions."""
+    kind = LAW_KINDS[law]
+    return kind, 1.0 if kind == LINEAR else HERTZ_EXPONENT
+
+
+def contact_compression(law: str, stiffness: float, load: float) -> float:
+    """The compression δ [m] at which the contact law carries ``load`` [N]: :func:`solver.contact.inverse_force`
+    (Hertz: δ = (load/k_c)^{2/3}; linear: load/k_c)."""
+    kind, alpha = law_parameters(law)
+    # the law's own (compiled) function, called uncompiled: a scalar, no dispatcher to load
+    return float(inverse_force.py_func(kind, float(stiffness), alpha, float(load)))
+
+
+def static_compressions(scenario: Scenario) -> np.ndarray:
+    """The static contact compression of every wheel [m], shape (n_wheels,), under :func:`static_wheel_loads`."""
+    c = scenario.contact
+    return np.array([contact_compression(c.law, c.stiffness, w) for w in static_wheel_loads(scenario)])

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from solver import Simulation, koro_table1, koro_table2
+from solver.beam_modes import simply_supported_omega
 from solver.params import RailSection
 from solver.resolution import (
     MAX_FREQUENCY_ERROR,
@@ -21,7 +22,6 @@ from solver.resolution import (
     contact_stiffness_at,
     resolution,
     resolution_warnings,
-    simply_supported_omega,
     trapezoidal_frequency_ratio,
 )
 from trackviz.cli import main

@@ -20,6 +20,7 @@ from pathlib import Path
 from solver import Scenario
 from solver.params import ELEMENT_CHOICES
 from solver.resolution import check_time_step
+from solver.units import to_kmh
 
 from . import flat_study, study_map
 from . import scenarios as S
@@ -250,7 +251,7 @@ def _describe(sc) -> str:
     base = getattr(sc, "base", sc)  # a JointScenario's continuous part
     d = base.discretisation
     text = (f"{sc.name}: {d.element} {d.elements_per_span}/span, dt = {d.dt:.4g} s, "
-            f"{base.wheels.speed * 3.6:g} km/h, {sc.n_steps} steps")
+            f"{to_kmh(base.wheels.speed):g} km/h, {sc.n_steps} steps")
     if base is not sc:
         j = sc.joint
         text += (f"; joint at x = {sc.joint_centre:.3f} m, gap {j.gap * 1e3:g} mm, {j.location}"

@@ -22,6 +22,7 @@ import numpy as np
 
 from solver import Discretisation, Result, Scenario, Simulation, kmh
 from solver.static_load import static_wheel_loads
+from solver.units import to_kmh
 
 from .blueprint import compare_blueprint
 from .entities import Paths, palette, profile_m_per_mm
@@ -62,7 +63,7 @@ class CompareOutcome:
 def _label(sc: Scenario, many_speeds: bool) -> str:
     d = sc.discretisation
     lab = f"{d.element}-e{d.elements_per_span}"
-    return lab + (f"-v{sc.wheels.speed * 3.6:g}" if many_speeds else "")
+    return lab + (f"-v{to_kmh(sc.wheels.speed):g}" if many_speeds else "")
 
 
 def plan(
@@ -73,7 +74,7 @@ def plan(
     reference_mesh: int | None = 12,
 ) -> list[CompareRun]:
     """The runs of a comparison, references first within each speed group."""
-    speeds = list(speeds_kmh) if speeds_kmh else [base.wheels.speed * 3.6]
+    speeds = list(speeds_kmh) if speeds_kmh else [to_kmh(base.wheels.speed)]
     many = len(speeds) > 1
     runs: list[CompareRun] = []
     seen: set[str] = set()

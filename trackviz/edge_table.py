@@ -34,6 +34,7 @@ from solver.hertz import Materials
 from solver.joint import EdgeContactTable
 from solver.rail_end_contact import (
     CORRECTIONS,
+    TABLE2_WHEEL_LOAD,
     TABLE_S_MM,
     EdgeGeometry,
     EdgeTable,
@@ -68,7 +69,7 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rail-E", type=positive_float, default=None, metavar="PA", dest="rail_E",
                    help="the rail's own Young's modulus [Pa] (default: --E)")
     p.add_argument("--rail-nu", type=float, default=None, metavar="X", help="the rail's own Poisson ratio")
-    p.add_argument("--wheel-load", type=positive_float, default=697.5 * 9.81 + 56_050.0, metavar="N",
+    p.add_argument("--wheel-load", type=positive_float, default=TABLE2_WHEEL_LOAD, metavar="N",
                    help="W of δ_ref = (W/k_c)^(2/3) [N] (default: Table 2, m_b g + P_b = 62 892 N)")
     p.add_argument("--k-c", type=positive_float, default=None, metavar="N/M^1.5", dest="k_c",
                    help="k_c of δ_ref [N/m^1.5] (default: Hertz for this geometry)")

@@ -24,6 +24,7 @@ import numpy as np
 from solver import RunControl, Scenario, Simulation, kmh
 from solver.model import TrackModel
 from solver.params import Excitation
+from solver.units import to_kmh
 from solver.wheel_flat import WheelFlat
 
 from . import scenarios as S
@@ -57,7 +58,8 @@ def flat_case(base: Scenario, speed_kmh: float, flat: WheelFlat) -> Scenario:
 
 def critical_speed(flat: WheelFlat, load: float, mass: float) -> float:
     """Rigid-track loss-of-contact speed of a rounded flat [km/h]: d/2 (2πv/L)² = W/m_b."""
-    return flat.flat_length / (2 * math.pi) * math.sqrt(2 * load / (mass * flat.depth)) * 3.6
+    v = flat.flat_length / (2 * math.pi) * math.sqrt(2 * load / (mass * flat.depth))
+    return to_kmh(v)
 
 
 def sweep(base: Scenario, speeds_kmh: Sequence[float], depths_mm: Sequence[float], kind: str = "rounded",

@@ -35,6 +35,7 @@ import rerun as rr
 
 from solver import Result
 from solver.joint import Bolts, EdgeContactTable, JointBar, JointScenario, RailJoint
+from solver.units import to_mm
 
 from . import entities as E
 from . import palette as C
@@ -133,13 +134,13 @@ def joint_properties(sc: JointScenario) -> dict[str, object]:
     j = sc.joint
     d = joint_to_dict(j)
     return {
-        "gap_mm": float(j.gap * 1e3),
+        "gap_mm": float(to_mm(j.gap)),
         "location": j.location,
         "centre_m": float(sc.joint_centre),
         "position": json.dumps(j.position),
-        "height_mismatch_mm": float(j.height_mismatch * 1e3),
-        "dip_depth_mm": float(j.dip_depth * 1e3),
-        "dip_length_mm": float(j.dip_length * 1e3),
+        "height_mismatch_mm": float(to_mm(j.height_mismatch)),
+        "dip_depth_mm": float(to_mm(j.dip_depth)),
+        "dip_length_mm": float(to_mm(j.dip_length)),
         "wheel_radius_m": float(j.wheel_radius),
         "bar": json.dumps(d["bar"]),
         "bolts": json.dumps(d["bolts"]),

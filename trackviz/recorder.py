@@ -26,6 +26,7 @@ from rerun.encodings import Vec2DBatch, Vec3DBatch
 
 from solver import Result, Scenario
 from solver.static_load import static_wheel_loads
+from solver.units import to_kmh
 
 from . import entities as E
 from . import palette as C
@@ -692,7 +693,7 @@ class RunLogger:
         d = sc.discretisation
         self.log_text(0, 0.0, sc.wheels.positions[0],
                       f"start: {sc.name}, {d.element} {d.elements_per_span}/span, dt = {d.dt:.4g} s, "
-                      f"{sc.wheels.speed * 3.6:g} km/h, {sc.n_steps} steps")
+                      f"{to_kmh(sc.wheels.speed):g} km/h, {sc.n_steps} steps")
 
     def finish(self, res: Result) -> None:
         """Log the peak (a marker on the force plot and an event) and the end-of-run event."""

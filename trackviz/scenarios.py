@@ -62,8 +62,9 @@ from pathlib import Path
 
 from solver import PRESETS, Discretisation, RunControl, Scenario, kmh
 from solver.joint import JointScenario, RailJoint, jointed_table2
-from solver.joint.params import MAX_GAP
+from solver.limits import MAX_GAP_MM
 from solver.presets import on_vehicle
+from solver.units import mm
 from solver.validation import check_name, few
 from solver.vehicle import Vehicle
 
@@ -305,12 +306,12 @@ def apply(sc: Scenario | JointScenario, ov: Overrides) -> Scenario | JointScenar
 
 
 def _apply_joint(joint: RailJoint, ov: Overrides, settings: tuple[str, ...]) -> RailJoint:
-    if ov.gap_mm is not None and not 0.0 <= ov.gap_mm <= MAX_GAP * 1e3:  # RailJoint would say it in metres
-        raise ScenarioError(f"--gap {ov.gap_mm:g}: the gap is out of range: allowed 0 to {MAX_GAP * 1e3:g} mm")
+    if ov.gap_mm is not None and not 0.0 <= ov.gap_mm <= MAX_GAP_MM:  # RailJoint would say it in metres
+        raise ScenarioError(f"--gap {ov.gap_mm:g}: the gap is out of range: allowed 0 to {MAX_GAP_MM:g} mm")
     given = ov.joint_changes()
     optional = {f.name for f in dataclasses.fields(RailJoint) if f.default is None}  # nan -> None (the default)
     try:
-        changes: dict[str, object] = {field: v / 1e3 if field in IN_MM else v for field, (_, v) in given.items()}
+        changes: dict[str, object] = {field: mm(v) if field in IN_MM else v for field, (_, v) in given.items()}
         if "edge_table" in changes:
             changes["edge_table"] = edge_table(changes["edge_table"])
         d: dict[str, object] = {}
@@ -390,7 +391,7 @@ def _apply_excitation(d: dict, ov: Overrides) -> None:
     if ov.flat_mm is not None:
         if not 0 < ov.flat_mm <= 4.0:
             raise ScenarioError(f"--flat {ov.flat_mm:g}: the flat's depth is out of range: allowed (0, 4] mm")
-        ex["flats"] = [{"wheel": 0, "depth": ov.flat_mm / 1e3, "kind": ov.flat_kind or "rounded",
+        ex["flats"] = [{"wheel": 0, "depth": mm(ov.flat_mm), "kind": ov.flat_kind or "rounded",
                         "position": FLAT_POSITION}]
     if ov.corrugation_um is not None and ov.corrugation_mm is None:
         raise ScenarioError("--corrugation-um needs --corrugation MM (the wavelength)")
@@ -401,7 +402,7 @@ def _apply_excitation(d: dict, ov: Overrides) -> None:
                                 "allowed [1, 2000] mm")
         if not 0.0 <= amp <= 1000.0:
             raise ScenarioError(f"--corrugation-um {amp:g}: the amplitude is out of range: allowed [0, 1000] µm")
-        ex["corrugation"] = {"wavelength": ov.corrugation_mm / 1e3, "amplitude": amp / 1e6}
+        ex["corrugation"] = {"wavelength": mm(ov.corrugation_mm), "amplitude": amp / 1e6}
     d["excitation"] = ex
 
 

@@ -34,6 +34,7 @@ import rerun.blueprint as rrb
 from solver import Result, kmh
 from solver.joint import PAPER_GAPS_MM, PAPER_SPEEDS_KMH, JointScenario, RailJoint, study_cases
 from solver.params import ELEMENT_CHOICES
+from solver.units import mm
 
 from . import palette as C
 from . import scenarios as S
@@ -80,7 +81,7 @@ def grid_case(base: JointScenario, speed_kmh: float, gap_mm: float) -> JointScen
     return base.replace(
         base=b.replace(wheels=dataclasses.replace(b.wheels, speed=kmh(speed_kmh)),
                        name=f"{b.name}:{label(speed_kmh, gap_mm)}"),
-        joint=dataclasses.replace(base.joint, gap=gap_mm * 1e-3),  # as solver.joint.study_cases
+        joint=dataclasses.replace(base.joint, gap=mm(gap_mm)),  # as solver.joint.study_cases
     )
 
 

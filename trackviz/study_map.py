@@ -34,7 +34,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from solver.joint import JointScenario, StudyRow
-from solver.joint.study import MAX_GAP_MM, MAX_SPEED_KMH
+from solver.limits import MAX_GAP_MM, MAX_SPEED_KMH
 
 from . import palette as C
 from .atomic import Pending

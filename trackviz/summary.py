@@ -10,6 +10,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from solver.units import to_kmh
+
 
 def _json(v: object, default: object = None) -> object:
     if isinstance(v, str):
@@ -32,7 +34,7 @@ def scenario_line(props: dict[str, dict], base: str = "scenario") -> str:
     d, w, c = props.get(f"{base}/discretisation", {}), props.get(f"{base}/wheels", {}), props.get(f"{base}/contact", {})
     n = props.get(base, {}).get("n_steps", "?")
     return (f"{_json(d.get('element'), '?')}, {_json(d.get('elements_per_span'), '?')} elements per span, "
-            f"Δt = {_float(d.get('dt')) * 1e6:.4g} µs, {_float(w.get('speed')) * 3.6:.4g} km/h, "
+            f"Δt = {_float(d.get('dt')) * 1e6:.4g} µs, {to_kmh(_float(w.get('speed'))):.4g} km/h, "
             f"{_json(c.get('law'), '?')} contact, {n} steps")
 
 

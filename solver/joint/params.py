@@ -41,13 +41,14 @@ from pathlib import Path
 
 import numpy as np
 
+from ..limits import MAX_GAP
 from ..params import RunControl, Scenario, Wheels
 from ..presets import koro_table2
-from ..static_load import static_wheel_loads
+from ..static_load import static_compressions, static_wheel_loads
+from ..units import kmh, mm
 from ..validation import check_choice, check_int, check_nonnegative, check_positive, check_range, number_array
 
 LOCATIONS = ("suspended", "supported")
-MAX_GAP = 0.05
 
 
 @dataclass(frozen=True)
@@ -299,7 +300,7 @@ class JointScenario:
         # the wheel meets a raised rail end (or leaves a lowered one) √(2R(|h| + δ)) before (after)
         # its edge: that must lie inside the κ/α table, which gives no force beyond s_min
         k_c = self.base.contact.stiffness
-        delta = float(np.max(loads) / k_c) ** (2 / 3)
+        delta = float(np.max(static_compressions(self.base)))
         reach = j.edge_table.s_min**2 / (2 * j.wheel_radius)
         if delta >= reach:
             w_max = float(np.max(loads))
@@ -349,8 +350,8 @@ def jointed_table2(
     xj = 0.5 * (a[mid] + a[mid + 1])
     span = base.track.span
     base = base.replace(
-        wheels=Wheels(positions=(xj - 4 * span,), speed=speed_kmh / 3.6, mass=697.5, load=56_050.0),
+        wheels=Wheels(positions=(xj - 4 * span,), speed=kmh(speed_kmh), mass=697.5, load=56_050.0),
         run=RunControl(end_position=xj + 3 * span),
         name=f"joint-{speed_kmh:g}kmh-{gap_mm:g}mm",
     )
-    return JointScenario(base=base, joint=RailJoint(gap=gap_mm * 1e-3))
+    return JointScenario(base=base, joint=RailJoint(gap=mm(gap_mm)))

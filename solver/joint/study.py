@@ -19,19 +19,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..batch import run_batch
+from ..limits import MAX_ELEMENTS_PER_SPAN, MAX_GAP_MM, MAX_SPEED_KMH
 from ..model import LOWER, UPPER
-from ..params import MAX_ELEMENTS_PER_SPAN
 from ..result import Result
 from ..static_load import static_wheel_loads
+from ..units import mm, to_kmh, to_mm
 from ..validation import check_int, check_range
 from .params import JointScenario, RailJoint, jointed_table2
 from .simulation import simulate_joint
 
 PAPER_SPEEDS_KMH = (50.0, 150.0)
 PAPER_GAPS_MM = (3.0, 6.0, 14.0)
-#: the grid's bounds: speeds in (0, MAX_SPEED_KMH], gaps in [0, MAX_GAP_MM]
-MAX_SPEED_KMH = 400.0
-MAX_GAP_MM = 50.0
 
 
 @dataclass(frozen=True)
@@ -64,8 +62,8 @@ def summarise(scenario: JointScenario, res: Result) -> StudyRow:
     j = int(loaded[-1]) if loaded.size else -1
     x = (res.wheel_x[:, 0] - scenario.joint_centre) * 1e3
     return StudyRow(
-        speed_kmh=scenario.base.wheels.speed * 3.6,
-        gap_mm=scenario.joint.gap * 1e3,
+        speed_kmh=to_kmh(scenario.base.wheels.speed),
+        gap_mm=to_mm(scenario.joint.gap),
         peak_force_lower_kN=float(f[i, LOWER]) / 1e3,
         peak_ratio=float(f[i, LOWER]) / static,
         peak_time_s=float(res.time[i]),
@@ -145,5 +143,5 @@ def study_cases(
                 out.append(make(v, g))
             else:
                 sc = jointed_table2(speed_kmh=v, gap_mm=g)
-                out.append(sc.replace(joint=RailJoint(gap=g * 1e-3)))
+                out.append(sc.replace(joint=RailJoint(gap=mm(g))))
     return out

@@ -31,6 +31,7 @@ import viser.uplot
 from solver.frequency import Receptance, TrackFrequencies, characteristic_frequencies, middle_points, receptance
 from solver.joint import JointScenario
 from solver.model import TrackModel
+from solver.units import to_mm
 
 from .. import entities as E
 from .params import PanelParams, base_scenario, build_scenario
@@ -65,7 +66,7 @@ def describe(scenario: object) -> str:
     """``continuous track, tim7-hat, 3 elements per span`` (jointed: with the gap)."""
     base = base_scenario(scenario)
     d = base.discretisation
-    kind = (f"jointed track (gap {scenario.joint.gap * 1e3:g} mm)" if isinstance(scenario, JointScenario)
+    kind = (f"jointed track (gap {to_mm(scenario.joint.gap):g} mm)" if isinstance(scenario, JointScenario)
             else "continuous track")
     return f"{kind}, {d.element}, {d.elements_per_span} elements per span"
 
