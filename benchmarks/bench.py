@@ -101,11 +101,9 @@ def continuous(n_sleepers: int, n_e: int, n_wheels: int = 1, steps: int = 1000, 
 
 def shortened(sc, steps: int):
     """``sc`` (continuous or jointed) cut to its first ``steps`` steps."""
-    base = getattr(sc, "base", sc)
+    base = sc.base
     short = dataclasses.replace(base.run, duration=steps * base.discretisation.dt, end_position=None)
-    if hasattr(sc, "base"):
-        return sc.replace(base=base.replace(run=short))
-    return sc.replace(run=short)
+    return sc.with_base(base.replace(run=short))
 
 
 # ---------------------------------------------------------------------- the naive baseline

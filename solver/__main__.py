@@ -29,10 +29,11 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.out is not None and (args.out.is_dir() or not os.access(_existing_parent(args.out), os.W_OK)):
         ap.error(f"--out {args.out}: cannot write there")
-    sc = PRESETS[args.preset]()
-    sim = Simulation(sc)
+    scenario = PRESETS[args.preset]()
+    sim = Simulation(scenario)
     res = sim.run()
     pk = res.peak()
+    sc = scenario.base
     w = sc.wheels
     print(f"scenario      {sc.name}: {sc.discretisation.element}, {sc.discretisation.elements_per_span}/span, "
           f"dt = {sc.discretisation.dt:.3g} s, {to_kmh(w.speed):g} km/h, {sc.n_steps} steps")

@@ -20,6 +20,7 @@ from . import kernel as K
 from .channels import Candidates, CandidateStore, Channels, candidates_at
 from .model import TrackModel
 from .result import Result
+from .scenario import ScenarioLike
 from .simulation import (
     KEEP,
     MEMORY_SHARE,
@@ -63,10 +64,9 @@ def _same(a: object, b: object, path: str = "") -> bool:
     return bool(a == b)
 
 
-def shared_model(a: object, b: object) -> bool:
+def shared_model(a: ScenarioLike, b: ScenarioLike) -> bool:
     """True if cases ``a`` and ``b`` differ only in :data:`FREE_FIELDS` (so they share every matrix)."""
-    return _same(getattr(a, "base", a), getattr(b, "base", b)) and _same(getattr(a, "joint", None),
-                                                                       getattr(b, "joint", None))
+    return _same(a.base, b.base) and _same(a.joint, b.joint)
 
 
 def groups(scenarios: Sequence[object]) -> list[list[int]]:
@@ -136,10 +136,10 @@ def check_memory(scenarios: Sequence[object], models: Sequence[TrackModel], keep
             "(keep='wheels'), record fewer rows (run.output_every) or run fewer cases at once")
 
 
-def case_model(model: TrackModel, scenario: object) -> TrackModel:
+def case_model(model: TrackModel, scenario: ScenarioLike) -> TrackModel:
     """``model`` (its matrices and factor shared, not copied) for another case of its batch."""
     m = copy.copy(model)
-    m.scenario, m.base = scenario, getattr(scenario, "base", scenario)
+    m.scenario, m.base = scenario, scenario.base
     return m
 
 

@@ -1,5 +1,6 @@
 """The inputs' accepted ranges, in one table (docs/model.md §9, "Accepted ranges"): the scenario's
-validation, the CLI's options, the study's grid and the panel's controls all read them.
+validation, the CLI's options and the study's grid read them (the panel's sliders span narrower
+ranges inside them, and the panel's scenarios pass the same validation).
 
 They are the ranges the verification covers: no divergence for 1–32 elements per span at
 0–400 km/h (docs/verification.md), joint gaps up to 50 mm."""

@@ -30,6 +30,7 @@ from .contact import LAW_KINDS
 from .hat import HatBuilder, hat_values
 from .mesh import RailMesh, build_rail_mesh
 from .params import RailSection, Scenario
+from .scenario import ScenarioLike, check_scenario
 from .static_load import lone_wheel_weights, static_wheel_loads
 from .trapezoid import step_matrix
 from .vehicle import Fleet
@@ -121,13 +122,11 @@ class _Builder:
 class TrackModel:
     """Everything constant over a run of ``scenario`` (a continuous or jointed track), built once."""
 
-    def __init__(self, scenario: object) -> None:
-        from .simulation import check_scenario
-
+    def __init__(self, scenario: ScenarioLike) -> None:
         check_scenario(scenario)
         self.scenario = scenario
-        self.base: Scenario = getattr(scenario, "base", scenario)  # a JointScenario's continuous part
-        self.joint = getattr(scenario, "joint", None)
+        self.base: Scenario = scenario.base  # a JointScenario's continuous part
+        self.joint = scenario.joint
         sc = self.base
         d, track = sc.discretisation, sc.track
         self.dt = d.dt

@@ -418,6 +418,20 @@ class Scenario:
     def n_steps(self) -> int:
         return max(1, math.ceil(self.duration / self.discretisation.dt - 1e-9))
 
+    @property
+    def base(self) -> Scenario:
+        """The continuous part: the scenario itself (:class:`solver.scenario.ScenarioLike`)."""
+        return self
+
+    @property
+    def joint(self) -> None:
+        """No rail joint (a :class:`~solver.joint.JointScenario` has one)."""
+        return None
+
+    def with_base(self, base: Scenario) -> Scenario:
+        """This scenario with its continuous part replaced: ``base`` itself."""
+        return base
+
     def replace(self, **parts: object) -> Scenario:
         """A copy with some parts replaced, e.g. ``replace(wheels=..., name=...)``."""
         return dataclasses.replace(self, **parts)

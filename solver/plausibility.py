@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from .params import Scenario
 from .result import Result
+from .scenario import ScenarioLike
 from .static_load import static_compressions, static_wheel_loads
 
 #: a loaded rail deflects by a few millimetres; 20 mm means a support or a modulus is far too soft
@@ -31,13 +33,13 @@ def impact_force(law: str, stiffness: float, mass: float, velocity: float) -> fl
     return float(stiffness * delta**1.5)
 
 
-def approach_velocity(scenario: object) -> float:
+def approach_velocity(scenario: ScenarioLike) -> float:
     """The largest vertical speed [m/s] at which the wheel and the rail surface can meet, from the
     defects the scenario declares: a surface that rises at speed V × slope (the steepest slope of a
     flat, a step, a dip, a gap's edge, a corrugation, the roughness profile) plus a fall of the defect's depth under the
     wheel's load, √(2 a h), a = W/m with W the static wheel load (a lifted wheel: the fall alone). 0 without a
     defect."""
-    sc = getattr(scenario, "base", scenario)
+    sc = scenario.base
     w = sc.wheels
     accel = float(np.max(static_wheel_loads(sc) / w.mass_array()))
     v = abs(w.speed)
@@ -57,7 +59,7 @@ def approach_velocity(scenario: object) -> float:
     cor = sc.excitation.corrugation
     if cor is not None:
         found.append(v * 2 * np.pi * cor.amplitude / cor.wavelength + fall(2 * cor.amplitude))
-    j = getattr(scenario, "joint", None)
+    j = scenario.joint
     if j is not None:
         radius = float(j.wheel_radius)
         s = abs(j.height_mismatch)
@@ -68,12 +70,12 @@ def approach_velocity(scenario: object) -> float:
     return max(found)
 
 
-def peak_force_bound(scenario: object) -> float:
+def peak_force_bound(scenario: ScenarioLike) -> float:
     """The contact force [N] above which a run is implausible: the larger of
     :data:`BASE_FORCE_RATIO` × the static wheel load W and W + :data:`IMPACT_MARGIN` × the rigid-rail
     impact (:func:`impact_force`) at the :func:`approach_velocity` of the defects declared. 0 when
     no wheel carries a static load (nothing to judge)."""
-    sc = getattr(scenario, "base", scenario)
+    sc = scenario.base
     weight = float(np.max(static_wheel_loads(sc)))
     if weight <= 0:
         return 0.0
@@ -82,7 +84,7 @@ def peak_force_bound(scenario: object) -> float:
     return max(BASE_FORCE_RATIO * weight, weight + IMPACT_MARGIN * hit)
 
 
-def plausibility_warnings(res: Result, scenario: object | None = None) -> list[str]:
+def plausibility_warnings(res: Result, scenario: ScenarioLike | None = None) -> list[str]:
     """One warning if the rail under a wheel deflects more than 20 mm or a contact force exceeds
     :func:`peak_force_bound` (what the declared defects of ``scenario``, default ``res.scenario``, can
     give; pass a jointed run's ``JointScenario``: its result holds the continuous part only); none for a
@@ -90,7 +92,7 @@ def plausibility_warnings(res: Result, scenario: object | None = None) -> list[s
     if res.n_rows == 0:
         return []
     scenario = res.scenario if scenario is None else scenario
-    sc = getattr(scenario, "base", scenario)
+    sc = scenario.base
     weight = float(np.max(static_wheel_loads(sc)))
     bound = peak_force_bound(scenario)
     under = np.abs(res.rail_u_under_wheel[: res.n_rows])  # NaN where no normal contact
@@ -141,19 +143,19 @@ def _outside(name: str, value: float, bounds: tuple[float, float], unit: str, hi
     return [f"{name}={value:g} {unit} is far from any railway value ({lo:g}–{hi:g} {unit}): {hint}"]
 
 
-def static_compression(scenario: object) -> float:
+def static_compression(scenario: ScenarioLike) -> float:
     """The largest static contact compression of the scenario's wheels [m] (Hertz or linear law)."""
-    sc = getattr(scenario, "base", scenario)
+    sc = scenario.base
     if sc.contact.stiffness <= 0:
         return 0.0
     return max(float(np.max(static_compressions(sc))), 0.0)
 
 
-def scenario_warnings(scenario: object) -> list[str]:
+def scenario_warnings(scenario: ScenarioLike) -> list[str]:
     """Warnings for inputs that look like a unit slip (cm² for m², kN for N, GPa for Pa, mm for m).
     They never refuse a run: an unusual track may be meant. Each names the parameter and the
     likely unit."""
-    sc = getattr(scenario, "base", scenario)
+    sc = scenario.base
     out = _outside("rail.area", sc.rail.area, RAIL_AREA, "m²", "cm² given as m²? (64.05 cm² = 64.05e-4 m²)")
     out += _outside("rail.second_moment", sc.rail.second_moment, RAIL_SECOND_MOMENT, "m⁴",
                     "cm⁴ given as m⁴? (1960 cm⁴ = 1960e-8 m⁴)")
@@ -172,13 +174,13 @@ def scenario_warnings(scenario: object) -> list[str]:
         if np.any(k < MIN_SPRING):
             out.append(f"track.{name}={float(k.min()):g} N/m is below 1e6 N/m: kN/m or MN/m given as N/m?")
     out += _more_unit_warnings(sc)
-    joint = getattr(scenario, "joint", None)
+    joint = scenario.joint
     if joint is not None:
         out += _joint_warnings(joint)
     return out
 
 
-def _more_unit_warnings(sc: object) -> list[str]:
+def _more_unit_warnings(sc: Scenario) -> list[str]:
     """Gravity, sleeper mass, damping, flats and corrugation (issue 24's unit slips)."""
     out = []
     g = sc.run.gravity

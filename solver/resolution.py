@@ -32,6 +32,7 @@ from dataclasses import dataclass
 from .beam_modes import pinned_pinned_frequency
 from .contact import force_slope
 from .params import Scenario
+from .scenario import ScenarioLike
 from .static_load import contact_compression, law_parameters, static_wheel_loads
 
 #: largest accepted relative frequency error of the trapezoidal rule at a relevant frequency
@@ -90,9 +91,9 @@ class Resolution:
         return 0.5 / f if f > 0 else math.inf
 
 
-def resolution(scenario: object) -> Resolution:
+def resolution(scenario: ScenarioLike) -> Resolution:
     """The scales of a continuous :class:`Scenario` or a jointed one (``scenario.base`` and ``.joint``)."""
-    sc: Scenario = getattr(scenario, "base", scenario)
+    sc: Scenario = scenario.base
     w = sc.wheels
     loads = static_wheel_loads(sc)  # W = m_b g + P_b, or the vehicle's share (docs/model.md §1, §15)
     masses = w.mass_array()
@@ -103,7 +104,7 @@ def resolution(scenario: object) -> Resolution:
             f_c = max(f_c, math.sqrt(k_lin / float(mass)) / (2.0 * math.pi))
     span = sc.track.span
     h = sc.element_length
-    joint = getattr(scenario, "joint", None)
+    joint = scenario.joint
     return Resolution(
         dt=sc.discretisation.dt,
         frequencies={
@@ -124,7 +125,7 @@ def _steps(n: float) -> str:
     return f"{n:.2f}" if n < 10 else f"{n:.0f}"
 
 
-def resolution_warnings(scenario: object) -> list[str]:
+def resolution_warnings(scenario: ScenarioLike) -> list[str]:
     """One warning if Δt resolves a relevant frequency too coarsely, one if the wheel steps over the gap."""
     r = resolution(scenario)
     out = []
@@ -142,7 +143,7 @@ def resolution_warnings(scenario: object) -> list[str]:
     return out
 
 
-def check_time_step(scenario: object) -> None:
+def check_time_step(scenario: ScenarioLike) -> None:
     """Raise ``ValueError`` (naming ``dt`` and its allowed range) beyond the hard limit Δt > T_c/2."""
     r = resolution(scenario)
     if r.dt > r.hard_limit_dt:

@@ -28,11 +28,12 @@ from typing import Protocol
 
 import numpy as np
 
+from .edge_reach import edge_table_reach_warnings
 from .model import HatRows, TrackModel
-from .params import Scenario
 from .plausibility import plausibility_warnings, scenario_warnings
 from .resolution import resolution_warnings
 from .result import OPTIONAL_ROW_FIELDS, ROW_FIELDS, Result
+from .scenario import ScenarioLike, check_scenario
 from .stepper import ENGINES, Chunk, Stepper, StepState, chunk_states, max_compression
 
 
@@ -44,7 +45,7 @@ class Simulation:
     """One run of ``scenario`` (the model is assembled, factorised and started on construction,
     so a start that cannot be built fails before any output)."""
 
-    def __init__(self, scenario: object, engine: str = "fast") -> None:
+    def __init__(self, scenario: ScenarioLike, engine: str = "fast") -> None:
         check_scenario(scenario)
         if engine not in ENGINES:
             raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
@@ -138,17 +139,6 @@ class Simulation:
 KEEP = ("all", "wheels")
 
 
-def check_scenario(scenario: object) -> None:
-    """A ``TypeError`` unless ``scenario`` is a :class:`Scenario` or a ``JointScenario``."""
-    from .joint.params import JointScenario
-
-    if not isinstance(scenario, Scenario | JointScenario):
-        hint = " (a preset's name: use solver.koro_table2() or trackviz.scenarios.load(name))" \
-            if isinstance(scenario, str) else ""
-        raise TypeError(f"scenario must be a solver.Scenario or solver.joint.JointScenario, "
-                        f"got {type(scenario).__name__} {scenario!r:.60}{hint}")
-
-
 class OutputTooLarge(ValueError):
     """The rows a run would keep do not fit in the memory available."""
 
@@ -206,7 +196,8 @@ def buffer_rows(m: TrackModel, n_rows: int, streamed: bool, chunk_rows: int) -> 
     return min(n_rows, max(1, UNSTREAMED_BUFFER_BYTES // sum(row_bytes(m))))
 
 
-def memory_estimate(scenario: object, m: TrackModel, keep: str, streamed: bool = False, chunk_rows: int = 256) -> int:
+def memory_estimate(scenario: ScenarioLike, m: TrackModel, keep: str, streamed: bool = False,
+                    chunk_rows: int = 256) -> int:
     """Bytes a run will hold: the kept rows, the row buffer and the stepper's state buffer."""
     n_rows = scenario.n_steps // m.base.run.output_every + 1
     wheels, fields = row_bytes(m)
@@ -215,7 +206,8 @@ def memory_estimate(scenario: object, m: TrackModel, keep: str, streamed: bool =
     return kept + buffer + 3 * 8 * Stepper.BUFFER_VALUES
 
 
-def check_memory(scenario: object, m: TrackModel, keep: str, streamed: bool = False, chunk_rows: int = 256) -> None:
+def check_memory(scenario: ScenarioLike, m: TrackModel, keep: str, streamed: bool = False,
+                 chunk_rows: int = 256) -> None:
     """:class:`OutputTooLarge`, with the estimate and what to change, if the run will not fit."""
     need, have = memory_estimate(scenario, m, keep, streamed, chunk_rows), available_memory()
     if need <= MEMORY_SHARE * have:
@@ -231,24 +223,22 @@ def check_memory(scenario: object, m: TrackModel, keep: str, streamed: bool = Fa
     )
 
 
-def run_warnings(scenario: object, res: Result) -> list[str]:
+def run_warnings(scenario: ScenarioLike, res: Result) -> list[str]:
     """The unit-slip warnings on the inputs, the discretisation's resolution, the plausibility
     warnings on the result, and at a joint the edge table's reach warnings."""
     out = scenario_warnings(scenario) + resolution_warnings(scenario) + plausibility_warnings(res, scenario)
-    if getattr(scenario, "joint", None) is not None:
-        from .joint.simulation import edge_table_reach_warnings
-
+    if scenario.joint is not None:
         out = edge_table_reach_warnings(scenario, res) + out
     return out
 
 
-def simulate(scenario: object, engine: str = "fast", **kwargs: object) -> Result:
+def simulate(scenario: ScenarioLike, engine: str = "fast", **kwargs: object) -> Result:
     """Shorthand for ``Simulation(scenario, engine).run(**kwargs)``."""
     return Simulation(scenario, engine).run(**kwargs)  # type: ignore[arg-type]
 
 
 # ---------------------------------------------------------------------- recording
-def allocate(scenario: object, m: TrackModel, n_rows: int, fields: bool = True) -> Result:
+def allocate(scenario: ScenarioLike, m: TrackModel, n_rows: int, fields: bool = True) -> Result:
     """An empty :class:`Result` of ``n_rows`` rows for ``m``'s outputs (``fields=False``: the
     per-wheel histories only)."""
     res = Result.allocate(m.base, m.grid, m.base.track.sleeper_positions.copy(), n_rows, fields=fields)

@@ -61,7 +61,7 @@ def contact_force_spectrum(result: Result) -> Spectrum:
     if result.n_rows < 8:
         raise ValueError(f"force spectrum: the run recorded {result.n_rows} steps, needs at least 8")
     f, amp, res = force_spectrum(result.time, result.contact_force)
-    sc = getattr(result.scenario, "base", result.scenario)
+    sc = result.scenario.base
     c, a = sc.wheels.speed, sc.track.span
     return Spectrum(f, amp, res, c / a if c > 0 else None)
 

@@ -24,18 +24,18 @@ RTOL = 1e-9
 
 def speeds(sc, kmh):
     """``sc`` at each speed (km/h)."""
-    base = getattr(sc, "base", sc)
+    base = sc.base
     out = []
     for v in kmh:
         b = base.replace(wheels=dataclasses.replace(base.wheels, speed=v / 3.6), name=f"{base.name}-{v}")
-        out.append(sc.replace(base=b) if hasattr(sc, "base") else b)
+        out.append(sc.with_base(b))
     return out
 
 
 def short(sc, steps):
-    base = getattr(sc, "base", sc)
+    base = sc.base
     b = base.replace(run=dataclasses.replace(base.run, duration=steps * base.discretisation.dt, end_position=None))
-    return sc.replace(base=b) if hasattr(sc, "base") else b
+    return sc.with_base(b)
 
 
 def assert_same(batch, singles, fields=("contact_force", "wheel_u", "compression", "rail_u_under_wheel")):

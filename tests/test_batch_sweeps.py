@@ -96,7 +96,7 @@ def test_the_batch_benchmark_times_one_model_at_several_speeds(case):
     bench = _bench_batch()
     cases = bench.speed_cases(case, 3, 40)
     assert groups(cases) == [[0, 1, 2]] and {sc.n_steps for sc in cases} == {40}
-    assert [round(getattr(sc, "base", sc).wheels.speed * 3.6, 6) for sc in cases] == [50.0, 100.0, 150.0]
+    assert [round(sc.base.wheels.speed * 3.6, 6) for sc in cases] == [50.0, 100.0, 150.0]
     res = bench.batch_costs(case, counts=(1, 2), steps=20, repeats=1)
     assert [r["cases"] for r in res["rows"]] == [1, 2] and res["floor_us"] > 0
     assert all(r["ratio"] == pytest.approx(r["per_case_us"] / res["floor_us"]) for r in res["rows"])

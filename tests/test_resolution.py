@@ -16,6 +16,7 @@ import pytest
 from solver import Simulation, koro_table1, koro_table2
 from solver.beam_modes import simply_supported_omega
 from solver.params import RailSection
+from solver.presets import koro_joint
 from solver.resolution import (
     MAX_FREQUENCY_ERROR,
     check_time_step,
@@ -25,16 +26,15 @@ from solver.resolution import (
     trapezoidal_frequency_ratio,
 )
 from trackviz.cli import main
-from trackviz.scenarios import koro_joint
 
 W = 697.5 * 9.81 + 56_050.0  # static wheel load of the paper's Table 2 wheel [N]
 K_HERTZ = (3.86 * 0.43**-0.115 * 1e-8) ** -1.5  # Jenkins et al. (1974), R = 0.43 m (any k_c will do below)
 
 
 def with_dt(sc, dt: float):
-    base = getattr(sc, "base", sc)
+    base = sc.base
     new = base.replace(discretisation=dataclasses.replace(base.discretisation, dt=dt))
-    return sc.replace(base=new) if base is not sc else new
+    return sc.with_base(new)
 
 
 def test_trapezoidal_frequency_ratio_matches_a_stepped_oscillator():

@@ -14,6 +14,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from solver import Scenario
+from solver.scenario import ScenarioLike
 
 from .entities import Paths, profile_m_per_mm
 
@@ -25,26 +26,25 @@ REACH_SECONDS = 4.0
 JOINT_WINDOW = (-0.10, 0.30)
 
 
-def focus_x(scenario: object) -> float:
+def focus_x(scenario: ScenarioLike) -> float:
     """Where a run is most worth looking at: a joint's centre, else the middle of the first wheel's path."""
-    centre = getattr(scenario, "joint_centre", None)
-    if centre is not None:
-        return float(centre)
-    sc = getattr(scenario, "base", scenario)
+    if scenario.joint is not None:
+        return float(scenario.joint_centre)
+    sc = scenario.base
     x = sc.wheels.positions[0] + 0.5 * sc.wheels.speed * sc.duration
     return min(max(x, 0.0), sc.track.length)
 
 
-def informative_window(scenario: object) -> tuple[float, float] | None:
+def informative_window(scenario: ScenarioLike) -> tuple[float, float] | None:
     """The stretch of ``sim_time`` [s] a recording opens on: the wheel from 0.1 m before to 0.3 m past a
     joint's centre (the impact), else one sleeper span around the middle of its path; None for a wheel
     that does not move."""
-    sc = getattr(scenario, "base", scenario)
+    sc = scenario.base
     c, x0, T = sc.wheels.speed, sc.wheels.positions[0], sc.duration
     if c <= 0 or T <= 0:
         return None
     xf = focus_x(scenario)
-    lo, hi = (xf + JOINT_WINDOW[0], xf + JOINT_WINDOW[1]) if hasattr(scenario, "joint_centre") else (
+    lo, hi = (xf + JOINT_WINDOW[0], xf + JOINT_WINDOW[1]) if scenario.joint is not None else (
         xf - sc.track.span / 2, xf + sc.track.span / 2)
     t0, t1 = max((lo - x0) / c, 0.0), min((hi - x0) / c, T)
     return (t0, t1) if t1 > t0 else None
@@ -122,15 +122,15 @@ def _series(name: str, contents: Sequence[str] | str, legend: bool = True,
     )
 
 
-def run_blueprint(scenario: object, exaggeration: float, paths: Paths | None = None,
+def run_blueprint(scenario: ScenarioLike, exaggeration: float, paths: Paths | None = None,
                   jointed: bool = False, extra_force: Sequence[str] = (), force_note: str = "") -> rrb.Blueprint:
     """``scenario``: a continuous or a jointed scenario (a jointed one opens on its joint); ``jointed``: the
     force plot also shows the contact force on each rail (``contact_by_rail``; set by itself for a
     jointed scenario); ``extra_force``: more entity paths in the force plot (the panel's kept runs),
     ``force_note`` its title suffix."""
     P = paths or Paths()
-    base = getattr(scenario, "base", scenario)
-    jointed = jointed or hasattr(scenario, "joint_centre")
+    base = scenario.base
+    jointed = jointed or scenario.joint is not None
     refs = [P.static_load, P.peak]
     if jointed:  # (the legend names the colours; a title never does)
         force = _series("Contact force, total and on each rail [kN]" + force_note,

@@ -8,6 +8,7 @@ Exit codes: 0 finished, 1 the solver failed, 2 bad arguments (one-line message, 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import re
@@ -17,9 +18,9 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from solver import Scenario
 from solver.params import ELEMENT_CHOICES
 from solver.resolution import check_time_step
+from solver.scenario import ScenarioLike
 from solver.units import to_kmh
 
 from . import flat_study, study_map
@@ -68,7 +69,7 @@ class _Parser(argparse.ArgumentParser):
 
 def _add_scenario_args(p: argparse.ArgumentParser, discretisation: bool = True) -> None:
     p.add_argument("scenario", nargs="?", default=None,
-                   help=f"a preset ({', '.join(sorted(S.ALL_PRESETS))}) or a .toml scenario file")
+                   help=f"a preset ({', '.join(sorted(S.PRESETS))}) or a .toml scenario file")
     p.add_argument("--speed", type=_nonneg_float, metavar="KMH", help="wheel speed [km/h]")
     p.add_argument("--gap", type=_nonneg_float, metavar="MM",
                    help="rail-joint gap [mm]: a continuous scenario becomes a jointed track (joint in the middle)")
@@ -248,7 +249,7 @@ def _size(p: Path) -> str:
 
 
 def _describe(sc) -> str:
-    base = getattr(sc, "base", sc)  # a JointScenario's continuous part
+    base = sc.base  # a JointScenario's continuous part
     d = base.discretisation
     text = (f"{sc.name}: {d.element} {d.elements_per_span}/span, dt = {d.dt:.4g} s, "
             f"{to_kmh(base.wheels.speed):g} km/h, {sc.n_steps} steps")
@@ -305,7 +306,7 @@ def _command_line(argv: Sequence[str] | None) -> str:
 
 
 # --- commands --------------------------------------------------------------------------------------------
-def _check_dt(sc: object, prog: str) -> None:
+def _check_dt(sc: ScenarioLike, prog: str) -> None:
     """Refuse a time step beyond the hard limit of solver.resolution (a one-line message naming --dt)."""
     try:
         check_time_step(sc)
@@ -315,7 +316,7 @@ def _check_dt(sc: object, prog: str) -> None:
 
 def cmd_run(a: argparse.Namespace, command: str) -> int:
     ov = _overrides(a)
-    sc = S.apply(S.load(a.scenario, speed_kmh=a.speed), ov)
+    sc = S.build(a.scenario, ov)
     _check_dt(sc, "trackviz run")
     out = _out_path(a, S.output_name(sc, ov))
     if a.spectrum is not None:
@@ -344,7 +345,7 @@ def _run_with(a: argparse.Namespace, sc, out: Path, command: str, viewer: Viewer
     print(f"scenario    {_describe(sc)}")
     print(f"status      {res.status}" + (f" ({res.message})" if res.message else ""))
     if res.n_rows:
-        sampled = " (of the recorded steps)" if getattr(sc, "base", sc).run.output_every > 1 else ""
+        sampled = " (of the recorded steps)" if sc.base.run.output_every > 1 else ""
         for w in range(res.contact_force.shape[1]):
             pk = res.peak(w)
             who = f"wheel {w}  " if res.contact_force.shape[1] > 1 else "peak force  "
@@ -425,8 +426,8 @@ def cmd_compare(a: argparse.Namespace, command: str) -> int:
         raise UsageError("trackviz compare: give --speed or --speeds, not both")
     ov = _overrides(a)
     fastest = max(a.speeds) if a.speeds else a.speed  # a preset's track must be long enough for every run
-    base = S.apply(S.load(a.scenario if a.scenario is not None else "koro-table1", speed_kmh=fastest), ov)
-    if not isinstance(base, Scenario):
+    base = S.build(a.scenario if a.scenario is not None else "koro-table1", dataclasses.replace(ov, speed_kmh=fastest))
+    if base.joint is not None:
         raise UsageError("trackviz compare: a jointed scenario: compare speeds and gaps with `trackviz study`")
     for el in a.elements:
         if el not in ELEMENT_CHOICES:

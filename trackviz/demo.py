@@ -34,12 +34,12 @@ from pathlib import Path
 from solver import RunControl, Scenario, koro_table1, koro_table2
 from solver.joint import JointScenario
 from solver.params import ELEMENT_CHOICES, Excitation
-from solver.presets import koro_table2_car
+from solver.presets import koro_joint, koro_table2_car
 from solver.roughness import Roughness
+from solver.scenario import ScenarioLike
 from solver.wheel_flat import WheelFlat
 
 from .compare import CompareRun, plan
-from .scenarios import koro_joint
 from .study import grid_case
 from .study import plan as study_plan
 
@@ -91,13 +91,13 @@ def shorten(item, duration: float):
     already shorter keeps its own length (a fast run's track ends where its run ends)."""
 
     def cut(sc):
-        if isinstance(sc, JointScenario):
-            return sc.replace(base=cut(sc.base))
+        if sc.joint is not None:
+            return sc.with_base(cut(sc.base))
         if sc.duration <= duration:
             return sc
         return sc.replace(run=RunControl(**{**sc.run.__dict__, "duration": duration, "end_position": None}))
 
-    if isinstance(item, Scenario | JointScenario):
+    if isinstance(item, ScenarioLike):
         return cut(item)
     if isinstance(item, StudyPlan):
         return StudyPlan([(lab, cut(sc)) for lab, sc in item.runs])

@@ -24,7 +24,7 @@ import numpy as np
 from solver import RunControl, Scenario, Simulation, kmh
 from solver.model import TrackModel
 from solver.params import Excitation
-from solver.units import to_kmh
+from solver.units import mm, to_kmh
 from solver.wheel_flat import WheelFlat
 
 from . import scenarios as S
@@ -67,7 +67,7 @@ def sweep(base: Scenario, speeds_kmh: Sequence[float], depths_mm: Sequence[float
     """Run every speed × depth; ``on_row(row)`` after each."""
     rows = []
     for d in depths_mm:
-        flat = WheelFlat(depth=d / 1e3, kind=kind, position=S.FLAT_POSITION)
+        flat = WheelFlat(depth=mm(d), kind=kind, position=S.FLAT_POSITION)
         for v in speeds_kmh:
             sim = Simulation(flat_case(base, v, flat))
             res = sim.run(keep="wheels")
@@ -134,12 +134,12 @@ def cmd_flat_study(a: argparse.Namespace) -> int:
     for d in a.depths:
         if d > 4.0:
             raise S.ScenarioError(f"--depths {d:g}: a flat's depth is out of range: allowed (0, 4] mm")
-    base = S.apply(S.load(a.scenario), S.Overrides(vehicle=a.vehicle))
-    if not isinstance(base, Scenario):
+    base = S.build(a.scenario, S.Overrides(vehicle=a.vehicle))
+    if base.joint is not None:
         raise S.ScenarioError("flat-study needs a continuous track (no joint)")
     try:  # every case must fit on the track before any runs
         for v in a.speeds:
-            flat_case(base, v, WheelFlat(depth=max(a.depths) / 1e3, kind=a.flat_kind, position=S.FLAT_POSITION))
+            flat_case(base, v, WheelFlat(depth=mm(max(a.depths)), kind=a.flat_kind, position=S.FLAT_POSITION))
     except ValueError as err:
         raise S.ScenarioError(f"flat-study: {str(err).splitlines()[0]}") from None
     rows = sweep(base, a.speeds, a.depths, a.flat_kind, on_row=lambda r: print(

@@ -35,6 +35,7 @@ import rerun as rr
 
 from solver import Result
 from solver.joint import Bolts, EdgeContactTable, JointBar, JointScenario, RailJoint
+from solver.scenario import ScenarioLike
 from solver.units import to_mm
 
 from . import entities as E
@@ -57,10 +58,6 @@ LOWER_RAIL = C.FORCE_LOWER
 
 
 # --- scenario helpers ------------------------------------------------------------------------------------
-def is_jointed(sc: object) -> bool:
-    return isinstance(sc, JointScenario)
-
-
 def joint_to_dict(joint: RailJoint) -> dict:
     """Plain dict of a :class:`RailJoint` (tuples as lists): TOML- and JSON-friendly."""
     return json.loads(json.dumps(dataclasses.asdict(joint)))
@@ -329,12 +326,12 @@ class JointRunLogger(RunLogger):
                       f"{j.dip_length * 1e3:g} mm")
 
 
-def has_joint(scenario: object) -> bool:
+def has_joint(scenario: ScenarioLike) -> bool:
     """Whether a scenario carries a rail joint (its model then has two rails and a bar)."""
-    return getattr(scenario, "joint", None) is not None
+    return scenario.joint is not None
 
 
-def run_logger(rec: rr.RecordingStream, scenario: object, **kwargs: object) -> RunLogger:
+def run_logger(rec: rr.RecordingStream, scenario: ScenarioLike, **kwargs: object) -> RunLogger:
     """The logger for what ``scenario`` has: with a joint, its properties are sent and the joint's
     entities (two rails, bar, bolts, per-rail forces) are logged too."""
     if has_joint(scenario):

@@ -42,6 +42,7 @@ from solver.frequency import (
 )
 from solver.model import TrackModel
 from solver.params import ELEMENT_CHOICES
+from solver.scenario import ScenarioLike
 
 from . import entities as E
 from . import palette as C
@@ -85,7 +86,7 @@ class Shape:
 class Outputs:
     """Everything one ``trackviz receptance`` computes."""
 
-    scenario: object
+    scenario: ScenarioLike
     curves: list[Curve]
     frequencies: TrackFrequencies | None
     shapes: list[Shape]
@@ -148,21 +149,19 @@ def write_decay_csv(dr: DecayRate, path: Path, atomic: bool = True) -> Path:
 
 
 # --- computing --------------------------------------------------------------------------------------------
-def default_positions(scenario: object) -> list[float]:
+def default_positions(scenario: ScenarioLike) -> list[float]:
     """Over a sleeper near the track's middle and at the mid-span after it (away from a joint)."""
     return list(middle_points(TrackModel(scenario)))
 
 
-def _base(scenario: object) -> Scenario:
-    return getattr(scenario, "base", scenario)
+def _base(scenario: ScenarioLike) -> Scenario:
+    return scenario.base
 
 
-def with_mesh(scenario: object, element: str, n_e: int) -> object:
+def with_mesh(scenario: ScenarioLike, element: str, n_e: int) -> ScenarioLike:
     """The scenario with another element formulation and elements per span."""
-    b = _base(scenario)
-    d = Discretisation(element, n_e, b.discretisation.dt)
-    nb = b.replace(discretisation=d)
-    return nb if scenario is b else scenario.replace(base=nb)
+    b = scenario.base
+    return scenario.with_base(b.replace(discretisation=Discretisation(element, n_e, b.discretisation.dt)))
 
 
 def shape_list(model: TrackModel, tf: TrackFrequencies) -> list[Shape]:
@@ -193,7 +192,7 @@ class Request:
     decay: bool = False
 
 
-def compute(scenario: object, req: Request) -> Outputs:
+def compute(scenario: ScenarioLike, req: Request) -> Outputs:
     """The curves, characteristic frequencies, shapes (and decay rate) of ``scenario``."""
     base = _base(scenario)
     model = TrackModel(scenario)
@@ -644,7 +643,7 @@ def record_receptance(out: Outputs, path: Path, name: str, command: str = "",
 # --- command line -----------------------------------------------------------------------------------------
 def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", nargs="?", default=None,
-                   help=f"a preset ({', '.join(sorted(S.ALL_PRESETS))}) or a .toml scenario file")
+                   help=f"a preset ({', '.join(sorted(S.PRESETS))}) or a .toml scenario file")
     p.add_argument("--element", choices=ELEMENT_CHOICES, help="rail element formulation")
     p.add_argument("--elements-per-span", type=positive_int, metavar="N", help="elements per sleeper span")
     p.add_argument("--gap", type=nonneg_float, metavar="MM", help="a rail joint with this gap [mm] in the middle")
@@ -672,7 +671,7 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-recording", action="store_true", help="CSV and PNG only")
 
 
-def _request(a: argparse.Namespace, sc: object) -> Request:
+def _request(a: argparse.Namespace, sc: ScenarioLike) -> Request:
     base = _base(sc)
     for option, values in (("--f-min", [a.f_min]), ("--f-max", [a.f_max]), ("--shapes", a.shapes or [])):
         for v in values:
@@ -700,7 +699,7 @@ def _request(a: argparse.Namespace, sc: object) -> Request:
 def cmd_receptance(a: argparse.Namespace, command: str) -> int:
     ov = S.Overrides(element=a.element, elements_per_span=a.elements_per_span, gap_mm=a.gap,
                      settings=tuple(a.settings))
-    sc = S.apply(S.load(a.scenario), ov)
+    sc = S.build(a.scenario, ov)
     req = _request(a, sc)
     name = a.name or "receptance_" + S.output_name(sc, ov)
     S.check_stem(name, "trackviz receptance")

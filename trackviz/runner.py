@@ -130,7 +130,7 @@ def record_run(
     t0 = time.perf_counter()
     check_scenario(scenario)
     jointed = has_joint(scenario)
-    base = getattr(scenario, "base", scenario)
+    base = scenario.base
     sim = Simulation(scenario)
     sim.check(streamed=True, chunk_rows=chunk_rows)  # a refused run writes nothing
     check_disk(sim, Path(path), geometry_every)

@@ -60,10 +60,12 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from solver import PRESETS, Discretisation, RunControl, Scenario, kmh
-from solver.joint import JointScenario, RailJoint, jointed_table2
+from solver import PRESETS, Contact, Discretisation, RailSection, RunControl, Scenario, Track, Wheels, kmh
+from solver.excitation import Excitation
+from solver.joint import JointScenario, RailJoint
 from solver.limits import MAX_GAP_MM
 from solver.presets import on_vehicle
+from solver.scenario import ScenarioLike
 from solver.units import mm
 from solver.validation import check_name, few
 from solver.vehicle import Vehicle
@@ -71,17 +73,6 @@ from solver.vehicle import Vehicle
 from .joint import edge_table, joint_from_dict
 
 DEFAULT_PRESET = "koro-table2"
-
-
-def koro_joint(speed_kmh: float = 50.0) -> JointScenario:
-    """Paper §4 jointed track: :func:`solver.joint.jointed_table2` (50 km/h, 6 mm gap), named ``koro-joint``."""
-    sc = jointed_table2(speed_kmh=speed_kmh)
-    return sc.replace(base=sc.base.replace(name="koro-joint"))
-
-
-#: presets with a rail joint (JointScenario)
-JOINT_PRESETS = {"koro-joint": koro_joint}
-ALL_PRESETS = {**PRESETS, **JOINT_PRESETS}
 
 
 class ScenarioError(ValueError):
@@ -124,6 +115,8 @@ class Overrides:
     corrugation_mm: float | None = None  #: corrugation wavelength [mm]
     corrugation_um: float | None = None  #: corrugation amplitude [µm] (default 10)
     settings: tuple[str, ...] = ()  #: "part.field=value" (TOML value syntax)
+    contact: Contact | None = None  #: another contact law (the panel's Hertz/linear choice)
+    name: str | None = None  #: the scenario's name (default: the preset's or the file's)
 
     def joint_changes(self) -> dict[str, tuple[str, object]]:
         """The joint overrides given: RailJoint field -> (option name, value in the option's unit)."""
@@ -174,16 +167,16 @@ def _from_dict(d: dict) -> Scenario:
         raise ScenarioError(str(err).splitlines()[0]) from None
 
 
-def preset(name: str, speed_kmh: float | None = None) -> Scenario | JointScenario:
+def preset(name: str, speed_kmh: float | None = None) -> ScenarioLike:
     """A preset, built for ``speed_kmh`` if given and > 0 (a preset sizes its track for its speed;
     a standing wheel keeps the preset's track and gets its speed from the overrides)."""
-    if name not in ALL_PRESETS:
-        raise ScenarioError(f"unknown preset {name!r}: choose one of {', '.join(sorted(ALL_PRESETS))} "
+    if name not in PRESETS:
+        raise ScenarioError(f"unknown preset {name!r}: choose one of {', '.join(sorted(PRESETS))} "
                             "or a .toml file")
     if speed_kmh is None or speed_kmh <= 0:
-        return ALL_PRESETS[name]()
+        return PRESETS[name]()
     try:
-        return ALL_PRESETS[name](speed_kmh=speed_kmh)
+        return PRESETS[name](speed_kmh=speed_kmh)
     except ValueError as err:
         raise ScenarioError(str(err).splitlines()[0]) from None
 
@@ -224,14 +217,14 @@ def check_stem(name: str, prog: str) -> str:
     return name
 
 
-def load(source: str | None, speed_kmh: float | None = None) -> Scenario | JointScenario:
+def load(source: str | None, speed_kmh: float | None = None) -> ScenarioLike:
     """A preset name, or a path to a ``.toml`` scenario file (None: the default preset).
 
     A preset is built for ``speed_kmh`` when given (its track long enough for that speed); a
     jointed preset or a ``[joint]`` table gives a :class:`~solver.joint.JointScenario`."""
     if source is None:
         return preset(DEFAULT_PRESET, speed_kmh)
-    if source in ALL_PRESETS:
+    if source in PRESETS:
         return preset(source, speed_kmh)
     path = Path(source)
     if path.suffix.lower() != ".toml":
@@ -252,9 +245,7 @@ def load(source: str | None, speed_kmh: float | None = None) -> Scenario | Joint
     base_name = d.pop("preset", None)
     joint_table = d.pop("joint", None)
     start = preset(base_name, speed_kmh) if base_name is not None else Scenario()
-    base_joint = start.joint if isinstance(start, JointScenario) else None
-    start = start.base if isinstance(start, JointScenario) else start
-    base = start.to_dict()
+    base_joint, base = start.joint, start.base.to_dict()
     if "name" not in d:
         d["name"] = path.stem
     run = d.get("run", {})
@@ -285,17 +276,23 @@ def _parse_setting(s: str, max_keys: int = 2) -> tuple[list[str], object]:
     return keys, v
 
 
-def apply(sc: Scenario | JointScenario, ov: Overrides) -> Scenario | JointScenario:
+def build(source: str | None, ov: Overrides) -> ScenarioLike:
+    """The one route from any input to a scenario: the CLI's commands and the panel call it.
+
+    ``source`` (a preset's name or a TOML file, :func:`load`) is built for ``ov.speed_kmh`` (a preset
+    sizes its track for its speed), then ``ov`` is applied (:func:`apply`)."""
+    return apply(load(source, ov.speed_kmh), ov)
+
+
+def apply(sc: ScenarioLike, ov: Overrides) -> ScenarioLike:
     """``sc`` with the overrides applied (validated by the solver's constructors).
 
     ``--gap`` turns a continuous scenario into a jointed one (the default joint, at the middle);
     the other joint options need a jointed scenario."""
     joint_settings = tuple(s for s in ov.settings if s.strip().startswith("joint."))
     base_ov = dataclasses.replace(ov, settings=tuple(s for s in ov.settings if s not in joint_settings))
-    if isinstance(sc, JointScenario):
-        base, joint = _apply(sc.base, base_ov), sc.joint
-    else:
-        base = _apply(sc, base_ov)
+    base, joint = _apply(sc.base, base_ov), sc.joint
+    if joint is None:
         if ov.gap_mm is None:
             if ov.joint_options or joint_settings:
                 opt = next(iter(ov.joint_options), None) or f"--set {joint_settings[0]}"
@@ -334,41 +331,23 @@ def _apply_joint(joint: RailJoint, ov: Overrides, settings: tuple[str, ...]) -> 
 
 
 def _apply(sc: Scenario, ov: Overrides) -> Scenario:
+    """The overrides on the scenario's parts, each part rebuilt once by its own constructor, then
+    one :class:`Scenario` (which checks the parts together)."""
     if ov.duration is not None and ov.length is not None:
         raise ScenarioError("give at most one of --duration and --length")
-    d = sc.to_dict()
     try:
-        if ov.element is not None or ov.elements_per_span is not None or ov.dt is not None:
-            old = sc.discretisation
-            d["discretisation"] = Discretisation(
-                element=old.element if ov.element is None else ov.element,
-                elements_per_span=old.elements_per_span if ov.elements_per_span is None else ov.elements_per_span,
-                dt=old.dt if ov.dt is None else ov.dt,
-            ).__dict__.copy()
-        if ov.speed_kmh is not None:
-            d["wheels"]["speed"] = kmh(ov.speed_kmh)
-        run = dict(d["run"])
-        if ov.duration is not None:
-            run.update(duration=ov.duration, end_position=None)
-        if ov.output_every is not None:
-            run["output_every"] = ov.output_every
-        d["run"] = RunControl(**run).__dict__.copy()
+        parts = _parts(sc, ov)
     except ValueError as err:
         raise ScenarioError(str(err).splitlines()[0]) from None
-    for s in ov.settings:
-        (part, field), v = _parse_setting(s)
-        if part not in d or not isinstance(d[part], dict):
-            raise ScenarioError(f"--set {s!r}: unknown part {part!r} (one of {', '.join(k for k in d if k != 'name')})")
-        if field not in d[part]:
-            raise ScenarioError(f"--set {s!r}: {part} has no field {field!r}")
-        d[part][field] = v
+    _apply_settings(parts, ov.settings)
     if ov.length is not None:  # from the first wheel's start, after any --set wheels.positions
-        positions = d["wheels"]["positions"]
-        first = positions[0] if isinstance(positions, list | tuple) and positions else positions
-        if isinstance(first, int | float) and not isinstance(first, bool):  # else Wheels names the bad value
-            d["run"] = {**d["run"], "duration": None, "end_position": first + ov.length}
-    _apply_excitation(d, ov)
-    sc = _from_dict(d)
+        parts["run"] = _part("run", RunControl, parts["run"], {
+            "duration": None, "end_position": parts["wheels"].positions[0] + ov.length})
+    parts["excitation"] = _part("excitation", Excitation, parts["excitation"], _excitation_changes(ov))
+    try:
+        sc = sc.replace(**parts)
+    except ValueError as err:
+        raise ScenarioError(str(err).splitlines()[0]) from None
     if ov.vehicle is None:
         return sc
     try:
@@ -377,13 +356,70 @@ def _apply(sc: Scenario, ov: Overrides) -> Scenario:
         raise ScenarioError(f"--vehicle {ov.vehicle}: {str(err).splitlines()[0]}") from None
 
 
+#: the scenario's parts that ``--set part.field=value`` reaches, by name
+PARTS = {"rail": RailSection, "track": Track, "wheels": Wheels, "contact": Contact, "discretisation": Discretisation,
+         "run": RunControl, "excitation": Excitation}
+
+
+def _parts(sc: Scenario, ov: Overrides) -> dict:
+    """The parts the named overrides change (the others as they are), and the name."""
+    parts: dict[str, object] = {name: getattr(sc, name) for name in PARTS}
+    disc = {k: v for k, v in (("element", ov.element), ("elements_per_span", ov.elements_per_span), ("dt", ov.dt))
+            if v is not None}
+    parts["discretisation"] = dataclasses.replace(sc.discretisation, **disc)
+    if ov.speed_kmh is not None and kmh(ov.speed_kmh) != sc.wheels.speed:  # a preset is built at its speed already
+        parts["wheels"] = dataclasses.replace(sc.wheels, speed=kmh(ov.speed_kmh))
+    run: dict[str, object] = {}
+    if ov.duration is not None:
+        run.update(duration=ov.duration, end_position=None)
+    if ov.output_every is not None:
+        run["output_every"] = ov.output_every
+    parts["run"] = dataclasses.replace(sc.run, **run)
+    if ov.contact is not None:
+        parts["contact"] = ov.contact
+    if ov.name is not None:
+        parts["name"] = ov.name
+    return parts
+
+
+def _tuples(v: object) -> object:
+    """TOML arrays as the tuples the parts hold."""
+    return tuple(_tuples(x) for x in v) if isinstance(v, list | tuple) else v
+
+
+def _part(name: str, kind: type, part: object, changes: dict) -> object:
+    """``part`` with ``changes``, checked by its constructor (a ``ScenarioError`` names the field)."""
+    if not changes:
+        return part
+    try:
+        return dataclasses.replace(part, **{k: _tuples(v) for k, v in changes.items()})
+    except TypeError as err:
+        raise ScenarioError(f"{name}: {err}".replace("__init__() ", "")) from None
+    except ValueError as err:
+        raise ScenarioError(str(err).splitlines()[0]) from None
+
+
+def _apply_settings(parts: dict, settings: tuple[str, ...]) -> None:
+    """``--set part.field=value``: each part's settings together, into its constructor once."""
+    changes: dict[str, dict[str, object]] = {}
+    for s in settings:
+        (part, field), v = _parse_setting(s)
+        if part not in PARTS:
+            raise ScenarioError(f"--set {s!r}: unknown part {part!r} (one of {', '.join([*PARTS, 'vehicles'])})")
+        if field not in {f.name for f in dataclasses.fields(PARTS[part])}:
+            raise ScenarioError(f"--set {s!r}: {part} has no field {field!r}")
+        changes.setdefault(part, {})[field] = v
+    for part, c in changes.items():
+        parts[part] = _part(part, PARTS[part], parts[part], c)
+
+
 #: default position of a --flat: it first reaches the rail after the wheel has rolled this far [m]
 FLAT_POSITION = 1.0
 
 
-def _apply_excitation(d: dict, ov: Overrides) -> None:
-    """--roughness, --flat, --flat-kind, --corrugation, --corrugation-um into the scenario dict."""
-    ex = dict(d.get("excitation") or {})
+def _excitation_changes(ov: Overrides) -> dict[str, object]:
+    """--roughness, --flat, --flat-kind, --corrugation, --corrugation-um as Excitation fields."""
+    ex: dict[str, object] = {}
     if ov.roughness_seed is not None:
         ex["roughness"] = {"spectrum": "iso3095", "seed": ov.roughness_seed}
     if ov.flat_kind is not None and ov.flat_mm is None:
@@ -403,10 +439,10 @@ def _apply_excitation(d: dict, ov: Overrides) -> None:
         if not 0.0 <= amp <= 1000.0:
             raise ScenarioError(f"--corrugation-um {amp:g}: the amplitude is out of range: allowed [0, 1000] µm")
         ex["corrugation"] = {"wavelength": mm(ov.corrugation_mm), "amplitude": amp / 1e6}
-    d["excitation"] = ex
+    return ex
 
 
-def output_name(sc: Scenario | JointScenario, ov: Overrides) -> str:
+def output_name(sc: ScenarioLike, ov: Overrides) -> str:
     """File stem from the scenario name and the overrides, e.g. ``koro-table2_tim7_e8_v100``."""
     stem = "_".join([sc.name, *ov.name_parts()])
     return "".join(c if c.isalnum() or c in "-_." else "-" for c in stem)

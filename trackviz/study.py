@@ -67,7 +67,7 @@ def label(speed_kmh: float, gap_mm: float) -> str:
 # --- planning ---------------------------------------------------------------------------------------------
 def as_jointed(sc) -> JointScenario:
     """A jointed scenario as is; a continuous one with the default joint in its middle."""
-    if isinstance(sc, JointScenario):
+    if sc.joint is not None:
         return sc
     try:
         return JointScenario(base=sc, joint=RailJoint())

@@ -42,10 +42,10 @@ from pathlib import Path
 import numpy as np
 
 from ..limits import MAX_GAP
-from ..params import RunControl, Scenario, Wheels
-from ..presets import koro_table2
+from ..paper_tracks import koro_table2
+from ..params import RunControl, Scenario
 from ..static_load import static_compressions, static_wheel_loads
-from ..units import kmh, mm
+from ..units import mm
 from ..validation import check_choice, check_int, check_nonnegative, check_positive, check_range, number_array
 
 LOCATIONS = ("suspended", "supported")
@@ -335,6 +335,10 @@ class JointScenario:
         mid = (len(a) - 1) // 2
         return float(a[mid] if self.joint.location == "supported" else 0.5 * (a[mid] + a[mid + 1]))
 
+    def with_base(self, base: Scenario) -> JointScenario:
+        """The same joint on the continuous part ``base``."""
+        return dataclasses.replace(self, base=base)
+
     def replace(self, **parts: object) -> JointScenario:
         return dataclasses.replace(self, **parts)
 
@@ -350,7 +354,7 @@ def jointed_table2(
     xj = 0.5 * (a[mid] + a[mid + 1])
     span = base.track.span
     base = base.replace(
-        wheels=Wheels(positions=(xj - 4 * span,), speed=kmh(speed_kmh), mass=697.5, load=56_050.0),
+        wheels=dataclasses.replace(base.wheels, positions=(xj - 4 * span,)),
         run=RunControl(end_position=xj + 3 * span),
         name=f"joint-{speed_kmh:g}kmh-{gap_mm:g}mm",
     )

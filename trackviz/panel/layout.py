@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import rerun.blueprint as rrb
 
+from solver.scenario import ScenarioLike
+
 from ..blueprint import run_blueprint
 
 COMPARE = "/compare"
@@ -15,7 +17,7 @@ def compare_path(label: str) -> str:
     return f"{COMPARE}/{safe}/contact_force"
 
 
-def panel_blueprint(scenario: object, exaggeration: float, compare: bool, jointed: bool = False) -> rrb.Blueprint:
+def panel_blueprint(scenario: ScenarioLike, exaggeration: float, compare: bool, jointed: bool = False) -> rrb.Blueprint:
     """The run layout (``scenario`` continuous or jointed), with the kept runs' contact forces in the force plot
     when comparing."""
     return run_blueprint(scenario, exaggeration, jointed=jointed, extra_force=[f"{COMPARE}/**"] if compare else [],

@@ -6,15 +6,18 @@ never sees a value change half-way (another browser tab may move a slider while 
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 
-from solver import Contact, Scenario, koro_table2
-from solver.joint import JointScenario, jointed_table2
+from solver import Contact, Scenario
 from solver.params import CONTACT_LAWS, ELEMENT_CHOICES
+from solver.scenario import ScenarioLike
+
+from ..scenarios import Overrides, build
 
 SCENARIOS = ("continuous", "jointed")
+#: the preset (:data:`solver.presets.PRESETS`) of each panel scenario
+PRESET = {"continuous": "koro-table2", "jointed": "koro-joint"}
 
 
 @dataclass(frozen=True)
@@ -107,30 +110,22 @@ def _check(params: PanelParams) -> None:
         bound.check(getattr(params, field))
 
 
-def build_scenario(params: PanelParams) -> Scenario | JointScenario:
-    """The solver's scenario for ``params``; a ``ValueError`` names the bad parameter.
+def build_scenario(params: PanelParams) -> ScenarioLike:
+    """The solver's scenario for ``params``, by the CLI's route (:func:`trackviz.scenarios.build`); a
+    ``ValueError`` names the bad parameter.
 
-    Continuous: :func:`solver.koro_table2`; jointed: :func:`solver.joint.jointed_table2`. The
-    scenario is named :meth:`PanelParams.name`.
+    Continuous: the ``koro-table2`` preset; jointed: ``koro-joint`` (:data:`solver.presets.PRESETS`), with
+    the controls as overrides. The scenario is named :meth:`PanelParams.name`.
     """
     _check(params)
-    n = int(params.elements_per_span)
-    if params.scenario == "jointed":
-        js = jointed_table2(speed_kmh=float(params.speed_kmh), gap_mm=float(params.gap_mm), elements_per_span=n,
-                            element=params.element)
-        return js.replace(base=_adjust(js.base, params))
-    return _adjust(koro_table2(elements_per_span=n, element=params.element, speed_kmh=float(params.speed_kmh)),
-                   params)
+    jointed = params.scenario == "jointed"
+    linear = Contact(law="linear", stiffness=LINEAR_CONTACT_STIFFNESS)
+    ov = Overrides(speed_kmh=float(params.speed_kmh), gap_mm=float(params.gap_mm) if jointed else None,
+                   element=params.element, elements_per_span=int(params.elements_per_span), dt=float(params.dt),
+                   contact=linear if params.contact == "linear" else None, name=params.name())
+    return build(PRESET[params.scenario], ov)
 
 
-def _adjust(sc: Scenario, params: PanelParams) -> Scenario:
-    contact = sc.contact if params.contact == sc.contact.law else (
-        Contact(law="linear", stiffness=LINEAR_CONTACT_STIFFNESS) if params.contact == "linear"
-        else koro_table2().contact)
-    disc = dataclasses.replace(sc.discretisation, dt=float(params.dt))
-    return sc.replace(contact=contact, discretisation=disc, name=params.name())
-
-
-def base_scenario(sc: Scenario | JointScenario) -> Scenario:
+def base_scenario(sc: ScenarioLike) -> Scenario:
     """The continuous-track part (track, wheels, run) of either kind of scenario."""
-    return sc.base if isinstance(sc, JointScenario) else sc
+    return sc.base

@@ -29,8 +29,8 @@ import viser
 import viser.uplot
 
 from solver.frequency import Receptance, TrackFrequencies, characteristic_frequencies, middle_points, receptance
-from solver.joint import JointScenario
 from solver.model import TrackModel
+from solver.scenario import ScenarioLike
 from solver.units import to_mm
 
 from .. import entities as E
@@ -52,21 +52,21 @@ MIDSPAN_COLOUR = "#1e1e1e"
 AXES = (viser.uplot.Axis(label="frequency [Hz]"), viser.uplot.Axis(label=f"receptance |u/F| [{UNIT}]", size=70))
 
 
-def track_key(scenario: object) -> str:
+def track_key(scenario: ScenarioLike) -> str:
     """What the track model's M, K, C and hats are built from: the kind of track, the rail, the track,
     the element and elements per span, and the joint. The wheels, their speed, the contact law, Δt and the
     run length do not enter."""
     base = base_scenario(scenario)
     d = base.discretisation
     return repr((type(scenario).__name__, base.rail, base.track, d.element, int(d.elements_per_span),
-                 getattr(scenario, "joint", None)))
+                 scenario.joint))
 
 
-def describe(scenario: object) -> str:
+def describe(scenario: ScenarioLike) -> str:
     """``continuous track, tim7-hat, 3 elements per span`` (jointed: with the gap)."""
     base = base_scenario(scenario)
     d = base.discretisation
-    kind = (f"jointed track (gap {to_mm(scenario.joint.gap):g} mm)" if isinstance(scenario, JointScenario)
+    kind = (f"jointed track (gap {to_mm(scenario.joint.gap):g} mm)" if scenario.joint is not None
             else "continuous track")
     return f"{kind}, {d.element}, {d.elements_per_span} elements per span"
 
@@ -93,7 +93,7 @@ def frequency_grid(tf: TrackFrequencies | None) -> np.ndarray:
     return f
 
 
-def compute(scenario: object, cancel: threading.Event | None = None) -> ReceptanceView | None:
+def compute(scenario: ScenarioLike, cancel: threading.Event | None = None) -> ReceptanceView | None:
     """The receptance view of ``scenario`` (None if ``cancel`` was set part-way)."""
     t0 = time.perf_counter()
     model = TrackModel(scenario)
