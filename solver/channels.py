@@ -159,7 +159,7 @@ def candidates_at(model: object, x: np.ndarray, store: CandidateStore | None = N
             kap, alp = table.at(s)
             alpha[:, :, r] = alp
             # P = κ k_c δ_ref^{3/2} (δ/δ_ref)^α with δ_ref the static Hertz compression of the wheel
-            delta_ref = (m.static_wheel_load / sc.contact.stiffness) ** (2.0 / 3.0)
+            delta_ref = m.static_compression
             coef[:, :, r] = kap * sc.contact.stiffness * delta_ref[None, :] ** (1.5 - alp)
             on = s >= 0
         hats.fill(x, on, r, int(m.segment_first[r]), hr)

@@ -6,9 +6,10 @@ gets as many equal elements as keeps their length at most span/n_e. The hat segm
 by node (with each elastic sleeper's DOF right after its rail node and a TIM7 element's
 mid-node rotation after its left node), which keeps the half-bandwidth below ten.
 
-TIM7 node DOFs: ``u, theta-, theta+, psi`` at interior sleeper nodes (the slope may jump
-there), ``u, theta, psi`` elsewhere; plus ``psi_mid`` per element.
-Hermite node DOFs: ``u, u', psi, psi'`` (smooth everywhere).
+Each element class declares its DOF layout (``nodal_dofs``, ``jump_dofs``, ``interior_dofs``,
+``local_dofs``: :class:`~solver.elements.BeamElement`), which :func:`_number_dofs` numbers. TIM7 node
+DOFs: ``u, theta-, theta+, psi`` at interior sleeper nodes (the slope may jump there), ``u, theta, psi``
+elsewhere; plus ``psi_mid`` per element. Hermite node DOFs: ``u, u', psi, psi'`` (smooth everywhere).
 """
 
 from __future__ import annotations
@@ -113,7 +114,7 @@ def build_mesh(track: Track, element: str, elements_per_span: int) -> RailMesh:
     """Mesh the rail of ``track`` with ``element`` ("tim7" or "hermite")."""
     return build_rail_mesh(
         0.0, track.length, track.sleeper_positions, np.isfinite(track.support_stiffness_array()),
-        element, elements_per_span, track.span / elements_per_span,
+        element, elements_per_span, track.element_length(elements_per_span),
     )
 
 
@@ -137,52 +138,58 @@ def build_rail_mesh(
     support = np.zeros(n_nodes, dtype=bool)
     support[point_node] = True
 
-    nxt = 0
-
-    def new() -> int:
-        nonlocal nxt
-        nxt += 1
-        return nxt - 1
-
-    u = np.empty(n_nodes, dtype=int)
-    sleeper_dof = np.full(len(a), -1)
-    # per node: slope DOF seen by the element on its left / right, rotation DOF(s)
-    th_left = np.empty(n_nodes, dtype=int)
-    th_right = np.empty(n_nodes, dtype=int)
-    psi = np.empty(n_nodes, dtype=int)
-    dpsi = np.empty(n_nodes, dtype=int)
-    psi_mid = np.empty(max(n_nodes - 1, 0), dtype=int)
-    for k in range(n_nodes):
-        u[k] = new()
-        double = element == "tim7" and support[k] and 0 < k < n_nodes - 1
-        th_left[k] = new()
-        th_right[k] = new() if double else th_left[k]
-        psi[k] = new()
-        if element == "hermite":
-            dpsi[k] = new()
-        j = sleeper_at[k]
-        if j >= 0 and elastic[j]:
-            sleeper_dof[j] = new()
-        if element == "tim7" and k < n_nodes - 1:
-            psi_mid[k] = new()
-
+    dofs, sleeper_dof, n_dof = _number_dofs(el, support, sleeper_at, elastic)
     l, r = np.arange(n_nodes - 1), np.arange(1, n_nodes)
-    if element == "tim7":
-        cols = [u[l], th_right[l], u[r], th_left[r], psi[l], psi_mid, psi[r]]
-    else:
-        cols = [u[l], th_right[l], u[r], th_left[r], psi[l], dpsi[l], psi[r], dpsi[r]]
+    at = {"left": l, "right": r, "interior": l}
+    cols = [dofs[name][at[where]] for where, name in el.local_dofs]
     return RailMesh(
         element=el,
         node_x=x,
         elem_dofs=np.stack(cols, axis=1),
-        u_dof=u,
+        u_dof=dofs["u"],
         sleeper_x=a,
         sleeper_node=sleeper_node,
         sleeper_dof=sleeper_dof,
         span_first_element=sleeper_node[:-1].copy(),
         elements_per_span=elements_per_span,
-        n_dof=nxt,
+        n_dof=n_dof,
         segment_bounds=np.array([sg[:2] for sg in segments], dtype=float).reshape(-1, 2),
         segment_first_element=np.array([sg[2] for sg in segments], dtype=int),
         segment_n_elements=np.array([sg[3] for sg in segments], dtype=int),
     )
+
+
+def _number_dofs(
+    el: BeamElement, support: np.ndarray, sleeper_at: np.ndarray, elastic: np.ndarray
+) -> tuple[dict[str, np.ndarray], np.ndarray, int]:
+    """Number the DOFs of ``el``'s layout node by node (``el.nodal_dofs``, a jump DOF twice at an interior
+    support node), each elastic sleeper's DOF right after its rail node, then the interior DOFs of the
+    element to the node's right. Returns name -> DOF per node (``name-``/``name+``: a jump DOF's sides,
+    the same DOF where it does not jump; interior names: per element), the sleeper DOFs, the count."""
+    n_nodes = len(support)
+    dofs = {name: np.empty(n_nodes, dtype=int) for name in el.nodal_dofs}
+    sides = {name: (np.empty(n_nodes, dtype=int), np.empty(n_nodes, dtype=int)) for name in el.nodal_dofs}
+    interior = {name: np.empty(max(n_nodes - 1, 0), dtype=int) for name in el.interior_dofs}
+    sleeper_dof = np.full(len(elastic), -1)
+    nxt = 0
+    for k in range(n_nodes):
+        split = bool(support[k]) and 0 < k < n_nodes - 1
+        for name in el.nodal_dofs:
+            minus, plus = sides[name]
+            dofs[name][k] = minus[k] = nxt
+            nxt += 1
+            if split and name in el.jump_dofs:
+                nxt += 1
+            plus[k] = nxt - 1
+        j = sleeper_at[k]
+        if j >= 0 and elastic[j]:
+            sleeper_dof[j] = nxt
+            nxt += 1
+        if k < n_nodes - 1:
+            for name in el.interior_dofs:
+                interior[name][k] = nxt
+                nxt += 1
+    out = {**dofs, **interior}
+    for name, (minus, plus) in sides.items():
+        out[name + "-"], out[name + "+"] = minus, plus
+    return out, sleeper_dof, nxt

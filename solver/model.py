@@ -10,7 +10,8 @@ A scenario becomes one or more Timoshenko beams, each its own DOF block of one g
 
 Every elastic link is a two-node Voigt unit k, η on a sparse row v of the state (its
 deflection is v·y; the other end is a DOF or the ground): railpads, sleeper supports, tie
-springs between a rail and the joint bar, and the half pads of a supported joint. Its stiffness
+springs between a rail and the joint bar, and the half pads of a supported joint. Each kind is
+a component class of ``solver/components.py`` that adds its own units. Its stiffness
 and damping enter K and C as k v vᵀ and η v vᵀ; its step force is :func:`voigt`. Tie springs
 sit at nodes of both meshes; on the rails they end the hat segments (docs/model.md §8).
 
@@ -26,18 +27,17 @@ import scipy.sparse as sp
 
 from .assembly import assemble_rail
 from .banded import BandedCholesky
+from .components import COMPONENTS, PAD, SUPPORT, UnitList, voigt
 from .contact import LAW_KINDS
 from .hat import HatBuilder, hat_values
 from .mesh import RailMesh, build_rail_mesh
 from .params import RailSection, Scenario
 from .scenario import ScenarioLike, check_scenario
-from .static_load import lone_wheel_weights, static_wheel_loads
+from .static_load import lone_wheel_weights, static_compressions, static_wheel_loads
 from .trapezoid import step_matrix
 from .vehicle import Fleet
 
 UPPER, LOWER = 0, 1
-#: coupling kinds
-PAD, SUPPORT, TIE = 0, 1, 2
 
 
 @dataclass(frozen=True)
@@ -62,27 +62,6 @@ class Beam:
 
 
 @dataclass(frozen=True)
-class Couplings:
-    """Voigt units: deflections ``rows @ y``, stiffness ``k``, damping ``c``, ``kind`` and the
-    sleeper each belongs to (-1 for tie springs)."""
-
-    rows: sp.csr_matrix
-    k: np.ndarray
-    c: np.ndarray
-    kind: np.ndarray
-    sleeper: np.ndarray
-
-    def matrix(self, coefficient: np.ndarray) -> sp.csr_matrix:
-        """Σ coefficient_p v_p v_pᵀ."""
-        return (self.rows.T @ sp.diags(coefficient) @ self.rows).tocsr()
-
-
-def voigt(k: np.ndarray, c: np.ndarray, new: np.ndarray, old: np.ndarray, dt: float) -> np.ndarray:
-    """Step force of a Voigt unit, Eqs. (16)–(17): k (Δ_M + Δ_M-1)/2 + η (Δ_M - Δ_M-1)/Δt."""
-    return 0.5 * k * (new + old) + c * (new - old) / dt
-
-
-@dataclass(frozen=True)
 class Edge:
     """A rail end at a joint: where the wheel may touch the rail's edge (docs/model.md §8)."""
 
@@ -92,31 +71,6 @@ class Edge:
     offset: float  #: rail-surface height at the edge (step, dip, irregularity) [m]
     u_row: tuple[np.ndarray, np.ndarray]  #: global DOFs and values of u(x_E)
     slope_row: tuple[np.ndarray, np.ndarray]  #: the same DOFs, values of u'(x_E)
-
-
-class _Builder:
-    """Collects couplings and matrix blocks while a model is assembled."""
-
-    def __init__(self) -> None:
-        self.rows: list[tuple[np.ndarray, np.ndarray]] = []
-        self.k: list[float] = []
-        self.c: list[float] = []
-        self.kind: list[int] = []
-        self.sleeper: list[int] = []
-
-    def add(self, idx: np.ndarray, val: np.ndarray, k: float, c: float, kind: int, sleeper: int) -> None:
-        self.rows.append((np.asarray(idx, dtype=np.int64), np.asarray(val, dtype=float)))
-        self.k.append(k)
-        self.c.append(c)
-        self.kind.append(kind)
-        self.sleeper.append(sleeper)
-
-    def couplings(self, n: int) -> Couplings:
-        r = np.concatenate([np.full(len(i), p) for p, (i, _) in enumerate(self.rows)])
-        col = np.concatenate([i for i, _ in self.rows])
-        val = np.concatenate([v for _, v in self.rows])
-        rows = sp.csr_matrix((val, (r, col)), shape=(len(self.rows), n))
-        return Couplings(rows, np.array(self.k), np.array(self.c), np.array(self.kind), np.array(self.sleeper))
 
 
 class TrackModel:
@@ -132,7 +86,6 @@ class TrackModel:
         self.dt = d.dt
         self._place_beams()
         n = self.n_dof
-        cp = _Builder()
         blocks = {"K": [], "M": []}
         ms = track.sleeper_mass_array()
         for beam in self.beams:
@@ -140,13 +93,13 @@ class TrackModel:
             k, m = assemble_rail(beam.mesh, section)
             blocks["K"].append(_embed(k, beam.offset, n))
             blocks["M"].append(_embed(m, beam.offset, n))
-            self._add_sleepers(beam, cp)
         sdof = self.sleeper_dof
         el = sdof >= 0
         blocks["M"].append(sp.coo_matrix((ms[el], (sdof[el], sdof[el])), shape=(n, n)))
-        if self.joint is not None:
-            self._add_joint_couplings(cp)
-        self.couplings = cp.couplings(n)
+        units = UnitList()
+        for component in COMPONENTS:  # railpads, supports, tie springs (solver/components.py)
+            component.add(self, units)
+        self.couplings = units.couplings(n)
         self.mass = sp.csr_matrix(sum(blocks["M"][1:], blocks["M"][0]))
         self.stiffness = sp.csr_matrix(sum(blocks["K"][1:], blocks["K"][0]) + self.couplings.matrix(self.couplings.k))
         self.damping = self.couplings.matrix(self.couplings.c)
@@ -167,6 +120,7 @@ class TrackModel:
         self.fleet = Fleet(sc.vehicles, self.wheel_mass, sc.run.gravity, self.dt)
         #: static load of every wheel [N]: m_b g + P_b for a lone wheel, its vehicle's share otherwise
         self.static_wheel_load = static_wheel_loads(sc)
+        self.static_compression = static_compressions(sc)  #: the contact compression under it [m]
         self.law_kind = LAW_KINDS[sc.contact.law]
         self.wheel_radius = float(self.joint.wheel_radius) if self.joint is not None else 0.43
         self._grid_setup()
@@ -226,40 +180,6 @@ class TrackModel:
     def _bar_section(self) -> RailSection:
         b = self.joint.bar
         return RailSection(b.E, b.G, b.shear_coefficient, b.density, b.area, b.second_moment)
-
-    def _add_sleepers(self, beam: Beam, cp: _Builder) -> None:
-        """Railpads (rail node to sleeper or ground) and supports (sleeper to ground) of a beam."""
-        t = self.base.track
-        ks, cs = t.pad_stiffness_array(), t.pad_damping_array()
-        kb, cb = t.support_stiffness_array(), t.support_damping_array()
-        mesh = beam.mesh
-        for local, j in enumerate(beam.sleepers):
-            rail_dof = int(mesh.u_dof[mesh.sleeper_node[local]]) + beam.offset
-            s = int(self.sleeper_dof[j])
-            idx, val = ([rail_dof, s], [1.0, -1.0]) if s >= 0 else ([rail_dof], [1.0])
-            cp.add(idx, val, ks[j], cs[j], PAD, j)
-            if s >= 0:
-                cp.add([s], [1.0], kb[j], cb[j], SUPPORT, j)
-
-    def _add_joint_couplings(self, cp: _Builder) -> None:
-        """Tie springs between rail and bar; a supported joint's half pads and its sleeper."""
-        jt, t = self.joint, self.base.track
-        for xb, on_lower in zip(self.tie_x, self.tie_lower, strict=True):
-            r_idx, r_val = self.rails[LOWER if on_lower else UPPER].row(xb)
-            b_idx, b_val = self.bar.row(xb)
-            cp.add(np.concatenate([r_idx, b_idx]), np.concatenate([r_val, -b_val]), jt.bolts.stiffness, 0.0, TIE, -1)
-        j = self.joint_sleeper
-        if j < 0:
-            return
-        ks, cs = t.pad_stiffness_array()[j], t.pad_damping_array()[j]
-        s = self.joint_sleeper_dof
-        for rail, x_e in zip(self.rails, self.gap_edges, strict=True):  # half a railpad under each rail end
-            r_idx, r_val = rail.row(x_e)
-            idx = np.concatenate([r_idx, [s]]) if s >= 0 else r_idx
-            val = np.concatenate([r_val, [-1.0]]) if s >= 0 else r_val
-            cp.add(idx, val, ks / 2, cs / 2, PAD, j)
-        if s >= 0:
-            cp.add([s], [1.0], t.support_stiffness_array()[j], t.support_damping_array()[j], SUPPORT, j)
 
     def _segments(self) -> None:
         """Global hat segments: every rail's segments, with their DOF bases in global numbering."""

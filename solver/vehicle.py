@@ -37,6 +37,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from .trapezoid import step_matrix
 from .validation import check_choice, check_int, check_nonnegative, check_positive
 
 VEHICLE_KINDS = ("bogie", "half-car", "car")
@@ -168,7 +169,7 @@ def vehicle_matrices(vehicle: Vehicle, wheel_mass: np.ndarray, gravity: float) -
 
 def step_matrices(mats: VehicleMatrices, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """A_v⁻¹, A_v⁻¹ M_v, A_v⁻¹ K_v and A_v⁻¹ F_g with A_v = M_v + Δt/2 C_v + Δt²/4 K_v (once per run)."""
-    a = np.diag(mats.mass) + dt / 2 * mats.damping + dt * dt / 4 * mats.stiffness
+    a = step_matrix(np.diag(mats.mass), mats.stiffness, mats.damping, dt)
     ainv = np.linalg.inv(a)
     ainv = 0.5 * (ainv + ainv.T)
     return ainv, ainv * mats.mass[None, :], ainv @ mats.stiffness, ainv @ mats.force

@@ -13,6 +13,7 @@ import ast
 import dataclasses
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from solver import Discretisation, Wheels, koro_table2
@@ -107,3 +108,24 @@ def test_the_run_modules_do_not_import_the_joint_package():
         todo.extend(_imports(path, package))
     assert "solver.edge_reach" in seen  # the walk reads the imports
     assert not [m for m in seen if m.startswith("solver.joint")]
+
+
+@pytest.mark.parametrize("element", ["tim7", "hermite"])
+def test_the_mesh_numbers_the_layout_the_element_declares(element):
+    """DOF count in closed form from the declared layout: nodal DOFs per node, a jump DOF once more at
+    each interior support node, the elastic sleepers, the interior DOFs per element."""
+    from solver.elements import ELEMENTS
+    from solver.mesh import build_rail_mesh
+
+    el = ELEMENTS[element]
+    a = 0.29 + 0.58 * np.arange(6)
+    elastic = np.array([True, False, True, True, False, True])
+    mesh = build_rail_mesh(0.0, 3.48, a, elastic, element, 3, 0.58 / 3, np.array([1.0]))
+    n = len(mesh.node_x)
+    interior_supports = 7  # 6 sleepers and one break, none at a rail end
+    expected = (len(el.nodal_dofs) * n + len(el.jump_dofs) * interior_supports + int(elastic.sum())
+                + len(el.interior_dofs) * (n - 1))
+    assert mesh.n_dof == expected
+    assert sorted(np.unique(mesh.elem_dofs).tolist() + mesh.sleeper_dof[elastic].tolist()) == list(range(expected))
+    assert np.all(mesh.sleeper_dof[~elastic] == -1)
+    assert mesh.elem_dofs.shape == (n - 1, el.n_dof) and len(el.dofnames) == el.n_dof

@@ -30,11 +30,23 @@ def gauss_legendre(n: int) -> tuple[np.ndarray, np.ndarray]:
 class BeamElement:
     """A two-node beam element. A subclass defines ``name``, ``n_dof`` and ``kind``
     (``shapes.TIM7`` / ``shapes.HERMITE``, which selects the rotation shape functions); the
-    deflection DOFs are local DOFs 0..3, the rotation DOFs the rest."""
+    deflection DOFs are local DOFs 0..3, the rotation DOFs the rest.
+
+    Its DOF layout, which the mesh numbers (``solver/mesh.py``), as scikit-fem's elements declare it:
+    ``nodal_dofs`` at every node (in numbering order), ``jump_dofs`` among them that split in two at an
+    interior support node (``name-`` seen by the element on the left, ``name+`` by the one on the right),
+    ``interior_dofs`` per element, and ``local_dofs``: for each local DOF, ``(where, name)`` with
+    ``where`` one of ``left``, ``right`` (a node's DOF, ``name±`` for a jump DOF's side) or ``interior``;
+    ``dofnames`` names the local DOFs."""
 
     name: str
     kind: int
     n_dof: int
+    nodal_dofs: tuple[str, ...]
+    jump_dofs: tuple[str, ...] = ()
+    interior_dofs: tuple[str, ...] = ()
+    dofnames: tuple[str, ...]
+    local_dofs: tuple[tuple[str, str], ...]
     u_slice = slice(0, N_U)
     #: number of Gauss points that integrates the element matrices exactly
     quadrature_order: int = 5
@@ -43,9 +55,11 @@ class BeamElement:
 
     def __init_subclass__(cls, **kw: object) -> None:
         super().__init_subclass__(**kw)
-        missing = [a for a in ("name", "kind", "n_dof") if not hasattr(cls, a)]
+        missing = [a for a in ("name", "kind", "n_dof", "nodal_dofs", "dofnames", "local_dofs") if not hasattr(cls, a)]
         if missing:
             raise TypeError(f"{cls.__name__} must define {', '.join(missing)}")
+        if not len(cls.local_dofs) == len(cls.dofnames) == cls.n_dof:
+            raise TypeError(f"{cls.__name__}: local_dofs and dofnames must list its {cls.n_dof} local DOFs")
 
     @property
     def psi_slice(self) -> slice:

@@ -15,3 +15,7 @@ class HermiteElement(BeamElement):
     name = "hermite"
     kind = HERMITE
     n_dof = 8
+    nodal_dofs = ("u", "theta", "psi", "dpsi")
+    dofnames = ("u1", "theta1", "u3", "theta3", "psi1", "dpsi1", "psi3", "dpsi3")
+    local_dofs = (("left", "u"), ("left", "theta"), ("right", "u"), ("right", "theta"), ("left", "psi"),
+                  ("left", "dpsi"), ("right", "psi"), ("right", "dpsi"))
