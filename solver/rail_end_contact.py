@@ -86,12 +86,8 @@ import scipy.linalg as sla
 
 from .contact import edge_kinematic
 from .hertz import Materials, hertz_constant
-from .params import RunControl, Wheels
-from .static_load import contact_compression, lone_wheel_weights
+from .static_load import TABLE2_WHEEL_LOAD, contact_compression
 from .validation import check_choice, check_int, check_positive, check_range
-
-#: the static load of Koro et al.'s Table 2 wheel, m_b g + P_b [N] (the default wheels, :class:`solver.Wheels`)
-TABLE2_WHEEL_LOAD = float(lone_wheel_weights(Wheels(), RunControl().gravity)[0])
 
 CORRECTIONS = ("hetenyi", "mirror", "none")
 #: the fit's approaches, δ/δ_ref: from a light touch (P ≈ W/8 in Hertz contact) to the impact

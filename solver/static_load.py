@@ -12,12 +12,12 @@ from __future__ import annotations
 import numpy as np
 
 from .contact import LAW_KINDS, LINEAR, inverse_force
-from .params import Scenario, Wheels
+from .params import RunControl, Scenario, Wheels
 from .vehicle import static_wheel_loads as vehicle_wheel_loads
 from .vehicle import vehicle_matrices
 
-__all__ = ["HERTZ_EXPONENT", "contact_compression", "law_parameters", "lone_wheel_weights", "static_compressions",
-           "static_wheel_loads"]
+__all__ = ["HERTZ_EXPONENT", "TABLE2_WHEEL_LOAD", "contact_compression", "law_parameters", "lone_wheel_weights",
+           "static_compressions", "static_wheel_loads"]
 
 HERTZ_EXPONENT = 1.5  #: α of the Hertz law P = k_c δ^α
 
@@ -25,6 +25,10 @@ HERTZ_EXPONENT = 1.5  #: α of the Hertz law P = k_c δ^α
 def lone_wheel_weights(wheels: Wheels, gravity: float) -> np.ndarray:
     """m_b g + P_b of every wheel [N]: its weight and the constant load ``wheels.load`` above it."""
     return wheels.mass_array() * gravity + wheels.load_array()
+
+
+#: the static load of Koro et al.'s Table 2 wheel, m_b g + P_b [N] (the default wheels, :class:`solver.Wheels`)
+TABLE2_WHEEL_LOAD = float(lone_wheel_weights(Wheels(), RunControl().gravity)[0])
 
 
 def static_wheel_loads(scenario: Scenario) -> np.ndarray:
