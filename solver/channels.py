@@ -139,7 +139,7 @@ def edge_law(model: object, rail: int, x: np.ndarray) -> tuple[np.ndarray, np.nd
     sc, e = model.base, model.edges[rail]
     kap, alp = model.joint.edge_table.at((e.x - x) * e.direction)
     # P = κ k_c δ_ref^{3/2} (δ/δ_ref)^α with δ_ref the static Hertz compression of the wheel
-    delta_ref = (model.static_wheel_load / sc.contact.stiffness) ** (2.0 / 3.0)
+    delta_ref = model.static_compression
     return kap * sc.contact.stiffness * delta_ref[None, :] ** (1.5 - alp), alp
 
 
