@@ -11,6 +11,7 @@ import numpy as np
 
 from .presets import PRESETS
 from .simulation import Simulation
+from .units import to_kmh
 
 
 def _existing_parent(path: Path) -> Path:
@@ -28,13 +29,14 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.out is not None and (args.out.is_dir() or not os.access(_existing_parent(args.out), os.W_OK)):
         ap.error(f"--out {args.out}: cannot write there")
-    sc = PRESETS[args.preset]()
-    sim = Simulation(sc)
+    scenario = PRESETS[args.preset]()
+    sim = Simulation(scenario)
     res = sim.run()
     pk = res.peak()
+    sc = scenario.base
     w = sc.wheels
     print(f"scenario      {sc.name}: {sc.discretisation.element}, {sc.discretisation.elements_per_span}/span, "
-          f"dt = {sc.discretisation.dt:.3g} s, {w.speed * 3.6:g} km/h, {sc.n_steps} steps")
+          f"dt = {sc.discretisation.dt:.3g} s, {to_kmh(w.speed):g} km/h, {sc.n_steps} steps")
     print(f"model         {sim.model.n_dof} DOFs, half-bandwidth {sim.model.step_factor.bandwidth}")
     print(f"static load   {sim.model.static_wheel_load[0] / 1e3:.2f} kN on wheel 0")
     print(f"peak force    {pk['force'] / 1e3:.2f} kN at t = {pk['time']:.4f} s, x = {pk['position']:.3f} m")

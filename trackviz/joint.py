@@ -35,6 +35,8 @@ import rerun as rr
 
 from solver import Result
 from solver.joint import Bolts, EdgeContactTable, JointBar, JointScenario, RailJoint
+from solver.scenario import ScenarioLike
+from solver.units import to_mm
 
 from . import entities as E
 from . import palette as C
@@ -56,10 +58,6 @@ LOWER_RAIL = C.FORCE_LOWER
 
 
 # --- scenario helpers ------------------------------------------------------------------------------------
-def is_jointed(sc: object) -> bool:
-    return isinstance(sc, JointScenario)
-
-
 def joint_to_dict(joint: RailJoint) -> dict:
     """Plain dict of a :class:`RailJoint` (tuples as lists): TOML- and JSON-friendly."""
     return json.loads(json.dumps(dataclasses.asdict(joint)))
@@ -133,13 +131,13 @@ def joint_properties(sc: JointScenario) -> dict[str, object]:
     j = sc.joint
     d = joint_to_dict(j)
     return {
-        "gap_mm": float(j.gap * 1e3),
+        "gap_mm": float(to_mm(j.gap)),
         "location": j.location,
         "centre_m": float(sc.joint_centre),
         "position": json.dumps(j.position),
-        "height_mismatch_mm": float(j.height_mismatch * 1e3),
-        "dip_depth_mm": float(j.dip_depth * 1e3),
-        "dip_length_mm": float(j.dip_length * 1e3),
+        "height_mismatch_mm": float(to_mm(j.height_mismatch)),
+        "dip_depth_mm": float(to_mm(j.dip_depth)),
+        "dip_length_mm": float(to_mm(j.dip_length)),
         "wheel_radius_m": float(j.wheel_radius),
         "bar": json.dumps(d["bar"]),
         "bolts": json.dumps(d["bolts"]),
@@ -327,12 +325,12 @@ class JointRunLogger(RunLogger):
                       f"{j.dip_length * 1e3:g} mm")
 
 
-def has_joint(scenario: object) -> bool:
+def has_joint(scenario: ScenarioLike) -> bool:
     """Whether a scenario carries a rail joint (its model then has two rails and a bar)."""
-    return getattr(scenario, "joint", None) is not None
+    return scenario.joint is not None
 
 
-def run_logger(rec: rr.RecordingStream, scenario: object, **kwargs: object) -> RunLogger:
+def run_logger(rec: rr.RecordingStream, scenario: ScenarioLike, **kwargs: object) -> RunLogger:
     """The logger for what ``scenario`` has: with a joint, its properties are sent and the joint's
     entities (two rails, bar, bolts, per-rail forces) are logged too."""
     if has_joint(scenario):
