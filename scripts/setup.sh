@@ -46,6 +46,7 @@ if [ ! -x .venv/bin/python ]; then
 fi
 phase "setup: python packages" python_packages
 # compile the step loop once now, so that no first run waits for it (numba caches it in solver/__pycache__;
-# the loop of cases stepped together compiles on the first batch)
+# the loop of cases stepped together compiles on the first batch, or here for the tests, whose parallel
+# workers would each compile it)
 phase "setup: step loop compiled (cached after the first time)" \
-  .venv/bin/python -c 'from solver.jit_cache import main; main()'
+  .venv/bin/python -c "from solver.jit_cache import main; main(batch=$TEST == 1)"

@@ -8,7 +8,10 @@
   and was most of the compile time of the step loop (issue 30). Called from Python (the reference
   engine, ``kernel.run_steps.py_func``; the stepper's start; tests), it runs its Python source,
   calling the functions below it the same way, so nothing compiled is ever entered through a
-  wrapper it does not have. Kernels are compiled without reference counting (``_nrt=False``):
+  wrapper it does not have. A kernel is marked for LLVM to inline into its compiled callers
+  (``forceinline``), so that the step loop runs as one function, as numba's own IR inliner made it,
+  without that inliner's cost (it deep-copies and re-types a function's IR at every call site).
+  Kernels are compiled without reference counting (``_nrt=False``):
   they allocate nothing and return no arrays, and a caller compiled the same way pays no atomic
   reference-count calls for the arrays it takes out of its bundles (``allocates=True`` for the
   few that make the scratch arrays).

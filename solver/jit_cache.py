@@ -40,11 +40,12 @@ def check() -> None:
         pass
 
 
-def warm_up() -> float:
+def warm_up(batch: bool = False) -> float:
     """Compile the step loop for both track kinds and a vehicle (a few steps each); returns the seconds
-    taken. The loop of cases stepped together (``solver.batch``, ``kernel.run_steps_batch``) is not
-    compiled here: it compiles (and is cached) on the first batch, so that a user who never runs a
-    sweep never waits for it."""
+    taken. The loop of cases stepped together (``solver.batch``, ``kernel.run_steps_batch``) is
+    compiled only with ``batch`` (the test set-up: the suite's parallel workers then load it instead of
+    each compiling it); else it compiles (and is cached) on the first batch, so that a user who never
+    runs a sweep never waits for it."""
     import time
 
     from .joint import jointed_table2
@@ -58,9 +59,18 @@ def warm_up() -> float:
     jt = jointed_table2()
     simulate(jt.replace(base=jt.base.replace(run=short)))
     simulate(koro_table2_car().replace(run=short))
+    if batch:
+        import dataclasses
+
+        from .batch import run_batch
+        from .units import kmh
+
+        base = koro_table2().replace(run=short)
+        run_batch([base, base.replace(wheels=dataclasses.replace(base.wheels, speed=kmh(60)))])
     return time.perf_counter() - t0
 
 
-def main() -> None:
+def main(batch: bool = False) -> None:
     check()
-    print(f"solver: step loop compiled and cached in {warm_up():.1f} s")
+    what = "step loops (one case, cases stepped together)" if batch else "step loop"
+    print(f"solver: {what} compiled and cached in {warm_up(batch):.1f} s")

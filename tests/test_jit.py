@@ -1,0 +1,55 @@
+"""solver/jit.py: the two ways a solver function is compiled (docs/model.md §11, "How the loop is compiled")."""
+
+import numpy as np
+
+from solver import kernel, step_algebra
+from solver.jit import Kernel, compiled
+from solver.jit import kernel as kernel_deco
+
+
+@compiled
+def _scaled_sum(a, k):
+    s = 0.0
+    for i in range(a.size):
+        s += a[i] * k
+    return s
+
+
+@compiled
+def _three_constants(a):
+    return _scaled_sum(a, 1) + _scaled_sum(a, 2) + _scaled_sum(a, 3)
+
+
+@kernel_deco
+def _bundle_sum(bundle, k):
+    return _scaled_sum(bundle[0], k) + bundle[1].sum()
+
+
+@compiled
+def _calls_kernel(bundle):
+    return _bundle_sum(bundle, 2)
+
+
+def test_constant_arguments_share_one_machine_function():
+    a = np.arange(4.0)
+    assert _three_constants(a) == 6.0 * 6.0
+    assert len(_scaled_sum.signatures) == 1  # int64, not Literal[int](1), (2) and (3)
+    assert "Literal" not in str(_scaled_sum.signatures[0])
+
+
+def test_a_kernel_called_from_python_runs_its_source_and_compiled_callers_compile_it():
+    b = (np.arange(3.0), np.ones(2))
+    assert isinstance(_bundle_sum, Kernel)
+    assert _bundle_sum(b, 2) == 2 * 3.0 + 2.0  # from Python: the Python source, nothing compiled
+    assert _bundle_sum.signatures == []
+    assert _calls_kernel(b) == 8.0  # from compiled code: compiled (without a CPython wrapper)
+    assert len(_bundle_sum.signatures) == 1
+    assert _bundle_sum.targetoptions["no_cpython_wrapper"] and _bundle_sum.targetoptions["forceinline"]
+
+
+def test_the_step_functions_of_bundles_are_kernels_and_the_array_functions_callable():
+    for f in (kernel.begin_step, kernel.finish_step, kernel.record, step_algebra.woodbury,
+              step_algebra.solve_compressions, step_algebra.apply_increment):
+        assert isinstance(f, Kernel), f
+    for f in (step_algebra.band_solve, step_algebra.small_solve, kernel.run_steps):
+        assert not isinstance(f, Kernel), f
