@@ -103,8 +103,9 @@ def test_histories_equal_the_reference_engine_and_the_python_path():
         ref = Simulation(sc, engine="reference").run(profile_every=pe)
         for f in (*ROW_FIELDS, *OPTIONAL_ROW_FIELDS):
             a, b = getattr(fast, f), getattr(ref, f)
-            if a is not None:
-                np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-300, err_msg=f)
+            if a is not None:  # to round-off of the field's scale: the reference engine runs the step's Python
+                scale = float(np.nanmax(np.abs(b))) if np.issubdtype(b.dtype, np.floating) and b.size else 0.0
+                np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * scale + 1e-300, err_msg=f)
     m = TrackModel(sc)
     r = Stepper(m).advance(sc.n_steps, every=2, keep_states=True).rows
     want = python_fields(m, r)

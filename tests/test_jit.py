@@ -1,6 +1,7 @@
 """solver/jit.py: the two ways a solver function is compiled (docs/model.md §11, "How the loop is compiled")."""
 
 import numpy as np
+from numba import typeof, types
 
 from solver import kernel, step_algebra
 from solver.jit import Kernel, compiled
@@ -33,8 +34,12 @@ def _calls_kernel(bundle):
 def test_constant_arguments_share_one_machine_function():
     a = np.arange(4.0)
     assert _three_constants(a) == 6.0 * 6.0
-    assert len(_scaled_sum.signatures) == 1  # int64, not Literal[int](1), (2) and (3)
-    assert "Literal" not in str(_scaled_sum.signatures[0])
+    # what a compiled caller asks for (numba types a constant argument as a literal), compiled or loaded
+    # from numba's cache: the int64 version, for every constant
+    for k in (1, 2, 3):
+        _scaled_sum.get_call_template((typeof(a), types.literal(k)), {})
+    assert len(_scaled_sum.signatures) == 1
+    assert _scaled_sum.signatures[0][0] == typeof(a) and _scaled_sum.signatures[0][1] == types.int64
 
 
 def test_a_kernel_called_from_python_runs_its_source_and_compiled_callers_compile_it():
@@ -42,7 +47,8 @@ def test_a_kernel_called_from_python_runs_its_source_and_compiled_callers_compil
     assert isinstance(_bundle_sum, Kernel)
     assert _bundle_sum(b, 2) == 2 * 3.0 + 2.0  # from Python: the Python source, nothing compiled
     assert _bundle_sum.signatures == []
-    assert _calls_kernel(b) == 8.0  # from compiled code: compiled (without a CPython wrapper)
+    assert _calls_kernel(b) == 8.0  # from compiled code: compiled (without a CPython wrapper) ...
+    _bundle_sum.get_call_template((typeof(b), types.int64), {})  # (... or loaded from numba's cache)
     assert len(_bundle_sum.signatures) == 1
     assert _bundle_sum.targetoptions["no_cpython_wrapper"] and _bundle_sum.targetoptions["forceinline"]
 
