@@ -1,5 +1,6 @@
 """The joint study runs a grid in parallel, locally and on a Dask cluster, with the same table."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -84,20 +85,22 @@ def test_refined_doubles_the_mesh_and_halves_the_step():
         refined(sc, factor=1)
 
 
-def test_convergence_check_reports_the_refined_peak():
-    """Each row gets the peak of the same case refined (twice the elements, half the step), and
-    the change. At 60 km/h over a 3 mm gap the impact is mild and resolved at the defaults: the
-    measured change is about +0.2 % (README), so it must stay within 1.5 %; the base rows and
-    results are those of the unchecked study."""
+def test_convergence_check_reports_the_dt_and_mesh_errors():
+    """Each row gets the peak of the same case at Δt/2, Δt/4 and at 2×, 4× the elements, each from an
+    independent run; the base rows and results are those of the unchecked study; at 60 km/h over a
+    3 mm gap the impact is mild and resolved at the defaults, so any error estimate stays within 1.5 %."""
     cases = study_cases((60.0,), (3.0,), make=tiny)
     plain = run_study(cases, workers=1)
     checked = run_study(cases, workers=1, check_convergence=True)
     r, p = checked.rows[0], plain.rows[0]
-    assert math.isnan(p.peak_force_lower_refined_kN) and not plain.checked
+    assert math.isnan(p.error_bar_kN) and not plain.checked
     assert r.peak_force_lower_kN == p.peak_force_lower_kN and len(checked.results) == 1
-    fine = run_study([refined(cases[0])], workers=1).rows[0]
-    assert r.peak_force_lower_refined_kN == fine.peak_force_lower_kN
-    assert fine.mesh_elements_per_span == 2 * p.mesh_elements_per_span and fine.dt_s == p.dt_s / 2
-    assert r.refinement_change_pct == pytest.approx(100 * (fine.peak_force_lower_kN / p.peak_force_lower_kN - 1))
-    assert abs(r.refinement_change_pct) < 1.5
-    assert "refined" in checked.table() and "refined" not in plain.table()
+    d = cases[0].base.discretisation
+    for field, dt, n in (("peak_dt2_kN", d.dt / 2, 3), ("peak_dt4_kN", d.dt / 4, 3), ("peak_mesh2_kN", d.dt, 6),
+                         ("peak_mesh4_kN", d.dt, 12)):
+        sc = cases[0].replace(base=cases[0].base.replace(
+            discretisation=dataclasses.replace(d, dt=dt, elements_per_span=n)))
+        assert getattr(r, field) == run_study([sc], workers=1).rows[0].peak_force_lower_kN, field
+    for err in (r.dt_error_kN, r.mesh_error_kN):
+        assert math.isnan(err) or abs(err) < 0.015 * r.peak_force_lower_kN
+    assert "dt err" in checked.table() and "dt err" not in plain.table()

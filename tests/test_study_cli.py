@@ -16,7 +16,7 @@ import pytest
 import rerun as rr
 
 from solver import RunControl
-from solver.joint import jointed_table2
+from solver.joint import jointed_table2, run_case
 from trackviz.cli import main
 from trackviz.readback import blueprint_view_names, entity_paths, properties, read_component, read_scalars
 from trackviz.sweep import run_study
@@ -71,7 +71,7 @@ def test_study_csv_rows_match_run_study(study_run, capsys):
     assert code == 0
     rows = _rows(out / "study.csv")
     assert len(rows) == len(expected.rows) == len(SPEEDS) * len(GAPS)
-    assert "peak_force_lower_refined_kN" not in rows[0]  # no convergence check: no (NaN) columns for it
+    assert "error_bar_kN" not in rows[0]  # no convergence check: no (NaN) columns for it
     for got, exp in zip(rows, expected.row_dicts(), strict=True):
         for field, value in exp.items():
             if field == "solver_time_s":
@@ -125,16 +125,61 @@ def test_study_prints_table_and_progress(tmp_path, capsys):
     assert not (tmp_path / "one.rrd").exists()
 
 
-def test_study_convergence_check_adds_the_refined_columns(tmp_path, capsys):
+def _extrapolate(f0: float, f1: float, f2: float) -> tuple[float, float]:
+    """(observed order, limit − f0) of three values at h, h/2, h/4 (written out here, not the solver's)."""
+    q = (f1 - f0) / (f2 - f1)
+    if not q > 1:
+        return math.nan, math.nan
+    return math.log2(q), f2 + (f2 - f1) / (q - 1) - f0
+
+
+def test_study_convergence_check_writes_the_error_columns_and_bars(tmp_path, capsys):
     toml = tiny_toml(tmp_path / "tiny.toml")
     assert main(["study", str(toml), "--speeds", "100", "--gaps", "6", "--workers", "1", "--out-dir",
-                 str(tmp_path), "--name", "chk", "--no-recording", "--check-convergence"]) == 0
+                 str(tmp_path), "--name", "chk", "--check-convergence"]) == 0
     cap = capsys.readouterr()
-    assert "refined" in cap.out and "[2/2] v100-g6 refined" in cap.err
+    assert "dt err" in cap.out and "[3/5] v100-g6 dt/4" in cap.err and "[5/5] v100-g6 mesh x4" in cap.err
     (row,) = _rows(tmp_path / "chk.csv")
-    fine, base = float(row["peak_force_lower_refined_kN"]), float(row["peak_force_lower_kN"])
-    assert math.isfinite(fine) and float(row["refinement_change_pct"]) == pytest.approx(100 * (fine / base - 1))
     assert row["mesh_elements_per_span"] == "3" and float(row["dt_s"]) == pytest.approx(1 / 16000)
+    # the refined peaks are those of independent runs of the refined scenario (the solver's own API)
+    (sc,) = expected_scenarios()[1:2]  # 100 km/h, 6 mm
+    d = sc.base.discretisation
+    for col, (dt, n) in {"peak_dt2_kN": (d.dt / 2, 3), "peak_dt4_kN": (d.dt / 4, 3),
+                         "peak_mesh2_kN": (d.dt, 6), "peak_mesh4_kN": (d.dt, 12)}.items():
+        fine = sc.replace(base=sc.base.replace(discretisation=dataclasses.replace(d, dt=dt, elements_per_span=n)))
+        assert float(row[col]) == pytest.approx(run_case(fine)[0].peak_force_lower_kN, rel=1e-9), col
+    f0 = float(row["peak_force_lower_kN"])
+    bar = 0.0
+    for kind in ("dt", "mesh"):
+        order, err = _extrapolate(f0, float(row[f"peak_{kind}2_kN"]), float(row[f"peak_{kind}4_kN"]))
+        got_order, got_err = float(row[f"{kind}_order"]), float(row[f"{kind}_error_kN"])
+        assert (math.isnan(order) and math.isnan(got_order)) or got_order == pytest.approx(order), kind
+        assert (math.isnan(err) and math.isnan(got_err)) or got_err == pytest.approx(err), kind
+        bar += 1.25 * abs(err)
+    got_bar = float(row["error_bar_kN"])
+    assert (math.isnan(bar) and math.isnan(got_bar) and row["convergence_note"]) or got_bar == pytest.approx(bar)
+    # the recording draws the bar where there is one, and nothing (not a zero bar) where there is none
+    paths = set(entity_paths(tmp_path / "chk.rrd"))
+    assert "/study/peaks/points" in paths
+    assert ("/study/peaks/error_bars" in paths) == math.isfinite(got_bar)
+    assert (tmp_path / "chk.png").stat().st_size > 20_000
+
+
+def test_run_check_convergence_prints_the_peak_errors(tmp_path, capsys):
+    toml = tiny_toml(tmp_path / "tiny.toml")
+    assert main(["run", str(toml), "--speed", "100", "--gap", "6", "-o", str(tmp_path / "r.rrd"), "-q",
+                 "--check-convergence"]) == 0
+    out = capsys.readouterr().out
+    (sc,) = expected_scenarios()[1:2]  # 100 km/h, 6 mm
+    d = sc.base.discretisation
+    peaks = [run_case(sc.replace(base=sc.base.replace(discretisation=dataclasses.replace(d, dt=d.dt / k))))[0]
+             .peak_force_lower_kN for k in (1, 2, 4)]
+    order, err = _extrapolate(*peaks)
+    line = next(x for x in out.splitlines() if x.startswith("error of lower rail"))
+    if math.isfinite(err):
+        assert f"Δt error {err:+.3g} kN (order {order:.2f})" in line
+    else:
+        assert "Δt error: none" in line
 
 
 @pytest.mark.parametrize(

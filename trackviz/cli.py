@@ -21,7 +21,7 @@ from solver import Scenario
 from solver.params import ELEMENT_CHOICES
 from solver.resolution import check_time_step
 
-from . import flat_study, study_map
+from . import flat_study, joint_sensitivity, study_map
 from . import scenarios as S
 from .argtypes import csv_list as _csv_list
 from .argtypes import exaggeration
@@ -32,6 +32,8 @@ from .argtypes import positive_float as _positive_float
 from .argtypes import positive_int as _positive_int
 from .atomic import atomic_path, check_writable_folder, free_name
 from .compare import CompareRun, plan, record_compare
+from .convergence import check_convergence
+from .convergence import describe as describe_convergence
 from .demo import CASES, PENDING, StudyPlan, output_path, shorten
 from .edge_table import cmd_edge_table
 from .edge_table import configure_parser as edge_table_configure_parser
@@ -129,6 +131,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--spectrum", type=Path, metavar="FILE.png", help="also write the contact-force spectrum")
     run.add_argument("--colour-by", choices=("none", "deflection", "moment", "shear"), default="none",
                      help="colour the 3D rail by deflection, bending moment or shear force")
+    run.add_argument("--check-convergence", action="store_true",
+                     help="also run the scenario at dt/2, dt/4 and at 2x, 4x the elements per span (not recorded) "
+                          "and print each peak's Richardson error estimates (observed orders, limit, error bar)")
     run.add_argument("--yes", action="store_true",
                      help=f"start a run estimated to take over {LONG_RUN_S / 60:g} min or to write over "
                           f"{LARGE_FILE_BYTES / 1e9:g} GB (refused otherwise)")
@@ -168,6 +173,9 @@ def build_parser() -> argparse.ArgumentParser:
     study_map.configure_parser(sub.add_parser(
         "study-map", help="rail-joint impact over a speed x gap grid: heat map of the peak lower-rail force "
                           "(CSV, PNG, .rrd)"))
+    joint_sensitivity.configure_parser(sub.add_parser(
+        "joint-sensitivity", help="what the paper's joint-impact trends hinge on: the joint's unstated parameters "
+                                  "one at a time on the paper's six cases (tornado PNG, CSV, .rrd)"))
     receptance_configure_parser(sub.add_parser(
         "receptance", help="the track's receptance, decay rate and operating shapes (CSV, PNG, .rrd)"))
     edge = sub.add_parser("edge-table", help="κ(s), α(s) of the contact at a rail end, from contact mechanics "
@@ -355,6 +363,9 @@ def _run_with(a: argparse.Namespace, sc, out: Path, command: str, viewer: Viewer
                 i = int(f.argmax())
                 print(f"  {rail} rail  {f[i] / 1e3:.2f} kN at t = {res.time[i]:.4f} s, "
                       f"{(res.wheel_x[i, 0] - xj) * 1e3:+.1f} mm from the joint")
+    if getattr(a, "check_convergence", False) and res.status == "finished":
+        for line in describe_convergence(check_convergence(sc, res, quiet=a.quiet)):
+            print(line)
     steps = int(res.step[-1]) if res.n_rows else 0
     for w in res.extra.get("warnings", []):
         print(f"warning     {w}", file=sys.stderr)
@@ -616,7 +627,7 @@ def _dispatch(argv: Sequence[str] | None, command: str) -> int:
         raise UsageError("trackviz: RERUN=off in the environment disables all Rerun logging: unset it")
     commands = {
         "run": cmd_run, "compare": cmd_compare, "study": cmd_study, "study-map": study_map.cmd_study_map,
-        "receptance": cmd_receptance,
+        "receptance": cmd_receptance, "joint-sensitivity": joint_sensitivity.cmd_joint_sensitivity,
         "edge-table": cmd_edge_table, "demo": cmd_demo,
         "info": lambda a, _: cmd_info(a), "flat-study": lambda a, _: flat_study.cmd_flat_study(a),
         "view": lambda a, _: cmd_view(a), "serve": lambda a, _: cmd_serve(a),

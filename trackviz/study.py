@@ -32,6 +32,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from solver import Result, kmh
+from solver.convergence import refinements
 from solver.joint import PAPER_GAPS_MM, PAPER_SPEEDS_KMH, JointScenario, RailJoint, study_cases
 from solver.params import ELEMENT_CHOICES
 
@@ -51,7 +52,7 @@ from .recorder import (
     send_properties,
     send_scenario_properties,
 )
-from .sweep import StudyResult, check_scheduler, run_study
+from .sweep import CHECK_LEGEND, StudyResult, check_scheduler, run_study
 from .viewer import view_hint
 
 DEFAULT_BASE = "koro-joint"
@@ -132,10 +133,12 @@ def study_blueprint(runs: Sequence[tuple[str, JointScenario]], exaggeration: flo
 def markdown_table(study: StudyResult, labels: Sequence[str]) -> str:
     check = study.checked
     head = ("| run | colour | speed [km/h] | gap [mm] | peak lower [kN] | ratio | t peak [s] | x peak [mm] "
-            "| upper off [s] | x off [mm] |" + (" refined [kN] | change [%] |" if check else "") + " status |")
-    lines = [head, "|" + "---|" * (13 if check else 11)]
+            "| upper off [s] | x off [mm] |" + (" Δt error [kN] (order) | mesh error [kN] (order) | limit [kN] "
+                                                "| ± bar [kN] |" if check else "") + " status |")
+    lines = [head, "|" + "---|" * (15 if check else 11)]
     for k, (lab, r) in enumerate(zip(labels, study.rows, strict=True)):
-        extra = f" {r.peak_force_lower_refined_kN:.2f} | {r.refinement_change_pct:+.1f} |" if check else ""
+        extra = (f" {r.dt_error_kN:+.2f} ({r.dt_order:.2f}) | {r.mesh_error_kN:+.2f} ({r.mesh_order:.2f}) "
+                 f"| {r.peak_limit_kN:.2f} | {r.error_bar_kN:.2f} |" if check else "")
         lines.append(f"| {lab} | {run_colour_name(k)} | {r.speed_kmh:g} | {r.gap_mm:g} | {r.peak_force_lower_kN:.2f} "
                      f"| {r.peak_ratio:.3f} "
                      f"| {r.peak_time_s:.4f} | {r.peak_position_mm:.1f} | {r.upper_unloading_time_s:.4f} "
@@ -143,9 +146,31 @@ def markdown_table(study: StudyResult, labels: Sequence[str]) -> str:
     lines.append("")
     lines.append("Colour: the run's in every plot and its wheel in 3D (the upper rail's force lighter). "
                  "x: wheel position from the joint centre. Ratio: peak / static wheel load. "
-                 + ("Refined: twice the elements per span, half the time step. " if check else "")
+                 + (f"{CHECK_LEGEND}. " if check else "")
                  + f"Engine: {study.engine}; wall time {study.wall_time_s:.1f} s.")
     return "\n".join(lines)
+
+
+def log_error_bars(rec: rr.RecordingStream, study: StudyResult, labels: Sequence[str]) -> None:
+    """The peaks against speed with their error bars, as a 2D plot at ``/study/peaks`` (x: speed
+    [km/h], y: peak lower-rail force [kN]): a point per case in its run's colour, and a bar from
+    peak − bar to peak + bar where the estimate exists (an absent bar is not drawn)."""
+    rows = study.rows
+    pts = np.array([[r.speed_kmh, r.peak_force_lower_kN] for r in rows])
+    cols = [palette(k) for k in range(len(rows))]
+    rec.log("/study/peaks/points", rr.Points2D(pts, colors=cols, radii=rr.Radius.ui_points(5.0), labels=list(labels)),
+            static=True)
+    bars = [(k, r) for k, r in enumerate(rows) if math.isfinite(r.error_bar_kN)]
+    if bars:
+        strips = [[[r.speed_kmh, r.peak_force_lower_kN - r.error_bar_kN],
+                   [r.speed_kmh, r.peak_force_lower_kN + r.error_bar_kN]] for _, r in bars]
+        rec.log("/study/peaks/error_bars", rr.LineStrips2D(strips, colors=[cols[k] for k, _ in bars],
+                                                           radii=rr.Radius.ui_points(2.0),
+                                                           labels=[f"{labels[k]} ± {r.error_bar_kN:.2f} kN"
+                                                                   for k, r in bars]), static=True)
+        lim = np.array([[r.speed_kmh, r.peak_limit_kN] for _, r in bars])
+        rec.log("/study/peaks/limits", rr.Points2D(lim, colors=[cols[k] for k, _ in bars],
+                                                   radii=rr.Radius.ui_points(2.5)), static=True)
 
 
 def record_study(
@@ -173,6 +198,8 @@ def record_study(
         send_properties(rf.rec, "trackviz", props)
         rf.rec.log("/study/table", rr.TextDocument(markdown_table(study, labels), media_type=rr.MediaType.MARKDOWN),
                    static=True)
+        if study.checked:
+            log_error_bars(rf.rec, study, labels)
         for k, (lab, sc, res, row) in enumerate(zip(labels, study.scenarios, study.results, study.row_dicts(),
                                                     strict=True)):
             send_scenario_properties(rf.rec, sc.base, base=f"runs/{lab}")
@@ -242,15 +269,21 @@ def study_figure(study: StudyResult, path: str | Path, window_mm: tuple[float, f
         pts = sorted((r.speed_kmh, r.peak_force_lower_kN, r.peak_ratio) for r in rows if r.gap_mm == g)
         ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", color=colour[g], label=f"gap {g:g} mm")
         if study.checked:
-            fine = sorted((r.speed_kmh, r.peak_force_lower_refined_kN) for r in rows if r.gap_mm == g)
-            ax.plot([p[0] for p in fine], [p[1] for p in fine], "o--", color=colour[g], mfc="none", lw=0.8,
-                    label=f"gap {g:g} mm, refined")
+            bars = sorted((r.speed_kmh, r.peak_force_lower_kN, r.error_bar_kN, r.peak_limit_kN) for r in rows
+                          if r.gap_mm == g and math.isfinite(r.error_bar_kN))  # an absent bar is not drawn
+            if bars:
+                ax.errorbar([p[0] for p in bars], [p[1] for p in bars], yerr=[p[2] for p in bars], fmt="none",
+                            ecolor=colour[g], elinewidth=1.2, capsize=4)
+                ax.plot([p[0] for p in bars], [p[3] for p in bars], "_", color=colour[g], ms=12, mew=1.5,
+                        label=f"gap {g:g} mm, extrapolated limit (bars: ± discretisation error)")
         static = static or next((p[1] / p[2] for p in pts if p[2] > 0), None)
     if static:
         ax.axhline(static, color=C.mpl(C.REFERENCE), ls=":", lw=1, label=f"static wheel load {static:.1f} kN")
     ax.set_xlabel("speed [km/h]")
     ax.set_ylabel("peak contact force on the lower rail [kN]")
-    ax.set_title("Rail-joint impact: peak force on the lower rail")
+    missing = sum(1 for r in rows if not math.isfinite(r.error_bar_kN)) if study.checked else 0
+    ax.set_title("Rail-joint impact: peak force on the lower rail"
+                 + (f" (no error bar for {missing} case(s): no observed order, see the table)" if missing else ""))
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     axes = []
@@ -319,8 +352,9 @@ def configure_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--exaggeration", type=exaggeration, default=DEFAULT_EXAGGERATION, metavar="X",
                    help=f"vertical exaggeration in 3D (default {DEFAULT_EXAGGERATION:g})")
     p.add_argument("--check-convergence", action="store_true",
-                   help="also run every case with twice the elements per span (at most 32) and half the time step, and "
-                        "report the refined peak and its change (about 5x the time of the study alone)")
+                   help="also run every case at dt/2 and dt/4, and at 2x and 4x the elements per span, and report the "
+                        "Richardson estimates of the dt and mesh errors of each peak with their observed orders, the "
+                        "extrapolated limit and an error bar (about 13x the time of the study alone)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress lines on stderr")
 
 
@@ -408,21 +442,21 @@ def cmd_study(a: argparse.Namespace, command: str) -> int:
     where = check_where(a, "trackviz study")
     runs = plan(base_case(a), a.speeds, a.gaps)
     labels = [lab for lab, _ in runs]
-    n = len(runs) * (2 if a.check_convergence else 1)
+    n = sum(1 + (len(refinements(sc)) if a.check_convergence else 0) for _, sc in runs)
     done: list[float] = []  #: solver time of every finished run
-    base_dt = runs[0][1].base.discretisation.dt if runs else math.nan
+    d0 = runs[0][1].base.discretisation if runs else None
     t0 = time.perf_counter()
 
     def on_done(row) -> None:
         done.append(row.solver_time_s)
         if not a.quiet:
-            which = " refined" if row.dt_s < base_dt else ""
+            which = refinement_label(row, d0)
             print(f"[{len(done)}/{n}] {label(row.speed_kmh, row.gap_mm)}{which}: peak on the lower rail "
                   f"{row.peak_force_lower_kN:.2f} kN, {row.status} (solver {row.solver_time_s:.1f} s, "
                   f"{time.perf_counter() - t0:.1f} s elapsed)", file=sys.stderr, flush=True)
 
     if not a.quiet:
-        check = ", each also refined" if a.check_convergence else ""
+        check = ", each also at dt/2, dt/4, 2x and 4x the elements" if a.check_convergence else ""
         print(f"study: {len(runs)} case(s) ({len(a.speeds)} speed(s) × {len(a.gaps)} gap(s){check}) on {where}",
               file=sys.stderr, flush=True)
     study = run_grid([sc for _, sc in runs], a, "trackviz study", on_done=on_done,
@@ -432,6 +466,14 @@ def cmd_study(a: argparse.Namespace, command: str) -> int:
           f"(sum of solver times {sum(done):.1f} s)")
     write_outputs(study, labels, a, command)
     return 0 if all(r.status == "finished" for r in study.rows) else 1
+
+
+def refinement_label(row, base) -> str:
+    """`` dt/2`` or `` mesh x4`` for a refined run's row (against the base ``Discretisation``), "" for a base run."""
+    if base is None:
+        return ""
+    div, fac = round(base.dt / row.dt_s), row.mesh_elements_per_span // max(base.elements_per_span, 1)
+    return (f" dt/{div}" if div > 1 else "") + (f" mesh x{fac}" if fac > 1 else "")
 
 
 def write_outputs(study: StudyResult, labels: Sequence[str], a: argparse.Namespace, command: str) -> None:

@@ -24,13 +24,20 @@ import numpy as np
 
 from solver import Result
 from solver.batch import groups
-from solver.joint import JointScenario, StudyRow, refined, run_cases, with_refined
+from solver.convergence import refinements
+from solver.joint import JointScenario, StudyRow, run_cases, with_convergence
 
 from .signals import pool_worker_init
 
 DASK_MISSING = "a Dask scheduler needs `pip install distributed` (the project's dask extra)"
 #: the convergence check's fields, left out of tables and files of an unchecked study
-CHECK_FIELDS = ("peak_force_lower_refined_kN", "refinement_change_pct")
+CHECK_FIELDS = ("peak_dt2_kN", "peak_dt4_kN", "dt_order", "dt_error_kN", "peak_mesh2_kN", "peak_mesh4_kN",
+                "mesh_order", "mesh_error_kN", "peak_limit_kN", "error_bar_kN", "convergence_note")
+
+
+CHECK_LEGEND = ("dt err: Richardson estimate of (limit - peak) from dt/2 and dt/4 on the same mesh; mesh err: from 2x "
+                "and 4x the elements per span at the same dt; order: the observed order of each (nan: none); limit: "
+                "peak + both errors; ± bar: 1.25 x (|dt err| + |mesh err|) (Roache's factor); nan: absent")
 
 
 @dataclass
@@ -46,20 +53,23 @@ class StudyResult:
     def table(self) -> str:
         check = self.checked
         head = (f"{'speed':>7} {'gap':>6} {'peak lower':>11} {'ratio':>6} {'t peak':>8} {'x peak':>8} "
-                f"{'upper off':>9} {'x off':>7}" + (f" {'refined':>8} {'change':>7}" if check else "") + "  status")
+                f"{'upper off':>9} {'x off':>7}" + (f" {'dt err':>7} {'order':>5} {'mesh err':>8} {'order':>5} "
+                                                    f"{'limit':>8} {'± bar':>6}" if check else "") + "  status")
         units = (f"{'km/h':>7} {'mm':>6} {'kN':>11} {'':>6} {'s':>8} {'mm':>8} {'s':>9} {'mm':>7}"
-                 + (f" {'kN':>8} {'%':>7}" if check else ""))
+                 + (f" {'kN':>7} {'':>5} {'kN':>8} {'':>5} {'kN':>8} {'kN':>6}" if check else ""))
         lines = [head, units]
         for r in self.rows:
-            extra = f" {r.peak_force_lower_refined_kN:8.2f} {r.refinement_change_pct:+7.1f}" if check else ""
+            extra = (f" {r.dt_error_kN:+7.2f} {r.dt_order:5.2f} {r.mesh_error_kN:+8.2f} {r.mesh_order:5.2f} "
+                     f"{r.peak_limit_kN:8.2f} {r.error_bar_kN:6.2f}" if check else "")
             lines.append(
                 f"{r.speed_kmh:7.1f} {r.gap_mm:6.1f} {r.peak_force_lower_kN:11.2f} {r.peak_ratio:6.3f} "
                 f"{r.peak_time_s:8.4f} {r.peak_position_mm:8.1f} {r.upper_unloading_time_s:9.4f} "
                 f"{r.upper_unloading_position_mm:7.1f}{extra}  {r.status}"
             )
         if check:
-            lines.append("refined: twice the elements per span (at most 32) and half the time step; "
-                         "change: refined vs peak lower")
+            lines.append(CHECK_LEGEND)
+            lines += [f"no estimate at {r.speed_kmh:g} km/h, {r.gap_mm:g} mm: {r.convergence_note}"
+                      for r in self.rows if r.convergence_note]
             notes = {sc.base.discretisation.refinement_note for sc in self.scenarios} - {""}
             lines += [f"note: {n}" for n in sorted(notes)]
         lines += [f"warning at {r.speed_kmh:g} km/h, {r.gap_mm:g} mm: {r.warning}" for r in self.rows if r.warning]
@@ -93,21 +103,26 @@ def run_study(
     """Run ``scenarios`` in parallel: a Dask cluster at ``scheduler`` (e.g. "tcp://host:8786"),
     else a local process pool of ``workers`` processes (default: one per core; 1 runs inline).
 
-    ``check_convergence`` also runs every case :func:`~solver.joint.refined` (about 4× its cost) and
-    fills the rows' ``peak_force_lower_refined_kN`` and ``refinement_change_pct``
-    (:func:`~solver.joint.with_refined`); ``on_done`` sees those runs' rows too
-    (``mesh_elements_per_span``/``dt_s`` tell them apart); the refined cases have their own mesh and
-    step, so they form batches of their own. Only the base runs' results are kept; ``keep="wheels"``
-    keeps only their per-wheel histories (what the rows need; less to send back from the workers)."""
+    ``check_convergence`` also runs every case refined (:data:`solver.convergence.REFINEMENTS`: Δt/2 and
+    Δt/4 on its mesh, 2× and 4× the elements per span at its Δt; about 13× its cost) and fills the rows'
+    convergence fields (:func:`~solver.joint.with_convergence`); ``on_done`` sees those runs' rows too
+    (``mesh_elements_per_span``/``dt_s`` tell them apart); each refinement has its own mesh or step, so
+    the cases of one refinement form batches of their own. Only the base runs' results are kept;
+    ``keep="wheels"`` keeps only their per-wheel histories (what the rows need; less to send back)."""
     t0 = time.perf_counter()
     scenarios = list(scenarios)
-    todo = scenarios + ([refined(sc) for sc in scenarios] if check_convergence else [])
-    pairs, engine, batches = _execute(todo, workers, scheduler, on_done, keep)
-    rows = [p[0] for p in pairs[: len(scenarios)]]
-    if check_convergence:
-        rows = [with_refined(row, fine[0]) for row, fine in zip(rows, pairs[len(scenarios):], strict=True)]
+    pairs, engine, batches = _execute(scenarios, workers, scheduler, on_done, keep)
+    rows = [p[0] for p in pairs]
+    if check_convergence:  # the refined runs keep only the wheels' histories: their rows are all that is used
+        extra = [(k, name, fine) for k, sc in enumerate(scenarios) for name, fine in refinements(sc).items()]
+        fine_pairs, _, fine_batches = _execute([f for _, _, f in extra], workers, scheduler, on_done, "wheels")
+        batches = batches + [[len(scenarios) + i for i in b] for b in fine_batches]
+        fine: list[dict[str, StudyRow]] = [{} for _ in scenarios]
+        for (k, name, _), (row, _res) in zip(extra, fine_pairs, strict=True):
+            fine[k][name] = row
+        rows = [with_convergence(row, f) for row, f in zip(rows, fine, strict=True)]
     return StudyResult(
-        rows=rows, results=[p[1] for p in pairs[: len(scenarios)]], scenarios=scenarios,
+        rows=rows, results=[p[1] for p in pairs], scenarios=scenarios,
         wall_time_s=time.perf_counter() - t0, engine=engine, checked=check_convergence, batches=batches,
     )
 

@@ -7,12 +7,13 @@ from .study import (
     PAPER_GAPS_MM,
     PAPER_SPEEDS_KMH,
     StudyRow,
+    convergence,
     refined,
     run_case,
     run_cases,
     study_cases,
     summarise,
-    with_refined,
+    with_convergence,
 )
 
 __all__ = [
@@ -25,6 +26,7 @@ __all__ = [
     "JointSimulation",
     "RailJoint",
     "StudyRow",
+    "convergence",
     "jointed_table2",
     "refined",
     "run_case",
@@ -32,5 +34,5 @@ __all__ = [
     "simulate_joint",
     "study_cases",
     "summarise",
-    "with_refined",
+    "with_convergence",
 ]

@@ -3,22 +3,24 @@
 A case reports the peak contact force on the lower rail, its ratio to the static wheel load, the
 time and wheel position (relative to the joint centre) of the peak, and when the upper rail is
 unloaded (the last instant it carries the wheel). :func:`study_cases` builds the grid of speeds ×
-gaps, :func:`run_case` runs one case and :func:`summarise` makes its row; :func:`refined` and
-:func:`with_refined` are the convergence check of one case; :func:`run_cases` runs cases that share
-one model together (:func:`solver.batch.run_batch`). Running a grid in parallel (process pool, Dask)
-and its tables and files are :mod:`trackviz.sweep`'s.
+gaps, :func:`run_case` runs one case and :func:`summarise` makes its row; :func:`with_convergence`
+is the convergence check of one case (:mod:`solver.convergence`; :func:`refined` refines Δt and
+mesh together); :func:`run_cases` runs cases that share one model together
+(:func:`solver.batch.run_batch`). Running a grid in parallel (process pool, Dask) and its tables and
+files are :mod:`trackviz.sweep`'s.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..batch import run_batch
+from ..convergence import REFINEMENTS, Convergence, estimate
 from ..model import LOWER, UPPER
 from ..params import MAX_ELEMENTS_PER_SPAN
 from ..result import Result
@@ -48,10 +50,20 @@ class StudyRow:
     solver_time_s: float
     mesh_elements_per_span: int = 0
     dt_s: float = math.nan
-    #: the convergence check (:func:`with_refined`): the peak with twice the elements per span and
-    #: half the time step, and its change from ``peak_force_lower_kN``
-    peak_force_lower_refined_kN: float = math.nan
-    refinement_change_pct: float = math.nan
+    #: the convergence check (:func:`with_convergence`, :mod:`solver.convergence`): the peak at Δt/2 and
+    #: Δt/4 (same mesh) and at 2× and 4× the elements per span (same Δt), each triple's observed order
+    #: and error (extrapolated limit − peak), the limit with both errors and its error bar's half-width
+    peak_dt2_kN: float = math.nan
+    peak_dt4_kN: float = math.nan
+    dt_order: float = math.nan
+    dt_error_kN: float = math.nan
+    peak_mesh2_kN: float = math.nan
+    peak_mesh4_kN: float = math.nan
+    mesh_order: float = math.nan
+    mesh_error_kN: float = math.nan
+    peak_limit_kN: float = math.nan
+    error_bar_kN: float = math.nan
+    convergence_note: str = ""
     warning: str = ""  #: the run's warnings (:func:`~solver.joint.simulation.edge_table_reach_warnings`)
 
 
@@ -82,8 +94,9 @@ def summarise(scenario: JointScenario, res: Result) -> StudyRow:
 
 def refined(scenario: JointScenario, factor: int = 2) -> JointScenario:
     """``scenario`` with ``factor`` × the elements per span (at most MAX_ELEMENTS_PER_SPAN) and
-    Δt / ``factor``: the study's convergence check. The impact peaks converge from below: at
-    150 km/h and 14 mm the defaults are 8 % under the 12-element, Δt/4 value (README)."""
+    Δt / ``factor`` (both together; the study's check refines them apart: :func:`with_convergence`).
+    The impact peaks converge from below: at 150 km/h and 14 mm the defaults are 8 % under the
+    12-element, Δt/4 value (README)."""
     check_int("study.refinement_factor", factor, low=2, high=8)
     d = scenario.base.discretisation
     d = dataclasses.replace(d, elements_per_span=min(d.elements_per_span * factor, MAX_ELEMENTS_PER_SPAN),
@@ -91,13 +104,25 @@ def refined(scenario: JointScenario, factor: int = 2) -> JointScenario:
     return scenario.replace(base=scenario.base.replace(discretisation=d))
 
 
-def with_refined(row: StudyRow, fine: StudyRow) -> StudyRow:
-    """``row`` with its convergence check: ``fine`` is the row of the same case :func:`refined`.
-    The refined peak is NaN if that run failed; the change is NaN if either run failed (or ``row``'s
-    peak is not positive)."""
-    p = fine.peak_force_lower_kN if fine.status == "finished" else math.nan
-    base = row.peak_force_lower_kN if row.status == "finished" and row.peak_force_lower_kN > 0 else math.nan
-    return dataclasses.replace(row, peak_force_lower_refined_kN=p, refinement_change_pct=100.0 * (p / base - 1.0))
+def convergence(row: StudyRow, fine: Mapping[str, StudyRow]) -> Convergence:
+    """The Δt and mesh errors of ``row``'s peak from the rows of the same case refined
+    (:func:`solver.convergence.refinements`, by name); a failed or missing run leaves its estimate absent."""
+    def peak(r: StudyRow | None) -> float:
+        return r.peak_force_lower_kN if r is not None and r.status == "finished" else math.nan
+
+    return estimate(peak(row), {k: peak(fine.get(k)) for k in REFINEMENTS})
+
+
+def with_convergence(row: StudyRow, fine: Mapping[str, StudyRow]) -> StudyRow:
+    """``row`` with its convergence check (:func:`convergence`): the refined peaks, the observed orders,
+    the errors, the limit and the error bar (NaN where absent, with the reason in ``convergence_note``)."""
+    c = convergence(row, fine)
+    notes = [f"{what}: {r.note}" for what, r in (("dt", c.dt), ("mesh", c.mesh)) if r.note]
+    return dataclasses.replace(
+        row, peak_dt2_kN=c.dt.values[1], peak_dt4_kN=c.dt.values[2], dt_order=c.dt.order, dt_error_kN=c.dt.error,
+        peak_mesh2_kN=c.mesh.values[1], peak_mesh4_kN=c.mesh.values[2], mesh_order=c.mesh.order,
+        mesh_error_kN=c.mesh.error, peak_limit_kN=c.limit, error_bar_kN=c.bar, convergence_note="; ".join(notes),
+    )
 
 
 def run_case(scenario: JointScenario) -> tuple[StudyRow, Result]:
