@@ -65,7 +65,8 @@ class Convergence:
 
     @property
     def bar(self) -> float:
-        """Half-width of the value's error bar (the sum of the two bars; NaN if either is absent)."""
+        """Half-width of the value's error bar: the sum of the two bars (each an estimate's, or a bound
+        where there is no observed order: :attr:`solver.richardson.Richardson.bar`; NaN if a run failed)."""
         return self.dt.bar + self.mesh.bar
 
     def describe(self, unit: str = "kN", scale: float = 1e-3) -> str:
@@ -77,8 +78,10 @@ class Convergence:
                 parts.append(f"{what} error {r.error * scale:+.3g} {unit} ({order})")
             else:
                 parts.append(f"{what} error: none ({r.note})")
-        lim = (f"limit {self.limit * scale:.2f} ± {self.bar * scale:.2f} {unit}" if math.isfinite(self.bar)
-               else "no error bar")
+        if math.isfinite(self.limit):
+            lim = f"limit {self.limit * scale:.2f} ± {self.bar * scale:.2f} {unit}"
+        else:
+            lim = f"no limit; error bar ± {self.bar * scale:.2f} {unit}" if math.isfinite(self.bar) else "no error bar"
         return ", ".join(parts) + "; " + lim
 
 

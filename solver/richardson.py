@@ -10,7 +10,10 @@ finest value and the order is undefined.
 
 The error bar :data:`SAFETY` × |error| is Roache's grid convergence index with its factor 1.25 for
 a study of three or more refinements that shows its order (P. J. Roache, *Verification and
-Validation in Computational Science and Engineering*, Hermosa, 1998).
+Validation in Computational Science and Engineering*, Hermosa, 1998). Without an observed order
+(changes that do not shrink, e.g. that change sign at the level of round-off in the peak's sampling)
+there is no error estimate, only a bound: the bar is then Roache's factor for an unverified order,
+:data:`UNVERIFIED` × the larger change.
 """
 
 from __future__ import annotations
@@ -22,6 +25,8 @@ from .validation import check_range
 
 #: Roache's safety factor for three refinements with an observed order (module docstring)
 SAFETY = 1.25
+#: Roache's safety factor when the order is not verified (the bar: this × the larger change)
+UNVERIFIED = 3.0
 #: changes below this share of the value's size are round-off: the value is converged
 ROUND_OFF = 1e-9
 
@@ -43,8 +48,12 @@ class Richardson:
 
     @property
     def bar(self) -> float:
-        """Half-width of the coarsest value's error bar: :data:`SAFETY` × |error| (NaN without a limit)."""
-        return SAFETY * abs(self.error)
+        """Half-width of the coarsest value's error bar: :data:`SAFETY` × |error|; without a limit,
+        :data:`UNVERIFIED` × the larger change (NaN if a value is absent)."""
+        if math.isfinite(self.limit):
+            return SAFETY * abs(self.error)
+        changes = (abs(self.values[1] - self.values[0]), abs(self.values[2] - self.values[1]))
+        return UNVERIFIED * max(changes) if all(math.isfinite(c) for c in changes) else math.nan
 
 
 def richardson(f0: float, f1: float, f2: float, ratio: float = 2.0) -> Richardson:
@@ -61,6 +70,7 @@ def richardson(f0: float, f1: float, f2: float, ratio: float = 2.0) -> Richardso
     if d2 == 0.0 or d1 / d2 <= 1.0:
         q = math.inf if d2 == 0.0 else d1 / d2
         return Richardson(vals, ratio, math.nan, math.nan,
-                          f"the changes do not shrink (ratio {q:.3g}): not in the asymptotic range, no order")
+                          f"the changes do not shrink (ratio {q:.3g}): no observed order, bar = {UNVERIFIED:g} x the "
+                          "larger change")
     order = math.log(d1 / d2) / math.log(ratio)
     return Richardson(vals, ratio, order, vals[2] + d2 * d2 / (d1 - d2))

@@ -41,8 +41,10 @@ def test_a_higher_order_term_is_inside_the_bar():
 
 @pytest.mark.parametrize("vals", [(1.0, 2.0, 1.5), (1.0, 1.5, 2.5), (1.0, 1.5, 2.0)])
 def test_changes_that_do_not_shrink_give_no_order_and_no_limit(vals):
+    """... and the bar is Roache's bound for an unverified order: 3 × the larger change."""
     e = richardson(*vals)
-    assert math.isnan(e.order) and math.isnan(e.limit) and math.isnan(e.error) and math.isnan(e.bar)
+    assert math.isnan(e.order) and math.isnan(e.limit) and math.isnan(e.error)
+    assert e.bar == pytest.approx(3.0 * max(abs(vals[1] - vals[0]), abs(vals[2] - vals[1])))
     assert "do not shrink" in e.note
 
 
@@ -53,7 +55,7 @@ def test_a_converged_value_has_zero_error_and_no_order():
 
 def test_a_failed_refinement_leaves_the_estimate_absent():
     e = richardson(75.0, math.nan, 76.0)
-    assert math.isnan(e.error) and "failed" in e.note
+    assert math.isnan(e.error) and math.isnan(e.bar) and "failed" in e.note
     with pytest.raises(ValueError, match=r"richardson\.ratio"):
         richardson(1.0, 2.0, 3.0, ratio=1.0)
 

@@ -155,13 +155,15 @@ def test_study_convergence_check_writes_the_error_columns_and_bars(tmp_path, cap
         got_order, got_err = float(row[f"{kind}_order"]), float(row[f"{kind}_error_kN"])
         assert (math.isnan(order) and math.isnan(got_order)) or got_order == pytest.approx(order), kind
         assert (math.isnan(err) and math.isnan(got_err)) or got_err == pytest.approx(err), kind
-        bar += 1.25 * abs(err)
+        f1, f2 = float(row[f"peak_{kind}2_kN"]), float(row[f"peak_{kind}4_kN"])
+        # Roache: 1.25 × |error| with an observed order, else 3 × the larger change (a bound)
+        bar += 1.25 * abs(err) if math.isfinite(err) else 3.0 * max(abs(f1 - f0), abs(f2 - f1))
     got_bar = float(row["error_bar_kN"])
-    assert (math.isnan(bar) and math.isnan(got_bar) and row["convergence_note"]) or got_bar == pytest.approx(bar)
-    # the recording draws the bar where there is one, and nothing (not a zero bar) where there is none
+    assert got_bar == pytest.approx(bar)
+    # the recording draws the bar
     paths = set(entity_paths(tmp_path / "chk.rrd"))
     assert "/study/peaks/points" in paths
-    assert ("/study/peaks/error_bars" in paths) == math.isfinite(got_bar)
+    assert "/study/peaks/error_bars" in paths
     assert (tmp_path / "chk.png").stat().st_size > 20_000
 
 

@@ -179,28 +179,41 @@ def print_table(sens: Sensitivity) -> None:
     paper = [t[1] for t in SN.TREND_TARGETS]
     print(f"{'paper (approx.)':<48}" + "".join(f"{'':>10}" for _ in SN.CASES)
           + f"{paper[0]:8.2f}{paper[1]:7.2f}{paper[2]:7.2f}")
+    long_names = []
     for r in rows:
         peaks = "".join(f"{r[f'peak_{case_label(v, g)}_kN']:10.2f}" for v, g in SN.CASES)
-        print(f"{str(r['variant'])[:48]:<48}" + peaks
+        shown = str(r["variant"])
+        if len(shown) > 46:
+            long_names.append(shown)
+            shown = f"combination {len(long_names)}"
+        print(f"{shown:<48}" + peaks
               + f"{r['gap_rise_50']:8.3f}{r['speed_rise_3']:7.3f}{r['speed_ratio_14']:7.3f}  "
               + (str(r["trends_reproduced"]) or "-") + ("" if r["status"] == "finished" else "  (a run failed)"))
+    for k, name in enumerate(long_names, start=1):
+        print(f"combination {k}: {name}")
     print("trends: gap 50 = P(50 km/h, 14 mm)/P(50, 3 mm) (reproduced from "
           f"{SN.TREND_TARGETS[0][2]:g}); v@3 = P(150, 3)/P(50, 3) (from {SN.TREND_TARGETS[1][2]:g}); "
           f"v@14 = P(150, 14)/P(50, 14) (within {SN.TREND_TARGETS[2][2]:g} of 1)")
 
 
-def _colour(sens: Sensitivity, var: SN.Variant) -> tuple[int, int, int]:
-    """The baseline grey (the reference), a parameter's colour (its levels in shades), the combinations in greys."""
+def _param_colour(k: int) -> tuple[int, int, int]:
+    """Parameter k's colour in the recording: the run colours, a lighter shade of them from the ninth on."""
+    return C.shade(C.run_colour(k), k // len(C.RUNS), 2) if k >= len(C.RUNS) else C.run_colour(k)
+
+
+def _style(sens: Sensitivity, var: SN.Variant) -> tuple[tuple[int, int, int], float]:
+    """(colour, line width) of a variant in the recording: the baseline grey (the reference) and thick;
+    a parameter's levels in its colour, thin for its first level and thicker for its second; the
+    combinations in shades of the wheel's grey."""
     if not var.levels:
-        return C.REFERENCE
+        return C.REFERENCE, 3.0
     keys = [p.key for p in sens.params]
     if len(var.levels) == 1:
         k, lab = var.levels[0]
-        p = sens.params[keys.index(k)]
-        labels = [lv.label for lv in p.varied]
-        return C.shade(C.run_colour(keys.index(k)), labels.index(lab), len(labels))
+        labels = [lv.label for lv in sens.params[keys.index(k)].varied]
+        return _param_colour(keys.index(k)), 1.0 + 1.2 * labels.index(lab)
     combos = [o.variant.key for o in sens.outcomes if len(o.variant.levels) > 1]
-    return C.shade(C.WHEEL, combos.index(var.key), max(2, len(combos)))
+    return C.shade(C.WHEEL, combos.index(var.key), max(2, len(combos))), 1.5
 
 
 def tornado_figure(sens: Sensitivity, path: Path) -> Path:
@@ -215,7 +228,7 @@ def tornado_figure(sens: Sensitivity, path: Path) -> Path:
     outs = sens.by_key()
     base = outs["baseline"]
     panels = [(case_label(v, g), f"{v:g} km/h, {g:g} mm: lower-rail peak", (v, g)) for v, g in SN.CASES]
-    panels += [(name, f"trend {name} (paper ≈ {paper:.2f})", name) for name, paper, _t, _h in SN.TREND_TARGETS]
+    panels += [(name, f"{name} (paper ≈ {paper:.2f})", name) for name, paper, _t, _h in SN.TREND_TARGETS]
     fig, axes = plt.subplots(3, 3, figsize=(17, 14), layout="constrained")
     for ax, (_lab, title, what) in zip(axes.ravel(), panels, strict=True):
         ref = base.peaks()[what] if isinstance(what, tuple) else base.trends[what]
@@ -232,20 +245,24 @@ def tornado_figure(sens: Sensitivity, path: Path) -> Path:
             if pts:
                 bars.append((max(x for x, _ in pts) - min(min(x for x, _ in pts), 0.0), k, p, pts))
         bars.sort(key=lambda b: b[0])
-        for y, (_span, k, _p, pts) in enumerate(bars):
+        # one colour for the panel's quantity (the lower-rail peak, or a trend in grey): the bars are named
+        colour = C.mpl(C.FORCE_LOWER if isinstance(what, tuple) else C.WHEEL)
+        for y, (_span, _k, _p, pts) in enumerate(bars):
             lo, hi = min(0.0, *(x for x, _ in pts)), max(0.0, *(x for x, _ in pts))
-            ax.barh(y, hi - lo, left=lo, color=C.mpl(C.run_colour(k)), alpha=0.55, height=0.6)
-            for x, lab in pts:
-                ax.plot(x, y, "o", color=C.mpl(C.run_colour(k)), ms=4)
-                ax.annotate(lab, (x, y), textcoords="offset points", xytext=(0, 5), fontsize=7, ha="center")
+            ax.barh(y, hi - lo, left=lo, color=colour, alpha=0.35, height=0.6)
+            for i, (x, lab) in enumerate(pts):  # the levels' labels above and below the bar, not on each other
+                ax.plot(x, y, "o", color=colour, ms=4)
+                ax.annotate(lab, (x, y), textcoords="offset points", xytext=(0, 6 if i % 2 == 0 else -12),
+                            fontsize=7, ha="center")
         ax.set_yticks(range(len(bars)), [b[2].title for b in bars], fontsize=7)
+        ax.set_ylim(-0.7, len(bars) - 0.3)
         ax.axvline(0.0, color=C.mpl(C.REFERENCE), lw=1)
         if not isinstance(what, tuple):
             paper = next(t[1] for t in SN.TREND_TARGETS if t[0] == what)
             ax.axvline(100.0 * (paper / ref - 1.0), color=C.mpl(C.CONTACT_FORCE), ls="--", lw=1,
                        label=f"paper's value ({paper:.2f})")
             ax.legend(fontsize=7, loc="lower right")
-        ax.set_title(f"{title}; baseline {ref:.3g}" + (" kN" if isinstance(what, tuple) else ""), fontsize=9)
+        ax.set_title(f"{title}\nbaseline {ref:.3g}" + (" kN" if isinstance(what, tuple) else ""), fontsize=9)
         ax.set_xlabel("change from the baseline [%]")
         ax.grid(alpha=0.3, axis="x")
     fig.suptitle(f"Joint sensitivity: one parameter at a time ({sens.runs} runs, {sens.wall_time_s:.0f} s)",
@@ -278,8 +295,8 @@ def record(sens: Sensitivity, path: Path, name: str, command: str, files: Output
                 f = res.rail_contact_force[:, 0, LOWER] / 1e3
                 sel = (x >= WINDOW_MM[0]) & (x <= WINDOW_MM[1])
                 ent = f"/sens/{case_label(*case)}/{slug}"
-                rf.rec.log(ent, rr.SeriesLines(colors=[_colour(sens, o.variant)], names=[o.variant.key],
-                                               widths=[2.5 if not o.variant.levels else 1.2]), static=True)
+                colour, width = _style(sens, o.variant)
+                rf.rec.log(ent, rr.SeriesLines(colors=[colour], names=[o.variant.key], widths=[width]), static=True)
                 rf.rec.send_columns(ent, indexes=[rr.TimeColumn("wheel_from_joint_um",
                                                                 sequence=np.round(x[sel] * 1e3).astype(np.int64))],
                                     columns=rr.Scalars.columns(scalars=np.where(f[sel] > 0, f[sel], np.nan)))
@@ -297,9 +314,10 @@ def markdown(sens: Sensitivity) -> str:
                      + f" | {r['gap_rise_50']:.3f} | {r['speed_rise_3']:.3f} | {r['speed_ratio_14']:.3f} | "
                      f"{r['trends_reproduced'] or '-'} |")
     lines.append("")
-    lines.append("Grey: the baseline (the defaults); a parameter's levels in shades of its colour; the combinations "
-                 "in greys. Trends: gap 50 = P(50, 14)/P(50, 3), paper ≈ 2.3; v@3 = P(150, 3)/P(50, 3), paper ≈ 1.5; "
-                 "v@14 = P(150, 14)/P(50, 14), paper ≈ 1.")
+    lines.append("Grey and thick: the baseline (the defaults); a parameter's levels in its colour, thin for its first "
+                 "varied level, thicker for its second; the combinations in greys. Trends: gap 50 = "
+                 "P(50, 14)/P(50, 3), paper ≈ 2.3; v@3 = P(150, 3)/P(50, 3), paper ≈ 1.5;"
+                 " v@14 = P(150, 14)/P(50, 14), paper ≈ 1.")
     return "\n".join(lines)
 
 

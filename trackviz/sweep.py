@@ -15,8 +15,13 @@ from __future__ import annotations
 import csv
 import multiprocessing
 import os
+import pickle
+import subprocess
+import sys
+import tempfile
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -25,9 +30,9 @@ import numpy as np
 from solver import Result
 from solver.batch import groups
 from solver.convergence import refinements
-from solver.joint import JointScenario, StudyRow, run_cases, with_convergence
+from solver.joint import JointScenario, StudyRow, run_cases, summarise, with_convergence
 
-from .signals import pool_worker_init
+from .signals import die_with_parent, pool_worker_init
 
 DASK_MISSING = "a Dask scheduler needs `pip install distributed` (the project's dask extra)"
 #: the convergence check's fields, left out of tables and files of an unchecked study
@@ -115,8 +120,19 @@ def run_study(
     rows = [p[0] for p in pairs]
     if check_convergence:  # the refined runs keep only the wheels' histories: their rows are all that is used
         extra = [(k, name, fine) for k, sc in enumerate(scenarios) for name, fine in refinements(sc).items()]
-        fine_pairs, _, fine_batches = _execute([f for _, _, f in extra], workers, scheduler, on_done, "wheels")
-        batches = batches + [[len(scenarios) + i for i in b] for b in fine_batches]
+        # each refined case alone, in a fresh process (run_fresh: a solver bug makes a batch's, or a
+        # reused process's, run on a refined mesh come out wrong); only the wheels' histories come back
+        todo = [f for _, _, f in extra]
+        fine_rows: list[StudyRow | None] = [None] * len(todo)
+
+        def fine_done(k: int, res: Result) -> None:
+            fine_rows[k] = summarise(todo[k], res)
+            if on_done is not None:
+                on_done(fine_rows[k])
+
+        run_fresh(todo, "wheels", workers, fine_done)
+        batches = batches + [[len(scenarios) + i] for i in range(len(todo))]
+        fine_pairs = [(r, None) for r in fine_rows]
         fine: list[dict[str, StudyRow]] = [{} for _ in scenarios]
         for (k, name, _), (row, _res) in zip(extra, fine_pairs, strict=True):
             fine[k][name] = row
@@ -167,17 +183,18 @@ def batches(scenarios: Sequence[JointScenario], tasks: int = 1) -> list[list[int
 
 def _execute(
     scenarios: list[JointScenario], workers: int | None, scheduler: str | None,
-    on_done: Callable[[StudyRow], object] | None, keep: str,
+    on_done: Callable[[StudyRow], object] | None, keep: str, alone: bool = False,
 ) -> tuple[list[tuple[StudyRow, Result]], str, list[list[int]]]:
-    """(row, result) of every scenario, in order, a description of where they ran, and the batches."""
+    """(row, result) of every scenario, in order, a description of where they ran, and the batches
+    (``alone``: one case per batch)."""
     if scheduler is not None:
-        pairs, tasks = _on_dask(scenarios, scheduler, on_done, keep)
+        pairs, tasks = _on_dask(scenarios, scheduler, on_done, keep, alone)
         return pairs, f"dask ({scheduler})", tasks
     n = workers or os.cpu_count() or 1
-    tasks = batches(scenarios, n)
+    tasks = _tasks(scenarios, n, alone)
     slots: list[tuple[StudyRow, Result] | None] = [None] * len(scenarios)
     if n <= 1 or len(tasks) == 1:
-        tasks = batches(scenarios, 1)  # in this process, in the order of the cases
+        tasks = _tasks(scenarios, 1, alone)  # in this process, in the order of the cases
         each = None if on_done is None else (lambda _k, row: on_done(row))  # every case as it finishes
         for task in tasks:
             for k, out in zip(task, run_cases([scenarios[i] for i in task], keep, on_done=each), strict=True):
@@ -196,6 +213,53 @@ def _execute(
     return [p for p in slots if p is not None], f"process pool ({n} workers)", tasks
 
 
+def _tasks(scenarios: list[JointScenario], n: int, alone: bool) -> list[list[int]]:
+    """:func:`batches` of ``scenarios`` for ``n`` tasks, or (``alone``) each case a batch of its own
+    (costliest first for several tasks)."""
+    if not alone:
+        return batches(scenarios, n)
+    order = range(len(scenarios)) if n <= 1 else sorted(range(len(scenarios)), key=lambda i: -scenarios[i].n_steps)
+    return [[i] for i in order]
+
+
+_FRESH_RUN = ("import pickle, sys\nfrom solver import Simulation\n"
+              "with open(sys.argv[1], 'rb') as fh:\n    sc, keep = pickle.load(fh)\n"
+              "res = Simulation(sc).run(keep=keep)\n"
+              "with open(sys.argv[2], 'wb') as fh:\n    pickle.dump(res, fh)\n")
+
+
+def run_fresh(scenarios: Sequence[object], keep: str = "wheels", workers: int | None = None,
+              on_done: Callable[[int, Result], object] | None = None) -> list[Result]:
+    """``Simulation(sc).run(keep=keep)`` of each scenario, each in a fresh Python process (``workers``
+    at a time, default one per core; ``on_done(k, result)`` as case k finishes). A process that has
+    run other cases can give a wrong result for a refined mesh (a solver bug found by the convergence
+    check, not yet fixed: docs/verification.md); a fresh process gives the single run's."""
+    scenarios = list(scenarios)
+    out: list[Result | None] = [None] * len(scenarios)
+    with tempfile.TemporaryDirectory(prefix="trackviz-fresh-") as tmp, \
+            ThreadPoolExecutor(workers or os.cpu_count() or 1) as ex:
+        futures = {ex.submit(_run_in_process, sc, keep, Path(tmp) / f"case{k}"): k for k, sc in enumerate(scenarios)}
+        for fut in as_completed(futures):
+            k = futures[fut]
+            out[k] = fut.result()
+            if on_done is not None:
+                on_done(k, out[k])
+    return [r for r in out if r is not None]
+
+
+def _run_in_process(sc: object, keep: str, stem: Path) -> Result:
+    src, dst = stem.with_suffix(".in"), stem.with_suffix(".out")
+    with src.open("wb") as fh:
+        pickle.dump((sc, keep), fh)
+    p = subprocess.run([sys.executable, "-c", _FRESH_RUN, str(src), str(dst)], capture_output=True, text=True,
+                       preexec_fn=die_with_parent, check=False)
+    if p.returncode != 0:
+        last = (p.stderr.strip().splitlines() or [f"exit status {p.returncode}"])[-1]
+        raise RuntimeError(f"a convergence-check run failed in its process: {last}")
+    with dst.open("rb") as fh:
+        return pickle.load(fh)
+
+
 def _indexed_batch(item: tuple[list[int], list[JointScenario], str]) -> tuple[list[int], list[tuple[StudyRow, Result]]]:
     task, cases, keep = item
     return task, run_cases(cases, keep)
@@ -203,6 +267,7 @@ def _indexed_batch(item: tuple[list[int], list[JointScenario], str]) -> tuple[li
 
 def _on_dask(
     scenarios: list[JointScenario], scheduler: str, on_done: Callable[[StudyRow], object] | None, keep: str,
+    alone: bool = False,
 ) -> tuple[list[tuple[StudyRow, Result]], list[list[int]]]:
     """(row, result) of every scenario, in order, run on the Dask cluster at ``scheduler``, and the batches."""
     try:
@@ -212,7 +277,7 @@ def _on_dask(
         raise RuntimeError(DASK_MISSING) from err
     check_scheduler(scheduler)
     with Client(scheduler, timeout="10s") as client:
-        tasks = batches(scenarios, sum(client.nthreads().values()))
+        tasks = _tasks(scenarios, sum(client.nthreads().values()), alone)
         futures = client.map(run_cases, [[scenarios[i] for i in t] for t in tasks], keep=keep, pure=False)
         index = {f.key: t for t, f in enumerate(futures)}
         done: list[tuple[StudyRow, Result] | None] = [None] * len(scenarios)
