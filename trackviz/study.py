@@ -273,9 +273,12 @@ def study_figure(study: StudyResult, path: str | Path, window_mm: tuple[float, f
                           if r.gap_mm == g and math.isfinite(r.error_bar_kN))  # an absent bar is not drawn
             if bars:
                 ax.errorbar([p[0] for p in bars], [p[1] for p in bars], yerr=[p[2] for p in bars], fmt="none",
-                            ecolor=colour[g], elinewidth=1.2, capsize=4)
-                ax.plot([p[0] for p in bars], [p[3] for p in bars], "_", color=colour[g], ms=12, mew=1.5,
-                        label=f"gap {g:g} mm, extrapolated limit (bars: ± discretisation error)")
+                            ecolor=colour[g], elinewidth=1.2, capsize=4,
+                            label=f"gap {g:g} mm: ± discretisation error (Δt + mesh)")
+            limits = [p for p in bars if math.isfinite(p[3])]
+            if limits:
+                ax.plot([p[0] for p in limits], [p[3] for p in limits], "_", color=colour[g], ms=12, mew=1.5,
+                        label=f"gap {g:g} mm: extrapolated limit")
         static = static or next((p[1] / p[2] for p in pts if p[2] > 0), None)
     if static:
         ax.axhline(static, color=C.mpl(C.REFERENCE), ls=":", lw=1, label=f"static wheel load {static:.1f} kN")

@@ -111,8 +111,10 @@ def run_study(
     ``check_convergence`` also runs every case refined (:data:`solver.convergence.REFINEMENTS`: Δt/2 and
     Δt/4 on its mesh, 2× and 4× the elements per span at its Δt; about 13× its cost) and fills the rows'
     convergence fields (:func:`~solver.joint.with_convergence`); ``on_done`` sees those runs' rows too
-    (``mesh_elements_per_span``/``dt_s`` tell them apart); each refinement has its own mesh or step, so
-    the cases of one refinement form batches of their own. Only the base runs' results are kept;
+    (``mesh_elements_per_span``/``dt_s`` tell them apart). The refined runs go one per fresh local
+    process (:func:`run_fresh`, ``workers`` at a time, also with a ``scheduler``): a solver bug (open,
+    docs/verification.md) makes a batch's, or a reused process's, run on a refined mesh come out
+    wrong. Only the base runs' results are kept;
     ``keep="wheels"`` keeps only their per-wheel histories (what the rows need; less to send back)."""
     t0 = time.perf_counter()
     scenarios = list(scenarios)
@@ -120,8 +122,6 @@ def run_study(
     rows = [p[0] for p in pairs]
     if check_convergence:  # the refined runs keep only the wheels' histories: their rows are all that is used
         extra = [(k, name, fine) for k, sc in enumerate(scenarios) for name, fine in refinements(sc).items()]
-        # each refined case alone, in a fresh process (run_fresh: a solver bug makes a batch's, or a
-        # reused process's, run on a refined mesh come out wrong); only the wheels' histories come back
         todo = [f for _, _, f in extra]
         fine_rows: list[StudyRow | None] = [None] * len(todo)
 
@@ -132,10 +132,10 @@ def run_study(
 
         run_fresh(todo, "wheels", workers, fine_done)
         batches = batches + [[len(scenarios) + i] for i in range(len(todo))]
-        fine_pairs = [(r, None) for r in fine_rows]
         fine: list[dict[str, StudyRow]] = [{} for _ in scenarios]
-        for (k, name, _), (row, _res) in zip(extra, fine_pairs, strict=True):
-            fine[k][name] = row
+        for (k, name, _), row in zip(extra, fine_rows, strict=True):
+            if row is not None:
+                fine[k][name] = row
         rows = [with_convergence(row, f) for row, f in zip(rows, fine, strict=True)]
     return StudyResult(
         rows=rows, results=[p[1] for p in pairs], scenarios=scenarios,
@@ -183,18 +183,17 @@ def batches(scenarios: Sequence[JointScenario], tasks: int = 1) -> list[list[int
 
 def _execute(
     scenarios: list[JointScenario], workers: int | None, scheduler: str | None,
-    on_done: Callable[[StudyRow], object] | None, keep: str, alone: bool = False,
+    on_done: Callable[[StudyRow], object] | None, keep: str,
 ) -> tuple[list[tuple[StudyRow, Result]], str, list[list[int]]]:
-    """(row, result) of every scenario, in order, a description of where they ran, and the batches
-    (``alone``: one case per batch)."""
+    """(row, result) of every scenario, in order, a description of where they ran, and the batches."""
     if scheduler is not None:
-        pairs, tasks = _on_dask(scenarios, scheduler, on_done, keep, alone)
+        pairs, tasks = _on_dask(scenarios, scheduler, on_done, keep)
         return pairs, f"dask ({scheduler})", tasks
     n = workers or os.cpu_count() or 1
-    tasks = _tasks(scenarios, n, alone)
+    tasks = batches(scenarios, n)
     slots: list[tuple[StudyRow, Result] | None] = [None] * len(scenarios)
     if n <= 1 or len(tasks) == 1:
-        tasks = _tasks(scenarios, 1, alone)  # in this process, in the order of the cases
+        tasks = batches(scenarios, 1)  # in this process, in the order of the cases
         each = None if on_done is None else (lambda _k, row: on_done(row))  # every case as it finishes
         for task in tasks:
             for k, out in zip(task, run_cases([scenarios[i] for i in task], keep, on_done=each), strict=True):
@@ -211,15 +210,6 @@ def _execute(
                 if on_done is not None:
                     on_done(out[0])
     return [p for p in slots if p is not None], f"process pool ({n} workers)", tasks
-
-
-def _tasks(scenarios: list[JointScenario], n: int, alone: bool) -> list[list[int]]:
-    """:func:`batches` of ``scenarios`` for ``n`` tasks, or (``alone``) each case a batch of its own
-    (costliest first for several tasks)."""
-    if not alone:
-        return batches(scenarios, n)
-    order = range(len(scenarios)) if n <= 1 else sorted(range(len(scenarios)), key=lambda i: -scenarios[i].n_steps)
-    return [[i] for i in order]
 
 
 _FRESH_RUN = ("import pickle, sys\nfrom solver import Simulation\n"
@@ -267,7 +257,6 @@ def _indexed_batch(item: tuple[list[int], list[JointScenario], str]) -> tuple[li
 
 def _on_dask(
     scenarios: list[JointScenario], scheduler: str, on_done: Callable[[StudyRow], object] | None, keep: str,
-    alone: bool = False,
 ) -> tuple[list[tuple[StudyRow, Result]], list[list[int]]]:
     """(row, result) of every scenario, in order, run on the Dask cluster at ``scheduler``, and the batches."""
     try:
@@ -277,7 +266,7 @@ def _on_dask(
         raise RuntimeError(DASK_MISSING) from err
     check_scheduler(scheduler)
     with Client(scheduler, timeout="10s") as client:
-        tasks = _tasks(scenarios, sum(client.nthreads().values()), alone)
+        tasks = batches(scenarios, sum(client.nthreads().values()))
         futures = client.map(run_cases, [[scenarios[i] for i in t] for t in tasks], keep=keep, pure=False)
         index = {f.key: t for t, f in enumerate(futures)}
         done: list[tuple[StudyRow, Result] | None] = [None] * len(scenarios)
