@@ -34,13 +34,16 @@ def test_a_batched_point_equals_a_single_run(quick):
     code, _, rows = quick
     assert code == 0
     assert [r["variant"] for r in rows] == ["baseline", "tie_positions=bolt holes"]
-    sc = jointed_table2(speed_kmh=150, gap_mm=3)  # built here: the bolt holes of a JIS 4-hole bar, short path
-    j = dataclasses.replace(sc.joint, gap=0.003, bolts=Bolts(offsets=(-0.195, -0.065, 0.065, 0.195)))
-    xj = sc.joint_centre
-    b = sc.base.replace(wheels=dataclasses.replace(sc.base.wheels, positions=(xj - QUICK_PATH_M[0],)),
-                        run=RunControl(end_position=xj + QUICK_PATH_M[1]))
-    single = run_case(sc.replace(base=b, joint=j))[0].peak_force_lower_kN
-    assert float(rows[1]["peak_v150-g3_kN"]) == pytest.approx(single, rel=1e-9)
+    # built here: the bolt holes of a JIS 4-hole bar, short path; 150 km/h ends first in its batch, 50 km/h
+    # runs on alone (the case a batch's compaction could spoil: docs/verification.md)
+    for v in (150, 50):
+        sc = jointed_table2(speed_kmh=v, gap_mm=3)
+        j = dataclasses.replace(sc.joint, gap=0.003, bolts=Bolts(offsets=(-0.195, -0.065, 0.065, 0.195)))
+        xj = sc.joint_centre
+        b = sc.base.replace(wheels=dataclasses.replace(sc.base.wheels, positions=(xj - QUICK_PATH_M[0],)),
+                            run=RunControl(end_position=xj + QUICK_PATH_M[1]))
+        single = run_case(sc.replace(base=b, joint=j))[0].peak_force_lower_kN
+        assert float(rows[1][f"peak_v{v}-g3_kN"]) == pytest.approx(single, rel=1e-9)
     assert float(rows[1]["peak_v150-g3_kN"]) != pytest.approx(float(rows[0]["peak_v150-g3_kN"]), rel=1e-3)
 
 

@@ -104,3 +104,29 @@ def test_convergence_check_reports_the_dt_and_mesh_errors():
     for err in (r.dt_error_kN, r.mesh_error_kN):
         assert math.isnan(err) or abs(err) < 0.015 * r.peak_force_lower_kN
     assert "dt err" in checked.table() and "dt err" not in plain.table()
+
+
+@pytest.mark.xfail(strict=True, reason="open solver bug (docs/verification.md, 'Error bars of the study'): with 6 "
+                   "elements per span the case that outlives its batch's other case comes out wrong")
+def test_a_batch_on_six_elements_per_span_gives_the_single_runs():
+    """Why the convergence check runs each refined case in a fresh process (trackviz.sweep.run_fresh)."""
+    from solver.joint import run_cases
+    from trackviz.sweep import run_fresh
+
+    cases = [refined_mesh(jointed_table2(speed_kmh=v, gap_mm=14.0).replace(joint=RailJoint(gap=0.014)), 6)
+             for v in (150.0, 50.0)]
+    alone = run_fresh(cases)
+    batch = run_cases(cases, keep="wheels")
+    for sc, res, (row, _) in zip(cases, alone, batch, strict=True):
+        assert row.peak_force_lower_kN == pytest.approx(run_case_row(sc, res), rel=1e-9)
+
+
+def refined_mesh(sc, n):
+    d = sc.base.discretisation
+    return sc.replace(base=sc.base.replace(discretisation=dataclasses.replace(d, elements_per_span=n)))
+
+
+def run_case_row(sc, res):
+    from solver.joint import summarise
+
+    return summarise(sc, res).peak_force_lower_kN
