@@ -89,4 +89,12 @@ def estimate(value: float, refined: Mapping[str, float]) -> Convergence:
     """The :class:`Convergence` of ``value`` from its values in the :data:`REFINEMENTS` runs
     (``refined`` by name; a missing or failed one is NaN: that estimate is absent)."""
     get = {k: float(refined.get(k, math.nan)) for k in REFINEMENTS}
-    return Convergence(value, richardson(value, get["dt2"], get["dt4"]), richardson(value, get["mesh2"], get["mesh4"]))
+    parts = []
+    for a, b in (("dt2", "dt4"), ("mesh2", "mesh4")):
+        r = richardson(value, get[a], get[b])
+        missing = [k for k in (a, b) if k not in refined]
+        if missing:  # not run (e.g. the mesh limit), rather than failed
+            r = dataclasses.replace(r, note=f"{', '.join(missing)} not run (at most {MAX_ELEMENTS_PER_SPAN} elements "
+                                            "per span)")
+        parts.append(r)
+    return Convergence(value, *parts)

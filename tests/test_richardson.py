@@ -75,6 +75,7 @@ def test_dt_and_mesh_errors_are_estimated_apart_and_added():
     assert c.bar == pytest.approx(SAFETY * (abs(a * dt) + abs(b * h**2)))
     missing = estimate(f(dt, h), {k: v for k, v in fine.items() if k != "mesh4"})
     assert math.isfinite(missing.dt.error) and math.isnan(missing.mesh.error) and math.isnan(missing.bar)
+    assert "mesh4 not run" in missing.mesh.note
 
 
 def test_refinements_change_only_the_step_or_the_mesh():

@@ -110,7 +110,7 @@ def convergence(row: StudyRow, fine: Mapping[str, StudyRow]) -> Convergence:
     def peak(r: StudyRow | None) -> float:
         return r.peak_force_lower_kN if r is not None and r.status == "finished" else math.nan
 
-    return estimate(peak(row), {k: peak(fine.get(k)) for k in REFINEMENTS})
+    return estimate(peak(row), {k: peak(r) for k, r in fine.items() if k in REFINEMENTS})
 
 
 def with_convergence(row: StudyRow, fine: Mapping[str, StudyRow]) -> StudyRow:
