@@ -71,11 +71,11 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from solver import RunControl, Simulation, Track, Wheels, contact, koro_table2
+from solver.contact_newton import NEWTON_MAX_ITER, ContactSolveError
 from solver.hat import PointLoad
 from solver.joint import jointed_table2
 from solver.model import TrackModel
 from solver.result import ROW_FIELDS
-from solver.step_algebra import NEWTON_MAX_ITER, ContactSolveError
 from solver.stepper import Stepper
 
 

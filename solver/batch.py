@@ -17,9 +17,11 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from . import kernel as K
+from .batch_kernel import BatchControl, case_state, run_steps_batch
 from .channels import Candidates, CandidateStore, Channels, candidates_at, law_positions, step_end_forces
 from .model import TrackModel
 from .result import Result
+from .rows import Rows, map_rows
 from .scenario import ScenarioLike
 from .simulation import (
     KEEP,
@@ -34,8 +36,9 @@ from .simulation import (
     memory_estimate,
     run_warnings,
 )
-from .step_algebra import MISS
-from .stepper import Chunk, Stepper, field_widths, kernel_error
+from .step_status import MISS
+from .stepper import Chunk, Stepper, kernel_error
+from .track_arrays import field_widths
 
 #: what may differ between the cases of one batch
 FREE_FIELDS = ("wheels.speed", "run.duration", "run.end_position", "name")
@@ -150,7 +153,7 @@ def _stack(parts: Sequence[tuple], cls: type, axis: int = 0) -> tuple:
 
 
 class Batch:
-    """B cases of one model stepped together by ``kernel.run_steps_batch``: each case has its
+    """B cases of one model stepped together by ``batch_kernel.run_steps_batch``: each case has its
     own :class:`~solver.stepper.Stepper` (start state, counters) whose state arrays are views of
     the batch's stacked ones; the cached columns A0⁻¹ E_s are one cache for all the cases, the
     first stepper's (:meth:`_share_cache`)."""
@@ -171,7 +174,7 @@ class Batch:
         self._share_cache()
         self._cand_store = CandidateStore()  #: the blocks' channel data, reused
         for b, s in enumerate(self.steppers):  # the steppers see (and update) the batch's arrays
-            s.st = K.case_state.py_func(st, b)
+            s.st = case_state.py_func(st, b)
             s.ch = Channels(*(f[b] for f in self.ch))
 
     def _share_cache(self) -> None:
@@ -220,16 +223,16 @@ class Batch:
             if fields:
                 block = min(block, Stepper.BUFFER_VALUES // max(1, b_now * field_values) * every)
             block = max(every, block)
-            ctl = K.BatchControl(last[cur].copy(), np.ones(b_now, dtype=np.bool_), np.zeros((b_now, 3)),
+            ctl = BatchControl(last[cur].copy(), np.ones(b_now, dtype=np.bool_), np.zeros((b_now, 3)),
                                  np.zeros(b_now, dtype=np.int64), np.zeros(b_now, dtype=np.bool_))
             kk = int(min(block, last[cur].max() - step))
             steps = np.arange(step + 1, step + 1 + kk)
             cand = self._candidates(cur, steps)
             one = self.steppers[0]._rows(int(np.sum(steps % every == 0)), False, every, fields)
-            rows = K.map_rows(one, lambda f, b=b_now: np.repeat(f[None], b, axis=0))
+            rows = map_rows(one, lambda f, b=b_now: np.repeat(f[None], b, axis=0))
             off = 0
             while off < kk:
-                k_done, status, _case, info = K.run_steps_batch(self.track, cand, self.ch, self.st, self.cache, rows,
+                k_done, status, _case, info = run_steps_batch(self.track, cand, self.ch, self.st, self.cache, rows,
                                                                off, kk - off, step, every, ctl, loop)
                 off += k_done
                 step += k_done
@@ -242,7 +245,7 @@ class Batch:
                     break
             done = []
             for j, c in enumerate(cur):
-                _write(sinks[c], K.map_rows(rows, lambda v, j=j, r=ctl.n_rows[j]: v[j, :r]), cand.x[j], steps[0])
+                _write(sinks[c], map_rows(rows, lambda v, j=j, r=ctl.n_rows[j]: v[j, :r]), cand.x[j], steps[0])
                 if not ctl.live[j] or step >= last[c]:
                     self._finish(int(c), sinks[c], ctl.fail[j] if not ctl.live[j] else None, on_done)
                     done.append(j)
@@ -272,7 +275,7 @@ class Batch:
         self.cur = cur = cur[keep]
         for j, c in enumerate(cur):
             s = self.steppers[c]
-            s.st = K.case_state.py_func(self.st, j)
+            s.st = case_state.py_func(self.st, j)
             s.ch = Channels(*(f[j] for f in self.ch))
         return cur
 
@@ -296,12 +299,12 @@ class Batch:
             on_done(b, res)
 
 
-def _write(sink: RowSink, rows: K.Rows, x: np.ndarray, first_step: int) -> None:
+def _write(sink: RowSink, rows: Rows, x: np.ndarray, first_step: int) -> None:
     """Rows of one case into its sink, in pieces that fit its blocks (``x``: the block's wheel positions)."""
     i, total = 0, len(rows.step)
     while i < total:
         k = min(sink.room, total - i)
-        r = K.map_rows(rows, lambda v, i=i, k=k: v[i : i + k])
+        r = map_rows(rows, lambda v, i=i, k=k: v[i : i + k])
         xr = x[r.step - first_step]
         step_end_forces(sink.m, xr, r.delta, r.mode, r.force)
         sink.write(Chunk(r, xr))

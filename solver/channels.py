@@ -27,7 +27,7 @@ import numpy as np
 from .contact import POWER, edge_compression, force
 from .hat import HatArrays, hat_slope
 from .jit import compiled, kernel
-from .step_algebra import local_dot
+from .woodbury import local_dot
 
 NONE, NORMAL, EDGE, PLANE = 0, 1, 2, 3
 MODE_NAMES = ("", "normal", "edge", "plane")

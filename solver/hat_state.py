@@ -1,7 +1,7 @@
 """The inertial moving hat through the steps (docs/model.md §4, §6): ``tim7-hat``.
 
 With its mass the hat's amplitude Δu = η is a DOF with a velocity η̇, in the basis {N, w} of the
-wheel's position. The step (``step_algebra``) takes it in the basis of the step's end, so at the
+wheel's position. The step (``kernel``) takes it in the basis of the step's end, so at the
 start of every step the state is moved from the last step's hats to the new ones
 (:func:`transfer_hats`), in the two energies the trapezoidal rule conserves:
 
@@ -30,7 +30,9 @@ import numpy as np
 
 from .hat import hat_overlap
 from .jit import kernel
-from .step_algebra import WINDOW_TOL, add_velocity_step, band_solve, band_solve_local, free_rhs, local_dot, small_solve
+from .linalg import band_solve, band_solve_local, small_solve
+from .trapezoid import add_velocity_step, free_rhs
+from .woodbury import WINDOW_TOL, local_dot
 
 
 @kernel(inline=True)
@@ -49,7 +51,7 @@ def save_hats(ch):
 def hat_columns(track, ch, c, r):
     """K⁻¹ k and M⁻¹ m of slot c's hat into ``ch.zk[c]``, ``ch.zm[c]``, and their windows into
     ``ch.z_win[c]``: local banded solves with the factors of K and M (``TrackArrays.k_factor``,
-    ``m_factor``; ``step_algebra.band_solve_local``), each zero where it is below ``WINDOW_TOL`` of
+    ``m_factor``; ``linalg.band_solve_local``), each zero where it is below ``WINDOW_TOL`` of
     its peak. M⁻¹ m decays within a few elements; K⁻¹ k over the track's static decay length (tens
     of metres), so on a long track it too costs its window, not the track. ``r``: (n,) scratch."""
     seg = ch.seg[c]
@@ -226,7 +228,7 @@ def hat_rhs(track, ch, act, m, st, rhs):
 def free_increment(track, st, ch, act, m, rhs, z):
     """z = A0⁻¹ (Δt M w - Δt²/2 K y + the hats' part), written (A0 = M + Δt²/4 K + Δt/2 C) as
     z = Δt w + A0⁻¹ (-Δt²/2 K (y + Δt/2 w) - Δt²/2 C w + the hats' part) (one case; the hats'
-    Woodbury correction follows in ``step_algebra.woodbury``)."""
+    Woodbury correction follows in ``woodbury.woodbury``)."""
     n = st.y.size
     free_rhs(track, st.y.reshape((n, 1)), st.w.reshape((n, 1)), rhs.reshape((n, 1)), z.reshape((n, 1)))
     hat_rhs(track, ch, act, m, st, rhs)

@@ -1,6 +1,6 @@
 """Keep numba's on-disk cache of the compiled step loop consistent with the sources.
 
-numba keys a cached function on its own file only: after an edit of ``step_algebra.py`` the
+numba keys a cached function on its own file only: after an edit of ``woodbury.py`` the
 cached ``kernel.run_steps`` (which calls it) would still be loaded, silently running the old
 equations. At import, :func:`check` hashes every solver source with compiled functions and, when
 the hash differs from the one stored beside the cache, deletes the cached machine code so that it
@@ -14,8 +14,9 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 #: the modules whose numba functions call each other
-SOURCES = ("jit.py", "elements/shapes.py", "mesh.py", "contact.py", "hat.py", "channels.py", "step_algebra.py",
-           "hat_state.py", "vehicle.py", "voigt.py", "kernel.py")
+SOURCES = ("jit.py", "elements/shapes.py", "mesh.py", "contact.py", "hat.py", "linalg.py", "work.py", "woodbury.py",
+           "channels.py", "trapezoid.py", "contact_newton.py", "hat_state.py", "vehicle.py", "voigt.py", "rows.py",
+           "kernel.py", "batch_kernel.py")
 STAMP = HERE / "__pycache__" / "jit-sources.sha256"
 
 
@@ -42,7 +43,7 @@ def check() -> None:
 
 def warm_up(batch: bool = False) -> float:
     """Compile the step loop for both track kinds and a vehicle (a few steps each); returns the seconds
-    taken. The loop of cases stepped together (``solver.batch``, ``kernel.run_steps_batch``) is
+    taken. The loop of cases stepped together (``solver.batch``, ``batch_kernel.run_steps_batch``) is
     compiled only with ``batch`` (the test set-up: the suite's parallel workers then load it instead of
     each compiling it); else it compiles (and is cached) on the first batch, so that a user who never
     runs a sweep never waits for it."""

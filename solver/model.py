@@ -26,10 +26,10 @@ import numpy as np
 import scipy.sparse as sp
 
 from .assembly import assemble_rail
-from .banded import BandedCholesky
 from .components import COMPONENTS, PAD, SUPPORT, UnitList
 from .contact import LAW_KINDS
 from .hat import HatBuilder, hat_values
+from .linalg import BandedCholesky
 from .mesh import RailMesh, build_rail_mesh
 from .params import RailSection, Scenario
 from .scenario import ScenarioLike, check_scenario
@@ -267,7 +267,7 @@ class TrackModel:
 
     def sleeper_outputs_observed(self, obs: np.ndarray, obs_prev: np.ndarray) -> tuple[np.ndarray, ...]:
         """:meth:`sleeper_outputs` from the observed rows O y and O y_prev (:attr:`observation`;
-        the step loop records them, ``kernel.record``)."""
+        the step loop records them, ``rows.record``)."""
         cp, ns = self.couplings, self.base.track.n_sleepers
         nc = len(cp.k)
         f = voigt.py_func(cp.k, cp.c, obs[:, :nc], obs_prev[:, :nc], self.dt)  # (on arrays: not compiled)

@@ -129,7 +129,7 @@ class Simulation:
         sink.write(st.snapshot(keep_state=False, fields=sink.field_rows() or False), fields_written=True)
 
         def advance(k: int) -> Exception | None:
-            # the step loop writes the fields straight into the sink's block (``kernel.record``);
+            # the step loop writes the fields straight into the sink's block (``rows.record``);
             # ``field_rows()`` is None (no fields recorded) when nobody sees them
             ch = st.advance(k, every=every, state_every=profile_every, fields=sink.field_rows() or False)
             sink.write(ch, fields_written=True)
@@ -299,7 +299,7 @@ def allocate(scenario: ScenarioLike, m: TrackModel, n_rows: int, fields: bool = 
 def write_rows(m: TrackModel, res: Result, row: int, ch: Chunk, fields_written: bool = False) -> int:
     """Write a chunk's rows into ``res`` from ``row`` on; returns the next row.
 
-    The step loop computes every field of a row (``kernel.record``: the sleeper outputs, and the
+    The step loop computes every field of a row (``rows.record``: the sleeper outputs, and the
     rail and bar profiles on the grid, ``rail_u``, ``rail_psi``, ``bar_u``, on the rows the stepper
     was asked for, NaN on the others); ``fields_written``: it wrote them into ``res`` itself (the
     chunk's field arrays are ``res``'s rows), else they are copied from the chunk."""

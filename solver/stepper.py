@@ -17,11 +17,7 @@ compiled equation functions), for stepping through it in a debugger.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import NamedTuple
-
 import numpy as np
-import scipy.sparse as sp
 
 from . import kernel as K
 from .channels import (
@@ -35,7 +31,6 @@ from .channels import (
     classify,
     edge_slope,
     empty_channels,
-    law_kind,
     rail_deflection,
     slot_law,
     step_end_forces,
@@ -44,191 +39,20 @@ from .channels import kinematic_compression as _kinematic
 from .contact import energy as contact_energy
 from .contact import force as contact_force
 from .contact import inverse_force
+from .contact_newton import ContactSolveError
 from .hat import PointLoad, series_compliance
 from .hat_state import hat_columns
-from .model import PAD, SUPPORT, TrackModel
-from .step_algebra import (
-    MISS,
-    NEWTON_FAIL,
-    NONFINITE,
-    OK,
-    TINY,
-    WINDOW_TOL,
-    ContactSolveError,
-    band_factor,
-    local_dot,
-    segment_columns,
-    static_displacement,
-)
+from .linalg import TINY, segment_columns
+from .model import TrackModel
+from .rows import Rows, map_rows, record
+from .statics import static_displacement
+from .step_output import ChannelView, Chunk, FieldRows, StepState, chunk_states, max_compression
+from .step_status import MISS, NEWTON_FAIL, NONFINITE, OK
+from .track_arrays import band_rows, field_ops, field_widths, track_arrays
 from .validation import check_advance, check_stepper, check_wheel_positions, flag, whole_number
+from .woodbury import WINDOW_TOL, local_dot
 
 ENGINES = ("fast", "reference")
-
-
-@dataclass
-class StepState:
-    """What an observer sees after a step (arrays are copies)."""
-
-    step: int
-    time: float
-    wheel_x: np.ndarray
-    contact_force: np.ndarray  #: P(δ_M) at t_M, summed over the rails [N]
-    step_force: np.ndarray  #: P̄ over the step [N]
-    compression: np.ndarray  #: δ_M, the largest over the rails [m]
-    wheel_u: np.ndarray  #: [m], down
-    wheel_v: np.ndarray  #: [m/s]
-    rail_u_under_wheel: np.ndarray  #: u_rail at the contact point [m] (NaN without a normal contact)
-    hat_amplitude: np.ndarray  #: Δu of each wheel's hat (0 without) [m]
-    rail_force: np.ndarray  #: (n_wheels, n_rails) contact force on each rail [N]
-    rail_compression: np.ndarray  #: (n_wheels, n_rails), NaN where there is no channel
-    modes: tuple[tuple[str, ...], ...]  #: per wheel, per rail: "normal", "edge", "plane" or ""
-
-
-@dataclass(frozen=True)
-class ChannelView:
-    """One contact channel as seen from Python: wheel, rail, kind and kinematic compression [m]."""
-
-    wheel: int
-    rail: int
-    mode: str
-    compression: float
-
-
-@dataclass
-class Chunk:
-    """The rows one :meth:`Stepper.advance` recorded (steps divisible by ``every``)."""
-
-    rows: K.Rows
-    wheel_x: np.ndarray  #: (R, n_wheels)
-    error: Exception | None = None
-
-    @property
-    def n_rows(self) -> int:
-        return len(self.rows.step)
-
-
-class FieldRows(NamedTuple):
-    """Arrays the step loop writes the field histories of its recorded rows into (``kernel.record``),
-    each (R, ...) float64 and C-contiguous: the ``Result`` arrays of the same names (``bar_u``: (R, 0)
-    without a joint bar)."""
-
-    sleeper_u: np.ndarray  #: (R, n_sleepers)
-    pad_force: np.ndarray
-    support_force: np.ndarray
-    rail_u: np.ndarray  #: (R, n_grid)
-    rail_psi: np.ndarray
-    bar_u: np.ndarray  #: (R, n_bar)
-
-
-def field_widths(model: TrackModel) -> tuple[int, ...]:
-    """The widths of the :class:`FieldRows` arrays of ``model``."""
-    ns, ng = len(model.base.track.sleeper_positions), len(model.grid)
-    return ns, ns, ns, ng, ng, len(model.bar_grid) if model.bar_grid is not None else 0
-
-
-def field_ops(model: TrackModel) -> K.FieldOps:
-    """The constant operators of ``model``'s field histories (``kernel.FieldOps``): the samplers'
-    rows (``model.Sampler``, each row's entries in the same order) stacked in the grid's order into
-    one sparse P = [S_u; S_ψ; S_bar], each rail's grid points for its hats, and the Voigt units'
-    sleepers."""
-    n = model.n_dof
-
-    def widened(a: sp.csr_matrix) -> sp.csr_matrix:  # the same rows over all n DOFs
-        return sp.csr_matrix((a.data, a.indices, a.indptr), shape=(a.shape[0], n))
-
-    rail_cols = [np.nonzero(model.grid_rail == r)[0] for r in range(len(model.rails))]
-    stacked = np.concatenate(rail_cols)  # the samplers' rows, rail after rail
-    grid_order = np.empty_like(stacked)
-    grid_order[stacked] = np.arange(stacked.size)
-    blocks = [sp.vstack([widened(getattr(smp, f)) for smp in model.samplers], format="csr")[grid_order]
-              for f in ("su", "spsi")]
-    if model.bar_sampler is not None:
-        blocks.append(widened(model.bar_sampler.su))
-    p = sp.vstack(blocks, format="csr")
-    counts = np.diff(p.indptr)
-    if counts.max(initial=0) > K.PROFILE_WIDTH:  # pragma: no cover - every element's u has N_U DOFs, ψ as many or fewer
-        raise ValueError(f"a grid sampler row has {counts.max()} entries, more than {K.PROFILE_WIDTH}")
-    rows = np.repeat(np.arange(p.shape[0]), counts)
-    k = np.arange(p.nnz) - p.indptr[rows]  # each entry's place in its row, in the row's order
-    ind = np.zeros((p.shape[0], K.PROFILE_WIDTH), dtype=np.int64)  # padding: 0 y[0], which adds nothing
-    val = np.zeros((p.shape[0], K.PROFILE_WIDTH))
-    ind[rows, k], val[rows, k] = p.indices, p.data
-    cp = model.couplings
-    return K.FieldOps(
-        prof_ind=ind, prof_val=val,
-        rail_ptr=np.cumsum([0] + [c.size for c in rail_cols]).astype(np.int64),
-        rail_col=stacked.astype(np.int64), rail_x=np.ascontiguousarray(model.grid[stacked], dtype=float),
-        cp_k=np.ascontiguousarray(cp.k, dtype=float), cp_c=np.ascontiguousarray(cp.c, dtype=float),
-        cp_pad=np.where(cp.kind == PAD, cp.sleeper, -1).astype(np.int64),
-        cp_support=np.where(cp.kind == SUPPORT, cp.sleeper, -1).astype(np.int64),
-        fixed=np.ascontiguousarray(model.sleeper_dof < 0),
-    )
-
-
-def track_arrays(model: TrackModel) -> K.TrackArrays:
-    """The constant arrays of ``model`` for the kernel."""
-    dt = model.dt
-    half = 0.5 * dt * dt
-    cc = sp.coo_matrix(model.damping)
-    nz = cc.data != 0.0
-    w = model.width
-    n_e = len(model.edges)
-    e_seg, e_u, e_t = np.zeros(n_e, dtype=np.int64), np.zeros((n_e, w)), np.zeros((n_e, w))
-    for r, e in enumerate(model.edges):
-        seg = model.segment_first[r] + int(model.hats[r].segment_of(np.array([e.x]))[0])
-        basis = model.segment_dofs[seg, : model.segment_size[seg]]
-        loc = np.searchsorted(basis, e.u_row[0])
-        if not np.array_equal(basis[np.minimum(loc, len(basis) - 1)], e.u_row[0]):  # pragma: no cover
-            raise RuntimeError("a rail edge's DOFs are not in its segment")
-        e_seg[r], e_u[r, loc], e_t[r, loc] = seg, e.u_row[1], e.slope_row[1]
-    k_band, k_row, k_col, k_half = band_rows(model.stiffness, half)
-    tf = model.transfer_factors
-    k_fac, m_fac = (band_factor(f.factor) for f in tf) if tf is not None else (band_factor(_NO_FACTOR),) * 2
-    fl = model.fleet
-    if len(model.rails) > 2:  # pragma: no cover - channels.classify holds the rails' edge slopes in two scalars
-        raise ValueError(f"a track has one or two rails, got {len(model.rails)}")
-    return K.TrackArrays(
-        dt=dt, law=law_kind(model), radius=model.wheel_radius, n_rails=len(model.rails),
-        k_band=k_band, k_row=k_row, k_col=k_col, k_half=k_half,
-        c_row=cc.row[nz].astype(np.int64), c_col=cc.col[nz].astype(np.int64), c_half=half * cc.data[nz],
-        factor=band_factor(model.step_factor.factor),
-        seg_dofs=model.segment_dofs, seg_size=model.segment_size,
-        wheel_mass=np.ascontiguousarray(model.wheel_mass, dtype=float),
-        wheel_weight=np.ascontiguousarray(model.wheel_weight, dtype=float),
-        edge_x=np.array([e.x for e in model.edges], dtype=float),
-        edge_dir=np.array([e.direction for e in model.edges], dtype=float),
-        edge_off=np.array([e.offset for e in model.edges], dtype=float),
-        edge_seg=e_seg, edge_u=e_u, edge_t=e_t,
-        veh_ptr=fl.ptr, vdof_wheel=fl.vdof_wheel, vdof_body=fl.vdof_body, wheel_vdof=fl.wheel_vdof,
-        wheel_veh=fl.wheel_veh, veh_ainv=fl.ainv, veh_aim=fl.aim, veh_aik=fl.aik, veh_aif=fl.aif,
-        obs_ptr=model.observation.indptr.astype(np.int64), obs_ind=model.observation.indices.astype(np.int64),
-        obs_val=model.observation.data.astype(float),
-        k_factor=k_fac, m_factor=m_fac,
-    )
-
-
-#: the transfer factors of a model without an inertial hat (never read)
-_NO_FACTOR = np.ones((1, 1))
-
-
-def band_rows(a: sp.spmatrix, scale: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``scale * a`` as band rows and the entries outside them: ((n, 2h + 1) rows with
-    ``rows[r, k] = scale * a[r, r - h + k]``, and COO row, column, value of the rest). The half-width
-    h is the cheapest: a few long couplings (a joint bar's) go to the COO list instead of
-    widening every row."""
-    c = sp.coo_matrix(a)
-    c.sum_duplicates()
-    n = a.shape[0]
-    d = np.abs(c.row - c.col)
-    widths = np.unique(np.concatenate([[0], d]))
-    # an entry in the list costs about 16 in the rows (measured: a gathered scalar multiply-add
-    # against a vectorised one), so the rows take every entry but a few far ones
-    h = int(min(widths, key=lambda w: n * (2 * w + 1) + 16 * int(np.sum(d > w))))
-    inside = d <= h
-    rows = np.zeros((n, 2 * h + 1))
-    rows[c.row[inside], c.col[inside] - c.row[inside] + h] = scale * c.data[inside]
-    out = ~inside
-    return rows, c.row[out].astype(np.int64), c.col[out].astype(np.int64), scale * c.data[out]
 
 
 class Stepper:
@@ -296,7 +120,7 @@ class Stepper:
             carrying.append(i * nr + int(normal[0]))
         W = m.static_wheel_load
         y, amp = static_displacement(m.stiffness, [self._point_load(c) for c in carrying], W)
-        st.y[:] = np.where(np.abs(y) >= TINY, y, 0.0)  # no subnormal numbers (step_algebra.TINY)
+        st.y[:] = np.where(np.abs(y) >= TINY, y, 0.0)  # no subnormal numbers (linalg.TINY)
         tr = self.track
         for i, c in enumerate(carrying):
             ch.eta[c] = amp[i] if ch.hat_mass[c] > 0 else 0.0  # the inertial hat's amplitude is a DOF
@@ -374,7 +198,7 @@ class Stepper:
     def load_segment(self, seg: int, busy: np.ndarray, ahead: np.ndarray | None = None) -> None:
         """Solve Z = A0⁻¹ E_s for segment ``seg`` and for the uncached segments of ``ahead`` (as
         many as the cache holds besides ``busy``, the segments in use), each column by a local
-        solve over its window (``step_algebra.segment_columns``); keep each one's window of rows
+        solve over its window (``linalg.segment_columns``); keep each one's window of rows
         in a cache slot."""
         seg = whole_number("seg", seg, high=len(self.model.segment_bounds) - 1)
         m = self.model
@@ -448,19 +272,19 @@ class Stepper:
         return int(self.st.counters[1])
 
     def _rows(self, n_rows: int, keep_states: bool, state_steps: int = 1,
-              fields: bool | FieldRows = False) -> K.Rows:
+              fields: bool | FieldRows = False) -> Rows:
         """Empty rows; with ``keep_states`` the states are copied on steps that are multiples of
         ``state_steps`` (the observed rows O y on every row); with ``fields`` the field histories
         are recorded too (the grid profiles on the same steps), into ``fields`` if it is a
         :class:`FieldRows` (else into new arrays)."""
         nw, nc, n = len(self.model.wheel_x0), self.n_slots, self.model.n_dof
-        # ``kernel.record`` writes every field of a row it records, but a hat's segment only for an
+        # ``rows.record`` writes every field of a row it records, but a hat's segment only for an
         # active channel and the states only on rows that keep them: those are zeros elsewhere
         f = [np.empty((n_rows, nw)) for _ in range(4)]
         ys = n_rows if keep_states else 0
         nb, no = self.model.fleet.n_bodies, self.track.obs_ptr.size - 1
         ro = n_rows if keep_states or fields is not False else 0  # O y, O y_prev: for the sleeper outputs
-        return K.Rows(np.empty(n_rows, dtype=np.int64), *f, np.empty((n_rows, nc)), np.empty((n_rows, nc)),
+        return Rows(np.empty(n_rows, dtype=np.int64), *f, np.empty((n_rows, nc)), np.empty((n_rows, nc)),
                       np.empty((n_rows, nc), dtype=np.int64), np.empty((n_rows, nc)),
                       *(np.zeros((n_rows, nc)) for _ in range(3)), np.zeros((ys, n)), np.zeros((ys, n)),
                       np.empty((n_rows, nb)), np.empty((n_rows, nb)), np.empty((ro, no)), np.empty((ro, no)),
@@ -506,7 +330,7 @@ class Stepper:
             off = 0
             while off < kk:
                 part = Candidates(*(v[off:] for v in cand))
-                sub = K.map_rows(rows, lambda v, r=n_rows: v[r:])
+                sub = map_rows(rows, lambda v, r=n_rows: v[r:])
                 k_done, status, got, info, value = self._run(self.track, part, self.ch, self.st, self.cache, sub,
                                                              kk - off, self.step_index, every, self._loop)
                 if got:
@@ -531,7 +355,7 @@ class Stepper:
             self.status = "finished"
         if self.status != "running":  # no more blocks
             self.release_scratch()
-        out = K.map_rows(rows, lambda v: v[:n_rows])
+        out = map_rows(rows, lambda v: v[:n_rows])
         step_end_forces(self.model, xs[:n_rows], out.delta, out.mode, out.force)
         return Chunk(out, xs[:n_rows], err)
 
@@ -560,11 +384,11 @@ class Stepper:
         return chunk_states(self.model, self.snapshot())[0]
 
     def snapshot(self, keep_state: bool = True, fields: bool | FieldRows = False) -> Chunk:
-        """The current state as a one-row :class:`Chunk` (``kernel.record``, as the kernel records;
+        """The current state as a one-row :class:`Chunk` (``rows.record``, as the kernel records;
         ``fields`` as in :meth:`advance`)."""
         flag("keep_state", keep_state)
         rows = self._rows(1, keep_state, 1, fields)
-        K.record(self.track, self.ch, self.st, rows, 0, self.step_index)
+        record(self.track, self.ch, self.st, rows, 0, self.step_index)
         x = self.model.wheel_positions(self.time)[None, :]
         step_end_forces(self.model, x, rows.delta, rows.mode, rows.force)
         return Chunk(rows, x)
@@ -625,28 +449,6 @@ class Stepper:
         return float(e)
 
 
-def max_compression(delta: np.ndarray) -> np.ndarray:
-    """The largest compression over the rails (last axis); -inf where a wheel has no channel."""
-    return np.max(np.where(np.isfinite(delta), delta, -np.inf), axis=-1)
-
-
-def chunk_states(m: TrackModel, ch: Chunk) -> list[StepState]:
-    """The recorded rows of a chunk as :class:`StepState` objects."""
-    r = ch.rows
-    nw, nr = len(m.wheel_x0), len(m.rails)
-    out = []
-    for k in range(ch.n_rows):
-        force, delta = r.force[k].reshape(nw, nr), r.delta[k].reshape(nw, nr)
-        out.append(StepState(
-            step=int(r.step[k]), time=int(r.step[k]) * m.dt, wheel_x=ch.wheel_x[k], contact_force=force.sum(axis=1),
-            step_force=r.step_force[k], compression=max_compression(delta), wheel_u=r.wheel_u[k],
-            wheel_v=r.wheel_v[k], rail_u_under_wheel=r.rail_u_under_wheel[k],
-            hat_amplitude=r.hat_amplitude[k].reshape(nw, nr).sum(axis=1), rail_force=force, rail_compression=delta,
-            modes=tuple(tuple(MODE_NAMES[x] for x in row) for row in r.mode[k].reshape(nw, nr)),
-        ))
-    return out
-
-
 def kernel_error(status: int, step: int, value: float) -> Exception:
     """The exception of a failure status of the step kernel."""
     if status == NEWTON_FAIL:
@@ -659,5 +461,5 @@ def kernel_error(status: int, step: int, value: float) -> Exception:
     return np.linalg.LinAlgError(f"singular matrix at step {step}")
 
 
-__all__ = ["ENGINES", "TINY", "Chunk", "ContactSolveError", "FieldRows", "StepState", "Stepper", "field_ops",
-           "kernel_error", "track_arrays"]
+__all__ = ["ENGINES", "TINY", "ChannelView", "Chunk", "ContactSolveError", "FieldRows", "StepState", "Stepper",
+           "band_rows", "chunk_states", "field_ops", "field_widths", "kernel_error", "max_compression", "track_arrays"]

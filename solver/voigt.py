@@ -1,7 +1,7 @@
 """The step force of a Voigt unit (spring k and dashpot η in parallel), Eqs. (16)–(17).
 
 Compiled, so that the step loop records the railpad and support forces with the same function
-the Python outputs use (``kernel.sleeper_fields``, ``TrackModel.sleeper_outputs_observed``).
+the Python outputs use (``rows.sleeper_fields``, ``TrackModel.sleeper_outputs_observed``).
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.linalg import cholesky_banded
 
-from solver.step_algebra import BandFactor, band_factor, band_solve, band_solve_many
+from solver.linalg import BandFactor, band_factor, band_solve, band_solve_many
 
 
 def spd_band(n: int, b: int, seed: int) -> np.ndarray:
@@ -65,8 +65,8 @@ def test_band_product_equals_sparse_product(n: int, h: int) -> None:
     """-K v from band rows (band_rows, band_product) against scipy's sparse product."""
     import scipy.sparse as sp
 
-    from solver.step_algebra import band_product
-    from solver.stepper import band_rows
+    from solver.linalg import band_product
+    from solver.track_arrays import band_rows
 
     h = min(h, n - 1)
     a = sp.csr_matrix(spd_band(n, h, seed=n + h))
@@ -84,8 +84,8 @@ def test_band_rows_keep_long_couplings_apart() -> None:
     """A few long couplings go to the COO list; band rows plus the list give the sparse product."""
     import scipy.sparse as sp
 
-    from solver.step_algebra import band_product
-    from solver.stepper import band_rows
+    from solver.linalg import band_product
+    from solver.track_arrays import band_rows
 
     n = 60
     a = spd_band(n, 4, seed=5)
@@ -129,8 +129,9 @@ def test_the_loops_callees_compile_without_reference_counting() -> None:
     ran first. Each non-inlined callee must compile and run that way."""
     from numba import njit
 
-    from solver.step_algebra import band_product, small_solve, window_update
-    from solver.stepper import band_rows
+    from solver.linalg import band_product, small_solve
+    from solver.track_arrays import band_rows
+    from solver.woodbury import window_update
 
     n, b = 30, 3
     a = spd_band(n, b, seed=2)
@@ -193,7 +194,7 @@ def test_gram_from_the_cached_columns_equals_a_direct_solve() -> None:
     import scipy.sparse.linalg as spla
     from numba import njit
 
-    from solver.step_algebra import gram
+    from solver.woodbury import gram
 
     _, s, act, a0, t_full, q_full = wheels_stepped(0.9, 4)
     ch, tr = s.ch, s.track
@@ -215,7 +216,8 @@ def test_local_solve_equals_dense_solve_where_it_is_not_negligible(where: str) -
     load, where the response has almost decayed: the sweeps must not stop before the rows they reach."""
     from numba import njit
 
-    from solver.step_algebra import WINDOW_TOL, band_solve_local
+    from solver.linalg import band_solve_local
+    from solver.woodbury import WINDOW_TOL
 
     n, b, far = 1200, 2, 150
     a = spd_band(n, b, seed=11) + 40.0 * np.eye(n)  # decays to WINDOW_TOL within about 15 rows
@@ -252,7 +254,8 @@ def test_woodbury_gives_the_band_of_s_and_the_hat_terms_of_a_direct_solve() -> N
     import scipy.sparse as sp
     import scipy.sparse.linalg as spla
 
-    from solver.step_algebra import WINDOW_TOL, gram, make_work, woodbury, woodbury_terms
+    from solver.woodbury import WINDOW_TOL, gram, woodbury, woodbury_terms
+    from solver.work import make_work
 
     model, s, act, a0, t_full, q_full = wheels_stepped(1.2, 12, n_sleepers=41)
     ch, tr = s.ch, s.track

@@ -46,10 +46,11 @@ from solver.frequency import (
 )
 from solver.hat_state import free_increment
 from solver.kernel import State
+from solver.linalg import band_solve
 from solver.model import TrackModel
 from solver.params import RailSection, Track
-from solver.step_algebra import band_solve
-from solver.stepper import Stepper, track_arrays
+from solver.stepper import Stepper
+from solver.track_arrays import track_arrays
 
 ELEMENTS = ("tim7-hat", "tim7-hat-static", "tim7", "hermite")
 RAIL = RailSection()

@@ -80,7 +80,8 @@ def test_the_profile_is_recorded_on_its_rows_only_and_absent_between():
 def test_the_loop_writes_into_the_arrays_it_is_given():
     """``advance(fields=FieldRows)`` writes the rows into the caller's arrays (no copy); arrays
     without room for the rows are refused, naming them."""
-    from solver.stepper import FieldRows, field_widths
+    from solver.step_output import FieldRows
+    from solver.track_arrays import field_widths
 
     m = TrackModel(koro_table2().replace(track=short_track(), run=run_for(0.01)))
     widths = field_widths(m)

@@ -18,8 +18,8 @@ from solver.channels import Channels, candidates_at, classify
 from solver.hat import hat_overlap
 from solver.hat_state import save_hats, transfer_hats
 from solver.model import TrackModel
-from solver.step_algebra import make_work
 from solver.stepper import Stepper
+from solver.work import make_work
 
 SPAN = 0.58
 

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from solver import kernel, step_algebra
+from solver import contact_newton, kernel, linalg, rows, woodbury
 from solver.jit import Kernel, compiled
 from solver.jit import kernel as kernel_deco
 
@@ -48,8 +48,8 @@ def test_a_kernel_called_from_python_runs_its_source_and_compiled_callers_compil
 
 
 def test_the_step_functions_of_bundles_are_kernels_and_the_array_functions_callable():
-    for f in (kernel.begin_step, kernel.finish_step, kernel.record, step_algebra.woodbury,
-              step_algebra.solve_compressions, step_algebra.apply_increment):
+    for f in (kernel.begin_step, kernel.finish_step, rows.record, woodbury.woodbury,
+              contact_newton.solve_compressions, woodbury.apply_increment):
         assert isinstance(f, Kernel), f
-    for f in (step_algebra.band_solve, step_algebra.small_solve, kernel.run_steps):
+    for f in (linalg.band_solve, linalg.small_solve, kernel.run_steps):
         assert not isinstance(f, Kernel), f
