@@ -14,17 +14,18 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from .params import MAX_ELEMENTS_PER_SPAN
+from .limits import MAX_ELEMENTS_PER_SPAN
 from .richardson import Richardson, richardson
+from .scenario import ScenarioLike
 
 #: the refinements, by name: (Δt divided by, elements per span multiplied by)
 REFINEMENTS: dict[str, tuple[int, int]] = {"dt2": (2, 1), "dt4": (4, 1), "mesh2": (1, 2), "mesh4": (1, 4)}
 
 
-def refine(scenario: object, dt_divisor: int = 1, mesh_factor: int = 1) -> object:
+def refine(scenario: ScenarioLike, dt_divisor: int = 1, mesh_factor: int = 1) -> ScenarioLike:
     """``scenario`` (continuous or jointed) with Δt / ``dt_divisor`` and ``mesh_factor`` × the elements
     per span, everything else unchanged. ValueError beyond :data:`~solver.params.MAX_ELEMENTS_PER_SPAN`."""
-    base = getattr(scenario, "base", scenario)
+    base = scenario.base
     d = base.discretisation
     n = d.elements_per_span * mesh_factor
     if n > MAX_ELEMENTS_PER_SPAN:
@@ -32,10 +33,10 @@ def refine(scenario: object, dt_divisor: int = 1, mesh_factor: int = 1) -> objec
                          f"allowed {MAX_ELEMENTS_PER_SPAN}: allowed discretisation.elements_per_span <= "
                          f"{MAX_ELEMENTS_PER_SPAN // 4} for the mesh check")
     new = base.replace(discretisation=dataclasses.replace(d, elements_per_span=n, dt=d.dt / dt_divisor))
-    return scenario.replace(base=new) if hasattr(scenario, "base") else new
+    return scenario.with_base(new)
 
 
-def refinements(scenario: object) -> dict[str, object]:
+def refinements(scenario: ScenarioLike) -> dict[str, ScenarioLike]:
     """The scenarios of :data:`REFINEMENTS`, by name (those the mesh limit allows)."""
     out = {}
     for name, (div, fac) in REFINEMENTS.items():

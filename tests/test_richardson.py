@@ -88,7 +88,7 @@ def test_refinements_change_only_the_step_or_the_mesh():
         assert r.dt == pytest.approx(d.dt / div) and r.elements_per_span == d.elements_per_span * fac
         assert out[name].joint == sc.joint and out[name].base.wheels == sc.base.wheels
     plain = refine(sc.base, 4, 1)
-    assert plain.discretisation.dt == pytest.approx(d.dt / 4) and not hasattr(plain, "joint")
+    assert plain.discretisation.dt == pytest.approx(d.dt / 4) and plain.joint is None
     fine = refine(sc, 1, 4)  # 12 per span; ×4 again would exceed 32
     assert set(refinements(fine)) == {"dt2", "dt4", "mesh2"}
     with pytest.raises(ValueError, match="elements_per_span"):

@@ -17,6 +17,7 @@ import rerun as rr
 
 from solver import RunControl
 from solver.joint import jointed_table2, run_case
+from solver.model import LOWER
 from trackviz.cli import main
 from trackviz.readback import blueprint_view_names, entity_paths, properties, read_component, read_scalars
 from trackviz.sweep import run_study
@@ -175,8 +176,9 @@ def test_run_check_convergence_prints_the_peak_errors(tmp_path, capsys):
     out = capsys.readouterr().out
     (sc,) = expected_scenarios()[1:2]  # 100 km/h, 6 mm
     d = sc.base.discretisation
-    peaks = [run_case(sc.replace(base=sc.base.replace(discretisation=dataclasses.replace(d, dt=d.dt / k))))[0]
-             .peak_force_lower_kN for k in (1, 2, 4)]
+    # `run` prints (and checks) the largest sample of the lower rail's force, not the study's interpolated peak
+    peaks = [float(np.max(run_case(sc.replace(base=sc.base.replace(discretisation=dataclasses.replace(d, dt=d.dt / k))))
+                          [1].rail_contact_force[:, 0, LOWER])) / 1e3 for k in (1, 2, 4)]
     order, err = _extrapolate(*peaks)
     line = next(x for x in out.splitlines() if x.startswith("error of lower rail"))
     if math.isfinite(err):

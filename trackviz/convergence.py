@@ -17,6 +17,7 @@ import numpy as np
 from solver import Result
 from solver.convergence import Convergence, estimate, refinements
 from solver.model import LOWER
+from solver.scenario import ScenarioLike
 
 from .sweep import run_fresh
 
@@ -33,7 +34,7 @@ def peaks(res: Result) -> dict[str, float]:
     return out
 
 
-def check_convergence(scenario: object, res: Result, quiet: bool = False,
+def check_convergence(scenario: ScenarioLike, res: Result, quiet: bool = False,
                       run: Callable[[object], Result] | None = None) -> dict[str, Convergence]:
     """The :class:`~solver.convergence.Convergence` of every peak of ``res`` (:func:`peaks`), from the
     refined runs of ``scenario`` (``run(sc)``, default ``Simulation(sc).run(keep="wheels")`` in a fresh

@@ -59,7 +59,7 @@ def paper_case(speed_kmh: float, gap_mm: float, quick: bool = False) -> JointSce
     if not quick:
         return sc
     xj, b = sc.joint_centre, sc.base
-    return sc.replace(base=b.replace(wheels=dataclasses.replace(b.wheels, positions=(xj - QUICK_PATH_M[0],)),
+    return sc.with_base(b.replace(wheels=dataclasses.replace(b.wheels, positions=(xj - QUICK_PATH_M[0],)),
                                      run=RunControl(end_position=xj + QUICK_PATH_M[1])))
 
 

@@ -31,6 +31,7 @@ from solver import Result
 from solver.batch import groups
 from solver.convergence import refinements
 from solver.joint import JointScenario, StudyRow, run_cases, summarise, with_convergence
+from solver.scenario import ScenarioLike
 
 from .signals import die_with_parent, pool_worker_init
 
@@ -237,7 +238,7 @@ def run_fresh(scenarios: Sequence[object], keep: str = "wheels", workers: int | 
     return [r for r in out if r is not None]
 
 
-def _run_in_process(sc: object, keep: str, stem: Path) -> Result:
+def _run_in_process(sc: ScenarioLike, keep: str, stem: Path) -> Result:
     src, dst = stem.with_suffix(".in"), stem.with_suffix(".out")
     with src.open("wb") as fh:
         pickle.dump((sc, keep), fh)

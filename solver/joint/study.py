@@ -101,7 +101,7 @@ def refined(scenario: JointScenario, factor: int = 2) -> JointScenario:
     d = scenario.base.discretisation
     d = dataclasses.replace(d, elements_per_span=min(d.elements_per_span * factor, MAX_ELEMENTS_PER_SPAN),
                             dt=d.dt / factor)
-    return scenario.replace(base=scenario.base.replace(discretisation=d))
+    return scenario.with_base(scenario.base.replace(discretisation=d))
 
 
 def convergence(row: StudyRow, fine: Mapping[str, StudyRow]) -> Convergence:
