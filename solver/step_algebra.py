@@ -268,7 +268,9 @@ def band_solve_local(f, r, out, first, last, tol):
         big = max(big, top)
         run = max(run, seen + 1)
         j = j1
-        if j > last and j < n and run <= f.reach_lo[j]:
+        # (not once row n - 2 is reached: the backward sweep starts from rows n - 2 and n - 1, which
+        # the forward sweep must then have solved, not left as whatever ``out`` held)
+        if j > last and j < n - 2 and run <= f.reach_lo[j]:
             break
     hi = j
     if hi >= n - 2:

@@ -244,6 +244,30 @@ def test_local_solve_equals_dense_solve_where_it_is_not_negligible(where: str) -
             assert lo <= first - 6 - far and hi > last + 6 + far and hi - lo < n // 2
 
 
+def test_local_solve_near_the_last_row_ignores_what_out_held() -> None:
+    """A load near the end of the matrix, at every alignment of its sweep's blocks (LOCAL_BLOCK rows)
+    with the last rows: where the forward sweep would stop at row n - 2 or n - 1 (the response has
+    decayed), the backward sweep starts from rows n - 2 and n - 1, so they must be solved, not left as
+    whatever ``out`` held (the step's scratch: another case's or step's values). Found as a wrong
+    6-element-per-span batch (tests/test_study.py): ``out`` huge here, so a row not solved shows."""
+    from solver.step_algebra import LOCAL_BLOCK, WINDOW_TOL, band_solve_local
+
+    n, b = 300, 2
+    a = spd_band(n, b, seed=12) + 40.0 * np.eye(n)  # decays to WINDOW_TOL within about 15 rows
+    f = factor_rows(a, b)
+    for first in range(n - 4 * LOCAL_BLOCK, n - 2):
+        last = min(first + 2, n - 1)
+        load = np.zeros(n)
+        load[first : last + 1] = 1.0
+        exact = np.linalg.solve(a, load)
+        r = np.where(load != 0.0, load, np.nan)
+        out = np.full(n, 1e30)  # (not NaN: ``flush`` would make a NaN row 0)
+        lo, hi = band_solve_local(f, r, out, first, last, WINDOW_TOL)
+        peak = np.abs(exact).max()
+        assert np.max(np.abs(out[lo:hi] - exact[lo:hi])) <= 1e-13 * peak, f"first={first}"
+        assert np.abs(exact[:lo]).max(initial=0.0) <= 4 * WINDOW_TOL * peak
+
+
 def test_woodbury_gives_the_band_of_s_and_the_hat_terms_of_a_direct_solve() -> None:
     """``woodbury`` and ``woodbury_terms`` for 12 wheels 1.2 m apart: S = Tᵀ A_M⁻¹ T within the band
     it returns, Tᵀ A_M⁻¹ A0 z, and the hats' terms β = Cap⁻¹ qᵀ (z + Δt²/2 A0⁻¹ T P̄), against a

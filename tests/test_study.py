@@ -111,10 +111,10 @@ def test_convergence_check_reports_the_dt_and_mesh_errors():
     assert "dt err" in checked.table() and "dt err" not in plain.table()
 
 
-@pytest.mark.xfail(strict=True, reason="open solver bug (docs/verification.md, 'Error bars of the study'): with 6 "
-                   "elements per span the case that outlives its batch's other case comes out wrong")
 def test_a_batch_on_six_elements_per_span_gives_the_single_runs():
-    """Why the convergence check runs each refined case in a fresh process (trackviz.sweep.run_fresh)."""
+    """With 6 elements per span the case that outlived its batch's other case came out wrong: a local
+    solve near the track's end started its backward sweep from a row left as the scratch held it
+    (``step_algebra.band_solve_local``; the unit test in tests/test_band_solve.py)."""
     from solver.joint import run_cases
     from trackviz.sweep import run_fresh
 
