@@ -112,9 +112,9 @@ def run_study(
     Δt/4 on its mesh, 2× and 4× the elements per span at its Δt; about 13× its cost) and fills the rows'
     convergence fields (:func:`~solver.joint.with_convergence`); ``on_done`` sees those runs' rows too
     (``mesh_elements_per_span``/``dt_s`` tell them apart). The refined runs go one per fresh local
-    process (:func:`run_fresh`, ``workers`` at a time, also with a ``scheduler``): a solver bug (open,
-    docs/verification.md) makes a batch's, or a reused process's, run on a refined mesh come out
-    wrong. Only the base runs' results are kept;
+    process (:func:`run_fresh`, ``workers`` at a time, also with a ``scheduler``): the workaround of a
+    solver bug, since fixed (docs/verification.md), that made a batch's, or a reused process's, run
+    on a refined mesh come out wrong. Only the base runs' results are kept;
     ``keep="wheels"`` keeps only their per-wheel histories (what the rows need; less to send back)."""
     t0 = time.perf_counter()
     scenarios = list(scenarios)
@@ -221,9 +221,9 @@ _FRESH_RUN = ("import pickle, sys\nfrom solver import Simulation\n"
 def run_fresh(scenarios: Sequence[object], keep: str = "wheels", workers: int | None = None,
               on_done: Callable[[int, Result], object] | None = None) -> list[Result]:
     """``Simulation(sc).run(keep=keep)`` of each scenario, each in a fresh Python process (``workers``
-    at a time, default one per core; ``on_done(k, result)`` as case k finishes). A process that has
-    run other cases can give a wrong result for a refined mesh (a solver bug found by the convergence
-    check, not yet fixed: docs/verification.md); a fresh process gives the single run's."""
+    at a time, default one per core; ``on_done(k, result)`` as case k finishes). The convergence
+    check's workaround of a solver bug, since fixed (docs/verification.md), that made a process that
+    had run other cases give a wrong result for a refined mesh."""
     scenarios = list(scenarios)
     out: list[Result | None] = [None] * len(scenarios)
     with tempfile.TemporaryDirectory(prefix="trackviz-fresh-") as tmp, \
