@@ -258,7 +258,7 @@ def edge_slope(track, ch, st, r):
     return th
 
 
-@kernel
+@kernel(call=True)
 def classify(track, cand, ch, st, k):
     """Set the channels of step k of the block ``cand`` from the start-of-step state; returns the
     number of slots whose channel appeared, disappeared or changed kind."""

@@ -137,7 +137,7 @@ def _project_in(track, ch, pr, new, n_new, b, jac, rhs):
     return True
 
 
-@kernel
+@kernel(call=True)
 def transfer_hats(track, ch, st, work, scratch):
     """Move the state (y, w, η, η̇) from the last step's hats to this step's (module docstring).
     Nothing moves for hats that stand still; returns False if a projection's matrix is singular.

@@ -70,13 +70,15 @@ class Kernel(Compiled):
 
 
 def kernel(fn: Callable | None = None, *, inline: bool = False, fastmath: bool | set[str] = False,
-           allocates: bool = False) -> Any:
-    """A step function of the solver's bundles (see the module docstring)."""
+           allocates: bool = False, call: bool = False) -> Any:
+    """A step function of the solver's bundles (see the module docstring). ``call=True``: its compiled
+    callers call it rather than inline it (a kernel run once per recorded row, whose inlined code would
+    only lengthen the loop's compile)."""
     opts = _options(inline, fastmath)
     opts.update(nopython=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
     if not allocates:
         opts["_nrt"] = False
-    if not inline:
+    if not inline and not call:
         opts["forceinline"] = True
     return _decorator(Kernel, opts, fn)
 

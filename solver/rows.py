@@ -77,7 +77,7 @@ def map_rows(rows: Rows, f) -> Rows:
     return Rows(*(f(v) for v in rows[:-1]), rows.ops)
 
 
-@kernel
+@kernel(call=True)
 def record(track, ch, st, rows, row, step):
     """Write the state after ``step`` into row ``row``."""
     rows.step[row] = step
