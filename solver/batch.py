@@ -72,7 +72,7 @@ def shared_model(a: ScenarioLike, b: ScenarioLike) -> bool:
     return _same(a.base, b.base) and _same(a.joint, b.joint)
 
 
-def groups(scenarios: Sequence[object]) -> list[list[int]]:
+def groups(scenarios: Sequence[ScenarioLike]) -> list[list[int]]:
     """The indices of ``scenarios`` in groups of cases that share a model, in first-seen order."""
     out: list[list[int]] = []
     for k, sc in enumerate(scenarios):
@@ -87,7 +87,7 @@ def groups(scenarios: Sequence[object]) -> list[list[int]]:
 
 
 def run_batch(
-    scenarios: Sequence[object],
+    scenarios: Sequence[ScenarioLike],
     *,
     engine: str = "fast",
     keep: str = "wheels",
@@ -127,7 +127,7 @@ def run_batch(
     return out
 
 
-def check_memory(scenarios: Sequence[object], models: Sequence[TrackModel], keep: str) -> None:
+def check_memory(scenarios: Sequence[ScenarioLike], models: Sequence[TrackModel], keep: str) -> None:
     """:class:`~solver.simulation.OutputTooLarge` if the cases' kept rows together would not fit
     in memory (``Simulation.check`` for a batch)."""
     kept = sum(memory_estimate(sc, m, keep) for sc, m in zip(scenarios, models, strict=True))
@@ -158,7 +158,7 @@ class Batch:
     the batch's stacked ones; the cached columns A0⁻¹ E_s are one cache for all the cases, the
     first stepper's (:meth:`_share_cache`)."""
 
-    def __init__(self, scenarios: Sequence[object], model: TrackModel | None = None) -> None:
+    def __init__(self, scenarios: Sequence[ScenarioLike], model: TrackModel | None = None) -> None:
         self.scenarios = list(scenarios)
         first = TrackModel(self.scenarios[0]) if model is None else case_model(model, self.scenarios[0])
         self.models = [first] + [case_model(first, sc) for sc in self.scenarios[1:]]

@@ -219,7 +219,7 @@ _FRESH_RUN = ("import pickle, sys\nfrom solver import Simulation\n"
               "with open(sys.argv[2], 'wb') as fh:\n    pickle.dump(res, fh)\n")
 
 
-def run_fresh(scenarios: Sequence[object], keep: str = "wheels", workers: int | None = None,
+def run_fresh(scenarios: Sequence[ScenarioLike], keep: str = "wheels", workers: int | None = None,
               on_done: Callable[[int, Result], object] | None = None) -> list[Result]:
     """``Simulation(sc).run(keep=keep)`` of each scenario, each in a fresh Python process (``workers``
     at a time, default one per core; ``on_done(k, result)`` as case k finishes). The convergence
