@@ -25,7 +25,11 @@ def _end_now(signum: int = 0, frame: object = None) -> None:
     os._exit(EXIT_INTERRUPTED)
 
 
+_SIGNALLED: list[int] = []
+
+
 def _interrupted(signum: int, frame: object) -> None:
+    _SIGNALLED.append(signum)
     raise KeyboardInterrupt
 
 
@@ -34,7 +38,11 @@ def main() -> int:
         signal.signal(sig, _interrupted)
     try:
         from .cli import main as cli_main
-    except KeyboardInterrupt:
+    except BaseException:
+        # a signal during the imports: the KeyboardInterrupt, or what an extension module's import made of
+        # it (numpy's C extensions report an ImportError when interrupted while loading)
+        if not _SIGNALLED:
+            raise
         print("trackviz: interrupted", file=sys.stderr)
         _end_now()
     rc = cli_main()
