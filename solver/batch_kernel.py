@@ -19,14 +19,14 @@ from .step_status import MISS, NONFINITE, OK, SINGULAR
 from .trapezoid import add_velocity_step, advance_state, free_rhs
 
 
-@kernel(inline=True)
+@kernel(inline="ir")
 def case_state(st, b):
     """Case b's :class:`State` in a batch's: its columns of the (n, B) arrays, its rows of the others."""
     return State(st.y[:, b], st.w[:, b], st.y_prev[:, b], st.u[b], st.v[b], st.step_force[b], st.counters[b],
                  st.qb[b], st.wb[b])
 
 
-@kernel(inline=True)
+@kernel(inline="ir")
 def case_channels(ch, b):
     return Channels(ch.active[b], ch.mode[b], ch.seg[b], ch.t_local[b], ch.q_local[b], ch.compliance[b], ch.dx2[b],
                     ch.offset[b], ch.coef[b], ch.alpha[b], ch.seg_start[b], ch.seg_length[b], ch.x_c[b], ch.delta[b],
@@ -35,14 +35,14 @@ def case_channels(ch, b):
                     ch.prev_mass[b])
 
 
-@kernel(inline=True)
+@kernel(inline="ir")
 def case_candidates(cand, b):
     return Candidates(cand.x[b], cand.valid[b], cand.edge_distance[b], cand.coef[b], cand.alpha[b], cand.seg[b],
                       cand.n_local[b], cand.q_local[b], cand.compliance[b], cand.seg_start[b], cand.seg_length[b],
                       cand.x_c[b], cand.offset[b], cand.m_local[b], cand.mass[b])
 
 
-@kernel(inline=True)
+@kernel(inline="ir")
 def case_rows(rows, b):
     return Rows(rows.step[b], rows.wheel_u[b], rows.wheel_v[b], rows.step_force[b], rows.rail_u_under_wheel[b],
                 rows.force[b], rows.delta[b], rows.mode[b], rows.hat_amplitude[b], rows.seg_start[b],
@@ -51,7 +51,7 @@ def case_rows(rows, b):
                 rows.support_force[b], rows.rail_u[b], rows.rail_psi[b], rows.bar_u[b], rows.ops)
 
 
-@kernel(inline=True)
+@kernel(inline="ir")
 def case_scratch(scratch, per, b):
     """The shared ``scratch`` with case b's own act, old, delta, pbar and dq (``per``: their (B, ...) stacks)."""
     return Scratch(per.act[b], per.old[b], scratch.rhs, scratch.dy, scratch.tt, scratch.tq, scratch.qq, scratch.tz,

@@ -11,14 +11,19 @@
   wrapper it does not have. A kernel is marked for LLVM to inline into its compiled callers
   (``forceinline``), so that the step loop runs as one function, as numba's own IR inliner made it,
   without that inliner's cost (it deep-copies and re-types a function's IR at every call site).
-  Kernels are compiled without reference counting (``_nrt=False``):
+  A kernel's LLVM module is kept only to be linked (:class:`LinkOnlyLibrary`): numba would
+  optimise it at ``-O3`` with its callees linked in and generate its machine code, at every level
+  of the call tree, though only the loop's own machine code ever runs; the loop optimises and
+  generates the whole once. Kernels are therefore not cached on their own: the loops are, with
+  every kernel in them. Kernels are compiled without reference counting (``_nrt=False``):
   they allocate nothing and return no arrays, and a caller compiled the same way pays no atomic
   reference-count calls for the arrays it takes out of its bundles (``allocates=True`` for the
   few that make the scratch arrays).
 
-``inline=True`` inlines the function into its compiled callers at numba's IR level: kept for small
-helpers, where a call would cost more than the body, and for the helpers of a ``fastmath`` function,
-whose arithmetic must take its caller's flags.
+``inline=True`` marks a function for LLVM to inline into its compiled callers (a kernel is so
+marked by default); ``inline="ir"`` inlines it at numba's IR level instead, for the helpers of a
+``fastmath`` function, whose arithmetic must take its caller's flags, and for the few kernels that
+return views of a bundle (``batch_kernel.case_state``, ...).
 """
 
 from __future__ import annotations
@@ -27,22 +32,27 @@ from collections.abc import Callable
 from typing import Any
 
 from numba.core import types
+from numba.core.codegen import JITCodeLibrary
+from numba.core.compiler import CompilerBase, DefaultPassBuilder
+from numba.core.compiler_machinery import LoweringPass, register_pass
 from numba.core.registry import CPUDispatcher
+from numba.core.typed_passes import AnnotateTypes
 
 __all__ = ["compiled", "kernel"]
 
 
-
-def _options(inline: bool, fastmath: bool | set[str]) -> dict[str, Any]:
+def _options(inline: bool | str, fastmath: bool | set[str]) -> dict[str, Any]:
     opts: dict[str, Any] = {"error_model": "numpy"}
-    if inline:
+    if inline == "ir":
         opts["inline"] = "always"
+    elif inline:
+        opts["forceinline"] = True
     if fastmath:
         opts["fastmath"] = fastmath
     return opts
 
 
-def compiled(fn: Callable | None = None, *, inline: bool = False, fastmath: bool | set[str] = False,
+def compiled(fn: Callable | None = None, *, inline: bool | str = False, fastmath: bool | set[str] = False,
              nrt: bool = True) -> Any:
     """``numba.njit`` with the solver's options (a function of arrays and numbers)."""
     opts = _options(inline, fastmath)
@@ -69,7 +79,7 @@ class Kernel(Compiled):
         return self.py_func(*args, **kwargs)
 
 
-def kernel(fn: Callable | None = None, *, inline: bool = False, fastmath: bool | set[str] = False,
+def kernel(fn: Callable | None = None, *, inline: bool | str = False, fastmath: bool | set[str] = False,
            allocates: bool = False, call: bool = False) -> Any:
     """A step function of the solver's bundles (see the module docstring). ``call=True``: its compiled
     callers call it rather than inline it (a kernel run once per recorded row, whose inlined code would
@@ -78,13 +88,82 @@ def kernel(fn: Callable | None = None, *, inline: bool = False, fastmath: bool |
     opts.update(nopython=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
     if not allocates:
         opts["_nrt"] = False
-    if not inline and not call:
+    if inline != "ir" and not call:
         opts["forceinline"] = True
     return _decorator(Kernel, opts, fn)
 
 
+class LinkOnlyLibrary(JITCodeLibrary):  # (its hooks are numba's internals: see LINK_ONLY)
+    """A kernel's LLVM module, kept only to be linked into its compiled callers.
+
+    numba optimises every function's module at ``-O3`` with its callees linked in, and generates its
+    machine code. A kernel is never entered natively on its own (it has no wrapper), and its callers
+    link its IR and optimise the whole again: done at every level of the call tree, that work grew
+    with the depth of the tree times its size, and was most of the step loop's LLVM time. This
+    library runs only numba's per-function passes and the linking; the loop's own library (an
+    ordinary one) optimises and generates the machine code once, for the whole loop.
+    """
+
+    @property
+    def codegen(self) -> Any:
+        return _NoEnvCodegen(self._codegen)
+
+    def _optimize_final_module(self) -> None:
+        pass
+
+    def _finalize_final_module(self) -> None:
+        self._finalize_dynamic_globals()
+        self._verify_declare_only_symbols()
+        self._finalized = True
+
+
+class _NoEnvCodegen:
+    """numba's code generator, except that it does not set a kernel's environment: the kernel has no
+    machine code of its own for it to live in (its callers' copies get theirs)."""
+
+    def __init__(self, codegen: Any) -> None:
+        self._codegen = codegen
+
+    def set_env(self, env_name: str, env: Any) -> None:
+        pass
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._codegen, name)
+
+
+@register_pass(mutates_CFG=False, analysis_only=False)
+class _LinkOnly(LoweringPass):
+    _name = "trackviz_link_only_library"
+
+    def __init__(self) -> None:
+        LoweringPass.__init__(self)
+
+    def run_pass(self, state: Any) -> bool:
+        state.library = LinkOnlyLibrary(state.targetctx.codegen(), state.func_id.func_qualname)
+        return True
+
+
+class _KernelCompiler(CompilerBase):
+    """numba's nopython pipeline, lowering into a :class:`LinkOnlyLibrary`."""
+
+    def define_pipelines(self) -> list:
+        pm = DefaultPassBuilder.define_nopython_pipeline(self.state)
+        pm.add_pass_after(_LinkOnly, AnnotateTypes)
+        pm.finalize()
+        return [pm]
+
+
+#: the numba internals LinkOnlyLibrary overrides are there (else kernels compile as numba does: slower,
+#: the same machine code)
+LINK_ONLY = all(callable(getattr(JITCodeLibrary, name, None)) for name in (
+    "_optimize_final_module", "_finalize_final_module", "_finalize_dynamic_globals", "_verify_declare_only_symbols"))
+
+
 def _decorator(cls: type[Compiled], opts: dict[str, Any], fn: Callable | None) -> Any:
     def deco(f: Callable) -> Any:
+        if cls is Kernel and LINK_ONLY:  # linked into its callers' cached machine code, never cached on its own
+            return cls(py_func=f, locals={}, targetoptions={"nopython": True, **opts},
+                       pipeline_class=_KernelCompiler)
         d = cls(py_func=f, locals={}, targetoptions={"nopython": True, **opts})
         d.enable_caching()  # numba's on-disk cache (solver/jit_cache.py keeps it consistent)
         return d

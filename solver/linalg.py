@@ -103,7 +103,7 @@ def band_solve(f, r, out):
         backward_rows(f, out, n - 2, 0, 0.0)
 
 
-@compiled(inline=True)
+@compiled(inline="ir")
 def _forward_row(f, r, out, j):
     """Row j of Uᵀ g = r by a plain loop (the first two rows, whose envelope is shorter)."""
     x = r[j] * f.dinv[j]
@@ -114,7 +114,7 @@ def _forward_row(f, r, out, j):
     out[j] = flush(x)
 
 
-@compiled(inline=True)
+@compiled(inline="ir")
 def _backward_row(f, out, i):
     """Row i of U x = g by a plain loop (the last two rows)."""
     n = out.size
@@ -284,7 +284,7 @@ def band_product(kb, v, out):
         _band_row_edge(kb, v, out, r)
 
 
-@compiled(inline=True)
+@compiled(inline="ir")
 def _band_row_edge(kb, v, out, r):
     n, width = kb.shape
     h = (width - 1) // 2
@@ -315,7 +315,7 @@ def band_solve_many(f, rhs):
         _row_many(uv, u(upp[ui]), u(upp[ui + u(1)]), ui + u(1), dinv[ui], rhs, ui, n4)
 
 
-@compiled(inline=True, fastmath={"contract"})
+@compiled(inline="ir", fastmath={"contract"})
 def _row_many(val, p0, pe, base, d, rhs, row, n4):
     """rhs[row, :] = flush(d rhs[row, :] - Σ_t val[p0 + t] rhs[base + t, :]) (:func:`band_solve_many`;
     four columns at a time with their sums in registers, then the last B mod 4)."""

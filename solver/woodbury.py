@@ -139,21 +139,21 @@ def woodbury(track, ch, act, m, z, tq, qq, tz, ty, sol, work, bw):
     return nh, band_of(tz, m, WINDOW_TOL, m - 1, work.col)
 
 
-@compiled(inline=True)
+@compiled(inline="ir")
 def _row_axpy(y, h, k, f, end):
     """y[h, :end] += f y[k, :end]."""
     for b in range(end):
         y[h, b] += f * y[k, b]
 
 
-@compiled(inline=True)
+@compiled(inline="ir")
 def _row_axpy2(tz, a, y, h, f, m):
     """tz[a, :m] += f y[h, :m]."""
     for b in range(m):
         tz[a, b] += f * y[h, b]
 
 
-@compiled(inline=True)
+@compiled(inline="ir")
 def _row_scale(y, h, f, end, m):
     """y[h, :end] *= f and y[h, end:m] = 0."""
     for b in range(end):

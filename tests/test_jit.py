@@ -3,7 +3,7 @@
 import numpy as np
 from numba import typeof, types
 
-from solver import contact_newton, kernel, linalg, rows, woodbury
+from solver import contact_newton, jit, kernel, linalg, rows, woodbury
 from solver.jit import Kernel, compiled
 from solver.jit import kernel as kernel_deco
 
@@ -59,3 +59,33 @@ def test_the_step_functions_of_bundles_are_kernels_and_the_array_functions_calla
         assert isinstance(f, Kernel), f
     for f in (linalg.band_solve, linalg.small_solve, kernel.run_steps):
         assert not isinstance(f, Kernel), f
+
+
+@kernel_deco
+def _chain_inner(bundle, i):
+    return bundle[0][i] * bundle[1][i % 2]
+
+
+@kernel_deco
+def _chain_outer(bundle):
+    s = 0.0
+    for i in range(bundle[0].size):
+        s += _chain_inner(bundle, i)
+    return s
+
+
+@compiled
+def _calls_chain(bundle):
+    return _chain_outer(bundle) + 1.0
+
+
+def test_kernels_are_kept_only_for_linking_and_the_loop_runs_their_code():
+    b = (np.arange(5.0), np.array([2.0, -1.0]))
+    expected = 0 * 2 - 1 * 1 + 2 * 2 - 3 * 1 + 4 * 2 + 1.0  # 9
+    assert _calls_chain(b) == expected == _calls_chain.py_func(b)
+    sig = (typeof(b),)
+    _chain_outer.get_call_template(sig, {})
+    lib = _chain_outer.overloads[sig].library
+    assert jit.LINK_ONLY and isinstance(lib, jit.LinkOnlyLibrary)
+    # no machine code of its own: the caller's library holds the kernel's code
+    assert lib.get_pointer_to_function(_chain_outer.overloads[sig].fndesc.llvm_func_name) == 0
