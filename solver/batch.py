@@ -17,7 +17,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from . import kernel as K
-from .batch_kernel import BatchControl, case_state, run_steps_batch
+from .batch_kernel import BatchControl, BlockSpan, case_state, run_steps_batch
 from .channels import Candidates, CandidateStore, Channels, candidates_at, law_positions, step_end_forces
 from .model import TrackModel
 from .result import Result
@@ -232,8 +232,9 @@ class Batch:
             rows = map_rows(one, lambda f, b=b_now: np.repeat(f[None], b, axis=0))
             off = 0
             while off < kk:
+                span = BlockSpan(int(off), int(kk - off), int(step), int(every))
                 k_done, status, _case, info = run_steps_batch(self.track, cand, self.ch, self.st, self.cache, rows,
-                                                               off, kk - off, step, every, ctl, loop)
+                                                               span, ctl, loop)
                 off += k_done
                 step += k_done
                 if status == MISS:  # the running cases' segments are kept, and what they need next loaded

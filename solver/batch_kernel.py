@@ -59,7 +59,7 @@ def case_scratch(scratch, per, b):
 
 
 @compiled(nrt=False)
-def run_steps_batch(track, cand, ch, st, cache, rows, k0, n_steps, step0, every, ctl, lp):
+def run_steps_batch(track, cand, ch, st, cache, rows, span, ctl, lp):
     """:func:`run_steps` for B cases of one model at once (``solver.batch``): the bundles hold the
     cases stacked (the state's vectors as columns of (n, B) arrays), and every step's free
     increments are one multi-right-hand-side banded solve (``linalg.band_solve_many``).
@@ -70,7 +70,9 @@ def run_steps_batch(track, cand, ch, st, cache, rows, k0, n_steps, step0, every,
     go on. The steps are rows k0, k0 + 1, ... of the block ``cand``; case b's rows are recorded
     from row ``ctl.n_rows[b]`` of ``rows`` on (the count is updated). Returns (steps done, status,
     case, info): ``MISS`` with the case and the segment whose columns it needs, before any case
-    took that step, else ``OK``. ``lp``: a :class:`Loop` of B cases."""
+    took that step, else ``OK``. ``lp``: a :class:`Loop` of B cases. ``span`` (:class:`BlockSpan`):
+    the block's rows and steps to take."""
+    k0, n_steps, step0, every = span.k0, span.n_steps, span.step0, span.every
     nb = st.y.shape[1]
     scratch, per, ms, z, v, on = lp.scratch, lp.per, lp.ms, lp.z, lp.v, lp.on
     for k in range(n_steps):
@@ -119,6 +121,15 @@ def run_steps_batch(track, cand, ch, st, cache, rows, k0, n_steps, step0, every,
                     record(track, chb, stb, case_rows(rows, b), ctl.n_rows[b], step)
                     ctl.n_rows[b] += 1
     return n_steps, OK, 0, 0
+
+
+class BlockSpan(NamedTuple):
+    """The steps one call of :func:`run_steps_batch` takes."""
+
+    k0: int  #: the first row of the block ``cand`` to step
+    n_steps: int  #: steps to take at most
+    step0: int  #: the step done before the first (the cases' common step count)
+    every: int  #: a row is recorded at every ``every``-th step
 
 
 class BatchControl(NamedTuple):

@@ -26,12 +26,16 @@ class ContactSolveError(RuntimeError):
 
 
 @kernel
-def solve_compressions(track, ch, act, m, old, r0, s, delta, pbar, work, ps):
+def solve_compressions(track, ch, scratch, m, ps):
     """Newton with backtracking on h(δ) + S P̄(δ; δ_old) = r0 for the active channels, S of
     bandwidth ``ps`` (its entries beyond are not read).
 
-    Returns (iterations, status, residual); ``delta`` and ``pbar`` hold the solution.
+    ``scratch`` (``kernel.Scratch``): the compressions at the step's start in ``old``, r0 and S in
+    ``work.r0``, ``work.s``. Returns (iterations, status, residual); ``scratch.delta`` and
+    ``scratch.pbar`` hold the solution.
     """
+    act, old, delta, pbar, work = scratch.act, scratch.old, scratch.delta, scratch.pbar, scratch.work
+    r0, s = work.r0, work.s
     tol, g, dpb, dh, gt, pbt, dpbt, dht, trial, dd = work.vec
     jac, rhs = work.jac, work.rhs
     p = jacobian_band(s, m, ps, work.col)

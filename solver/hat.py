@@ -116,8 +116,7 @@ class PointLoad:
         return out.reshape(np.shape(x))
 
 
-@dataclass(frozen=True)
-class HatBlock:
+class HatBlock(NamedTuple):
     """Load data of many wheel positions, each on the DOF basis of its hat segment."""
 
     segment: np.ndarray  #: (r,) segment of each position
@@ -236,12 +235,13 @@ def hat_mass(hd, j, xc, mloc, w):
 
 
 @compiled(nrt=False)
-def hat_block(hd, x, seg, nloc, qloc, mloc, cmpl, xc, lam, w, part):
-    """:func:`hat_load` of every position x[r] into row r of the outputs. Compiled without
+def hat_block(hd, x, out, w, part):
+    """:func:`hat_load` of every position x[r] into row r of ``out`` (:class:`HatBlock`). Compiled without
     reference counting (as the step loops, ``kernel.Loop``): a view per row would otherwise cost
     more than the row's shape functions."""
     for r in range(x.size):
-        seg[r], cmpl[r], xc[r], lam[r] = hat_load(hd, x[r], nloc[r], qloc[r], mloc[r], w, part)
+        out.segment[r], out.compliance[r], out.x_c[r], out.mass[r] = hat_load(
+            hd, x[r], out.n_local[r], out.q_local[r], out.m_local[r], w, part)
 
 
 class HatArrays(NamedTuple):
@@ -335,8 +335,9 @@ class HatBuilder:
         seg = np.empty(r, dtype=np.int64)
         nloc, qloc, mloc = np.empty((r, self.width)), np.empty((r, self.width)), np.empty((r, self.width))
         cmpl, xc, lam = np.empty(r), np.empty(r), np.empty(r)
-        hat_block(self.data, x, seg, nloc, qloc, mloc, cmpl, xc, lam, *self.scratch())
-        return HatBlock(seg, nloc, qloc, cmpl, xc, mloc, lam)
+        out = HatBlock(seg, nloc, qloc, cmpl, xc, mloc, lam)
+        hat_block(self.data, x, out, *self.scratch())
+        return out
 
     def fill(self, x: np.ndarray, on: np.ndarray, rail: int, seg_first: int, out: HatArrays) -> None:
         """:func:`hat_fill`: the rows of the wheels at x (K, n_wheels) over this rail (``on``)."""

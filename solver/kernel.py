@@ -208,16 +208,14 @@ def finish_step(track, ch, st, cache, m, z, scratch):
                     + local_dot(track, ch.seg[c], ch.t_local[c], z))
         for b in range(m):
             scratch.tz[a, b] = scratch.tt[a, b]
-    nh, ps = woodbury(track, ch, act, m, z, scratch.tq, scratch.qq, scratch.tz, scratch.ty, scratch.sol, scratch.work,
-                      bw)
+    nh, ps = woodbury(track, ch, scratch, m, z, bw)
     if nh < 0:
         return SINGULAR, 0.0
     status, value = _contact(track, ch, st, m, scratch, ps)
     if status != OK:
         return status, value
-    woodbury_terms(track, ch, act, m, scratch.tq, scratch.pbar, scratch.sol, nh, bw, scratch.work)
-    apply_increment(track, ch, act, m, scratch.pbar, scratch.work.beta, nh, cache, z, scratch.rhs, scratch.dy,
-                    scratch.work)
+    woodbury_terms(track, ch, scratch, m, nh, bw)
+    apply_increment(track, ch, scratch, m, nh, cache, z)
     hat_advance(track, ch, act, m, scratch.pbar, z)
     return OK, 0.0
 
@@ -303,8 +301,7 @@ def _contact(track, ch, st, m, scratch, ps):
                 s[a, b] += half * track.veh_ainv[veh, vi, vj]
                 if b != a:
                     s[b, a] += half * track.veh_ainv[veh, vj, vi]
-    its, status, value = solve_compressions(track, ch, act, m, scratch.old, r0, s, scratch.delta, scratch.pbar,
-                                            work, ps)
+    its, status, value = solve_compressions(track, ch, scratch, m, ps)
     st.counters[0] += its
     return status, value
 

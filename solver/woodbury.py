@@ -83,7 +83,7 @@ def gram(track, ch, act, m, cache, tt, tq, qq):
 
 
 @kernel
-def woodbury(track, ch, act, m, z, tq, qq, tz, ty, sol, work, bw):
+def woodbury(track, ch, scratch, m, z, bw):
     """Correct tz = Tᵀ A0⁻¹ T and ty = Tᵀ (y + z) for the hats (A_M = A0 - Σ_h Δt²/4 C_h q_h q_hᵀ).
 
     The capacitance Cap = 4/(Δt² C) - qᵀ A0⁻¹ q of the hats is a band matrix of bandwidth ``bw``
@@ -93,7 +93,10 @@ def woodbury(track, ch, act, m, z, tq, qq, tz, ty, sol, work, bw):
     whose substitutions run along the rows of Y for all its columns at once. Returns (the number
     of hats, -1 if Cap is not positive definite; the bandwidth of S = Tᵀ A_M⁻¹ T beyond which
     its entries are below WINDOW_TOL √(S_aa S_bb), the criterion of the cached columns).
+    ``scratch``: ``kernel.Scratch`` (its act, tq, qq, tz, ty, sol and work).
     """
+    act, tq, qq, tz, ty = scratch.act, scratch.tq, scratch.qq, scratch.tz, scratch.ty
+    sol, work = scratch.sol, scratch.work
     dt = track.dt
     hats, cnt = work.hats, work.cnt
     nh = 0
@@ -163,9 +166,10 @@ def _row_scale(y, h, f, end, m):
 
 
 @kernel
-def woodbury_terms(track, ch, act, m, tq, pbar, sol, nh, bw, work):
+def woodbury_terms(track, ch, scratch, m, nh, bw):
     """The hats' Woodbury terms β = Cap⁻¹ qᵀ (Δy* + Δt²/2 A0⁻¹ T P̄) into ``work.beta`` (by hat):
     ``sol[:, 0]`` plus one solve with the capacitance's factor (:func:`woodbury`)."""
+    tq, pbar, sol, work = scratch.tq, scratch.pbar, scratch.sol, scratch.work
     hats, beta = work.hats, work.beta
     for h in range(nh):
         t = 0.0
@@ -179,11 +183,13 @@ def woodbury_terms(track, ch, act, m, tq, pbar, sol, nh, bw, work):
 
 
 @kernel
-def apply_increment(track, ch, act, m, pbar, beta, nh, cache, z, rhs, dy, work):
+def apply_increment(track, ch, scratch, m, nh, cache, z):
     """z += A0⁻¹ Σ_c (Δt²/2 P̄_c T_c + β_c q_c), β the hat amplitudes' Woodbury terms (by hat,
     :func:`woodbury_terms`): through the
     cached columns, or, when the windows are long, one more banded solve on the rows the loads
     reach (:func:`band_solve_local`)."""
+    act, pbar, rhs, dy, work = scratch.act, scratch.pbar, scratch.rhs, scratch.dy, scratch.work
+    beta = work.beta
     half = 0.5 * track.dt * track.dt
     n = z.size
     cost = 0

@@ -279,19 +279,23 @@ def test_woodbury_gives_the_band_of_s_and_the_hat_terms_of_a_direct_solve() -> N
     import scipy.sparse as sp
     import scipy.sparse.linalg as spla
 
+    from solver.kernel import make_scratch
     from solver.woodbury import WINDOW_TOL, gram, woodbury, woodbury_terms
-    from solver.work import make_work
 
     model, s, act, a0, t_full, q_full = wheels_stepped(1.2, 12, n_sleepers=41)
     ch, tr = s.ch, s.track
     m, nc, n, dt = act.size, ch.active.size, model.n_dof, model.dt
-    tt, tq, qq = (np.zeros((nc, nc)) for _ in range(3))
+    sc = make_scratch(tr, n, nc, tr.seg_dofs.shape[1])
+    sc.act[:m] = act
+    tt, tq, qq, tz, ty, work = sc.tt, sc.tq, sc.qq, sc.tz, sc.ty, sc.work
+    for a in (tt, tq, qq):
+        a.fill(0.0)
     bw = gram(tr, ch, act, m, s.cache, tt, tq, qq)
     rng = np.random.default_rng(5)
     z = rng.standard_normal(n)
-    tz, ty, sol, work = tt.copy(), t_full.T @ z, np.zeros((nc, 1 + nc)), make_work(nc, tr.seg_dofs.shape[1])
-    ty = np.concatenate([ty, np.zeros(nc - m)])
-    nh, ps = woodbury(tr, ch, act, m, z, tq, qq, tz, ty, sol, work, bw)
+    tz[:] = tt
+    ty[:] = np.concatenate([t_full.T @ z, np.zeros(nc - m)])
+    nh, ps = woodbury(tr, ch, sc, m, z, bw)
     assert nh == m and ps < m - 1
 
     kappa = 0.25 * dt * dt * ch.compliance[act]
@@ -304,8 +308,9 @@ def test_woodbury_gives_the_band_of_s_and_the_hat_terms_of_a_direct_solve() -> N
     ty_exact = t_full.T @ spla.spsolve(a_m, a0 @ z)
     np.testing.assert_allclose(ty[:m], ty_exact, rtol=0, atol=1e-12 * np.abs(ty_exact).max())
 
-    pbar = np.concatenate([rng.uniform(5e4, 9e4, m), np.zeros(nc - m)])
-    woodbury_terms(tr, ch, act, m, tq, pbar, sol, nh, bw, work)
+    pbar = sc.pbar
+    pbar[:] = np.concatenate([rng.uniform(5e4, 9e4, m), np.zeros(nc - m)])
+    woodbury_terms(tr, ch, sc, m, nh, bw)
     z_t, z_q = spla.spsolve(a0, t_full), spla.spsolve(a0, q_full)
     cap = np.diag(1.0 / kappa) - q_full.T @ z_q
     beta = np.linalg.solve(cap, q_full.T @ (z + 0.5 * dt * dt * z_t @ pbar[:m]))
