@@ -119,7 +119,8 @@ class CandidateStore:
 
 def candidates(model: object, steps: np.ndarray, store: CandidateStore | None = None) -> Candidates:
     """Channel data of every wheel and rail at the given steps (vectorised over steps and wheels):
-    the geometry at the step's end t_k, the contact law (κ, α) at its middle (:func:`law_positions`)."""
+    the geometry at the step's end t_k; at its middle (:func:`law_positions`) the contact law (κ, α)
+    and, at a joint, the moving load's hats (:func:`hat_positions`)."""
     x = model.wheel_positions(np.asarray(steps) * model.dt).reshape(len(steps), -1)
     return candidates_at(model, x, store, law_positions(model, steps))
 
@@ -131,6 +132,23 @@ def law_positions(model: object, steps: np.ndarray) -> np.ndarray:
     step's force is second order (docs/model.md §8, "The law over a step")."""
     t = np.maximum(np.asarray(steps, dtype=float) - 0.5, 0.0) * model.dt
     return model.wheel_positions(t).reshape(len(steps), -1)
+
+
+def hat_positions(model: object, rail: int, x: np.ndarray, x_mid: np.ndarray) -> np.ndarray:
+    """Where the wheels' hats (the moving load and its observation vector T) sit on rail ``rail`` in
+    a step whose wheels are at ``x`` at its end and ``x_mid`` at its middle ((K, n_wheels) each).
+
+    At a joint, the middle: the trapezoidal rule's impulse of a moving load is ∫N(x(τ))P dτ =
+    N(x_{M−½}) P̄ Δt + O(Δt³), while the load held at the step's end runs half a step ahead of the
+    wheel, a first-order error in Δt where the track changes under the wheel (docs/model.md §7, "A
+    load that moves over a step"). A step whose middle is still off the rail (the first step of the
+    lower rail's normal contact) keeps the end. On a continuous track the end (there the lead shifts
+    the steady field with the wheel and leaves the compression unchanged: results stay bitwise those
+    of the end-position step)."""
+    if not model.edges:
+        return x
+    e = model.edges[rail]
+    return np.where((e.x - x_mid) * e.direction >= 0.0, x_mid, x)
 
 
 def edge_law(model: object, rail: int, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -174,8 +192,8 @@ def forces_at(law, coef, alpha, delta, mode, out):
 def candidates_at(model: object, x: np.ndarray, store: CandidateStore | None = None,
                   x_law: np.ndarray | None = None) -> Candidates:
     """Channel data of wheels at positions ``x`` (K, n_wheels), in ``store``'s arrays if given
-    (they hold the previous block's data until this call); the law at a joint from the positions
-    ``x_law`` (default ``x``)."""
+    (they hold the previous block's data until this call); the law and the hats at a joint from the
+    step's middle positions ``x_law`` (default ``x``; :func:`hat_positions`)."""
     m = model
     sc = m.base
     x = np.ascontiguousarray(x, dtype=float)
@@ -198,6 +216,7 @@ def candidates_at(model: object, x: np.ndarray, store: CandidateStore | None = N
     off = take("offset", shape, np.float64)
     off.fill(0.0)
     flat_depth = m.wheel_flat_depth(x)  # (the same on every rail)
+    x_mid = x if x_law is None else np.ascontiguousarray(x_law, dtype=float)
     for r, hats in enumerate(m.hats):
         on = np.ones((kk, nw), dtype=bool)
         if m.edges:
@@ -205,9 +224,9 @@ def candidates_at(model: object, x: np.ndarray, store: CandidateStore | None = N
             s = (e.x - x) * e.direction
             dist[:, :, r] = s
             valid[:, :, r] = s >= m.joint.edge_table.s_min
-            coef[:, :, r], alpha[:, :, r] = edge_law(m, r, x if x_law is None else x_law)
+            coef[:, :, r], alpha[:, :, r] = edge_law(m, r, x_mid)
             on = s >= 0
-        hats.fill(x, on, r, int(m.segment_first[r]), hr)
+        hats.fill(hat_positions(m, r, x, x_mid), on, r, int(m.segment_first[r]), hr)
         off[on, r] = m.surface_offset(x[on], r) - flat_depth[on]
     flat = (kk, nw * nr)
     return Candidates(x, *(v.reshape(flat) for v in (valid, dist, coef, alpha, hr.seg)),
