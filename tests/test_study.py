@@ -115,12 +115,12 @@ def test_a_batch_on_six_elements_per_span_gives_the_single_runs():
     """With 6 elements per span the case that outlived its batch's other case came out wrong: a local
     solve near the track's end started its backward sweep from a row left as the scratch held it
     (``linalg.band_solve_local``; the unit test in tests/test_band_solve.py)."""
+    from solver import Simulation
     from solver.joint import run_cases
-    from trackviz.sweep import run_fresh
 
     cases = [refined_mesh(jointed_table2(speed_kmh=v, gap_mm=14.0).replace(joint=RailJoint(gap=0.014)), 6)
              for v in (150.0, 50.0)]
-    alone = run_fresh(cases)
+    alone = [Simulation(sc).run(keep="wheels") for sc in cases]
     batch = run_cases(cases, keep="wheels")
     for sc, res, (row, _) in zip(cases, alone, batch, strict=True):
         assert row.peak_force_lower_kN == pytest.approx(run_case_row(sc, res), rel=1e-9)

@@ -14,12 +14,10 @@ from collections.abc import Callable
 
 import numpy as np
 
-from solver import Result
+from solver import Result, Simulation
 from solver.convergence import Convergence, estimate, refinements
 from solver.model import LOWER
 from solver.scenario import ScenarioLike
-
-from .sweep import run_fresh
 
 
 def peaks(res: Result) -> dict[str, float]:
@@ -37,9 +35,9 @@ def peaks(res: Result) -> dict[str, float]:
 def check_convergence(scenario: ScenarioLike, res: Result, quiet: bool = False,
                       run: Callable[[object], Result] | None = None) -> dict[str, Convergence]:
     """The :class:`~solver.convergence.Convergence` of every peak of ``res`` (:func:`peaks`), from the
-    refined runs of ``scenario`` (``run(sc)``, default ``Simulation(sc).run(keep="wheels")`` in a fresh
-    process: :func:`trackviz.sweep.run_fresh`); one progress line per refined run on stderr unless ``quiet``."""
-    run = run or (lambda sc: run_fresh([sc])[0])
+    refined runs of ``scenario`` (``run(sc)``, default ``Simulation(sc).run(keep="wheels")``, in this
+    process); one progress line per refined run on stderr unless ``quiet``."""
+    run = run or (lambda sc: Simulation(sc).run(keep="wheels"))
     base = peaks(res)
     fine: dict[str, dict[str, float]] = {}
     todo = refinements(scenario)

@@ -15,13 +15,8 @@ from __future__ import annotations
 import csv
 import multiprocessing
 import os
-import pickle
-import subprocess
-import sys
-import tempfile
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -30,10 +25,9 @@ import numpy as np
 from solver import Result
 from solver.batch import groups
 from solver.convergence import refinements
-from solver.joint import JointScenario, StudyRow, run_cases, summarise, with_convergence
-from solver.scenario import ScenarioLike
+from solver.joint import JointScenario, StudyRow, run_cases, with_convergence
 
-from .signals import die_with_parent, pool_worker_init
+from .signals import pool_worker_init
 
 DASK_MISSING = "a Dask scheduler needs `pip install distributed` (the project's dask extra)"
 #: the convergence check's fields, left out of tables and files of an unchecked study
@@ -112,10 +106,9 @@ def run_study(
     ``check_convergence`` also runs every case refined (:data:`solver.convergence.REFINEMENTS`: Δt/2 and
     Δt/4 on its mesh, 2× and 4× the elements per span at its Δt; about 13× its cost) and fills the rows'
     convergence fields (:func:`~solver.joint.with_convergence`); ``on_done`` sees those runs' rows too
-    (``mesh_elements_per_span``/``dt_s`` tell them apart). The refined runs go one per fresh local
-    process (:func:`run_fresh`, ``workers`` at a time, also with a ``scheduler``): the workaround of a
-    solver bug, since fixed (docs/verification.md), that made a batch's, or a reused process's, run
-    on a refined mesh come out wrong. Only the base runs' results are kept;
+    (``mesh_elements_per_span``/``dt_s`` tell them apart). The refined runs are batched and run like
+    the base runs (their own models: a refinement shares its model with the same refinement at the
+    grid's other speeds). Only the base runs' results are kept;
     ``keep="wheels"`` keeps only their per-wheel histories (what the rows need; less to send back)."""
     t0 = time.perf_counter()
     scenarios = list(scenarios)
@@ -123,20 +116,11 @@ def run_study(
     rows = [p[0] for p in pairs]
     if check_convergence:  # the refined runs keep only the wheels' histories: their rows are all that is used
         extra = [(k, name, fine) for k, sc in enumerate(scenarios) for name, fine in refinements(sc).items()]
-        todo = [f for _, _, f in extra]
-        fine_rows: list[StudyRow | None] = [None] * len(todo)
-
-        def fine_done(k: int, res: Result) -> None:
-            fine_rows[k] = summarise(todo[k], res)
-            if on_done is not None:
-                on_done(fine_rows[k])
-
-        run_fresh(todo, "wheels", workers, fine_done)
-        batches = batches + [[len(scenarios) + i] for i in range(len(todo))]
+        fine_pairs, _, fine_batches = _execute([f for _, _, f in extra], workers, scheduler, on_done, "wheels")
+        batches = batches + [[len(scenarios) + i for i in b] for b in fine_batches]
         fine: list[dict[str, StudyRow]] = [{} for _ in scenarios]
-        for (k, name, _), row in zip(extra, fine_rows, strict=True):
-            if row is not None:
-                fine[k][name] = row
+        for (k, name, _), (row, _res) in zip(extra, fine_pairs, strict=True):
+            fine[k][name] = row
         rows = [with_convergence(row, f) for row, f in zip(rows, fine, strict=True)]
     return StudyResult(
         rows=rows, results=[p[1] for p in pairs], scenarios=scenarios,
@@ -211,44 +195,6 @@ def _execute(
                 if on_done is not None:
                     on_done(out[0])
     return [p for p in slots if p is not None], f"process pool ({n} workers)", tasks
-
-
-_FRESH_RUN = ("import pickle, sys\nfrom solver import Simulation\n"
-              "with open(sys.argv[1], 'rb') as fh:\n    sc, keep = pickle.load(fh)\n"
-              "res = Simulation(sc).run(keep=keep)\n"
-              "with open(sys.argv[2], 'wb') as fh:\n    pickle.dump(res, fh)\n")
-
-
-def run_fresh(scenarios: Sequence[ScenarioLike], keep: str = "wheels", workers: int | None = None,
-              on_done: Callable[[int, Result], object] | None = None) -> list[Result]:
-    """``Simulation(sc).run(keep=keep)`` of each scenario, each in a fresh Python process (``workers``
-    at a time, default one per core; ``on_done(k, result)`` as case k finishes). The convergence
-    check's workaround of a solver bug, since fixed (docs/verification.md), that made a process that
-    had run other cases give a wrong result for a refined mesh."""
-    scenarios = list(scenarios)
-    out: list[Result | None] = [None] * len(scenarios)
-    with tempfile.TemporaryDirectory(prefix="trackviz-fresh-") as tmp, \
-            ThreadPoolExecutor(workers or os.cpu_count() or 1) as ex:
-        futures = {ex.submit(_run_in_process, sc, keep, Path(tmp) / f"case{k}"): k for k, sc in enumerate(scenarios)}
-        for fut in as_completed(futures):
-            k = futures[fut]
-            out[k] = fut.result()
-            if on_done is not None:
-                on_done(k, out[k])
-    return [r for r in out if r is not None]
-
-
-def _run_in_process(sc: ScenarioLike, keep: str, stem: Path) -> Result:
-    src, dst = stem.with_suffix(".in"), stem.with_suffix(".out")
-    with src.open("wb") as fh:
-        pickle.dump((sc, keep), fh)
-    p = subprocess.run([sys.executable, "-c", _FRESH_RUN, str(src), str(dst)], capture_output=True, text=True,
-                       preexec_fn=die_with_parent, check=False)
-    if p.returncode != 0:
-        last = (p.stderr.strip().splitlines() or [f"exit status {p.returncode}"])[-1]
-        raise RuntimeError(f"a convergence-check run failed in its process: {last}")
-    with dst.open("rb") as fh:
-        return pickle.load(fh)
 
 
 def _indexed_batch(item: tuple[list[int], list[JointScenario], str]) -> tuple[list[int], list[tuple[StudyRow, Result]]]:
