@@ -142,9 +142,9 @@ def hat_positions(model: object, rail: int, x: np.ndarray, x_mid: np.ndarray) ->
     N(x_{M−½}) P̄ Δt + O(Δt³), while the load held at the step's end runs half a step ahead of the
     wheel, a first-order error in Δt where the track changes under the wheel (docs/model.md §7, "A
     load that moves over a step"). A step whose middle is still off the rail (the first step of the
-    lower rail's normal contact) keeps the end. On a continuous track the end (there the lead shifts
-    the steady field with the wheel and leaves the compression unchanged: results stay bitwise those
-    of the end-position step)."""
+    lower rail's normal contact) keeps the end. On a continuous track the end: there the lead moves
+    the steady field with the wheel, and the middle measured no gain (docs/model.md §7), so results
+    stay bitwise those of the end-position step."""
     if not model.edges:
         return x
     e = model.edges[rail]
