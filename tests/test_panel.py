@@ -485,3 +485,77 @@ def test_the_software_rendering_notice_is_closed_by_its_viser_id():
 
     hide_software_rendering_notice(Client())
     assert [(type(m).__name__, m.uuid) for m in sent] == [("RemoveNotificationMessage", SOFTWARE_RENDERING_NOTICE)]
+
+
+# --- the vehicle and the excitations (the CLI's --vehicle, --roughness, --flat, --corrugation) ----------------
+def test_each_vehicle_and_excitation_control_changes_the_scenario_a_run_gets(panel):
+    """Each new control reaches the scenario by the function a run calls (build_scenario of the panel's snapshot):
+    the car is the koro-table2-car preset's, the excitations the values typed, in SI units."""
+    from solver import PRESETS
+
+    panel.gui_auto.value = False  # no runs here: only the scenario each snapshot gives
+    plain = build_scenario(panel.params())
+    assert plain.excitation == PRESETS["koro-table2"]().excitation and len(plain.wheels.positions) == 1
+    panel.gui_vehicle.value = "car"
+    car = build_scenario(panel.params())
+    assert car.replace(name="x") == PRESETS["koro-table2-car"](speed_kmh=50.0).replace(name="x")
+    panel.gui_vehicle.value = "none"
+    panel.gui_rough.value = True
+    panel.gui_rough_seed.value = 7.0
+    panel.gui_flat.value = 1.5
+    panel.gui_corr.value = 50.0
+    panel.gui_corr_um.value = 20.0
+    ex = build_scenario(panel.params()).excitation
+    assert ex.roughness.spectrum == "iso3095" and ex.roughness.seed == 7
+    assert len(ex.flats) == 1 and ex.flats[0].wheel == 0 and ex.flats[0].depth == pytest.approx(1.5e-3)
+    assert ex.corrugation.wavelength == pytest.approx(0.050) and ex.corrugation.amplitude == pytest.approx(20e-6)
+    panel.gui_rough.value = False  # the seed box stays, the roughness goes
+    assert build_scenario(panel.params()).excitation.roughness is None
+    assert panel.gui_rough_seed.disabled and not panel.gui_corr_um.disabled
+
+
+def test_a_run_with_excitations_records_them(panel):
+    panel.gui_rough.value = True
+    panel.gui_rough_seed.value = 3.0
+    panel.gui_corr.value = 40.0
+    assert panel.wait_idle(180)
+    r = panel.runs[-1]
+    assert r.status == "finished", (r.label, r.status, r.message)
+    ex = scenario_dict(r.path)["excitation"]
+    assert ex["roughness"]["seed"] == 3 and ex["corrugation"]["wavelength"] == pytest.approx(0.040)
+    assert properties(r.path)["panel"]["roughness_seed"] == 3 and "rough3" in r.name and "corr40" in r.name
+
+
+@pytest.mark.parametrize(("change", "words"), [
+    (dict(flat_mm=5.0), "flat depth (0: none) must be between 0 and 4 mm, got 5"),
+    (dict(corrugation_mm=0.5), "corrugation wavelength must be 0 (none) or between 1 and 2000 mm, got 0.5"),
+    (dict(corrugation_mm=3000.0), "corrugation wavelength (0: none) must be between 0 and 2000 mm"),
+    (dict(corrugation_mm=50.0, corrugation_um=1e4), "corrugation amplitude must be between 0 and 1000 µm"),
+    (dict(roughness_seed=-1), "roughness seed must be between 0 and"),
+    (dict(roughness_seed=2.5), "roughness seed must be a whole number, got 2.5"),
+    (dict(vehicle="train"), "vehicle must be one of none, bogie, half-car, car, got 'train'"),
+    (dict(flat_mm=float("nan")), "flat_mm must be a finite number"),
+])
+def test_a_bad_vehicle_or_excitation_names_the_parameter_and_its_range(change, words):
+    with pytest.raises(ValueError) as err:
+        build_scenario(PanelParams(**change))
+    assert words in str(err.value)
+
+
+def test_a_bad_excitation_from_a_client_goes_to_the_status_line(panel):
+    panel.gui_flat.value = 9.0  # past the slider's range: a websocket client can send it
+    assert panel.wait_idle(60)
+    assert panel.runs[-1].status == "invalid" and "flat depth" in panel.gui_status.content
+    assert "between 0 and 4 mm" in panel.gui_status.content
+
+
+def test_the_new_number_boxes_wait_while_a_value_may_still_be_typed_on(panel):
+    """Number boxes commit a complete value only (trackviz.panel.settle): 5 may become 50 mm, 1 mm of flat 1.5."""
+    panel.gui_auto.value = False
+    for handle, partial, whole in ((panel.gui_corr, 5.0, 1500.0), (panel.gui_flat, 1.0, 1.5),
+                                   (panel.gui_corr_um, 2.0, 20.5), (panel.gui_rough_seed, 3.0, None)):
+        handle.value = partial
+        assert panel.settle_s(handle) == panel.typing_s, handle.label
+        if whole is not None:
+            handle.value = whole
+            assert panel.settle_s(handle) < panel.typing_s, handle.label

@@ -34,7 +34,7 @@ from ..viewer import Viewer
 from . import chart
 from .blas import limit_blas_threads
 from .guard import check_bindable, is_loopback, new_token, own_origin_only
-from .params import BOUNDS, SCENARIOS, PanelParams
+from .params import BOUNDS, SCENARIOS, VEHICLES, PanelParams
 from .receptance_view import ReceptanceChart
 from .run import RunRecord, record_panel_run
 from .settle import TYPING_S, may_grow
@@ -70,6 +70,14 @@ class RunRequest:
     params: PanelParams
     requested_at: float  #: time.perf_counter() of the input
     source: str  #: "change", "button", "start", "api"
+
+
+def _int_if_whole(value: object) -> object:
+    """A whole number as an int (a float control sends 4.0); any other value as it is, for PanelParams to refuse."""
+    try:
+        return int(value) if float(value).is_integer() else value  # type: ignore[arg-type]
+    except (TypeError, ValueError, OverflowError):
+        return value
 
 
 def _md(text: str) -> str:
@@ -148,6 +156,7 @@ class Panel:
             self.gui_contact = g.add_dropdown("Contact law", options=CONTACT_LAWS, initial_value=d.contact)
             self.gui_dt = g.add_number("Δt [µs]", d.dt_us, **BOUNDS["dt_us"].limits, step=0.5,
                                        hint="time step (62.5 µs = 1/16000 s)")
+        self._build_excitation_gui()
         with g.add_folder("Run"):
             self.gui_auto = g.add_checkbox("Re-run on change", initial_value=True)
             self.gui_run = g.add_button("Run", color="green", icon=viser.Icon.PLAYER_PLAY)
@@ -198,11 +207,35 @@ class Panel:
         self.gui_compare.on_update(lambda _: self._on_compare())
         self.gui_save.on_click(lambda _: self._save_clicked())
 
+    def _build_excitation_gui(self) -> None:
+        """The vehicle and the excitations, as the CLI's ``--vehicle``, ``--roughness``, ``--flat``, ``--corrugation``
+        and ``--corrugation-um`` (docs/model.md §15-16)."""
+        g, d = self.server.gui, self.defaults
+        with g.add_folder("Vehicle and excitations"):
+            self.gui_vehicle = g.add_dropdown(
+                "Vehicle", options=VEHICLES, initial_value=d.vehicle,
+                hint="the Manchester benchmark vehicle (one side) on the wheels (car: the koro-table2-car preset); "
+                     "the track grows to hold it")
+            self.gui_rough = g.add_checkbox("Roughness (ISO 3095)", initial_value=d.roughness_seed is not None,
+                                            hint="random rail roughness at the ISO 3095 limit spectrum")
+            self.gui_rough_seed = g.add_number("Roughness seed", float(d.roughness_seed or 0),
+                                               **BOUNDS["roughness_seed"].limits, step=1.0,
+                                               disabled=d.roughness_seed is None)
+            self.gui_flat = g.add_slider("Flat depth [mm]", **BOUNDS["flat_mm"].limits, step=0.1,
+                                         initial_value=d.flat_mm,
+                                         hint="a rounded wheel flat on wheel 0, reaching the rail after 1 m (0: none)")
+            self.gui_corr = g.add_number("Corrugation λ [mm]", d.corrugation_mm, **BOUNDS["corrugation_mm"].limits,
+                                         step=1.0, hint="sinusoidal rail corrugation wavelength, 1-2000 mm (0: none)")
+            self.gui_corr_um = g.add_number("Corrugation amplitude [µm]", d.corrugation_um,
+                                            **BOUNDS["corrugation_um"].limits, step=0.5,
+                                            disabled=not d.corrugation_mm)
+
     @property
     def inputs(self) -> tuple:
         """The handles whose values make up :class:`PanelParams`."""
         return (self.gui_scenario, self.gui_speed, self.gui_gap, self.gui_elements, self.gui_element,
-                self.gui_contact, self.gui_dt)
+                self.gui_contact, self.gui_dt, self.gui_vehicle, self.gui_rough, self.gui_rough_seed, self.gui_flat,
+                self.gui_corr, self.gui_corr_um)
 
     @property
     def port(self) -> int:
@@ -216,17 +249,23 @@ class Panel:
     def params(self) -> PanelParams:
         """A snapshot of the controls."""
         n = self.gui_elements.value  # a whole number becomes an int; PanelParams refuses any other
+        seed = self.gui_rough_seed.value
         return PanelParams(scenario=self.gui_scenario.value, speed_kmh=float(self.gui_speed.value),
-                           gap_mm=float(self.gui_gap.value), elements_per_span=int(n) if float(n).is_integer() else n,
+                           gap_mm=float(self.gui_gap.value), elements_per_span=_int_if_whole(n),
                            element=self.gui_element.value, contact=self.gui_contact.value,
-                           dt_us=float(self.gui_dt.value))
+                           dt_us=float(self.gui_dt.value), vehicle=self.gui_vehicle.value,
+                           roughness_seed=_int_if_whole(seed) if self.gui_rough.value else None,
+                           flat_mm=float(self.gui_flat.value), corrugation_mm=float(self.gui_corr.value),
+                           corrugation_um=float(self.gui_corr_um.value))
 
     # --- requests -----------------------------------------------------------------------------------------
     @property
     def typed(self) -> dict[int, tuple[object, str]]:
         """The controls with a number box (``id(handle)``: (handle, its :data:`BOUNDS` field))."""
         return {id(h): (h, f) for h, f in ((self.gui_speed, "speed_kmh"), (self.gui_gap, "gap_mm"),
-                                           (self.gui_elements, "elements_per_span"), (self.gui_dt, "dt_us"))}
+                                           (self.gui_elements, "elements_per_span"), (self.gui_dt, "dt_us"),
+                                           (self.gui_rough_seed, "roughness_seed"), (self.gui_flat, "flat_mm"),
+                                           (self.gui_corr, "corrugation_mm"), (self.gui_corr_um, "corrugation_um"))}
 
     def settle_s(self, handle) -> float:
         """How long to wait after ``handle``'s new value before a run: :attr:`typing_s` if the value may be the
@@ -245,6 +284,8 @@ class Panel:
     def _on_input(self, event) -> None:
         if event.target is self.gui_scenario:
             self.gui_gap.disabled = self.gui_scenario.value != "jointed"
+        self.gui_rough_seed.disabled = not self.gui_rough.value
+        self.gui_corr_um.disabled = not self.gui_corr.value
         if self.gui_auto.value:
             self.request_run(self.settle_s(event.target))
         self.receptance.request(self.params())  # last: once it is seen, the whole callback has run
