@@ -31,7 +31,7 @@ from solver.params import CONTACT_LAWS, ELEMENT_CHOICES
 from ..atomic import atomic_path
 from ..signals import interrupts
 from ..viewer import Viewer
-from . import chart
+from . import chart, feed
 from .blas import limit_blas_threads
 from .guard import check_bindable, is_loopback, new_token, own_origin_only
 from .params import BOUNDS, SCENARIOS, VEHICLES, PanelParams
@@ -186,10 +186,12 @@ class Panel:
                 self.gui_viewer_link = g.add_markdown(f"[Open the Rerun viewer]({url}) (each run is a new recording)")
             else:
                 self.gui_viewer_link = g.add_markdown("No live viewer (runs are still recorded).")
-        self.gui_viewer_frame = None
+        self.gui_viewer_frame = self.gui_viewer_state = None
+        self._viewer_shows: int | None = None  #: the number of the last run sent to the viewer
         if self.viewer is not None and self.viewer.web_url:
             panel = g.add_panel()
             with panel.add_tab("Rerun viewer", viser.Icon.CHART_LINE):
+                self.gui_viewer_state = g.add_markdown("**Viewer:** waiting for the first run")
                 self.gui_viewer_frame = g.add_html(
                     f'<iframe src="{escape(self.viewer.web_url + "&renderer=webgl")}" title="Rerun viewer" '
                     'style="width:100%;height:calc(100vh - 7rem);border:0"></iframe>')
@@ -333,8 +335,8 @@ class Panel:
         self._set_status(f"running {_md(record.label)} …")
         self._show_viewer_run(record)
         self._last_chart = 0.0
-        record_panel_run(record, self._run_dir, grpc_url=self.viewer.grpc_url if self.viewer else None,
-                         cancel=cancel, kept=kept, on_update=self._on_progress)
+        record_panel_run(record, self._run_dir, grpc_url=None, cancel=cancel, kept=kept,
+                         on_update=self._on_progress)  # the viewer gets the run once done (trackviz.panel.feed)
         self.gui_progress.animated = False
         self.gui_progress.value = 100.0 if record.status == "finished" else record.progress
         self._set_status(self._summary(record))
@@ -343,18 +345,53 @@ class Panel:
                 if record.status == "finished" and self.gui_compare.value:
                     self._kept = [*self._kept, record.curve][-MAX_KEPT:]
             self._draw_chart(record)
+        self._feed_viewer(record)
         self._prune_run_files()
 
     def _show_viewer_run(self, record: RunRecord) -> None:
-        """Say which recording the live viewer should show: the newest, named ``#<number> <name>`` at its top
-        left. The viewer takes in the recordings in the order they were sent, the earlier (cancelled) runs'
-        too, so it may show an earlier one for a while."""
+        """Say that run ``record`` computes and what the live viewer shows meanwhile."""
+        was = "" if self._viewer_shows is None else f" (it shows #{self._viewer_shows} meanwhile)"
+        self._viewer_note(f"**#{record.number}** computes; the viewer gets it when it is done{was}.")
+
+    def _viewer_note(self, text: str) -> None:
+        """``text`` above the viewer and beside its link (nothing without a live viewer)."""
         if self.viewer is None or not self.viewer.web_url:
             return
-        self.gui_viewer_link.content = (
-            f"[Open the Rerun viewer]({self.viewer.web_url}): it should show **#{record.number}** (its name at the "
-            "viewer's top left). Each run is a new recording; the viewer takes in the earlier ones first, so "
-            "while it names an earlier number, it is still loading.")
+        self.gui_viewer_link.content = f"[Open the Rerun viewer]({self.viewer.web_url}): {text}"
+        if self.gui_viewer_state is not None:
+            self.gui_viewer_state.content = f"**Viewer:** {text}"
+
+    def _newer_input(self) -> bool:
+        """An input after the run in progress waits (its quiet time or its turn)."""
+        return self._debounce.pending or self._runner.has_pending
+
+    def _feed_viewer(self, record: RunRecord) -> None:
+        """Send a finished run to the live viewer unless a newer input waits (:mod:`trackviz.panel.feed`: a
+        superseded run would only hold the viewer back)."""
+        if self.viewer is None or not self.viewer.web_url:
+            return
+        if record.status != "finished" or record.path is None or self._newer_input():
+            why = "a newer input waits" if record.status == "finished" else record.status
+            was = "" if self._viewer_shows is None else f"; it still shows #{self._viewer_shows}"
+            self._viewer_note(f"#{record.number} not sent ({_md(why)}){was}.")
+            return
+        if not self.viewer.grpc_url:
+            self._viewer_note(f"**#{record.number}** done (no viewer connection to send it to).")
+            return
+        try:
+            n = feed.send_run(record.path, self.viewer.grpc_url, recording_id=record.recording_id,
+                              blueprint=record.extra.get("blueprint"))
+        except Exception as err:  # a viewer that went away must not stop the panel
+            log.warning("could not send run #%d to the viewer", record.number, exc_info=True)
+            self._viewer_note(f"could not send #{record.number}: {_md(str(err).splitlines()[0] if str(err) else '')}")
+            return
+        record.extra["viewer_chunks"] = n
+        self._viewer_shows = record.number
+        size = record.path.stat().st_size / 1e6
+        self._viewer_note(
+            f"**#{record.number}** sent ({n} chunks, {size:.1f} MB). The viewer shows it, named at its top left, "
+            "once it has taken it in; until then it names the run before (under software rendering this can take "
+            "a minute).")
 
     def _on_progress(self, record: RunRecord) -> None:
         if record.done:

@@ -65,7 +65,7 @@ class RunRecord:
     curve: Curve | None = None
     static_load_kN: float | None = None  #: wheel 0's static load W (the chart's reference line)
     started_at: float = 0.0
-    first_data_at: float | None = None  #: first chunk flushed to the sinks (viewer, file)
+    first_data_at: float | None = None  #: first chunk flushed to the sinks (the file; the viewer if teed)
     finished_at: float | None = None
     kept: tuple[str, ...] = ()  #: labels of the runs shown with it (compare)
     extra: dict = field(default_factory=dict)
@@ -212,9 +212,9 @@ def record_panel_run(
 
     record.recording_id = f"panel-{record.number:03d}-{record.name}"
     record.path = run_dir / f"{record.number:03d}_{record.name}.rrd"
-    with RecordingFile(record.path, name=f"#{record.number} {record.name}",
-                       blueprint=panel_blueprint(sc, exaggeration, compare=bool(kept),
-                                                 jointed=has_joint(sc)), grpc_url=grpc_url,
+    blueprint = panel_blueprint(sc, exaggeration, compare=bool(kept), jointed=has_joint(sc))
+    record.extra["blueprint"] = blueprint  # the layout the live viewer is given with the run (trackviz.panel.feed)
+    with RecordingFile(record.path, name=f"#{record.number} {record.name}", blueprint=blueprint, grpc_url=grpc_url,
                        recording_id=record.recording_id) as rf:
         rec = rf.rec
         props = tool_properties("panel", exaggeration, geometry_every, f"trackviz serve (run #{record.number})")

@@ -55,6 +55,12 @@ class LatestRunner(Generic[T]):
         with self._cond:
             return self._cancel is not None or self._has_pending
 
+    @property
+    def has_pending(self) -> bool:
+        """A request waits for the run in progress to end."""
+        with self._cond:
+            return self._has_pending
+
     def wait_idle(self, timeout: float | None = None) -> bool:
         """Block until no run is in progress or pending; False on timeout."""
         with self._cond:
@@ -118,6 +124,11 @@ class Debouncer:
                 self._timer.cancel()
                 self._timer = None
             self._idle.set()
+
+    @property
+    def pending(self) -> bool:
+        """A call is waiting for its quiet time to pass."""
+        return not self._idle.is_set()
 
     def wait(self, timeout: float | None = None) -> bool:
         """Block until no call is pending (it has fired or was cancelled)."""
