@@ -86,7 +86,8 @@ def _md(text: str) -> str:
 
 
 class Panel:
-    """The panel on ``host:port`` (``port=0``: any free port), teeing runs to ``viewer`` if given.
+    """The panel on ``host:port`` (``port=0``: any free port); a finished run goes to ``viewer`` if given
+    (:mod:`trackviz.panel.feed`).
 
     Parameters
     ----------
