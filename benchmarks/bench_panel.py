@@ -1,5 +1,8 @@
 """Panel responsiveness: slider change → first data in the viewer, and → the run finished.
 
+(Since trackviz.panel.feed, the panel sends the viewer a run once it is done: "first data" is the first chunk
+flushed to the run's file.)
+
     .venv/bin/python benchmarks/bench_panel.py [--repeat 5] [--no-viewer] [--jointed]
 
 Starts the panel (``trackviz.panel.Panel``) and, unless ``--no-viewer``, the Rerun web viewer
