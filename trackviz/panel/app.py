@@ -31,10 +31,10 @@ from solver.params import CONTACT_LAWS, ELEMENT_CHOICES
 from ..atomic import atomic_path
 from ..signals import interrupts
 from ..viewer import Viewer
-from . import chart
+from . import chart, feed
 from .blas import limit_blas_threads
 from .guard import check_bindable, is_loopback, new_token, own_origin_only
-from .params import BOUNDS, SCENARIOS, PanelParams
+from .params import BOUNDS, SCENARIOS, VEHICLES, PanelParams
 from .receptance_view import ReceptanceChart
 from .run import RunRecord, record_panel_run
 from .settle import TYPING_S, may_grow
@@ -72,13 +72,22 @@ class RunRequest:
     source: str  #: "change", "button", "start", "api"
 
 
+def _int_if_whole(value: object) -> object:
+    """A whole number as an int (a float control sends 4.0); any other value as it is, for PanelParams to refuse."""
+    try:
+        return int(value) if float(value).is_integer() else value  # type: ignore[arg-type]
+    except (TypeError, ValueError, OverflowError):
+        return value
+
+
 def _md(text: str) -> str:
     """Markdown-escaped text (names contain underscores)."""
     return re.sub(r"([\\`*_{}\[\]<>#|~])", r"\\\1", text)
 
 
 class Panel:
-    """The panel on ``host:port`` (``port=0``: any free port), teeing runs to ``viewer`` if given.
+    """The panel on ``host:port`` (``port=0``: any free port); a finished run goes to ``viewer`` if given
+    (:mod:`trackviz.panel.feed`).
 
     Parameters
     ----------
@@ -148,6 +157,7 @@ class Panel:
             self.gui_contact = g.add_dropdown("Contact law", options=CONTACT_LAWS, initial_value=d.contact)
             self.gui_dt = g.add_number("Δt [µs]", d.dt_us, **BOUNDS["dt_us"].limits, step=0.5,
                                        hint="time step (62.5 µs = 1/16000 s)")
+        self._build_excitation_gui()
         with g.add_folder("Run"):
             self.gui_auto = g.add_checkbox("Re-run on change", initial_value=True)
             self.gui_run = g.add_button("Run", color="green", icon=viser.Icon.PLAYER_PLAY)
@@ -177,10 +187,12 @@ class Panel:
                 self.gui_viewer_link = g.add_markdown(f"[Open the Rerun viewer]({url}) (each run is a new recording)")
             else:
                 self.gui_viewer_link = g.add_markdown("No live viewer (runs are still recorded).")
-        self.gui_viewer_frame = None
+        self.gui_viewer_frame = self.gui_viewer_state = None
+        self._viewer_shows: int | None = None  #: the number of the last run sent to the viewer
         if self.viewer is not None and self.viewer.web_url:
             panel = g.add_panel()
             with panel.add_tab("Rerun viewer", viser.Icon.CHART_LINE):
+                self.gui_viewer_state = g.add_markdown("**Viewer:** waiting for the first run")
                 self.gui_viewer_frame = g.add_html(
                     f'<iframe src="{escape(self.viewer.web_url + "&renderer=webgl")}" title="Rerun viewer" '
                     'style="width:100%;height:calc(100vh - 7rem);border:0"></iframe>')
@@ -198,11 +210,35 @@ class Panel:
         self.gui_compare.on_update(lambda _: self._on_compare())
         self.gui_save.on_click(lambda _: self._save_clicked())
 
+    def _build_excitation_gui(self) -> None:
+        """The vehicle and the excitations, as the CLI's ``--vehicle``, ``--roughness``, ``--flat``, ``--corrugation``
+        and ``--corrugation-um`` (docs/model.md §15-16)."""
+        g, d = self.server.gui, self.defaults
+        with g.add_folder("Vehicle and excitations"):
+            self.gui_vehicle = g.add_dropdown(
+                "Vehicle", options=VEHICLES, initial_value=d.vehicle,
+                hint="the Manchester benchmark vehicle (one side) on the wheels (car: the koro-table2-car preset); "
+                     "the track grows to hold it")
+            self.gui_rough = g.add_checkbox("Roughness (ISO 3095)", initial_value=d.roughness_seed is not None,
+                                            hint="random rail roughness at the ISO 3095 limit spectrum")
+            self.gui_rough_seed = g.add_number("Roughness seed", float(d.roughness_seed or 0),
+                                               **BOUNDS["roughness_seed"].limits, step=1.0,
+                                               disabled=d.roughness_seed is None)
+            self.gui_flat = g.add_slider("Flat depth [mm]", **BOUNDS["flat_mm"].limits, step=0.1,
+                                         initial_value=d.flat_mm,
+                                         hint="a rounded wheel flat on wheel 0, reaching the rail after 1 m (0: none)")
+            self.gui_corr = g.add_number("Corrugation λ [mm]", d.corrugation_mm, **BOUNDS["corrugation_mm"].limits,
+                                         step=1.0, hint="sinusoidal rail corrugation wavelength, 1-2000 mm (0: none)")
+            self.gui_corr_um = g.add_number("Corrugation amplitude [µm]", d.corrugation_um,
+                                            **BOUNDS["corrugation_um"].limits, step=0.5,
+                                            disabled=not d.corrugation_mm)
+
     @property
     def inputs(self) -> tuple:
         """The handles whose values make up :class:`PanelParams`."""
         return (self.gui_scenario, self.gui_speed, self.gui_gap, self.gui_elements, self.gui_element,
-                self.gui_contact, self.gui_dt)
+                self.gui_contact, self.gui_dt, self.gui_vehicle, self.gui_rough, self.gui_rough_seed, self.gui_flat,
+                self.gui_corr, self.gui_corr_um)
 
     @property
     def port(self) -> int:
@@ -216,17 +252,23 @@ class Panel:
     def params(self) -> PanelParams:
         """A snapshot of the controls."""
         n = self.gui_elements.value  # a whole number becomes an int; PanelParams refuses any other
+        seed = self.gui_rough_seed.value
         return PanelParams(scenario=self.gui_scenario.value, speed_kmh=float(self.gui_speed.value),
-                           gap_mm=float(self.gui_gap.value), elements_per_span=int(n) if float(n).is_integer() else n,
+                           gap_mm=float(self.gui_gap.value), elements_per_span=_int_if_whole(n),
                            element=self.gui_element.value, contact=self.gui_contact.value,
-                           dt_us=float(self.gui_dt.value))
+                           dt_us=float(self.gui_dt.value), vehicle=self.gui_vehicle.value,
+                           roughness_seed=_int_if_whole(seed) if self.gui_rough.value else None,
+                           flat_mm=float(self.gui_flat.value), corrugation_mm=float(self.gui_corr.value),
+                           corrugation_um=float(self.gui_corr_um.value))
 
     # --- requests -----------------------------------------------------------------------------------------
     @property
     def typed(self) -> dict[int, tuple[object, str]]:
         """The controls with a number box (``id(handle)``: (handle, its :data:`BOUNDS` field))."""
         return {id(h): (h, f) for h, f in ((self.gui_speed, "speed_kmh"), (self.gui_gap, "gap_mm"),
-                                           (self.gui_elements, "elements_per_span"), (self.gui_dt, "dt_us"))}
+                                           (self.gui_elements, "elements_per_span"), (self.gui_dt, "dt_us"),
+                                           (self.gui_rough_seed, "roughness_seed"), (self.gui_flat, "flat_mm"),
+                                           (self.gui_corr, "corrugation_mm"), (self.gui_corr_um, "corrugation_um"))}
 
     def settle_s(self, handle) -> float:
         """How long to wait after ``handle``'s new value before a run: :attr:`typing_s` if the value may be the
@@ -245,6 +287,8 @@ class Panel:
     def _on_input(self, event) -> None:
         if event.target is self.gui_scenario:
             self.gui_gap.disabled = self.gui_scenario.value != "jointed"
+        self.gui_rough_seed.disabled = not self.gui_rough.value
+        self.gui_corr_um.disabled = not self.gui_corr.value
         if self.gui_auto.value:
             self.request_run(self.settle_s(event.target))
         self.receptance.request(self.params())  # last: once it is seen, the whole callback has run
@@ -292,8 +336,8 @@ class Panel:
         self._set_status(f"running {_md(record.label)} …")
         self._show_viewer_run(record)
         self._last_chart = 0.0
-        record_panel_run(record, self._run_dir, grpc_url=self.viewer.grpc_url if self.viewer else None,
-                         cancel=cancel, kept=kept, on_update=self._on_progress)
+        record_panel_run(record, self._run_dir, grpc_url=None, cancel=cancel, kept=kept,
+                         on_update=self._on_progress)  # the viewer gets the run once done (trackviz.panel.feed)
         self.gui_progress.animated = False
         self.gui_progress.value = 100.0 if record.status == "finished" else record.progress
         self._set_status(self._summary(record))
@@ -302,18 +346,53 @@ class Panel:
                 if record.status == "finished" and self.gui_compare.value:
                     self._kept = [*self._kept, record.curve][-MAX_KEPT:]
             self._draw_chart(record)
+        self._feed_viewer(record)
         self._prune_run_files()
 
     def _show_viewer_run(self, record: RunRecord) -> None:
-        """Say which recording the live viewer should show: the newest, named ``#<number> <name>`` at its top
-        left. The viewer takes in the recordings in the order they were sent, the earlier (cancelled) runs'
-        too, so it may show an earlier one for a while."""
+        """Say that run ``record`` computes and what the live viewer shows meanwhile."""
+        was = "" if self._viewer_shows is None else f" (it shows #{self._viewer_shows} meanwhile)"
+        self._viewer_note(f"**#{record.number}** computes; the viewer gets it when it is done{was}.")
+
+    def _viewer_note(self, text: str) -> None:
+        """``text`` above the viewer and beside its link (nothing without a live viewer)."""
         if self.viewer is None or not self.viewer.web_url:
             return
-        self.gui_viewer_link.content = (
-            f"[Open the Rerun viewer]({self.viewer.web_url}): it should show **#{record.number}** (its name at the "
-            "viewer's top left). Each run is a new recording; the viewer takes in the earlier ones first, so "
-            "while it names an earlier number, it is still loading.")
+        self.gui_viewer_link.content = f"[Open the Rerun viewer]({self.viewer.web_url}): {text}"
+        if self.gui_viewer_state is not None:
+            self.gui_viewer_state.content = f"**Viewer:** {text}"
+
+    def _newer_input(self) -> bool:
+        """An input after the run in progress waits (its quiet time or its turn)."""
+        return self._debounce.pending or self._runner.has_pending
+
+    def _feed_viewer(self, record: RunRecord) -> None:
+        """Send a finished run to the live viewer unless a newer input waits (:mod:`trackviz.panel.feed`: a
+        superseded run would only hold the viewer back)."""
+        if self.viewer is None or not self.viewer.web_url:
+            return
+        if record.status != "finished" or record.path is None or self._newer_input():
+            why = "a newer input waits" if record.status == "finished" else record.status
+            was = "" if self._viewer_shows is None else f"; it still shows #{self._viewer_shows}"
+            self._viewer_note(f"#{record.number} not sent ({_md(why)}){was}.")
+            return
+        if not self.viewer.grpc_url:
+            self._viewer_note(f"**#{record.number}** done (no viewer connection to send it to).")
+            return
+        try:
+            n = feed.send_run(record.path, self.viewer.grpc_url, recording_id=record.recording_id,
+                              blueprint=record.extra.get("blueprint"))
+        except Exception as err:  # a viewer that went away must not stop the panel
+            log.warning("could not send run #%d to the viewer", record.number, exc_info=True)
+            self._viewer_note(f"could not send #{record.number}: {_md(str(err).splitlines()[0] if str(err) else '')}")
+            return
+        record.extra["viewer_chunks"] = n
+        self._viewer_shows = record.number
+        size = record.path.stat().st_size / 1e6
+        self._viewer_note(
+            f"**#{record.number}** sent ({n} chunks, {size:.1f} MB). The viewer shows it, named at its top left, "
+            "once it has taken it in; until then it names the run before (under software rendering this can take "
+            "a minute).")
 
     def _on_progress(self, record: RunRecord) -> None:
         if record.done:
