@@ -28,8 +28,9 @@ ROW_FIELDS = {
 }
 #: per-row arrays only some models have (None otherwise): the jointed track's contact force on
 #: each rail (n_rows, n_wheels, 2: upper, lower), the joint bar's deflection (n_rows, n_bar), and
-#: with vehicles their body DOFs (n_rows, n_bodies: ``solver.vehicle.Fleet``; m down, rad)
-OPTIONAL_ROW_FIELDS = ("rail_contact_force", "bar_u", "body_u")
+#: with vehicles their body DOFs (n_rows, n_bodies: ``solver.vehicle.Fleet``; m down, rad), and with
+#: ``run(section_forces=True)`` the rail's bending moment and shear force (n_rows, n_grid)
+OPTIONAL_ROW_FIELDS = ("rail_contact_force", "bar_u", "body_u", "rail_moment", "rail_shear")
 #: the trailing dimensions of the field histories (large; a streamed run need not keep them)
 FIELD_KINDS = ("sleeper", "grid")
 
@@ -52,6 +53,9 @@ class Result:
     (the joint's parameters); ``contact_force`` is then the sum over both rails.
     Vehicles add ``body_u``: each vehicle's frame bounce [m] and pitch [rad], then its body's
     (``Vehicle.body_names``), in the order of ``scenario.vehicles``.
+    ``run(section_forces=True)`` adds ``rail_moment`` [N m] and ``rail_shear`` [N] (n_rows, n_grid): the
+    rail's bending moment EI ψ′ and shear force GAK (u′ − ψ) from the element's operators
+    (``solver.section_forces``), on the profile's rows (NaN on the others).
     """
 
     scenario: Scenario
@@ -73,6 +77,8 @@ class Result:
     bar_x: np.ndarray | None = None
     bar_u: np.ndarray | None = None
     body_u: np.ndarray | None = None
+    rail_moment: np.ndarray | None = None
+    rail_shear: np.ndarray | None = None
     status: str = "finished"
     message: str = ""
     elapsed: float = 0.0  #: wall-clock solver time [s]

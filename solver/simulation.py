@@ -29,11 +29,13 @@ from typing import Protocol
 import numpy as np
 
 from .edge_reach import edge_table_reach_warnings
-from .model import TrackModel
+from .model import HatRows, TrackModel
 from .plausibility import plausibility_warnings, scenario_warnings
 from .resolution import resolution_warnings
 from .result import OPTIONAL_ROW_FIELDS, ROW_FIELDS, Result
+from .rows import Rows
 from .scenario import ScenarioLike, check_scenario
+from .section_forces import rail_section_forces
 from .stepper import ENGINES, Chunk, FieldRows, Stepper, StepState, chunk_states, max_compression
 
 
@@ -91,11 +93,15 @@ class Simulation:
         cancel: CancelToken | None = None,
         keep: str | None = None,
         profile_every: int = 1,
+        section_forces: bool = False,
     ) -> Result:
         """Run to the end (or until ``cancel``); the recorded rows as a :class:`Result`.
 
         ``profile_every`` samples the rail (and bar) profile on the grid at every k-th recorded row
         only (NaN between; :func:`write_rows`): the recorder passes its geometry rate.
+        ``section_forces`` also records the rail's bending moment and shear force on the grid
+        (``Result.rail_moment``, ``rail_shear``) on the same rows, from the recorded states through
+        the element's operators (:mod:`solver.section_forces`); it copies the state on those rows.
 
         ``keep`` is what the returned Result holds: ``"all"`` (every row of every history, the
         default without ``on_chunk``) or ``"wheels"`` (the per-wheel histories only, the default
@@ -123,15 +129,17 @@ class Simulation:
         n_rows = self.n_steps // every + 1
         block = buffer_rows(m, n_rows, on_chunk is not None, chunk_rows)
         fields = keep == "all" or on_chunk is not None  # else nobody sees the fields: no states recorded
-        sink = RowSink(m, allocate(self.scenario, m, n_rows, fields=keep == "all"),
-                       lambda: allocate(self.scenario, m, block, fields=fields), block, on_chunk)
+        forces = bool(section_forces) and fields
+        sink = RowSink(m, allocate(self.scenario, m, n_rows, fields=keep == "all", forces=forces),
+                       lambda: allocate(self.scenario, m, block, fields=fields, forces=forces), block, on_chunk)
         st = self.stepper()
-        sink.write(st.snapshot(keep_state=False, fields=sink.field_rows() or False), fields_written=True)
+        sink.write(st.snapshot(keep_state=forces, fields=sink.field_rows() or False), fields_written=True)
 
         def advance(k: int) -> Exception | None:
             # the step loop writes the fields straight into the sink's block (``rows.record``);
             # ``field_rows()`` is None (no fields recorded) when nobody sees them
-            ch = st.advance(k, every=every, state_every=profile_every, fields=sink.field_rows() or False)
+            ch = st.advance(k, every=every, keep_states=forces, state_every=profile_every,
+                            fields=sink.field_rows() or False)
             sink.write(ch, fields_written=True)
             return ch.error
 
@@ -282,9 +290,9 @@ def simulate(scenario: ScenarioLike, engine: str = "fast", **kwargs: object) -> 
 
 
 # ---------------------------------------------------------------------- recording
-def allocate(scenario: ScenarioLike, m: TrackModel, n_rows: int, fields: bool = True) -> Result:
+def allocate(scenario: ScenarioLike, m: TrackModel, n_rows: int, fields: bool = True, forces: bool = False) -> Result:
     """An empty :class:`Result` of ``n_rows`` rows for ``m``'s outputs (``fields=False``: the
-    per-wheel histories only)."""
+    per-wheel histories only; ``forces``: with the rail's section forces, ``Simulation.run(section_forces=True)``)."""
     res = Result.allocate(m.base, m.grid, m.base.track.sleeper_positions.copy(), n_rows, fields=fields)
     if m.joint is not None:
         res.rail_contact_force = np.zeros((n_rows, len(m.wheel_x0), len(m.rails)))
@@ -293,6 +301,8 @@ def allocate(scenario: ScenarioLike, m: TrackModel, n_rows: int, fields: bool = 
         res.extra["joint"] = dataclasses.asdict(m.joint) | {"centre": m.centre}
     if m.fleet.n_bodies:
         res.body_u = np.zeros((n_rows, m.fleet.n_bodies))
+    if forces:
+        res.rail_moment, res.rail_shear = (np.zeros((n_rows if fields else 0, len(m.grid))) for _ in range(2))
     return res
 
 
@@ -330,7 +340,23 @@ def write_rows(m: TrackModel, res: Result, row: int, ch: Chunk, fields_written: 
             dest = getattr(res, name)
             if dest is not None:
                 dest[sl] = getattr(r, name)
+    if res.rail_moment is not None:
+        res.rail_moment[sl], res.rail_shear[sl] = recorded_section_forces(m, r)
     return row + nr_rows
+
+
+def recorded_section_forces(m: TrackModel, r: Rows) -> tuple[np.ndarray, np.ndarray]:
+    """The rail's bending moment and shear force on the grid (:func:`~solver.section_forces.rail_section_forces`)
+    of recorded rows whose states were kept (``Stepper.advance(keep_states=True)``: the rows whose step is a
+    multiple of ``state_steps``); NaN on the other rows (absent, not 0)."""
+    moment, shear = (np.full((len(r.step), len(m.grid)), np.nan) for _ in range(2))
+    full = np.nonzero(r.step % r.state_steps == 0)[0] if len(r.y) else np.empty(0, dtype=int)
+    if full.size:
+        nr = len(m.rails)
+        rail = np.broadcast_to(np.arange(r.force.shape[1]) % nr, r.force.shape)[full]
+        hats = HatRows(rail, r.hat_amplitude[full], r.seg_start[full], r.seg_length[full], r.x_c[full])
+        moment[full], shear[full] = rail_section_forces(m, r.y[full], hats)
+    return moment, shear
 
 
 class RowSink:

@@ -300,17 +300,21 @@ def force_labels(f_kn: np.ndarray) -> pa.Array:
 COLOUR_BY = {"none": ("", 1.0), "deflection": ("mm", 1e3), "moment": ("kN m", 1e-3), "shear": ("kN", 1e-3)}
 
 
-def rail_quantity(kind: str, x: np.ndarray, u: np.ndarray, psi: np.ndarray, EI: float, GAK: float) -> np.ndarray:
-    """Deflection u, bending moment M = EI ψ′ or shear force Q = GAK (u′ − ψ) on the grid, rows (G, ng).
+#: the colourings that need the rail's section forces recorded (``Simulation.run(section_forces=True)``)
+SECTION_FORCE_COLOURS = ("moment", "shear")
 
-    Derivatives are central differences on the output grid (u down, so the signs follow docs/model.md §2).
-    """
+
+def rail_quantity(kind: str, chunk: Result, mask: np.ndarray) -> np.ndarray:
+    """Deflection u, bending moment M = EI ψ′ or shear force Q = GAK (u′ − ψ) on the grid at the rows
+    ``mask``, (G, ng). M and Q are the solver's (``Result.rail_moment``, ``rail_shear``: the element's own
+    operators, ``solver.section_forces``), not differences of the sampled profile; signs as docs/model.md §2."""
     if kind == "deflection":
-        return u
-    if kind == "moment":
-        return EI * np.gradient(psi, x, axis=1)
-    if kind == "shear":
-        return GAK * (np.gradient(u, x, axis=1) - psi)
+        return chunk.rail_u[mask]
+    if kind in SECTION_FORCE_COLOURS:
+        q = chunk.rail_moment if kind == "moment" else chunk.rail_shear
+        if q is None:
+            raise ValueError(f"colour_by={kind!r} needs the run's section forces: Simulation.run(section_forces=True)")
+        return q[mask]
     raise ValueError(f"colour_by must be one of {', '.join(COLOUR_BY)}, got {kind!r}")
 
 
@@ -669,12 +673,8 @@ class RunLogger:
 
     def _send_coloured_rail(self, chunk: Result, mask: np.ndarray, idx: list, strips: np.ndarray) -> None:
         """The rail as ng−1 two-point segments a row, each coloured by the quantity at its middle."""
-        rail = self.scenario.rail
         cuts = np.cumsum(self.rail_pieces)[:-1] if self.rail_pieces else []
-        # per rail piece (derivatives never across a joint gap); segments bridging a gap are dropped
-        q = np.concatenate([rail_quantity(self.colour_by, x, u, psi, rail.EI, rail.GAK) for x, u, psi in zip(
-            np.split(chunk.x_grid, cuts), np.split(chunk.rail_u[mask], cuts, axis=1),
-            np.split(chunk.rail_psi[mask], cuts, axis=1), strict=True)], axis=1)
+        q = rail_quantity(self.colour_by, chunk, mask)  # segments bridging a joint gap are dropped
         keep = np.ones(q.shape[1] - 1, dtype=bool)
         keep[np.asarray(cuts, dtype=int) - 1] = False
         mid = 0.5 * (q[:, 1:] + q[:, :-1])[:, keep]

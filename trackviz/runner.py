@@ -37,6 +37,7 @@ from .joint import has_joint, run_logger
 from .recorder import (
     DEFAULT_EXAGGERATION,
     DEFAULT_GEOMETRY_EVERY,
+    SECTION_FORCE_COLOURS,
     RecordingFile,
     result_summary,
     send_properties,
@@ -161,7 +162,8 @@ def record_run(
 
         res: Result | None = None
         try:
-            res = sim.run(on_chunk=on_chunk, chunk_rows=chunk_rows, cancel=cancel, profile_every=geometry_every)
+            res = sim.run(on_chunk=on_chunk, chunk_rows=chunk_rows, cancel=cancel, profile_every=geometry_every,
+                          section_forces=colour_by in SECTION_FORCE_COLOURS)
         finally:
             if res is not None:
                 rf.status = res.status
