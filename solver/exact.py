@@ -22,6 +22,7 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.linalg import lapack
 
+from .components import Railpads, Supports
 from .frequency import Receptance
 from .params import RailSection, Track
 
@@ -68,10 +69,9 @@ def support_dynamic_stiffness(track: Track, omega: np.ndarray) -> np.ndarray:
     """(n_f, n_sleepers) k_j(ω) = k_p (k_g − ω² m_s)/(k_p + k_g − ω² m_s), with k_p = k_s + iω η_s the
     railpad and k_g = k_b + iω η_b the support; k_p alone for a sleeper fixed to the ground (k_b = ∞)."""
     w = np.atleast_1d(np.asarray(omega, dtype=float))[:, None]
-    kp = track.pad_stiffness_array() + 1j * w * track.pad_damping_array()
-    kb = track.support_stiffness_array()
-    fixed = np.isinf(kb)
-    kg = np.where(fixed, 0.0, kb) + 1j * w * track.support_damping_array() - w * w * track.sleeper_mass_array()
+    kp = Railpads.dynamic_stiffness(track, omega)  # (the components' own laws: solver/components/)
+    fixed = np.isinf(track.support_stiffness_array())
+    kg = Supports.dynamic_stiffness(track, omega) - w * w * track.sleeper_mass_array()
     return np.where(fixed, kp, kp * kg / np.where(fixed, 1.0, kp + kg))
 
 

@@ -11,7 +11,7 @@ A scenario becomes one or more Timoshenko beams, each its own DOF block of one g
 Every elastic link is a two-node Voigt unit k, η on a sparse row v of the state (its
 deflection is v·y; the other end is a DOF or the ground): railpads, sleeper supports, tie
 springs between a rail and the joint bar, and the half pads of a supported joint. Each kind is
-a component class of ``solver/components.py`` that adds its own units. Its stiffness
+a component module of ``solver/components/`` that adds its own units. Its stiffness
 and damping enter K and C as k v vᵀ and η v vᵀ; its step force is :func:`voigt`. Tie springs
 sit at nodes of both meshes; on the rails they end the hat segments (docs/model.md §8).
 
@@ -98,7 +98,7 @@ class TrackModel:
         el = sdof >= 0
         blocks["M"].append(sp.coo_matrix((ms[el], (sdof[el], sdof[el])), shape=(n, n)))
         units = UnitList()
-        for component in COMPONENTS:  # railpads, supports, tie springs (solver/components.py)
+        for component in COMPONENTS:  # railpads, supports, tie springs (solver/components/)
             component.add(self, units)
         self.couplings = units.couplings(n)
         self.mass = sp.csr_matrix(sum(blocks["M"][1:], blocks["M"][0]))
