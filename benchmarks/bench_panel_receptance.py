@@ -25,7 +25,7 @@ sys.path.insert(0, str(ROOT))
 
 from solver.frequency import characteristic_frequencies, middle_points, receptance  # noqa: E402
 from solver.model import TrackModel  # noqa: E402
-from trackviz.panel import Panel, PanelParams, build_scenario  # noqa: E402
+from trackviz.panel import Panel, PanelParams, Waits, build_scenario  # noqa: E402
 from trackviz.panel import receptance_view as rv  # noqa: E402
 from trackviz.panel.blas import limit_blas_threads  # noqa: E402
 
@@ -58,7 +58,8 @@ def bench_compute() -> None:
 
 
 def bench_panel() -> None:
-    with tempfile.TemporaryDirectory() as tmp, Panel(port=0, run_at_start=False, debounce_s=0.05, out_dir=tmp) as p:
+    with tempfile.TemporaryDirectory() as tmp, Panel(port=0, run_at_start=False, waits=Waits(debounce_s=0.05),
+                                                     out_dir=tmp) as p:
         assert p.receptance.wait_idle(60)
         p.gui_auto.value = False
         lat = []

@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 from solver import RunControl, Simulation, koro_table2
-from trackviz.recorder import DEFAULT_GEOMETRY_EVERY
+from trackviz.recorder import DEFAULT_GEOMETRY_EVERY, LogOptions
 from trackviz.runner import record_run
 
 
@@ -32,14 +32,14 @@ def main() -> None:
     solver_t, rec_t, sizes = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         Simulation(sc).run()  # warm-up (imports, caches)
-        record_run(sc, Path(tmp) / "warmup.rrd", geometry_every=a.geometry_every)
+        record_run(sc, Path(tmp) / "warmup.rrd", options=LogOptions(geometry_every=a.geometry_every))
         for k in range(a.repeat):  # alternate, so machine load affects both alike
             t0 = time.perf_counter()
             res = Simulation(sc).run()
             solver_t.append(time.perf_counter() - t0)
             assert res.status == "finished", res.message
             t0 = time.perf_counter()
-            out = record_run(sc, Path(tmp) / f"bench{k}.rrd", geometry_every=a.geometry_every)
+            out = record_run(sc, Path(tmp) / f"bench{k}.rrd", options=LogOptions(geometry_every=a.geometry_every))
             rec_t.append(time.perf_counter() - t0)
             assert out.result.status == "finished", out.result.message
             sizes.append(out.path.stat().st_size)

@@ -23,6 +23,7 @@ from trackviz import scenarios as S
 from trackviz.cli import main
 from trackviz.joint import BAR_Y, BAR_Z
 from trackviz.readback import blueprint_view_names, entity_paths, properties, read_component, read_scalars
+from trackviz.recorder import LogOptions
 from trackviz.runner import record_run
 
 RERUN = str(Path(sys.executable).with_name("rerun"))
@@ -60,7 +61,8 @@ def recorded(tmp_path_factory) -> tuple[JointScenario, Path, Result]:
     rr.set_strict_mode(True)
     sc = short_joint()
     path = tmp_path_factory.mktemp("joint") / "joint.rrd"
-    out = record_run(sc, path, exaggeration=EXAG, geometry_every=GEOM_EVERY, chunk_rows=37)  # events straddle chunks
+    out = record_run(sc, path, options=LogOptions(exaggeration=EXAG, geometry_every=GEOM_EVERY,
+                                                chunk_rows=37))  # events straddle chunks
     assert out.result.status == "finished"
     rr.set_strict_mode(False)
     ref = JointSimulation(sc).run()

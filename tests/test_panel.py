@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from solver import RunControl, Simulation, simulate
-from trackviz.panel import Panel, PanelParams, build_scenario
+from trackviz.panel import Panel, PanelParams, Waits, build_scenario
 from trackviz.panel.chart import Curve, chart_data, scales
 from trackviz.panel.layout import compare_path
 from trackviz.panel.run import Blocks, concat_rows
@@ -29,7 +29,7 @@ from trackviz.readback import entity_paths, properties, read_scalars, scenario_d
 
 @pytest.fixture
 def panel(tmp_path):
-    p = Panel(port=0, out_dir=tmp_path / "recordings", debounce_s=0.05, run_at_start=False)
+    p = Panel(port=0, out_dir=tmp_path / "recordings", waits=Waits(debounce_s=0.05), run_at_start=False)
     yield p
     p.close()
 
@@ -421,7 +421,7 @@ def _type(panel, handle, text: str, pause: float) -> None:
 def test_typing_a_number_runs_once_with_the_whole_value_and_never_shows_a_partial_one(tmp_path):
     """Δt 1000 typed key by key must not first run Δt = 1, 10 or 100 µs; speed 150 must not first report
     "invalid input … got 1" or run 15 km/h."""
-    with Panel(port=0, out_dir=tmp_path, debounce_s=0.05, typing_s=1.5, run_at_start=False) as p:
+    with Panel(port=0, out_dir=tmp_path, waits=Waits(debounce_s=0.05, typing_s=1.5), run_at_start=False) as p:
         _type(p, p.gui_dt, "1000", pause=0.25)
         assert p.wait_idle(120)
         assert [r.params.dt_us for r in p.runs] == [1000.0], [(r.label, r.status) for r in p.runs]

@@ -11,13 +11,13 @@ import pytest
 
 from solver.frequency import middle_points, pinned_pinned_frequency, receptance
 from solver.model import TrackModel
-from trackviz.panel import Panel, PanelParams, build_scenario
+from trackviz.panel import Panel, PanelParams, Waits, build_scenario
 from trackviz.panel import receptance_view as rv
 
 
 @pytest.fixture
 def panel(tmp_path):
-    p = Panel(port=0, out_dir=tmp_path / "recordings", debounce_s=0.05, run_at_start=False)
+    p = Panel(port=0, out_dir=tmp_path / "recordings", waits=Waits(debounce_s=0.05), run_at_start=False)
     p.gui_auto.value = False  # no time-domain runs: only the receptance
     yield p
     p.close()

@@ -25,8 +25,8 @@ from trackviz.readback import (
     read_scalars,
     scenario_dict,
 )
-from trackviz.recorder import force_labels, is_partial, tensors_column, vectors_column
-from trackviz.runner import record_run
+from trackviz.recorder import LogOptions, force_labels, is_partial, tensors_column, vectors_column
+from trackviz.runner import RunHooks, record_run
 
 RERUN = str(Path(sys.executable).with_name("rerun"))
 EXAG = 250.0
@@ -60,7 +60,7 @@ def recorded(tmp_path_factory) -> tuple[Scenario, Path, Result]:
     rr.set_strict_mode(True)
     sc = short(0.05)
     path = tmp_path_factory.mktemp("rec") / "run.rrd"
-    out = record_run(sc, path, exaggeration=EXAG, geometry_every=4, chunk_rows=128)
+    out = record_run(sc, path, options=LogOptions(exaggeration=EXAG, geometry_every=4, chunk_rows=128))
     assert out.result.status == "finished"
     rr.set_strict_mode(False)
     return sc, path, simulate(sc)
@@ -220,7 +220,7 @@ def test_cancelled_run_leaves_a_complete_file_under_the_final_name(tmp_path):
         seen.append(step)
         cancel.set()  # stop after the first chunk
 
-    out = record_run(sc, path, cancel=cancel, on_progress=progress, chunk_rows=64)
+    out = record_run(sc, path, options=LogOptions(chunk_rows=64), hooks=RunHooks(cancel, progress))
     assert out.result.status == "cancelled"
     assert path.is_file() and not any(is_partial(q) for q in path.parent.iterdir())
     assert list(tmp_path.iterdir()) == [path]
@@ -239,7 +239,7 @@ def test_keyboard_interrupt_inside_the_run_still_writes_the_footer(tmp_path):
         raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        record_run(short(0.05), path, on_progress=progress, chunk_rows=64)
+        record_run(short(0.05), path, options=LogOptions(chunk_rows=64), hooks=RunHooks(on_progress=progress))
     assert path.is_file() and not any(is_partial(q) for q in path.parent.iterdir())
     assert has_footer(path)
     assert properties(path)["result"]["status"] == "interrupted"
@@ -257,7 +257,7 @@ def test_properties_are_json_decodable_for_sequences(tmp_path):
 def test_rail_coloured_by_deflection_is_reddest_under_the_wheel(tmp_path):
     sc = short(0.01)
     path = tmp_path / "colour.rrd"
-    record_run(sc, path, colour_by="deflection", geometry_every=16)
+    record_run(sc, path, options=LogOptions(colour_by="deflection", geometry_every=16))
     ref = simulate(sc)
     steps, colours = read_component(path, "/track/rail", "LineStrips3D:colors")
     np.testing.assert_array_equal(steps, np.arange(0, 161, 16))
@@ -302,7 +302,7 @@ def test_static_scene_reaches_the_stream_before_the_first_columns(tmp_path):
     sc = short(0.01)
     path = tmp_path / "order.rrd"
     with RecordingFile(path, name="order") as rf:
-        logger = RunLogger(rf.rec, sc, geometry_every=2)
+        logger = RunLogger(rf.rec, sc, options=LogOptions(geometry_every=2))
         Simulation(sc).run(on_chunk=logger.on_chunk, chunk_rows=64, profile_every=2)
         rf.status = "finished"
     from rerun.chunk import RrdReader
@@ -329,7 +329,7 @@ def test_jointed_static_scene_reaches_the_stream_before_the_first_columns(tmp_pa
     sc = sc.replace(base=b.replace(run=RunControl(duration=0.005, end_position=None)))
     path = tmp_path / "order.rrd"
     with RecordingFile(path, name="order") as rf:
-        logger = JointRunLogger(rf.rec, sc, geometry_every=2)
+        logger = JointRunLogger(rf.rec, sc, options=LogOptions(geometry_every=2))
         JointSimulation(sc).run(on_chunk=logger.on_chunk, chunk_rows=32, profile_every=2)
         rf.status = "finished"
     seen_static, late = set(), []

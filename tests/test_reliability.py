@@ -27,10 +27,10 @@ import trackviz.study as study_mod
 from solver import OutputTooLarge, Simulation, koro_table2
 from solver.joint import EdgeContactTable, jointed_table2
 from solver.plausibility import scenario_warnings
-from trackviz import record_run
+from trackviz import LogOptions, RunHooks, record_run
 from trackviz.atomic import Pending, atomic_path, check_writable_folder
 from trackviz.cli import main
-from trackviz.panel import Panel
+from trackviz.panel import Panel, Waits
 from trackviz.panel.params import PanelParams, build_scenario
 from trackviz.readback import has_footer, properties
 from trackviz.recorder import is_partial
@@ -113,7 +113,7 @@ def test_an_interrupted_run_keeps_the_earlier_file_and_its_own_next_to_it(good):
         raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        record_run(short(0.05), path, on_progress=progress, chunk_rows=64)
+        record_run(short(0.05), path, options=LogOptions(chunk_rows=64), hooks=RunHooks(on_progress=progress))
     assert path.read_bytes() == before
     kept = path.with_name("good.interrupted.rrd")
     assert has_footer(kept) and properties(kept)["result"]["status"] == "interrupted"
@@ -187,7 +187,7 @@ def test_chunk_rows_below_one_is_refused(tmp_path):
     with pytest.raises(ValueError, match="chunk_rows"):
         Simulation(short()).run(on_chunk=lambda c: None, chunk_rows=0)
     with pytest.raises(ValueError, match="chunk_rows"):
-        record_run(short(), tmp_path / "x.rrd", chunk_rows=0)
+        record_run(short(), tmp_path / "x.rrd", options=LogOptions(chunk_rows=0))
     assert list(tmp_path.iterdir()) == []
 
 
@@ -308,7 +308,7 @@ def test_two_concurrent_runs_into_one_path_leave_a_readable_file(tmp_path):
 # --- 6. overwritten without notice ---------------------------------------------------------------------------
 @pytest.fixture
 def panel(tmp_path):
-    p = Panel(port=0, out_dir=tmp_path / "recordings", debounce_s=0.05, run_at_start=False)
+    p = Panel(port=0, out_dir=tmp_path / "recordings", waits=Waits(debounce_s=0.05), run_at_start=False)
     yield p
     p.close()
 

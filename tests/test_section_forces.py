@@ -24,6 +24,7 @@ from solver.params import Discretisation, RunControl, Wheels
 from solver.section_forces import rail_section_forces
 from solver.statics import static_displacement
 from trackviz.readback import properties, read_component
+from trackviz.recorder import LogOptions
 from trackviz.runner import record_run
 
 L, P = 0.58, 100e3  # m, N
@@ -136,7 +137,7 @@ def test_the_rail_coloured_by_shear_is_red_behind_the_wheel_and_blue_ahead(tmp_p
     shear, about half the wheel load on either side of a wheel between sleepers."""
     sc = koro_table2().replace(run=RunControl(duration=0.01, end_position=None))
     path = tmp_path / "shear.rrd"
-    res = record_run(sc, path, colour_by="shear", geometry_every=16).result
+    res = record_run(sc, path, options=LogOptions(colour_by="shear", geometry_every=16)).result
     steps, colours = read_component(path, "/track/rail", "LineStrips3D:colors")
     c = np.asarray(colours.flatten()).reshape(len(steps), -1)
     red, blue = (c >> 24) & 0xFF, (c >> 8) & 0xFF

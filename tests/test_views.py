@@ -33,7 +33,7 @@ from trackviz.readback import (
     read_component,
     read_scalars,
 )
-from trackviz.recorder import DEFAULT_EXAGGERATION
+from trackviz.recorder import DEFAULT_EXAGGERATION, LogOptions
 from trackviz.runner import record_run
 
 UNIT = re.compile(r"\[[^\]]+\]$")
@@ -55,7 +55,7 @@ def jointed(tmp_path_factory):
     sc = sc.replace(base=b.replace(wheels=dataclasses.replace(b.wheels, positions=(sc.joint_centre - 0.25,)),
                                    run=RunControl(end_position=sc.joint_centre + 0.25)))
     path = tmp_path_factory.mktemp("views") / "joint.rrd"
-    assert record_run(sc, path, geometry_every=4).result.status == "finished"
+    assert record_run(sc, path, options=LogOptions(geometry_every=4)).result.status == "finished"
     rr.set_strict_mode(False)
     res = simulate(sc)  # every history kept (a recorded run keeps the per-wheel ones only)
     return sc, path, res

@@ -24,8 +24,11 @@ _EXPORTS = {
     "plan": ".compare",
     "record_compare": ".compare",
     "Paths": ".entities",
+    "LogOptions": ".recorder",
+    "Overlay": ".recorder",
     "RecordingFile": ".recorder",
     "RunLogger": ".recorder",
+    "RunHooks": ".runner",
     "record_run": ".runner",
 }
 
@@ -33,8 +36,8 @@ if TYPE_CHECKING:
     from .blueprint import compare_blueprint, run_blueprint
     from .compare import CompareRun, plan, record_compare
     from .entities import Paths
-    from .recorder import RecordingFile, RunLogger
-    from .runner import record_run
+    from .recorder import LogOptions, Overlay, RecordingFile, RunLogger
+    from .runner import RunHooks, record_run
 
 
 def __getattr__(name: str) -> object:
@@ -45,8 +48,11 @@ def __getattr__(name: str) -> object:
 
 __all__ = [
     "CompareRun",
+    "LogOptions",
+    "Overlay",
     "Paths",
     "RecordingFile",
+    "RunHooks",
     "RunLogger",
     "__version__",
     "compare_blueprint",

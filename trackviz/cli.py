@@ -43,8 +43,8 @@ from .export import write_csv
 from .progress import Progress
 from .receptance import cmd_receptance
 from .receptance import configure_parser as receptance_configure_parser
-from .recorder import DEFAULT_EXAGGERATION, DEFAULT_GEOMETRY_EVERY, OVERLAY_GEOMETRY_EVERY
-from .runner import LARGE_FILE_BYTES, LONG_RUN_S, record_run, run_estimate
+from .recorder import DEFAULT_EXAGGERATION, DEFAULT_GEOMETRY_EVERY, OVERLAY_GEOMETRY_EVERY, LogOptions
+from .runner import LARGE_FILE_BYTES, LONG_RUN_S, RunHooks, record_run, run_estimate
 from .signals import first_signal_cancels, interrupts
 from .spectrum import check_png_path, write_spectrum
 from .study import cmd_study, run_and_record
@@ -341,11 +341,10 @@ def _run_with(a: argparse.Namespace, sc, out: Path, command: str, viewer: Viewer
     bar = Progress(sc.n_steps, sc.name, enabled=False if a.quiet else None)
     try:
         with _ctrl_c_cancels() as cancel:
-            o = record_run(sc, out, exaggeration=a.exaggeration,
-                           geometry_every=a.geometry_every or DEFAULT_GEOMETRY_EVERY,
-                           grpc_url=viewer.grpc_url if viewer else None, cancel=cancel, on_progress=bar.update,
-                           command=command, colour_by=a.colour_by,
-                           before_start=lambda sim: _state_the_run(sim, a))
+            options = LogOptions(exaggeration=a.exaggeration, geometry_every=a.geometry_every or DEFAULT_GEOMETRY_EVERY,
+                                 colour_by=a.colour_by)
+            o = record_run(sc, out, options=options, grpc_url=viewer.grpc_url if viewer else None, command=command,
+                           hooks=RunHooks(cancel, bar.update, lambda sim: _state_the_run(sim, a)))
             stopped = cancel.is_set()
     finally:
         bar.close()
@@ -423,10 +422,10 @@ def _compare_into(runs: list[CompareRun], out: Path, name: str, a: argparse.Name
 
     try:
         with _ctrl_c_cancels() as cancel:
-            return record_compare(runs, out, name=name, exaggeration=getattr(a, "exaggeration", DEFAULT_EXAGGERATION),
-                                  geometry_every=getattr(a, "geometry_every", None) or OVERLAY_GEOMETRY_EVERY,
-                                  grpc_url=viewer.grpc_url if viewer else None, cancel=cancel, on_run=on_run,
-                                  command=command)
+            options = LogOptions(exaggeration=getattr(a, "exaggeration", DEFAULT_EXAGGERATION),
+                                 geometry_every=getattr(a, "geometry_every", None) or OVERLAY_GEOMETRY_EVERY)
+            return record_compare(runs, out, name=name, options=options, grpc_url=viewer.grpc_url if viewer else None,
+                                  cancel=cancel, on_run=on_run, command=command)
     finally:
         for b in bars:
             b.close()
@@ -566,7 +565,7 @@ def cmd_demo(a: argparse.Namespace, command: str) -> int:
         else:
             bar = Progress(item.n_steps, case.name, enabled=False if a.quiet else None)
             with _ctrl_c_cancels() as cancel:
-                o = record_run(item, out, cancel=cancel, on_progress=bar.update, command=command)
+                o = record_run(item, out, command=command, hooks=RunHooks(cancel, bar.update))
             bar.close()
             ok = o.result.status
         print(f"   -> {out} ({_size(out)})")

@@ -28,8 +28,9 @@ from .blueprint import compare_blueprint
 from .entities import Paths, palette, profile_m_per_mm
 from .lesson import RMS, TEXT, coarse_meshes, lesson_markdown, log_markers, log_text, rms_markdown
 from .recorder import (
-    DEFAULT_EXAGGERATION,
-    OVERLAY_GEOMETRY_EVERY,
+    OVERLAY_OPTIONS,
+    LogOptions,
+    Overlay,
     RecordingFile,
     RunLogger,
     result_summary,
@@ -105,15 +106,15 @@ def record_compare(
     path: str | Path,
     *,
     name: str = "compare",
-    exaggeration: float = DEFAULT_EXAGGERATION,
-    geometry_every: int = OVERLAY_GEOMETRY_EVERY,
-    chunk_rows: int = 1024,
+    options: LogOptions = OVERLAY_OPTIONS,
     grpc_url: str | None = None,
     cancel: threading.Event | None = None,
     on_run: Callable[[CompareRun, int, int], Callable[[int], None] | None] | None = None,
     command: str | None = None,
 ) -> CompareOutcome:
-    """Run every :class:`CompareRun` in order into one recording (``runs`` from :func:`plan`)."""
+    """Run every :class:`CompareRun` in order into one recording (``runs`` from :func:`plan`), logged as
+    ``options`` says."""
+    exaggeration, geometry_every, chunk_rows = options.exaggeration, options.geometry_every, options.chunk_rows
     t0 = time.perf_counter()
     refs_present = {r.label for r in runs if r.reference is None}
     has_diffs = any(r.reference in refs_present for r in runs if r.reference)
@@ -135,9 +136,8 @@ def record_compare(
             ref = by_label.get(run.reference) if run.reference else None
             reference = (ref.result.time, ref.result.contact_force) if ref and ref.result is not None else None
             send_scenario_properties(rf.rec, run.scenario, base=f"runs/{run.label}")
-            logger = RunLogger(rf.rec, run.scenario, Paths(f"/runs/{run.label}"), exaggeration=exaggeration,
-                               geometry_every=geometry_every, colour=palette(k), label=run.label,
-                               reference=reference, reference_label=run.reference or "", overlay=True)
+            logger = RunLogger(rf.rec, run.scenario, Paths(f"/runs/{run.label}"), options=options,
+                               overlay=Overlay(palette(k), run.label, reference, run.reference or ""))
             logger.start()
             progress = on_run(run, k, len(runs)) if on_run is not None else None
 

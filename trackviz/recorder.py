@@ -14,6 +14,7 @@ import functools
 import json
 import secrets
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 
@@ -30,6 +31,7 @@ from solver.units import to_kmh
 
 from . import entities as E
 from . import palette as C
+from .argtypes import MAX_EXAGGERATION
 from .atomic import Pending, free_name, signals_held
 from .events import EventDetector
 from .palette import shade
@@ -304,6 +306,49 @@ COLOUR_BY = {"none": ("", 1.0), "deflection": ("mm", 1e3), "moment": ("kN m", 1e
 SECTION_FORCE_COLOURS = ("moment", "shear")
 
 
+@dataclass(frozen=True)
+class LogOptions:
+    """How a run is logged into a recording (``record_run``, ``record_compare``, ``record_study``, the panel's
+    runs and :class:`RunLogger`): the 3D scene's vertical scale (z = −exaggeration·u), the row stride of the 3D
+    geometry, bars and profile (the scalars: every row), the rail's colouring (:data:`COLOUR_BY`) and the rows
+    a streamed chunk holds."""
+
+    exaggeration: float = DEFAULT_EXAGGERATION
+    geometry_every: int = DEFAULT_GEOMETRY_EVERY
+    colour_by: str = "none"
+    chunk_rows: int = 1024
+
+    def __post_init__(self) -> None:
+        e = self.exaggeration
+        if isinstance(e, bool) or not isinstance(e, int | float) or not 0 < e <= MAX_EXAGGERATION:
+            raise ValueError(f"exaggeration must be in (0, {MAX_EXAGGERATION:g}], got {e!r}")
+        g = self.geometry_every
+        if isinstance(g, bool) or not isinstance(g, int | np.integer) or g < 1:
+            raise ValueError(f"geometry_every must be an integer >= 1, got {g!r}")
+        if self.colour_by not in COLOUR_BY:
+            raise ValueError(f"colour_by must be one of {', '.join(COLOUR_BY)}, got {self.colour_by!r}")
+        c = self.chunk_rows
+        if isinstance(c, bool) or not isinstance(c, int | np.integer) or c < 1:
+            raise ValueError(f"chunk_rows must be an integer >= 1, got {c!r}")
+
+
+#: the options of a run alone, and of a comparison's or a study's runs (many runs in one recording)
+DEFAULT_OPTIONS = LogOptions()
+OVERLAY_OPTIONS = LogOptions(geometry_every=OVERLAY_GEOMETRY_EVERY)
+
+
+@dataclass(frozen=True)
+class Overlay:
+    """One of several runs in one recording (compare, study): its series colour and name prefix, and with
+    ``reference = (time (n,), contact_force (n, nw))`` of the run it is compared with (named
+    ``reference_label``), its difference to it is logged under ``paths.diff_contact_force`` too."""
+
+    colour: Sequence[int]
+    label: str
+    reference: tuple[np.ndarray, np.ndarray] | None = None
+    reference_label: str = "reference"
+
+
 def rail_quantity(kind: str, chunk: Result, mask: np.ndarray) -> np.ndarray:
     """Deflection u, bending moment M = EI ψ′ or shear force Q = GAK (u′ − ψ) on the grid at the rows
     ``mask``, (G, ng). M and Q are the solver's (``Result.rail_moment``, ``rail_shear``: the element's own
@@ -345,14 +390,10 @@ class RunLogger:
 
     Parameters
     ----------
-    exaggeration : vertical scale of displacements in the 3D scene (z = −exaggeration·u).
-    geometry_every : log 3D geometry and the profile at every k-th recorded row (scalars: every row).
-    colour : colour of this run's series (comparison); per-wheel palette colours if None.
-    label : series name prefix (comparison).
-    reference : ``(time (n,), contact_force (n, nw))`` of the finest run: also log this run's
-        difference to it under ``paths.diff_contact_force``.
-    overlay : one of several runs in one recording (compare, study): :data:`OVERLAY_SPARSE_SERIES` (else
-        :data:`SPARSE_SERIES`), the series its layout shows in no view, are logged at the geometry rows only.
+    options : the exaggeration, geometry stride and rail colouring (:class:`LogOptions`).
+    overlay : one of several runs in one recording (compare, study; :class:`Overlay`): its colour, label and
+        reference; :data:`OVERLAY_SPARSE_SERIES` (else :data:`SPARSE_SERIES`), the series its layout shows in
+        no view, are logged at the geometry rows only. None: a run alone (per-wheel palette colours).
     """
 
     def __init__(
@@ -361,32 +402,20 @@ class RunLogger:
         scenario: Scenario,
         paths: E.Paths | None = None,
         *,
-        exaggeration: float = DEFAULT_EXAGGERATION,
-        geometry_every: int = DEFAULT_GEOMETRY_EVERY,
-        colour: Sequence[int] | None = None,
-        label: str | None = None,
-        reference: tuple[np.ndarray, np.ndarray] | None = None,
-        reference_label: str = "reference",
-        colour_by: str = "none",
-        overlay: bool = False,
+        options: LogOptions = DEFAULT_OPTIONS,
+        overlay: Overlay | None = None,
     ) -> None:
-        if not (np.isfinite(exaggeration) and exaggeration > 0):
-            raise ValueError(f"exaggeration must be a positive number, got {exaggeration!r}")
-        if colour_by not in COLOUR_BY:
-            raise ValueError(f"colour_by must be one of {', '.join(COLOUR_BY)}, got {colour_by!r}")
-        if int(geometry_every) != geometry_every or geometry_every < 1:
-            raise ValueError(f"geometry_every must be an integer >= 1, got {geometry_every!r}")
         self.rec, self.scenario = rec, scenario
         self.paths = paths or E.Paths()
-        self.exaggeration = float(exaggeration)
-        self.geometry_every = int(geometry_every)
-        self.colour = tuple(colour) if colour is not None else None
-        self.label = label
-        self.reference = reference
-        self.reference_label = reference_label
-        self.colour_by = colour_by
+        self.exaggeration = float(options.exaggeration)
+        self.geometry_every = int(options.geometry_every)
+        self.colour = tuple(overlay.colour) if overlay is not None else None
+        self.label = overlay.label if overlay is not None else None
+        self.reference = overlay.reference if overlay is not None else None
+        self.reference_label = overlay.reference_label if overlay is not None else "reference"
+        self.colour_by = options.colour_by
         #: series logged at the geometry rows only (in no view of the layout)
-        self.sparse = frozenset(OVERLAY_SPARSE_SERIES if overlay else SPARSE_SERIES)
+        self.sparse = frozenset(OVERLAY_SPARSE_SERIES if overlay is not None else SPARSE_SERIES)
         self.colour_scale: float | None = None  #: |value| drawn fully red/blue, fixed on the first chunk
         #: every support rigid (k = ∞): the sleepers stay at rest (u_s ≡ 0), so they and the supports are static
         self.fixed_sleepers = bool(np.all(np.isinf(scenario.track.support_stiffness_array())))

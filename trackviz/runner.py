@@ -30,14 +30,13 @@ from solver.joint import JointScenario
 from solver.simulation import check_scenario, row_bytes
 
 from . import __version__
-from .argtypes import MAX_EXAGGERATION
 from .blueprint import run_blueprint
 from .entities import profile_m_per_mm
 from .joint import has_joint, run_logger
 from .recorder import (
-    DEFAULT_EXAGGERATION,
-    DEFAULT_GEOMETRY_EVERY,
+    DEFAULT_OPTIONS,
     SECTION_FORCE_COLOURS,
+    LogOptions,
     RecordingFile,
     result_summary,
     send_properties,
@@ -105,29 +104,36 @@ def check_disk(sim: Simulation, path: Path, geometry_every: int) -> None:
                          "(--geometry-every) or a shorter run (--duration)")
 
 
+@dataclass(frozen=True)
+class RunHooks:
+    """What drives a recorded run from outside: ``cancel`` (set: the run stops between chunks and the file is
+    complete), ``on_progress(step)`` after each logged chunk, and ``before_start(sim)`` once the run is built
+    and checked, before the file is opened (the CLI states the run's estimated time and size there, and
+    refuses a long one)."""
+
+    cancel: threading.Event | None = None
+    on_progress: Callable[[int], None] | None = None
+    before_start: Callable[[Simulation], object] | None = None
+
+
 def record_run(
     scenario: Scenario | JointScenario,
     path: str | Path,
     *,
-    exaggeration: float = DEFAULT_EXAGGERATION,
-    geometry_every: int = DEFAULT_GEOMETRY_EVERY,
-    chunk_rows: int = 1024,
+    options: LogOptions = DEFAULT_OPTIONS,
     grpc_url: str | None = None,
-    cancel: threading.Event | None = None,
-    on_progress: Callable[[int], None] | None = None,
     command: str | None = None,
-    colour_by: str = "none",
-    before_start: Callable[[Simulation], object] | None = None,
+    hooks: RunHooks = RunHooks(),
 ) -> RunOutcome:
-    """Run ``scenario`` and log it to ``path``; always leaves a complete file (status in properties).
+    """Run ``scenario`` and log it to ``path`` (as ``options`` says; teed to ``grpc_url``); always leaves a
+    complete file (status in properties).
 
-    ``on_progress(step)`` is called after each logged chunk. Logging runs on the solver's thread:
-    a worker thread was measured to be no faster (the GIL is the bottleneck on both sides).
-    ``before_start(sim)`` is called once the run is built and checked, before the file is opened (the
-    CLI states the run's estimated time and size there, and refuses a long one).
+    Logging runs on the solver's thread: a worker thread was measured to be no faster (the GIL is the
+    bottleneck on both sides). ``hooks``: cancellation, progress, and a look at the run before it starts.
     """
-    if not (isinstance(exaggeration, int | float) and 0 < exaggeration <= MAX_EXAGGERATION):
-        raise ValueError(f"exaggeration must be in (0, {MAX_EXAGGERATION:g}], got {exaggeration!r}")
+    exaggeration, geometry_every, colour_by, chunk_rows = (options.exaggeration, options.geometry_every,
+                                                           options.colour_by, options.chunk_rows)
+    cancel, on_progress, before_start = hooks.cancel, hooks.on_progress, hooks.before_start
     t0 = time.perf_counter()
     check_scenario(scenario)
     jointed = has_joint(scenario)
@@ -145,8 +151,7 @@ def record_run(
         props["track"] = "jointed" if jointed else "continuous"
         send_properties(rf.rec, "trackviz", props)
         send_scenario_properties(rf.rec, base)
-        logger = run_logger(rf.rec, scenario, exaggeration=exaggeration, geometry_every=geometry_every,
-                            colour_by=colour_by)
+        logger = run_logger(rf.rec, scenario, options=options)
         logger.start()
 
         def on_chunk(chunk: Result) -> None:

@@ -48,6 +48,9 @@ from .palette import run_colour_name
 from .recorder import (
     DEFAULT_EXAGGERATION,
     OVERLAY_GEOMETRY_EVERY,
+    OVERLAY_OPTIONS,
+    LogOptions,
+    Overlay,
     RecordingFile,
     result_summary,
     send_properties,
@@ -183,17 +186,16 @@ def record_study(
     path: str | Path,
     *,
     name: str = "study",
-    exaggeration: float = DEFAULT_EXAGGERATION,
-    geometry_every: int = OVERLAY_GEOMETRY_EVERY,
-    chunk_rows: int = 1024,
+    options: LogOptions = OVERLAY_OPTIONS,
     command: str | None = None,
     deferred: list[Pending] | None = None,
 ) -> Path:
     """Log every run of ``study`` under ``/runs/<label>`` into one ``.rrd``. With ``deferred``,
     the complete file stays under its temporary name and its :class:`~trackviz.atomic.Pending`
-    is appended there, for the caller to put in place together with other files."""
+    is appended there, for the caller to put in place together with other files. Logged as ``options`` says."""
     from .runner import tool_properties
 
+    exaggeration, geometry_every = options.exaggeration, options.geometry_every
     runs = list(zip(labels, study.scenarios, strict=True))
     with RecordingFile(path, name=name, blueprint=study_blueprint(runs, exaggeration),
                        defer=deferred is not None) as rf:
@@ -209,19 +211,19 @@ def record_study(
             send_scenario_properties(rf.rec, sc.base, base=f"runs/{lab}")
             send_joint_properties(rf.rec, sc, base=f"runs/{lab}/joint")
             send_properties(rf.rec, f"runs/{lab}/result", result_summary(res) | row)
-            log_result(rf.rec, sc, res, Paths(f"/runs/{lab}"), colour=palette(k), label=lab,
-                       exaggeration=exaggeration, geometry_every=geometry_every, chunk_rows=chunk_rows)
+            log_result(rf.rec, sc, res, Paths(f"/runs/{lab}"), options=options, overlay=Overlay(palette(k), lab))
         rf.status = "finished"
     if deferred is not None:
         deferred.append(rf.pending)
     return rf.path
 
 
-def log_result(rec: rr.RecordingStream, sc: JointScenario, res: Result, paths: Paths, *, chunk_rows: int = 1024,
-               **kwargs: object) -> JointRunLogger:
-    """Log a finished jointed run (in chunks, as if streamed) under ``paths``."""
-    logger = JointRunLogger(rec, sc, paths, overlay=True, **kwargs)  # type: ignore[arg-type]
+def log_result(rec: rr.RecordingStream, sc: JointScenario, res: Result, paths: Paths, *, options: LogOptions,
+               overlay: Overlay) -> JointRunLogger:
+    """Log a finished jointed run (in chunks of ``options.chunk_rows``, as if streamed) under ``paths``."""
+    logger = JointRunLogger(rec, sc, paths, options=options, overlay=overlay)
     logger.start()
+    chunk_rows = options.chunk_rows
     for a in range(0, res.n_rows, chunk_rows):
         logger.on_chunk(res.rows(a, min(a + chunk_rows, res.n_rows)))
     logger.finish(res)
@@ -490,8 +492,9 @@ def refinement_label(row, base) -> str:
 def write_outputs(study: StudyResult, labels: Sequence[str], a: argparse.Namespace, command: str) -> None:
     """The study's CSV, PNG and RRD (:func:`write_set`)."""
     write_set(study, a, lambda png: study_figure(study, png),
-              lambda rrd, png, files: record_study(study, labels, rrd, name=a.name, exaggeration=a.exaggeration,
-                                                   geometry_every=a.geometry_every, command=command, deferred=files))
+              lambda rrd, png, files: record_study(study, labels, rrd, name=a.name, command=command, deferred=files,
+                                                   options=LogOptions(exaggeration=a.exaggeration,
+                                                                      geometry_every=a.geometry_every)))
 
 
 def write_set(study: StudyResult, a: argparse.Namespace, figure: Callable[[Path], object],

@@ -11,8 +11,8 @@ One idea per module:
 * :mod:`~trackviz.panel.app` — the GUI (:class:`Panel`) and :func:`serve`.
 """
 
-from .app import Panel, serve
+from .app import Panel, Waits, serve
 from .params import PanelParams, build_scenario
 from .run import RunRecord
 
-__all__ = ["Panel", "PanelParams", "RunRecord", "build_scenario", "serve"]
+__all__ = ["Panel", "PanelParams", "RunRecord", "Waits", "build_scenario", "serve"]

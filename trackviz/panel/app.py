@@ -43,6 +43,18 @@ from .worker import Debouncer, LatestRunner
 log = logging.getLogger(__name__)
 
 DEBOUNCE_S = 0.2  #: quiet time after the last change before a re-run
+
+
+@dataclass(frozen=True)
+class Waits:
+    """How long the panel waits before a re-run: ``debounce_s`` of quiet after the last change, and
+    ``typing_s`` after a number that may still be typed on (:mod:`trackviz.panel.settle`)."""
+
+    debounce_s: float = DEBOUNCE_S
+    typing_s: float = TYPING_S
+
+
+DEFAULT_WAITS = Waits()
 MAX_KEPT = 5  #: runs kept in view with "compare"
 KEEP_RUN_FILES = 20  #: temporary run recordings kept on disk (older ones are deleted)
 CHART_EVERY_S = 0.2  #: chart redraws while a run streams
@@ -87,7 +99,8 @@ class Panel:
     out_dir : where "Save current run" writes ``<name>.rrd``.
     run_at_start : start a run of the default parameters at once.
     token : a secret every request must present (:mod:`trackviz.panel.guard`); :attr:`url` carries it.
-    typing_s : the wait after a number that may still be typed on (:mod:`trackviz.panel.settle`).
+    waits : the quiet time after a change before a re-run, and the wait after a number that may still be
+        typed on (:class:`Waits`).
     """
 
     def __init__(
@@ -97,14 +110,13 @@ class Panel:
         port: int = 8080,
         viewer: Viewer | None = None,
         out_dir: str | Path = "recordings",
-        debounce_s: float = DEBOUNCE_S,
         run_at_start: bool = True,
         defaults: PanelParams | None = None,
         token: str | None = None,
-        typing_s: float = TYPING_S,
+        waits: Waits = DEFAULT_WAITS,
     ) -> None:
         limit_blas_threads(1)  # see trackviz.panel.blas
-        self.typing_s = float(typing_s)
+        self.typing_s = float(waits.typing_s)
         self.viewer = viewer
         self.out_dir = Path(out_dir)
         self.defaults = defaults or PanelParams()
@@ -123,7 +135,7 @@ class Panel:
         self._build_gui()
         self._runner: LatestRunner[RunRequest] = LatestRunner(self._execute, on_error=self._on_worker_error)
         self._input_at = time.perf_counter()  #: the latest input (latencies are measured from it)
-        self._debounce = Debouncer(debounce_s, lambda: self.run_now("change", requested_at=self._input_at))
+        self._debounce = Debouncer(waits.debounce_s, lambda: self.run_now("change", requested_at=self._input_at))
         self.receptance.request(self.params())
         if run_at_start:
             self.run_now("start")

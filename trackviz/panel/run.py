@@ -28,9 +28,10 @@ from ..entities import AGGREGATION, profile_m_per_mm
 from ..joint import has_joint, run_logger
 from ..palette import run_colour
 from ..recorder import (
-    DEFAULT_EXAGGERATION,
-    DEFAULT_GEOMETRY_EVERY,
+    DEFAULT_OPTIONS,
+    LogOptions,
     RecordingFile,
+    RunLogger,
     result_summary,
     send_properties,
     send_scenario_properties,
@@ -181,83 +182,97 @@ def record_panel_run(
     cancel: threading.Event,
     kept: Sequence[Curve] = (),
     on_update: Callable[[RunRecord], object] | None = None,
-    exaggeration: float = DEFAULT_EXAGGERATION,
-    geometry_every: int = DEFAULT_GEOMETRY_EVERY,
+    options: LogOptions = DEFAULT_OPTIONS,
 ) -> RunRecord:
-    """Run ``record.params`` into ``run_dir/<number>_<name>.rrd`` (teed to ``grpc_url``); fills in ``record``.
+    """Run ``record.params`` into ``run_dir/<number>_<name>.rrd`` (teed to ``grpc_url``, logged as ``options``
+    says: its exaggeration and geometry stride); fills in ``record``.
 
     ``on_update(record)`` is called after each streamed chunk and once at the end.
     """
     record.started_at = time.perf_counter()
     notify = on_update or (lambda r: None)
-    try:
-        sc = build_scenario(record.params)
-    except ValueError as err:
-        record.status, record.message = "invalid", str(err).splitlines()[0]
+    sim = _prepare(record, kept)
+    if sim is None:  # invalid parameters or a model that cannot be built: record says why
         record.finished_at = time.perf_counter()
         notify(record)
         return record
-    base = base_scenario(sc)
-    record.static_load_kN = float(static_wheel_loads(base)[0]) * 1e-3
-    record.n_steps = sc.n_steps
-    record.curve = Curve(record.label, np.zeros(0), np.zeros(0), np.zeros(0))
-    record.kept = tuple(c.label for c in kept)
-    try:
-        sim = Simulation(sc)
-    except Exception as err:  # model assembly (singular matrix, bad combination, ...)
-        record.status, record.message = "failed", _one_line(err)
-        record.finished_at = time.perf_counter()
-        notify(record)
-        return record
-
+    sc = sim.scenario
     record.recording_id = f"panel-{record.number:03d}-{record.name}"
     record.path = run_dir / f"{record.number:03d}_{record.name}.rrd"
     with RecordingFile(record.path, name=f"#{record.number} {record.name}",
-                       blueprint=panel_blueprint(sc, exaggeration, compare=bool(kept),
+                       blueprint=panel_blueprint(sc, options.exaggeration, compare=bool(kept),
                                                  jointed=has_joint(sc)), grpc_url=grpc_url,
                        recording_id=record.recording_id) as rf:
         rec = rf.rec
-        props = tool_properties("panel", exaggeration, geometry_every, f"trackviz serve (run #{record.number})")
-        props["profile_m_per_mm"] = profile_m_per_mm(base.track.length)
+        props = tool_properties("panel", options.exaggeration, options.geometry_every,
+                                f"trackviz serve (run #{record.number})")
+        props["profile_m_per_mm"] = profile_m_per_mm(base_scenario(sc).track.length)
         props["colour_by"] = "none"
         send_properties(rec, "trackviz", props)
         send_properties(rec, "panel", record.params.properties())
-        send_scenario_properties(rec, base)
+        send_scenario_properties(rec, base_scenario(sc))
         if kept:
             _log_kept(rec, kept)
-        logger = run_logger(rec, sc, exaggeration=exaggeration, geometry_every=geometry_every)
+        logger = run_logger(rec, sc, options=LogOptions(exaggeration=options.exaggeration,
+                                                        geometry_every=options.geometry_every))
         logger.start()
-
-        flusher: list[threading.Thread] = []
-
-        def log_block(chunk: Result) -> None:
-            logger.on_chunk(chunk)
-            if not flusher:
-                flusher.append(_flush_first_data(rec, record))
-            record.steps_done = int(chunk.step[-1])
-            record.curve = record.curve.append(chunk)
-            notify(record)
-
-        blocks = Blocks(log_block, BLOCK_ROWS[record.params.scenario])
-        res = None
-        try:
-            res = sim.run(on_chunk=blocks, chunk_rows=CHUNK_ROWS[record.params.scenario], cancel=cancel,
-                          profile_every=geometry_every)
-            blocks.flush()
-            record.status, record.message = res.status, res.message or ""
-            rf.status = res.status
-            record.extra["warnings"] = list(res.extra.get("warnings", []))
-        except Exception as err:
-            record.status, record.message = "failed", _one_line(err)
-        finally:
-            if res is not None:
-                logger.finish(res)
-                send_properties(rec, "result", result_summary(res))
-            else:
-                send_properties(rec, "result", {"status": record.status, "rows": logger.rows_logged})
-            for t in flusher:
-                t.join(FIRST_FLUSH_TIMEOUT_S + 1.0)
+        _stream(sim, record, rf, logger, cancel, notify)
     record.finished_at = time.perf_counter()
     record.extra.update(first_data_s=record.first_data_latency, run_time_s=record.run_time)
     notify(record)
     return record
+
+
+def _prepare(record: RunRecord, kept: Sequence[Curve]) -> Simulation | None:
+    """The run's simulation, with ``record``'s static load, step count, empty curve and kept curves filled in;
+    None (``record.status`` "invalid" or "failed", with a one-line message) if it cannot be built."""
+    try:
+        sc = build_scenario(record.params)
+    except ValueError as err:
+        record.status, record.message = "invalid", str(err).splitlines()[0]
+        return None
+    record.static_load_kN = float(static_wheel_loads(base_scenario(sc))[0]) * 1e-3
+    record.n_steps = sc.n_steps
+    record.curve = Curve(record.label, np.zeros(0), np.zeros(0), np.zeros(0))
+    record.kept = tuple(c.label for c in kept)
+    try:
+        return Simulation(sc)
+    except Exception as err:  # model assembly (singular matrix, bad combination, ...)
+        record.status, record.message = "failed", _one_line(err)
+        return None
+
+
+def _stream(sim: Simulation, record: RunRecord, rf: RecordingFile, logger: RunLogger, cancel: threading.Event,
+            notify: Callable[[RunRecord], object]) -> None:
+    """Run ``sim`` into ``logger`` in blocks (the first chunk flushed to the viewer at once), updating ``record``
+    after each; a failure is ``record.status`` "failed" (the file is still complete)."""
+    rec = rf.rec
+    flusher: list[threading.Thread] = []
+
+    def log_block(chunk: Result) -> None:
+        logger.on_chunk(chunk)
+        if not flusher:
+            flusher.append(_flush_first_data(rec, record))
+        record.steps_done = int(chunk.step[-1])
+        record.curve = record.curve.append(chunk)
+        notify(record)
+
+    blocks = Blocks(log_block, BLOCK_ROWS[record.params.scenario])
+    res = None
+    try:
+        res = sim.run(on_chunk=blocks, chunk_rows=CHUNK_ROWS[record.params.scenario], cancel=cancel,
+                      profile_every=logger.geometry_every)
+        blocks.flush()
+        record.status, record.message = res.status, res.message or ""
+        rf.status = res.status
+        record.extra["warnings"] = list(res.extra.get("warnings", []))
+    except Exception as err:
+        record.status, record.message = "failed", _one_line(err)
+    finally:
+        if res is not None:
+            logger.finish(res)
+            send_properties(rec, "result", result_summary(res))
+        else:
+            send_properties(rec, "result", {"status": record.status, "rows": logger.rows_logged})
+        for t in flusher:
+            t.join(FIRST_FLUSH_TIMEOUT_S + 1.0)
