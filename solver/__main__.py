@@ -11,7 +11,7 @@ import numpy as np
 
 from .presets import PRESETS
 from .simulation import Simulation
-from .units import to_kmh
+from .units import to_kmh, to_kn, to_mm
 
 
 def _existing_parent(path: Path) -> Path:
@@ -38,10 +38,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"scenario      {sc.name}: {sc.discretisation.element}, {sc.discretisation.elements_per_span}/span, "
           f"dt = {sc.discretisation.dt:.3g} s, {to_kmh(w.speed):g} km/h, {sc.n_steps} steps")
     print(f"model         {sim.model.n_dof} DOFs, half-bandwidth {sim.model.step_factor.bandwidth}")
-    print(f"static load   {sim.model.static_wheel_load[0] / 1e3:.2f} kN on wheel 0")
-    print(f"peak force    {pk['force'] / 1e3:.2f} kN at t = {pk['time']:.4f} s, x = {pk['position']:.3f} m")
-    print(f"min force     {res.contact_force[:, 0].min() / 1e3:.2f} kN")
-    print(f"max rail u    {np.nanmax(res.rail_u_under_wheel) * 1e3:.3f} mm under the wheel")
+    print(f"static load   {to_kn(sim.model.static_wheel_load[0]):.2f} kN on wheel 0")
+    print(f"peak force    {to_kn(pk['force']):.2f} kN at t = {pk['time']:.4f} s, x = {pk['position']:.3f} m")
+    print(f"min force     {to_kn(res.contact_force[:, 0].min()):.2f} kN")
+    print(f"max rail u    {to_mm(np.nanmax(res.rail_u_under_wheel)):.3f} mm under the wheel")
     print(f"status        {res.status} {res.message}")
     print(f"solver time   {res.elapsed:.2f} s ({sc.n_steps / res.elapsed:.0f} steps/s)")
     if args.out is not None:

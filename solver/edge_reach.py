@@ -12,7 +12,7 @@ import numpy as np
 from .model import LOWER, UPPER
 from .result import Result
 from .static_load import static_wheel_loads
-from .units import to_mm
+from .units import to_kn, to_mm
 
 if TYPE_CHECKING:
     from .joint.params import JointScenario
@@ -42,7 +42,7 @@ def edge_table_reach_warnings(scenario: JointScenario, res: Result, share: float
             cut = (np.abs(s - j.edge_table.s_min) <= reach) & (f > share * weight[i])
             if np.any(cut):
                 k = int(np.argmax(cut))
-                out.append(f"wheel {i}: the {rail} rail carries {f[k] / 1e3:.1f} kN at the edge table's limit "
+                out.append(f"wheel {i}: the {rail} rail carries {to_kn(f[k]):.1f} kN at the edge table's limit "
                            f"(s = {to_mm(j.edge_table.s_min):g} mm from its edge, t = {res.time[k]:.4f} s): the "
                            "contact is cut by the table, not by the geometry (a sagging joint or a large step); "
                            "extend joint.edge_table to more negative s or stiffen the joint")

@@ -9,6 +9,7 @@ from .params import Scenario
 from .result import Result
 from .scenario import ScenarioLike
 from .static_load import static_compressions, static_wheel_loads
+from .units import to_kn, to_mm
 
 #: a loaded rail deflects by a few millimetres; 20 mm means a support or a modulus is far too soft
 MAX_DEFLECTION = 0.02
@@ -102,9 +103,9 @@ def plausibility_warnings(res: Result, scenario: ScenarioLike | None = None) -> 
     if u <= MAX_DEFLECTION and not too_heavy:
         return []
     ratio = (f" ({p / weight:.3g} × the static wheel load; the declared flats, steps, dips and roughness "
-             f"can give about {bound / 1e3:.4g} kN at most)") if weight > 0 else ""
-    return [f"implausible for a railway track: the rail under a wheel deflects up to {u * 1e3:.3g} mm and the "
-            f"contact force reaches {p / 1e3:.4g} kN{ratio}; check the units of the stiffnesses and moduli "
+             f"can give about {to_kn(bound):.4g} kN at most)") if weight > 0 else ""
+    return [f"implausible for a railway track: the rail under a wheel deflects up to {to_mm(u):.3g} mm and the "
+            f"contact force reaches {to_kn(p):.4g} kN{ratio}; check the units of the stiffnesses and moduli "
             "(SI: N/m, Pa) and the irregularity (m)"]
 
 
@@ -168,7 +169,7 @@ def scenario_warnings(scenario: ScenarioLike) -> list[str]:
     if delta > MAX_STATIC_COMPRESSION:
         unit = "N/m" if sc.contact.law == "linear" else "N/m^1.5"
         out.append(f"contact.stiffness={sc.contact.stiffness:g} {unit} gives a static contact compression of "
-                   f"{delta * 1e3:.4g} mm (a steel wheel on a rail: about 0.1 mm): check its unit")
+                   f"{to_mm(delta):.4g} mm (a steel wheel on a rail: about 0.1 mm): check its unit")
     for name in ("pad_stiffness", "support_stiffness"):
         k = np.asarray(getattr(sc.track, name), dtype=float)
         if np.any(k < MIN_SPRING):
@@ -197,7 +198,7 @@ def _more_unit_warnings(sc: Scenario) -> list[str]:
                        "as N·s/m? (98 kN·s/m = 98e3)")
     for k, f in enumerate(sc.excitation.flats):
         if f.depth < MIN_DEFECT_DEPTH:
-            out.append(f"excitation.flats[{k}].depth={f.depth:g} m ({f.depth * 1e3:g} mm) is below 0.01 mm: a depth "
+            out.append(f"excitation.flats[{k}].depth={f.depth:g} m ({to_mm(f.depth):g} mm) is below 0.01 mm: a depth "
                        "in m given in mm? (`--flat` is in mm: --flat 1 is a 1 mm flat)")
     cor = sc.excitation.corrugation
     if cor is not None and 0 < cor.amplitude < MIN_CORRUGATION:
@@ -209,7 +210,7 @@ def _more_unit_warnings(sc: Scenario) -> list[str]:
 def _joint_warnings(j: object) -> list[str]:
     out = []
     if 0 < j.gap < MIN_GAP:
-        out.append(f"joint.gap={j.gap:g} m ({j.gap * 1e3:g} mm) is below 0.1 mm: a gap in mm given as m? "
+        out.append(f"joint.gap={j.gap:g} m ({to_mm(j.gap):g} mm) is below 0.1 mm: a gap in mm given as m? "
                    "(`--gap` is in mm: --gap 14 is a 14 mm gap)")
     if j.bar.E < MIN_STEEL_E:
         out.append(f"joint.bar.E={j.bar.E:g} Pa is below 1 GPa: GPa given as Pa? (206 GPa = 206e9 Pa)")
@@ -218,7 +219,7 @@ def _joint_warnings(j: object) -> list[str]:
     for name, value in (("height_mismatch", j.height_mismatch), ("dip_depth", j.dip_depth)):
         if 0 < abs(value) < MIN_DEFECT_DEPTH:
             option = "--step-mm" if name == "height_mismatch" else "--dip-mm"
-            out.append(f"joint.{name}={value:g} m ({value * 1e3:g} mm) is below 0.01 mm: a height in m given in mm? "
+            out.append(f"joint.{name}={value:g} m ({to_mm(value):g} mm) is below 0.01 mm: a height in m given in mm? "
                        f"(`{option}` is in mm: {option} 1 is 1 mm)")
     kappa = max(j.edge_table.kappa)
     if kappa > MAX_KAPPA:

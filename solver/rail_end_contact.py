@@ -95,6 +95,7 @@ from .half_space import (
 )
 from .hertz import Materials, hertz_constant
 from .static_load import TABLE2_WHEEL_LOAD, contact_compression
+from .units import mm, to_mm
 from .validation import check_choice, check_int, check_positive, check_range
 
 CORRECTIONS = ("hetenyi", "mirror", "none")
@@ -182,7 +183,7 @@ def cell_grid(geometry: EdgeGeometry, s: float, d: float, spec: GridSpec) -> Gri
     r, rc = geometry.wheel_radius, geometry.crown_radius
     deepest = d - float(wheel_height(geometry, s, np.array(0.0))) if s < 0 else d
     if deepest <= 0:
-        raise ValueError(f"s={s * 1e3:g} mm: the wheel does not reach the rail at d = {d:g} m")
+        raise ValueError(f"s={to_mm(s):g} mm: the wheel does not reach the rail at d = {d:g} m")
     reach_x, reach_y = d + 0.1 * deepest, 1.1 * deepest
     half_x = math.sqrt(2 * r * reach_x - reach_x**2)
     half_y = math.sqrt(2 * rc * reach_y - reach_y**2)
@@ -407,7 +408,7 @@ def compute_table(
     fits, ds, ps, vs, patches = [], [], [], [], []
     for s in s_mm:
         check_range("s_mm", s, low=-100.0, high=100.0)
-        sm = s * 1e-3
+        sm = mm(s)
         res = edge_force(geometry, sm, list(ratios * d_ref), spec)
         delta = np.array([r.delta for r in res])
         vertical = np.array([r.load for r in res])
@@ -441,7 +442,7 @@ def table_csv(table: EdgeTable) -> str:
         "max_fit_error: largest |P_fit/P - 1| over the fit range",
         "s_mm,kappa,alpha",
     ]
-    lines += [f"{f.s * 1e3:g},{f.kappa:.4f},{f.alpha:.4f}" for f in table.fits]
+    lines += [f"{to_mm(f.s):g},{f.kappa:.4f},{f.alpha:.4f}" for f in table.fits]
     lines.insert(-len(table.fits) - 1, "# max_fit_error by s: " + " ".join(
-        f"{f.s * 1e3:g}:{f.max_error:.3f}" for f in table.fits))
+        f"{to_mm(f.s):g}:{f.max_error:.3f}" for f in table.fits))
     return "\n".join(lines) + "\n"

@@ -34,6 +34,7 @@ from .contact import force_slope
 from .params import Scenario
 from .scenario import ScenarioLike
 from .static_load import contact_compression, law_parameters, static_wheel_loads
+from .units import to_mm
 
 #: largest accepted relative frequency error of the trapezoidal rule at a relevant frequency
 MAX_FREQUENCY_ERROR = 0.05
@@ -137,8 +138,8 @@ def resolution_warnings(scenario: ScenarioLike) -> list[str]:
                    f"shifts a frequency by more than {100 * MAX_FREQUENCY_ERROR:g} % there, so forces and "
                    f"peaks are artefacts of the step; use Δt ≤ {_us(r.max_dt())}")
     if r.gap is not None and r.gap > 0 and r.travel_per_step > r.gap:
-        out.append(f"the wheel moves {r.travel_per_step * 1e3:.3g} mm per step, more than the joint gap "
-                   f"({r.gap * 1e3:.3g} mm): its path over the gap is not sampled; use Δt ≤ "
+        out.append(f"the wheel moves {to_mm(r.travel_per_step):.3g} mm per step, more than the joint gap "
+                   f"({to_mm(r.gap):.3g} mm): its path over the gap is not sampled; use Δt ≤ "
                    f"{_us(r.gap / (r.travel_per_step / r.dt))}")
     return out
 

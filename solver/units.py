@@ -1,17 +1,20 @@
 """The unit conversions of the user's inputs and outputs, each written once.
 
-Inside the solver every quantity is SI (m, s, N, kg). The user speaks km/h for speeds and mm for
-gaps, steps, dips and flats; these functions are the only places that convert.
+Inside the solver every quantity is SI (m, s, N, kg). The user speaks km/h for speeds, mm for gaps,
+steps, dips and flats and µm for a corrugation's amplitude, and reads forces in kN; these functions are
+the only places that convert (docs/model.md §9, "Three parameters from the input to the loop").
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["KMH_PER_MS", "MM_PER_M", "kmh", "mm", "to_kmh", "to_mm"]
+__all__ = ["KMH_PER_MS", "MM_PER_M", "N_PER_KN", "UM_PER_M", "kmh", "mm", "to_kmh", "to_kn", "to_mm", "um"]
 
 KMH_PER_MS = 3.6  #: km/h in one m/s
 MM_PER_M = 1e3  #: mm in one metre
+N_PER_KN = 1e3  #: N in one kN
+UM_PER_M = 1e6  #: µm in one metre
 
 
 def kmh(v: float) -> float:
@@ -34,3 +37,13 @@ def mm(v: float) -> float:
 def to_mm(v: float) -> float:
     """m -> mm."""
     return v * MM_PER_M
+
+
+def to_kn(v: float) -> float:
+    """N -> kN (numbers or arrays)."""
+    return v / N_PER_KN
+
+
+def um(v: float) -> float:
+    """µm -> m."""
+    return v / UM_PER_M

@@ -78,7 +78,8 @@ def test_contact_by_rail_at_every_step_equals_the_solver(recorded):
     np.testing.assert_array_equal(steps, ref.step)
     assert F.shape == (ref.n_rows, 2)  # one wheel: [upper, lower]
     f = ref.rail_contact_force[:, 0, :]
-    np.testing.assert_array_equal(F, np.where(f > 0, f, np.nan) * 1e-3)  # kN; absent (NaN) on a rail not touched
+    # kN (to round-off); absent (NaN) on a rail not touched
+    np.testing.assert_allclose(F, np.where(f > 0, f, np.nan) * 1e-3, rtol=1e-15, atol=0)
     _, total = read_scalars(path, "/series/contact_force")
     np.testing.assert_allclose(total[:, 0], ref.rail_contact_force[:, 0].sum(axis=1) * 1e-3, rtol=1e-12, atol=1e-12)
     # the per-rail series names say which rail is which

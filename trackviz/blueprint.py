@@ -15,6 +15,7 @@ import rerun.blueprint as rrb
 
 from solver import Scenario
 from solver.scenario import ScenarioLike
+from solver.units import to_mm
 
 from .entities import Paths, profile_m_per_mm
 
@@ -105,8 +106,8 @@ def _x_range_mm(lo_m: float, hi_m: float) -> rrb.TimeAxis:
     """The x axis of a plot against ``wheel_x_mm`` from ``lo_m`` to ``hi_m`` [m]. Needed: on a sequence timeline
     the viewer (rerun 0.41) otherwise shows ±1000 around the time cursor, not the data."""
     B = rrb.TimeRangeBoundary
-    return rrb.TimeAxis(view_range=rrb.TimeRange(start=B.absolute(seq=round(lo_m * 1e3)),
-                                                 end=B.absolute(seq=round(hi_m * 1e3))))
+    return rrb.TimeAxis(view_range=rrb.TimeRange(start=B.absolute(seq=round(to_mm(lo_m))),
+                                                 end=B.absolute(seq=round(to_mm(hi_m)))))
 
 
 def bars_view(paths: Paths) -> rrb.BarChartView:

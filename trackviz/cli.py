@@ -21,7 +21,7 @@ from pathlib import Path
 from solver.params import ELEMENT_CHOICES
 from solver.resolution import check_time_step
 from solver.scenario import ScenarioLike
-from solver.units import to_kmh
+from solver.units import to_kmh, to_kn, to_mm
 
 from . import flat_study, joint_sensitivity, study_map
 from . import scenarios as S
@@ -263,9 +263,9 @@ def _describe(sc) -> str:
             f"{to_kmh(base.wheels.speed):g} km/h, {sc.n_steps} steps")
     if base is not sc:
         j = sc.joint
-        text += (f"; joint at x = {sc.joint_centre:.3f} m, gap {j.gap * 1e3:g} mm, {j.location}"
-                 + (f", step {j.height_mismatch * 1e3:g} mm" if j.height_mismatch else "")
-                 + (f", dip {j.dip_depth * 1e3:g} mm over {j.dip_length * 1e3:g} mm" if j.dip_depth else ""))
+        text += (f"; joint at x = {sc.joint_centre:.3f} m, gap {to_mm(j.gap):g} mm, {j.location}"
+                 + (f", step {to_mm(j.height_mismatch):g} mm" if j.height_mismatch else "")
+                 + (f", dip {to_mm(j.dip_depth):g} mm over {to_mm(j.dip_length):g} mm" if j.dip_depth else ""))
     return text
 
 
@@ -356,14 +356,14 @@ def _run_with(a: argparse.Namespace, sc, out: Path, command: str, viewer: Viewer
         for w in range(res.contact_force.shape[1]):
             pk = res.peak(w)
             who = f"wheel {w}  " if res.contact_force.shape[1] > 1 else "peak force  "
-            print(f"{who}{pk['force'] / 1e3:.2f} kN at t = {pk['time']:.4f} s, x = {pk['position']:.3f} m{sampled}")
+            print(f"{who}{to_kn(pk['force']):.2f} kN at t = {pk['time']:.4f} s, x = {pk['position']:.3f} m{sampled}")
         if res.rail_contact_force is not None:
             xj = res.extra["joint"]["centre"]
             for r, rail in enumerate(("upper", "lower")):
                 f = res.rail_contact_force[:, 0, r]
                 i = int(f.argmax())
-                print(f"  {rail} rail  {f[i] / 1e3:.2f} kN at t = {res.time[i]:.4f} s, "
-                      f"{(res.wheel_x[i, 0] - xj) * 1e3:+.1f} mm from the joint")
+                print(f"  {rail} rail  {to_kn(f[i]):.2f} kN at t = {res.time[i]:.4f} s, "
+                      f"{to_mm(res.wheel_x[i, 0] - xj):+.1f} mm from the joint")
     if getattr(a, "check_convergence", False) and res.status == "finished":
         for line in describe_convergence(check_convergence(sc, res, quiet=a.quiet)):
             print(line)
@@ -402,9 +402,9 @@ def _print_compare(outcome) -> None:
     for r in outcome.runs:
         if r.result is None:
             continue
-        pk = r.result.peak()["force"] / 1e3 if r.result.n_rows else float("nan")
-        print(f"{r.label:<24} {r.result.status:<10} {pk:>10.2f} {r.max_abs_diff / 1e3:>13.3f} "
-              f"{r.rms_diff / 1e3:>12.3f}  {r.reference or '(itself)'}")
+        pk = to_kn(r.result.peak()["force"]) if r.result.n_rows else float("nan")
+        print(f"{r.label:<24} {r.result.status:<10} {pk:>10.2f} {to_kn(r.max_abs_diff):>13.3f} "
+              f"{to_kn(r.rms_diff):>12.3f}  {r.reference or '(itself)'}")
     warned = dict.fromkeys(w for r in outcome.runs if r.result is not None for w in r.result.extra.get("warnings", []))
     for w in warned:
         print(f"warning     {w}", file=sys.stderr)

@@ -44,6 +44,7 @@ from solver.rail_end_contact import (
     compute_table,
     table_csv,
 )
+from solver.units import to_kn, to_mm
 
 from . import scenarios as S
 from .argtypes import csv_list, positive_float, positive_int
@@ -134,12 +135,12 @@ def table_figure(tables: dict[str, Sequence[LawFit]], path: Path, title: str = "
 
     fig, (ak, aa) = plt.subplots(2, 1, figsize=(7.5, 6.5), sharex=True, layout="constrained")
     for k, (label, fits) in enumerate(tables.items()):
-        s = [f.s * 1e3 for f in fits]
+        s = [to_mm(f.s) for f in fits]
         style = dict(marker="o", ms=3, lw=1.4, color=f"C{k}", label=label)
         ak.plot(s, [f.kappa for f in fits], **style)
         aa.plot(s, [f.alpha for f in fits], **style)
     old = EdgeContactTable.assumed()
-    s_old = np.array(old.s) * 1e3
+    s_old = to_mm(np.array(old.s))
     ak.plot(s_old, old.kappa, ":", color="0.4", label="earlier assumed table")
     aa.plot(s_old, old.alpha, ":", color="0.4", label="earlier assumed table")
     for ax in (ak, aa):
@@ -168,7 +169,7 @@ def _unfold(patch: Patch) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     [MPa], as cell edges and (n_x, n_y) cells."""
     g = patch.grid
     p = np.nan_to_num(patch.pressure) / 1e6
-    return -g.x[::-1] * 1e3, np.concatenate([-g.y[:0:-1], g.y]) * 1e3, np.concatenate([p[:, ::-1], p], axis=1)[::-1]
+    return to_mm(-g.x[::-1]), to_mm(np.concatenate([-g.y[:0:-1], g.y])), np.concatenate([p[:, ::-1], p], axis=1)[::-1]
 
 
 #: the patch image's x axis: the timeline's s, so the wheel centre is drawn at x = s
@@ -194,19 +195,19 @@ def patch_image(patch: Patch, s: float, vmax: float, window: tuple[float, float,
         ax.axvspan(x_lo, 0.0, color="0.85", zorder=0)
         ax.text(0.5 * x_lo, 0.8 * y_hi, "gap", ha="center", color="0.35", fontsize=9)
         ax.axvline(0.0, color="k", lw=1.0)
-    if x_lo < s * 1e3 < x_hi:
-        ax.plot([s * 1e3], [0.0], "r+", ms=10, label="wheel centre (s)")
+    if x_lo < to_mm(s) < x_hi:
+        ax.plot([to_mm(s)], [0.0], "r+", ms=10, label="wheel centre (s)")
         ax.legend(fontsize=7, loc="lower right")
     else:
-        ax.annotate(f"← wheel centre s = {s * 1e3:.0f} mm", (0.02, 0.04), xycoords="axes fraction", ha="left",
+        ax.annotate(f"← wheel centre s = {to_mm(s):.0f} mm", (0.02, 0.04), xycoords="axes fraction", ha="left",
                     fontsize=8, color="r")
     ax.set_xlim(x_lo, x_hi)
     ax.set_ylim(-y_hi, y_hi)
     ax.set_aspect("equal")
     ax.set_xlabel(PATCH_X_LABEL)
     ax.set_ylabel("y across the rail [mm]")
-    load = patch.load / 1e3
-    ax.set_title(f"s = {s * 1e3:+g} mm, δ = {patch.delta * 1e6:.1f} µm, P = {load:.1f} kN", fontsize=9)
+    load = to_kn(patch.load)
+    ax.set_title(f"s = {to_mm(s):+g} mm, δ = {patch.delta * 1e6:.1f} µm, P = {load:.1f} kN", fontsize=9)
     fig.colorbar(mesh, ax=ax, label="contact pressure [MPa]", shrink=0.9,
                  extend="max" if float(np.nanmax(p)) > vmax else "neither")
     fig.canvas.draw()
@@ -263,12 +264,12 @@ def record_patches(table: EdgeTable, path: Path, *, name: str, command: str | No
         rec.log("/edge/load", rr.SeriesLines(names="load at δ_ref [kN]", colors=[44, 160, 44]), static=True)
         rec.log("/edge/table", rr.TextDocument(table_csv(table)), static=True)
         for fit, patch in zip(table.fits, patches, strict=True):
-            x_hi = max(36.0, fit.s * 1e3 + 16.0)  # one window size: at the rail end, or following the wheel
-            rec.set_time("s_mm", sequence=round(fit.s * 1e3))
+            x_hi = max(36.0, to_mm(fit.s) + 16.0)  # one window size: at the rail end, or following the wheel
+            rec.set_time("s_mm", sequence=round(to_mm(fit.s)))
             rec.log("/edge/pressure", rr.Image(patch_image(patch, fit.s, vmax, (x_hi - 44.0, x_hi, 10.0))))
             rec.log("/edge/kappa", rr.Scalars(fit.kappa))
             rec.log("/edge/alpha", rr.Scalars(fit.alpha))
-            rec.log("/edge/load", rr.Scalars(patch.load / 1e3))
+            rec.log("/edge/load", rr.Scalars(to_kn(patch.load)))
         rf.status = "finished"
     if deferred is not None:
         deferred.append(rf.pending)
@@ -281,7 +282,7 @@ def cmd_edge_table(a: argparse.Namespace, command: str) -> int:
 
     def on_row(f: LawFit) -> None:
         if not a.quiet:
-            print(f"s = {f.s * 1e3:+6g} mm: κ = {f.kappa:.4f}, α = {f.alpha:.4f} (fit within "
+            print(f"s = {to_mm(f.s):+6g} mm: κ = {f.kappa:.4f}, α = {f.alpha:.4f} (fit within "
                   f"{100 * f.max_error:.1f} %), {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
 
     try:
@@ -298,7 +299,7 @@ def cmd_edge_table(a: argparse.Namespace, command: str) -> int:
           f"at W = {table.wheel_load:.6g} N")
     print(f"{'s [mm]':>8} {'kappa':>8} {'alpha':>8} {'fit err':>8}")
     for f in table.fits:
-        print(f"{f.s * 1e3:8g} {f.kappa:8.4f} {f.alpha:8.4f} {100 * f.max_error:7.2f}%")
+        print(f"{to_mm(f.s):8g} {f.kappa:8.4f} {f.alpha:8.4f} {100 * f.max_error:7.2f}%")
     out = a.out_dir
     label = f"{spec.correction}, {spec.cells_x} x {spec.cells_y} cells"
     with OutputSet() as files:  # the CSV, PNG and RRD are replaced together, after all are complete

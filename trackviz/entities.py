@@ -67,6 +67,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from solver.units import MM_PER_M
+
 from . import palette as C
 
 # --- fixed scene geometry [m] (for drawing only; the model has no heights) -----------------------
@@ -233,10 +235,10 @@ class Paths:
 #: it over), so a rail pushed down is drawn downward, as in the 3D scene and the profile
 SERIES: dict[str, tuple[str, float, str, str, str]] = {
     "contact_force": ("contact_force", 1e-3, "kN", "wheel", "contact force"),
-    "wheel_u": ("wheel_u", -1e3, "mm", "wheel", "wheel −u (up +)"),
-    "rail_u_under_wheel": ("rail_u_under_wheel", -1e3, "mm", "wheel", "rail −u under the wheel (up +)"),
+    "wheel_u": ("wheel_u", -MM_PER_M, "mm", "wheel", "wheel −u (up +)"),
+    "rail_u_under_wheel": ("rail_u_under_wheel", -MM_PER_M, "mm", "wheel", "rail −u under the wheel (up +)"),
     "compression": ("compression", 1e6, "µm", "wheel", "compression δ"),
-    "sleeper_u": ("sleeper_u", -1e3, "mm", "sleeper", "sleeper −u (up +)"),
+    "sleeper_u": ("sleeper_u", -MM_PER_M, "mm", "sleeper", "sleeper −u (up +)"),
     "pad_force": ("pad_force", 1e-3, "kN", "sleeper", "railpad"),
     "support_force": ("support_force", 1e-3, "kN", "sleeper", "support"),
 }

@@ -24,7 +24,7 @@ import numpy as np
 from solver import RunControl, Scenario, Simulation, kmh
 from solver.model import TrackModel
 from solver.params import Excitation
-from solver.units import mm, to_kmh
+from solver.units import mm, to_kmh, to_kn
 from solver.wheel_flat import WheelFlat
 
 from . import scenarios as S
@@ -75,7 +75,7 @@ def sweep(base: Scenario, speeds_kmh: Sequence[float], depths_mm: Sequence[float
                 raise RuntimeError(f"flat-study at {v:g} km/h, {d:g} mm: {res.message}")
             p = res.contact_force[:, 0]
             load, mass = float(sim.model.static_wheel_load[0]), float(sim.model.wheel_mass[0])
-            row = FlatRow(float(v), float(d), float(p.max()) / 1e3, int(np.sum(p == 0.0)),
+            row = FlatRow(float(v), float(d), to_kn(float(p.max())), int(np.sum(p == 0.0)),
                           critical_speed(flat, load, mass))
             rows.append(row)
             if on_row is not None:
@@ -153,7 +153,7 @@ def cmd_flat_study(a: argparse.Namespace) -> int:
         to_csv(rows, csv.tmp)
         png = Pending.create(a.out_dir / f"{a.name}.png")
         files.append(png)
-        figure(rows, png.tmp, f"{a.flat_kind} wheel flat, {base.name}", TrackModel(base).static_wheel_load[0] / 1e3)
+        figure(rows, png.tmp, f"{a.flat_kind} wheel flat, {base.name}", to_kn(TrackModel(base).static_wheel_load[0]))
         commit_all(files)
     except BaseException:
         discard_all(files)

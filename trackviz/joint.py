@@ -36,7 +36,7 @@ import rerun as rr
 from solver import Result
 from solver.joint import Bolts, EdgeContactTable, JointBar, JointScenario, RailJoint
 from solver.scenario import ScenarioLike
-from solver.units import to_mm
+from solver.units import mm, to_kn, to_mm
 
 from . import entities as E
 from . import palette as C
@@ -110,7 +110,7 @@ def edge_table(v: object, root: Path | None = None) -> EdgeContactTable:
             raise ValueError(f"joint.edge_table: {v}: {err}") from None
     if isinstance(v, dict):
         if "s_mm" in v:
-            s = tuple(float(x) * 1e-3 for x in v["s_mm"])
+            s = tuple(mm(float(x)) for x in v["s_mm"])
         elif "s" in v:
             s = tuple(v["s"])
         else:
@@ -185,9 +185,9 @@ class JointEventDetector(EventDetector):
         all_both = np.concatenate([p_both[None], both])
         for r, w in zip(*np.nonzero(all_past[1:] & ~all_past[:-1]), strict=True):
             events.append(self._event(chunk, r, f"wheel {w} crosses the joint gap (x = {self.centre:.3f} m, "
-                                                 f"gap {self.gap * 1e3:g} mm)"))
+                                                 f"gap {to_mm(self.gap):g} mm)"))
         for r, w in zip(*np.nonzero(all_both[1:] != all_both[:-1]), strict=True):
-            fu, fl = f[r, w, UPPER] / 1e3, f[r, w, LOWER] / 1e3
+            fu, fl = to_kn(f[r, w, UPPER]), to_kn(f[r, w, LOWER])
             if all_both[r + 1, w]:
                 text = f"wheel {w}: two-point contact begins (upper {fu:.1f} kN, lower {fl:.1f} kN)"
             else:
@@ -200,7 +200,7 @@ class JointEventDetector(EventDetector):
                 r = int(np.argmax(lower[:, w]))
                 seen[w] = True
                 events.append(self._event(chunk, r, f"wheel {w}: first load on the lower rail "
-                                                    f"({f[r, w, LOWER] / 1e3:.1f} kN)"))
+                                                    f"({to_kn(f[r, w, LOWER]):.1f} kN)"))
         self._prev = (past[-1].copy(), both[-1].copy(), lower[-1].copy())
         events.sort(key=lambda e: e.step)
         return events
@@ -239,7 +239,7 @@ class JointRunLogger(RunLogger):
         rec.log(f"{self.joint_path}/gap", rr.LineStrips3D.from_fields(colors=[C.GAP], radii=0.008), static=True)
         rec.log(f"{self.joint_path}/label", rr.Points3D(  # under the track: the force arrow's label is above it
             [[self.centre, BAR_Y, E.GROUND_Z - 0.15]], radii=0.001, show_labels=True,
-            labels=[f"joint: gap {j.gap * 1e3:g} mm, {j.location}"]), static=True)
+            labels=[f"joint: gap {to_mm(j.gap):g} mm, {j.location}"]), static=True)
         nw = self.scenario.wheels.n
         names, colours = [], []
         for i in range(nw):
@@ -261,7 +261,7 @@ class JointRunLogger(RunLogger):
         idx = self._indexes(chunk)
         f = chunk.rail_contact_force
         f = rail_force_or_absent(f)  # a rail the wheel does not touch carries no contact force: absent, not 0
-        self._send_scalars(self.paths.series("contact_by_rail"), idx, f.reshape(len(f), -1) * 1e-3)
+        self._send_scalars(self.paths.series("contact_by_rail"), idx, to_kn(f.reshape(len(f), -1)))
         mask = (chunk.step // self.scenario.run.output_every) % self.geometry_every == 0
         super().on_chunk(chunk)
         if np.any(mask):
@@ -320,9 +320,9 @@ class JointRunLogger(RunLogger):
         j = self.joint_scenario.joint
         sc = self.scenario
         self.log_text(0, 0.0, sc.wheels.positions[0],
-                      f"joint at x = {self.centre:.3f} m: gap {j.gap * 1e3:g} mm, {j.location}, "
-                      f"step {j.height_mismatch * 1e3:g} mm, dip {j.dip_depth * 1e3:g} mm over "
-                      f"{j.dip_length * 1e3:g} mm")
+                      f"joint at x = {self.centre:.3f} m: gap {to_mm(j.gap):g} mm, {j.location}, "
+                      f"step {to_mm(j.height_mismatch):g} mm, dip {to_mm(j.dip_depth):g} mm over "
+                      f"{to_mm(j.dip_length):g} mm")
 
 
 def has_joint(scenario: ScenarioLike) -> bool:

@@ -32,9 +32,10 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from solver import Result, RunControl
-from solver.joint import JointScenario, RailJoint, StudyRow, jointed_table2
+from solver.joint import JointScenario, StudyRow, jointed_table2
 from solver.joint import sensitivity as SN
 from solver.model import LOWER
+from solver.units import to_kn, to_mm
 
 from . import palette as C
 from . import scenarios as S
@@ -54,8 +55,7 @@ def case_label(speed_kmh: float, gap_mm: float) -> str:
 
 def paper_case(speed_kmh: float, gap_mm: float, quick: bool = False) -> JointScenario:
     """The paper's case (``jointed_table2``, the study's); ``quick``: the short wheel path."""
-    sc = jointed_table2(speed_kmh=speed_kmh, gap_mm=gap_mm)
-    sc = sc.replace(joint=RailJoint(gap=gap_mm * 1e-3))
+    sc = jointed_table2(speed_kmh=speed_kmh, gap_mm=gap_mm)  # (its joint: the default one, at this gap)
     if not quick:
         return sc
     xj, b = sc.joint_centre, sc.base
@@ -291,8 +291,8 @@ def record(sens: Sensitivity, path: Path, name: str, command: str, files: Output
         for k, o in enumerate(sens.outcomes):
             slug = f"{k:02d}-" + "".join(c if c.isalnum() else "_" for c in o.variant.key)[:60]
             for case, res in o.results.items():
-                x = (res.wheel_x[:, 0] - o.centres[case]) * 1e3
-                f = res.rail_contact_force[:, 0, LOWER] / 1e3
+                x = to_mm(res.wheel_x[:, 0] - o.centres[case])
+                f = to_kn(res.rail_contact_force[:, 0, LOWER])
                 sel = (x >= WINDOW_MM[0]) & (x <= WINDOW_MM[1])
                 ent = f"/sens/{case_label(*case)}/{slug}"
                 colour, width = _style(sens, o.variant)

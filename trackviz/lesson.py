@@ -20,6 +20,7 @@ import numpy as np
 import rerun as rr
 
 from solver import Scenario
+from solver.units import to_kn, to_mm
 
 from . import palette as C
 from .blueprint import POSITION_NOTE
@@ -58,7 +59,7 @@ def log_markers(rec: rr.RecordingStream, sc: Scenario, meshes: Sequence[int]) ->
         return
     rec.log(SLEEPERS, rr.SeriesPoints(names="sleeper (support) position [kN: on ΔP = 0]", colors=[C.MARKER_SLEEPER],
                                       markers="up", marker_sizes=10.0), static=True)
-    rec.send_columns(SLEEPERS, indexes=[rr.TimeColumn("wheel_x_mm", sequence=np.rint(sx * 1e3).astype(np.int64))],
+    rec.send_columns(SLEEPERS, indexes=[rr.TimeColumn("wheel_x_mm", sequence=np.rint(to_mm(sx)).astype(np.int64))],
                      columns=rr.Scalars.columns(scalars=np.zeros(len(sx))))
     for n in meshes:
         inner = np.concatenate([on_path[j] + sc.track.span * np.arange(1, n) / n for j in range(len(on_path) - 1)])
@@ -69,14 +70,14 @@ def log_markers(rec: rr.RecordingStream, sc: Scenario, meshes: Sequence[int]) ->
                                                   colors=[C.MARKER_ELEMENT], markers="circle", marker_sizes=5.0),
                 static=True)
         rec.send_columns(elements_path(n),
-                         indexes=[rr.TimeColumn("wheel_x_mm", sequence=np.rint(inner * 1e3).astype(np.int64))],
+                         indexes=[rr.TimeColumn("wheel_x_mm", sequence=np.rint(to_mm(inner)).astype(np.int64))],
                          columns=rr.Scalars.columns(scalars=np.zeros(len(inner))))
 
 
 def lesson_markdown(reference: str | None, sc: Scenario, meshes: Sequence[int]) -> str:
     """What the difference plot shows, why, and what to scrub to."""
     L = sc.track.span
-    h = ", ".join(f"{L / n * 1e3:.0f} mm at e{n}" for n in meshes) or "-"
+    h = ", ".join(f"{to_mm(L / n):.0f} mm at e{n}" for n in meshes) or "-"
     ref = f"`{reference}`" if reference else "the finest run"
     return f"""## The fictitious response
 
@@ -122,12 +123,12 @@ element's convergence in dynamics.
 
 def rms_markdown(rows: Sequence[tuple[str, str | None, float, float, float]], static_load: float) -> str:
     """``rows``: (label, reference, peak [N], max |ΔP| [N], RMS ΔP [N]); RMS also as % of the static load W."""
-    lines = [f"## Contact force against the reference (W = {static_load / 1e3:.1f} kN)", "",
+    lines = [f"## Contact force against the reference (W = {to_kn(static_load):.1f} kN)", "",
              "| run | reference | peak [kN] | max abs ΔP [kN] | RMS ΔP [kN] | RMS ΔP / W [%] |",
              "|---|---|---|---|---|---|"]
     for label, ref, peak, mx, rms in rows:
         pct = 100 * rms / static_load if static_load > 0 and rms == rms else float("nan")
-        cells = [f"{v:.3f}" if v == v else "–" for v in (peak / 1e3, mx / 1e3, rms / 1e3)]
+        cells = [f"{v:.3f}" if v == v else "–" for v in (to_kn(peak), to_kn(mx), to_kn(rms))]
         lines.append(f"| {label} | {ref or '(itself)'} | {cells[0]} | {cells[1]} | {cells[2]} | "
                      f"{f'{pct:.2f}' if pct == pct else '–'} |")
     return "\n".join(lines) + "\n"

@@ -27,7 +27,7 @@ from rerun.encodings import Vec2DBatch, Vec3DBatch
 
 from solver import Result, Scenario
 from solver.static_load import static_wheel_loads
-from solver.units import to_kmh
+from solver.units import MM_PER_M, N_PER_KN, to_kmh, to_kn, to_mm
 
 from . import entities as E
 from . import palette as C
@@ -299,7 +299,8 @@ def force_labels(f_kn: np.ndarray) -> pa.Array:
 
 
 #: rail colouring: name -> (unit, scale from SI) of the quantity shown
-COLOUR_BY = {"none": ("", 1.0), "deflection": ("mm", 1e3), "moment": ("kN m", 1e-3), "shear": ("kN", 1e-3)}
+COLOUR_BY = {"none": ("", 1.0), "deflection": ("mm", MM_PER_M), "moment": ("kN m", 1 / N_PER_KN),
+             "shear": ("kN", 1 / N_PER_KN)}
 
 
 #: the colourings that need the rail's section forces recorded (``Simulation.run(section_forces=True)``)
@@ -513,7 +514,7 @@ class RunLogger:
         w = sc.wheels
         loads = sorted({float(v) for v in static_wheel_loads(sc)})  # W = m_b g + P_b, or the vehicle's share
         what = "the vehicle's share" if sc.vehicles else "m g + P"
-        names = [f"static wheel load W = {what} = {v / 1e3:.1f} kN [kN]" for v in loads] + ["no contact, P = 0 [kN]"]
+        names = [f"static wheel load W = {what} = {to_kn(v):.1f} kN [kN]" for v in loads] + ["no contact, P = 0 [kN]"]
         colours = [C.REFERENCE] * len(loads) + [C.UNDEFORMED]
         rec.log(P.static_load, rr.SeriesLines(names=names, colors=colours, widths=1.0), static=True)
         rec.log(P.at_rest, rr.SeriesLines(names=["at rest, u = 0 [mm]"], colors=[C.UNDEFORMED], widths=1.0,
@@ -521,8 +522,8 @@ class RunLogger:
         rec.flush(timeout_sec=0)  # the styles before their values (send_columns passes the batcher: on_chunk)
         x0, T = float(w.positions[0]), sc.n_steps * sc.discretisation.dt
         idx = [rr.TimeColumn("step", sequence=[0, sc.n_steps]), rr.TimeColumn("sim_time", duration=[0.0, T]),
-               rr.TimeColumn("wheel_x_mm", sequence=np.rint(np.array([x0, x0 + w.speed * T]) * 1e3).astype(np.int64))]
-        self._send_scalars(P.static_load, idx, np.array([[*loads, 0.0]] * 2) * 1e-3)
+               rr.TimeColumn("wheel_x_mm", sequence=np.rint(to_mm(np.array([x0, x0 + w.speed * T]))).astype(np.int64))]
+        self._send_scalars(P.static_load, idx, to_kn(np.array([[*loads, 0.0]] * 2)))
         self._send_scalars(P.at_rest, idx, np.zeros((2, 1)))
         nw = w.n
         rec.log(P.peak, rr.SeriesPoints(names=[f"{who}: peak contact force [kN]" for who in self._who(nw)],
@@ -548,7 +549,7 @@ class RunLogger:
         their positions, widths and colours are static, :meth:`_log_static_bars`); ``idx``: the masked rows' times."""
         for name, _, _ in self._BARS:
             self.rec.send_columns(self.paths.bars(name), indexes=idx, columns=[
-                tensors_column(getattr(chunk, name)[mask] * 1e-3, rr.BarChart.descriptor_values())])
+                tensors_column(to_kn(getattr(chunk, name)[mask]), rr.BarChart.descriptor_values())])
 
     def _send_force_arrows(self, idx: list, chunk: Result) -> None:
         """The contact force as an arrow down onto the contact point, ARROW_M_PER_KN long per kN, labelled; at
@@ -558,7 +559,7 @@ class RunLogger:
         z_contact = -e * self._contact_u(chunk, slice(None))
         G, nw = force.shape
         for i in range(nw):
-            f_kn = force[:, i] * 1e-3
+            f_kn = to_kn(force[:, i])
             length = np.maximum(f_kn, 0.0) * E.ARROW_M_PER_KN
             origins = np.c_[wx[:, i], np.full(G, E.FRONT_Y), z_contact[:, i] + length]
             vectors = np.c_[np.zeros(G), np.zeros(G), -length]
@@ -607,7 +608,7 @@ class RunLogger:
         return [
             rr.TimeColumn("step", sequence=chunk.step[mask]),
             rr.TimeColumn("sim_time", duration=chunk.time[mask]),
-            rr.TimeColumn("wheel_x_mm", sequence=np.rint(chunk.wheel_x[mask, 0] * 1e3).astype(np.int64)),
+            rr.TimeColumn("wheel_x_mm", sequence=np.rint(to_mm(chunk.wheel_x[mask, 0])).astype(np.int64)),
         ]
 
     def _send_scalars(self, path: str, idx: list[rr.TimeColumn], values: np.ndarray) -> None:
@@ -646,7 +647,7 @@ class RunLogger:
             t_ref, f_ref = self.reference
             diff = np.stack([chunk.contact_force[:, i] - np.interp(chunk.time, t_ref, f_ref[:, i])
                              for i in range(chunk.contact_force.shape[1])], axis=1)
-            self._send_scalars(P.diff_contact_force, idx, diff * 1e-3)
+            self._send_scalars(P.diff_contact_force, idx, to_kn(diff))
         self.vehicle_view.send_scalars(chunk, idx)
         evs = self.events.feed(chunk)
         if evs:
@@ -693,9 +694,9 @@ class RunLogger:
                 np.c_[wx[:, i], np.full(G, E.FRONT_Y), z_contact[:, i]], rr.Points3D.descriptor_positions())])
         self._send_bars(chunk, mask, idx)
         prof = np.empty((G, ng, 2), np.float32)
-        prof[..., 0], prof[..., 1] = x, u * (1e3 * self.profile_scale)
+        prof[..., 0], prof[..., 1] = x, to_mm(u) * self.profile_scale
         rec.send_columns(P.profile_rail, indexes=idx, columns=[strips_column(prof, pieces=self.rail_pieces)])
-        pw = np.stack([wx, ru * (1e3 * self.profile_scale)], axis=-1).reshape(-1, 2)
+        pw = np.stack([wx, to_mm(ru) * self.profile_scale], axis=-1).reshape(-1, 2)
         rec.send_columns(P.profile_wheels, indexes=idx,
                          columns=[vectors_column(pw, rr.Points2D.descriptor_positions(), nw)])
         self.vehicle_view.send(chunk, mask, idx)
@@ -726,7 +727,7 @@ class RunLogger:
         idx = [
             rr.TimeColumn("step", sequence=[ev.step for ev in evs]),
             rr.TimeColumn("sim_time", duration=[ev.time for ev in evs]),
-            rr.TimeColumn("wheel_x_mm", sequence=[round(ev.wheel_x * 1e3) for ev in evs]),
+            rr.TimeColumn("wheel_x_mm", sequence=[round(to_mm(ev.wheel_x)) for ev in evs]),
         ]
         self.rec.send_columns(self.paths.events, indexes=idx,
                               columns=rr.TextLog.columns(text=[ev.text for ev in evs], level=[ev.level for ev in evs]))
@@ -747,14 +748,14 @@ class RunLogger:
             r = int(np.nanargmax(res.contact_force[:, i]))
             f = float(res.contact_force[r, i])
             values = np.full((1, nw), np.nan)
-            values[0, i] = f * 1e-3
+            values[0, i] = to_kn(f)
             step, t, x = int(res.step[r]), float(res.time[r]), float(res.wheel_x[r, 0])
             idx = [rr.TimeColumn("step", sequence=[step]), rr.TimeColumn("sim_time", duration=[t]),
-                   rr.TimeColumn("wheel_x_mm", sequence=[round(x * 1e3)])]
+                   rr.TimeColumn("wheel_x_mm", sequence=[round(to_mm(x))])]
             self._send_scalars(self.paths.peak, idx, values)
             ratio = f" ({f / loads[i]:.2f} × the static load)" if loads[i] > 0 else ""
             who = " ".join(filter(None, [self.label, f"wheel {i}"]))
-            self.log_text(step, t, x, f"peak: {who} contact force {f / 1e3:.2f} kN{ratio} at x = "
+            self.log_text(step, t, x, f"peak: {who} contact force {to_kn(f):.2f} kN{ratio} at x = "
                           f"{float(res.wheel_x[r, i]):.3f} m, t = {t:.4f} s")
 
     def start(self) -> None:

@@ -66,7 +66,7 @@ from solver.joint import JointScenario, RailJoint
 from solver.limits import MAX_GAP_MM
 from solver.presets import on_vehicle
 from solver.scenario import ScenarioLike
-from solver.units import mm
+from solver.units import mm, um
 from solver.validation import check_name, few
 from solver.vehicle import Vehicle
 
@@ -438,7 +438,7 @@ def _excitation_changes(ov: Overrides) -> dict[str, object]:
                                 "allowed [1, 2000] mm")
         if not 0.0 <= amp <= 1000.0:
             raise ScenarioError(f"--corrugation-um {amp:g}: the amplitude is out of range: allowed [0, 1000] µm")
-        ex["corrugation"] = {"wavelength": mm(ov.corrugation_mm), "amplitude": amp / 1e6}
+        ex["corrugation"] = {"wavelength": mm(ov.corrugation_mm), "amplitude": um(amp)}
     return ex
 
 

@@ -35,7 +35,7 @@ from solver import Result, kmh
 from solver.convergence import refinements
 from solver.joint import PAPER_GAPS_MM, PAPER_SPEEDS_KMH, JointScenario, RailJoint, study_cases
 from solver.params import ELEMENT_CHOICES
-from solver.units import mm
+from solver.units import mm, to_kn, to_mm
 
 from . import palette as C
 from . import scenarios as S
@@ -107,8 +107,8 @@ def study_blueprint(runs: Sequence[tuple[str, JointScenario]], exaggeration: flo
     paths = {lab: Paths(f"/runs/{lab}") for lab, _ in runs}
     xj = runs[0][1].joint_centre if runs else 0.0
     around = rrb.TimeAxis(view_range=rrb.TimeRange(
-        start=rrb.TimeRangeBoundary.absolute(seq=round(xj * 1e3 + WINDOW_MM[0])),
-        end=rrb.TimeRangeBoundary.absolute(seq=round(xj * 1e3 + WINDOW_MM[1]))))
+        start=rrb.TimeRangeBoundary.absolute(seq=round(to_mm(xj) + WINDOW_MM[0])),
+        end=rrb.TimeRangeBoundary.absolute(seq=round(to_mm(xj) + WINDOW_MM[1]))))
     # no legends: with a line or two per run a legend covers any corner of these plots (18 entries for 9 runs);
     # the study table names each run's colour (hovering names a line)
     per_rail = _series("Contact force per rail, all runs [kN] against wheel x [mm] (runs: see the table)",
@@ -308,8 +308,8 @@ def study_figure(study: StudyResult, path: str | Path, window_mm: tuple[float, f
         for r, sc, res in zip(rows, study.scenarios, study.results, strict=True):
             if r.speed_kmh != v or res.rail_contact_force is None:
                 continue
-            x = (res.wheel_x[:, 0] - sc.joint_centre) * 1e3
-            f = res.rail_contact_force[:, 0] / 1e3
+            x = to_mm(res.wheel_x[:, 0] - sc.joint_centre)
+            f = to_kn(res.rail_contact_force[:, 0])
             sel = (x >= window_mm[0]) & (x <= window_mm[1])
             # a rail's force is drawn where it can carry the wheel (hide the zeros far on the other side)
             f = np.where((f == 0) & (np.abs(x)[:, None] > 30.0), np.nan, f)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from solver.units import to_kmh
+from solver.units import to_kmh, to_kn, to_mm
 
 
 def _json(v: object, default: object = None) -> object:
@@ -59,9 +59,9 @@ def vehicle_excitation_lines(props: dict[str, dict], base: str = "scenario") -> 
     if ex.get("corrugation"):
         c = ex["corrugation"]
         parts.append(f"corrugation {_float(c.get('amplitude')) * 1e6:.3g} µm, "
-                     f"wavelength {_float(c.get('wavelength')) * 1e3:.3g} mm")
+                     f"wavelength {to_mm(_float(c.get('wavelength'))):.3g} mm")
     for f in ex.get("flats") or []:
-        parts.append(f"flat {_float(f.get('depth')) * 1e3:.3g} mm ({f.get('kind', '?')}) on wheel {f.get('wheel', 0)}")
+        parts.append(f"flat {to_mm(_float(f.get('depth'))):.3g} mm ({f.get('kind', '?')}) on wheel {f.get('wheel', 0)}")
     if parts:
         out.append("excitation   " + "; ".join(parts))
     return out
@@ -74,7 +74,7 @@ def result_line(r: dict) -> str:
     text = str(r.get("status", "?"))
     f = _float(r.get("peak_force_N"))
     if f == f:
-        text += (f"; peak contact force {f / 1e3:.2f} kN at t = {_float(r.get('peak_time_s')):.4f} s, "
+        text += (f"; peak contact force {to_kn(f):.2f} kN at t = {_float(r.get('peak_time_s')):.4f} s, "
                  f"x = {_float(r.get('peak_position_m')):.3f} m")
     el = _float(r.get("solver_elapsed_s"))
     if el == el:
@@ -120,8 +120,8 @@ def summary_lines(path: Path, size: str, props: dict[str, dict], info: dict) -> 
         for lab in _runs(props):
             r = props.get(f"runs/{lab}/result", {})
             rms = _float(r.get("rms_diff_N"))
-            lines.append(f"{lab:<22} {r.get('status', '?')!s:<10} {_float(r.get('peak_force_N')) / 1e3:>10.2f} "
-                         f"{(f'{rms / 1e3:.3f}' if rms == rms else '-'):>12}  {scenario_line(props, f'runs/{lab}')}")
+            lines.append(f"{lab:<22} {r.get('status', '?')!s:<10} {to_kn(_float(r.get('peak_force_N'))):>10.2f} "
+                         f"{(f'{to_kn(rms):.3f}' if rms == rms else '-'):>12}  {scenario_line(props, f'runs/{lab}')}")
     lines.append("units        forces kN, displacements mm (u down +, plotted as −u: down is drawn down), "
                  f"3D scene m with vertical × {_float(tv.get('exaggeration')):g}; "
                  "timelines sim_time [s], step, wheel_x_mm [mm]")

@@ -45,7 +45,7 @@ from ..limits import MAX_GAP
 from ..paper_tracks import koro_table2
 from ..params import RunControl, Scenario
 from ..static_load import static_compressions, static_wheel_loads
-from ..units import mm
+from ..units import mm, to_mm
 from ..validation import check_choice, check_int, check_nonnegative, check_positive, check_range, number_array
 
 LOCATIONS = ("suspended", "supported")
@@ -111,7 +111,7 @@ class EdgeContactTable:
             data = np.array([[float(v) for v in r] for r in rows[1:]]).reshape(-1, 3)
         except ValueError as err:
             raise ValueError(f"joint.edge_table: not a number in the CSV ({err})") from None
-        return cls(tuple(data[:, 0] * 1e-3), tuple(data[:, 1]), tuple(data[:, 2]))
+        return cls(tuple(mm(data[:, 0])), tuple(data[:, 1]), tuple(data[:, 2]))
 
     @classmethod
     def from_file(cls, path: str | Path) -> EdgeContactTable:
@@ -124,7 +124,7 @@ class EdgeContactTable:
                 raise ValueError(f"joint.edge_table: the TOML file needs the arrays s_mm, kappa, alpha "
                                  f"(missing or not arrays: {', '.join(missing)})")
             s_mm = number_array("joint.edge_table.s_mm", d["s_mm"], "a sequence of numbers")
-            return cls(tuple(s_mm * 1e-3), tuple(d["kappa"]), tuple(d["alpha"]))
+            return cls(tuple(mm(s_mm)), tuple(d["kappa"]), tuple(d["alpha"]))
         return cls.from_csv(p.read_text())
 
     @classmethod
@@ -230,7 +230,7 @@ class RailJoint:
         if self.gap > -2 * self.edge_table.s_min:
             raise ValueError(
                 f"joint.gap={self.gap:g} m is larger than the wheel can span with this edge table "
-                f"(contact reaches {-self.edge_table.s_min * 1e3:g} mm over the gap): allowed "
+                f"(contact reaches {to_mm(-self.edge_table.s_min):g} mm over the gap): allowed "
                 f"[0, {-2 * self.edge_table.s_min:g}] m"
             )
         if self.bolts.offsets is not None:
@@ -312,7 +312,7 @@ class JointScenario:
         if abs(j.height_mismatch) > h_max:
             raise ValueError(
                 f"joint.height_mismatch={j.height_mismatch:g} m: the wheel would meet the step beyond the edge "
-                f"table's reach (s >= {j.edge_table.s_min * 1e3:g} mm): allowed |h| <= s_min²/(2R) - δ_static = "
+                f"table's reach (s >= {to_mm(j.edge_table.s_min):g} mm): allowed |h| <= s_min²/(2R) - δ_static = "
                 f"{h_max:.4g} m; extend joint.edge_table to more negative s for a larger step"
             )
         bar = self.joint.bar.length

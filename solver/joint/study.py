@@ -27,9 +27,9 @@ from ..model import LOWER, UPPER
 from ..peaks import interpolated_peak
 from ..result import Result
 from ..static_load import static_wheel_loads
-from ..units import mm, to_kmh, to_mm
+from ..units import to_kmh, to_kn, to_mm
 from ..validation import check_int, check_range
-from .params import JointScenario, RailJoint, jointed_table2
+from .params import JointScenario, jointed_table2
 from .simulation import simulate_joint
 
 PAPER_SPEEDS_KMH = (50.0, 150.0)
@@ -74,11 +74,11 @@ def summarise(scenario: JointScenario, res: Result) -> StudyRow:
     peak, t_peak, _ = interpolated_peak(res.time, f[:, LOWER])
     loaded = np.nonzero(f[:, UPPER] > 0)[0]
     j = int(loaded[-1]) if loaded.size else -1
-    x = (res.wheel_x[:, 0] - scenario.joint_centre) * 1e3
+    x = to_mm(res.wheel_x[:, 0] - scenario.joint_centre)
     return StudyRow(
         speed_kmh=to_kmh(scenario.base.wheels.speed),
         gap_mm=to_mm(scenario.joint.gap),
-        peak_force_lower_kN=peak / 1e3,
+        peak_force_lower_kN=to_kn(peak),
         peak_ratio=peak / static,
         peak_time_s=t_peak,
         peak_position_mm=float(np.interp(t_peak, res.time, x)),
@@ -169,6 +169,5 @@ def study_cases(
             if make is not None:
                 out.append(make(v, g))
             else:
-                sc = jointed_table2(speed_kmh=v, gap_mm=g)
-                out.append(sc.replace(joint=RailJoint(gap=mm(g))))
+                out.append(jointed_table2(speed_kmh=v, gap_mm=g))  # (the default joint at this gap)
     return out

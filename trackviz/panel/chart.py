@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 import viser.uplot
 
+from solver.units import to_kn
+
 from .. import palette as C
 
 POINTS = 1500  #: chart resolution (the recording keeps every step)
@@ -31,7 +33,7 @@ class Curve:
     @classmethod
     def from_result(cls, label: str, res) -> Curve:
         return cls(label, np.asarray(res.wheel_x[:, 0], float), np.asarray(res.time, float),
-                   np.asarray(res.contact_force[:, 0], float) * 1e-3)
+                   to_kn(np.asarray(res.contact_force[:, 0], float)))
 
     def append(self, res) -> Curve:
         """This curve extended by the rows of ``res`` (a chunk of the same run)."""

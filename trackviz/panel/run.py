@@ -23,6 +23,7 @@ import rerun as rr
 from solver import Result, Simulation
 from solver.result import OPTIONAL_ROW_FIELDS, ROW_FIELDS
 from solver.static_load import static_wheel_loads
+from solver.units import to_kn, to_mm
 
 from ..entities import AGGREGATION, profile_m_per_mm
 from ..joint import has_joint, run_logger
@@ -121,7 +122,7 @@ def _log_kept(rec: rr.RecordingStream, kept: Sequence[Curve]) -> None:
         rec.log(path, rr.SeriesLines(names=[f"{c.label}: contact force [kN]"], colors=[run_colour(i)], widths=1.0,
                                      aggregation_policy=AGGREGATION), static=True)
         rec.send_columns(path, indexes=[rr.TimeColumn("sim_time", duration=c.t),
-                                        rr.TimeColumn("wheel_x_mm", sequence=np.rint(c.x * 1e3).astype(np.int64))],
+                                        rr.TimeColumn("wheel_x_mm", sequence=np.rint(to_mm(c.x)).astype(np.int64))],
                          columns=rr.Scalars.columns(scalars=c.force_kN))
 
 
@@ -231,7 +232,7 @@ def _prepare(record: RunRecord, kept: Sequence[Curve]) -> Simulation | None:
     except ValueError as err:
         record.status, record.message = "invalid", str(err).splitlines()[0]
         return None
-    record.static_load_kN = float(static_wheel_loads(base_scenario(sc))[0]) * 1e-3
+    record.static_load_kN = to_kn(float(static_wheel_loads(base_scenario(sc))[0]))
     record.n_steps = sc.n_steps
     record.curve = Curve(record.label, np.zeros(0), np.zeros(0), np.zeros(0))
     record.kept = tuple(c.label for c in kept)
