@@ -23,6 +23,7 @@ from trackviz import scenarios as S
 from trackviz.cli import main
 from trackviz.joint import BAR_Y, BAR_Z
 from trackviz.readback import blueprint_view_names, entity_paths, properties, read_component, read_scalars
+from trackviz.recorder import LogOptions
 from trackviz.runner import record_run
 
 RERUN = str(Path(sys.executable).with_name("rerun"))
@@ -60,7 +61,8 @@ def recorded(tmp_path_factory) -> tuple[JointScenario, Path, Result]:
     rr.set_strict_mode(True)
     sc = short_joint()
     path = tmp_path_factory.mktemp("joint") / "joint.rrd"
-    out = record_run(sc, path, exaggeration=EXAG, geometry_every=GEOM_EVERY, chunk_rows=37)  # events straddle chunks
+    out = record_run(sc, path, options=LogOptions(exaggeration=EXAG, geometry_every=GEOM_EVERY,
+                                                chunk_rows=37))  # events straddle chunks
     assert out.result.status == "finished"
     rr.set_strict_mode(False)
     ref = JointSimulation(sc).run()
@@ -76,7 +78,8 @@ def test_contact_by_rail_at_every_step_equals_the_solver(recorded):
     np.testing.assert_array_equal(steps, ref.step)
     assert F.shape == (ref.n_rows, 2)  # one wheel: [upper, lower]
     f = ref.rail_contact_force[:, 0, :]
-    np.testing.assert_array_equal(F, np.where(f > 0, f, np.nan) * 1e-3)  # kN; absent (NaN) on a rail not touched
+    # kN (to round-off); absent (NaN) on a rail not touched
+    np.testing.assert_allclose(F, np.where(f > 0, f, np.nan) * 1e-3, rtol=1e-15, atol=0)
     _, total = read_scalars(path, "/series/contact_force")
     np.testing.assert_allclose(total[:, 0], ref.rail_contact_force[:, 0].sum(axis=1) * 1e-3, rtol=1e-12, atol=1e-12)
     # the per-rail series names say which rail is which

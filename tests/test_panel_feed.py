@@ -12,7 +12,7 @@ import warnings
 
 import numpy as np
 
-from trackviz.panel import Panel
+from trackviz.panel import Panel, Waits
 from trackviz.panel import feed as feed_mod
 from trackviz.readback import properties, read_scalars
 from trackviz.viewer import Viewer, rerun_executable
@@ -34,7 +34,7 @@ def test_a_cancelled_run_never_reaches_the_viewer_and_the_newest_does(tmp_path, 
     monkeypatch.setattr(feed_mod, "send_run",
                         lambda path, url, *, recording_id, blueprint: sent.append((recording_id, url)) or 7)
     viewer = types.SimpleNamespace(web_url="http://127.0.0.1:9/?url=x", grpc_url="rerun+http://127.0.0.1:9/proxy")
-    with Panel(port=0, viewer=viewer, out_dir=tmp_path, debounce_s=0.05, run_at_start=False) as p:
+    with Panel(port=0, viewer=viewer, out_dir=tmp_path, waits=Waits(debounce_s=0.05), run_at_start=False) as p:
         p.gui_scenario.value = "jointed"  # a slow run (about 4x the continuous one), cancelled while it computes
         _until(lambda: p.runs and p.runs[-1].status == "running" and p.runs[-1].steps_done > 0, 120,
                "the first run to step")
@@ -78,7 +78,7 @@ def test_the_proxy_hands_the_viewer_the_whole_finished_run_in_fewer_chunks(tmp_p
     seen = tmp_path / "seen.rrd"
     lis = _listener(seen, viewer.grpc_url)
     try:
-        with Panel(port=0, viewer=viewer, out_dir=tmp_path, debounce_s=0.05, run_at_start=True) as p:
+        with Panel(port=0, viewer=viewer, out_dir=tmp_path, waits=Waits(debounce_s=0.05), run_at_start=True) as p:
             assert p.wait_idle(180)
             r = p.runs[-1]
             assert r.status == "finished", (r.status, r.message)

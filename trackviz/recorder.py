@@ -14,6 +14,7 @@ import functools
 import json
 import secrets
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 
@@ -26,10 +27,11 @@ from rerun.encodings import Vec2DBatch, Vec3DBatch
 
 from solver import Result, Scenario
 from solver.static_load import static_wheel_loads
-from solver.units import to_kmh
+from solver.units import MM_PER_M, N_PER_KN, to_kmh, to_kn, to_mm
 
 from . import entities as E
 from . import palette as C
+from .argtypes import MAX_EXAGGERATION
 from .atomic import Pending, free_name, signals_held
 from .events import EventDetector
 from .palette import shade
@@ -297,20 +299,68 @@ def force_labels(f_kn: np.ndarray) -> pa.Array:
 
 
 #: rail colouring: name -> (unit, scale from SI) of the quantity shown
-COLOUR_BY = {"none": ("", 1.0), "deflection": ("mm", 1e3), "moment": ("kN m", 1e-3), "shear": ("kN", 1e-3)}
+COLOUR_BY = {"none": ("", 1.0), "deflection": ("mm", MM_PER_M), "moment": ("kN m", 1 / N_PER_KN),
+             "shear": ("kN", 1 / N_PER_KN)}
 
 
-def rail_quantity(kind: str, x: np.ndarray, u: np.ndarray, psi: np.ndarray, EI: float, GAK: float) -> np.ndarray:
-    """Deflection u, bending moment M = EI ψ′ or shear force Q = GAK (u′ − ψ) on the grid, rows (G, ng).
+#: the colourings that need the rail's section forces recorded (``Simulation.run(section_forces=True)``)
+SECTION_FORCE_COLOURS = ("moment", "shear")
 
-    Derivatives are central differences on the output grid (u down, so the signs follow docs/model.md §2).
-    """
+
+@dataclass(frozen=True)
+class LogOptions:
+    """How a run is logged into a recording (``record_run``, ``record_compare``, ``record_study``, the panel's
+    runs and :class:`RunLogger`): the 3D scene's vertical scale (z = −exaggeration·u), the row stride of the 3D
+    geometry, bars and profile (the scalars: every row), the rail's colouring (:data:`COLOUR_BY`) and the rows
+    a streamed chunk holds."""
+
+    exaggeration: float = DEFAULT_EXAGGERATION
+    geometry_every: int = DEFAULT_GEOMETRY_EVERY
+    colour_by: str = "none"
+    chunk_rows: int = 1024
+
+    def __post_init__(self) -> None:
+        e = self.exaggeration
+        if isinstance(e, bool) or not isinstance(e, int | float) or not 0 < e <= MAX_EXAGGERATION:
+            raise ValueError(f"exaggeration must be in (0, {MAX_EXAGGERATION:g}], got {e!r}")
+        g = self.geometry_every
+        if isinstance(g, bool) or not isinstance(g, int | np.integer) or g < 1:
+            raise ValueError(f"geometry_every must be an integer >= 1, got {g!r}")
+        if self.colour_by not in COLOUR_BY:
+            raise ValueError(f"colour_by must be one of {', '.join(COLOUR_BY)}, got {self.colour_by!r}")
+        c = self.chunk_rows
+        if isinstance(c, bool) or not isinstance(c, int | np.integer) or c < 1:
+            raise ValueError(f"chunk_rows must be an integer >= 1, got {c!r}")
+
+
+#: the options of a run alone, and of a comparison's or a study's runs (many runs in one recording)
+DEFAULT_OPTIONS = LogOptions()
+OVERLAY_OPTIONS = LogOptions(geometry_every=OVERLAY_GEOMETRY_EVERY)
+
+
+@dataclass(frozen=True)
+class Overlay:
+    """One of several runs in one recording (compare, study): its series colour and name prefix, and with
+    ``reference = (time (n,), contact_force (n, nw))`` of the run it is compared with (named
+    ``reference_label``), its difference to it is logged under ``paths.diff_contact_force`` too."""
+
+    colour: Sequence[int]
+    label: str
+    reference: tuple[np.ndarray, np.ndarray] | None = None
+    reference_label: str = "reference"
+
+
+def rail_quantity(kind: str, chunk: Result, mask: np.ndarray) -> np.ndarray:
+    """Deflection u, bending moment M = EI ψ′ or shear force Q = GAK (u′ − ψ) on the grid at the rows
+    ``mask``, (G, ng). M and Q are the solver's (``Result.rail_moment``, ``rail_shear``: the element's own
+    operators, ``solver.section_forces``), not differences of the sampled profile; signs as docs/model.md §2."""
     if kind == "deflection":
-        return u
-    if kind == "moment":
-        return EI * np.gradient(psi, x, axis=1)
-    if kind == "shear":
-        return GAK * (np.gradient(u, x, axis=1) - psi)
+        return chunk.rail_u[mask]
+    if kind in SECTION_FORCE_COLOURS:
+        q = chunk.rail_moment if kind == "moment" else chunk.rail_shear
+        if q is None:
+            raise ValueError(f"colour_by={kind!r} needs the run's section forces: Simulation.run(section_forces=True)")
+        return q[mask]
     raise ValueError(f"colour_by must be one of {', '.join(COLOUR_BY)}, got {kind!r}")
 
 
@@ -341,14 +391,10 @@ class RunLogger:
 
     Parameters
     ----------
-    exaggeration : vertical scale of displacements in the 3D scene (z = −exaggeration·u).
-    geometry_every : log 3D geometry and the profile at every k-th recorded row (scalars: every row).
-    colour : colour of this run's series (comparison); per-wheel palette colours if None.
-    label : series name prefix (comparison).
-    reference : ``(time (n,), contact_force (n, nw))`` of the finest run: also log this run's
-        difference to it under ``paths.diff_contact_force``.
-    overlay : one of several runs in one recording (compare, study): :data:`OVERLAY_SPARSE_SERIES` (else
-        :data:`SPARSE_SERIES`), the series its layout shows in no view, are logged at the geometry rows only.
+    options : the exaggeration, geometry stride and rail colouring (:class:`LogOptions`).
+    overlay : one of several runs in one recording (compare, study; :class:`Overlay`): its colour, label and
+        reference; :data:`OVERLAY_SPARSE_SERIES` (else :data:`SPARSE_SERIES`), the series its layout shows in
+        no view, are logged at the geometry rows only. None: a run alone (per-wheel palette colours).
     """
 
     def __init__(
@@ -357,32 +403,20 @@ class RunLogger:
         scenario: Scenario,
         paths: E.Paths | None = None,
         *,
-        exaggeration: float = DEFAULT_EXAGGERATION,
-        geometry_every: int = DEFAULT_GEOMETRY_EVERY,
-        colour: Sequence[int] | None = None,
-        label: str | None = None,
-        reference: tuple[np.ndarray, np.ndarray] | None = None,
-        reference_label: str = "reference",
-        colour_by: str = "none",
-        overlay: bool = False,
+        options: LogOptions = DEFAULT_OPTIONS,
+        overlay: Overlay | None = None,
     ) -> None:
-        if not (np.isfinite(exaggeration) and exaggeration > 0):
-            raise ValueError(f"exaggeration must be a positive number, got {exaggeration!r}")
-        if colour_by not in COLOUR_BY:
-            raise ValueError(f"colour_by must be one of {', '.join(COLOUR_BY)}, got {colour_by!r}")
-        if int(geometry_every) != geometry_every or geometry_every < 1:
-            raise ValueError(f"geometry_every must be an integer >= 1, got {geometry_every!r}")
         self.rec, self.scenario = rec, scenario
         self.paths = paths or E.Paths()
-        self.exaggeration = float(exaggeration)
-        self.geometry_every = int(geometry_every)
-        self.colour = tuple(colour) if colour is not None else None
-        self.label = label
-        self.reference = reference
-        self.reference_label = reference_label
-        self.colour_by = colour_by
+        self.exaggeration = float(options.exaggeration)
+        self.geometry_every = int(options.geometry_every)
+        self.colour = tuple(overlay.colour) if overlay is not None else None
+        self.label = overlay.label if overlay is not None else None
+        self.reference = overlay.reference if overlay is not None else None
+        self.reference_label = overlay.reference_label if overlay is not None else "reference"
+        self.colour_by = options.colour_by
         #: series logged at the geometry rows only (in no view of the layout)
-        self.sparse = frozenset(OVERLAY_SPARSE_SERIES if overlay else SPARSE_SERIES)
+        self.sparse = frozenset(OVERLAY_SPARSE_SERIES if overlay is not None else SPARSE_SERIES)
         self.colour_scale: float | None = None  #: |value| drawn fully red/blue, fixed on the first chunk
         #: every support rigid (k = ∞): the sleepers stay at rest (u_s ≡ 0), so they and the supports are static
         self.fixed_sleepers = bool(np.all(np.isinf(scenario.track.support_stiffness_array())))
@@ -480,7 +514,7 @@ class RunLogger:
         w = sc.wheels
         loads = sorted({float(v) for v in static_wheel_loads(sc)})  # W = m_b g + P_b, or the vehicle's share
         what = "the vehicle's share" if sc.vehicles else "m g + P"
-        names = [f"static wheel load W = {what} = {v / 1e3:.1f} kN [kN]" for v in loads] + ["no contact, P = 0 [kN]"]
+        names = [f"static wheel load W = {what} = {to_kn(v):.1f} kN [kN]" for v in loads] + ["no contact, P = 0 [kN]"]
         colours = [C.REFERENCE] * len(loads) + [C.UNDEFORMED]
         rec.log(P.static_load, rr.SeriesLines(names=names, colors=colours, widths=1.0), static=True)
         rec.log(P.at_rest, rr.SeriesLines(names=["at rest, u = 0 [mm]"], colors=[C.UNDEFORMED], widths=1.0,
@@ -488,8 +522,8 @@ class RunLogger:
         rec.flush(timeout_sec=0)  # the styles before their values (send_columns passes the batcher: on_chunk)
         x0, T = float(w.positions[0]), sc.n_steps * sc.discretisation.dt
         idx = [rr.TimeColumn("step", sequence=[0, sc.n_steps]), rr.TimeColumn("sim_time", duration=[0.0, T]),
-               rr.TimeColumn("wheel_x_mm", sequence=np.rint(np.array([x0, x0 + w.speed * T]) * 1e3).astype(np.int64))]
-        self._send_scalars(P.static_load, idx, np.array([[*loads, 0.0]] * 2) * 1e-3)
+               rr.TimeColumn("wheel_x_mm", sequence=np.rint(to_mm(np.array([x0, x0 + w.speed * T]))).astype(np.int64))]
+        self._send_scalars(P.static_load, idx, to_kn(np.array([[*loads, 0.0]] * 2)))
         self._send_scalars(P.at_rest, idx, np.zeros((2, 1)))
         nw = w.n
         rec.log(P.peak, rr.SeriesPoints(names=[f"{who}: peak contact force [kN]" for who in self._who(nw)],
@@ -515,7 +549,7 @@ class RunLogger:
         their positions, widths and colours are static, :meth:`_log_static_bars`); ``idx``: the masked rows' times."""
         for name, _, _ in self._BARS:
             self.rec.send_columns(self.paths.bars(name), indexes=idx, columns=[
-                tensors_column(getattr(chunk, name)[mask] * 1e-3, rr.BarChart.descriptor_values())])
+                tensors_column(to_kn(getattr(chunk, name)[mask]), rr.BarChart.descriptor_values())])
 
     def _send_force_arrows(self, idx: list, chunk: Result) -> None:
         """The contact force as an arrow down onto the contact point, ARROW_M_PER_KN long per kN, labelled; at
@@ -525,7 +559,7 @@ class RunLogger:
         z_contact = -e * self._contact_u(chunk, slice(None))
         G, nw = force.shape
         for i in range(nw):
-            f_kn = force[:, i] * 1e-3
+            f_kn = to_kn(force[:, i])
             length = np.maximum(f_kn, 0.0) * E.ARROW_M_PER_KN
             origins = np.c_[wx[:, i], np.full(G, E.FRONT_Y), z_contact[:, i] + length]
             vectors = np.c_[np.zeros(G), np.zeros(G), -length]
@@ -574,7 +608,7 @@ class RunLogger:
         return [
             rr.TimeColumn("step", sequence=chunk.step[mask]),
             rr.TimeColumn("sim_time", duration=chunk.time[mask]),
-            rr.TimeColumn("wheel_x_mm", sequence=np.rint(chunk.wheel_x[mask, 0] * 1e3).astype(np.int64)),
+            rr.TimeColumn("wheel_x_mm", sequence=np.rint(to_mm(chunk.wheel_x[mask, 0])).astype(np.int64)),
         ]
 
     def _send_scalars(self, path: str, idx: list[rr.TimeColumn], values: np.ndarray) -> None:
@@ -613,7 +647,7 @@ class RunLogger:
             t_ref, f_ref = self.reference
             diff = np.stack([chunk.contact_force[:, i] - np.interp(chunk.time, t_ref, f_ref[:, i])
                              for i in range(chunk.contact_force.shape[1])], axis=1)
-            self._send_scalars(P.diff_contact_force, idx, diff * 1e-3)
+            self._send_scalars(P.diff_contact_force, idx, to_kn(diff))
         self.vehicle_view.send_scalars(chunk, idx)
         evs = self.events.feed(chunk)
         if evs:
@@ -660,21 +694,17 @@ class RunLogger:
                 np.c_[wx[:, i], np.full(G, E.FRONT_Y), z_contact[:, i]], rr.Points3D.descriptor_positions())])
         self._send_bars(chunk, mask, idx)
         prof = np.empty((G, ng, 2), np.float32)
-        prof[..., 0], prof[..., 1] = x, u * (1e3 * self.profile_scale)
+        prof[..., 0], prof[..., 1] = x, to_mm(u) * self.profile_scale
         rec.send_columns(P.profile_rail, indexes=idx, columns=[strips_column(prof, pieces=self.rail_pieces)])
-        pw = np.stack([wx, ru * (1e3 * self.profile_scale)], axis=-1).reshape(-1, 2)
+        pw = np.stack([wx, to_mm(ru) * self.profile_scale], axis=-1).reshape(-1, 2)
         rec.send_columns(P.profile_wheels, indexes=idx,
                          columns=[vectors_column(pw, rr.Points2D.descriptor_positions(), nw)])
         self.vehicle_view.send(chunk, mask, idx)
 
     def _send_coloured_rail(self, chunk: Result, mask: np.ndarray, idx: list, strips: np.ndarray) -> None:
         """The rail as ng−1 two-point segments a row, each coloured by the quantity at its middle."""
-        rail = self.scenario.rail
         cuts = np.cumsum(self.rail_pieces)[:-1] if self.rail_pieces else []
-        # per rail piece (derivatives never across a joint gap); segments bridging a gap are dropped
-        q = np.concatenate([rail_quantity(self.colour_by, x, u, psi, rail.EI, rail.GAK) for x, u, psi in zip(
-            np.split(chunk.x_grid, cuts), np.split(chunk.rail_u[mask], cuts, axis=1),
-            np.split(chunk.rail_psi[mask], cuts, axis=1), strict=True)], axis=1)
+        q = rail_quantity(self.colour_by, chunk, mask)  # segments bridging a joint gap are dropped
         keep = np.ones(q.shape[1] - 1, dtype=bool)
         keep[np.asarray(cuts, dtype=int) - 1] = False
         mid = 0.5 * (q[:, 1:] + q[:, :-1])[:, keep]
@@ -697,7 +727,7 @@ class RunLogger:
         idx = [
             rr.TimeColumn("step", sequence=[ev.step for ev in evs]),
             rr.TimeColumn("sim_time", duration=[ev.time for ev in evs]),
-            rr.TimeColumn("wheel_x_mm", sequence=[round(ev.wheel_x * 1e3) for ev in evs]),
+            rr.TimeColumn("wheel_x_mm", sequence=[round(to_mm(ev.wheel_x)) for ev in evs]),
         ]
         self.rec.send_columns(self.paths.events, indexes=idx,
                               columns=rr.TextLog.columns(text=[ev.text for ev in evs], level=[ev.level for ev in evs]))
@@ -718,14 +748,14 @@ class RunLogger:
             r = int(np.nanargmax(res.contact_force[:, i]))
             f = float(res.contact_force[r, i])
             values = np.full((1, nw), np.nan)
-            values[0, i] = f * 1e-3
+            values[0, i] = to_kn(f)
             step, t, x = int(res.step[r]), float(res.time[r]), float(res.wheel_x[r, 0])
             idx = [rr.TimeColumn("step", sequence=[step]), rr.TimeColumn("sim_time", duration=[t]),
-                   rr.TimeColumn("wheel_x_mm", sequence=[round(x * 1e3)])]
+                   rr.TimeColumn("wheel_x_mm", sequence=[round(to_mm(x))])]
             self._send_scalars(self.paths.peak, idx, values)
             ratio = f" ({f / loads[i]:.2f} × the static load)" if loads[i] > 0 else ""
             who = " ".join(filter(None, [self.label, f"wheel {i}"]))
-            self.log_text(step, t, x, f"peak: {who} contact force {f / 1e3:.2f} kN{ratio} at x = "
+            self.log_text(step, t, x, f"peak: {who} contact force {to_kn(f):.2f} kN{ratio} at x = "
                           f"{float(res.wheel_x[r, i]):.3f} m, t = {t:.4f} s")
 
     def start(self) -> None:
