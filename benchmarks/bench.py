@@ -4,9 +4,9 @@
     .venv/bin/python benchmarks/bench.py --quick    # fewer steps, smaller cases
     .venv/bin/python benchmarks/bench.py --json out.json
 
-For every case, on the same model (``solver.model.TrackModel``) in the same run:
+For every case, on the same model (``solver.model.track_model.TrackModel``) in the same run:
 
-* ``fast``   — the compiled step loop (``Stepper(model).advance(n)``, ``solver.kernel.run_steps``:
+* ``fast``   — the compiled step loop (``Stepper(model).advance(n)``, ``solver.step.kernel.run_steps``:
   stepping only, no recorded rows, the new segments' cached columns included), µs per step and
   steps per second: the least of three runs, each from a fresh stepper (the floor below is also
   the least of three);
@@ -17,7 +17,7 @@ For every case, on the same model (``solver.model.TrackModel``) in the same run:
 * ``naive``  — a naive stepper written here (:class:`NaiveStepper`): every step it assembles the
   whole step matrix A_M = M + Δt²/4 K̃_M + Δt/2 C (hats included, from ``model.hats[0].at(x)``)
   and solves it with ``scipy.sparse.linalg.spsolve`` for the right-hand side and the wheels' load
-  vectors T = N - C q, then the contact Newton with ``solver.contact.step_force`` per wheel;
+  vectors T = N - C q, then the contact Newton with ``solver.step.contact.step_force`` per wheel;
   checked against the fast engine on its first steps (contact-force history and y);
 * ``floor``  — one pre-factorised banded solve of a system of the same size and bandwidth per
   step: LAPACK ``dpbtrs`` on the model's own factor (``model.step_factor.factor``, SPD band) and
@@ -70,13 +70,14 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from solver import RunControl, Simulation, Track, Wheels, contact, koro_table2
-from solver.contact_newton import NEWTON_MAX_ITER, ContactSolveError
-from solver.hat import PointLoad
+from solver import RunControl, Simulation, Track, Wheels, koro_table2
 from solver.joint import jointed_table2
-from solver.model import TrackModel
-from solver.result import ROW_FIELDS
-from solver.stepper import Stepper
+from solver.model.track_model import TrackModel
+from solver.run.result import ROW_FIELDS
+from solver.run.stepper import Stepper
+from solver.step import contact
+from solver.step.contact_newton import NEWTON_MAX_ITER, ContactSolveError
+from solver.step.hat import PointLoad
 
 
 # ---------------------------------------------------------------------- scenarios
@@ -442,8 +443,8 @@ def python_path_run(sim: Simulation) -> None:
     """Every field of every row kept as before issue 29, for a baseline: the loop copies every row's
     states (y, y_prev) and O y, and the fields are sampled from them in Python, chunk by chunk, by
     scipy's sparse products and numpy (``TrackModel.sleeper_outputs_observed``, ``rail_profile``)."""
-    from solver.model import HatRows
-    from solver.simulation import allocate, write_rows
+    from solver.model.track_model import HatRows
+    from solver.run.simulation import allocate, write_rows
 
     m, st = sim.model, sim.stepper()
     res = allocate(sim.scenario, m, sim.n_steps + 1)
@@ -484,7 +485,7 @@ def row_costs(n_sleepers: int, n_e: int, steps: int = 2000, repeat: int = 5, spe
             t0 = time.perf_counter()
             f(sim)
             out[name] = min(out[name], 1e6 * (time.perf_counter() - t0) / sc.n_steps)
-    from solver.simulation import row_cost
+    from solver.run.simulation import row_cost
 
     m = TrackModel(sc)
     out.update(sleepers=n_sleepers, el_per_span=n_e, n_dof=m.n_dof, n_grid=len(m.grid), steps=sc.n_steps,
@@ -630,7 +631,7 @@ def main() -> int:
 
     batches = [batch_costs(case, (1, 4, 16, 64), steps=500 if q else 2000, repeats=2 if q else 3)
                for case in ("long", "jointed")]
-    print("\nsweeps that batch (solver.batch.run_batch: N speeds of one model, per case and step, against the "
+    print("\nsweeps that batch (solver.run.batch.run_batch: N speeds of one model, per case and step, against the "
           "single-case floor measured in the same run; target < 1):")
     for b in batches:
         print("  " + batch_table(b).replace("\n", "\n  "))

@@ -7,8 +7,8 @@ For N = 1, 4, 16, 64 cases of one model that differ only in the speed (N speeds 
 the paper's Table 2 track, jointed (:func:`solver.joint.jointed_table2`) or continuous
 (:func:`solver.koro_table2`), every case cut to the same number of steps), all in the same run:
 
-* ``per_case_us`` — :func:`solver.batch.run_batch` on the N cases (which steps at most
-  ``solver.batch.BATCH_CASES`` = 32 of them together, so 64 cases are two batches), µs per step per case:
+* ``per_case_us`` — :func:`solver.run.batch.run_batch` on the N cases (which steps at most
+  ``solver.run.batch.BATCH_CASES`` = 32 of them together, so 64 cases are two batches), µs per step per case:
   (T(s) − T(1)) / (N (s − 1)) for s = ``steps``, T(1) the same batch cut to one step, so that the
   batch's setup (assembly, factorisation, the static start) drops out as it does from ``bench.py``'s
   stepping times; the cases record only their first and last rows (``output_every`` = the step
@@ -43,9 +43,9 @@ from scipy.linalg import lapack
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from solver import koro_table2
-from solver.batch import run_batch
 from solver.joint import jointed_table2
-from solver.model import TrackModel
+from solver.model.track_model import TrackModel
+from solver.run.batch import run_batch
 
 CASES = ("jointed", "continuous", "long")  #: long: the Table 2 track with 101 sleepers (bench.py's 101 x 3)
 SPEEDS_KMH = (50.0, 150.0)  #: the speeds of a batch span this range (the paper's)
@@ -98,7 +98,7 @@ def _batch_time(scenarios: list, repeats: int) -> float:
 
 def batch_costs(case: str = "jointed", counts: Sequence[int] = (1, 4, 16, 64), steps: int = 2000,
                 repeats: int = 3) -> dict:
-    """Per-case µs per step of :func:`solver.batch.run_batch` on N speed-varied cases of one model,
+    """Per-case µs per step of :func:`solver.run.batch.run_batch` on N speed-varied cases of one model,
     for each N in ``counts``, and the single-case floor, measured in the same run (module docstring).
 
     Returns ``{"case", "steps", "n_dof", "bandwidth", "floor_us", "rows": [{"cases", "per_case_us",

@@ -31,7 +31,10 @@ import json, time
 t0, c0 = time.perf_counter(), time.process_time()
 from solver import koro_table2, RunControl, Simulation
 from solver.joint import jointed_table2
-from solver.presets import koro_table2_car
+try:
+    from solver.model.presets import koro_table2_car
+except ImportError:  # a revision before solver's layers
+    from solver.presets import koro_table2_car
 out = {"import": [time.perf_counter() - t0, time.process_time() - c0]}
 jt = jointed_table2()
 cases = {"continuous": koro_table2().replace(run=RunControl(duration=20 / 16000, end_position=None)),

@@ -1,4 +1,4 @@
-"""Frequency-domain solves (solver/frequency.py): run time, scaling, convergence, the README figure.
+"""Frequency-domain solves (solver/analysis/frequency.py): run time, scaling, convergence, the README figure.
 
     .venv/bin/python benchmarks/bench_frequency.py            # everything (about a minute)
     .venv/bin/python benchmarks/bench_frequency.py --no-figure
@@ -37,15 +37,15 @@ sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 from test_frequency import exact_peak, exact_receptance  # noqa: E402  (the tests' own oracle)
 
 from solver import Discretisation, koro_table2  # noqa: E402
-from solver.exact import exact_receptance as product_exact  # noqa: E402
-from solver.frequency import (  # noqa: E402
+from solver.analysis.exact import exact_receptance as product_exact  # noqa: E402
+from solver.analysis.frequency import (  # noqa: E402
     HarmonicSolver,
     characteristic_frequencies,
     dynamic_stiffness,
     pinned_pinned_frequency,
     receptance,
 )
-from solver.model import TrackModel  # noqa: E402
+from solver.model.track_model import TrackModel  # noqa: E402
 
 ELEMENTS = ("tim7-hat", "tim7-hat-static", "tim7", "hermite")
 MESHES = (1, 2, 3, 4, 8)

@@ -23,8 +23,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from solver.frequency import characteristic_frequencies, middle_points, receptance  # noqa: E402
-from solver.model import TrackModel  # noqa: E402
+from solver.analysis.frequency import characteristic_frequencies, middle_points, receptance  # noqa: E402
+from solver.model.track_model import TrackModel  # noqa: E402
 from trackviz.panel import Panel, PanelParams, Waits, build_scenario  # noqa: E402
 from trackviz.panel import receptance_view as rv  # noqa: E402
 from trackviz.panel.blas import limit_blas_threads  # noqa: E402

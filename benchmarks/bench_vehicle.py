@@ -19,9 +19,9 @@ for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 import time
 
 from solver import Wheels
-from solver.model import TrackModel
-from solver.presets import koro_table2_car
-from solver.stepper import Stepper
+from solver.model.presets import koro_table2_car
+from solver.model.track_model import TrackModel
+from solver.run.stepper import Stepper
 
 
 def seconds(sc: object) -> float:

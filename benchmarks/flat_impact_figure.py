@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 from solver import koro_table2
-from solver.model import TrackModel
+from solver.model.track_model import TrackModel
 from trackviz import flat_study
 from trackviz.atomic import write_atomic
 

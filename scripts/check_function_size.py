@@ -26,11 +26,11 @@ COMPILED_DECORATORS = frozenset({"kernel", "compiled", "njit", "jit", "generated
 #: offenders known and owned elsewhere, with the size they may not exceed: the compiled step kernels' bundles
 #: are the compile-time work's (issue 30), which changes their signatures
 KNOWN: dict[tuple[str, str], int] = {
-    ("solver/batch_kernel.py", "run_steps_batch"): 12,
-    ("solver/contact_newton.py", "solve_compressions"): 11,
-    ("solver/hat.py", "hat_block"): 11,
-    ("solver/woodbury.py", "woodbury"): 12,
-    ("solver/woodbury.py", "apply_increment"): 12,
+    ("solver/step/batch_kernel.py", "run_steps_batch"): 12,
+    ("solver/step/contact_newton.py", "solve_compressions"): 11,
+    ("solver/step/hat.py", "hat_block"): 11,
+    ("solver/step/woodbury.py", "woodbury"): 12,
+    ("solver/step/woodbury.py", "apply_increment"): 12,
 }
 
 

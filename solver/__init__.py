@@ -10,11 +10,11 @@ from . import jit_cache
 
 jit_cache.check()
 
-from .params import Contact, Discretisation, RailSection, RunControl, Scenario, Track, Wheels
-from .presets import PRESETS, koro_table1, koro_table2
-from .result import Result
-from .simulation import CancelToken, OutputTooLarge, Simulation, simulate
-from .stepper import ContactSolveError, Stepper, StepState
+from .model.params import Contact, Discretisation, RailSection, RunControl, Scenario, Track, Wheels
+from .model.presets import PRESETS, koro_table1, koro_table2
+from .run.result import Result
+from .run.simulation import CancelToken, OutputTooLarge, Simulation, simulate
+from .run.stepper import ContactSolveError, Stepper, StepState
 from .units import kmh, mm, to_kmh, to_mm
 
 __all__ = [

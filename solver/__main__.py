@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .presets import PRESETS
-from .simulation import Simulation
+from .model.presets import PRESETS
+from .run.simulation import Simulation
 from .units import to_kmh, to_kn, to_mm
 
 

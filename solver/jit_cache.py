@@ -3,7 +3,7 @@
 numba keys a cached function on its own file only: after an edit of ``woodbury.py`` the
 cached ``kernel.run_steps`` (which calls it) would still be loaded, silently running the old
 equations. At import, :func:`check` hashes every solver source with compiled functions and, when
-the hash differs from the one stored beside the cache, deletes the cached machine code so that it
+the hash differs from the one stored beside the cache, deletes the cached machine code (of every subpackage) so that it
 is compiled again. :func:`main` compiles the step loop once (``scripts/setup.sh``).
 """
 
@@ -14,9 +14,10 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 #: the modules whose numba functions call each other
-SOURCES = ("jit.py", "elements/shapes.py", "mesh.py", "contact.py", "hat.py", "linalg.py", "work.py", "woodbury.py",
-           "channels.py", "trapezoid.py", "contact_newton.py", "hat_state.py", "vehicle.py", "voigt.py", "rows.py",
-           "kernel.py", "batch_kernel.py")
+SOURCES = ("jit.py", "model/elements/shapes.py", "model/mesh.py", "step/contact.py", "step/hat.py", "step/linalg.py",
+           "step/work.py", "step/woodbury.py", "step/channels.py", "step/trapezoid.py", "step/contact_newton.py",
+           "step/hat_state.py", "model/vehicle.py", "step/voigt.py", "step/rows.py", "step/kernel.py",
+           "step/batch_kernel.py")
 STAMP = HERE / "__pycache__" / "jit-sources.sha256"
 
 
@@ -33,7 +34,7 @@ def check() -> None:
         digest = sources_hash()
         if STAMP.exists() and STAMP.read_text().strip() == digest:
             return
-        for f in [*STAMP.parent.glob("*.nbi"), *STAMP.parent.glob("*.nbc")]:
+        for f in [*HERE.rglob("__pycache__/*.nbi"), *HERE.rglob("__pycache__/*.nbc")]:
             f.unlink(missing_ok=True)
         STAMP.parent.mkdir(exist_ok=True)
         STAMP.write_text(digest + "\n")
@@ -43,16 +44,16 @@ def check() -> None:
 
 def warm_up(batch: bool = False) -> float:
     """Compile the step loop for both track kinds and a vehicle (a few steps each); returns the seconds
-    taken. The loop of cases stepped together (``solver.batch``, ``batch_kernel.run_steps_batch``) is
+    taken. The loop of cases stepped together (``solver.run.batch``, ``batch_kernel.run_steps_batch``) is
     compiled only with ``batch`` (the test set-up: the suite's parallel workers then load it instead of
     each compiling it); else it compiles (and is cached) on the first batch, so that a user who never
     runs a sweep never waits for it."""
     import time
 
     from .joint import jointed_table2
-    from .params import RunControl
-    from .presets import koro_table2, koro_table2_car
-    from .simulation import simulate
+    from .model.params import RunControl
+    from .model.presets import koro_table2, koro_table2_car
+    from .run.simulation import simulate
 
     t0 = time.perf_counter()
     short = RunControl(duration=2 / 16000, end_position=None)
@@ -63,7 +64,7 @@ def warm_up(batch: bool = False) -> float:
     if batch:
         import dataclasses
 
-        from .batch import run_batch
+        from .run.batch import run_batch
         from .units import kmh
 
         base = koro_table2().replace(run=short)

@@ -151,10 +151,10 @@ def check_advance(n_steps: object, every: object, keep_states: object, state_eve
 
 def check_stepper(model: object, start: object, engine: object, engines: Sequence[str]) -> None:
     """``Stepper``'s arguments: a ``TrackModel``, ``start`` None, "static" or "rest", a known ``engine``."""
-    from .model import TrackModel
-    from .params import START_CHOICES
+    from .model.params import START_CHOICES
+    from .model.track_model import TrackModel
 
-    instance_of("model", model, TrackModel, "a solver.model.TrackModel (TrackModel(scenario))")
+    instance_of("model", model, TrackModel, "a solver.model.track_model.TrackModel (TrackModel(scenario))")
     if start is not None:
         instance_of("start", start, str, f"None or one of {', '.join(map(repr, START_CHOICES))}")
         check_choice("start", start, START_CHOICES)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.linalg import cholesky_banded
 
-from solver.linalg import BandFactor, band_factor, band_solve, band_solve_many
+from solver.step.linalg import BandFactor, band_factor, band_solve, band_solve_many
 
 
 def spd_band(n: int, b: int, seed: int) -> np.ndarray:
@@ -65,8 +65,8 @@ def test_band_product_equals_sparse_product(n: int, h: int) -> None:
     """-K v from band rows (band_rows, band_product) against scipy's sparse product."""
     import scipy.sparse as sp
 
-    from solver.linalg import band_product
-    from solver.track_arrays import band_rows
+    from solver.step.linalg import band_product
+    from solver.step.track_arrays import band_rows
 
     h = min(h, n - 1)
     a = sp.csr_matrix(spd_band(n, h, seed=n + h))
@@ -84,8 +84,8 @@ def test_band_rows_keep_long_couplings_apart() -> None:
     """A few long couplings go to the COO list; band rows plus the list give the sparse product."""
     import scipy.sparse as sp
 
-    from solver.linalg import band_product
-    from solver.track_arrays import band_rows
+    from solver.step.linalg import band_product
+    from solver.step.track_arrays import band_rows
 
     n = 60
     a = spd_band(n, 4, seed=5)
@@ -129,9 +129,9 @@ def test_the_loops_callees_compile_without_reference_counting() -> None:
     ran first. Each non-inlined callee must compile and run that way."""
     from numba import njit
 
-    from solver.linalg import band_product, small_solve
-    from solver.track_arrays import band_rows
-    from solver.woodbury import window_update
+    from solver.step.linalg import band_product, small_solve
+    from solver.step.track_arrays import band_rows
+    from solver.step.woodbury import window_update
 
     n, b = 30, 3
     a = spd_band(n, b, seed=2)
@@ -162,8 +162,8 @@ def wheels_stepped(spacing: float, n_wheels: int, n_sleepers: int = 21):
     import dataclasses
 
     from solver import koro_table2
-    from solver.model import TrackModel
-    from solver.stepper import Stepper
+    from solver.model.track_model import TrackModel
+    from solver.run.stepper import Stepper
 
     base = koro_table2()
     track = dataclasses.replace(base.track, n_sleepers=n_sleepers)
@@ -194,7 +194,7 @@ def test_gram_from_the_cached_columns_equals_a_direct_solve() -> None:
     import scipy.sparse.linalg as spla
     from numba import njit
 
-    from solver.woodbury import gram
+    from solver.step.woodbury import gram
 
     _, s, act, a0, t_full, q_full = wheels_stepped(0.9, 4)
     ch, tr = s.ch, s.track
@@ -216,8 +216,8 @@ def test_local_solve_equals_dense_solve_where_it_is_not_negligible(where: str) -
     load, where the response has almost decayed: the sweeps must not stop before the rows they reach."""
     from numba import njit
 
-    from solver.linalg import band_solve_local
-    from solver.woodbury import WINDOW_TOL
+    from solver.step.linalg import band_solve_local
+    from solver.step.woodbury import WINDOW_TOL
 
     n, b, far = 1200, 2, 150
     a = spd_band(n, b, seed=11) + 40.0 * np.eye(n)  # decays to WINDOW_TOL within about 15 rows
@@ -252,8 +252,8 @@ def test_local_solve_near_the_last_row_ignores_what_out_held() -> None:
     decayed), the backward sweep starts from rows n - 2 and n - 1, so they must be solved, not left as
     whatever ``out`` held (the step's scratch: another case's or step's values). Found as a wrong
     6-element-per-span batch (tests/test_study.py): ``out`` huge here, so a row not solved shows."""
-    from solver.linalg import LOCAL_BLOCK, band_solve_local
-    from solver.woodbury import WINDOW_TOL
+    from solver.step.linalg import LOCAL_BLOCK, band_solve_local
+    from solver.step.woodbury import WINDOW_TOL
 
     n, b = 300, 2
     a = spd_band(n, b, seed=12) + 40.0 * np.eye(n)  # decays to WINDOW_TOL within about 15 rows
@@ -279,8 +279,8 @@ def test_woodbury_gives_the_band_of_s_and_the_hat_terms_of_a_direct_solve() -> N
     import scipy.sparse as sp
     import scipy.sparse.linalg as spla
 
-    from solver.kernel import make_scratch
-    from solver.woodbury import WINDOW_TOL, gram, woodbury, woodbury_terms
+    from solver.step.kernel import make_scratch
+    from solver.step.woodbury import WINDOW_TOL, gram, woodbury, woodbury_terms
 
     model, s, act, a0, t_full, q_full = wheels_stepped(1.2, 12, n_sleepers=41)
     ch, tr = s.ch, s.track

@@ -1,4 +1,4 @@
-"""Cases stepped together (issue 16): ``solver.batch.run_batch`` against one run per case.
+"""Cases stepped together (issue 16): ``solver.run.batch.run_batch`` against one run per case.
 
 The oracle is the single-case step loop (``kernel.run_steps`` through ``Simulation``): a batch
 steps the same equations with every case's free increment in one multi-right-hand-side banded
@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from solver import Simulation, koro_table2
-from solver.batch import Batch, groups, run_batch
 from solver.joint import jointed_table2
-from solver.presets import koro_table2_bogie
+from solver.model.presets import koro_table2_bogie
+from solver.run.batch import Batch, groups, run_batch
 
 #: agreement of a batch with single runs: round-off, amplified by the contact Newton's tolerance
 RTOL = 1e-9
@@ -113,7 +113,7 @@ def test_cases_that_do_not_share_a_model_are_refused():
 
 def test_a_batch_too_large_for_memory_is_refused_before_it_starts(monkeypatch):
     """The kept rows of all cases together are checked against the memory available."""
-    import solver.batch as B
+    import solver.run.batch as B
 
     cases = speeds(koro_table2(), [50, 60])
     per_case = B.memory_estimate(cases[0], B.TrackModel(cases[0]), "all")
@@ -126,7 +126,7 @@ def test_a_batch_too_large_for_memory_is_refused_before_it_starts(monkeypatch):
 def test_more_cases_than_one_batch_run_as_further_batches_in_order(monkeypatch):
     """Beyond BATCH_CASES the cases run as further batches on the same model: every result in its
     place, equal to a single run, and ``on_done`` called once with each case's own index."""
-    import solver.batch as B
+    import solver.run.batch as B
 
     monkeypatch.setattr(B, "BATCH_CASES", 2)
     cases = [short(sc, 150) for sc in speeds(koro_table2(), [60, 80, 100, 120, 140])]

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from solver import kmh, koro_table2
-from solver.batch import groups
 from solver.joint import RailJoint, jointed_table2, refined, run_case
 from solver.joint.study import study_cases
+from solver.run.batch import groups
 from trackviz.sweep import batches, run_study
 
 

@@ -19,10 +19,10 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from solver.assembly import assemble_rail
-from solver.hat import HatBuilder, PointLoad
-from solver.mesh import RailMesh, build_mesh
-from solver.params import RailSection, Track
+from solver.model.assembly import assemble_rail
+from solver.model.mesh import RailMesh, build_mesh
+from solver.model.params import RailSection, Track
+from solver.step.hat import HatBuilder, PointLoad
 
 RAIL = RailSection()
 SPAN = 0.58  # m, the sleeper spacing of Koro et al. Table 2

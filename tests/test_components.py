@@ -1,4 +1,4 @@
-"""The track's components are modules the model only asks to add their units (solver/components/): a
+"""The track's components are modules the model only asks to add their units (solver/model/components/): a
 railpad with another law is a component of its own, and nothing else in the model changes."""
 
 from __future__ import annotations
@@ -8,10 +8,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 from conftest import run_for, short_track
 
-import solver.model
+import solver.model.track_model
 from solver import koro_table2
-from solver.components import COMPONENTS, PAD, Railpads, UnitList
-from solver.model import TrackModel
+from solver.model.components import COMPONENTS, PAD, Railpads, UnitList
+from solver.model.track_model import TrackModel
 
 
 @dataclass(frozen=True)
@@ -30,7 +30,7 @@ def test_a_railpad_law_of_its_own_replaces_the_railpads_alone(monkeypatch) -> No
     sc = koro_table2().replace(track=short_track(), run=run_for(0.01))
     stiff = sc.replace(track=replace(sc.track, pad_stiffness=2 * sc.track.pad_stiffness))
     want = TrackModel(stiff)
-    monkeypatch.setattr(solver.model, "COMPONENTS", tuple(StiffPads() if isinstance(c, Railpads) else c
+    monkeypatch.setattr(solver.model.track_model, "COMPONENTS", tuple(StiffPads() if isinstance(c, Railpads) else c
                                                           for c in COMPONENTS))
     got = TrackModel(sc)
     assert abs(got.stiffness - want.stiffness).max() == 0.0
@@ -43,8 +43,8 @@ def test_a_railpad_law_of_its_own_replaces_the_railpads_alone(monkeypatch) -> No
 def test_the_exact_track_reads_the_components_laws() -> None:
     """The pad–sleeper–support unit of the exact track is the series of the railpad's and the support's
     dynamic stiffness with the sleeper's inertia: k_p (k_g − ω² m_s)/(k_p + k_g − ω² m_s)."""
-    from solver.components import Supports
-    from solver.exact import support_dynamic_stiffness
+    from solver.analysis.exact import support_dynamic_stiffness
+    from solver.model.components import Supports
 
     t = short_track()
     w = np.array([0.0, 2 * np.pi * 100.0, 2 * np.pi * 1000.0])

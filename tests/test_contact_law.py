@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
-from solver import contact as C
+from solver.step import contact as C
 
 K = 1.14e11
 
 
 class Law:
-    """A contact law (kind, c, alpha) of ``solver.contact``, evaluated on 1-element arrays, with an
+    """A contact law (kind, c, alpha) of ``solver.step.contact``, evaluated on 1-element arrays, with an
     optional rail-edge geometry (radius, dx)."""
 
     def __init__(self, kind: int, c: float, alpha: float = 1.5) -> None:

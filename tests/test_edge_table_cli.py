@@ -2,7 +2,7 @@
 table, the PNG and the .rrd (one pressure image per s on the timeline ``s_mm``) are written and
 complete, and bad inputs give one line naming the option, exit code 2.
 
-The expected κ, α come from :func:`solver.rail_end_contact.compute_table` called directly.
+The expected κ, α come from :func:`solver.analysis.rail_end_contact.compute_table` called directly.
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 import rerun as rr
 
+from solver.analysis.rail_end_contact import EdgeGeometry, GridSpec, compute_table
 from solver.joint import EdgeContactTable
-from solver.rail_end_contact import EdgeGeometry, GridSpec, compute_table
 from trackviz.cli import main
 from trackviz.readback import blueprint_view_names, entity_paths, has_footer, read_component, read_scalars
 
@@ -96,7 +96,7 @@ def test_bad_edge_table_input_is_one_line_naming_the_option(args, needle, tmp_pa
 def test_pressure_scale_is_set_by_the_hertz_patches_not_the_edge_singularity():
     """A patch at the rail end with a 20 000 MPa singularity and one 80 mm onto the rail peaking at 1 100 MPa:
     the scale's top is 1.5 × 1 100 MPa, so the Hertz patch fills two thirds of it instead of 5 %."""
-    from solver.rail_end_contact import Patch
+    from solver.analysis.rail_end_contact import Patch
     from trackviz.edge_table import pressure_scale
 
     hertz = np.full((12, 12), np.nan)

@@ -11,10 +11,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from solver.assembly import assemble_rail
-from solver.elements import HermiteElement, Tim7Element, element_matrices
-from solver.mesh import build_mesh
-from solver.params import RailSection, Track
+from solver.model.assembly import assemble_rail
+from solver.model.elements import HermiteElement, Tim7Element, element_matrices
+from solver.model.mesh import build_mesh
+from solver.model.params import RailSection, Track
 
 RAIL = RailSection()
 R_GYR = np.sqrt(RAIL.second_moment / RAIL.area)  # 0.0553 m for the JIS 50 kg N defaults
@@ -22,7 +22,7 @@ ELEMENTS = {"tim7": Tim7Element(), "hermite": HermiteElement()}
 
 
 # ---------------------------------------------------------------------------------------------
-# reference shape functions, typed in from docs/model.md §3 (independent of solver/elements)
+# reference shape functions, typed in from docs/model.md §3 (independent of solver/model/elements)
 # ---------------------------------------------------------------------------------------------
 
 

@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 
 from solver import RunControl, Scenario, Simulation, Track, Wheels, kmh, koro_table2
-from solver.frequency import receptance
-from solver.model import TrackModel
-from solver.params import Excitation
-from solver.roughness import ISO3095_LIMIT_DB, Corrugation, Roughness, band_edges
-from solver.wheel_flat import WheelFlat
+from solver.analysis.frequency import receptance
+from solver.model.params import Excitation
+from solver.model.roughness import ISO3095_LIMIT_DB, Corrugation, Roughness, band_edges
+from solver.model.track_model import TrackModel
+from solver.model.wheel_flat import WheelFlat
 
 
 def test_roughness_band_levels_match_the_iso3095_limit_within_the_statistical_error():
@@ -100,7 +100,7 @@ def test_corrugation_force_matches_the_linearised_receptance_formula():
     without (which removes the sleeper-passing response) is projected (Hann window) on the
     corrugation frequency; it agrees with r / (α_w + α_c + ᾱ_r), α_w = −1/(m_b ω²), α_c = 1/k_H with
     k_H = 3/2 k_c^{2/3} W^{1/3}, ᾱ_r the span average of the rail's point receptance
-    (``solver.frequency.receptance``), to 1.5 % in amplitude and 1° in phase."""
+    (``solver.analysis.frequency.receptance``), to 1.5 % in amplitude and 1° in phase."""
     span, lam, amp = 0.58, 0.1, 0.5e-6
     track = Track(n_sleepers=41, span=span, overhang=span / 2, pad_stiffness=60e6, pad_damping=98e3,
                   sleeper_mass=0.0, support_stiffness=math.inf, support_damping=0.0)

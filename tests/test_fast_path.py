@@ -10,9 +10,9 @@ import pytest
 from conftest import run_for, short_track
 
 from solver import Contact, Discretisation, Simulation, Wheels, kmh, koro_table1, koro_table2
-from solver.model import TrackModel
-from solver.result import ROW_FIELDS
-from solver.stepper import Stepper
+from solver.model.track_model import TrackModel
+from solver.run.result import ROW_FIELDS
+from solver.run.stepper import Stepper
 
 RTOL = 1e-9
 

@@ -12,9 +12,9 @@ import dataclasses
 import numpy as np
 
 from solver import RunControl, Simulation
-from solver.paper_tracks import koro_table2
-from solver.params import Excitation
-from solver.wheel_flat import WheelFlat
+from solver.model.paper_tracks import koro_table2
+from solver.model.params import Excitation
+from solver.model.wheel_flat import WheelFlat
 
 
 def landing(n: int) -> tuple[np.ndarray, np.ndarray, float]:

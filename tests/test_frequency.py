@@ -1,4 +1,4 @@
-"""The track in the frequency domain (solver/frequency.py, docs/model.md §14) against an exact solution.
+"""The track in the frequency domain (solver/analysis/frequency.py, docs/model.md §14) against an exact solution.
 
 **The oracle** (written here, independent of the solver): the dynamic-stiffness method for a uniform
 Rayleigh–Timoshenko rail on discrete pad–sleeper–support units. Between two nodes (rail ends, sleepers,
@@ -32,8 +32,7 @@ import numpy as np
 import pytest
 
 from solver import Discretisation, koro_table2
-from solver.channels import empty_channels
-from solver.frequency import (
+from solver.analysis.frequency import (
     characteristic_frequencies,
     decay_rate,
     decay_rate_sum,
@@ -44,13 +43,14 @@ from solver.frequency import (
     receptance_matrix,
     transfer_receptance,
 )
-from solver.hat_state import free_increment
-from solver.kernel import State
-from solver.linalg import band_solve
-from solver.model import TrackModel
-from solver.params import RailSection, Track
-from solver.stepper import Stepper
-from solver.track_arrays import track_arrays
+from solver.model.params import RailSection, Track
+from solver.model.track_model import TrackModel
+from solver.run.stepper import Stepper
+from solver.step.channels import empty_channels
+from solver.step.hat_state import free_increment
+from solver.step.kernel import State
+from solver.step.linalg import band_solve
+from solver.step.track_arrays import track_arrays
 
 ELEMENTS = ("tim7-hat", "tim7-hat-static", "tim7", "hermite")
 RAIL = RailSection()
@@ -166,7 +166,7 @@ def f_pp() -> float:
 # ============================================================================ the oracle itself
 def test_oracle_pinned_pinned_near_the_simply_supported_span(f_pp):
     """The mid-span peak of the exact track lies near a simply supported span's first frequency (the wave
-    with nodes at the sleepers), and so does solver.frequency.pinned_pinned_frequency (closed form)."""
+    with nodes at the sleepers), and so does solver.analysis.frequency.pinned_pinned_frequency (closed form)."""
     f_ss = pinned_pinned_frequency(RAIL, 0.58)
     assert abs(f_pp / f_ss - 1) < 0.02
     # Euler–Bernoulli bound: shear and rotary inertia lower the frequency
@@ -480,13 +480,14 @@ def test_bad_inputs_name_the_parameter():
         receptance_matrix(m, [X_MID, X_MID + 0.1], [100.0])
 
 
-# ============================================================================ solver.exact (the CLI's reference)
+# ============================================================================ solver.analysis.exact (the CLI's
+# reference)
 def test_solver_exact_equals_the_oracle():
-    """solver/exact.py (vectorised, banded, used by `trackviz receptance --exact`) against this file's oracle:
+    """solver/analysis/exact.py (vectorised, banded, used by `trackviz receptance --exact`) against this file's oracle:
     the Table 2 track with overhangs, a hanging sleeper, and rigid supports (Table 1)."""
     from solver import koro_table1
-    from solver.exact import exact_receptance as product_exact
-    from solver.exact import exact_transfer
+    from solver.analysis.exact import exact_receptance as product_exact
+    from solver.analysis.exact import exact_transfer
 
     kb = np.full(21, 60e6)
     kb[7] = 0.0

@@ -9,10 +9,10 @@ from conftest import run_for, short_track
 
 from solver import Simulation, Track, koro_table2
 from solver.joint import jointed_table2
-from solver.model import HatRows, TrackModel
-from solver.result import OPTIONAL_ROW_FIELDS, ROW_FIELDS
-from solver.simulation import row_bytes, row_cost
-from solver.stepper import Stepper
+from solver.model.track_model import HatRows, TrackModel
+from solver.run.result import OPTIONAL_ROW_FIELDS, ROW_FIELDS
+from solver.run.simulation import row_bytes, row_cost
+from solver.run.stepper import Stepper
 
 
 def python_fields(m: TrackModel, r) -> dict:
@@ -80,8 +80,8 @@ def test_the_profile_is_recorded_on_its_rows_only_and_absent_between():
 def test_the_loop_writes_into_the_arrays_it_is_given():
     """``advance(fields=FieldRows)`` writes the rows into the caller's arrays (no copy); arrays
     without room for the rows are refused, naming them."""
-    from solver.step_output import FieldRows
-    from solver.track_arrays import field_widths
+    from solver.run.step_output import FieldRows
+    from solver.step.track_arrays import field_widths
 
     m = TrackModel(koro_table2().replace(track=short_track(), run=run_for(0.01)))
     widths = field_widths(m)

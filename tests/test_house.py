@@ -3,7 +3,7 @@
 The panel and the CLI build a scenario by the same route (``trackviz.scenarios.build``); here their
 scenario is compared with one written out by hand from the solver's presets. The unit conversions and
 limits are checked against their definitions (1 m/s = 3.6 km/h, 1 m = 1000 mm, the documented
-ranges), and the import graph of ``solver/simulation.py`` is read from the sources: it must not reach
+ranges), and the import graph of ``solver/run/simulation.py`` is read from the sources: it must not reach
 the joint package, which imports it.
 """
 
@@ -19,7 +19,7 @@ import pytest
 from solver import Discretisation, Wheels, koro_table2
 from solver.joint import EdgeContactTable, JointBar, JointScenario, RailJoint, jointed_table2
 from solver.limits import MAX_GAP_MM, MAX_SPEED_KMH
-from solver.presets import PRESETS
+from solver.model.presets import PRESETS
 from solver.units import kmh, mm, to_kmh, to_mm
 from trackviz import scenarios as S
 from trackviz.panel.params import PanelParams, build_scenario
@@ -97,7 +97,7 @@ def test_the_run_modules_do_not_import_the_joint_package():
                 return p
         return None
 
-    seen, todo = set(), ["solver.simulation", "solver.model"]
+    seen, todo = set(), ["solver.run.simulation", "solver.model.track_model"]
     while todo:
         mod = todo.pop()
         path = file_of(mod)
@@ -106,7 +106,7 @@ def test_the_run_modules_do_not_import_the_joint_package():
         seen.add(mod)
         package = mod if path.name == "__init__.py" else mod.rsplit(".", 1)[0]
         todo.extend(_imports(path, package))
-    assert "solver.edge_reach" in seen  # the walk reads the imports
+    assert "solver.analysis.edge_reach" in seen  # the walk reads the imports
     assert not [m for m in seen if m.startswith("solver.joint")]
 
 
@@ -114,8 +114,8 @@ def test_the_run_modules_do_not_import_the_joint_package():
 def test_the_mesh_numbers_the_layout_the_element_declares(element):
     """DOF count in closed form from the declared layout: nodal DOFs per node, a jump DOF once more at
     each interior support node, the elastic sleepers, the interior DOFs per element."""
-    from solver.elements import ELEMENTS
-    from solver.mesh import build_rail_mesh
+    from solver.model.elements import ELEMENTS
+    from solver.model.mesh import build_rail_mesh
 
     el = ELEMENTS[element]
     a = 0.29 + 0.58 * np.arange(6)

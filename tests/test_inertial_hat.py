@@ -1,4 +1,4 @@
-"""The inertial moving hat (``tim7-hat``, docs/model.md §4, §6.1–6.2, solver/hat_state.py).
+"""The inertial moving hat (``tim7-hat``, docs/model.md §4, §6.1–6.2, solver/step/hat_state.py).
 
 The oracles are independent of the code under test: the hats' overlap integrals by hand (closed
 forms and fine numerical quadrature), the normal equations of an orthogonal projection checked with
@@ -14,12 +14,12 @@ import pytest
 from conftest import run_for, short_track
 
 from solver import Discretisation, Wheels, kmh, koro_table2
-from solver.channels import Channels, candidates_at, classify
-from solver.hat import hat_overlap
-from solver.hat_state import save_hats, transfer_hats
-from solver.model import TrackModel
-from solver.stepper import Stepper
-from solver.work import make_work
+from solver.model.track_model import TrackModel
+from solver.run.stepper import Stepper
+from solver.step.channels import Channels, candidates_at, classify
+from solver.step.hat import hat_overlap
+from solver.step.hat_state import save_hats, transfer_hats
+from solver.step.work import make_work
 
 SPAN = 0.58
 
@@ -248,8 +248,8 @@ def _corrugation_force(element: str, n_e: int, lam: float, amp: float = 0.5e-6, 
     import math
 
     from solver import RunControl, Simulation
-    from solver.params import Excitation
-    from solver.roughness import Corrugation
+    from solver.model.params import Excitation
+    from solver.model.roughness import Corrugation
 
     sc = koro_table2(elements_per_span=n_e, element=element)
     tr = dataclasses.replace(sc.track, n_sleepers=n_sleepers)
@@ -298,8 +298,8 @@ def test_corrugation_force_at_three_elements_per_span(f):
 
 def _flat_peak(element: str, n_e: int, speed_kmh: float) -> tuple[float, int]:
     from solver import RunControl, Simulation
-    from solver.params import Excitation
-    from solver.wheel_flat import WheelFlat
+    from solver.model.params import Excitation
+    from solver.model.wheel_flat import WheelFlat
 
     flat = WheelFlat(depth=1e-3, kind="rounded", position=1.0)
     sc = koro_table2(speed_kmh=speed_kmh, element=element, elements_per_span=n_e)

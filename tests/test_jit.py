@@ -3,9 +3,10 @@
 import numpy as np
 from numba import typeof, types
 
-from solver import contact_newton, jit, kernel, linalg, rows, woodbury
+from solver import jit
 from solver.jit import Kernel, compiled
 from solver.jit import kernel as kernel_deco
+from solver.step import contact_newton, kernel, linalg, rows, woodbury
 
 
 @compiled

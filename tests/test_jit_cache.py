@@ -11,7 +11,8 @@ def test_every_module_with_compiled_functions_is_hashed():
     marks = ("@njit", "@compiled", "@kernel")  # solver/jit.py's decorators, and numba's own
     compiled = {p.relative_to(root).as_posix() for p in root.rglob("*.py")
                 if any(m in p.read_text() for m in marks)}
-    assert {"kernel.py", "woodbury.py", "linalg.py", "contact.py"} <= compiled  # the marks still find the step loop
+    # the marks still find the step loop
+    assert {"step/kernel.py", "step/woodbury.py", "step/linalg.py", "step/contact.py"} <= compiled
     missing = compiled - set(jit_cache.SOURCES)
     # modules whose compiled functions the step loop does not call may stay out; none does today
     assert not missing, f"add to jit_cache.SOURCES: {sorted(missing)}"

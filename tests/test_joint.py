@@ -12,8 +12,8 @@ import pytest
 
 from solver import Contact, RunControl, Wheels, simulate
 from solver.joint import Bolts, EdgeContactTable, JointBar, RailJoint, jointed_table2, simulate_joint
-from solver.model import LOWER, UPPER, TrackModel
-from solver.stepper import Stepper
+from solver.model.track_model import LOWER, UPPER, TrackModel
+from solver.run.stepper import Stepper
 
 R = 0.43
 W = 697.5 * 9.81 + 56_050.0
@@ -239,7 +239,7 @@ def test_contact_cut_by_the_edge_table_is_reported():
     warning, *rest = sag.extra["warnings"]
     assert "lower rail" in warning and "-45 mm" in warning
     # the sag lifts the lower rail's edge like an undeclared step: 5.5 W exceeds what the declared
-    # 6 mm gap can give (solver.plausibility.peak_force_bound), and the result is judged implausible too
+    # 6 mm gap can give (solver.analysis.plausibility.peak_force_bound), and the result is judged implausible too
     assert len(rest) <= 1 and all("implausible" in w for w in rest)
     f = sag.rail_contact_force[:, 0, LOWER]
     k = int(np.argmax(f > 0))

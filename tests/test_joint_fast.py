@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 
 from solver import Result, RunControl, Wheels
-from solver.channels import EDGE, NORMAL, PLANE
 from solver.joint import JointScenario, JointSimulation, RailJoint, jointed_table2
-from solver.model import TrackModel
-from solver.result import ROW_FIELDS
-from solver.stepper import Stepper
+from solver.model.track_model import TrackModel
+from solver.run.result import ROW_FIELDS
+from solver.run.stepper import Stepper
+from solver.step.channels import EDGE, NORMAL, PLANE
 
 FIELDS = (*ROW_FIELDS, "rail_contact_force", "bar_u")
 RTOL = 1e-9
@@ -145,7 +145,7 @@ def test_channel_data_in_reused_storage_equal_fresh_arrays():
     (``channels.CandidateStore``). A block must leave no trace in the next: with the wheel over the
     upper rail, then over the lower one, then across the gap and back (rows of a rail the wheel has
     left are cleared), every array equals the one built in fresh storage."""
-    from solver.channels import Candidates, CandidateStore, candidates_at
+    from solver.step.channels import Candidates, CandidateStore, candidates_at
 
     m = TrackModel(jointed_table2())
     xj = m.centre

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 from solver import RunControl
+from solver.analysis.peaks import interpolated_peak
 from solver.joint import Bolts, EdgeContactTable, jointed_table2, run_case
 from solver.joint import sensitivity as SN
-from solver.peaks import interpolated_peak
 from trackviz.cli import main
 from trackviz.joint_sensitivity import QUICK_PATH_M
 from trackviz.readback import entity_paths, read_scalars
@@ -71,7 +71,7 @@ def test_the_tornado_png_and_the_side_by_side_recording(quick):
     x_um, f = read_scalars(rrd, "/sens/v150-g3/01-tie_positions_bolt_holes", index="wheel_from_joint_um")
     assert x_um.min() >= -300_000 and x_um.max() <= 300_000  # from the joint centre, within the window
     # the table holds the study's peak, the vertex of the parabola through the largest sample and its
-    # neighbours (solver/peaks.py): the recorded curve's samples (equally spaced in x) give it again
+    # neighbours (solver/analysis/peaks.py): the recorded curve's samples (equally spaced in x) give it again
     f = np.asarray(f, dtype=float).reshape(len(x_um), -1)[:, 0]
     ok = np.isfinite(f)
     assert interpolated_peak(x_um[ok].astype(float), f[ok])[0] == pytest.approx(float(rows[1]["peak_v150-g3_kN"]),

@@ -16,11 +16,11 @@ import numpy as np
 import pytest
 
 from solver import RunControl, simulate
-from solver.channels import candidates
 from solver.joint import jointed_table2, simulate_joint, summarise
-from solver.model import LOWER, TrackModel
-from solver.presets import koro_table2
-from solver.stepper import Stepper
+from solver.model.presets import koro_table2
+from solver.model.track_model import LOWER, TrackModel
+from solver.run.stepper import Stepper
+from solver.step.channels import candidates
 
 
 def short_150_14(dt: float):

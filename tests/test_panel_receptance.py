@@ -9,8 +9,8 @@ import time
 import numpy as np
 import pytest
 
-from solver.frequency import middle_points, pinned_pinned_frequency, receptance
-from solver.model import TrackModel
+from solver.analysis.frequency import middle_points, pinned_pinned_frequency, receptance
+from solver.model.track_model import TrackModel
 from trackviz.panel import Panel, PanelParams, Waits, build_scenario
 from trackviz.panel import receptance_view as rv
 

@@ -1,9 +1,9 @@
-"""The rail-end contact solver (solver/rail_end_contact.py) and its κ(s), α(s).
+"""The rail-end contact solver (solver/analysis/rail_end_contact.py) and its κ(s), α(s).
 
 Oracles: Hertz's elliptical contact (elliptic integrals, written out here independently of
-solver/hertz.py); Betti's reciprocity for the quarter-space compliance; the ordering of the
+solver/model/hertz.py); Betti's reciprocity for the quarter-space compliance; the ordering of the
 three end-face models by how much constraint they leave on the end face; convergence under grid
-refinement; the project's own contact law (solver/channels.py, solver/contact.py) evaluated
+refinement; the project's own contact law (solver/step/channels.py, solver/step/contact.py) evaluated
 for the same wheel and rail position. Grids are coarse to keep this file fast; the shipped
 table (solver/data/edge_contact_computed.csv) is computed offline on a finer one.
 """
@@ -17,12 +17,8 @@ import scipy.linalg as sla
 from scipy.optimize import brentq
 from scipy.special import ellipe, ellipk
 
-from solver import Contact, contact
-from solver.channels import candidates_at
-from solver.hertz import hertz_constant
-from solver.joint import EdgeContactTable, RailJoint, jointed_table2
-from solver.model import UPPER, TrackModel
-from solver.rail_end_contact import (
+from solver import Contact
+from solver.analysis.rail_end_contact import (
     EdgeGeometry,
     GridSpec,
     cell_grid,
@@ -31,6 +27,11 @@ from solver.rail_end_contact import (
     end_face_operators,
     surface_influence,
 )
+from solver.joint import EdgeContactTable, RailJoint, jointed_table2
+from solver.model.hertz import hertz_constant
+from solver.model.track_model import UPPER, TrackModel
+from solver.step import contact
+from solver.step.channels import candidates_at
 
 R, RC, E, NU = 0.43, 0.30, 206e9, 0.3
 W = 697.5 * 9.81 + 56_050.0

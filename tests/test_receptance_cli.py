@@ -1,6 +1,6 @@
 """``trackviz receptance``: CSV, PNG and .rrd of a receptance run; bad arguments exit 2 with one line.
 
-The expected numbers come from the solver's API (solver.frequency, solver.exact) on scenarios built
+The expected numbers come from the solver's API (solver.analysis.frequency, solver.analysis.exact) on scenarios built
 here, and from the static limit (the receptance at 10 Hz is within 2 % of the static compliance).
 """
 
@@ -15,9 +15,9 @@ import pytest
 import rerun as rr
 
 from solver import koro_table2
-from solver.exact import exact_receptance
-from solver.frequency import operating_shape
-from solver.model import TrackModel
+from solver.analysis.exact import exact_receptance
+from solver.analysis.frequency import operating_shape
+from solver.model.track_model import TrackModel
 from trackviz.cli import main
 from trackviz.readback import blueprint_view_names, entity_paths, properties, read_component
 

@@ -22,11 +22,11 @@ from conftest import growing_partial, interrupted, old_output_set, run_for, shor
 from websockets.exceptions import InvalidStatus
 from websockets.sync.client import connect
 
-import solver.simulation as simulation
+import solver.run.simulation as simulation
 import trackviz.study as study_mod
 from solver import OutputTooLarge, Simulation, koro_table2
+from solver.analysis.plausibility import scenario_warnings
 from solver.joint import EdgeContactTable, jointed_table2
-from solver.plausibility import scenario_warnings
 from trackviz import LogOptions, RunHooks, record_run
 from trackviz.atomic import Pending, atomic_path, check_writable_folder
 from trackviz.cli import main

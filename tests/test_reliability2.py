@@ -92,15 +92,15 @@ def _api_cases():
     from conftest import run_for, short_track
 
     from solver import Simulation, Stepper, koro_table2
-    from solver.frequency import (
+    from solver.analysis.frequency import (
         characteristic_frequencies,
         decay_rate,
         operating_shape,
         pinned_pinned_frequency,
         receptance,
     )
-    from solver.hertz import hertz_ellipse
-    from solver.model import TrackModel
+    from solver.model.hertz import hertz_ellipse
+    from solver.model.track_model import TrackModel
 
     sc = koro_table2().replace(track=short_track(), run=run_for(0.002))
     model = TrackModel(sc)
@@ -175,7 +175,7 @@ def test_the_public_api_refuses_bad_arguments_by_name():
 
 def test_numpy_integers_are_counts_and_a_refused_call_changes_nothing(table2_short):
     from solver import Stepper
-    from solver.model import TrackModel
+    from solver.model.track_model import TrackModel
 
     st = Stepper(TrackModel(table2_short))
     for bad in (-1, 2.5, np.float64(10)):
@@ -524,7 +524,7 @@ def test_the_impact_bound_is_the_energy_balance_of_a_mass_on_the_contact_spring(
     """Independent: integrate m x'' = -P(x) from x = 0, x' = v and take the largest force."""
     from scipy.integrate import solve_ivp
 
-    from solver.plausibility import impact_force
+    from solver.analysis.plausibility import impact_force
 
     m, v = 697.5, 2.0
     for law, k, p in (("hertz", 9.07e10, lambda x: 9.07e10 * max(x, 0.0) ** 1.5), ("linear", 2e9, lambda x: 2e9 * x)):
@@ -534,9 +534,9 @@ def test_the_impact_bound_is_the_energy_balance_of_a_mass_on_the_contact_spring(
 
 def test_the_peak_force_bound_follows_the_deepest_defect():
     from solver import koro_table2
-    from solver.params import Excitation
-    from solver.plausibility import BASE_FORCE_RATIO, approach_velocity, peak_force_bound
-    from solver.wheel_flat import WheelFlat
+    from solver.analysis.plausibility import BASE_FORCE_RATIO, approach_velocity, peak_force_bound
+    from solver.model.params import Excitation
+    from solver.model.wheel_flat import WheelFlat
 
     sc = koro_table2(speed_kmh=150)
     w = sc.wheels
@@ -554,9 +554,9 @@ def test_the_peak_force_bound_follows_the_deepest_defect():
 
 def test_an_impact_beyond_what_the_defects_give_is_flagged(table2_short):
     from solver import simulate
-    from solver.params import Excitation
-    from solver.plausibility import plausibility_warnings
-    from solver.wheel_flat import WheelFlat
+    from solver.analysis.plausibility import plausibility_warnings
+    from solver.model.params import Excitation
+    from solver.model.wheel_flat import WheelFlat
 
     res = simulate(table2_short)
     weight = table2_short.wheels.mass * table2_short.run.gravity + table2_short.wheels.load

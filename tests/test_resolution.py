@@ -1,4 +1,4 @@
-"""Artefact warnings from the discretisation (solver/resolution.py, docs/model.md §6.3).
+"""Artefact warnings from the discretisation (solver/analysis/resolution.py, docs/model.md §6.3).
 
 Oracles: the trapezoidal rule stepped by hand on an undamped oscillator (its period counted from the
 steps, not from the formula), the simply supported span's lowest mode from the FE model's eigenvalues
@@ -14,10 +14,8 @@ import numpy as np
 import pytest
 
 from solver import Simulation, koro_table1, koro_table2
-from solver.beam_modes import simply_supported_omega
-from solver.params import RailSection
-from solver.presets import koro_joint
-from solver.resolution import (
+from solver.analysis.beam_modes import simply_supported_omega
+from solver.analysis.resolution import (
     MAX_FREQUENCY_ERROR,
     check_time_step,
     contact_stiffness_at,
@@ -25,6 +23,8 @@ from solver.resolution import (
     resolution_warnings,
     trapezoidal_frequency_ratio,
 )
+from solver.model.params import RailSection
+from solver.model.presets import koro_joint
 from trackviz.cli import main
 
 W = 697.5 * 9.81 + 56_050.0  # static wheel load of the paper's Table 2 wheel [N]

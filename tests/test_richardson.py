@@ -1,5 +1,5 @@
-"""Richardson extrapolation (solver/richardson.py) on synthetic sequences of known order and limit,
-and the Δt + mesh estimate (solver/convergence.py) on a synthetic f(Δt, h)."""
+"""Richardson extrapolation (solver/analysis/richardson.py) on synthetic sequences of known order and limit,
+and the Δt + mesh estimate (solver/analysis/convergence.py) on a synthetic f(Δt, h)."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ import math
 
 import pytest
 
-from solver.convergence import REFINEMENTS, estimate, refine, refinements
+from solver.analysis.convergence import REFINEMENTS, estimate, refine, refinements
+from solver.analysis.richardson import SAFETY, richardson
 from solver.joint import jointed_table2
-from solver.richardson import SAFETY, richardson
 
 
 @pytest.mark.parametrize("p", [0.7, 1.0, 2.0, 3.0])

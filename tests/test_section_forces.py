@@ -1,4 +1,4 @@
-"""The rail's section forces from the element's operators (``solver.section_forces``) against closed forms.
+"""The rail's section forces from the element's operators (``solver.analysis.section_forces``) against closed forms.
 
 One span of length L between two railpads (no overhang, sleepers fixed) carries a static point load P at x = a.
 The beam is statically determinate whatever the pads' stiffness (two supports): the reactions are P (L − a)/L
@@ -19,10 +19,10 @@ import pytest
 from conftest import run_for, short_track
 
 from solver import Simulation, Track, koro_table2
-from solver.model import HatRows, TrackModel
-from solver.params import Discretisation, RunControl, Wheels
-from solver.section_forces import rail_section_forces
-from solver.statics import static_displacement
+from solver.analysis.section_forces import rail_section_forces
+from solver.model.params import Discretisation, RunControl, Wheels
+from solver.model.track_model import HatRows, TrackModel
+from solver.step.statics import static_displacement
 from trackviz.readback import properties, read_component
 from trackviz.recorder import LogOptions
 from trackviz.runner import record_run

@@ -6,7 +6,7 @@ import numpy as np
 from conftest import run_for
 
 from solver import Result, Simulation, simulate
-from solver.result import FIELD_KINDS, ROW_FIELDS
+from solver.run.result import FIELD_KINDS, ROW_FIELDS
 
 
 def test_streamed_chunks_reassemble_the_result(table2_short):
@@ -127,8 +127,8 @@ def test_rows_record_the_sleeper_outputs_of_the_state_and_states_at_their_own_ra
     those computed from the states themselves (``TrackModel.sleeper_outputs``)."""
     from solver import koro_table2
     from solver.joint import jointed_table2
-    from solver.model import TrackModel
-    from solver.stepper import Stepper
+    from solver.model.track_model import TrackModel
+    from solver.run.stepper import Stepper
 
     for sc in (koro_table2(), jointed_table2()):
         m = TrackModel(sc)

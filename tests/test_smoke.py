@@ -3,7 +3,7 @@
 import numpy as np
 
 from solver import koro_table2, simulate
-from solver.params import RunControl
+from solver.model.params import RunControl
 
 
 def test_default_scenario_runs_and_carries_the_load():

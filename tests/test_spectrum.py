@@ -1,4 +1,4 @@
-"""The contact-force spectrum (solver/spectrum.py, ``trackviz run --spectrum``).
+"""The contact-force spectrum (solver/analysis/spectrum.py, ``trackviz run --spectrum``).
 
 Oracles: a sinusoid of known amplitude between two bins; the sleeper-passing frequency c/a of a wheel
 rolling over discrete sleepers (the rail's stiffness under the wheel has the period a in x).
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from solver import RunControl, Simulation, kmh, koro_table2
-from solver.spectrum import contact_force_spectrum, force_spectrum
+from solver.analysis.spectrum import contact_force_spectrum, force_spectrum
 from trackviz.cli import main
 
 

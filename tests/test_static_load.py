@@ -23,12 +23,12 @@ import numpy as np
 import pytest
 from conftest import run_for
 
-from solver.model import TrackModel
-from solver.plausibility import BASE_FORCE_RATIO, peak_force_bound, plausibility_warnings, static_compression
-from solver.presets import koro_table2_bogie, koro_table2_car
-from solver.resolution import resolution
-from solver.simulation import simulate
-from solver.static_load import static_wheel_loads
+from solver.analysis.plausibility import BASE_FORCE_RATIO, peak_force_bound, plausibility_warnings, static_compression
+from solver.analysis.resolution import resolution
+from solver.model.presets import koro_table2_bogie, koro_table2_car
+from solver.model.static_load import static_wheel_loads
+from solver.model.track_model import TrackModel
+from solver.run.simulation import simulate
 from trackviz.readback import read_component, read_scalars
 from trackviz.runner import record_run
 

@@ -10,8 +10,8 @@ import pytest
 from conftest import run_for, short_track
 
 from solver import Contact, Discretisation, Simulation, Wheels, kmh, koro_table2, simulate
-from solver.model import TrackModel
-from solver.stepper import Stepper
+from solver.model.track_model import TrackModel
+from solver.run.stepper import Stepper
 
 ELEMENTS = ["tim7-hat", "tim7-hat-static", "tim7", "hermite"]
 G = 9.81

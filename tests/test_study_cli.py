@@ -17,7 +17,7 @@ import rerun as rr
 
 from solver import RunControl
 from solver.joint import jointed_table2, run_case
-from solver.model import LOWER
+from solver.model.track_model import LOWER
 from trackviz.cli import main
 from trackviz.readback import blueprint_view_names, entity_paths, properties, read_component, read_scalars
 from trackviz.sweep import run_study

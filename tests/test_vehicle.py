@@ -14,10 +14,10 @@ import pytest
 from conftest import run_for, short_track
 
 from solver import Contact, Discretisation, Scenario, Simulation, Track, Wheels, koro_table2
-from solver.model import TrackModel
-from solver.presets import koro_table2_bogie, on_vehicle
-from solver.stepper import Stepper
-from solver.vehicle import Vehicle, vehicle_matrices
+from solver.model.presets import koro_table2_bogie, on_vehicle
+from solver.model.track_model import TrackModel
+from solver.model.vehicle import Vehicle, vehicle_matrices
+from solver.run.stepper import Stepper
 
 G = 9.81
 MW = 906.5  # Manchester benchmark wheel (half a wheelset)

@@ -14,7 +14,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from solver import Scenario
-from solver.scenario import ScenarioLike
+from solver.model.scenario import ScenarioLike
 from solver.units import to_mm
 
 from .entities import Paths, profile_m_per_mm

@@ -18,9 +18,9 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from solver.params import ELEMENT_CHOICES
-from solver.resolution import check_time_step
-from solver.scenario import ScenarioLike
+from solver.analysis.resolution import check_time_step
+from solver.model.params import ELEMENT_CHOICES
+from solver.model.scenario import ScenarioLike
 from solver.units import to_kmh, to_kn, to_mm
 
 from . import flat_study, joint_sensitivity, study_map
@@ -315,7 +315,7 @@ def _command_line(argv: Sequence[str] | None) -> str:
 
 # --- commands --------------------------------------------------------------------------------------------
 def _check_dt(sc: ScenarioLike, prog: str) -> None:
-    """Refuse a time step beyond the hard limit of solver.resolution (a one-line message naming --dt)."""
+    """Refuse a time step beyond the hard limit of solver.analysis.resolution (a one-line message naming --dt)."""
     try:
         check_time_step(sc)
     except ValueError as err:

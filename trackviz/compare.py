@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from solver import Discretisation, Result, Scenario, Simulation, kmh
-from solver.static_load import static_wheel_loads
+from solver.model.static_load import static_wheel_loads
 from solver.units import to_kmh
 
 from .blueprint import compare_blueprint

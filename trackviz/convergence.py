@@ -1,4 +1,4 @@
-"""``trackviz run --check-convergence``: the peak's Δt and mesh errors (:mod:`solver.convergence`).
+"""``trackviz run --check-convergence``: the peak's Δt and mesh errors (:mod:`solver.analysis.convergence`).
 
 The run's scenario is run again at Δt/2, Δt/4 (same mesh) and 2×, 4× the elements per span (same Δt),
 without recording (only the wheels' histories are kept), and each peak the run prints gets its
@@ -15,9 +15,9 @@ from collections.abc import Callable
 import numpy as np
 
 from solver import Result, Simulation
-from solver.convergence import Convergence, estimate, refinements
-from solver.model import LOWER
-from solver.scenario import ScenarioLike
+from solver.analysis.convergence import Convergence, estimate, refinements
+from solver.model.scenario import ScenarioLike
+from solver.model.track_model import LOWER
 
 
 def peaks(res: Result) -> dict[str, float]:
@@ -34,7 +34,7 @@ def peaks(res: Result) -> dict[str, float]:
 
 def check_convergence(scenario: ScenarioLike, res: Result, quiet: bool = False,
                       run: Callable[[object], Result] | None = None) -> dict[str, Convergence]:
-    """The :class:`~solver.convergence.Convergence` of every peak of ``res`` (:func:`peaks`), from the
+    """The :class:`~solver.analysis.convergence.Convergence` of every peak of ``res`` (:func:`peaks`), from the
     refined runs of ``scenario`` (``run(sc)``, default ``Simulation(sc).run(keep="wheels")``, in this
     process); one progress line per refined run on stderr unless ``quiet``."""
     run = run or (lambda sc: Simulation(sc).run(keep="wheels"))

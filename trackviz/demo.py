@@ -33,11 +33,11 @@ from pathlib import Path
 
 from solver import RunControl, Scenario, koro_table1, koro_table2
 from solver.joint import JointScenario
-from solver.params import ELEMENT_CHOICES, Excitation
-from solver.presets import koro_joint, koro_table2_car
-from solver.roughness import Roughness
-from solver.scenario import ScenarioLike
-from solver.wheel_flat import WheelFlat
+from solver.model.params import ELEMENT_CHOICES, Excitation
+from solver.model.presets import koro_joint, koro_table2_car
+from solver.model.roughness import Roughness
+from solver.model.scenario import ScenarioLike
+from solver.model.wheel_flat import WheelFlat
 
 from .compare import CompareRun, plan
 from .study import grid_case

@@ -1,5 +1,5 @@
 """``trackviz edge-table``: the modified Hertz table κ(s), α(s) of a rail end, worked out from
-contact mechanics (:mod:`solver.rail_end_contact`; docs/model.md §8).
+contact mechanics (:mod:`solver.analysis.rail_end_contact`; docs/model.md §8).
 
 For a wheel tread radius, a rail crown radius and the moduli it solves the frictionless contact
 of the wheel on a rail head that ends at a traction-free face (Hetényi's quarter space), for
@@ -30,9 +30,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from solver.hertz import Materials
-from solver.joint import EdgeContactTable
-from solver.rail_end_contact import (
+from solver.analysis.rail_end_contact import (
     CORRECTIONS,
     TABLE2_WHEEL_LOAD,
     TABLE_S_MM,
@@ -44,6 +42,8 @@ from solver.rail_end_contact import (
     compute_table,
     table_csv,
 )
+from solver.joint import EdgeContactTable
+from solver.model.hertz import Materials
 from solver.units import to_kn, to_mm
 
 from . import scenarios as S

@@ -22,10 +22,10 @@ from pathlib import Path
 import numpy as np
 
 from solver import RunControl, Scenario, Simulation, kmh
-from solver.model import TrackModel
-from solver.params import Excitation
+from solver.model.params import Excitation
+from solver.model.track_model import TrackModel
+from solver.model.wheel_flat import WheelFlat
 from solver.units import mm, to_kmh, to_kn
-from solver.wheel_flat import WheelFlat
 
 from . import scenarios as S
 from .argtypes import csv_list, positive_float

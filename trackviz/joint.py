@@ -35,7 +35,7 @@ import rerun as rr
 
 from solver import Result
 from solver.joint import Bolts, EdgeContactTable, JointBar, JointScenario, RailJoint
-from solver.scenario import ScenarioLike
+from solver.model.scenario import ScenarioLike
 from solver.units import mm, to_kn, to_mm
 
 from . import entities as E

@@ -34,7 +34,7 @@ import rerun.blueprint as rrb
 from solver import Result, RunControl
 from solver.joint import JointScenario, StudyRow, jointed_table2
 from solver.joint import sensitivity as SN
-from solver.model import LOWER
+from solver.model.track_model import LOWER
 from solver.units import to_kn, to_mm
 
 from . import palette as C

@@ -1,6 +1,6 @@
 """``trackviz receptance``: the track's receptance and operating shapes (docs/model.md §14).
 
-The receptance u/F of the scenario's own FE track model (:mod:`solver.frequency`: K − ω²M + iωC, the
+The receptance u/F of the scenario's own FE track model (:mod:`solver.analysis.frequency`: K − ω²M + iωC, the
 matrices the time stepper uses) at one or more positions, by default over the sleeper nearest the
 track's middle and at the mid-span after it (away from a joint). Written into ``--out-dir`` (default ``recordings/``):
 
@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from solver import Discretisation, Scenario
-from solver.frequency import (
+from solver.analysis.frequency import (
     DecayRate,
     OperatingShape,
     Receptance,
@@ -40,9 +40,9 @@ from solver.frequency import (
     operating_shape,
     receptance,
 )
-from solver.model import TrackModel
-from solver.params import ELEMENT_CHOICES
-from solver.scenario import ScenarioLike
+from solver.model.params import ELEMENT_CHOICES
+from solver.model.scenario import ScenarioLike
+from solver.model.track_model import TrackModel
 
 from . import entities as E
 from . import palette as C
@@ -102,7 +102,7 @@ class Mark:
 
     slug: str  #: entity path part
     name: str  #: "full-track resonance", ...
-    fe_frequency: float  #: the FE model's [Hz] (:func:`solver.frequency.characteristic_frequencies`)
+    fe_frequency: float  #: the FE model's [Hz] (:func:`solver.analysis.frequency.characteristic_frequencies`)
     frequency: float  #: where the mark sits [Hz]
     magnitude: float  #: |u/F| of the curve there [m/N]
     curve: str  #: the curve's label ("exact", "tim7_e3")
@@ -210,7 +210,7 @@ def compute(scenario: ScenarioLike, req: Request) -> Outputs:
         if base is not scenario:
             raise S.ScenarioError("trackviz receptance: --exact: the exact solution covers continuous tracks only "
                                   "(no joint)")
-        from solver.exact import exact_receptance
+        from solver.analysis.exact import exact_receptance
 
         xs = req.x[:1] if compare else req.x
         curves.append(Curve("exact", exact_receptance(base.track, base.rail, xs, req.frequency), C.EXACT, "--"))
@@ -251,7 +251,7 @@ MARK_SEARCH = 1.25  #: the exact curve's extremum is looked for within this fact
 def _exact_extremum(base: Scenario, x: float, f0: float, maximum: bool) -> tuple[float, float] | None:
     """The exact receptance's extremum near ``f0`` at ``x``: ``(f, |u/F|)``, or None if it lies on the window's
     edge (no extremum of that kind nearby)."""
-    from solver.exact import exact_receptance
+    from solver.analysis.exact import exact_receptance
 
     f = np.geomspace(f0 / MARK_SEARCH, f0 * MARK_SEARCH, 161)
     for _ in range(2):  # a coarse look, then a fine one around the best

@@ -26,7 +26,7 @@ from rerun.components import LineStrip2DBatch, LineStrip3DBatch
 from rerun.encodings import Vec2DBatch, Vec3DBatch
 
 from solver import Result, Scenario
-from solver.static_load import static_wheel_loads
+from solver.model.static_load import static_wheel_loads
 from solver.units import MM_PER_M, N_PER_KN, to_kmh, to_kn, to_mm
 
 from . import entities as E
@@ -353,7 +353,8 @@ class Overlay:
 def rail_quantity(kind: str, chunk: Result, mask: np.ndarray) -> np.ndarray:
     """Deflection u, bending moment M = EI ψ′ or shear force Q = GAK (u′ − ψ) on the grid at the rows
     ``mask``, (G, ng). M and Q are the solver's (``Result.rail_moment``, ``rail_shear``: the element's own
-    operators, ``solver.section_forces``), not differences of the sampled profile; signs as docs/model.md §2."""
+    operators, ``solver.analysis.section_forces``), not differences of the sampled profile; signs as docs/model.md
+    §2."""
     if kind == "deflection":
         return chunk.rail_u[mask]
     if kind in SECTION_FORCE_COLOURS:

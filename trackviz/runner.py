@@ -27,7 +27,7 @@ import rerun as rr
 
 from solver import Result, Scenario, Simulation
 from solver.joint import JointScenario
-from solver.simulation import check_scenario, row_bytes
+from solver.run.simulation import check_scenario, row_bytes
 
 from . import __version__
 from .blueprint import run_blueprint

@@ -61,14 +61,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from solver import PRESETS, Contact, Discretisation, RailSection, RunControl, Scenario, Track, Wheels, kmh
-from solver.excitation import Excitation
 from solver.joint import JointScenario, RailJoint
 from solver.limits import MAX_GAP_MM
-from solver.presets import on_vehicle
-from solver.scenario import ScenarioLike
+from solver.model.excitation import Excitation
+from solver.model.presets import on_vehicle
+from solver.model.scenario import ScenarioLike
+from solver.model.vehicle import Vehicle
 from solver.units import mm, um
 from solver.validation import check_name, few
-from solver.vehicle import Vehicle
 
 from .joint import edge_table, joint_from_dict
 
@@ -108,7 +108,7 @@ class Overrides:
     dip_mm: float | None = None  #: dipped joint: depth [mm]
     dip_length_mm: float | None = None  #: dipped joint: length [mm]
     edge_table: str | None = None  #: κ/α table file (CSV or TOML)
-    vehicle: str | None = None  #: "bogie", "half-car" or "car" (solver.vehicle, Manchester benchmark values)
+    vehicle: str | None = None  #: "bogie", "half-car" or "car" (solver.model.vehicle, Manchester benchmark values)
     roughness_seed: int | None = None  #: ISO 3095 limit roughness with this seed
     flat_mm: float | None = None  #: wheel flat depth on wheel 0 [mm]
     flat_kind: str | None = None  #: "new" or "rounded"

@@ -1,4 +1,4 @@
-"""``trackviz run --spectrum FILE.png``: the contact-force spectrum of a run (:mod:`solver.spectrum`),
+"""``trackviz run --spectrum FILE.png``: the contact-force spectrum of a run (:mod:`solver.analysis.spectrum`),
 with the sleeper-passing frequency v/a and its harmonics marked."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from solver import Result
-from solver.spectrum import Spectrum, contact_force_spectrum
+from solver.analysis.spectrum import Spectrum, contact_force_spectrum
 
 from . import entities as E
 from . import scenarios as S

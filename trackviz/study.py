@@ -2,7 +2,7 @@
 
 The grid runs with :func:`trackviz.sweep.run_study` (local process pool, or a Dask cluster at
 ``--scheduler``), the speeds of one gap stepped together as one batch (they share the track, mesh
-and time step: :mod:`solver.batch`); then it writes, into ``--out-dir`` (default ``recordings/``):
+and time step: :mod:`solver.run.batch`); then it writes, into ``--out-dir`` (default ``recordings/``):
 
 * ``<name>.csv`` — one row per case (:class:`solver.joint.StudyRow`): peak contact force on the
   lower rail, its ratio to the static wheel load, its time and wheel position relative to the joint
@@ -32,9 +32,9 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from solver import Result, kmh
-from solver.convergence import refinements
+from solver.analysis.convergence import refinements
 from solver.joint import PAPER_GAPS_MM, PAPER_SPEEDS_KMH, JointScenario, RailJoint, study_cases
-from solver.params import ELEMENT_CHOICES
+from solver.model.params import ELEMENT_CHOICES
 from solver.units import mm, to_kn, to_mm
 
 from . import palette as C

@@ -3,7 +3,7 @@
 Every case is the base scenario (``koro-joint`` by default: the paper's Table 2 track with a
 suspended joint, the wheel from 4 spans before the joint to 3 spans past it) at one speed and gap,
 as in ``trackviz study``. The cases of one gap share the track, the mesh and the time step, so they
-run as one batch (:func:`trackviz.sweep.run_study`, :func:`solver.batch.run_batch`), the gaps'
+run as one batch (:func:`trackviz.sweep.run_study`, :func:`solver.run.batch.run_batch`), the gaps'
 batches in parallel. The default grid is :data:`DEFAULT_SPEEDS_KMH` × :data:`DEFAULT_GAPS_MM` (20 × 10).
 Outputs, into ``--out-dir`` (default ``recordings/``), written under temporary names and put in place
 together once all are complete (:mod:`trackviz.atomic`):
@@ -60,7 +60,7 @@ PROG = "trackviz study-map"
 DEFAULT_SPEEDS_KMH = tuple(float(v) for v in range(10, 201, 10))
 #: 0 (rail ends touching) to 20 mm (a 25 m rail opens its gap by α L = 0.29 mm per kelvin of cooling):
 #: the paper's 3, 6, 14 mm among them. None between 0 and 3 mm: the wheel must not step over the gap
-#: (solver.resolution), and at the default Δt = 62.5 µs it moves 3.5 mm per step at 200 km/h
+#: (solver.analysis.resolution), and at the default Δt = 62.5 µs it moves 3.5 mm per step at 200 km/h
 DEFAULT_GAPS_MM = (0.0, 3.0, 4.0, 6.0, 8.0, 10.0, 12.0, 14.0, 17.0, 20.0)
 QUICK_SPEEDS_KMH = (50.0, 100.0, 150.0, 200.0)  #: ``--quick``
 QUICK_GAPS_MM = (3.0, 6.0, 14.0)

@@ -1,8 +1,8 @@
 """Running a grid of jointed cases in parallel, and its table and CSV file.
 
 :func:`run_study` sorts the cases into batches of cases that share one model (the same track,
-mesh and time step: :func:`solver.batch.groups`; a grid's speeds at one gap), runs each batch
-together (:func:`solver.joint.run_cases`, :func:`solver.batch.run_batch`) on the local process pool
+mesh and time step: :func:`solver.run.batch.groups`; a grid's speeds at one gap), runs each batch
+together (:func:`solver.joint.run_cases`, :func:`solver.run.batch.run_batch`) on the local process pool
 (one worker per core, one batch per task) by default, or on a Dask cluster (``dask.distributed``)
 when ``scheduler`` gives its address, and collects the rows (:class:`solver.joint.StudyRow`) into a
 :class:`StudyResult`, in the order of the cases. The cases themselves (:func:`solver.joint.study_cases`)
@@ -23,9 +23,9 @@ from pathlib import Path
 import numpy as np
 
 from solver import Result
-from solver.batch import groups
-from solver.convergence import refinements
+from solver.analysis.convergence import refinements
 from solver.joint import JointScenario, StudyRow, run_cases, with_convergence
+from solver.run.batch import groups
 
 from .signals import pool_worker_init
 
@@ -103,7 +103,7 @@ def run_study(
     """Run ``scenarios`` in parallel: a Dask cluster at ``scheduler`` (e.g. "tcp://host:8786"),
     else a local process pool of ``workers`` processes (default: one per core; 1 runs inline).
 
-    ``check_convergence`` also runs every case refined (:data:`solver.convergence.REFINEMENTS`: Δt/2 and
+    ``check_convergence`` also runs every case refined (:data:`solver.analysis.convergence.REFINEMENTS`: Δt/2 and
     Δt/4 on its mesh, 2× and 4× the elements per span at its Δt; about 13× its cost) and fills the rows'
     convergence fields (:func:`~solver.joint.with_convergence`); ``on_done`` sees those runs' rows too
     (``mesh_elements_per_span``/``dt_s`` tell them apart). The refined runs are batched and run like
@@ -149,7 +149,7 @@ def check_scheduler(address: str) -> str:
 
 def batches(scenarios: Sequence[JointScenario], tasks: int = 1) -> list[list[int]]:
     """The indices of ``scenarios`` in the batches a parallel run steps together: the groups of cases
-    that share a model (:func:`solver.batch.groups`), the costliest split in two while there are fewer
+    that share a model (:func:`solver.run.batch.groups`), the costliest split in two while there are fewer
     batches than ``tasks`` (the workers) and then costliest first (the cost of a case: its number of
     steps); for one task, in the order of the cases."""
     cost = [sc.n_steps for sc in scenarios]

@@ -25,8 +25,8 @@ from collections.abc import Sequence
 import numpy as np
 import rerun as rr
 
-from solver.params import Scenario
-from solver.result import Result
+from solver.model.params import Scenario
+from solver.run.result import Result
 
 from . import entities as E
 from . import palette as C

@@ -21,7 +21,7 @@ Defaults the paper does not give, and why:
 * Joint position: suspended (midway between the two sleepers at the track's middle),
   Japanese practice.
 * κ(s), α(s): ``solver/data/edge_contact_computed.csv``, worked out from contact mechanics by
-  :mod:`solver.rail_end_contact` (the Table 2 wheel on a JIS 50 kg N crown, Hetényi's quarter
+  :mod:`solver.analysis.rail_end_contact` (the Table 2 wheel on a JIS 50 kg N crown, Hetényi's quarter
   space; ``trackviz edge-table`` recomputes it). The law is P = κ k_c δ_ref^{3/2} (δ/δ_ref)^α with
   δ_ref the static Hertz compression under the wheel load, so κ is the stiffness factor at the
   static load and P is unit-consistent for any α. The earlier stand-in, designed to split a
@@ -42,9 +42,9 @@ from pathlib import Path
 import numpy as np
 
 from ..limits import MAX_GAP
-from ..paper_tracks import koro_table2
-from ..params import RunControl, Scenario
-from ..static_load import static_compressions, static_wheel_loads
+from ..model.paper_tracks import koro_table2
+from ..model.params import RunControl, Scenario
+from ..model.static_load import static_compressions, static_wheel_loads
 from ..units import mm, to_mm
 from ..validation import check_choice, check_int, check_nonnegative, check_positive, check_range, number_array
 

@@ -1,12 +1,12 @@
 """A jointed track runs like any other: :class:`JointSimulation` is :class:`solver.Simulation`
-(the model's beams, couplings and contact channels carry the joint, ``solver/model.py``).
+(the model's beams, couplings and contact channels carry the joint, ``solver/model/track_model.py``).
 The warnings here are the joint's own: contact cut by the κ/α table's reach."""
 
 from __future__ import annotations
 
-from ..edge_reach import edge_table_reach_warnings
-from ..result import Result
-from ..simulation import Simulation
+from ..analysis.edge_reach import edge_table_reach_warnings
+from ..run.result import Result
+from ..run.simulation import Simulation
 from .params import JointScenario
 
 __all__ = ["JointSimulation", "edge_table_reach_warnings", "simulate_joint"]

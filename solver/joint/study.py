@@ -1,13 +1,13 @@
 """The rail-joint impact study (paper Section 4), one case at a time: its scenarios, one run, its row.
 
 A case reports the peak contact force on the lower rail (the peak of the history's continuous
-interpolant, :func:`solver.peaks.interpolated_peak`), its ratio to the static wheel load, the
+interpolant, :func:`solver.analysis.peaks.interpolated_peak`), its ratio to the static wheel load, the
 time and wheel position (relative to the joint centre) of the peak, and when the upper rail is
 unloaded (the last instant it carries the wheel). :func:`study_cases` builds the grid of speeds ×
 gaps, :func:`run_case` runs one case and :func:`summarise` makes its row; :func:`with_convergence`
-is the convergence check of one case (:mod:`solver.convergence`; :func:`refined` refines Δt and
+is the convergence check of one case (:mod:`solver.analysis.convergence`; :func:`refined` refines Δt and
 mesh together); :func:`run_cases` runs cases that share one model together
-(:func:`solver.batch.run_batch`). Running a grid in parallel (process pool, Dask) and its tables and
+(:func:`solver.run.batch.run_batch`). Running a grid in parallel (process pool, Dask) and its tables and
 files are :mod:`trackviz.sweep`'s.
 """
 
@@ -20,13 +20,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..batch import run_batch
-from ..convergence import REFINEMENTS, Convergence, estimate
+from ..analysis.convergence import REFINEMENTS, Convergence, estimate
+from ..analysis.peaks import interpolated_peak
 from ..limits import MAX_ELEMENTS_PER_SPAN, MAX_GAP_MM, MAX_SPEED_KMH
-from ..model import LOWER, UPPER
-from ..peaks import interpolated_peak
-from ..result import Result
-from ..static_load import static_wheel_loads
+from ..model.static_load import static_wheel_loads
+from ..model.track_model import LOWER, UPPER
+from ..run.batch import run_batch
+from ..run.result import Result
 from ..units import to_kmh, to_kn, to_mm
 from ..validation import check_int, check_range
 from .params import JointScenario, jointed_table2
@@ -40,7 +40,7 @@ PAPER_GAPS_MM = (3.0, 6.0, 14.0)
 class StudyRow:
     speed_kmh: float
     gap_mm: float
-    peak_force_lower_kN: float  #: the peak of the recorded history's interpolant (``solver.peaks``)
+    peak_force_lower_kN: float  #: the peak of the recorded history's interpolant (``solver.analysis.peaks``)
     peak_ratio: float  #: peak / static wheel load (m_b g + P_b)
     peak_time_s: float
     peak_position_mm: float  #: wheel position at the peak, from the joint centre
@@ -50,7 +50,7 @@ class StudyRow:
     solver_time_s: float
     mesh_elements_per_span: int = 0
     dt_s: float = math.nan
-    #: the convergence check (:func:`with_convergence`, :mod:`solver.convergence`): the peak at Δt/2 and
+    #: the convergence check (:func:`with_convergence`, :mod:`solver.analysis.convergence`): the peak at Δt/2 and
     #: Δt/4 (same mesh) and at 2× and 4× the elements per span (same Δt), each triple's observed order
     #: and error (extrapolated limit − peak), the limit with both errors and its error bar's half-width
     peak_dt2_kN: float = math.nan
@@ -106,7 +106,7 @@ def refined(scenario: JointScenario, factor: int = 2) -> JointScenario:
 
 def convergence(row: StudyRow, fine: Mapping[str, StudyRow]) -> Convergence:
     """The Δt and mesh errors of ``row``'s peak from the rows of the same case refined
-    (:func:`solver.convergence.refinements`, by name); a failed or missing run leaves its estimate absent."""
+    (:func:`solver.analysis.convergence.refinements`, by name); a failed or missing run leaves its estimate absent."""
     def peak(r: StudyRow | None) -> float:
         return r.peak_force_lower_kN if r is not None and r.status == "finished" else math.nan
 
@@ -136,8 +136,8 @@ def run_cases(
     keep: str = "all",
     on_done: Callable[[int, StudyRow], object] | None = None,
 ) -> list[tuple[StudyRow, Result]]:
-    """Cases that share one model (:func:`solver.batch.groups`), stepped together by
-    :func:`solver.batch.run_batch`: the (row, result) of each, in order, as :func:`run_case` gives
+    """Cases that share one model (:func:`solver.run.batch.groups`), stepped together by
+    :func:`solver.run.batch.run_batch`: the (row, result) of each, in order, as :func:`run_case` gives
     them (``keep="wheels"``: the results without the field histories). ``on_done(k, row)`` as case
     k is complete. Top-level so that process pools and Dask workers can pickle it."""
     scenarios = list(scenarios)

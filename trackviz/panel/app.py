@@ -26,7 +26,7 @@ from pathlib import Path
 
 import viser
 
-from solver.params import CONTACT_LAWS, ELEMENT_CHOICES
+from solver.model.params import CONTACT_LAWS, ELEMENT_CHOICES
 
 from ..atomic import atomic_path
 from ..signals import interrupts

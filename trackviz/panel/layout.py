@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import rerun.blueprint as rrb
 
-from solver.scenario import ScenarioLike
+from solver.model.scenario import ScenarioLike
 
 from ..blueprint import run_blueprint
 

@@ -10,15 +10,15 @@ import math
 from dataclasses import dataclass
 
 from solver import Contact, Scenario
-from solver.params import CONTACT_LAWS, ELEMENT_CHOICES
-from solver.scenario import ScenarioLike
+from solver.model.params import CONTACT_LAWS, ELEMENT_CHOICES
+from solver.model.scenario import ScenarioLike
 
 from ..scenarios import Overrides, build
 
 SCENARIOS = ("continuous", "jointed")
 #: the vehicle on the wheels (``--vehicle``; "car" gives the ``koro-table2-car`` preset, "bogie" ``koro-table2-bogie``)
 VEHICLES = ("none", "bogie", "half-car", "car")
-#: the preset (:data:`solver.presets.PRESETS`) of each panel scenario
+#: the preset (:data:`solver.model.presets.PRESETS`) of each panel scenario
 PRESET = {"continuous": "koro-table2", "jointed": "koro-joint"}
 
 
@@ -155,7 +155,7 @@ def build_scenario(params: PanelParams) -> ScenarioLike:
     """The solver's scenario for ``params``, by the CLI's route (:func:`trackviz.scenarios.build`); a
     ``ValueError`` names the bad parameter.
 
-    Continuous: the ``koro-table2`` preset; jointed: ``koro-joint`` (:data:`solver.presets.PRESETS`), with
+    Continuous: the ``koro-table2`` preset; jointed: ``koro-joint`` (:data:`solver.model.presets.PRESETS`), with
     the controls as overrides (the vehicle and the excitations as the CLI's ``--vehicle``, ``--roughness``,
     ``--flat``, ``--corrugation``/``--corrugation-um``). The scenario is named :meth:`PanelParams.name`.
     """

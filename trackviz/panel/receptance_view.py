@@ -1,12 +1,12 @@
 """The panel's receptance chart: the current track's point receptance over a sleeper and at mid-span.
 
-The curves are :func:`solver.frequency.receptance` of the scenario's own
-:class:`~solver.model.TrackModel` (the M, K and C a run steps, docs/model.md §14) at
-:func:`~solver.frequency.middle_points` (a sleeper near the middle and the mid-span after it, away from a
+The curves are :func:`solver.analysis.frequency.receptance` of the scenario's own
+:class:`~solver.model.track_model.TrackModel` (the M, K and C a run steps, docs/model.md §14) at
+:func:`~solver.analysis.frequency.middle_points` (a sleeper near the middle and the mid-span after it, away from a
 joint), on :data:`N_FREQ` log-spaced frequencies from :data:`F_MIN` to :data:`F_MAX` plus the
 characteristic frequencies inside that range, so the drawn peaks have their true height (on the grid alone
 the ``tim7`` pinned–pinned peak comes out 11 % low). The line under the chart gives the full-track resonance
-and the pinned–pinned peak from :func:`~solver.frequency.characteristic_frequencies`.
+and the pinned–pinned peak from :func:`~solver.analysis.frequency.characteristic_frequencies`.
 
 Magnitudes are drawn in nm/kN (1 nm/kN = 10⁻¹² m/N): uPlot's default tick labels keep three decimals, so
 values near 10⁻⁹ m/N would all read "0"; in nm/kN the Table 2 track spans about 50 to 20 000.
@@ -28,9 +28,15 @@ import numpy as np
 import viser
 import viser.uplot
 
-from solver.frequency import Receptance, TrackFrequencies, characteristic_frequencies, middle_points, receptance
-from solver.model import TrackModel
-from solver.scenario import ScenarioLike
+from solver.analysis.frequency import (
+    Receptance,
+    TrackFrequencies,
+    characteristic_frequencies,
+    middle_points,
+    receptance,
+)
+from solver.model.scenario import ScenarioLike
+from solver.model.track_model import TrackModel
 from solver.units import to_mm
 
 from .. import entities as E

@@ -21,8 +21,8 @@ import numpy as np
 import rerun as rr
 
 from solver import Result, Simulation
-from solver.result import OPTIONAL_ROW_FIELDS, ROW_FIELDS
-from solver.static_load import static_wheel_loads
+from solver.model.static_load import static_wheel_loads
+from solver.run.result import OPTIONAL_ROW_FIELDS, ROW_FIELDS
 from solver.units import to_kn, to_mm
 
 from ..entities import AGGREGATION, profile_m_per_mm

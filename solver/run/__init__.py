@@ -1,0 +1,1 @@
+"""Running a scenario: the stepper, the recording simulation, batches, and the result."""
