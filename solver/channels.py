@@ -4,13 +4,20 @@ Every wheel has one channel slot per rail (slot c = wheel · n_rails + rail). On
 track the one channel is always the normal contact under the wheel, with its moving hat. At a
 joint, a rail's channel exists while the wheel centre is within the κ/α table's reach of that
 rail's edge (s >= s_min, s the distance from the edge, positive over the rail), and its kind
-follows from the state at the start of the step: with E the rail edge, a the rail surface's
-outward unit tangent at E and v = C - E (C the wheel centre),
+follows from the wheel's position alone:
 
-* a·v > 0: contact at the edge, δ = R - |v| (``contact.edge_kinematic``), load at the end element;
-* else, wheel over the rail: the normal contact under the wheel (with its hat);
-* else (wheel past the end, end sloping away): contact with the plane through E,
-  u = u_E + θ_E (x - x_E).
+* s < 0 (the wheel centre past the rail's end): contact at the edge, the wheel circle on the rail's
+  corner E, δ = R - |v| with v = C - E (C the wheel centre; ``contact.edge_kinematic``), the
+  load at the end element;
+* s >= 0 (the wheel over the rail): the normal contact under the wheel (with its hat).
+
+At s = 0 the two compressions are the same function of the state (R - |v| with the wheel
+vertically above E is the vertical compression there), and a standing wheel never changes kind:
+the contact's potential is one function of the state, and the undamped step conserves the
+discrete energy through a joint's contacts (docs/model.md §8, "Energy"). The tilted rail end's
+plane (``PLANE``, the wheel touching the surface just before E) is no longer produced: its kind
+depended on the end's slope, so a standing wheel switched kind, and its vertical compression
+differed from the edge's by Rθ²/2 at the switch; the code stays reserved in recorded modes.
 
 What depends on the wheel positions only (κ, α, the normal load with its hat, the surface
 height) is built for a block of steps by :func:`candidates`; :func:`classify` (compiled) makes
@@ -57,7 +64,7 @@ class Channels(NamedTuple):
     """The channels of the current step, per slot; the kernel updates them in place."""
 
     active: np.ndarray  #: (n_slots,) bool
-    mode: np.ndarray  #: NONE / NORMAL / EDGE / PLANE
+    mode: np.ndarray  #: NONE / NORMAL / EDGE (PLANE: reserved, no longer produced)
     seg: np.ndarray
     t_local: np.ndarray  #: (n_slots, width) load/observation vector T = N - C q on the segment's basis
     q_local: np.ndarray  #: the hat's vector in the step matrix (k + 4/Δt² m; k for a massless hat)
@@ -279,30 +286,18 @@ def edge_slope(track, ch, st, r):
 
 @kernel(call=True)
 def classify(track, cand, ch, st, k):
-    """Set the channels of step k of the block ``cand`` from the start-of-step state; returns the
-    number of slots whose channel appeared, disappeared or changed kind."""
+    """Set the channels of step k of the block ``cand`` (their kinds from the wheels' positions, the
+    start-of-step state for the rest); returns the number of slots whose channel appeared,
+    disappeared or changed kind."""
     n_slots = ch.active.size
     nr = track.n_rails
-    edges = track.edge_x.size > 0
     width = ch.t_local.shape[1]
-    slope0 = edge_slope(track, ch, st, 0) if edges else 0.0  # (no array: the step loop allocates nothing;
-    slope1 = edge_slope(track, ch, st, 1) if edges and nr > 1 else 0.0  # a track has one or two rails)
     changes = 0
     for c in range(n_slots):
         before = ch.mode[c] if ch.active[c] else NONE
         mode = NONE
-        if cand.valid[k, c]:
-            mode = NORMAL
-            if edges:
-                r = c % nr
-                i = c // nr
-                s_kin = st.u[i] - local_dot(track, track.edge_seg[r], track.edge_u[r], st.y) + track.edge_off[r]
-                slope = slope0 if r == 0 else slope1
-                a_dot_v = -cand.edge_distance[k, c] - track.edge_dir[r] * slope * (track.radius - s_kin)
-                if a_dot_v > 0.0:
-                    mode = EDGE
-                elif cand.edge_distance[k, c] < 0.0:
-                    mode = PLANE
+        if cand.valid[k, c]:  # the kind follows the wheel's position only (module docstring)
+            mode = EDGE if cand.edge_distance[k, c] < 0.0 else NORMAL
         ch.active[c] = mode != NONE
         ch.mode[c] = mode
         if mode == NORMAL:
@@ -322,8 +317,8 @@ def classify(track, cand, ch, st, k):
                 ch.q_local[c, q] = 0.0
                 ch.k_local[c, q] = 0.0
                 ch.m_local[c, q] = 0.0
-                ch.t_local[c, q] = track.edge_u[r, q] + (dx * track.edge_t[r, q] if mode == PLANE else 0.0)
-            ch.dx2[c] = dx * dx if mode == EDGE else 0.0
+                ch.t_local[c, q] = track.edge_u[r, q]
+            ch.dx2[c] = dx * dx
             ch.offset[c] = track.edge_off[r]
         elif ch.hat_mass[c] > 0.0:  # no channel: no hat
             ch.hat_mass[c] = 0.0

@@ -84,20 +84,32 @@ def test_wheel_rolling_over_a_gap_on_rigid_rails_dips_by_the_circle(gap_mm):
     assert abs(res.wheel_x[np.argmax(u), 0] - res.extra["joint"]["centre"]) < 1e-3  # the lowest point at mid-gap
 
 
-def test_contact_switches_to_the_edge_where_the_edge_test_says():
-    """Rail end tilted by θ (u grows towards the end): the contact stays on the rail surface
-    (plane) until the wheel centre is θR past the edge, then moves to the edge (a·v > 0)."""
+@pytest.mark.parametrize("theta", [2e-3, -2e-3])
+def test_contact_kind_follows_the_wheel_centre_side_of_the_edge(theta):
+    """Rail end tilted by θ (θ > 0: u grows towards the end, the end sloping away; θ < 0: raised).
+    Whatever θ, the contact is normal while the wheel centre is over the rail and at the edge once
+    it is past the end, also within θR of the edge, where the old a·v test chose the tilted plane
+    (θ > 0) or the edge (θ < 0). At the edge the two kinds measure the same compression: the
+    vertical one under a centre above E equals R − |v| (continuity, to θε + ε²/2R at ε = 0.1 nm)."""
     st = rigid_rail_stepper(6.0)
     m = st.model
+    x_e = m.gap_edges[UPPER]
     part = m.rails[UPPER]
-    theta = 2e-3
-    t_idx, t_val = part.row(m.gap_edges[UPPER], derivative=True)
+    t_idx, t_val = part.row(x_e, derivative=True)
     st.y[t_idx[np.argmax(t_val)]] = theta  # slope DOF of the end node
-    modes = {}
-    for past in (-1e-3, 0.5 * theta * R, 1.5 * theta * R):
-        ch = [c for c in st.channels_at(np.array([m.gap_edges[UPPER] + past])) if c.rail == UPPER]
-        modes[past] = ch[0].mode
-    assert modes == {-1e-3: "normal", 0.5 * theta * R: "plane", 1.5 * theta * R: "edge"}
+    st.wheel_u[:] = 5e-5  # pressed 50 µm into the undeformed rail
+
+    def upper(past: float):
+        return next(c for c in st.channels_at(np.array([x_e + past])) if c.rail == UPPER)
+
+    band = abs(theta) * R
+    modes = {past: upper(past).mode for past in (-1e-3, -0.5 * band, 0.5 * band, 1.5 * band)}
+    assert modes == {-1e-3: "normal", -0.5 * band: "normal", 0.5 * band: "edge", 1.5 * band: "edge"}
+    eps = 1e-10
+    before, after = upper(-eps), upper(eps)
+    assert (before.mode, after.mode) == ("normal", "edge")
+    assert abs(before.compression - after.compression) < 1e-12
+    assert after.compression == pytest.approx(5e-5, rel=1e-3)
 
 
 @pytest.mark.slow
@@ -348,43 +360,58 @@ def test_edge_test_uses_the_true_end_slope_with_the_hat(n_e):
     assert abs(t_val @ st.y[t_idx] - psi) > 0.1 * abs(psi)  # without the hat term it is 19 % off
 
 
-def _undamped_drop(x_of_model, steps: int = 320):
-    """A standing wheel released 20 µm above the rail at x, every dashpot off: (energy drift, modes,
-    number of changes of the contact kind)."""
+def _undamped_drop(x_of_model, steps: int = 320, joint: RailJoint | None = None, lift: float = 2e-5):
+    """A standing wheel released ``lift`` above the rail at x, every dashpot off: (largest energy
+    drift, the kinds of its contacts, how many steps changed a kind, and per rail the steps in which
+    that rail's channel lost or regained its force)."""
     from solver import Track
 
     sc = jointed_table2(gap_mm=6)
+    if joint is not None:
+        sc = sc.replace(joint=joint)
     t = sc.base.track
     track = Track(n_sleepers=t.n_sleepers, span=t.span, overhang=t.overhang, pad_stiffness=t.pad_stiffness,
                   pad_damping=0.0, sleeper_mass=t.sleeper_mass, support_stiffness=t.support_stiffness,
                   support_damping=0.0)
     x = x_of_model(TrackModel(sc))
-    sc = sc.replace(base=sc.base.replace(track=track, wheels=Wheels(positions=(x,), speed=0.0, initial_lift=2e-5),
+    sc = sc.replace(base=sc.base.replace(track=track, wheels=Wheels(positions=(x,), speed=0.0, initial_lift=lift),
                                           run=RunControl(duration=steps / 16000, end_position=None, start="rest")))
     st = Stepper(TrackModel(sc))
-    e0, drift, kinds = st.energy(), 0.0, []
+    e0, drift, kinds, loaded = st.energy(), 0.0, [], []
     for _ in range(steps):
         s = st.step()
         drift = max(drift, abs(st.energy() - e0))
         kinds.append(s.modes[0])
-    return drift, set(kinds), sum(a != b for a, b in itertools.pairwise(kinds))
+        loaded.append(s.rail_force[0] > 0.0)
+    events = np.sum(np.diff(np.array(loaded), axis=0), axis=0)
+    return drift, set(kinds), sum(a != b for a, b in itertools.pairwise(kinds)), events
 
 
-@pytest.mark.parametrize("where", ["on the rail", "over the gap"])
-def test_joint_conserves_energy_while_no_contact_changes_kind(where):
-    """Undamped, standing wheel: with ordinary + edge contact (2 mm before the edge) or two edge
-    contacts (mid-gap) the discrete energy is conserved to round-off (scale W·20 µm = 1.3 J)."""
-    pick = {"on the rail": lambda m: m.gap_edges[UPPER] - 0.002, "over the gap": lambda m: m.centre}[where]
-    drift, modes, _ = _undamped_drop(pick)
-    assert drift < 1e-8 * W * 2e-5
-    assert len(modes) == 1
+DROPS = {  # where (the wheel centre), the joint, the lift, the steps
+    "on the rail": (lambda m: m.gap_edges[UPPER] - 0.002, None, 2e-5, 320),
+    "over the gap": (lambda m: m.centre, None, 2e-5, 320),
+    # the end tilts by 0.5-1.2 mrad under the wheel: the old a·v test switched plane <-> edge here
+    "just past the edge": (lambda m: m.gap_edges[UPPER] + 0.0005, None, 2e-5, 320),
+    "past the edge, tie springs at the bolt holes": (lambda m: m.gap_edges[UPPER] + 0.0005, RailJoint(
+        gap=0.006, bolts=Bolts(offsets=BOLT_HOLES)), 2e-5, 320),
+    "past the edge, bouncing": (lambda m: m.gap_edges[UPPER] + 0.0005, None, 2e-4, 640),
+}
 
 
-def test_joint_energy_drift_across_plane_edge_switches_is_small():
-    """Known inconsistency: plane contact is vertical, edge contact R - |v|; they differ by about
-    Rθ²/2 where the kind switches. Just past the edge (switching plane <-> edge) the drift stays
-    below 2 % of the scale. Measured: 1.34 % at the first of the defaults' two switches (back to
-    0.12 % after the second), 0.7 % for the one switch with the tie springs at the bolt holes."""
-    drift, modes, switches = _undamped_drop(lambda m: m.gap_edges[UPPER] + 0.0005)
-    assert len(modes) > 1 and switches <= 2
-    assert drift < 0.02 * W * 2e-5
+@pytest.mark.parametrize("where", list(DROPS))
+def test_joint_conserves_energy_through_its_contacts(where):
+    """Undamped, standing wheel dropped 20 µm (0.2 mm: it bounces, each rail's edge contact is lost
+    and regained): through landing, edge contacts on one or both rails and contact lost and
+    regained, the discrete energy is conserved to 1e-9 of the scale W · lift (1.3 J at 20 µm). A
+    standing wheel's contacts never change kind (their kind follows the wheel's position), so the
+    contact potential is one function of the state. Before, the kind followed the end's slope: just
+    past the edge it switched plane <-> edge twice, and the energy jumped by 1.4 % of the scale at
+    each switch (the plane's vertical compression differed from the edge's R − |v| by Rθ²/2 there,
+    docs/model.md §8)."""
+    pick, joint, lift, steps = DROPS[where]
+    drift, modes, switches, events = _undamped_drop(pick, steps, joint, lift)
+    assert drift < 1e-9 * W * lift
+    assert switches == 0 and len(modes) == 1
+    assert np.all(events >= 1)  # every channel carried load
+    if lift > 1e-4:
+        assert np.all(events >= 3)  # landed, lost and regained on both rails

@@ -97,13 +97,14 @@ def test_fast_engine_matches_reference(case):
 
 
 def test_cases_exercise_every_contact_kind():
-    """The compared passages hold two-point contact and all three channel kinds (here the step-up joint)."""
+    """The compared passages hold two-point contact and both channel kinds (here the step-up joint);
+    the tilted plane is no longer produced (``channels``: the kind follows the wheel's position)."""
     sc = step_up()
     fs = Stepper(TrackModel(sc))
     chunk = fs.advance(sc.n_steps, 1)
     assert chunk.error is None and fs.status == "finished"
     kinds = set(np.unique(chunk.rows.mode).tolist())
-    assert {NORMAL, EDGE, PLANE} <= kinds
+    assert {NORMAL, EDGE} <= kinds and PLANE not in kinds
     f = chunk.rows.force  # slots: wheel 0 on the upper (0) and the lower (1) rail
     assert np.any((f[:, 0] > 0) & (f[:, 1] > 0))
     assert fs.contact_changes >= 3
