@@ -421,14 +421,15 @@ class Stepper:
     def y_prev(self) -> np.ndarray:
         return self.st.y_prev
 
-    def energy(self) -> float:
+    def energy(self, step_law: bool = False) -> float:
         """Discrete total energy (kinetic, strain with the condensed hats, contact, wheel loads, vehicles);
-        conserved by the scheme for standing wheels without dashpots as long as no channel changes
-        its kind (docs/model.md §7–8). A joint's contact law is that of the wheels' current
-        positions (the last step used its middle's)."""
+        conserved by the scheme for standing wheels without dashpots (docs/model.md §7–8). A joint's
+        contact law is that of the wheels' current positions, or with ``step_law`` the one the
+        channels hold (the last step's: its middle's), for the energy balance of a moving wheel
+        (docs/model.md §8, "Energy")."""
         m, tr, ch, st = self.model, self.track, self.ch, self.st
         coef, alpha = ch.coef, ch.alpha
-        if m.edges:
+        if m.edges and not step_law:
             coef, alpha = (v[0] for v in slot_law(m, m.wheel_positions(self.time)[None, :]))
         y, w = st.y, st.w
         e = 0.5 * w @ (m.mass @ w) + 0.5 * y @ (m.stiffness @ y)
@@ -436,14 +437,17 @@ class Stepper:
         e += float(np.sum((0.5 * m.wheel_mass * st.v**2 - m.wheel_weight * st.u)[lone]))
         e += m.fleet.energy(st.u, st.v, st.qb, st.wb)
         for c in np.nonzero(ch.active)[0]:
-            e += contact_energy(tr.law, coef[c], alpha[c], ch.delta[c])
+            d = ch.delta[c]
+            if not np.isfinite(d):  # a channel not yet stepped (as the step takes it: its compression now)
+                d = _kinematic(tr, ch, st, int(c))
+            e += contact_energy(tr.law, coef[c], alpha[c], d)
             if ch.hat_mass[c] > 0:  # the inertial hat: its rows of the bordered M and K
                 seg = ch.seg[c]
                 eta, eta_v = ch.eta[c], ch.eta_v[c]
                 e += (eta_v * local_dot(tr, seg, ch.m_local[c], w) + 0.5 * ch.hat_mass[c] * eta_v**2
                       + eta * local_dot(tr, seg, ch.k_local[c], y) + 0.5 * ch.hat_stiffness[c] * eta**2)
             elif ch.compliance[c] > 0:
-                p = contact_force(tr.law, coef[c], alpha[c], ch.delta[c])
+                p = contact_force(tr.law, coef[c], alpha[c], d)
                 qy = local_dot(tr, ch.seg[c], ch.q_local[c], y)
                 e += 0.5 * ch.compliance[c] * (p * p - qy * qy)
         return float(e)

@@ -415,3 +415,53 @@ def test_joint_conserves_energy_through_its_contacts(where):
     assert np.all(events >= 1)  # every channel carried load
     if lift > 1e-4:
         assert np.all(events >= 3)  # landed, lost and regained on both rails
+
+
+def test_moving_wheel_energy_balance_across_the_joint():
+    """A moving load is not conservative: the contact geometry (hats, surface, edge offset, law)
+    moves with the wheel. The discrete balance, undamped, a wheel at 50 km/h over the 6 mm joint
+    (normal → edge on the upper rail, the edge → normal on the lower, two-point contact, the upper
+    contact lost): within each step the energy with that step's geometry and law changes by exactly
+    the work of the geometry's motion, Σ P̄ (h' − g(δ_old)) (h' the step's affine compression of the
+    start state, g(δ_old) the last step's compression in it; docs/model.md §8, "Energy"), to 1e-9 of
+    W·20 µm; between steps the hats' transfer (an orthogonal projection) never adds energy, and the
+    rest is the law's motion Σ (Φ(δ; κ', α') − Φ(δ; κ, α))."""
+    from solver import kernel as K
+    from solver.channels import candidates, kinematic_compression, rail_deflection
+    from solver.contact import edge_kinematic
+    from solver.contact import energy as phi
+
+    sc = jointed_table2(speed_kmh=50.0, gap_mm=6.0)
+    b, xj = sc.base, sc.joint_centre
+    sc = sc.replace(base=b.replace(track=dataclasses.replace(b.track, pad_damping=0.0, support_damping=0.0),
+                                   wheels=dataclasses.replace(b.wheels, positions=(xj - 0.06,)),
+                                   run=RunControl(end_position=xj + 0.06)))
+    st = Stepper(TrackModel(sc))
+    m, tr, ch, s, scr = st.model, st.track, st.ch, st.st, st._loop.scratch
+    worst, transfers, kinds, prev = 0.0, [], [], None
+    e_end = st.energy(step_law=True)
+    for step in range(1, sc.base.n_steps + 1):
+        K.begin_step(tr, candidates(m, np.array([step])), ch, s, 0, scr)  # what the step does first (idempotent)
+        e_start = st.energy(step_law=True)
+        if prev is not None:
+            law = sum(phi(tr.law, ch.coef[c], ch.alpha[c], ch.delta[c] if np.isfinite(ch.delta[c])
+                          else kinematic_compression(tr, ch, s, c)) for c in np.nonzero(ch.active)[0])
+            law -= sum(phi(tr.law, prev[1][c], prev[2][c], prev[3][c]) for c in np.nonzero(prev[0])[0])
+            transfers.append(e_start - e_end - law)
+        start = {int(c): (s.u[c // tr.n_rails] - rail_deflection(tr, ch, s, c) + ch.offset[c], ch.delta[c], ch.dx2[c])
+                 for c in np.nonzero(ch.active)[0]}
+        st.step()
+        e_end = st.energy(step_law=True)
+        work = 0.0
+        for a in range(len(start)):
+            h_start, d_old, dx2 = start[int(scr.act[a])]
+            h_old = edge_kinematic(tr.radius, dx2, d_old)[0] if np.isfinite(d_old) else h_start  # (new: δ_old = δ')
+            work += scr.pbar[a] * (h_start - h_old)
+        assert np.isfinite(e_start) and np.isfinite(e_end)
+        worst = max(worst, abs(e_end - e_start - work))
+        kinds.append(st.state.modes[0])
+        prev = (ch.active.copy(), ch.coef.copy(), ch.alpha.copy(), ch.delta.copy())
+    assert worst < 1e-9 * W * 2e-5
+    assert max(transfers) < 1e-12 * W * 2e-5 and min(transfers) < -1e-3 * W * 2e-5  # the transfer happened
+    assert {("normal", "edge"), ("edge", "edge"), ("edge", "normal")} <= set(kinds)
+    assert any("" in k for k in kinds[len(kinds) // 2:])  # the upper rail's channel ended
