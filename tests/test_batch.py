@@ -60,7 +60,7 @@ def test_continuous_speeds_match_single_runs_and_end_at_their_own_steps():
 
 
 def test_jointed_speeds_match_single_runs():
-    """At the joint: edge and plane contacts, two rails, the modified Hertz law, the tie springs."""
+    """At the joint: edge contacts, two rails, the modified Hertz law, the tie springs."""
     cases = speeds(jointed_table2(gap_mm=6.0), [80, 120, 150])
     singles = [Simulation(sc).run(keep="wheels") for sc in cases]
     batch = run_batch(cases)
