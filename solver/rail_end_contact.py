@@ -12,8 +12,8 @@ With the wheel moved down by d from first touching the crown line, the rigid gap
 **δ as the stepper measures it** (docs/model.md §8): for s ≥ 0 the normal contact under the
 wheel centre, δ = d; for s < 0 the edge contact, δ = R − |v| with |v|² = s² + (R − d)² the
 distance from the wheel centre to the edge point, i.e. d = g(δ) of ``contact.edge_kinematic``.
-(The plane contact of the stepper needs a tilted rail end; on the straight rail here a wheel
-past the edge is always in edge contact.) At the edge the stepper applies the vertical force
+(The stepper, too, puts a wheel whose centre is past the edge in edge contact, whatever the
+end's tilt.) At the edge the stepper applies the vertical force
 P(δ)/g′(δ) (the normal force's vertical component), so the law's P is the computed vertical
 load times g′(δ).
 

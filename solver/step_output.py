@@ -30,7 +30,7 @@ class StepState:
     hat_amplitude: np.ndarray  #: Δu of each wheel's hat (0 without) [m]
     rail_force: np.ndarray  #: (n_wheels, n_rails) contact force on each rail [N]
     rail_compression: np.ndarray  #: (n_wheels, n_rails), NaN where there is no channel
-    modes: tuple[tuple[str, ...], ...]  #: per wheel, per rail: "normal", "edge", "plane" or ""
+    modes: tuple[tuple[str, ...], ...]  #: per wheel, per rail: "normal", "edge" or "" ("plane": no longer produced)
 
 
 @dataclass(frozen=True)

@@ -268,7 +268,7 @@ class Stepper:
 
     @property
     def contact_changes(self) -> int:
-        """Channels that appeared, disappeared or changed kind (normal/edge/plane), summed over steps."""
+        """Channels that appeared, disappeared or changed kind (normal/edge), summed over steps."""
         return int(self.st.counters[1])
 
     def _rows(self, n_rows: int, keep_states: bool, state_steps: int = 1,
