@@ -413,7 +413,8 @@ class Stepper:
                             _kinematic(self.track, ch, self.st, int(c))) for c in np.nonzero(ch.active)[0]]
 
     def edge_slope(self, rail: int) -> float:
-        """u'(x_E) at a rail's edge in the current state, the hats included (the edge test's slope)."""
+        """u'(x_E) at a rail's edge in the current state, the hats included (a diagnostic: the contact's kind
+        no longer depends on it, docs/model.md §8)."""
         rail = whole_number("rail", rail, high=len(self.model.rails) - 1)
         return float(edge_slope(self.track, self.ch, self.st, rail))
 
