@@ -5,7 +5,8 @@ recorded rows becomes one ``send_columns`` call per entity (see :mod:`trackviz.e
 tree). :class:`RecordingFile` owns the stream and its ``.rrd`` file: it writes to a unique hidden
 temporary name and renames it to the final name only after the footer is written and read back,
 so a partial file never sits under the final name, and only a finished run replaces an earlier
-file (:mod:`trackviz.atomic`).
+file (:mod:`trackviz.atomic`). Before the rename the file is compacted into fewer, larger chunks
+(:mod:`trackviz.compact`), which the web viewer opens faster.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from __future__ import annotations
 import functools
 import json
 import secrets
+import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -71,6 +73,9 @@ class RecordingFile:
     ``<stem>.<status>.rrd`` (:func:`trackviz.atomic.free_name`); :attr:`path` is where it went,
     :attr:`replaced` says whether an earlier file was replaced. With ``defer=True`` the complete
     file is left under its temporary name for the caller to commit with others (:attr:`pending`).
+
+    Before that the complete file is compacted (:func:`trackviz.compact.compact`; ``compact=False``: not); if
+    that fails, the file is kept as written, :attr:`uncompacted` says why and a warning line goes to stderr.
     """
 
     def __init__(
@@ -82,8 +87,11 @@ class RecordingFile:
         grpc_url: str | None = None,
         recording_id: str | None = None,
         defer: bool = False,
+        compact: bool = True,
     ) -> None:
         self.path = Path(path)
+        self.compact = compact
+        self.uncompacted: str | None = None  #: why the file was kept uncompacted (None: compacted or not asked)
         self.requested = self.path
         self.defer = defer
         self.status = "interrupted"
@@ -126,6 +134,8 @@ class RecordingFile:
                 self._pending.discard()
                 raise OSError(f"the recording for {self.requested} did not read back complete; "
                               "the earlier file (if any) is unchanged")
+            if self.compact:
+                self._compact()
             if self.defer:  # the caller commits (or discards) :attr:`pending` with other files
                 return self.path
             target = self.requested
@@ -134,6 +144,14 @@ class RecordingFile:
             self.path = self._pending.commit(target)
             self.replaced = self._pending.existed
         return self.path
+
+    def _compact(self) -> None:
+        from .compact import compact
+
+        self.uncompacted = compact(self.tmp_path)
+        if self.uncompacted is not None:
+            print(f"warning     the recording {self.requested} is kept uncompacted ({self.uncompacted}); "
+                  "it opens more slowly in the web viewer", file=sys.stderr)
 
     @property
     def pending(self) -> Pending:
