@@ -8,12 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import rerun as rr
+from rerun.chunk import RrdReader
 
 from solver import RunControl, koro_table2
 from trackviz import compact as compact_mod
 from trackviz import viewer
 from trackviz.compact import chunk_counts, needs_compaction
-from trackviz.readback import has_footer, properties, read_scalars
+from trackviz.readback import blueprint_view_names, has_footer, properties, read_scalars
 from trackviz.recorder import LogOptions
 from trackviz.runner import record_run
 
@@ -33,9 +34,9 @@ def _record(path: Path, monkeypatch, keep_uncompacted: Path | None = None):
     if keep_uncompacted is not None:
         real = compact_mod.compact
 
-        def copy_then_compact(p):
+        def copy_then_compact(p, *args):
             shutil.copyfile(p, keep_uncompacted)
-            return real(p)
+            return real(p, *args)
 
         monkeypatch.setattr(compact_mod, "compact", copy_then_compact)
     sc = koro_table2().replace(run=RunControl(duration=DURATION, end_position=None))
@@ -73,6 +74,45 @@ def test_a_recording_has_one_chunk_per_entity_history_and_the_same_forces(tmp_pa
     np.testing.assert_array_equal(steps, out.result.step)
     np.testing.assert_allclose(force[:, 0] * 1e3, out.result.contact_force[:, 0], rtol=1e-12)  # logged in kN
     assert properties(path) == properties(raw)
+    assert len(RrdReader(str(path)).blueprints()) == 1 and blueprint_view_names(path) == blueprint_view_names(raw)
+
+
+def test_a_failed_compaction_keeps_the_file_as_written_and_says_so(tmp_path, monkeypatch, capsys):
+    def fail(*_):
+        raise OSError("No space left on device")
+
+    monkeypatch.setattr(compact_mod, "_rewrite", fail)
+    path = tmp_path / "run.rrd"
+    _record(path, monkeypatch)
+    assert has_footer(path) and needs_compaction(path)  # whole, in place, uncompacted
+    err = capsys.readouterr().err
+    assert "kept uncompacted" in err and "No space left" in err and str(path) in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.rrd"]  # no temporary file left
+    _, force = read_scalars(path, "/series/contact_force")
+    assert len(force) == DURATION * 16000 + 1
+
+
+@pytest.fixture(scope="module")
+def written(tmp_path_factory) -> Path:
+    """A recording as written (not compacted), with its blueprint."""
+    path = tmp_path_factory.mktemp("written") / "run.rrd"
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(compact_mod, "compact", lambda p, *args: None)
+        sc = koro_table2().replace(run=RunControl(duration=DURATION, end_position=None))
+        record_run(sc, path, options=LogOptions(chunk_rows=CHUNK_ROWS))
+    assert needs_compaction(path)
+    return path
+
+
+def test_without_the_blueprint_objects_the_rerun_binary_compacts_and_keeps_the_blueprint(written, tmp_path):
+    path = tmp_path / "copy.rrd"
+    shutil.copyfile(written, path)
+    assert compact_mod.compact(path) is None  # (no blueprints given: ``rerun rrd optimize``)
+    assert not needs_compaction(path)
+    assert len(RrdReader(str(path)).blueprints()) == len(RrdReader(str(written)).blueprints()) == 1
+    assert blueprint_view_names(path) == blueprint_view_names(written)
+    np.testing.assert_array_equal(read_scalars(path, "/series/contact_force")[1],
+                                  read_scalars(written, "/series/contact_force")[1])
 
 
 def _missing() -> str:
@@ -80,13 +120,11 @@ def _missing() -> str:
 
 
 @pytest.mark.parametrize("executable, why", [(_missing, "rerun binary"), (lambda: "/bin/false", "exit 1")])
-def test_a_failed_compaction_keeps_the_file_as_written_and_says_so(tmp_path, monkeypatch, capsys, executable, why):
+def test_a_failed_rerun_binary_leaves_the_file_unchanged(written, tmp_path, monkeypatch, executable, why):
     monkeypatch.setattr(viewer, "rerun_executable", executable)
-    path = tmp_path / "run.rrd"
-    _record(path, monkeypatch)
-    assert has_footer(path) and needs_compaction(path)  # whole, in place, uncompacted
-    err = capsys.readouterr().err
-    assert "kept uncompacted" in err and why in err and str(path) in err
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.rrd"]  # no temporary file left
-    _, force = read_scalars(path, "/series/contact_force")
-    assert len(force) == DURATION * 16000 + 1
+    path = tmp_path / "copy.rrd"
+    shutil.copyfile(written, path)
+    reason = compact_mod.compact(path)
+    assert reason is not None and why in reason
+    assert path.read_bytes() == written.read_bytes()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["copy.rrd"]

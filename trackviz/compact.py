@@ -5,9 +5,15 @@ Where the chunks come from: the static scene is one chunk per entity (rerun's ba
 what a live viewer gets while the run goes on and what bounds the memory a run holds, so they stay; a default
 run has about ten of them, and so ten chunks per entity with a history. The web viewer's open time follows the
 chunk count (docs/usage.md, "How long a recording takes to open"), so :class:`trackviz.recorder.RecordingFile`
-compacts the finished temporary file before it renames it into place: ``rerun rrd optimize`` (the rerun-sdk's
-own binary, its default ``object-store`` profile: chunks up to 2 MiB and 65 536 rows) merges each entity's
-chunks and keeps the blueprint, its activation, the recording's identity and properties.
+compacts the finished temporary file before it renames it into place, with rerun's ``object-store`` profile
+(chunks up to 2 MiB and 65 536 rows), which merges each entity's chunks:
+
+* in this process when the stream's blueprints are known (:class:`~trackviz.recorder.RecordingFile` was given them): the
+  recording's chunks are read back and compacted (``RrdReader(...).stream().collect(optimize=...)``) and written
+  to a new file with the same application and recording id and the same blueprints, made active and default
+  (rerun-sdk 0.41 has no API that writes a blueprint store from its chunks, so the blueprint is sent again);
+* else by ``rerun rrd optimize`` (the rerun-sdk's own binary), which keeps every store of the file as it is.
+  It takes about twice as long (0.1–0.4 s; its start included).
 
 A file in which no entity has more than one temporal chunk (a run of one block) is left as it is, without
 starting the binary. A failed compaction (the binary missing, an error, a copy that does not read back) leaves
@@ -19,9 +25,12 @@ from __future__ import annotations
 import os
 import subprocess
 from collections import Counter
+from collections.abc import Sequence
 from pathlib import Path
 
-from rerun.chunk import RrdReader
+import rerun as rr
+import rerun.blueprint as rrb
+from rerun.chunk import OptimizationProfile, RrdReader
 
 #: the longest the compaction may take [s] (it takes 0.1–0.3 s for the largest files trackviz writes)
 OPTIMIZE_TIMEOUT_S = 300.0
@@ -72,8 +81,28 @@ def _optimize(src: Path, dst: Path) -> str | None:
     return None
 
 
-def compact(path: str | Path) -> str | None:
-    """Replace the complete recording ``path`` by its compacted copy if it needs it (:func:`needs_compaction`).
+def _rewrite(src: Path, dst: Path, blueprints: Sequence[rrb.Blueprint]) -> str | None:
+    """The recording in ``src`` compacted into ``dst``, with ``blueprints`` (those of ``src``); None, or why not."""
+    reader = RrdReader(str(src))
+    entries = reader.recordings()
+    if len(entries) != 1:
+        return f"it holds {len(entries)} recordings, not one"
+    entry = entries[0]
+    store = reader.stream(store=entry).collect(optimize=OptimizationProfile.OBJECT_STORE)
+    out = rr.RecordingStream(entry.application_id, recording_id=entry.recording_id, send_properties=False)
+    try:
+        out.set_sinks(rr.FileSink(str(dst)))
+        for bp in blueprints:
+            out.send_blueprint(bp, make_active=True, make_default=True)
+        out.send_chunks(store)
+    finally:
+        out.disconnect()
+    return None
+
+
+def compact(path: str | Path, blueprints: Sequence[rrb.Blueprint] | None = None) -> str | None:
+    """Replace the complete recording ``path`` by its compacted copy if it needs it (:func:`needs_compaction`);
+    ``blueprints``: every blueprint sent to its stream, if known (then in this process, else by the rerun binary).
     Returns None on success (or when there was nothing to merge), else why not: ``path`` is then unchanged."""
     from .readback import has_footer
 
@@ -85,7 +114,13 @@ def compact(path: str | Path) -> str | None:
         return f"its chunks could not be listed ({err})"
     out = _compacted_name(path)
     try:
-        why = _optimize(path, out)
+        if blueprints is not None and len(RrdReader(str(path)).blueprints()) == len(blueprints):
+            try:
+                why = _rewrite(path, out, blueprints)
+            except (RuntimeError, OSError, ValueError) as err:
+                why = f"the compacted copy could not be written ({err})"
+        else:
+            why = _optimize(path, out)
         if why is None and not has_footer(out):
             why = "the compacted copy did not read back complete"
         if why is None:

@@ -92,6 +92,7 @@ class RecordingFile:
         self.path = Path(path)
         self.compact = compact
         self.uncompacted: str | None = None  #: why the file was kept uncompacted (None: compacted or not asked)
+        self._blueprints = [blueprint] if blueprint is not None else []  #: what the compacted copy is given
         self.requested = self.path
         self.defer = defer
         self.status = "interrupted"
@@ -148,7 +149,7 @@ class RecordingFile:
     def _compact(self) -> None:
         from .compact import compact
 
-        self.uncompacted = compact(self.tmp_path)
+        self.uncompacted = compact(self.tmp_path, self._blueprints)
         if self.uncompacted is not None:
             print(f"warning     the recording {self.requested} is kept uncompacted ({self.uncompacted}); "
                   "it opens more slowly in the web viewer", file=sys.stderr)
