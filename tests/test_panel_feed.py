@@ -73,7 +73,17 @@ def _contact_rows(path, recording_id: str) -> int:
         return 0
 
 
-def test_the_proxy_hands_the_viewer_the_whole_finished_run_in_fewer_chunks(tmp_path):
+def test_the_proxy_hands_the_viewer_the_whole_finished_run_in_fewer_chunks(tmp_path, monkeypatch):
+    from trackviz import compact as compact_mod
+
+    written: list[int] = []  # the chunks of each recording as the run streamed it (before trackviz.compact)
+    real_compact = compact_mod.compact
+
+    def counting_compact(path, *args):
+        written.append(sum(compact_mod.chunk_counts(path).values()))
+        return real_compact(path, *args)
+
+    monkeypatch.setattr(compact_mod, "compact", counting_compact)
     viewer = Viewer.serve(web_port=free_port(), grpc_port=free_port())
     seen = tmp_path / "seen.rrd"
     lis = _listener(seen, viewer.grpc_url)
@@ -85,10 +95,7 @@ def test_the_proxy_hands_the_viewer_the_whole_finished_run_in_fewer_chunks(tmp_p
             want = len(read_scalars(r.path, "/series/contact_force")[0])
             assert want == r.n_steps + 1
             _until(lambda: _contact_rows(seen, r.recording_id) == want, 60, "the listener to hold the whole run")
-            from rerun.chunk import RrdReader
-
-            file_chunks = len(RrdReader(str(r.path)).stream(store=RrdReader(str(r.path)).recordings()[0]).to_chunks())
-            assert r.extra["viewer_chunks"] < file_chunks
+            assert written and r.extra["viewer_chunks"] < written[-1]
             _, f_file = read_scalars(r.path, "/series/contact_force")
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # the listener's file has no footer yet
