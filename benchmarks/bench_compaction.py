@@ -5,8 +5,9 @@
 Runs the four commands the open times are measured on (``trackviz run``; ``run koro-joint --speed 150 --gap 14``;
 ``compare``; ``study``) in this process, keeps a copy of each recording as written (before the compaction) and
 prints, per recording: its chunks (the recording's, from the footer, and the blueprint's; ``rerun rrd stats``
-counts both), its size before and after, the compaction's time and its ratio to the time the recording was open
-(from the stream's creation to the end of its close: the run and its logging), measured in the same run.
+counts both), its size before and after, the compaction's time and its ratio to the rest of the time the recording
+was open (from the stream's creation to the end of its close: the run and its logging) and to the rest of the
+command (a study's runs are computed before its recording is opened), measured in the same run.
 """
 
 from __future__ import annotations
@@ -47,11 +48,11 @@ def _measure(name: str, argv: list[str], out: Path) -> dict[str, float]:
     raw = out / f"{name}.written.rrd"
     real_compact, real_init, real_close = C.compact, R.RecordingFile.__init__, R.RecordingFile._close
 
-    def compact(p):
+    def compact(p, *args):
         shutil.copyfile(p, raw)
         t = time.perf_counter()
         try:
-            return real_compact(p)
+            return real_compact(p, *args)
         finally:
             seen["compact_s"] = time.perf_counter() - t
 
@@ -94,13 +95,14 @@ def main() -> None:
     out = a.out or Path(tempfile.mkdtemp(prefix="bench-compaction-"))
     out.mkdir(parents=True, exist_ok=True)
     print(f"{'recording':10} {'chunks written -> compacted (+ blueprint)':42} {'MB written -> compacted':24} "
-          f"{'compaction':>10} {'recording open':>14} {'ratio':>6}")
+          f"{'compaction':>10} {'recording open':>14} {'ratio':>6} {'command':>8} {'ratio':>6}")
     for name in a.only.split(","):
         m = _measure(name, COMMANDS[name], out)
         chunks = f"{m['before_chunks']:.0f} -> {m['after_chunks']:.0f} (+ {m['after_bp']:.0f})"
         size = f"{m['before_mb']:.2f} -> {m['after_mb']:.2f} ({100 * (m['after_mb'] / m['before_mb'] - 1):+.1f} %)"
         print(f"{name:10} {chunks:42} {size:24} {m['compact_s']:9.3f}s {m['open_s']:13.2f}s "
-              f"{m['compact_s'] / (m['open_s'] - m['compact_s']):6.3f}", flush=True)
+              f"{m['compact_s'] / (m['open_s'] - m['compact_s']):6.3f} {m['command_s']:7.2f}s "
+              f"{m['compact_s'] / (m['command_s'] - m['compact_s']):6.3f}", flush=True)
     print(f"files in {out}")
 
 
