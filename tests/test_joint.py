@@ -426,7 +426,7 @@ def test_moving_wheel_energy_balance_across_the_joint():
     start state, g(δ_old) the last step's compression in it; docs/model.md §8, "Energy"), to 1e-9 of
     W·20 µm; between steps the hats' transfer (an orthogonal projection) never adds energy, and the
     rest is the law's motion Σ (Φ(δ; κ', α') − Φ(δ; κ, α))."""
-    from solver import kernel as K
+    from solver.step import kernel as K
     from solver.step.channels import candidates, kinematic_compression, rail_deflection
     from solver.step.contact import edge_kinematic
     from solver.step.contact import energy as phi

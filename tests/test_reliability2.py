@@ -24,6 +24,9 @@ from trackviz.recorder import is_partial
 BIN = Path(sys.executable).parent
 TRACKVIZ = str(BIN / "trackviz")
 ENV = {**os.environ, "PYTHONUNBUFFERED": "1"}
+#: how long a stopped process may take to exit: generous, for a machine loaded several times over (a
+#: panel under two busy loops and a test suite took over 30 s once)
+STOP_TIMEOUT_S = 180
 
 
 def partials(folder: Path) -> list[Path]:
@@ -274,7 +277,7 @@ def test_serve_beyond_loopback_warns_and_prints_a_token_and_exits_130(extra):
             assert _http_get(f"http://127.0.0.1:{port}/")[0] == 403
             assert _http_get(f"http://127.0.0.1:{port}/?token={token}")[0] == 200
         proc.send_signal(signal.SIGINT)
-        proc.communicate(timeout=30)
+        proc.communicate(timeout=STOP_TIMEOUT_S)
     finally:
         proc.kill()
     assert proc.returncode == 130
@@ -322,7 +325,7 @@ def test_a_signal_during_the_imports_exits_130_with_a_message():
     try:
         assert wait_for(importing_numpy, 60, proc, poll=0.001)
         proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=30)
+        _, err = proc.communicate(timeout=STOP_TIMEOUT_S)
     finally:
         proc.kill()
     assert proc.returncode == 130 and "interrupted" in err and "Traceback" not in err, err
