@@ -23,15 +23,9 @@ MAX_PARAMS = 8
 MAX_KERNEL_PARAMS = 10
 COMPILED_DECORATORS = frozenset({"kernel", "compiled", "njit", "jit", "generated_jit", "vectorize", "guvectorize",
                                  "stencil", "cfunc"})
-#: offenders known and owned elsewhere, with the size they may not exceed: the compiled step kernels' bundles
-#: are the compile-time work's (issue 30), which changes their signatures
-KNOWN: dict[tuple[str, str], int] = {
-    ("solver/step/batch_kernel.py", "run_steps_batch"): 12,
-    ("solver/step/contact_newton.py", "solve_compressions"): 11,
-    ("solver/step/hat.py", "hat_block"): 11,
-    ("solver/step/woodbury.py", "woodbury"): 12,
-    ("solver/step/woodbury.py", "apply_increment"): 12,
-}
+#: offenders known and owned elsewhere, with the size they may not exceed (none: the compiled kernels' last
+#: long signatures now take bundles, issue 30)
+KNOWN: dict[tuple[str, str], int] = {}
 
 
 @dataclass(frozen=True)
