@@ -18,6 +18,7 @@ import rerun as rr
 from solver import RunControl
 from solver.joint import jointed_table2, run_case
 from solver.model.track_model import LOWER
+from solver.units import to_kn
 from trackviz.cli import main
 from trackviz.readback import blueprint_view_names, entity_paths, properties, read_component, read_scalars
 from trackviz.sweep import run_study
@@ -102,7 +103,7 @@ def test_study_recording_has_every_run_and_an_overlay_blueprint(study_run):
         res = expected.results[k]
         np.testing.assert_array_equal(steps, res.step)
         f = res.rail_contact_force[:, 0]
-        np.testing.assert_array_equal(F, np.where(f > 0, f, np.nan) * 1e-3)  # absent on a rail not touched
+        np.testing.assert_array_equal(F, to_kn(np.where(f > 0, f, np.nan)))  # absent on a rail not touched
         props = properties(rrd)
         assert props[f"runs/{lab}/joint"]["gap_mm"] == pytest.approx(g)
         assert props[f"runs/{lab}/result"]["peak_force_lower_kN"] == expected.rows[k].peak_force_lower_kN
