@@ -20,6 +20,9 @@
   reference-count calls for the arrays it takes out of its bundles (``allocates=True`` for the
   few that make the scratch arrays).
 
+A compiled function's module (the loops' among them) is optimised by one ``-O3`` pipeline
+(:class:`OnceOptimisedLibrary`), not numba's two.
+
 ``inline=True`` marks a function for LLVM to inline into its compiled callers (a kernel is so
 marked by default); ``inline="ir"`` inlines it at numba's IR level instead, for the helpers of a
 ``fastmath`` function, whose arithmetic must take its caller's flags, and for the few kernels that
@@ -32,7 +35,7 @@ from collections.abc import Callable
 from typing import Any
 
 from numba.core import types
-from numba.core.codegen import JITCodeLibrary
+from numba.core.codegen import JITCodeLibrary, JITCPUCodegen
 from numba.core.compiler import CompilerBase, DefaultPassBuilder
 from numba.core.compiler_machinery import LoweringPass, register_pass
 from numba.core.registry import CPUDispatcher
@@ -56,6 +59,7 @@ def compiled(fn: Callable | None = None, *, inline: bool | str = False, fastmath
              nrt: bool = True) -> Any:
     """``numba.njit`` with the solver's options (a function of arrays and numbers)."""
     opts = _options(inline, fastmath)
+    opts["no_cfunc_wrapper"] = True  # numba's C-callable wrapper: never called, yet lowered, optimised and cached
     if not nrt:
         opts["_nrt"] = False
 
@@ -131,32 +135,58 @@ class _NoEnvCodegen:
         return getattr(self._codegen, name)
 
 
-@register_pass(mutates_CFG=False, analysis_only=False)
-class _LinkOnly(LoweringPass):
-    _name = "trackviz_link_only_library"
+class OnceOptimisedLibrary(JITCodeLibrary):  # (its hook is numba's internal: see LINK_ONLY)
+    """An ordinary library whose final module is optimised by one ``-O3`` pipeline, not two.
 
-    def __init__(self) -> None:
-        LoweringPass.__init__(self)
+    numba runs the whole ``-O3`` module pipeline twice on every library: a "cheap" pass first,
+    to inline calls so that its reference-count pruning sees them, then the full one. The
+    solver's compiled functions count no references (``_nrt=False`` kernels; the loops are
+    compiled the same way), so the first pass only doubles the optimiser's time: about half the
+    step loop's LLVM time. The reference-count pruning still runs (in the full pipeline), for the
+    few functions that do allocate.
+    """
 
-    def run_pass(self, state: Any) -> bool:
-        state.library = LinkOnlyLibrary(state.targetctx.codegen(), state.func_id.func_qualname)
-        return True
+    def _optimize_final_module(self) -> None:
+        mpm, mpb = self._codegen._module_pass_manager()
+        with self._recorded_timings.record("Module passes (full optimization)", mpb):
+            mpm.run(self._final_module, mpb)
 
 
-class _KernelCompiler(CompilerBase):
-    """numba's nopython pipeline, lowering into a :class:`LinkOnlyLibrary`."""
+def _pipeline_into(library_class: type, cached: bool) -> type:
+    """numba's nopython pipeline (a compiler class), lowering into a library of ``library_class``."""
 
-    def define_pipelines(self) -> list:
-        pm = DefaultPassBuilder.define_nopython_pipeline(self.state)
-        pm.add_pass_after(_LinkOnly, AnnotateTypes)
-        pm.finalize()
-        return [pm]
+    @register_pass(mutates_CFG=False, analysis_only=False)
+    class _Library(LoweringPass):
+        _name = f"trackviz_{library_class.__name__}"
+
+        def __init__(self) -> None:
+            LoweringPass.__init__(self)
+
+        def run_pass(self, state: Any) -> bool:
+            state.library = library_class(state.targetctx.codegen(), state.func_id.func_qualname)
+            if cached:
+                state.library.enable_object_caching()  # as numba does for its own, to be cached on disk
+            return True
+
+    class _Compiler(CompilerBase):
+        def define_pipelines(self) -> list:
+            pm = DefaultPassBuilder.define_nopython_pipeline(self.state)
+            pm.add_pass_after(_Library, AnnotateTypes)
+            pm.finalize()
+            return [pm]
+
+    return _Compiler
+
+
+_KernelCompiler = _pipeline_into(LinkOnlyLibrary, cached=False)
+_CompiledCompiler = _pipeline_into(OnceOptimisedLibrary, cached=True)
 
 
 #: the numba internals LinkOnlyLibrary overrides are there (else kernels compile as numba does: slower,
 #: the same machine code)
 LINK_ONLY = all(callable(getattr(JITCodeLibrary, name, None)) for name in (
-    "_optimize_final_module", "_finalize_final_module", "_finalize_dynamic_globals", "_verify_declare_only_symbols"))
+    "_optimize_final_module", "_finalize_final_module", "_finalize_dynamic_globals", "_verify_declare_only_symbols")
+) and callable(getattr(JITCPUCodegen, "_module_pass_manager", None))
 
 
 def _decorator(cls: type[Compiled], opts: dict[str, Any], fn: Callable | None) -> Any:
@@ -164,7 +194,8 @@ def _decorator(cls: type[Compiled], opts: dict[str, Any], fn: Callable | None) -
         if cls is Kernel and LINK_ONLY:  # linked into its callers' cached machine code, never cached on its own
             return cls(py_func=f, locals={}, targetoptions={"nopython": True, **opts},
                        pipeline_class=_KernelCompiler)
-        d = cls(py_func=f, locals={}, targetoptions={"nopython": True, **opts})
+        extra = {"pipeline_class": _CompiledCompiler} if LINK_ONLY else {}
+        d = cls(py_func=f, locals={}, targetoptions={"nopython": True, **opts}, **extra)
         d.enable_caching()  # numba's on-disk cache (solver/jit_cache.py keeps it consistent)
         return d
 

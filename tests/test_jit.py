@@ -90,3 +90,27 @@ def test_kernels_are_kept_only_for_linking_and_the_loop_runs_their_code():
     assert jit.LINK_ONLY and isinstance(lib, jit.LinkOnlyLibrary)
     # no machine code of its own: the caller's library holds the kernel's code
     assert lib.get_pointer_to_function(_chain_outer.overloads[sig].fndesc.llvm_func_name) == 0
+
+
+def test_a_compiled_function_is_optimised_by_one_module_pipeline(monkeypatch):
+    from numba.core.codegen import JITCPUCodegen
+    from numba.core.compiler import Flags, compile_extra
+    from numba.core.registry import cpu_target
+
+    built = []
+    make = JITCPUCodegen._module_pass_manager
+
+    def counted(self, **kwargs):
+        built.append(kwargs.get("cost", "full"))
+        return make(self, **kwargs)
+
+    monkeypatch.setattr(JITCPUCodegen, "_module_pass_manager", counted)
+    b = (np.arange(5.0), np.array([2.0, -1.0]))
+    flags = Flags()
+    flags.no_cfunc_wrapper = True
+    cres = compile_extra(cpu_target.typing_context, cpu_target.target_context, _calls_chain.py_func,
+                         (typeof(b),), None, flags, {}, pipeline_class=jit._CompiledCompiler)
+    assert isinstance(cres.library, jit.OnceOptimisedLibrary)
+    assert built == ["full"]  # numba's own library builds a "cheap" -O3 pipeline and runs it first
+    assert cres.entry_point(b) == 9.0
+    assert _calls_chain.targetoptions["no_cfunc_wrapper"]  # numba's C wrapper: never called, not generated
