@@ -42,25 +42,28 @@ def check() -> None:
         pass
 
 
-def warm_up(batch: bool = False) -> float:
+def warm_up(batch: bool = False, single: bool = True) -> float:
     """Compile the step loop for both track kinds and a vehicle (a few steps each); returns the seconds
     taken. The loop of cases stepped together (``solver.run.batch``, ``batch_kernel.run_steps_batch``) is
     compiled only with ``batch`` (the test set-up: the suite's parallel workers then load it instead of
     each compiling it); else it compiles (and is cached) on the first batch, so that a user who never
-    runs a sweep never waits for it."""
+    runs a sweep never waits for it. ``single=False``: the batch loop only."""
     import time
 
-    from .joint import jointed_table2
     from .model.params import RunControl
-    from .model.presets import koro_table2, koro_table2_car
-    from .run.simulation import simulate
+    from .model.presets import koro_table2
 
     t0 = time.perf_counter()
     short = RunControl(duration=2 / 16000, end_position=None)
-    simulate(koro_table2().replace(run=short))
-    jt = jointed_table2()
-    simulate(jt.replace(base=jt.base.replace(run=short)))
-    simulate(koro_table2_car().replace(run=short))
+    if single:
+        from .joint import jointed_table2
+        from .model.presets import koro_table2_car
+        from .run.simulation import simulate
+
+        simulate(koro_table2().replace(run=short))
+        jt = jointed_table2()
+        simulate(jt.replace(base=jt.base.replace(run=short)))
+        simulate(koro_table2_car().replace(run=short))
     if batch:
         import dataclasses
 
@@ -73,6 +76,30 @@ def warm_up(batch: bool = False) -> float:
 
 
 def main(batch: bool = False) -> None:
+    """Compile (and cache) the step loop; with ``batch``, the batch loop too, in a second process at the same
+    time where there is a second core (numba compiles on one; the two loops share no compiled code but
+    the small cached helpers, so together they take about the time of the longer one)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # so that the batch loop's process is stopped too
     check()
     what = "step loops (one case, cases stepped together)" if batch else "step loop"
-    print(f"solver: {what} compiled and cached in {warm_up(batch):.1f} s")
+    t0 = time.perf_counter()
+    beside = None
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    if batch and cores > 1:
+        beside = subprocess.Popen([sys.executable, "-c", "from solver.jit_cache import warm_up; "
+                                   "warm_up(batch=True, single=False)"], cwd=HERE.parent)
+    try:
+        warm_up(batch=batch and beside is None)
+        if beside is not None and beside.wait() != 0:
+            raise SystemExit(f"solver: compiling the batch loop failed (exit status {beside.returncode})")
+    finally:
+        if beside is not None and beside.poll() is None:
+            beside.terminate()
+            beside.wait()
+    print(f"solver: {what} compiled and cached in {time.perf_counter() - t0:.1f} s")
