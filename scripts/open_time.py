@@ -1,6 +1,6 @@
 """How long a recording takes to open in the real Rerun web viewer (headless Chromium, software WebGL).
 
-    .venv/bin/python scripts/open_time.py FILE.rrd [FILE.rrd ...] [--timeout 900]
+    .venv/bin/python scripts/open_time.py FILE.rrd [FILE.rrd ...] [--rounds 2] [--warm] [--debug-console]
 
 For each file: its size, its entities and chunks, and the wall time from opening the page until
 
@@ -11,6 +11,16 @@ For each file: its size, its entities and chunks, and the wall time from opening
   3 s apart, within 2 %; the first of them is the time given). ``--trace`` prints every look; ``--shot-dir``
   keeps the page as it was then, to check by eye.
 
+``--rounds N`` opens the files in turn N times (A B A B …), so that two files are compared under the same
+load, and ends with each file's median. The viewer's debug messages are dropped in the page
+(:data:`trackviz.webshot.QUIET_DEBUG_CONSOLE`: with Playwright's DevTools session attached they cost the
+page about 25 s); ``--debug-console`` keeps them, as the measurements before 2026-12-24 07:00 UTC did.
+``--via grpc`` serves the file as ``rerun --serve-web FILE`` does, through its gRPC proxy (the measurements
+before 07:00 UTC), whose server keeps a core busy in rerun 0.41 (:mod:`trackviz.viewer`); by default the page
+reads the file over HTTP. ``--warm`` opens each file twice in one browser profile on the same ports (so the
+same origin): the first open is cold, the second finds what the browser keeps between opens (its HTTP cache,
+its GPU shader cache), as a user's second open does (``cold`` and ``warm`` rows).
+
 The machine's load average is printed with each time: on a shared machine the viewer's CPU share, not the
 file alone, sets the time, so compare files measured one after the other in one sitting.
 """
@@ -19,7 +29,10 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
+import statistics
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -29,6 +42,7 @@ sys.path.insert(0, str(ROOT))
 from trackviz.webshot import (  # noqa: E402
     CHROMIUM,
     PLOT_PIXELS,
+    free_port,
     ink,
     latency_shown,
     plotted,
@@ -42,7 +56,7 @@ STABLE_FRACTION = 0.02
 
 
 def measure(rrd: Path, timeout: float, poll: float = 3.0, frames: Path | None = None,
-            trace: list | None = None) -> dict[str, float | None]:
+            trace: list | None = None, **page_options) -> dict[str, float | None]:
     """``started``: the time bar is drawn; ``loaded``: PLOT_PIXELS of plotted colours, no latency notice, and the
     views' ink has stopped growing (STABLE_LOOKS looks within STABLE_FRACTION; the first of them is the time
     given)."""
@@ -50,7 +64,7 @@ def measure(rrd: Path, timeout: float, poll: float = 3.0, frames: Path | None = 
 
     out: dict[str, float | None] = {"started": None, "loaded": None}
     looks: list[tuple[float, int, bool, int]] = []
-    with viewer_page(rrd, timeout) as page:
+    with viewer_page(rrd, timeout, **page_options) as page:
         t0 = time.monotonic()
         while time.monotonic() - t0 < timeout:
             try:  # a busy page can take long to paint a screenshot
@@ -83,10 +97,48 @@ def measure(rrd: Path, timeout: float, poll: float = 3.0, frames: Path | None = 
     return out
 
 
+def _fmt(v: float | None, timeout: float) -> str:
+    return f"{v:6.1f} s" if v is not None else f"> {timeout:g} s"
+
+
+def _opens(p: Path, a: argparse.Namespace) -> list[tuple[str, dict[str, float | None], float]]:
+    """One open of ``p`` (``-``), or with ``--warm`` a cold and a warm one in one profile on the same ports."""
+    shot = a.shot_dir / f"{p.parent.name}-{p.stem}.png" if a.shot_dir else None
+    if shot:
+        shot.parent.mkdir(parents=True, exist_ok=True)
+    options: dict = {"quiet_debug": not a.debug_console, "via": a.via}
+    kinds = ["-"]
+    profile = None
+    if a.warm:
+        profile = tempfile.mkdtemp(prefix="trackviz-open-time-")
+        options.update(profile=profile, ports=(free_port(), free_port()))
+        kinds = ["cold", "warm"]
+    out = []
+    try:
+        for kind in kinds:
+            trace: list = []
+            r = measure(p, a.timeout, frames=shot, trace=trace if a.trace else None, **options)
+            if a.trace:
+                print("  " + " ".join(f"{t:.0f}s:{n}/{k}{'L' if lat else ''}" for t, n, lat, k in trace), flush=True)
+            out.append((kind, r, os.getloadavg()[0]))
+    finally:
+        if profile is not None:
+            shutil.rmtree(profile, ignore_errors=True)
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("rrd", nargs="+", type=Path)
     ap.add_argument("--timeout", type=float, default=900.0, help="give up after this many seconds (default 900)")
+    ap.add_argument("--rounds", type=int, default=1, help="open the files in turn this many times (default 1)")
+    ap.add_argument("--warm", action="store_true",
+                    help="open each file twice in one browser profile (cold, then warm: cached viewer and shaders)")
+    ap.add_argument("--debug-console", action="store_true",
+                    help="keep the viewer's debug console messages (slow under Playwright's DevTools session)")
+    ap.add_argument("--via", choices=("http", "grpc"), default="http",
+                    help="how the file reaches the viewer: http (the page reads it; default) or grpc "
+                         "(rerun --serve-web FILE, whose server keeps a core busy in rerun 0.41)")
     ap.add_argument("--trace", action="store_true",
                     help="print each look: time, ink / plotted-colour pixels, L = latency shown")
     ap.add_argument("--shot-dir", type=Path, default=None, help="save the page as loaded here (<stem>.png)")
@@ -94,22 +146,31 @@ def main() -> int:
     if not Path(CHROMIUM).exists():
         print(f"{CHROMIUM} not found: install Debian's chromium (scripts/setup.sh)", file=sys.stderr)
         return 2
+    if a.rounds < 1:
+        print(f"--rounds must be >= 1, got {a.rounds}", file=sys.stderr)
+        return 2
     from trackviz.readback import _stream
 
+    described = {}
     for p in a.rrd:
         chunks = _stream(p).to_chunks()
-        n_ent = len({c.entity_path for c in chunks})
-        shot = a.shot_dir / f"{p.parent.name}-{p.stem}.png" if a.shot_dir else None
-        if shot:
-            shot.parent.mkdir(parents=True, exist_ok=True)
-        trace: list = []
-        r = measure(p, a.timeout, frames=shot, trace=trace)
-        if a.trace:
-            print("  " + " ".join(f"{t:.0f}s:{n}/{k}{'L' if lat else ''}" for t, n, lat, k in trace), flush=True)
-        fmt = lambda v: f"{v:6.1f} s" if v is not None else f"> {a.timeout:g} s"  # noqa: E731
-        print(f"{p.name:<28} {p.stat().st_size / 1e6:6.2f} MB {n_ent:4d} entities {len(chunks):5d} chunks  "
-              f"started {fmt(r['started'])}  loaded {fmt(r['loaded'])}  (load average {os.getloadavg()[0]:.1f})",
-              flush=True)
+        described[p] = (p.stat().st_size / 1e6, len({c.entity_path for c in chunks}), len(chunks))
+    runs: dict[tuple[Path, str], list[dict[str, float | None]]] = {}
+    for _ in range(a.rounds):
+        for p in a.rrd:
+            mb, n_ent, n_chunks = described[p]
+            for kind, r, load in _opens(p, a):
+                runs.setdefault((p, kind), []).append(r)
+                print(f"{p.name:<28} {mb:6.2f} MB {n_ent:4d} entities {n_chunks:5d} chunks  {a.via:>4} {kind:>4}  "
+                      f"started {_fmt(r['started'], a.timeout)}  loaded {_fmt(r['loaded'], a.timeout)}  "
+                      f"(load average {load:.1f})", flush=True)
+    if a.rounds > 1:
+        print("median over the rounds:")
+        for (p, kind), rs in runs.items():
+            med = {k: (statistics.median(v) if len(v := [r[k] for r in rs if r[k] is not None]) == len(rs) else None)
+                   for k in ("started", "loaded")}
+            print(f"{p.name:<28} {described[p][0]:6.2f} MB  {kind:>4}  started {_fmt(med['started'], a.timeout)}  "
+                  f"loaded {_fmt(med['loaded'], a.timeout)}", flush=True)
     return 0
 
 

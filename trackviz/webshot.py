@@ -1,8 +1,9 @@
 """Screenshots of a recording in the real Rerun web viewer: headless Chromium driven by Playwright.
 
-Used by ``scripts/screenshot.py`` (the README picture) and the browser tests. The viewer serves the
-file on 127.0.0.1 (:meth:`trackviz.viewer.Viewer.serve_file`); Chromium is Debian's (``/usr/bin/chromium``,
-``scripts/setup.sh --test`` installs it; ``TRACKVIZ_CHROMIUM`` points elsewhere), rendering WebGL in software.
+Used by ``scripts/screenshot.py`` (the README picture) and the browser tests. The viewer and the
+file are served on 127.0.0.1 (:meth:`trackviz.viewer.Viewer.serve_file`: the page reads the file over HTTP);
+Chromium is Debian's (``/usr/bin/chromium``, ``scripts/setup.sh --test`` installs it; ``TRACKVIZ_CHROMIUM``
+points elsewhere), rendering WebGL in software.
 Playwright is a test dependency, imported only here.
 
 The viewer is an egui canvas, not a DOM: the time cursor is moved by clicking the time bar at the
@@ -187,27 +188,43 @@ class _Waiter:
         return False
 
 
+#: run in the page before the viewer's own scripts: its ``console.debug`` does nothing. The web viewer logs at
+#: debug level (its shader compiler alone, about 9 000 messages on opening), and with Playwright's DevTools
+#: session attached each message is captured and sent to the driver: about 25 s of the page's main thread on
+#: this machine, more than the viewer's start without it (a browser without DevTools open does not pay this).
+#: Warnings and errors are kept.
+QUIET_DEBUG_CONSOLE = "console.debug = function () {};"
+
+
 @contextlib.contextmanager
-def viewer_page(rrd: str | Path, timeout: float):
+def viewer_page(rrd: str | Path, timeout: float, *, quiet_debug: bool = True, profile: str | Path | None = None,
+                ports: tuple[int, int] | None = None, via: str = "http"):
     """A headless Chromium page (Debian's, :data:`CHROMIUM`) on the Rerun web viewer serving ``rrd``, loaded;
-    the viewer, the browser and its profile are gone on exit."""
+    the viewer and the browser are gone on exit. ``quiet_debug``: the viewer's debug messages are dropped in the
+    page (:data:`QUIET_DEBUG_CONSOLE`). ``profile``: a browser profile folder kept after exit (its HTTP and GPU
+    shader caches make a second open warm; with the same ``ports`` (web, gRPC) the page has the same origin),
+    else a temporary one, removed on exit. ``via``: how the file reaches the viewer (:meth:`Viewer.serve_file`)."""
     from playwright.sync_api import sync_playwright
 
-    viewer = Viewer.serve_file(rrd, web_port=free_port(), grpc_port=free_port())
-    profile = tempfile.mkdtemp(prefix="trackviz-chromium-")
+    web_port, grpc_port = ports if ports is not None else (free_port(), free_port())
+    viewer = Viewer.serve_file(rrd, web_port=web_port, grpc_port=grpc_port, via=via)
+    folder = str(profile) if profile is not None else tempfile.mkdtemp(prefix="trackviz-chromium-")
     try:
         with sync_playwright() as pw:
-            ctx = pw.chromium.launch_persistent_context(profile, executable_path=CHROMIUM, headless=True, args=ARGS,
+            ctx = pw.chromium.launch_persistent_context(folder, executable_path=CHROMIUM, headless=True, args=ARGS,
                                                         viewport={"width": VIEWPORT[0], "height": VIEWPORT[1]})
             try:
                 page = ctx.new_page()
+                if quiet_debug:
+                    page.add_init_script(QUIET_DEBUG_CONSOLE)
                 page.set_default_timeout(timeout * 1e3)
                 page.goto(viewer.web_url, wait_until="load")
                 yield page
             finally:
                 ctx.close()
     finally:
-        shutil.rmtree(profile, ignore_errors=True)
+        if profile is None:
+            shutil.rmtree(folder, ignore_errors=True)
         viewer.stop()
 
 
