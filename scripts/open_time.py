@@ -5,11 +5,14 @@
 For each file: its size, its entities and chunks, and the wall time from opening the page until
 
 * ``started``: the viewer's time bar is drawn (the wasm viewer runs and knows the recording);
-* ``loaded``: the viewer has taken in the data and drawn it: the plots' line colours (contact force, the
+* ``loaded``: the viewer has taken in the data and drawn it: a playing recording is paused once it has
+  started (the play toggle clicked, as ``scripts/screenshot.py`` does: a playing view moves with its time
+  cursor and its 3D eye with the wheel, so it is never still), the plots' line colours (contact force, the
   forces per rail, the run colours) cover at least 400 pixels, no "… s latency" notice shows (the viewer's
-  sign that the data it is given lags behind), and what the views draw has stopped growing (three looks,
-  3 s apart, within 2 %; the first of them is the time given). ``--trace`` prints every look; ``--shot-dir``
-  keeps the page as it was then, to check by eye.
+  sign that the data it is given lag behind), and the page below the top bar is the same picture in two looks
+  3 s apart (the first of them is the time given). ``--trace`` prints every look; ``--shot-dir`` keeps the
+  page as it was then, to check by eye. (Until 2026-12-24 07:00 UTC ``loaded`` was three looks within 2 % of
+  ink, the recording playing: the eye following the wheel kept a drawn page changing, so it was late.)
 
 ``--rounds N`` opens the files in turn N times (A B A B …), so that two files are compared under the same
 load, and ends with each file's median. The viewer's debug messages are dropped in the page
@@ -36,34 +39,40 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from trackviz.webshot import (  # noqa: E402
     CHROMIUM,
+    PARK,
+    PLAY_BUTTON,
     PLOT_PIXELS,
+    TOP_BAR,
     free_port,
+    has_time_bar,
     ink,
+    is_playing,
     latency_shown,
     plotted,
     png_array,
-    time_bar_extent,
     viewer_page,
 )
-
-STABLE_LOOKS = 3  #: looks in a row with the drawing's ink within STABLE_FRACTION of each other
-STABLE_FRACTION = 0.02
 
 
 def measure(rrd: Path, timeout: float, poll: float = 3.0, frames: Path | None = None,
             trace: list | None = None, **page_options) -> dict[str, float | None]:
-    """``started``: the time bar is drawn; ``loaded``: PLOT_PIXELS of plotted colours, no latency notice, and the
-    views' ink has stopped growing (STABLE_LOOKS looks within STABLE_FRACTION; the first of them is the time
-    given)."""
+    """``started``: the time bar is drawn; ``loaded``: the recording is paused (a playing one is paused once it has
+    started, as :func:`trackviz.webshot.shoot` does: a playing view changes with its time cursor, and the 3D eye
+    follows the wheel), PLOT_PIXELS of plotted colours show, no latency notice, and the page below the top bar
+    is the same picture in two looks ``poll`` s apart: nothing is left to take in or draw. The first of the
+    two is the time given."""
     from playwright.sync_api import TimeoutError as PlaywrightTimeout
 
     out: dict[str, float | None] = {"started": None, "loaded": None}
-    looks: list[tuple[float, int, bool, int]] = []
+    prev: np.ndarray | None = None
+    prev_t = 0.0
     with viewer_page(rrd, timeout, **page_options) as page:
         t0 = time.monotonic()
         while time.monotonic() - t0 < timeout:
@@ -73,26 +82,28 @@ def measure(rrd: Path, timeout: float, poll: float = 3.0, frames: Path | None = 
                 continue
             t = time.monotonic() - t0
             img = png_array(png)
-            if out["started"] is None:
-                try:
-                    time_bar_extent(img)
-                    out["started"] = t
-                except RuntimeError:
-                    pass
-            lat = out["started"] is not None and latency_shown(img)  # (the loading screen is dark too)
-            looks.append((t, ink(img), lat, plotted(img)))
+            bar = has_time_bar(img)
+            if out["started"] is None and bar:
+                out["started"] = t
+            lat = bar and latency_shown(img)  # (the loading screen is dark too)
+            playing = bar and is_playing(img)
+            still = prev is not None and np.array_equal(prev[TOP_BAR:], img[TOP_BAR:])
             if trace is not None:
-                trace.append(looks[-1])
-                print(f"  {t:.0f}s ink {looks[-1][1]} plotted {looks[-1][3]}{' latency' if lat else ''}",
-                      file=sys.stderr, flush=True)
-            last = looks[-STABLE_LOOKS:]
-            if (out["started"] is not None and last[0][3] >= PLOT_PIXELS and len(last) == STABLE_LOOKS
-                    and not any(v[2] for v in last)
-                    and max(v[1] for v in last) <= (1 + STABLE_FRACTION) * min(v[1] for v in last)):
-                out["loaded"] = last[0][0]
+                trace.append((t, ink(img), lat, plotted(img)))
+                print(f"  {t:.0f}s ink {trace[-1][1]} plotted {trace[-1][3]}{' latency' if lat else ''}"
+                      f"{' playing' if playing else ''}{' still' if still else ''}", file=sys.stderr, flush=True)
+            if playing:
+                page.mouse.move(*PLAY_BUTTON)
+                page.mouse.click(*PLAY_BUTTON)
+                page.mouse.move(*PARK)
+                prev = None
+                continue
+            if bar and still and not lat and plotted(img) >= PLOT_PIXELS:
+                out["loaded"] = prev_t
                 if frames is not None:
                     frames.write_bytes(png)
                 break
+            prev, prev_t = img, t
             time.sleep(poll)
     return out
 
