@@ -25,7 +25,9 @@ same origin): the first open is cold, the second finds what the browser keeps be
 its GPU shader cache), as a user's second open does (``cold`` and ``warm`` rows).
 
 The machine's load average is printed with each time: on a shared machine the viewer's CPU share, not the
-file alone, sets the time, so compare files measured one after the other in one sitting.
+file alone, sets the time, so compare files measured one after the other in one sitting. The CPU time the
+browser's processes and the viewer's server had used by then is printed too: it moves much less with the
+other jobs than the wall time does.
 """
 
 from __future__ import annotations
@@ -61,18 +63,52 @@ from trackviz.webshot import (  # noqa: E402
 )
 
 
+def _stat(pid: int | str) -> tuple[str, list[str]] | None:
+    """A process's name and its /proc stat fields after the name (None: it is gone)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            text = f.read()
+    except OSError:
+        return None
+    head, _, rest = text.rpartition(")")
+    return head.split("(", 1)[-1], rest.split()
+
+
+def cpu_seconds() -> dict[str, float]:
+    """CPU time [s] (user + system, with reaped children) of this process's descendants so far: the browser's
+    processes (``chromium``) and the viewer's server (``rerun``). On a shared machine a file's CPU time moves
+    much less with the other jobs than its wall time does."""
+    kids: dict[int, list[int]] = {}
+    stats = {}
+    for d in os.listdir("/proc"):
+        if d.isdigit() and (st := _stat(d)) is not None:
+            stats[int(d)] = st
+            kids.setdefault(int(st[1][1]), []).append(int(d))
+    out, tick = {"chromium": 0.0, "rerun": 0.0}, os.sysconf("SC_CLK_TCK")
+    todo = list(kids.get(os.getpid(), []))
+    while todo:
+        pid = todo.pop()
+        todo.extend(kids.get(pid, []))
+        name, fields = stats[pid]
+        key = next((k for k in out if k in name), None)
+        if key is not None:
+            out[key] += sum(int(v) for v in fields[11:15]) / tick  # utime stime cutime cstime
+    return out
+
+
 def measure(rrd: Path, timeout: float, poll: float = 3.0, frames: Path | None = None,
             trace: list | None = None, **page_options) -> dict[str, float | None]:
     """``started``: the time bar is drawn; ``loaded``: the recording is paused (a playing one is paused once it has
     started, as :func:`trackviz.webshot.shoot` does: a playing view changes with its time cursor, and the 3D eye
     follows the wheel), PLOT_PIXELS of plotted colours show, no latency notice, and the page below the top bar
     is the same picture in two looks ``poll`` s apart: nothing is left to take in or draw. The first of the
-    two is the time given."""
+    two is the time given; ``cpu``, ``server_cpu``: the CPU time the browser and the viewer's server had used
+    by then (since they started)."""
     from playwright.sync_api import TimeoutError as PlaywrightTimeout
 
-    out: dict[str, float | None] = {"started": None, "loaded": None}
+    out: dict[str, float | None] = {"started": None, "loaded": None, "cpu": None, "server_cpu": None}
     prev: np.ndarray | None = None
-    prev_t = 0.0
+    prev_t, prev_cpu = 0.0, {}
     with viewer_page(rrd, timeout, **page_options) as page:
         t0 = time.monotonic()
         while time.monotonic() - t0 < timeout:
@@ -100,10 +136,11 @@ def measure(rrd: Path, timeout: float, poll: float = 3.0, frames: Path | None = 
                 continue
             if bar and still and not lat and plotted(img) >= PLOT_PIXELS:
                 out["loaded"] = prev_t
+                out["cpu"], out["server_cpu"] = prev_cpu["chromium"], prev_cpu["rerun"]
                 if frames is not None:
                     frames.write_bytes(png)
                 break
-            prev, prev_t = img, t
+            prev, prev_t, prev_cpu = img, t, cpu_seconds()
             time.sleep(poll)
     return out
 
@@ -174,14 +211,16 @@ def main() -> int:
                 runs.setdefault((p, kind), []).append(r)
                 print(f"{p.name:<28} {mb:6.2f} MB {n_ent:4d} entities {n_chunks:5d} chunks  {a.via:>4} {kind:>4}  "
                       f"started {_fmt(r['started'], a.timeout)}  loaded {_fmt(r['loaded'], a.timeout)}  "
+                      f"CPU {_fmt(r['cpu'], a.timeout)} browser, {_fmt(r['server_cpu'], a.timeout)} server  "
                       f"(load average {load:.1f})", flush=True)
     if a.rounds > 1:
         print("median over the rounds:")
         for (p, kind), rs in runs.items():
             med = {k: (statistics.median(v) if len(v := [r[k] for r in rs if r[k] is not None]) == len(rs) else None)
-                   for k in ("started", "loaded")}
+                   for k in ("started", "loaded", "cpu", "server_cpu")}
             print(f"{p.name:<28} {described[p][0]:6.2f} MB  {kind:>4}  started {_fmt(med['started'], a.timeout)}  "
-                  f"loaded {_fmt(med['loaded'], a.timeout)}", flush=True)
+                  f"loaded {_fmt(med['loaded'], a.timeout)}  CPU {_fmt(med['cpu'], a.timeout)} browser, "
+                  f"{_fmt(med['server_cpu'], a.timeout)} server", flush=True)
     return 0
 
 
