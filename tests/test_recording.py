@@ -132,10 +132,31 @@ def test_rail_strip_is_the_exaggerated_deflection(recorded):
     np.testing.assert_allclose(tr[:, 0], ref.wheel_x[steps, 0], atol=1e-6)
 
 
+def railpad_envelope(step: np.ndarray, pad: np.ndarray, every: int) -> tuple[list[int], np.ndarray]:
+    """The railpad-force plot's rows written out by hand: for each block of ``every`` steps (cut where
+    step % every == 0), its largest value per railpad at its first step, its smallest at its middle step."""
+    starts = [i for i in range(len(step)) if i == 0 or step[i] % every == 0]
+    at, rows = [], []
+    for a, b in zip(starts, [*starts[1:], len(step)], strict=True):
+        at += [int(step[a])] if b - a == 1 else [int(step[a]), int(step[a + (b - a) // 2])]
+        rows += [pad[a:b].max(axis=0)] if b - a == 1 else [pad[a:b].max(axis=0), pad[a:b].min(axis=0)]
+    return at, np.array(rows)
+
+
 def test_other_series_in_display_units(recorded):
+    """The railpad forces [kN] are each block's extremes (a quarter of the rows here): every railpad's largest
+    and smallest force of the run are there, at the step of their block."""
     _, path, ref = recorded
-    _, pad = read_scalars(path, "/series/pad_force")
-    np.testing.assert_allclose(pad * 1e3, ref.pad_force, rtol=1e-12, atol=1e-9)
+    steps, pad = read_scalars(path, "/series/pad_force")
+    at, expected = railpad_envelope(ref.step, ref.pad_force, every=4)
+    np.testing.assert_array_equal(steps, at)
+    np.testing.assert_allclose(pad * 1e3, expected, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(pad.max(axis=0) * 1e3, ref.pad_force.max(axis=0), rtol=1e-12)  # peaks survive
+    np.testing.assert_allclose(pad.min(axis=0) * 1e3, ref.pad_force.min(axis=0), rtol=1e-12, atol=1e-9)
+    assert len(steps) < 0.6 * len(ref.step)
+    _, names = read_component(path, "/series/pad_force", "SeriesLines:names", index=None)
+    names = names.to_pylist()[-1]
+    assert all(n.endswith(", max and min of each 4 rows [kN]") for n in names), names[:2]
     _, wu = read_scalars(path, "/series/wheel_u")
     np.testing.assert_allclose(-wu * 1e-3, ref.wheel_u, rtol=1e-12)  # plotted as −u (up +)
 

@@ -288,12 +288,14 @@ def test_series_in_no_view_are_sent_at_the_geometry_rows_and_say_so(jointed):
     for name in ("contact_force", "wheel_u", "rail_u_under_wheel", "pad_force", *SPARSE_SERIES):
         entity = f"/series/{name}"
         steps, _ = read_scalars(path, entity)
-        if name in SPARSE_SERIES:
+        if name == "pad_force":  # (each block's extremes: tests/test_recording.py)
+            assert entity in shown and set(geometry_rows) <= set(steps) and len(steps) < len(res.step)
+        elif name in SPARSE_SERIES:
             assert entity not in shown
             np.testing.assert_array_equal(steps, geometry_rows)
             assert all(n.endswith(f", 1 row in {every} [{n.rsplit('[', 1)[1]}") for n in static_names(path, entity))
         else:
-            assert entity in shown or name == "pad_force"  # (the railpad plot sits in a tab: its view is there)
+            assert entity in shown
             np.testing.assert_array_equal(steps, res.step)
     _, sup = read_scalars(path, "/series/support_force")
     np.testing.assert_allclose(sup * 1e3, res.support_force[res.step % every == 0], rtol=1e-12)

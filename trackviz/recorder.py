@@ -53,6 +53,12 @@ OVERLAY_GEOMETRY_EVERY = 32
 SPARSE_SERIES = ("compression", "sleeper_u", "support_force")
 #: the same for a run overlaid with others (compare, study), whose layouts show no railpad-force plot either
 OVERLAY_SPARSE_SERIES = (*SPARSE_SERIES, "pad_force")
+#: series shown (a run's railpad-force plot, in a tab) as the largest and the smallest value of each block of
+#: geometry_every rows, two rows a block (:func:`envelope_rows`): one series per sleeper at every row was a fifth
+#: of a default recording and about half of the web viewer's time on its data (``scripts/open_time.py``,
+#: 2026-12-24). Each pixel of the zoomed-out plot (≥ 17 rows of a default run) draws the same extremes; zoomed in
+#: the line is a band of the block's extremes, and the names say so
+ENVELOPE_SERIES = ("pad_force",)
 
 
 def is_partial(path: Path) -> bool:
@@ -230,6 +236,21 @@ def _springs(x: np.ndarray, z_top: np.ndarray, z_bot: np.ndarray) -> np.ndarray:
     out[..., 1] = 0.0
     out[..., 2] = z_top[..., None] + (z_bot - z_top)[..., None] * t
     return out.reshape(G * ns, n, 3)
+
+
+def envelope_rows(rows: np.ndarray, every: int) -> tuple[np.ndarray, np.ndarray]:
+    """Blocks of ``every`` recorded rows (a block starts where ``rows % every == 0`` and at the first row):
+    indices ``(first, middle)`` of each block's first and middle row (equal for a block of one row). A series'
+    block maximum goes at the first row's time, its minimum at the middle row's."""
+    rows = np.asarray(rows)
+    starts = np.flatnonzero(np.r_[True, rows[1:] % every == 0]) if len(rows) else np.zeros(0, int)
+    return starts, starts + (np.r_[starts[1:], len(rows)] - starts) // 2
+
+
+def envelope_values(values: np.ndarray, starts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each block's largest and smallest value per series, ``values (n, k)``; NaN (absent) is left out, an
+    all-absent block is NaN."""
+    return np.fmax.reduceat(values, starts, axis=0), np.fmin.reduceat(values, starts, axis=0)
 
 
 class _ArrowBatch:
@@ -437,6 +458,8 @@ class RunLogger:
         self.colour_by = options.colour_by
         #: series logged at the geometry rows only (in no view of the layout)
         self.sparse = frozenset(OVERLAY_SPARSE_SERIES if overlay is not None else SPARSE_SERIES)
+        #: series logged as each block's largest and smallest value (:data:`ENVELOPE_SERIES`)
+        self.envelope = frozenset(ENVELOPE_SERIES) - self.sparse if self.geometry_every > 1 else frozenset()
         self.colour_scale: float | None = None  #: |value| drawn fully red/blue, fixed on the first chunk
         #: every support rigid (k = ∞): the sleepers stay at rest (u_s ≡ 0), so they and the supports are static
         self.fixed_sleepers = bool(np.all(np.isinf(scenario.track.support_stiffness_array())))
@@ -460,6 +483,8 @@ class RunLogger:
         base = self.colour or E.SERIES_COLOUR[name]
         k = self.geometry_every
         every = f", 1 row in {k}" if name in self.sparse and k > 1 else ""  # (not every recorded row)
+        if name in self.envelope:
+            every = f", max and min of each {k} rows"
         if per == "wheel":
             names = [f"{w}: {quantity}{every} [{unit}]" for w in self._who(n)]
         else:
@@ -659,7 +684,9 @@ class RunLogger:
         for name, (field, scale, *_) in E.SERIES.items():
             values = getattr(chunk, field) * scale
             values = np.where(np.isfinite(values), values, np.nan)  # absent: NaN
-            if name not in self.sparse:
+            if name in self.envelope:
+                self._send_envelope(P.series(name), chunk, rows, values)
+            elif name not in self.sparse:
                 self._send_scalars(P.series(name), idx, values)
             elif sparse_idx is not None:  # in no view: at the geometry rows only
                 self._send_scalars(P.series(name), sparse_idx, values[mask])
@@ -676,6 +703,16 @@ class RunLogger:
             self._send_geometry(chunk, mask)
         self._send_force_arrows(idx, chunk)
         self.rows_logged += chunk.n_rows
+
+    def _send_envelope(self, path: str, chunk: Result, rows: np.ndarray, values: np.ndarray) -> None:
+        """Each block's maximum at its first row, its minimum at its middle row (:func:`envelope_rows`)."""
+        first, middle = envelope_rows(rows, self.geometry_every)
+        hi, lo = envelope_values(values, first)
+        at = np.stack([first, middle], axis=1).reshape(-1)
+        v = np.stack([hi, lo], axis=1).reshape(-1, values.shape[1])
+        one = first == middle  # a block of one row: its value once
+        keep = ~np.repeat(one, 2) | (np.arange(len(at)) % 2 == 0)
+        self._send_scalars(path, self._indexes(chunk, at[keep]), v[keep])
 
     def _send_geometry(self, chunk: Result, mask: np.ndarray) -> None:
         rec, P, e = self.rec, self.paths, self.exaggeration
