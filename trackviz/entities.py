@@ -56,6 +56,8 @@ mm, so a user can scrub by where the wheel is, and runs at different speeds line
 timeline of ``trackviz compare`` and the study). Scalars are logged at every recorded step; the 3D
 geometry and the profile every ``geometry_every``-th recorded step (k), and so are the series that no view
 of the recording's layout shows (:data:`trackviz.recorder.SPARSE_SERIES`; their names say "1 row in k").
+A run's railpad forces (one series per sleeper) are each block of k rows' largest and smallest value, two
+rows a block (:data:`trackviz.recorder.ENVELOPE_SERIES`; their names say "max and min of each k rows").
 A quantity that does not exist at a step is logged as NaN and drawn as a gap: the rail under a wheel
 without a normal contact (over a joint gap), the force on a rail the wheel does not touch. Every series is styled with
 min/max aggregation (:data:`AGGREGATION`) and its unit in its name.
