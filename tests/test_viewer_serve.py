@@ -16,9 +16,10 @@ from trackviz.webshot import free_port
 ORIGIN = "http://127.0.0.1:9"  #: the page allowed to read the file (any origin string: it is only sent back)
 
 
-def _get(url: str) -> tuple[int, bytes, dict[str, str]]:
+def _get(url: str, origin: str | None = None) -> tuple[int, bytes, dict[str, str]]:
+    req = urllib.request.Request(url, headers={"Origin": origin} if origin else {})
     try:
-        with urllib.request.urlopen(url, timeout=30) as r:
+        with urllib.request.urlopen(req, timeout=30) as r:
             return r.status, r.read(), dict(r.headers)
     except urllib.error.HTTPError as err:
         return err.code, b"", dict(err.headers)
@@ -69,6 +70,9 @@ def test_serve_file_opens_the_viewer_on_the_file_url_and_stops_both(tmp_path):
         status, body, headers = _get(file_url)
         assert (status, body) == (200, b"bytes of a recording")
         assert headers["Access-Control-Allow-Origin"] == f"http://127.0.0.1:{web}"
+        for page in (f"http://localhost:{web}", "http://evil.example.com"):  # the same page by name; another
+            allowed = _get(file_url, origin=page)[2]["Access-Control-Allow-Origin"]
+            assert allowed == (page if "localhost" in page else f"http://127.0.0.1:{web}")
         assert _get(f"http://127.0.0.1:{web}/")[0] == 200  # the viewer's page
     finally:
         v.stop()

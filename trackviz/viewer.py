@@ -97,12 +97,13 @@ def _port_free(port: int) -> bool:
 class FileServer:
     """One file over HTTP on 127.0.0.1 (a thread of this process): ``GET /<name>`` sends it (read when asked:
     a file recorded again is sent new), anything else is 404. ``origin``: the page allowed to read it (the web
-    viewer's, a different port, so a cross-origin fetch). ``port`` 0: any free port (:attr:`url`)."""
+    viewer's, a different port, so a cross-origin fetch; the same page as ``localhost`` too). ``port`` 0: any
+    free port (:attr:`url`)."""
 
     def __init__(self, path: str | Path, origin: str, port: int = 0) -> None:
         self.path = Path(path).resolve()
         name = "/" + quote(self.path.name)
-        file, allowed = self.path, origin
+        file, origins = self.path, (origin, origin.replace("//127.0.0.1:", "//localhost:", 1))
 
         class Handler(http.server.BaseHTTPRequestHandler):
             def _head(self) -> bool:
@@ -112,7 +113,8 @@ class FileServer:
                 self.send_response(200)
                 self.send_header("Content-Type", "application/octet-stream")
                 self.send_header("Content-Length", str(file.stat().st_size))
-                self.send_header("Access-Control-Allow-Origin", allowed)
+                asked = self.headers.get("Origin")
+                self.send_header("Access-Control-Allow-Origin", asked if asked in origins else origins[0])
                 self.send_header("Cache-Control", "no-cache")  # (a file recorded again under the same name)
                 self.end_headers()
                 return True
