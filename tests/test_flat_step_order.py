@@ -3,6 +3,12 @@
 The wheel leaves the rail over a 1 mm rounded flat at 100 km/h and lands 1.7 ms later. Contact is
 lost and regained inside a step, integrated by the discrete gradient's closed forms (exact for δ
 linear over the step); the landing is not located inside the step otherwise.
+
+The same landing on a standing wheel, the flat pulled through the contact at 100 km/h (its
+moving-irregularity form, ``WheelFlat.speed``), has every contact event of the rolling landing (loss,
+flight, touch-down, the flat's ends) but no moving load: its peak converges at second order. The
+rolling wheel's does not (strict xfail): the moving load carries a first-order error in Δt, on a
+plain track too (docs/model.md §7, "A load that moves over a step").
 """
 
 from __future__ import annotations
@@ -10,11 +16,72 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
 
 from solver import RunControl, Simulation
+from solver.analysis.peaks import interpolated_peak
 from solver.model.paper_tracks import koro_table2
 from solver.model.params import Excitation
 from solver.model.wheel_flat import WheelFlat
+
+
+def landing_peak(n: int, standing: bool) -> float:
+    """The landing's peak (the interpolant's, ``interpolated_peak``) of the 1 mm rounded flat at
+    100 km/h at Δt = 1/n s: the wheel rolling, or standing with the flat pulled through at 100 km/h."""
+    sc = koro_table2(speed_kmh=100.0)
+    c = sc.wheels.speed
+    flat = WheelFlat(depth=1e-3, kind="rounded", position=1.0, speed=c if standing else None)
+    duration = (flat.position + flat.flat_length + 0.1) / c
+    sc = sc.replace(excitation=Excitation(flats=(flat,)), run=RunControl(duration=duration, end_position=None),
+                    discretisation=dataclasses.replace(sc.discretisation, dt=1 / n))
+    if standing:
+        sc = sc.replace(wheels=dataclasses.replace(sc.wheels, speed=0.0))
+    r = Simulation(sc).run(keep="wheels")
+    assert r.status == "finished"
+    assert np.count_nonzero(r.contact_force[:, 0] == 0.0) > n * 1e-3  # more than 1 ms of flight
+    return interpolated_peak(r.time, r.contact_force[:, 0])[0]
+
+
+def change_ratios(standing: bool) -> list[float]:
+    """The issue's criterion on Δt = 1/8000 … 1/64000 s: each halving's change of the peak over the
+    next one's (second order: 4; the issue asks ≥ 3.5)."""
+    p = np.array([landing_peak(n, standing) for n in (8000, 16000, 32000, 64000)])
+    d = np.diff(p)
+    return list(d[:-1] / d[1:])
+
+
+def test_standing_flat_landing_peak_converges_at_second_order():
+    """Loss of contact, 1.8 ms of flight, the touch-down and the flat's ends without the moving load:
+    the peak's changes fall by 5.6 and 4.2 per halving (measured; 3.9, 3.3, 3.7, 3.9 further down to
+    1/512000 s, docs/model.md §8)."""
+    ratios = change_ratios(standing=True)
+    assert min(ratios) >= 3.5, ratios
+
+
+@pytest.mark.xfail(strict=True, reason="the moving load's first-order error in Δt (docs/model.md §7, "
+                   "'A load that moves over a step'): the rolling landing's peak changes by 2.8, 5.7")
+def test_rolling_flat_landing_peak_converges_at_second_order():
+    """The issue's criterion on the rolling wheel (issue 28, "Must show"): not met yet."""
+    ratios = change_ratios(standing=False)
+    assert min(ratios) >= 3.5, ratios
+
+
+def test_flat_speed_of_the_wheel_is_the_rolling_flat():
+    """A flat given the wheel's own speed rolls as one without (distance rolled c t = x − x₀); a
+    speed out of range is refused by name."""
+    sc = koro_table2(speed_kmh=100.0)
+    c = sc.wheels.speed
+    runs = []
+    for speed in (None, c):
+        flat = WheelFlat(depth=1e-3, kind="rounded", position=0.2, speed=speed)
+        s = sc.replace(excitation=Excitation(flats=(flat,)),
+                       run=RunControl(end_position=sc.wheels.positions[0] + 0.4),
+                       discretisation=dataclasses.replace(sc.discretisation, dt=1 / 8000))
+        runs.append(Simulation(s).run(keep="wheels").contact_force[:, 0])
+    assert np.count_nonzero(runs[0] == 0.0) > 0  # the flat is met
+    np.testing.assert_allclose(runs[1], runs[0], rtol=1e-9, atol=1e-6 * runs[0].max())
+    with pytest.raises(ValueError, match=r"excitation\.flats\.speed"):
+        WheelFlat(speed=-1.0)
 
 
 def landing(n: int) -> tuple[np.ndarray, np.ndarray, float]:

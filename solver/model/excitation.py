@@ -36,13 +36,20 @@ class Excitation:
         if not all(isinstance(f, WheelFlat) for f in self.flats):
             raise TypeError("excitation.flats must be a list of WheelFlat tables")
 
-    def flat_depth(self, x: np.ndarray, x0: np.ndarray) -> np.ndarray:
+    def flat_depth(self, x: np.ndarray, x0: np.ndarray, t: np.ndarray | None = None) -> np.ndarray:
         """Depth of every wheel's flats at its contact point, wheels at x (..., n_wheels) that started
-        at x0 (n_wheels,) [m] (``solver.model.wheel_flat``: the distance rolled is x − x0)."""
+        at x0 (n_wheels,) [m] (``solver.model.wheel_flat``: the distance rolled is x − x0), at the
+        times t (x's leading shape) [s], which a flat with its own ``speed`` needs (rolled = speed · t)."""
         x = np.asarray(x, dtype=float)
         f = np.zeros_like(x)
         for flat in self.flats:
-            f[..., flat.wheel] += flat.depth_at(x[..., flat.wheel] - x0[flat.wheel])
+            if flat.speed is None:
+                rolled = x[..., flat.wheel] - x0[flat.wheel]
+            elif t is None:
+                raise ValueError("excitation.flats.speed: this view has no times for a flat with its own speed")
+            else:
+                rolled = flat.speed * np.broadcast_to(np.asarray(t, dtype=float), x.shape[:-1])
+            f[..., flat.wheel] += flat.depth_at(rolled)
         return f
 
     def rail_surface(self, x: np.ndarray, rail_end: float) -> np.ndarray:

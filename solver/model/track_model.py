@@ -225,10 +225,11 @@ class TrackModel:
             r = r + self.joint.surface_offset(x, rail == LOWER, self.centre)
         return r
 
-    def wheel_flat_depth(self, x: np.ndarray) -> np.ndarray:
-        """Depth of every wheel's flats at its contact point, for wheels at x (K, n_wheels) [m]
-        (``solver.model.wheel_flat``: the distance rolled is x − x₀)."""
-        return self.base.excitation.flat_depth(x, self.wheel_x0)
+    def wheel_flat_depth(self, x: np.ndarray, t: np.ndarray | None = None) -> np.ndarray:
+        """Depth of every wheel's flats at its contact point, for wheels at x (K, n_wheels) [m] at the
+        times t (K,) [s] (``solver.model.wheel_flat``: the distance rolled is x − x₀, or a flat's own
+        speed · t)."""
+        return self.base.excitation.flat_depth(x, self.wheel_x0, t)
 
     # ------------------------------------------------------------------ outputs
     def _grid_setup(self) -> None:

@@ -41,6 +41,11 @@ class WheelFlat:
     length: float | None = None  #: L [m] (``rounded``; None: twice the new flat's length)
     radius: float = 0.43  #: wheel radius R [m]
     position: float = 0.0  #: distance rolled before the flat's leading end first reaches the rail, < 2πR [m]
+    #: speed [m/s] at which the flat's surface passes the contact point; None: the wheel's own (the
+    #: distance rolled is x − x₀). A value on a standing wheel is the flat's *moving-irregularity*
+    #: form: the wheel and its load stay put while the flat is pulled through the contact, distance
+    #: rolled = speed · t (docs/model.md §8, "Contact regained after flight").
+    speed: float | None = None
 
     def __post_init__(self) -> None:
         check_int("excitation.flats.wheel", self.wheel, low=0)
@@ -49,6 +54,8 @@ class WheelFlat:
         check_range("excitation.flats.depth", self.depth, low=0.0, high=0.01 * self.radius, low_open=True)
         check_range("excitation.flats.position", self.position, low=0.0, high=2 * math.pi * self.radius,
                     high_open=True)
+        if self.speed is not None:
+            check_range("excitation.flats.speed", self.speed, low=0.0, high=200.0, low_open=True)
         if self.length is not None:
             if self.kind == "new":
                 raise ValueError("excitation.flats.length: a new flat's length follows from its depth "

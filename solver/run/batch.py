@@ -264,7 +264,8 @@ class Batch:
         m0 = self.models[0]
         x = np.stack([self.models[c].wheel_positions(steps * m0.dt).reshape(len(steps), -1) for c in cur])
         xl = np.stack([law_positions(self.models[c], steps) for c in cur])  # the law at mid-step (channels.candidates)
-        flat = candidates_at(m0, x.reshape(-1, x.shape[-1]), self._cand_store, xl.reshape(-1, xl.shape[-1]))
+        t = np.tile(steps * m0.dt, len(cur))
+        flat = candidates_at(m0, x.reshape(-1, x.shape[-1]), self._cand_store, xl.reshape(-1, xl.shape[-1]), t)
         return Candidates(*(f.reshape(len(cur), len(steps), *f.shape[1:]) for f in flat))
 
     def _compact(self, cur: np.ndarray, keep: np.ndarray) -> np.ndarray:

@@ -407,7 +407,8 @@ class Stepper:
         """The channels wheels at positions ``x`` would have in the current state (nothing changes)."""
         x = check_wheel_positions(x, len(self.model.wheel_x0))
         ch = Channels(*(v.copy() for v in self.ch))
-        classify(self.track, candidates_at(self.model, np.atleast_2d(x)), ch, self.st, 0)
+        x = np.atleast_2d(x)
+        classify(self.track, candidates_at(self.model, x, t=np.full(len(x), self.time)), ch, self.st, 0)
         nr = len(self.model.rails)
         return [ChannelView(int(c) // nr, int(c) % nr, MODE_NAMES[ch.mode[c]],
                             _kinematic(self.track, ch, self.st, int(c))) for c in np.nonzero(ch.active)[0]]

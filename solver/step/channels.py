@@ -128,8 +128,9 @@ def candidates(model: object, steps: np.ndarray, store: CandidateStore | None = 
     """Channel data of every wheel and rail at the given steps (vectorised over steps and wheels):
     the geometry at the step's end t_k; at its middle (:func:`law_positions`) the contact law (κ, α)
     and, at a joint, the moving load's hats (:func:`hat_positions`)."""
-    x = model.wheel_positions(np.asarray(steps) * model.dt).reshape(len(steps), -1)
-    return candidates_at(model, x, store, law_positions(model, steps))
+    t = np.asarray(steps) * model.dt
+    x = model.wheel_positions(t).reshape(len(steps), -1)
+    return candidates_at(model, x, store, law_positions(model, steps), t)
 
 
 def law_positions(model: object, steps: np.ndarray) -> np.ndarray:
@@ -197,10 +198,11 @@ def forces_at(law, coef, alpha, delta, mode, out):
 
 
 def candidates_at(model: object, x: np.ndarray, store: CandidateStore | None = None,
-                  x_law: np.ndarray | None = None) -> Candidates:
+                  x_law: np.ndarray | None = None, t: np.ndarray | None = None) -> Candidates:
     """Channel data of wheels at positions ``x`` (K, n_wheels), in ``store``'s arrays if given
     (they hold the previous block's data until this call); the law and the hats at a joint from the
-    step's middle positions ``x_law`` (default ``x``; :func:`hat_positions`)."""
+    step's middle positions ``x_law`` (default ``x``; :func:`hat_positions`); ``t`` (K,), the times,
+    for a wheel flat with its own speed (``WheelFlat.speed``)."""
     m = model
     sc = m.base
     x = np.ascontiguousarray(x, dtype=float)
@@ -222,7 +224,7 @@ def candidates_at(model: object, x: np.ndarray, store: CandidateStore | None = N
                  take("m_local", (*shape, width), np.float64), take("mass", shape, np.float64))
     off = take("offset", shape, np.float64)
     off.fill(0.0)
-    flat_depth = m.wheel_flat_depth(x)  # (the same on every rail)
+    flat_depth = m.wheel_flat_depth(x, t)  # (the same on every rail)
     x_mid = x if x_law is None else np.ascontiguousarray(x_law, dtype=float)
     for r, hats in enumerate(m.hats):
         on = np.ones((kk, nw), dtype=bool)
