@@ -66,6 +66,32 @@ def test_rolling_flat_landing_peak_converges_at_second_order():
     assert min(ratios) >= 3.5, ratios
 
 
+def rolling_wheel_u(n: int) -> np.ndarray:
+    """The wheel's displacement on the plain Table 2 track (no flat) at 100 km/h over one span, at
+    the multiples of 1/8000 s, with Δt = 1/n s."""
+    sc = koro_table2(speed_kmh=100.0)
+    sc = sc.replace(run=RunControl(end_position=sc.wheels.positions[0] + sc.track.span),
+                    discretisation=dataclasses.replace(sc.discretisation, dt=1 / n))
+    r = Simulation(sc).run(keep="wheels")
+    assert r.status == "finished"
+    return r.wheel_u[:: n // 8000, 0]
+
+
+@pytest.mark.xfail(strict=True, reason="the moving load's first-order error in Δt (docs/model.md §7, "
+                   "'The moving load is first order in Δt'): the error halves per halving")
+def test_rolling_wheel_on_a_plain_track_converges_at_second_order():
+    """Without any contact event the rolling wheel's displacement (against Δt = 1/128000 s) should
+    fall by (1/16² − 1/128²)/(1/32² − 1/128²) = 4.2 from Δt = 1/16000 to 1/32000 s at second order;
+    measured 2.35 (333 → 141 nm), first order's 7/3 against this reference."""
+    ref = rolling_wheel_u(128000)
+    err = []
+    for n in (16000, 32000):
+        u = rolling_wheel_u(n)
+        m = min(len(u), len(ref))
+        err.append(np.max(np.abs(u[:m] - ref[:m])))
+    assert err[0] >= 3.5 * err[1], err
+
+
 def test_flat_speed_of_the_wheel_is_the_rolling_flat():
     """A flat given the wheel's own speed rolls as one without (distance rolled c t = x − x₀); a
     speed out of range is refused by name."""
