@@ -108,6 +108,8 @@ def test_flat_speed_of_the_wheel_is_the_rolling_flat():
     np.testing.assert_allclose(runs[1], runs[0], rtol=1e-9, atol=1e-6 * runs[0].max())
     with pytest.raises(ValueError, match=r"excitation\.flats\.speed"):
         WheelFlat(speed=-1.0)
+    with pytest.raises(ValueError, match=r"excitation\.flats\.speed"):  # a view without times
+        Excitation(flats=(WheelFlat(speed=c),)).flat_depth(np.zeros((1, 1)), np.zeros(1))
 
 
 def landing(n: int) -> tuple[np.ndarray, np.ndarray, float]:

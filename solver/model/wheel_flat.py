@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..limits import MAX_SPEED
 from ..validation import check_choice, check_int, check_range
 
 FLAT_KINDS = ("new", "rounded")
@@ -55,7 +56,7 @@ class WheelFlat:
         check_range("excitation.flats.position", self.position, low=0.0, high=2 * math.pi * self.radius,
                     high_open=True)
         if self.speed is not None:
-            check_range("excitation.flats.speed", self.speed, low=0.0, high=200.0, low_open=True)
+            check_range("excitation.flats.speed", self.speed, low=0.0, high=MAX_SPEED * 1.0000001, low_open=True)
         if self.length is not None:
             if self.kind == "new":
                 raise ValueError("excitation.flats.length: a new flat's length follows from its depth "
