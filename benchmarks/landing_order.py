@@ -11,6 +11,7 @@ Prints Δt ladders (1/8000 s halved down to 1/n_max s) of:
   finest Δt (the moving load's error, with no contact event at all).
 
     PYTHONPATH=$PWD python benchmarks/landing_order.py rolling standing plain [--kind new] [--n-max 512000]
+        [--element tim7]
 """
 
 from __future__ import annotations
@@ -51,21 +52,21 @@ def ratios(values: list[float]) -> str:
     return " ".join(f"{d[i] / d[i + 1]:.2f}" for i in range(len(d) - 1))
 
 
-def peaks(ns: list[int], kind: str, standing: bool) -> None:
+def peaks(ns: list[int], kind: str, standing: bool, element: str = "tim7-hat") -> None:
     interp, largest = [], []
     for n in ns:
-        r = run(n, kind, standing)
+        r = run(n, kind, standing, element)
         interp.append(interpolated_peak(r["t"], r["f"])[0] / 1e3)
         largest.append(float(r["f"].max()) / 1e3)
     who = "standing" if standing else "rolling"
-    print(f"{who} wheel, {kind} flat: landing peak [kN] at Δt = 1/" + ", 1/".join(map(str, ns)))
+    print(f"{who} wheel, {kind} flat, {element}: landing peak [kN] at Δt = 1/" + ", 1/".join(map(str, ns)))
     print("  interpolant's:", " ".join(f"{p:.4f}" for p in interp), "  change ratios:", ratios(interp))
     print("  largest sample:", " ".join(f"{p:.4f}" for p in largest), "  change ratios:", ratios(largest))
 
 
 def plain(ns: list[int]) -> None:
     print("plain track, 100 km/h: largest error at the multiples of 1/8000 s against 1/" + str(ns[-1]) + " s")
-    for element in ("tim7-hat", "tim7-hat-static", "tim7"):
+    for element in ("tim7-hat", "tim7-hat-static", "tim7", "hermite"):
         runs = [run(n, None, element=element) for n in ns]
         ref = runs[-1]
         ri = np.arange(0, len(ref["t"]), ns[-1] // 8000)
@@ -84,6 +85,7 @@ def main() -> None:
     ap.add_argument("what", nargs="+", choices=("rolling", "standing", "plain"))
     ap.add_argument("--kind", default="rounded", choices=("rounded", "new"))
     ap.add_argument("--n-max", type=int, default=512000, help="the finest 1/Δt [1/s] (8000 · 2^k)")
+    ap.add_argument("--element", default="tim7-hat", help="the element of the landing's runs (plain: all)")
     a = ap.parse_args()
     ns = [8000]
     while ns[-1] < a.n_max:
@@ -92,7 +94,7 @@ def main() -> None:
         if what == "plain":
             plain(ns)
         else:
-            peaks(ns, a.kind, standing=what == "standing")
+            peaks(ns, a.kind, standing=what == "standing", element=a.element)
 
 
 if __name__ == "__main__":

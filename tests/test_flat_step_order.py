@@ -8,7 +8,8 @@ The same landing on a standing wheel, the flat pulled through the contact at 100
 moving-irregularity form, ``WheelFlat.speed``), has every contact event of the rolling landing (loss,
 flight, touch-down, the flat's ends) but no moving load: its peak converges at second order. The
 rolling wheel's does not (strict xfail): the moving load carries a first-order error in Δt, on a
-plain track too (docs/model.md §7, "A load that moves over a step").
+plain track too (docs/model.md §7, "A load that moves over a step"), which the consistent pair (the
+load at the step's middle, the observation at its end) cures for the elements without a hat only.
 """
 
 from __future__ import annotations
@@ -66,29 +67,45 @@ def test_rolling_flat_landing_peak_converges_at_second_order():
     assert min(ratios) >= 3.5, ratios
 
 
-def rolling_wheel_u(n: int) -> np.ndarray:
+def rolling_wheel_u(n: int, element: str | None = None) -> np.ndarray:
     """The wheel's displacement on the plain Table 2 track (no flat) at 100 km/h over one span, at
-    the multiples of 1/8000 s, with Δt = 1/n s."""
+    the multiples of 1/8000 s, with Δt = 1/n s (``element``: the default's if None)."""
     sc = koro_table2(speed_kmh=100.0)
+    d = dataclasses.replace(sc.discretisation, dt=1 / n)
     sc = sc.replace(run=RunControl(end_position=sc.wheels.positions[0] + sc.track.span),
-                    discretisation=dataclasses.replace(sc.discretisation, dt=1 / n))
+                    discretisation=d if element is None else dataclasses.replace(d, element=element))
     r = Simulation(sc).run(keep="wheels")
     assert r.status == "finished"
     return r.wheel_u[:: n // 8000, 0]
 
 
-@pytest.mark.xfail(strict=True, reason="the moving load's first-order error in Δt (docs/model.md §7, "
+def plain_track_errors(element: str | None) -> list[float]:
+    """The rolling wheel's largest displacement error at Δt = 1/16000 and 1/32000 s against 1/128000 s."""
+    ref = rolling_wheel_u(128000, element)
+    err = []
+    for n in (16000, 32000):
+        u = rolling_wheel_u(n, element)
+        m = min(len(u), len(ref))
+        err.append(float(np.max(np.abs(u[:m] - ref[:m]))))
+    return err
+
+
+@pytest.mark.xfail(strict=True, reason="the moving hat's own first-order error in Δt (docs/model.md §7, "
                    "'The moving load is first order in Δt'): the error halves per halving")
 def test_rolling_wheel_on_a_plain_track_converges_at_second_order():
     """Without any contact event the rolling wheel's displacement (against Δt = 1/128000 s) should
     fall by (1/16² − 1/128²)/(1/32² − 1/128²) = 4.2 from Δt = 1/16000 to 1/32000 s at second order;
-    measured 2.35 (333 → 141 nm), first order's 7/3 against this reference."""
-    ref = rolling_wheel_u(128000)
-    err = []
-    for n in (16000, 32000):
-        u = rolling_wheel_u(n)
-        m = min(len(u), len(ref))
-        err.append(np.max(np.abs(u[:m] - ref[:m])))
+    measured 2.35 (333 → 141 nm), first order's 7/3 against this reference (the default, ``tim7-hat``)."""
+    err = plain_track_errors(None)
+    assert err[0] >= 3.5 * err[1], err
+
+
+@pytest.mark.parametrize("element", ["tim7", "hermite"])
+def test_rolling_wheel_without_a_hat_converges_at_second_order(element: str):
+    """Without a hat, the load at the step's middle and the observation at its end (the consistent
+    pair, docs/model.md §7) make the rolling wheel's displacement second order: the error against
+    1/128000 s falls by at least 3.5 (second order: 4.2, first order: 7/3) from 1/16000 to 1/32000 s."""
+    err = plain_track_errors(element)
     assert err[0] >= 3.5 * err[1], err
 
 

@@ -417,7 +417,8 @@ def test_joint_conserves_energy_through_its_contacts(where):
         assert np.all(events >= 3)  # landed, lost and regained on both rails
 
 
-def test_moving_wheel_energy_balance_across_the_joint():
+@pytest.mark.parametrize("element", ["tim7-hat", "tim7"])
+def test_moving_wheel_energy_balance_across_the_joint(element: str):
     """A moving load is not conservative: the contact geometry (hats, surface, edge offset, law)
     moves with the wheel. The discrete balance, undamped, a wheel at 50 km/h over the 6 mm joint
     (normal → edge on the upper rail, the edge → normal on the lower, two-point contact, the upper
@@ -425,7 +426,9 @@ def test_moving_wheel_energy_balance_across_the_joint():
     the work of the geometry's motion, Σ P̄ (h' − g(δ_old)) (h' the step's affine compression of the
     start state, g(δ_old) the last step's compression in it; docs/model.md §8, "Energy"), to 1e-9 of
     W·20 µm; between steps the hats' transfer (an orthogonal projection) never adds energy, and the
-    rest is the law's motion Σ (Φ(δ; κ', α') − Φ(δ; κ, α))."""
+    rest is the law's motion Σ (Φ(δ; κ', α') − Φ(δ; κ, α)). Without a hat (``tim7``) the load T sits at the
+    step's middle and the observation O at its end (docs/model.md §7), and the balance gains the moving
+    load's work Σ P̄ (T − O)ᵀΔy (zero with a hat, whose O is T)."""
     from solver.step import kernel as K
     from solver.step.channels import candidates, kinematic_compression, rail_deflection
     from solver.step.contact import edge_kinematic
@@ -435,7 +438,8 @@ def test_moving_wheel_energy_balance_across_the_joint():
     b, xj = sc.base, sc.joint_centre
     sc = sc.replace(base=b.replace(track=dataclasses.replace(b.track, pad_damping=0.0, support_damping=0.0),
                                    wheels=dataclasses.replace(b.wheels, positions=(xj - 0.06,)),
-                                   run=RunControl(end_position=xj + 0.06)))
+                                   run=RunControl(end_position=xj + 0.06),
+                                   discretisation=dataclasses.replace(b.discretisation, element=element)))
     st = Stepper(TrackModel(sc))
     m, tr, ch, s, scr = st.model, st.track, st.ch, st.st, st._loop.scratch
     worst, transfers, kinds, prev = 0.0, [], [], None
@@ -450,18 +454,23 @@ def test_moving_wheel_energy_balance_across_the_joint():
             transfers.append(e_start - e_end - law)
         start = {int(c): (s.u[c // tr.n_rails] - rail_deflection(tr, ch, s, c) + ch.offset[c], ch.delta[c], ch.dx2[c])
                  for c in np.nonzero(ch.active)[0]}
+        y_start = s.y.copy()
         st.step()
         e_end = st.energy(step_law=True)
         work = 0.0
         for a in range(len(start)):
-            h_start, d_old, dx2 = start[int(scr.act[a])]
+            c = int(scr.act[a])
+            h_start, d_old, dx2 = start[c]
             h_old = edge_kinematic(tr.radius, dx2, d_old)[0] if np.isfinite(d_old) else h_start  # (new: δ_old = δ')
-            work += scr.pbar[a] * (h_start - h_old)
+            dofs = tr.seg_dofs[ch.seg[c], : tr.seg_size[ch.seg[c]]]
+            moved = (ch.t_local[c, : len(dofs)] - ch.t_obs[c, : len(dofs)]) @ (s.y[dofs] - y_start[dofs])
+            work += scr.pbar[a] * (h_start - h_old + moved)
         assert np.isfinite(e_start) and np.isfinite(e_end)
         worst = max(worst, abs(e_end - e_start - work))
         kinds.append(st.state.modes[0])
         prev = (ch.active.copy(), ch.coef.copy(), ch.alpha.copy(), ch.delta.copy())
     assert worst < 1e-9 * W * 2e-5
-    assert max(transfers) < 1e-12 * W * 2e-5 and min(transfers) < -1e-3 * W * 2e-5  # the transfer happened
+    assert max(transfers) < 1e-12 * W * 2e-5
+    assert min(transfers) < -1e-3 * W * 2e-5 or element == "tim7"  # the hats' transfer happened (none without)
     assert {("normal", "edge"), ("edge", "edge"), ("edge", "normal")} <= set(kinds)
     assert any("" in k for k in kinds[len(kinds) // 2:])  # the upper rail's channel ended

@@ -58,6 +58,7 @@ class Candidates(NamedTuple):
     offset: np.ndarray  #: rail-surface height under the wheel
     m_local: np.ndarray  #: the hat's mass coupling m (``hat.hat_mass``)
     mass: np.ndarray  #: m_hh (0: no hat, or a massless one)
+    n_obs: np.ndarray  #: N of the observation point (:func:`observation_positions`) on the load's segment basis
 
 
 class Channels(NamedTuple):
@@ -92,6 +93,8 @@ class Channels(NamedTuple):
     prev_seg: np.ndarray  #: the slot's hat of the last step: segment, x_c and m_hh (0: none)
     prev_xc: np.ndarray
     prev_mass: np.ndarray
+    t_obs: np.ndarray  #: (n_slots, width) the observation vector: the contact point's deflection is t_obsᵀy
+    #: (= T with a hat; without one, N at the step's end, the load T the middle's: :func:`observation_positions`)
 
 
 def empty_channels(n_slots: int, width: int, n: int = 0) -> Channels:
@@ -103,7 +106,7 @@ def empty_channels(n_slots: int, width: int, n: int = 0) -> Channels:
                     np.zeros(n_slots, dtype=np.int64), zw[0], zw[1],
                     *z[:8], np.full(n_slots, np.nan), zw[2], zw[3], *z[8:14], np.zeros((n_slots, n)),
                     np.zeros((n_slots, n)), np.zeros((n_slots, 4), dtype=np.int64),
-                    np.full(n_slots, -1, dtype=np.int64), z[14], z[15])
+                    np.full(n_slots, -1, dtype=np.int64), z[14], z[15], np.zeros((n_slots, width)))
 
 
 class CandidateStore:
@@ -143,20 +146,58 @@ def law_positions(model: object, steps: np.ndarray) -> np.ndarray:
 
 
 def hat_positions(model: object, rail: int, x: np.ndarray, x_mid: np.ndarray) -> np.ndarray:
-    """Where the wheels' hats (the moving load and its observation vector T) sit on rail ``rail`` in
-    a step whose wheels are at ``x`` at its end and ``x_mid`` at its middle ((K, n_wheels) each).
+    """Where the wheels' moving loads (their hats, or N without one) sit on rail ``rail`` in a step
+    whose wheels are at ``x`` at its end and ``x_mid`` at its middle ((K, n_wheels) each).
 
-    At a joint, the middle: the trapezoidal rule's impulse of a moving load is ∫N(x(τ))P dτ =
-    N(x_{M−½}) P̄ Δt + O(Δt³), while the load held at the step's end runs half a step ahead of the
-    wheel, a first-order error in Δt where the track changes under the wheel (docs/model.md §7, "A
-    load that moves over a step"). A step whose middle is still off the rail (the first step of the
-    lower rail's normal contact) keeps the end. On a continuous track the end: there the lead moves
-    the steady field with the wheel, and the middle measured no gain (docs/model.md §7), so results
-    stay bitwise those of the end-position step."""
+    The middle, at a joint and for an element without a hat: the trapezoidal rule's impulse of a
+    moving load is ∫N(x(τ))P dτ = N(x_{M−½}) P̄ Δt + O(Δt³), while the load held at the step's end
+    runs half a step ahead of the wheel, a first-order error in Δt (docs/model.md §7, "A load that
+    moves over a step"). A step whose middle is still off the rail (the first step of the lower
+    rail's normal contact) keeps the end. The moving hat on a continuous track keeps the end: it
+    stays first order at either position (its own part of the error, docs/model.md §7), and the
+    middle measured no gain there, so its results stay bitwise those of the end-position step."""
     if not model.edges:
-        return x
+        return x if model.hats[rail].with_hat else x_mid
     e = model.edges[rail]
     return np.where((e.x - x_mid) * e.direction >= 0.0, x_mid, x)
+
+
+def observation_positions(model: object, rail: int, x: np.ndarray, x_load: np.ndarray) -> np.ndarray:
+    """Where a step observes the rail's deflection under the wheels (the compression δ_M = u_b − Tᵀy_M
+    + r of the step's end) on rail ``rail``, the loads being at ``x_load`` (:func:`hat_positions`).
+
+    Without a hat, the step's end ``x``: the deflection under the wheel is u(x_o; x_l) of an
+    observation point and a load point, symmetric in them (reciprocity), so a load at the middle
+    observed there lags by a quarter step; the load at the middle observed at the end is the
+    consistent pair, and the rolling wheel's trajectory is second order in Δt (docs/model.md §7).
+    With a hat, the load's own position (T = N − C q observes and loads alike: the pair leaves the
+    hat first order, docs/model.md §7)."""
+    return x_load if model.hats[rail].with_hat else x
+
+
+def observation_fill(model: object, rail: int, x_obs: np.ndarray, x_load: np.ndarray, on: np.ndarray,
+                     hr: HatArrays, out: np.ndarray, take: object) -> None:
+    """N of the observation points ``x_obs`` (K, n_wheels) of the wheels over rail ``rail`` (``on``), on
+    the bases of their loads' segments (``hr``, filled at ``x_load``), into ``out[:, :, rail]``.
+    Where an observation point lies in another segment than its load (a step across a sleeper), the
+    load moves to the observation point (both at the step's end, ``hr`` refilled there): an O(Δt²)
+    impulse error of that one step, while its compression stays the end's."""
+    o = out[:, :, rail]
+    o[...] = hr.n_local[:, :, rail]
+    moved = on & (x_obs != x_load)
+    if not moved.any():
+        return
+    shape, width = out.shape[:3], out.shape[3]
+    ho = HatArrays(take("o_seg", shape, np.int64), take("o_n_local", (*shape, width), np.float64),
+                   take("o_q_local", (*shape, width), np.float64),
+                   *(take(f, shape, np.float64) for f in ("o_compliance", "o_x_c", "o_start", "o_length")),
+                   take("o_m_local", (*shape, width), np.float64), take("o_mass", shape, np.float64))
+    model.hats[rail].fill(x_obs, on, rail, int(model.segment_first[rail]), ho)
+    o[moved] = ho.n_local[:, :, rail][moved]
+    across = moved & (ho.seg[:, :, rail] != hr.seg[:, :, rail])
+    if across.any():
+        for load, obs in zip(hr, ho, strict=True):
+            load[:, :, rail][across] = obs[:, :, rail][across]
 
 
 def edge_law(model: object, rail: int, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -222,6 +263,7 @@ def candidates_at(model: object, x: np.ndarray, store: CandidateStore | None = N
                  take("q_local", (*shape, width), np.float64),
                  *(take(f, shape, np.float64) for f in ("compliance", "x_c", "start", "length")),
                  take("m_local", (*shape, width), np.float64), take("mass", shape, np.float64))
+    n_obs = take("n_obs", (*shape, width), np.float64)
     off = take("offset", shape, np.float64)
     off.fill(0.0)
     flat_depth = m.wheel_flat_depth(x, t)  # (the same on every rail)
@@ -235,13 +277,15 @@ def candidates_at(model: object, x: np.ndarray, store: CandidateStore | None = N
             valid[:, :, r] = s >= m.joint.edge_table.s_min
             coef[:, :, r], alpha[:, :, r] = edge_law(m, r, x_mid)
             on = s >= 0
-        hats.fill(hat_positions(m, r, x, x_mid), on, r, int(m.segment_first[r]), hr)
+        x_load = hat_positions(m, r, x, x_mid)
+        hats.fill(x_load, on, r, int(m.segment_first[r]), hr)
+        observation_fill(m, r, observation_positions(m, r, x, x_load), x_load, on, hr, n_obs, take)
         off[on, r] = m.surface_offset(x[on], r) - flat_depth[on]
     flat = (kk, nw * nr)
     return Candidates(x, *(v.reshape(flat) for v in (valid, dist, coef, alpha, hr.seg)),
                       hr.n_local.reshape(*flat, width), hr.q_local.reshape(*flat, width),
                       *(v.reshape(flat) for v in (hr.compliance, hr.start, hr.length, hr.x_c, off)),
-                      hr.m_local.reshape(*flat, width), hr.mass.reshape(flat))
+                      hr.m_local.reshape(*flat, width), hr.mass.reshape(flat), n_obs.reshape(*flat, width))
 
 
 @kernel(inline=True)
@@ -260,7 +304,7 @@ def hat_amplitude(track, ch, st, c):
 def rail_deflection(track, ch, st, c):
     """The rail's deflection at slot c's contact point from the current state, less the massless
     hat's series term C P: Tᵀy, plus C qᵀy + Δu = the full N(x)ᵀy + Δu for an inertial hat."""
-    u = local_dot(track, ch.seg[c], ch.t_local[c], st.y)
+    u = local_dot(track, ch.seg[c], ch.t_obs[c], st.y)
     if ch.hat_mass[c] > 0.0:
         u += ch.compliance[c] * local_dot(track, ch.seg[c], ch.q_local[c], st.y) + ch.eta[c]
     return u
@@ -320,6 +364,7 @@ def classify(track, cand, ch, st, k):
                 ch.k_local[c, q] = 0.0
                 ch.m_local[c, q] = 0.0
                 ch.t_local[c, q] = track.edge_u[r, q]
+                ch.t_obs[c, q] = track.edge_u[r, q]
             ch.dx2[c] = dx * dx
             ch.offset[c] = track.edge_off[r]
         elif ch.hat_mass[c] > 0.0:  # no channel: no hat
@@ -353,6 +398,7 @@ def hat_terms(dt, cand, ch, k, c):
         ch.m_local[c, q] = mq
         ch.q_local[c, q] = kq + g * mq
         ch.t_local[c, q] = cand.n_local[k, c, q] - ch.compliance[c] * ch.q_local[c, q]
+        ch.t_obs[c, q] = cand.n_obs[k, c, q] - ch.compliance[c] * ch.q_local[c, q]
 
 def law_kind(model: object) -> int:
     """The law of every channel: the scenario's, or the modified Hertz (power) law at a joint."""

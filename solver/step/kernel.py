@@ -204,8 +204,8 @@ def finish_step(track, ch, st, cache, m, z, scratch):
     bw = gram(track, ch, act, m, cache, scratch.tt, scratch.tq, scratch.qq)
     for a in range(m):
         c = act[a]
-        scratch.ty[a] = (local_dot(track, ch.seg[c], ch.t_local[c], st.y)
-                    + local_dot(track, ch.seg[c], ch.t_local[c], z))
+        scratch.ty[a] = (local_dot(track, ch.seg[c], ch.t_obs[c], st.y)
+                    + local_dot(track, ch.seg[c], ch.t_obs[c], z))
         for b in range(m):
             scratch.tz[a, b] = scratch.tt[a, b]
     nh, ps = woodbury(track, ch, scratch, m, z, bw)

@@ -36,7 +36,8 @@ def local_dot(track, seg, vec, v):
 
 @kernel(fastmath={"contract", "reassoc", "nsz"})
 def gram(track, ch, act, m, cache, tt, tq, qq):
-    """tt = Tᵀ A0⁻¹ T, tq[a, b] = T_aᵀ A0⁻¹ q_b, qq = qᵀ A0⁻¹ q of the active channels, through
+    """tt[a, b] = O_aᵀ A0⁻¹ T_b (O the observation vectors ``t_obs``, T the loads), tq[a, b] = T_aᵀ A0⁻¹ q_b,
+    qq = qᵀ A0⁻¹ q of the active channels, through
     the cached columns of each channel's segment. Channels whose windows do not meet have exact
     zeros; returns the bandwidth, the largest |a - b| of a pair that meets. Not inlined, so that
     its own fastmath flags let the compiler vectorise the sums over a row of the cached columns
@@ -52,6 +53,7 @@ def gram(track, ch, act, m, cache, tt, tq, qq):
             sa = ch.seg[ca]
             da = track.seg_size[sa]
             t_t = 0.0
+            t_o = 0.0
             t_q = 0.0
             q_t = 0.0
             q_q = 0.0
@@ -63,18 +65,21 @@ def gram(track, ch, act, m, cache, tt, tq, qq):
                         continue
                     rr = np.uint64(rr0)
                     xt = 0.0
+                    xo = 0.0
                     xq = 0.0
                     for j in range(track.seg_size[sb]):
                         uj = np.uint64(j)
                         zz = cache.pool[sl, rr, uj]
                         xt += zz * ch.t_local[cb, uj]
+                        xo += zz * ch.t_obs[cb, uj]
                         xq += zz * ch.q_local[cb, uj]
-                    t_t += ch.t_local[ca, i] * xt
+                    t_t += ch.t_obs[ca, i] * xt
+                    t_o += ch.t_local[ca, i] * xo
                     t_q += ch.t_local[ca, i] * xq
                     q_t += ch.q_local[ca, i] * xt
                     q_q += ch.q_local[ca, i] * xq
+            tt[b, a] = t_o  # T_aᵀ A0⁻¹ O_b = O_bᵀ A0⁻¹ T_a (with a hat O = T: tt symmetric)
             tt[a, b] = t_t
-            tt[b, a] = t_t
             tq[a, b] = t_q  # t_aᵀ A0⁻¹ q_b
             tq[b, a] = q_t  # q_aᵀ A0⁻¹ t_b = t_bᵀ A0⁻¹ q_a
             qq[a, b] = q_q
