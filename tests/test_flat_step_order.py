@@ -9,7 +9,7 @@ moving-irregularity form, ``WheelFlat.speed``), has every contact event of the r
 flight, touch-down, the flat's ends) but no moving load: its peak converges at second order. The
 rolling wheel's does not (strict xfail): the moving load carries a first-order error in Δt, on a
 plain track too (docs/model.md §7, "A load that moves over a step"), which the consistent pair (the
-load at the step's middle, the observation at its end) cures for the elements without a hat only.
+load at the step's middle, the observation at its end) cures for all elements but the inertial hat.
 """
 
 from __future__ import annotations
@@ -90,7 +90,7 @@ def plain_track_errors(element: str | None) -> list[float]:
     return err
 
 
-@pytest.mark.xfail(strict=True, reason="the moving hat's own first-order error in Δt (docs/model.md §7, "
+@pytest.mark.xfail(strict=True, reason="the inertial hat's own first-order error in Δt (docs/model.md §7, "
                    "'The moving load is first order in Δt'): the error halves per halving")
 def test_rolling_wheel_on_a_plain_track_converges_at_second_order():
     """Without any contact event the rolling wheel's displacement (against Δt = 1/128000 s) should
@@ -100,11 +100,12 @@ def test_rolling_wheel_on_a_plain_track_converges_at_second_order():
     assert err[0] >= 3.5 * err[1], err
 
 
-@pytest.mark.parametrize("element", ["tim7", "hermite"])
-def test_rolling_wheel_without_a_hat_converges_at_second_order(element: str):
-    """Without a hat, the load at the step's middle and the observation at its end (the consistent
-    pair, docs/model.md §7) make the rolling wheel's displacement second order: the error against
-    1/128000 s falls by at least 3.5 (second order: 4.2, first order: 7/3) from 1/16000 to 1/32000 s."""
+@pytest.mark.parametrize("element", ["tim7", "hermite", "tim7-hat-static"])
+def test_rolling_wheel_without_an_inertial_hat_converges_at_second_order(element: str):
+    """Without an inertial hat, the load (and the massless hat's stiffness) at the step's middle and the
+    observation (N − C q, C at the step's end) at its end, the consistent pair (docs/model.md §7), make
+    the rolling wheel's displacement second order: the error against 1/128000 s falls by at least 3.5
+    (second order: 4.2, first order: 7/3) from 1/16000 to 1/32000 s."""
     err = plain_track_errors(element)
     assert err[0] >= 3.5 * err[1], err
 

@@ -59,6 +59,8 @@ class Candidates(NamedTuple):
     m_local: np.ndarray  #: the hat's mass coupling m (``hat.hat_mass``)
     mass: np.ndarray  #: m_hh (0: no hat, or a massless one)
     n_obs: np.ndarray  #: N of the observation point (:func:`observation_positions`) on the load's segment basis
+    q_obs: np.ndarray  #: the massless hat's coupling k at the observation point (0 without a hat)
+    obs_compliance: np.ndarray  #: its 1/k_hh there (0 without a hat)
 
 
 class Channels(NamedTuple):
@@ -93,8 +95,9 @@ class Channels(NamedTuple):
     prev_seg: np.ndarray  #: the slot's hat of the last step: segment, x_c and m_hh (0: none)
     prev_xc: np.ndarray
     prev_mass: np.ndarray
-    t_obs: np.ndarray  #: (n_slots, width) the observation vector: the contact point's deflection is t_obsᵀy
-    #: (= T with a hat; without one, N at the step's end, the load T the middle's: :func:`observation_positions`)
+    t_obs: np.ndarray  #: (n_slots, width) the observation vector: the contact point's deflection is t_obsᵀy (+ C P)
+    #: (= T with an inertial hat; else N − C q at the step's end, load T the middle's: :func:`observation_positions`)
+    obs_compliance: np.ndarray  #: the massless hat's series compliance C at the observation point (0 otherwise)
 
 
 def empty_channels(n_slots: int, width: int, n: int = 0) -> Channels:
@@ -106,7 +109,8 @@ def empty_channels(n_slots: int, width: int, n: int = 0) -> Channels:
                     np.zeros(n_slots, dtype=np.int64), zw[0], zw[1],
                     *z[:8], np.full(n_slots, np.nan), zw[2], zw[3], *z[8:14], np.zeros((n_slots, n)),
                     np.zeros((n_slots, n)), np.zeros((n_slots, 4), dtype=np.int64),
-                    np.full(n_slots, -1, dtype=np.int64), z[14], z[15], np.zeros((n_slots, width)))
+                    np.full(n_slots, -1, dtype=np.int64), z[14], z[15], np.zeros((n_slots, width)),
+                    np.zeros(n_slots))
 
 
 class CandidateStore:
@@ -149,15 +153,16 @@ def hat_positions(model: object, rail: int, x: np.ndarray, x_mid: np.ndarray) ->
     """Where the wheels' moving loads (their hats, or N without one) sit on rail ``rail`` in a step
     whose wheels are at ``x`` at its end and ``x_mid`` at its middle ((K, n_wheels) each).
 
-    The middle, at a joint and for an element without a hat: the trapezoidal rule's impulse of a
-    moving load is ∫N(x(τ))P dτ = N(x_{M−½}) P̄ Δt + O(Δt³), while the load held at the step's end
-    runs half a step ahead of the wheel, a first-order error in Δt (docs/model.md §7, "A load that
-    moves over a step"). A step whose middle is still off the rail (the first step of the lower
-    rail's normal contact) keeps the end. The moving hat on a continuous track keeps the end: it
+    The middle, at a joint and for every element but the inertial hat: the trapezoidal rule's impulse
+    of a moving load is ∫N(x(τ))P dτ = N(x_{M−½}) P̄ Δt + O(Δt³) (and the massless hat's K̃ y its
+    mean at x_{M−½}), while the load held at the step's end runs half a step ahead of the wheel, a
+    first-order error in Δt (docs/model.md §7, "A load that moves over a step", "The consistent
+    pair"). A step whose middle is still off the rail (the first step of the lower rail's normal
+    contact) keeps the end. The inertial hat (``tim7-hat``) on a continuous track keeps the end: it
     stays first order at either position (its own part of the error, docs/model.md §7), and the
     middle measured no gain there, so its results stay bitwise those of the end-position step."""
     if not model.edges:
-        return x if model.hats[rail].with_hat else x_mid
+        return x if inertial_hat(model, rail) else x_mid
     e = model.edges[rail]
     return np.where((e.x - x_mid) * e.direction >= 0.0, x_mid, x)
 
@@ -166,34 +171,43 @@ def observation_positions(model: object, rail: int, x: np.ndarray, x_load: np.nd
     """Where a step observes the rail's deflection under the wheels (the compression δ_M = u_b − Tᵀy_M
     + r of the step's end) on rail ``rail``, the loads being at ``x_load`` (:func:`hat_positions`).
 
-    Without a hat, the step's end ``x``: the deflection under the wheel is u(x_o; x_l) of an
-    observation point and a load point, symmetric in them (reciprocity), so a load at the middle
-    observed there lags by a quarter step; the load at the middle observed at the end is the
-    consistent pair, and the rolling wheel's trajectory is second order in Δt (docs/model.md §7).
-    With a hat, the load's own position (T = N − C q observes and loads alike: the pair leaves the
-    hat first order, docs/model.md §7)."""
-    return x_load if model.hats[rail].with_hat else x
+    Without an inertial hat, the step's end ``x``: the compression is a relation at t_M, observed with
+    the end's N − C q and C (the massless hat's there), while the load and K̃ are the step's means at
+    the middle; this consistent pair makes the rolling wheel's trajectory second order in Δt (a load
+    at the middle observed there lags a quarter step, by reciprocity; docs/model.md §7, "The
+    consistent pair"). With the inertial hat, the load's own position (its amplitude is a DOF of the
+    load's basis: T observes and loads alike, and the hat stays first order, docs/model.md §7)."""
+    return x_load if inertial_hat(model, rail) else x
+
+
+def inertial_hat(model: object, rail: int) -> bool:
+    """Whether rail ``rail``'s wheels carry the inertial hat (``tim7-hat``: a DOF of the step)."""
+    hd = model.hats[rail].data
+    return bool(hd.with_hat and hd.rho_a > 0.0)
 
 
 def observation_fill(model: object, rail: int, x_obs: np.ndarray, x_load: np.ndarray, on: np.ndarray,
-                     hr: HatArrays, out: np.ndarray, take: object) -> None:
-    """N of the observation points ``x_obs`` (K, n_wheels) of the wheels over rail ``rail`` (``on``), on
-    the bases of their loads' segments (``hr``, filled at ``x_load``), into ``out[:, :, rail]``.
+                     hr: HatArrays, out: tuple[np.ndarray, np.ndarray, np.ndarray], take: object) -> None:
+    """N, and a massless hat's k and 1/k_hh, of the observation points ``x_obs`` (K, n_wheels) of the
+    wheels over rail ``rail`` (``on``), on the bases of their loads' segments (``hr``, filled at
+    ``x_load``), into ``out`` (the candidates' n_obs, q_obs, obs_compliance) at ``[:, :, rail]``.
     Where an observation point lies in another segment than its load (a step across a sleeper), the
     load moves to the observation point (both at the step's end, ``hr`` refilled there): an O(Δt²)
     impulse error of that one step, while its compression stays the end's."""
-    o = out[:, :, rail]
-    o[...] = hr.n_local[:, :, rail]
+    o = [v[:, :, rail] for v in out]
+    for v, load in zip(o, (hr.n_local, hr.q_local, hr.compliance), strict=True):
+        v[...] = load[:, :, rail]
     moved = on & (x_obs != x_load)
     if not moved.any():
         return
-    shape, width = out.shape[:3], out.shape[3]
+    shape, width = out[0].shape[:3], out[0].shape[3]
     ho = HatArrays(take("o_seg", shape, np.int64), take("o_n_local", (*shape, width), np.float64),
                    take("o_q_local", (*shape, width), np.float64),
                    *(take(f, shape, np.float64) for f in ("o_compliance", "o_x_c", "o_start", "o_length")),
                    take("o_m_local", (*shape, width), np.float64), take("o_mass", shape, np.float64))
     model.hats[rail].fill(x_obs, on, rail, int(model.segment_first[rail]), ho)
-    o[moved] = ho.n_local[:, :, rail][moved]
+    for v, obs in zip(o, (ho.n_local, ho.q_local, ho.compliance), strict=True):
+        v[moved] = obs[:, :, rail][moved]
     across = moved & (ho.seg[:, :, rail] != hr.seg[:, :, rail])
     if across.any():
         for load, obs in zip(hr, ho, strict=True):
@@ -263,7 +277,8 @@ def candidates_at(model: object, x: np.ndarray, store: CandidateStore | None = N
                  take("q_local", (*shape, width), np.float64),
                  *(take(f, shape, np.float64) for f in ("compliance", "x_c", "start", "length")),
                  take("m_local", (*shape, width), np.float64), take("mass", shape, np.float64))
-    n_obs = take("n_obs", (*shape, width), np.float64)
+    obs = (take("n_obs", (*shape, width), np.float64), take("q_obs", (*shape, width), np.float64),
+           take("obs_compliance", shape, np.float64))
     off = take("offset", shape, np.float64)
     off.fill(0.0)
     flat_depth = m.wheel_flat_depth(x, t)  # (the same on every rail)
@@ -279,13 +294,14 @@ def candidates_at(model: object, x: np.ndarray, store: CandidateStore | None = N
             on = s >= 0
         x_load = hat_positions(m, r, x, x_mid)
         hats.fill(x_load, on, r, int(m.segment_first[r]), hr)
-        observation_fill(m, r, observation_positions(m, r, x, x_load), x_load, on, hr, n_obs, take)
+        observation_fill(m, r, observation_positions(m, r, x, x_load), x_load, on, hr, obs, take)
         off[on, r] = m.surface_offset(x[on], r) - flat_depth[on]
     flat = (kk, nw * nr)
     return Candidates(x, *(v.reshape(flat) for v in (valid, dist, coef, alpha, hr.seg)),
                       hr.n_local.reshape(*flat, width), hr.q_local.reshape(*flat, width),
                       *(v.reshape(flat) for v in (hr.compliance, hr.start, hr.length, hr.x_c, off)),
-                      hr.m_local.reshape(*flat, width), hr.mass.reshape(flat), n_obs.reshape(*flat, width))
+                      hr.m_local.reshape(*flat, width), hr.mass.reshape(flat),
+                      obs[0].reshape(*flat, width), obs[1].reshape(*flat, width), obs[2].reshape(flat))
 
 
 @kernel(inline=True)
@@ -365,6 +381,7 @@ def classify(track, cand, ch, st, k):
                 ch.m_local[c, q] = 0.0
                 ch.t_local[c, q] = track.edge_u[r, q]
                 ch.t_obs[c, q] = track.edge_u[r, q]
+            ch.obs_compliance[c] = 0.0
             ch.dx2[c] = dx * dx
             ch.offset[c] = track.edge_off[r]
         elif ch.hat_mass[c] > 0.0:  # no channel: no hat
@@ -398,7 +415,11 @@ def hat_terms(dt, cand, ch, k, c):
         ch.m_local[c, q] = mq
         ch.q_local[c, q] = kq + g * mq
         ch.t_local[c, q] = cand.n_local[k, c, q] - ch.compliance[c] * ch.q_local[c, q]
-        ch.t_obs[c, q] = cand.n_obs[k, c, q] - ch.compliance[c] * ch.q_local[c, q]
+        # the observation: an inertial hat's T (its amplitude is a DOF, observed in the load's basis); else
+        # T = N − C q of the massless hat (C = 1/k_hh, q = k) or of N alone at the observation point
+        ch.t_obs[c, q] = (ch.t_local[c, q] if lam > 0.0
+                          else cand.n_obs[k, c, q] - cand.obs_compliance[k, c] * cand.q_obs[k, c, q])
+    ch.obs_compliance[c] = 0.0 if lam > 0.0 else cand.obs_compliance[k, c]
 
 def law_kind(model: object) -> int:
     """The law of every channel: the scenario's, or the modified Hertz (power) law at a joint."""

@@ -132,8 +132,8 @@ class HatBlock(NamedTuple):
 def series_compliance(ch, c):
     """The compliance in series with slot c's contact spring: the massless hat's 1/k_hh (its
     deflection under the wheel follows the force at once), 0 for an inertial hat (its amplitude is
-    a DOF of the step) and without a hat."""
-    return ch.compliance[c] if ch.hat_mass[c] == 0.0 else 0.0
+    a DOF of the step) and without a hat; at the observation point (``channels.observation_positions``)."""
+    return ch.obs_compliance[c] if ch.hat_mass[c] == 0.0 else 0.0
 
 
 class HatData(NamedTuple):
