@@ -121,9 +121,10 @@ def tdot(load: PointLoad, v: np.ndarray) -> np.ndarray:
 
 class NaiveStepper:
     """The same scheme as the solver's step, written plainly: every step assembles the whole step
-    matrix A_M = M + Δt²/4 K̃_M + Δt/2 C (K̃_M = K - Σ C q qᵀ, the hats of the step's wheel
-    positions, ``model.hats[0].at(x)``) and ``spsolve``s it for the free increment and the wheels'
-    load vectors, then the contact Newton on the compressions with ``contact.step_force`` per wheel.
+    matrix A_M = M + Δt²/4 K̃_M + Δt/2 C (K̃_M = K - Σ C q qᵀ, the hats of the wheels at the step's
+    middle, ``model.hats[0].at(x)``) and ``spsolve``s it for the free increment and the wheels'
+    load vectors, then the contact Newton on the compressions, observed with the hats of the step's
+    end (the consistent pair, docs/model.md §7), with ``contact.step_force`` per wheel.
     Continuous track only (one rail); starts from ``start``'s state (a fresh :class:`Stepper`)."""
 
     def __init__(self, model: TrackModel, start: Stepper) -> None:
@@ -172,7 +173,11 @@ class NaiveStepper:
         m = self.model
         dt, half = m.dt, 0.5 * m.dt * m.dt
         x = m.wheel_positions((self.step_index + 1) * dt)
-        loads = [m.hats[0].at(float(xi)) for xi in x]
+        # the consistent pair (docs/model.md §7): the loads (and K̃) at the step's middle, observed at its end
+        obs = [m.hats[0].at(float(xi)) for xi in x]
+        x_mid = m.wheel_positions((self.step_index + 0.5) * dt)
+        loads = [m.hats[0].at(float(xi)) for xi in x_mid]
+        loads = [ld if ld.segment == ob.segment else ob for ld, ob in zip(loads, obs, strict=True)]  # across a sleeper
         n = m.n_dof
         y, w = self.y, self.w
         k_tilde = m.stiffness
@@ -190,17 +195,17 @@ class NaiveStepper:
                 np.add.at(cols[:, 1 + i], ld.q_idx, -ld.compliance * ld.q_val)
         u = spla.spsolve(a_m, cols).reshape(n, 1 + nw)
         dy0, zt = u[:, 0], u[:, 1:]
-        tz = np.array([tdot(ld, zt) for ld in loads]).reshape(nw, nw)
-        ty = np.array([tdot(ld, y + dy0) for ld in loads])
+        tz = np.array([tdot(ob, zt) for ob in obs]).reshape(nw, nw)
+        ty = np.array([tdot(ob, y + dy0) for ob in obs])
         mb, wt = m.wheel_mass, m.wheel_weight
         off = m.surface_offset(x, 0)
         old = self.compression
         bad = ~np.isfinite(old)  # no compression yet: the kinematic one
         if bad.any():
-            old = np.where(bad, self.wheel_u - np.array([tdot(ld, y) for ld in loads]) + off, old)
+            old = np.where(bad, self.wheel_u - np.array([tdot(ob, y) for ob in obs]) + off, old)
         r0 = self.wheel_u + dt * self.wheel_v + half * wt / mb - ty + off
         s = half * tz + np.diag(half / mb)
-        delta, pbar, iters = self.newton(old, r0, s, np.array([ld.compliance for ld in loads]))
+        delta, pbar, iters = self.newton(old, r0, s, np.array([ob.compliance for ob in obs]))
         self.newton_iterations += iters
         y_new = y + dy0 + half * (zt @ pbar)
         self.w = 2.0 * (y_new - y) / dt - w

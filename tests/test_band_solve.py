@@ -187,23 +187,35 @@ def wheels_stepped(spacing: float, n_wheels: int, n_sleepers: int = 21):
     return model, s, act, a0, t_full, q_full
 
 
+def observed(model: object, s: object, act: np.ndarray) -> np.ndarray:
+    """The active channels' observation vectors O (``Channels.t_obs``) as columns on the model's DOFs."""
+    ch, tr = s.ch, s.track
+    o_full = np.zeros((model.n_dof, act.size))
+    for k, c in enumerate(act):
+        d = tr.seg_size[ch.seg[c]]
+        o_full[tr.seg_dofs[ch.seg[c], :d], k] = ch.t_obs[c, :d]
+    return o_full
+
+
 def test_gram_from_the_cached_columns_equals_a_direct_solve() -> None:
     """``gram`` (compiled with its own fastmath flags, and again without reference counting as the
-    loops call it) gives Tᵀ A0⁻¹ T, Tᵀ A0⁻¹ q and qᵀ A0⁻¹ q of four wheels from the cached windows of
-    A0⁻¹ E_s. The oracle is a direct sparse solve with A0 = M + Δt²/4 K + Δt/2 C of the model."""
+    loops call it) gives Oᵀ A0⁻¹ T, Tᵀ A0⁻¹ q, Oᵀ A0⁻¹ q and qᵀ A0⁻¹ q of four wheels (O the observation
+    vectors, T the loads) from the cached windows of A0⁻¹ E_s. The oracle is a direct sparse solve with
+    A0 = M + Δt²/4 K + Δt/2 C of the model."""
     import scipy.sparse.linalg as spla
     from numba import njit
 
     from solver.step.woodbury import gram
 
-    _, s, act, a0, t_full, q_full = wheels_stepped(0.9, 4)
+    model, s, act, a0, t_full, q_full = wheels_stepped(0.9, 4)
+    o_full = observed(model, s, act)
     ch, tr = s.ch, s.track
     m, nc = act.size, ch.active.size
     z_t, z_q = spla.spsolve(a0, t_full), spla.spsolve(a0, q_full)
     for f in (gram, njit(_nrt=False, error_model="numpy", fastmath={"contract", "reassoc", "nsz"})(gram.py_func)):
-        tt, tq, qq = (np.zeros((nc, nc)) for _ in range(3))
-        f(tr, ch, act, m, s.cache, tt, tq, qq)
-        for got, want in ((tt, t_full.T @ z_t), (tq, t_full.T @ z_q), (qq, q_full.T @ z_q)):
+        tt, tq, qq, oq = (np.zeros((nc, nc)) for _ in range(4))
+        f(tr, ch, act, m, s.cache, tt, tq, qq, oq)
+        for got, want in ((tt, o_full.T @ z_t), (tq, t_full.T @ z_q), (oq, o_full.T @ z_q), (qq, q_full.T @ z_q)):
             np.testing.assert_allclose(got[:m, :m], want, rtol=0, atol=1e-12 * np.abs(want).max())
 
 
@@ -290,22 +302,23 @@ def test_woodbury_gives_the_band_of_s_and_the_hat_terms_of_a_direct_solve() -> N
     tt, tq, qq, tz, ty, work = sc.tt, sc.tq, sc.qq, sc.tz, sc.ty, sc.work
     for a in (tt, tq, qq):
         a.fill(0.0)
-    bw = gram(tr, ch, act, m, s.cache, tt, tq, qq)
+    bw = gram(tr, ch, act, m, s.cache, tt, tq, qq, sc.oq)
     rng = np.random.default_rng(5)
     z = rng.standard_normal(n)
     tz[:] = tt
-    ty[:] = np.concatenate([t_full.T @ z, np.zeros(nc - m)])
+    o_full = observed(model, s, act)
+    ty[:] = np.concatenate([o_full.T @ z, np.zeros(nc - m)])
     nh, ps = woodbury(tr, ch, sc, m, z, bw)
     assert nh == m and ps < m - 1
 
     kappa = 0.25 * dt * dt * ch.compliance[act]
     a_m = (a0 - sp.csc_matrix(q_full) @ sp.diags(kappa) @ sp.csc_matrix(q_full).T).tocsc()
-    s_exact = t_full.T @ spla.spsolve(a_m, t_full)
+    s_exact = o_full.T @ spla.spsolve(a_m, t_full)
     near = np.abs(np.subtract.outer(np.arange(m), np.arange(m))) <= ps
     np.testing.assert_allclose(tz[:m, :m][near], s_exact[near], rtol=0, atol=1e-12 * np.abs(s_exact).max())
     d = np.sqrt(np.outer(np.diag(s_exact), np.diag(s_exact)))
     assert np.all(np.abs(s_exact[~near]) <= 4 * WINDOW_TOL * d[~near])
-    ty_exact = t_full.T @ spla.spsolve(a_m, a0 @ z)
+    ty_exact = o_full.T @ spla.spsolve(a_m, a0 @ z)
     np.testing.assert_allclose(ty[:m], ty_exact, rtol=0, atol=1e-12 * np.abs(ty_exact).max())
 
     pbar = sc.pbar

@@ -1,18 +1,28 @@
 """The paper's Section 3 claim (Figs. 4–6): the moving hat removes the fictitious contact-force
 fluctuation. Reference: tim7-hat at 32 elements per span. Independent reason: the mesh-converged
-answer is formulation-independent; the coarse-mesh formulations are compared against it."""
+answer is formulation-independent; the coarse-mesh formulations are compared against it.
+
+At Δt = 1/32000 s: the elements' time-step errors must be well below their mesh errors for the
+comparison to measure the mesh (at 1/8000 s the 32-element references of tim7 and tim7-hat still
+differ by 319 N RMS, as much as the 3-element hat from its reference, 231 N; at 1/32000 s 131 N
+and 60 N; docs/model.md §7, "The consistent pair")."""
+
+import dataclasses
 
 import numpy as np
 import pytest
 
 from solver import RunControl, koro_table1, simulate
 
-STEPS = 2400  # 0.3 s at 100 km/h: 8.3 m, 14 sleeper spans
+DT = 1 / 32000
+STEPS = 9600  # 0.3 s at 100 km/h: 8.3 m, 14 sleeper spans
 
 
 def contact_force(element: str, n_e: int) -> np.ndarray:
     sc = koro_table1(elements_per_span=n_e, element=element)
-    return simulate(sc.replace(run=RunControl(duration=STEPS / 8000, end_position=None))).contact_force[:, 0]
+    sc = sc.replace(discretisation=dataclasses.replace(sc.discretisation, dt=DT),
+                    run=RunControl(duration=STEPS * DT, end_position=None))
+    return simulate(sc).contact_force[:, 0]
 
 
 @pytest.fixture(scope="module")

@@ -7,9 +7,10 @@ linear over the step); the landing is not located inside the step otherwise.
 The same landing on a standing wheel, the flat pulled through the contact at 100 km/h (its
 moving-irregularity form, ``WheelFlat.speed``), has every contact event of the rolling landing (loss,
 flight, touch-down, the flat's ends) but no moving load: its peak converges at second order. The
-rolling wheel's does not (strict xfail): the moving load carries a first-order error in Δt, on a
-plain track too (docs/model.md §7, "A load that moves over a step"), which the consistent pair (the
-load at the step's middle, the observation at its end) cures for all elements but the inertial hat.
+moving load carried a first-order error in Δt, on a plain track too, which the consistent pair (the
+load at the step's middle, the observation at its end; docs/model.md §7) cures there for every
+element. The rolling landing's peak still does not meet the issue's 3.5× (strict xfail): with the
+default ``tim7-hat`` its changes fall 1.9, 8.0, 2.3, 2.7× (docs/model.md §8).
 """
 
 from __future__ import annotations
@@ -59,8 +60,9 @@ def test_standing_flat_landing_peak_converges_at_second_order():
     assert min(ratios) >= 3.5, ratios
 
 
-@pytest.mark.xfail(strict=True, reason="the moving load's first-order error in Δt (docs/model.md §7, "
-                   "'A load that moves over a step'): the rolling landing's peak changes by 2.8, 5.7")
+@pytest.mark.xfail(strict=True, reason="the rolling landing's peak changes fall 1.9, 8.0 (tim7-hat; at 1/8000 s "
+                   "the 0.58 ms rise is 4.6 steps), and below 1/64000 s at first order: not attributed, "
+                   "docs/model.md §8")
 def test_rolling_flat_landing_peak_converges_at_second_order():
     """The issue's criterion on the rolling wheel (issue 28, "Must show"): not met yet."""
     ratios = change_ratios(standing=False)
@@ -90,22 +92,14 @@ def plain_track_errors(element: str | None) -> list[float]:
     return err
 
 
-@pytest.mark.xfail(strict=True, reason="the inertial hat's own first-order error in Δt (docs/model.md §7, "
-                   "'The moving load is first order in Δt'): the error halves per halving")
-def test_rolling_wheel_on_a_plain_track_converges_at_second_order():
-    """Without any contact event the rolling wheel's displacement (against Δt = 1/128000 s) should
-    fall by (1/16² − 1/128²)/(1/32² − 1/128²) = 4.2 from Δt = 1/16000 to 1/32000 s at second order;
-    measured 2.35 (333 → 141 nm), first order's 7/3 against this reference (the default, ``tim7-hat``)."""
-    err = plain_track_errors(None)
-    assert err[0] >= 3.5 * err[1], err
-
-
-@pytest.mark.parametrize("element", ["tim7", "hermite", "tim7-hat-static"])
-def test_rolling_wheel_without_an_inertial_hat_converges_at_second_order(element: str):
-    """Without an inertial hat, the load (and the massless hat's stiffness) at the step's middle and the
-    observation (N − C q, C at the step's end) at its end, the consistent pair (docs/model.md §7), make
-    the rolling wheel's displacement second order: the error against 1/128000 s falls by at least 3.5
-    (second order: 4.2, first order: 7/3) from 1/16000 to 1/32000 s."""
+@pytest.mark.parametrize("element", ["tim7-hat", "tim7", "hermite", "tim7-hat-static"])
+def test_rolling_wheel_on_a_plain_track_converges_at_second_order(element: str):
+    """Without any contact event, the load (the hats, the massless hat's stiffness) at the step's middle
+    and the observation at its end (N, the massless hat's N − C q and C there, the inertial hat's
+    amplitude seen there with its shape's weight), the consistent pair (docs/model.md §7), make the
+    rolling wheel's displacement second order: the error against 1/128000 s falls by at least 3.5
+    (second order: (1/16² − 1/128²)/(1/32² − 1/128²) = 4.2, first order 7/3; with ``tim7-hat`` the
+    end placement measured 2.35) from 1/16000 to 1/32000 s."""
     err = plain_track_errors(element)
     assert err[0] >= 3.5 * err[1], err
 

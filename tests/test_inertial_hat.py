@@ -344,3 +344,40 @@ def test_sleeper_passing_ripple_at_three_elements_per_span():
     converged = 2 * t32 - t16
     assert abs(t32 / t16 - 1) < 0.03  # in the asymptotic range
     assert _ripple("tim7-hat", 3) == pytest.approx(converged, rel=0.03)
+
+
+def test_moving_inertial_hat_energy_balance_with_the_consistent_pair():
+    """On a plain undamped track the inertial hat's load sits at the step's middle and its amplitude η
+    (a DOF of that basis) is observed at the step's end with the hat's shape there, w = w_{M−½}(x_M)
+    (docs/model.md §7, "The consistent pair"). Within each step the energy then changes by exactly
+    the moving geometry's and the moving load's work, Σ P̄ [h′ − δ_old + (T − O)ᵀΔy + (1 − w)(C qᵀΔy + Δη)]
+    (h′ the compression of the start state), to 1e-9 of W·20 µm; w differs from 1 (the test can fail)."""
+    import dataclasses
+
+    from solver.step import kernel as K
+    from solver.step.channels import candidates, rail_deflection
+
+    sc = koro_table2(speed_kmh=100.0)
+    sc = sc.replace(track=dataclasses.replace(sc.track, pad_damping=0.0, support_damping=0.0),
+                    run=dataclasses.replace(sc.run, duration=150 * sc.discretisation.dt, end_position=None))
+    st = Stepper(TrackModel(sc))
+    m, tr, ch, s, scr = st.model, st.track, st.ch, st.st, st._loop.scratch
+    w_load = 697.5 * 9.81 + 56_050.0
+    worst, weights = 0.0, []
+    for step in range(1, 151):
+        K.begin_step(tr, candidates(m, np.array([step])), ch, s, 0, scr)
+        e_start = st.energy(step_law=True)
+        c = int(np.nonzero(ch.active)[0][0])
+        h_start, d_old = s.u[c // tr.n_rails] - rail_deflection(tr, ch, s, c) + ch.offset[c], ch.delta[c]
+        y_start, eta_start = s.y.copy(), ch.eta[c]
+        st.step()
+        dofs = tr.seg_dofs[ch.seg[c], : tr.seg_size[ch.seg[c]]]
+        dy = s.y[dofs] - y_start[dofs]
+        qdy = ch.q_local[c, : len(dofs)] @ dy
+        moved = ((ch.t_local[c, : len(dofs)] - ch.t_obs[c, : len(dofs)]) @ dy
+                 + (1.0 - ch.obs_weight[c]) * (ch.compliance[c] * qdy + ch.eta[c] - eta_start))
+        work = scr.pbar[0] * (h_start - d_old + moved)
+        worst = max(worst, abs(st.energy(step_law=True) - e_start - work))
+        weights.append(ch.obs_weight[c])
+    assert worst < 1e-9 * w_load * 2e-5
+    assert ch.hat_mass[c] > 0.0 and min(weights) < 1.0 - 1e-4

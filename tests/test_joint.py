@@ -428,7 +428,8 @@ def test_moving_wheel_energy_balance_across_the_joint(element: str):
     W·20 µm; between steps the hats' transfer (an orthogonal projection) never adds energy, and the
     rest is the law's motion Σ (Φ(δ; κ', α') − Φ(δ; κ, α)). Without a hat (``tim7``) the load T sits at the
     step's middle and the observation O at its end (docs/model.md §7), and the balance gains the moving
-    load's work Σ P̄ (T − O)ᵀΔy (zero with a hat, whose O is T)."""
+    load's work Σ P̄ (T − O)ᵀΔy; with the inertial hat (``tim7-hat``), whose amplitude η (a DOF of the
+    middle's basis) is seen at the end with the weight w = w_{M−½}(x_M), Σ P̄ [(T − O)ᵀΔy + (1 − w)(C qᵀΔy + Δη)]."""
     from solver.step import kernel as K
     from solver.step.channels import candidates, kinematic_compression, rail_deflection
     from solver.step.contact import edge_kinematic
@@ -454,7 +455,7 @@ def test_moving_wheel_energy_balance_across_the_joint(element: str):
             transfers.append(e_start - e_end - law)
         start = {int(c): (s.u[c // tr.n_rails] - rail_deflection(tr, ch, s, c) + ch.offset[c], ch.delta[c], ch.dx2[c])
                  for c in np.nonzero(ch.active)[0]}
-        y_start = s.y.copy()
+        y_start, eta_start = s.y.copy(), ch.eta.copy()
         st.step()
         e_end = st.energy(step_law=True)
         work = 0.0
@@ -464,6 +465,9 @@ def test_moving_wheel_energy_balance_across_the_joint(element: str):
             h_old = edge_kinematic(tr.radius, dx2, d_old)[0] if np.isfinite(d_old) else h_start  # (new: δ_old = δ')
             dofs = tr.seg_dofs[ch.seg[c], : tr.seg_size[ch.seg[c]]]
             moved = (ch.t_local[c, : len(dofs)] - ch.t_obs[c, : len(dofs)]) @ (s.y[dofs] - y_start[dofs])
+            if ch.hat_mass[c] > 0.0:
+                dq = ch.q_local[c, : len(dofs)] @ (s.y[dofs] - y_start[dofs])
+                moved += (1.0 - ch.obs_weight[c]) * (ch.compliance[c] * dq + ch.eta[c] - eta_start[c])
             work += scr.pbar[a] * (h_start - h_old + moved)
         assert np.isfinite(e_start) and np.isfinite(e_end)
         worst = max(worst, abs(e_end - e_start - work))

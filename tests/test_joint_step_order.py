@@ -127,15 +127,19 @@ def test_step_law_is_the_mid_step_one_and_the_recorded_force_the_end_one():
 
 def test_plain_track_law_is_hertz_at_every_step():
     """A continuous track's law is the same everywhere: every step's c, α are k_c and 3/2, its hats
-    are at the step's end, and the recorded force is the Hertz force k_c δ^{3/2} of the recorded
+    (the moving load) are at the step's middle (the consistent pair, docs/model.md §7; step 0, the
+    static start, at t = 0), and the recorded force is the Hertz force k_c δ^{3/2} of the recorded
     compression (nothing re-evaluated)."""
     sc = koro_table2(speed_kmh=150.0).replace(run=RunControl(duration=60 / 16000, end_position=None))
     m = TrackModel(sc)
     cand = candidates(m, np.arange(0, 61))
     assert np.all(cand.coef == sc.contact.stiffness) and np.all(cand.alpha == 1.5)
-    # the hats at the step's end (channels.hat_positions): a continuous track's step is unchanged
-    np.testing.assert_allclose((cand.seg_start + cand.x_c)[:, 0], m.wheel_positions(np.arange(0, 61) * m.dt)[:, 0],
-                               rtol=1e-13)
+    # the hats at the step's middle (channels.hat_positions), except a step across a sleeper (at its end)
+    mid = m.wheel_positions(np.maximum(np.arange(0, 61) - 0.5, 0.0) * m.dt)[:, 0]
+    end = m.wheel_positions(np.arange(0, 61) * m.dt)[:, 0]
+    at = (cand.seg_start + cand.x_c)[:, 0]
+    assert np.all(np.isclose(at, mid, rtol=1e-13) | np.isclose(at, end, rtol=1e-13))
+    assert np.count_nonzero(np.isclose(at, mid, rtol=1e-13) & (mid != end)) > 50
     chunk = Stepper(m).advance(10**6)
     d = chunk.rows.delta[:, 0]
     assert chunk.n_rows == 60 and np.all(d > 0)

@@ -32,7 +32,7 @@ def case_channels(ch, b):
                     ch.offset[b], ch.coef[b], ch.alpha[b], ch.seg_start[b], ch.seg_length[b], ch.x_c[b], ch.delta[b],
                     ch.k_local[b], ch.m_local[b], ch.hat_mass[b], ch.hat_stiffness[b], ch.eta[b], ch.eta_v[b],
                     ch.hat_r[b], ch.hat_b[b], ch.zk[b], ch.zm[b], ch.z_win[b], ch.prev_seg[b], ch.prev_xc[b],
-                    ch.prev_mass[b], ch.t_obs[b], ch.obs_compliance[b])
+                    ch.prev_mass[b], ch.t_obs[b], ch.obs_compliance[b], ch.obs_weight[b])
 
 
 @kernel(inline="ir")
@@ -40,7 +40,7 @@ def case_candidates(cand, b):
     return Candidates(cand.x[b], cand.valid[b], cand.edge_distance[b], cand.coef[b], cand.alpha[b], cand.seg[b],
                       cand.n_local[b], cand.q_local[b], cand.compliance[b], cand.seg_start[b], cand.seg_length[b],
                       cand.x_c[b], cand.offset[b], cand.m_local[b], cand.mass[b], cand.n_obs[b], cand.q_obs[b],
-                      cand.obs_compliance[b])
+                      cand.obs_compliance[b], cand.obs_weight[b])
 
 
 @kernel(inline="ir")
@@ -56,7 +56,7 @@ def case_rows(rows, b):
 def case_scratch(scratch, per, b):
     """The shared ``scratch`` with case b's own act, old, delta, pbar and dq (``per``: their (B, ...) stacks)."""
     return Scratch(per.act[b], per.old[b], scratch.rhs, scratch.dy, scratch.tt, scratch.tq, scratch.qq, scratch.tz,
-                   scratch.sol, scratch.ty, per.delta[b], per.pbar[b], per.dq[b], scratch.work)
+                   scratch.sol, scratch.ty, per.delta[b], per.pbar[b], per.dq[b], scratch.work, scratch.oq)
 
 
 @compiled(nrt=False)

@@ -33,7 +33,7 @@ import numpy as np
 
 from ..jit import compiled, kernel
 from .contact import POWER, edge_compression, force
-from .hat import HatArrays, hat_slope
+from .hat import HatArrays, hat_slope, hat_values
 from .woodbury import local_dot
 
 NONE, NORMAL, EDGE, PLANE = 0, 1, 2, 3
@@ -61,6 +61,7 @@ class Candidates(NamedTuple):
     n_obs: np.ndarray  #: N of the observation point (:func:`observation_positions`) on the load's segment basis
     q_obs: np.ndarray  #: the massless hat's coupling k at the observation point (0 without a hat)
     obs_compliance: np.ndarray  #: its 1/k_hh there (0 without a hat)
+    obs_weight: np.ndarray  #: the inertial hat's shape at the observation point, w(x_obs) (1 otherwise)
 
 
 class Channels(NamedTuple):
@@ -98,6 +99,7 @@ class Channels(NamedTuple):
     t_obs: np.ndarray  #: (n_slots, width) the observation vector: the contact point's deflection is t_obsᵀy (+ C P)
     #: (= T with an inertial hat; else N − C q at the step's end, load T the middle's: :func:`observation_positions`)
     obs_compliance: np.ndarray  #: the massless hat's series compliance C at the observation point (0 otherwise)
+    obs_weight: np.ndarray  #: the inertial hat's shape at the observation point (1 otherwise)
 
 
 def empty_channels(n_slots: int, width: int, n: int = 0) -> Channels:
@@ -110,7 +112,7 @@ def empty_channels(n_slots: int, width: int, n: int = 0) -> Channels:
                     *z[:8], np.full(n_slots, np.nan), zw[2], zw[3], *z[8:14], np.zeros((n_slots, n)),
                     np.zeros((n_slots, n)), np.zeros((n_slots, 4), dtype=np.int64),
                     np.full(n_slots, -1, dtype=np.int64), z[14], z[15], np.zeros((n_slots, width)),
-                    np.zeros(n_slots))
+                    np.zeros(n_slots), np.ones(n_slots))
 
 
 class CandidateStore:
@@ -153,16 +155,14 @@ def hat_positions(model: object, rail: int, x: np.ndarray, x_mid: np.ndarray) ->
     """Where the wheels' moving loads (their hats, or N without one) sit on rail ``rail`` in a step
     whose wheels are at ``x`` at its end and ``x_mid`` at its middle ((K, n_wheels) each).
 
-    The middle, at a joint and for every element but the inertial hat: the trapezoidal rule's impulse
+    The middle, for every element and track: the trapezoidal rule's impulse
     of a moving load is ∫N(x(τ))P dτ = N(x_{M−½}) P̄ Δt + O(Δt³) (and the massless hat's K̃ y its
     mean at x_{M−½}), while the load held at the step's end runs half a step ahead of the wheel, a
     first-order error in Δt (docs/model.md §7, "A load that moves over a step", "The consistent
     pair"). A step whose middle is still off the rail (the first step of the lower rail's normal
-    contact) keeps the end. The inertial hat (``tim7-hat``) on a continuous track keeps the end: it
-    stays first order at either position (its own part of the error, docs/model.md §7), and the
-    middle measured no gain there, so its results stay bitwise those of the end-position step."""
+    contact) keeps the end."""
     if not model.edges:
-        return x if inertial_hat(model, rail) else x_mid
+        return x_mid
     e = model.edges[rail]
     return np.where((e.x - x_mid) * e.direction >= 0.0, x_mid, x)
 
@@ -171,13 +171,15 @@ def observation_positions(model: object, rail: int, x: np.ndarray, x_load: np.nd
     """Where a step observes the rail's deflection under the wheels (the compression δ_M = u_b − Tᵀy_M
     + r of the step's end) on rail ``rail``, the loads being at ``x_load`` (:func:`hat_positions`).
 
-    Without an inertial hat, the step's end ``x``: the compression is a relation at t_M, observed with
+    The step's end ``x``: the compression is a relation at t_M, observed with
     the end's N − C q and C (the massless hat's there), while the load and K̃ are the step's means at
     the middle; this consistent pair makes the rolling wheel's trajectory second order in Δt (a load
     at the middle observed there lags a quarter step, by reciprocity; docs/model.md §7, "The
-    consistent pair"). With the inertial hat, the load's own position (its amplitude is a DOF of the
-    load's basis: T observes and loads alike, and the hat stays first order, docs/model.md §7)."""
-    return x_load if inertial_hat(model, rail) else x
+    consistent pair"). The inertial hat's amplitude, a DOF of the load's basis, is seen there with the
+    hat's shape (``Candidates.obs_weight``). At a joint the inertial hat observes at the load's own
+    position (T observes and loads alike): the pair measured a worse 150/14 peak ladder there
+    (docs/model.md §7)."""
+    return x_load if model.edges and inertial_hat(model, rail) else x
 
 
 def inertial_hat(model: object, rail: int) -> bool:
@@ -194,7 +196,8 @@ def observation_fill(model: object, rail: int, x_obs: np.ndarray, x_load: np.nda
     Where an observation point lies in another segment than its load (a step across a sleeper), the
     load moves to the observation point (both at the step's end, ``hr`` refilled there): an O(Δt²)
     impulse error of that one step, while its compression stays the end's."""
-    o = [v[:, :, rail] for v in out]
+    out[3][:, :, rail] = 1.0
+    o = [v[:, :, rail] for v in out[:3]]
     for v, load in zip(o, (hr.n_local, hr.q_local, hr.compliance), strict=True):
         v[...] = load[:, :, rail]
     moved = on & (x_obs != x_load)
@@ -208,6 +211,12 @@ def observation_fill(model: object, rail: int, x_obs: np.ndarray, x_load: np.nda
     model.hats[rail].fill(x_obs, on, rail, int(model.segment_first[rail]), ho)
     for v, obs in zip(o, (ho.n_local, ho.q_local, ho.compliance), strict=True):
         v[moved] = obs[:, :, rail][moved]
+    if inertial_hat(model, rail):  # its amplitude, a DOF of the load's basis, seen at the observation point
+        weight = np.empty((moved.size, 1))
+        hat_values((x_obs - hr.start[:, :, rail]).reshape(-1, 1), hr.length[:, :, rail].ravel(),
+                   hr.x_c[:, :, rail].ravel(), weight)
+        ok = moved & (ho.seg[:, :, rail] == hr.seg[:, :, rail]) & (hr.compliance[:, :, rail] > 0.0)
+        out[3][:, :, rail][ok] = weight.reshape(moved.shape)[ok]
     across = moved & (ho.seg[:, :, rail] != hr.seg[:, :, rail])
     if across.any():
         for load, obs in zip(hr, ho, strict=True):
@@ -278,7 +287,7 @@ def candidates_at(model: object, x: np.ndarray, store: CandidateStore | None = N
                  *(take(f, shape, np.float64) for f in ("compliance", "x_c", "start", "length")),
                  take("m_local", (*shape, width), np.float64), take("mass", shape, np.float64))
     obs = (take("n_obs", (*shape, width), np.float64), take("q_obs", (*shape, width), np.float64),
-           take("obs_compliance", shape, np.float64))
+           take("obs_compliance", shape, np.float64), take("obs_weight", shape, np.float64))
     off = take("offset", shape, np.float64)
     off.fill(0.0)
     flat_depth = m.wheel_flat_depth(x, t)  # (the same on every rail)
@@ -301,7 +310,8 @@ def candidates_at(model: object, x: np.ndarray, store: CandidateStore | None = N
                       hr.n_local.reshape(*flat, width), hr.q_local.reshape(*flat, width),
                       *(v.reshape(flat) for v in (hr.compliance, hr.start, hr.length, hr.x_c, off)),
                       hr.m_local.reshape(*flat, width), hr.mass.reshape(flat),
-                      obs[0].reshape(*flat, width), obs[1].reshape(*flat, width), obs[2].reshape(flat))
+                      obs[0].reshape(*flat, width), obs[1].reshape(*flat, width), obs[2].reshape(flat),
+                      obs[3].reshape(flat))
 
 
 @kernel(inline=True)
@@ -322,7 +332,7 @@ def rail_deflection(track, ch, st, c):
     hat's series term C P: Tᵀy, plus C qᵀy + Δu = the full N(x)ᵀy + Δu for an inertial hat."""
     u = local_dot(track, ch.seg[c], ch.t_obs[c], st.y)
     if ch.hat_mass[c] > 0.0:
-        u += ch.compliance[c] * local_dot(track, ch.seg[c], ch.q_local[c], st.y) + ch.eta[c]
+        u += ch.obs_weight[c] * (ch.compliance[c] * local_dot(track, ch.seg[c], ch.q_local[c], st.y) + ch.eta[c])
     return u
 
 
@@ -382,6 +392,7 @@ def classify(track, cand, ch, st, k):
                 ch.t_local[c, q] = track.edge_u[r, q]
                 ch.t_obs[c, q] = track.edge_u[r, q]
             ch.obs_compliance[c] = 0.0
+            ch.obs_weight[c] = 1.0
             ch.dx2[c] = dx * dx
             ch.offset[c] = track.edge_off[r]
         elif ch.hat_mass[c] > 0.0:  # no channel: no hat
@@ -415,11 +426,12 @@ def hat_terms(dt, cand, ch, k, c):
         ch.m_local[c, q] = mq
         ch.q_local[c, q] = kq + g * mq
         ch.t_local[c, q] = cand.n_local[k, c, q] - ch.compliance[c] * ch.q_local[c, q]
-        # the observation: an inertial hat's T (its amplitude is a DOF, observed in the load's basis); else
-        # T = N − C q of the massless hat (C = 1/k_hh, q = k) or of N alone at the observation point
-        ch.t_obs[c, q] = (ch.t_local[c, q] if lam > 0.0
-                          else cand.n_obs[k, c, q] - cand.obs_compliance[k, c] * cand.q_obs[k, c, q])
+        # the observation: N at the observation point with the inertial hat's amplitude (a DOF of the load's
+        # basis) seen there, w(x_obs) (C q + η); else T = N − C q of the massless hat (C = 1/k_hh, q = k) there
+        ch.t_obs[c, q] = (cand.n_obs[k, c, q] - cand.obs_weight[k, c] * ch.compliance[c] * ch.q_local[c, q]
+                          if lam > 0.0 else cand.n_obs[k, c, q] - cand.obs_compliance[k, c] * cand.q_obs[k, c, q])
     ch.obs_compliance[c] = 0.0 if lam > 0.0 else cand.obs_compliance[k, c]
+    ch.obs_weight[c] = cand.obs_weight[k, c] if lam > 0.0 else 1.0
 
 def law_kind(model: object) -> int:
     """The law of every channel: the scenario's, or the modified Hertz (power) law at a joint."""

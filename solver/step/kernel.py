@@ -139,13 +139,15 @@ class Scratch(NamedTuple):
     pbar: np.ndarray
     dq: np.ndarray  #: (n_q,) the vehicles' free increments
     work: Work  #: ``work.Work``
+    oq: np.ndarray  #: (n_slots, n_slots) O_aᵀ A0⁻¹ q_b (``woodbury.gram``)
 
 
 @kernel(allocates=True)
 def make_scratch(track, n, nc, width):
     return Scratch(np.empty(nc, dtype=np.int64), np.empty(nc), np.empty(n), np.empty(n), np.empty((nc, nc)),
                    np.empty((nc, nc)), np.empty((nc, nc)), np.empty((nc, nc)), np.zeros((nc, 1 + nc)), np.empty(nc),
-                   np.empty(nc), np.empty(nc), np.empty(track.vdof_wheel.size), make_work(nc, width))
+                   np.empty(nc), np.empty(nc), np.empty(track.vdof_wheel.size), make_work(nc, width),
+                   np.empty((nc, nc)))
 
 
 class Loop(NamedTuple):
@@ -170,7 +172,7 @@ def make_loop(track, n, nb, nc, width):
     scratch = make_scratch(track, n, nc, width)
     per = Scratch(np.empty((nb, nc), dtype=np.int64), np.empty((nb, nc)), scratch.rhs, scratch.dy, scratch.tt,
                   scratch.tq, scratch.qq, scratch.tz, scratch.sol, scratch.ty, np.empty((nb, nc)), np.empty((nb, nc)),
-                  np.empty((nb, track.vdof_wheel.size)), scratch.work)
+                  np.empty((nb, track.vdof_wheel.size)), scratch.work, scratch.oq)
     return Loop(scratch, per, np.empty((n, nb)), np.empty((n, nb)), np.ones(nb, dtype=np.bool_),
                 np.zeros(nb, dtype=np.int64), np.zeros(nb))
 
@@ -201,7 +203,7 @@ def finish_step(track, ch, st, cache, m, z, scratch):
     the channels' compressions and forces in ``scratch.delta``, ``scratch.pbar``; returns (status, value)."""
     act = scratch.act
     vehicle_free_increment(track, st, scratch.dq)
-    bw = gram(track, ch, act, m, cache, scratch.tt, scratch.tq, scratch.qq)
+    bw = gram(track, ch, act, m, cache, scratch.tt, scratch.tq, scratch.qq, scratch.oq)
     for a in range(m):
         c = act[a]
         scratch.ty[a] = (local_dot(track, ch.seg[c], ch.t_obs[c], st.y)
@@ -289,8 +291,8 @@ def _contact(track, ch, st, m, scratch, ps):
         for b in range(max(0, a - ps), min(m, a + ps + 1)):
             s[a, b] = half * scratch.tz[a, b]
         if ch.hat_mass[c] > 0.0:  # the inertial hat's increment under the wheel (``hat_state.hat_row``)
-            r0[a] -= ch.hat_b[c]
-            s[a, a] += 2.0 * ch.compliance[c]
+            r0[a] -= ch.obs_weight[c] * ch.hat_b[c]  # seen at the observation point (``channels.hat_terms``)
+            s[a, a] += 2.0 * ch.obs_weight[c] * ch.compliance[c]
         for b in range(first[a], a + 1):  # the channels of one wheel (through its mass) or one vehicle
             if veh < 0:
                 s[a, b] += half / track.wheel_mass[i]

@@ -35,9 +35,9 @@ def local_dot(track, seg, vec, v):
 
 
 @kernel(fastmath={"contract", "reassoc", "nsz"})
-def gram(track, ch, act, m, cache, tt, tq, qq):
+def gram(track, ch, act, m, cache, tt, tq, qq, oq):
     """tt[a, b] = O_aᵀ A0⁻¹ T_b (O the observation vectors ``t_obs``, T the loads), tq[a, b] = T_aᵀ A0⁻¹ q_b,
-    qq = qᵀ A0⁻¹ q of the active channels, through
+    oq[a, b] = O_aᵀ A0⁻¹ q_b, qq = qᵀ A0⁻¹ q of the active channels, through
     the cached columns of each channel's segment. Channels whose windows do not meet have exact
     zeros; returns the bandwidth, the largest |a - b| of a pair that meets. Not inlined, so that
     its own fastmath flags let the compiler vectorise the sums over a row of the cached columns
@@ -55,6 +55,8 @@ def gram(track, ch, act, m, cache, tt, tq, qq):
             t_t = 0.0
             t_o = 0.0
             t_q = 0.0
+            o_q = 0.0
+            q_o = 0.0
             q_t = 0.0
             q_q = 0.0
             if not (track.seg_dofs[sa, da - 1] < lo or track.seg_dofs[sa, 0] >= hi):
@@ -76,12 +78,16 @@ def gram(track, ch, act, m, cache, tt, tq, qq):
                     t_t += ch.t_obs[ca, i] * xt
                     t_o += ch.t_local[ca, i] * xo
                     t_q += ch.t_local[ca, i] * xq
+                    o_q += ch.t_obs[ca, i] * xq
+                    q_o += ch.q_local[ca, i] * xo
                     q_t += ch.q_local[ca, i] * xt
                     q_q += ch.q_local[ca, i] * xq
             tt[b, a] = t_o  # T_aᵀ A0⁻¹ O_b = O_bᵀ A0⁻¹ T_a (with a hat O = T: tt symmetric)
             tt[a, b] = t_t
             tq[a, b] = t_q  # t_aᵀ A0⁻¹ q_b
             tq[b, a] = q_t  # q_aᵀ A0⁻¹ t_b = t_bᵀ A0⁻¹ q_a
+            oq[b, a] = q_o  # q_aᵀ A0⁻¹ O_b
+            oq[a, b] = o_q
             qq[a, b] = q_q
             qq[b, a] = q_q
     return bw
@@ -94,13 +100,14 @@ def woodbury(track, ch, scratch, m, z, bw):
     The capacitance Cap = 4/(Δt² C) - qᵀ A0⁻¹ q of the hats is a band matrix of bandwidth ``bw``
     (``gram``: the channels' windows meet only that far), positive definite (A_M is): its banded
     Cholesky factor goes to ``sol[:, 1:]``, and ``sol[h, 0]`` = (Cap⁻¹ qᵀ Δy*)_h. The correction
-    of tz, X Cap⁻¹ Xᵀ with X[h, b] = tq[b, h], is taken through Y = Cap⁻¹ Xᵀ (in ``work.jac``),
+    of tz = Oᵀ A0⁻¹ T, X_O Cap⁻¹ Xᵀ with X[h, b] = tq[b, h] and X_O[a, h] = oq[a, h] (the observation
+    side; = X with O = T), is taken through Y = Cap⁻¹ Xᵀ (in ``work.jac``),
     whose substitutions run along the rows of Y for all its columns at once. Returns (the number
-    of hats, -1 if Cap is not positive definite; the bandwidth of S = Tᵀ A_M⁻¹ T beyond which
+    of hats, -1 if Cap is not positive definite; the bandwidth of S = Oᵀ A_M⁻¹ T beyond which
     its entries are below WINDOW_TOL √(S_aa S_bb), the criterion of the cached columns).
     ``scratch``: ``kernel.Scratch`` (its act, tq, qq, tz, ty, sol and work).
     """
-    act, tq, qq, tz, ty = scratch.act, scratch.tq, scratch.qq, scratch.tz, scratch.ty
+    act, tq, oq, qq, tz, ty = scratch.act, scratch.tq, scratch.oq, scratch.qq, scratch.tz, scratch.ty
     sol, work = scratch.sol, scratch.work
     dt = track.dt
     hats, cnt = work.hats, work.cnt
@@ -126,7 +133,7 @@ def woodbury(track, ch, scratch, m, z, bw):
     cholesky_solve(lf, bw, nh, r)
     for a in range(m):  # tq[a, hats[h]] vanishes unless |a - hats[h]| <= bw
         for h in range(cnt[max(0, a - bw)], cnt[min(m, a + bw + 1)]):
-            ty[a] += tq[a, hats[h]] * r[h]
+            ty[a] += oq[a, hats[h]] * r[h]
     y = work.jac
     for h in range(nh):  # Y = Cap⁻¹ Xᵀ: L G = Xᵀ (row h of G vanishes beyond column hats[h] + bw) ...
         b0, end = max(0, hats[h] - bw), min(m, hats[h] + bw + 1)
@@ -143,7 +150,7 @@ def woodbury(track, ch, scratch, m, z, bw):
         _row_scale(y, h, lf[h, h], m, m)
     for a in range(m):  # tz += X Y, by rows
         for h in range(cnt[max(0, a - bw)], cnt[min(m, a + bw + 1)]):
-            _row_axpy2(tz, a, y, h, tq[a, hats[h]], m)
+            _row_axpy2(tz, a, y, h, oq[a, hats[h]], m)
     return nh, band_of(tz, m, WINDOW_TOL, m - 1, work.col)
 
 
