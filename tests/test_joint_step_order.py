@@ -57,7 +57,10 @@ def test_joint_peak_converges_at_second_order_in_dt():
     0.07 % of the force at δ ≈ 100 µm, and where the kind changes within its step moves the peak by
     that much, irregularly in Δt (docs/model.md §8, "The order in Δt"); so changes below 0.1 % of
     the peak pass. Measured −2.22, +0.06, +0.04 kN (with the tilted plane, before issue 28's energy
-    fix: −2.22, +0.15, −0.04). The default Δt (1/16000 s) is within 1 % of the finest (0.09 %)."""
+    fix: −2.22, +0.15, −0.04). The default Δt (1/16000 s) is within 1 % of the finest (0.09 %).
+    The floor is also the size of the moving load's first-order error (docs/model.md §7, §8): on
+    the run-in, before any event of the joint, the force already errs by 0.087 kN at 1/64000 s, and
+    below it the peak keeps moving by 0.01–0.05 kN per halving down to 1/1024000 s."""
     p = [full_peak(n) for n in (8000, 16000, 32000, 64000)]
     d = np.diff(p)
     floor = 1e-3 * p[3]
@@ -124,15 +127,19 @@ def test_step_law_is_the_mid_step_one_and_the_recorded_force_the_end_one():
 
 def test_plain_track_law_is_hertz_at_every_step():
     """A continuous track's law is the same everywhere: every step's c, α are k_c and 3/2, its hats
-    are at the step's end, and the recorded force is the Hertz force k_c δ^{3/2} of the recorded
+    (the moving load) are at the step's middle (the consistent pair, docs/model.md §7; step 0, the
+    static start, at t = 0), and the recorded force is the Hertz force k_c δ^{3/2} of the recorded
     compression (nothing re-evaluated)."""
     sc = koro_table2(speed_kmh=150.0).replace(run=RunControl(duration=60 / 16000, end_position=None))
     m = TrackModel(sc)
     cand = candidates(m, np.arange(0, 61))
     assert np.all(cand.coef == sc.contact.stiffness) and np.all(cand.alpha == 1.5)
-    # the hats at the step's end (channels.hat_positions): a continuous track's step is unchanged
-    np.testing.assert_allclose((cand.seg_start + cand.x_c)[:, 0], m.wheel_positions(np.arange(0, 61) * m.dt)[:, 0],
-                               rtol=1e-13)
+    # the hats at the step's middle (channels.hat_positions), except a step across a sleeper (at its end)
+    mid = m.wheel_positions(np.maximum(np.arange(0, 61) - 0.5, 0.0) * m.dt)[:, 0]
+    end = m.wheel_positions(np.arange(0, 61) * m.dt)[:, 0]
+    at = (cand.seg_start + cand.x_c)[:, 0]
+    assert np.all(np.isclose(at, mid, rtol=1e-13) | np.isclose(at, end, rtol=1e-13))
+    assert np.count_nonzero(np.isclose(at, mid, rtol=1e-13) & (mid != end)) > 50
     chunk = Stepper(m).advance(10**6)
     d = chunk.rows.delta[:, 0]
     assert chunk.n_rows == 60 and np.all(d > 0)

@@ -33,7 +33,7 @@ import numpy as np
 
 from ..jit import compiled, kernel
 from .contact import POWER, edge_compression, force
-from .hat import HatArrays, hat_slope
+from .hat import HatArrays, hat_slope, hat_values
 from .woodbury import local_dot
 
 NONE, NORMAL, EDGE, PLANE = 0, 1, 2, 3
@@ -58,6 +58,10 @@ class Candidates(NamedTuple):
     offset: np.ndarray  #: rail-surface height under the wheel
     m_local: np.ndarray  #: the hat's mass coupling m (``hat.hat_mass``)
     mass: np.ndarray  #: m_hh (0: no hat, or a massless one)
+    n_obs: np.ndarray  #: N of the observation point (:func:`observation_positions`) on the load's segment basis
+    q_obs: np.ndarray  #: the massless hat's coupling k at the observation point (0 without a hat)
+    obs_compliance: np.ndarray  #: its 1/k_hh there (0 without a hat)
+    obs_weight: np.ndarray  #: the inertial hat's shape at the observation point, w(x_obs) (1 otherwise)
 
 
 class Channels(NamedTuple):
@@ -92,6 +96,10 @@ class Channels(NamedTuple):
     prev_seg: np.ndarray  #: the slot's hat of the last step: segment, x_c and m_hh (0: none)
     prev_xc: np.ndarray
     prev_mass: np.ndarray
+    t_obs: np.ndarray  #: (n_slots, width) the observation vector: the contact point's deflection is t_obsᵀy (+ C P)
+    #: (= T with an inertial hat; else N − C q at the step's end, load T the middle's: :func:`observation_positions`)
+    obs_compliance: np.ndarray  #: the massless hat's series compliance C at the observation point (0 otherwise)
+    obs_weight: np.ndarray  #: the inertial hat's shape at the observation point (1 otherwise)
 
 
 def empty_channels(n_slots: int, width: int, n: int = 0) -> Channels:
@@ -103,7 +111,8 @@ def empty_channels(n_slots: int, width: int, n: int = 0) -> Channels:
                     np.zeros(n_slots, dtype=np.int64), zw[0], zw[1],
                     *z[:8], np.full(n_slots, np.nan), zw[2], zw[3], *z[8:14], np.zeros((n_slots, n)),
                     np.zeros((n_slots, n)), np.zeros((n_slots, 4), dtype=np.int64),
-                    np.full(n_slots, -1, dtype=np.int64), z[14], z[15])
+                    np.full(n_slots, -1, dtype=np.int64), z[14], z[15], np.zeros((n_slots, width)),
+                    np.zeros(n_slots), np.ones(n_slots))
 
 
 class CandidateStore:
@@ -128,8 +137,9 @@ def candidates(model: object, steps: np.ndarray, store: CandidateStore | None = 
     """Channel data of every wheel and rail at the given steps (vectorised over steps and wheels):
     the geometry at the step's end t_k; at its middle (:func:`law_positions`) the contact law (κ, α)
     and, at a joint, the moving load's hats (:func:`hat_positions`)."""
-    x = model.wheel_positions(np.asarray(steps) * model.dt).reshape(len(steps), -1)
-    return candidates_at(model, x, store, law_positions(model, steps))
+    t = np.asarray(steps) * model.dt
+    x = model.wheel_positions(t).reshape(len(steps), -1)
+    return candidates_at(model, x, store, law_positions(model, steps), t)
 
 
 def law_positions(model: object, steps: np.ndarray) -> np.ndarray:
@@ -142,20 +152,75 @@ def law_positions(model: object, steps: np.ndarray) -> np.ndarray:
 
 
 def hat_positions(model: object, rail: int, x: np.ndarray, x_mid: np.ndarray) -> np.ndarray:
-    """Where the wheels' hats (the moving load and its observation vector T) sit on rail ``rail`` in
-    a step whose wheels are at ``x`` at its end and ``x_mid`` at its middle ((K, n_wheels) each).
+    """Where the wheels' moving loads (their hats, or N without one) sit on rail ``rail`` in a step
+    whose wheels are at ``x`` at its end and ``x_mid`` at its middle ((K, n_wheels) each).
 
-    At a joint, the middle: the trapezoidal rule's impulse of a moving load is ∫N(x(τ))P dτ =
-    N(x_{M−½}) P̄ Δt + O(Δt³), while the load held at the step's end runs half a step ahead of the
-    wheel, a first-order error in Δt where the track changes under the wheel (docs/model.md §7, "A
-    load that moves over a step"). A step whose middle is still off the rail (the first step of the
-    lower rail's normal contact) keeps the end. On a continuous track the end: there the lead moves
-    the steady field with the wheel, and the middle measured no gain (docs/model.md §7), so results
-    stay bitwise those of the end-position step."""
+    The middle, for every element and track: the trapezoidal rule's impulse
+    of a moving load is ∫N(x(τ))P dτ = N(x_{M−½}) P̄ Δt + O(Δt³) (and the massless hat's K̃ y its
+    mean at x_{M−½}), while the load held at the step's end runs half a step ahead of the wheel, a
+    first-order error in Δt (docs/model.md §7, "A load that moves over a step", "The consistent
+    pair"). A step whose middle is still off the rail (the first step of the lower rail's normal
+    contact) keeps the end."""
     if not model.edges:
-        return x
+        return x_mid
     e = model.edges[rail]
     return np.where((e.x - x_mid) * e.direction >= 0.0, x_mid, x)
+
+
+def observation_positions(model: object, rail: int, x: np.ndarray, x_load: np.ndarray) -> np.ndarray:
+    """Where a step observes the rail's deflection under the wheels (the compression δ_M = u_b − Tᵀy_M
+    + r of the step's end) on rail ``rail``, the loads being at ``x_load`` (:func:`hat_positions`).
+
+    The step's end ``x``: the compression is a relation at t_M, observed with
+    the end's N − C q and C (the massless hat's there), while the load and K̃ are the step's means at
+    the middle; this consistent pair makes the rolling wheel's trajectory second order in Δt (a load
+    at the middle observed there lags a quarter step, by reciprocity; docs/model.md §7, "The
+    consistent pair"). The inertial hat's amplitude, a DOF of the load's basis, is seen there with the
+    hat's shape (``Candidates.obs_weight``). At a joint the inertial hat observes at the load's own
+    position (T observes and loads alike): the pair measured a worse 150/14 peak ladder there
+    (docs/model.md §7)."""
+    return x_load if model.edges and inertial_hat(model, rail) else x
+
+
+def inertial_hat(model: object, rail: int) -> bool:
+    """Whether rail ``rail``'s wheels carry the inertial hat (``tim7-hat``: a DOF of the step)."""
+    hd = model.hats[rail].data
+    return bool(hd.with_hat and hd.rho_a > 0.0)
+
+
+def observation_fill(model: object, rail: int, x_obs: np.ndarray, x_load: np.ndarray, on: np.ndarray,
+                     hr: HatArrays, out: tuple[np.ndarray, np.ndarray, np.ndarray], take: object) -> None:
+    """N, and a massless hat's k and 1/k_hh, of the observation points ``x_obs`` (K, n_wheels) of the
+    wheels over rail ``rail`` (``on``), on the bases of their loads' segments (``hr``, filled at
+    ``x_load``), into ``out`` (the candidates' n_obs, q_obs, obs_compliance) at ``[:, :, rail]``.
+    Where an observation point lies in another segment than its load (a step across a sleeper), the
+    load moves to the observation point (both at the step's end, ``hr`` refilled there): an O(Δt²)
+    impulse error of that one step, while its compression stays the end's."""
+    out[3][:, :, rail] = 1.0
+    o = [v[:, :, rail] for v in out[:3]]
+    for v, load in zip(o, (hr.n_local, hr.q_local, hr.compliance), strict=True):
+        v[...] = load[:, :, rail]
+    moved = on & (x_obs != x_load)
+    if not moved.any():
+        return
+    shape, width = out[0].shape[:3], out[0].shape[3]
+    ho = HatArrays(take("o_seg", shape, np.int64), take("o_n_local", (*shape, width), np.float64),
+                   take("o_q_local", (*shape, width), np.float64),
+                   *(take(f, shape, np.float64) for f in ("o_compliance", "o_x_c", "o_start", "o_length")),
+                   take("o_m_local", (*shape, width), np.float64), take("o_mass", shape, np.float64))
+    model.hats[rail].fill(x_obs, on, rail, int(model.segment_first[rail]), ho)
+    for v, obs in zip(o, (ho.n_local, ho.q_local, ho.compliance), strict=True):
+        v[moved] = obs[:, :, rail][moved]
+    if inertial_hat(model, rail):  # its amplitude, a DOF of the load's basis, seen at the observation point
+        weight = np.empty((moved.size, 1))
+        hat_values((x_obs - hr.start[:, :, rail]).reshape(-1, 1), hr.length[:, :, rail].ravel(),
+                   hr.x_c[:, :, rail].ravel(), weight)
+        ok = moved & (ho.seg[:, :, rail] == hr.seg[:, :, rail]) & (hr.compliance[:, :, rail] > 0.0)
+        out[3][:, :, rail][ok] = weight.reshape(moved.shape)[ok]
+    across = moved & (ho.seg[:, :, rail] != hr.seg[:, :, rail])
+    if across.any():
+        for load, obs in zip(hr, ho, strict=True):
+            load[:, :, rail][across] = obs[:, :, rail][across]
 
 
 def edge_law(model: object, rail: int, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -197,10 +262,11 @@ def forces_at(law, coef, alpha, delta, mode, out):
 
 
 def candidates_at(model: object, x: np.ndarray, store: CandidateStore | None = None,
-                  x_law: np.ndarray | None = None) -> Candidates:
+                  x_law: np.ndarray | None = None, t: np.ndarray | None = None) -> Candidates:
     """Channel data of wheels at positions ``x`` (K, n_wheels), in ``store``'s arrays if given
     (they hold the previous block's data until this call); the law and the hats at a joint from the
-    step's middle positions ``x_law`` (default ``x``; :func:`hat_positions`)."""
+    step's middle positions ``x_law`` (default ``x``; :func:`hat_positions`); ``t`` (K,), the times,
+    for a wheel flat with its own speed (``WheelFlat.speed``)."""
     m = model
     sc = m.base
     x = np.ascontiguousarray(x, dtype=float)
@@ -220,9 +286,11 @@ def candidates_at(model: object, x: np.ndarray, store: CandidateStore | None = N
                  take("q_local", (*shape, width), np.float64),
                  *(take(f, shape, np.float64) for f in ("compliance", "x_c", "start", "length")),
                  take("m_local", (*shape, width), np.float64), take("mass", shape, np.float64))
+    obs = (take("n_obs", (*shape, width), np.float64), take("q_obs", (*shape, width), np.float64),
+           take("obs_compliance", shape, np.float64), take("obs_weight", shape, np.float64))
     off = take("offset", shape, np.float64)
     off.fill(0.0)
-    flat_depth = m.wheel_flat_depth(x)  # (the same on every rail)
+    flat_depth = m.wheel_flat_depth(x, t)  # (the same on every rail)
     x_mid = x if x_law is None else np.ascontiguousarray(x_law, dtype=float)
     for r, hats in enumerate(m.hats):
         on = np.ones((kk, nw), dtype=bool)
@@ -233,13 +301,17 @@ def candidates_at(model: object, x: np.ndarray, store: CandidateStore | None = N
             valid[:, :, r] = s >= m.joint.edge_table.s_min
             coef[:, :, r], alpha[:, :, r] = edge_law(m, r, x_mid)
             on = s >= 0
-        hats.fill(hat_positions(m, r, x, x_mid), on, r, int(m.segment_first[r]), hr)
+        x_load = hat_positions(m, r, x, x_mid)
+        hats.fill(x_load, on, r, int(m.segment_first[r]), hr)
+        observation_fill(m, r, observation_positions(m, r, x, x_load), x_load, on, hr, obs, take)
         off[on, r] = m.surface_offset(x[on], r) - flat_depth[on]
     flat = (kk, nw * nr)
     return Candidates(x, *(v.reshape(flat) for v in (valid, dist, coef, alpha, hr.seg)),
                       hr.n_local.reshape(*flat, width), hr.q_local.reshape(*flat, width),
                       *(v.reshape(flat) for v in (hr.compliance, hr.start, hr.length, hr.x_c, off)),
-                      hr.m_local.reshape(*flat, width), hr.mass.reshape(flat))
+                      hr.m_local.reshape(*flat, width), hr.mass.reshape(flat),
+                      obs[0].reshape(*flat, width), obs[1].reshape(*flat, width), obs[2].reshape(flat),
+                      obs[3].reshape(flat))
 
 
 @kernel(inline=True)
@@ -258,9 +330,9 @@ def hat_amplitude(track, ch, st, c):
 def rail_deflection(track, ch, st, c):
     """The rail's deflection at slot c's contact point from the current state, less the massless
     hat's series term C P: Tᵀy, plus C qᵀy + Δu = the full N(x)ᵀy + Δu for an inertial hat."""
-    u = local_dot(track, ch.seg[c], ch.t_local[c], st.y)
+    u = local_dot(track, ch.seg[c], ch.t_obs[c], st.y)
     if ch.hat_mass[c] > 0.0:
-        u += ch.compliance[c] * local_dot(track, ch.seg[c], ch.q_local[c], st.y) + ch.eta[c]
+        u += ch.obs_weight[c] * (ch.compliance[c] * local_dot(track, ch.seg[c], ch.q_local[c], st.y) + ch.eta[c])
     return u
 
 
@@ -318,6 +390,9 @@ def classify(track, cand, ch, st, k):
                 ch.k_local[c, q] = 0.0
                 ch.m_local[c, q] = 0.0
                 ch.t_local[c, q] = track.edge_u[r, q]
+                ch.t_obs[c, q] = track.edge_u[r, q]
+            ch.obs_compliance[c] = 0.0
+            ch.obs_weight[c] = 1.0
             ch.dx2[c] = dx * dx
             ch.offset[c] = track.edge_off[r]
         elif ch.hat_mass[c] > 0.0:  # no channel: no hat
@@ -351,6 +426,12 @@ def hat_terms(dt, cand, ch, k, c):
         ch.m_local[c, q] = mq
         ch.q_local[c, q] = kq + g * mq
         ch.t_local[c, q] = cand.n_local[k, c, q] - ch.compliance[c] * ch.q_local[c, q]
+        # the observation: N at the observation point with the inertial hat's amplitude (a DOF of the load's
+        # basis) seen there, w(x_obs) (C q + η); else T = N − C q of the massless hat (C = 1/k_hh, q = k) there
+        ch.t_obs[c, q] = (cand.n_obs[k, c, q] - cand.obs_weight[k, c] * ch.compliance[c] * ch.q_local[c, q]
+                          if lam > 0.0 else cand.n_obs[k, c, q] - cand.obs_compliance[k, c] * cand.q_obs[k, c, q])
+    ch.obs_compliance[c] = 0.0 if lam > 0.0 else cand.obs_compliance[k, c]
+    ch.obs_weight[c] = cand.obs_weight[k, c] if lam > 0.0 else 1.0
 
 def law_kind(model: object) -> int:
     """The law of every channel: the scenario's, or the modified Hertz (power) law at a joint."""
