@@ -104,12 +104,13 @@ def test_a_run_records_the_section_forces_and_the_shear_jumps_by_the_wheel_load_
     m g + P_b exactly; later, moving, by the contact force to 0.5 %: the massless hat's equilibrium makes the
     difference of the mean shears either side of the wheel over its span equal P, and the rail's inertia
     makes the shear vary along the span, so the local jump differs a little (measured 0.06–0.2 % here; the
-    inertial hat's own inertia adds 2 %, docs/model.md §4)."""
+    inertial hat's own inertia adds 2 %, docs/model.md §4). Moving, the last step's load acts where the wheel
+    was at its middle (the consistent pair, docs/model.md §7), so the jump sits half a step behind the wheel."""
     sc = koro_table2(element="tim7-hat-static").replace(track=short_track(), wheels=Wheels(positions=(2.3,)),
                                                         run=run_for(0.004, output_every=2))  # mid-span: no pad there
     c, dt, x0 = sc.wheels.speed, sc.discretisation.dt, sc.wheels.positions[0]
     steps = (0, 16, 40)
-    xw = np.array([x0 + c * s * dt for s in steps])
+    xw = np.array([x0 + c * max(s - 0.5, 0.0) * dt for s in steps])  # the load's place: the last step's middle
     grid = np.unique(np.concatenate([np.linspace(0.0, sc.track.length, 81), xw - 1e-6, xw + 1e-6]))
     sc = sc.replace(run=run_for(0.004, output_every=2, x_grid=tuple(grid)))
     res = Simulation(sc).run(profile_every=4, section_forces=True)
