@@ -360,3 +360,26 @@ def test_jointed_static_scene_reaches_the_stream_before_the_first_columns(tmp_pa
         elif c.entity_path.startswith(("/track", "/series", "/wheels")) and c.entity_path not in seen_static:
             late.append(c.entity_path)
     assert "/series/contact_by_rail" in seen_static and not late, late
+
+
+def test_a_stop_signal_at_the_end_of_a_deferred_recordings_closing_leaves_no_temporary_file(tmp_path, monkeypatch):
+    """A stop signal that arrives while a deferred recording closes is held until the closing ends, then raised
+    (``signals_held``). The file was then complete but not yet the caller's, and stayed as a ``.partial.rrd``
+    (seen once in ``test_a_signal_while_study_writes_exits_130_and_keeps_the_earlier_set``). Now the caller's
+    list holds it from its creation, and a closing that raises discards it."""
+    from trackviz.atomic import discard_all
+    from trackviz.recorder import RecordingFile
+
+    def interrupted(self):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(RecordingFile, "_compact", interrupted)
+    files: list = []
+    with pytest.raises(KeyboardInterrupt):
+        with RecordingFile(tmp_path / "set.rrd", name="set", deferred=files) as rf:
+            assert files == [rf.pending]  # the caller knows of it before anything is written
+            rf.rec.log("/x", rr.Scalars(1.0))
+            rf.status = "finished"
+    assert not [p for p in tmp_path.iterdir() if is_partial(p)], list(tmp_path.iterdir())
+    discard_all(files)  # what the caller's set does on the way out: nothing left to remove, no error
+    assert list(tmp_path.iterdir()) == []

@@ -253,7 +253,7 @@ def record_patches(table: EdgeTable, path: Path, *, name: str, command: str | No
         rrb.TimePanel(timeline="s_mm"),
         collapse_panels=True,
     )
-    with RecordingFile(path, name=name, blueprint=blueprint, defer=deferred is not None) as rf:
+    with RecordingFile(path, name=name, blueprint=blueprint, deferred=deferred) as rf:
         rec = rf.rec
         send_properties(rec, "edge_table", {"command": command or "", "wheel_load_N": table.wheel_load,
                                             "k_c": table.k_c, "delta_ref_m": table.delta_ref,
@@ -271,8 +271,6 @@ def record_patches(table: EdgeTable, path: Path, *, name: str, command: str | No
             rec.log("/edge/alpha", rr.Scalars(fit.alpha))
             rec.log("/edge/load", rr.Scalars(to_kn(patch.load)))
         rf.status = "finished"
-    if deferred is not None:
-        deferred.append(rf.pending)
     return rf.path
 
 
@@ -308,9 +306,7 @@ def cmd_edge_table(a: argparse.Namespace, command: str) -> int:
         png = files.add(out / f"{a.name}.png")
         table_figure({label: table.fits}, png.tmp, atomic=False)
         if not a.no_recording:
-            deferred: list[Pending] = []
-            record_patches(table, out / f"{a.name}.rrd", name=a.name, command=command, deferred=deferred)
-            files.adopt(deferred[0])
+            record_patches(table, out / f"{a.name}.rrd", name=a.name, command=command, deferred=files.files)
     print(f"csv         {csv.path}")
     print(f"figure      {png.path}")
     if not a.no_recording:

@@ -624,7 +624,7 @@ def record_receptance(out: Outputs, path: Path, name: str, command: str = "",
     appended there, to be put in place with the other files."""
     from .recorder import RecordingFile, send_properties, send_scenario_properties
 
-    with RecordingFile(path, name=name, defer=deferred is not None) as rf:
+    with RecordingFile(path, name=name, deferred=deferred) as rf:
         bounds = _log_plots(rf.rec, out)
         for sh in out.shapes:
             _log_shape(rf.rec, sh, f"/shapes/{sh.slug}")
@@ -635,8 +635,6 @@ def record_receptance(out: Outputs, path: Path, name: str, command: str = "",
             props[label.split()[0].replace("–", "-") + "_Hz"] = f
         send_properties(rf.rec, "receptance", props)
         rf.status = "finished"  # a complete recording may replace an earlier file
-    if deferred is not None:
-        deferred.append(rf.pending)
     return rf.path
 
 
@@ -752,9 +750,8 @@ def write_outputs(out: Outputs, a: argparse.Namespace, name: str, title: str, co
             write_decay_csv(out.decay, dec.tmp, atomic=False)
             rows.append(("decay csv", dec, ""))
         if not a.no_recording:
-            deferred: list[Pending] = []
-            record_receptance(out, a.out_dir / f"{name}.rrd", name, command, deferred=deferred)
-            rows.append(("recording", files.adopt(deferred[0]), "rrd"))
+            record_receptance(out, a.out_dir / f"{name}.rrd", name, command, deferred=files.files)
+            rows.append(("recording", files.files[-1], "rrd"))
     for what, f, kind in rows:
         note = f"; replaced the earlier {f.path.name}" if f.existed else ""
         if kind == "rrd":

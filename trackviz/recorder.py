@@ -78,7 +78,9 @@ class RecordingFile:
     ``"interrupted"``, the default) goes to ``path`` only if nothing is there, else next to it as
     ``<stem>.<status>.rrd`` (:func:`trackviz.atomic.free_name`); :attr:`path` is where it went,
     :attr:`replaced` says whether an earlier file was replaced. With ``defer=True`` the complete
-    file is left under its temporary name for the caller to commit with others (:attr:`pending`).
+    file is left under its temporary name for the caller to commit with others (:attr:`pending`);
+    ``deferred``: appended to that list of the caller's files at once (so that a signal at any moment
+    leaves no temporary file the caller does not know of).
 
     Before that the complete file is compacted (:func:`trackviz.compact.compact`; ``compact=False``: not); if
     that fails, the file is kept as written, :attr:`uncompacted` says why and a warning line goes to stderr.
@@ -94,16 +96,19 @@ class RecordingFile:
         recording_id: str | None = None,
         defer: bool = False,
         compact: bool = True,
+        deferred: list[Pending] | None = None,
     ) -> None:
         self.path = Path(path)
         self.compact = compact
         self.uncompacted: str | None = None  #: why the file was kept uncompacted (None: compacted or not asked)
         self._blueprints = [blueprint] if blueprint is not None else []  #: what the compacted copy is given
         self.requested = self.path
-        self.defer = defer
+        self.defer = defer or deferred is not None
         self.status = "interrupted"
         self.replaced = False
         self._pending = Pending.create(self.path)
+        if deferred is not None:  # the caller's set holds it from its creation: discarded with the set on any error
+            deferred.append(self._pending)
         self.tmp_path = self._pending.tmp
         self._closed = False
         try:
@@ -173,6 +178,10 @@ class RecordingFile:
     ) -> None:
         try:
             self.close()
+        except BaseException:  # e.g. a stop signal held during the closing, raised as it ends
+            if self.defer:
+                self._pending.discard()
+            raise
         finally:
             if exc_type is not None and self.defer:  # nobody will commit it: no stale partial file
                 self._pending.discard()

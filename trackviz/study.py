@@ -198,7 +198,7 @@ def record_study(
     exaggeration, geometry_every = options.exaggeration, options.geometry_every
     runs = list(zip(labels, study.scenarios, strict=True))
     with RecordingFile(path, name=name, blueprint=study_blueprint(runs, exaggeration),
-                       defer=deferred is not None) as rf:
+                       deferred=deferred) as rf:
         props = tool_properties("study", exaggeration, geometry_every, command)
         props.update(runs=list(labels), engine=study.engine, wall_time_s=study.wall_time_s)
         send_properties(rf.rec, "trackviz", props)
@@ -213,8 +213,6 @@ def record_study(
             send_properties(rf.rec, f"runs/{lab}/result", result_summary(res) | row)
             log_result(rf.rec, sc, res, Paths(f"/runs/{lab}"), options=options, overlay=Overlay(palette(k), lab))
         rf.status = "finished"
-    if deferred is not None:
-        deferred.append(rf.pending)
     return rf.path
 
 
