@@ -6,12 +6,19 @@ Prints Δt ladders (1/8000 s halved down to 1/n_max s) of:
   the landing's peak (the interpolant's and the largest sample) and the change ratios per halving;
 * ``standing``: the same landing on a standing wheel, the flat pulled through the contact at 100 km/h
   (``WheelFlat.speed``, the moving-irregularity form: the contact events without the moving load);
+* ``windows``: the rolling (``--standing``: standing) landing's largest errors at each run's own step
+  times against the finest run (``--n-max``, interpolated by a cubic spline) over 2 ms before the loss
+  of contact, the flight and 1.5 ms after the touch-down: the wheel's displacement, the compression
+  and the force (what converges at which order, and where);
 * ``plain``: the plain track (no flat) with the wheel rolling at 100 km/h, per element: the largest
   error of the wheel's displacement and of the contact force at the multiples of 1/8000 s against the
   finest Δt (the moving load's error, with no contact event at all).
 
-    PYTHONPATH=$PWD python benchmarks/landing_order.py rolling standing plain [--kind new] [--n-max 512000]
-        [--element tim7]
+``--wheel-x`` puts the wheel elsewhere at t = 0 (the default, 2.03 m, is over a sleeper; 2.32 m is
+mid-span), ``--flat-position`` the flat's first contact (distance rolled, m), ``--per-span`` the mesh.
+
+    PYTHONPATH=$PWD python benchmarks/landing_order.py rolling standing windows plain [--kind new]
+        [--n-max 512000] [--element tim7] [--wheel-x 2.32] [--flat-position 1.0] [--per-span 3] [--standing]
 """
 
 from __future__ import annotations
@@ -20,6 +27,7 @@ import argparse
 import dataclasses
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 
 from solver import RunControl, Simulation
 from solver.analysis.peaks import interpolated_peak
@@ -28,23 +36,40 @@ from solver.model.params import Excitation
 from solver.model.wheel_flat import WheelFlat
 
 
-def run(n: int, kind: str | None, standing: bool = False, element: str = "tim7-hat") -> dict[str, np.ndarray]:
-    """One run at Δt = 1/n s: time, wheel displacement and contact force of wheel 0."""
+@dataclasses.dataclass(frozen=True)
+class Setup:
+    """What a run varies besides Δt: the element, the wheel standing (the flat pulled through), where
+    the wheel is at t = 0 (None: the preset's, over a sleeper), the flat's position and the mesh."""
+
+    element: str = "tim7-hat"
+    standing: bool = False
+    wheel_x: float | None = None
+    flat_position: float = 1.0
+    per_span: int | None = None
+
+
+def run(n: int, kind: str | None, standing: bool = False, element: str = "tim7-hat",
+        setup: Setup | None = None) -> dict[str, np.ndarray]:
+    """One run at Δt = 1/n s: time, wheel displacement, contact force and compression of wheel 0
+    (``setup`` overrides ``standing`` and ``element``)."""
+    s = setup if setup is not None else Setup(element=element, standing=standing)
     sc = koro_table2(speed_kmh=100.0)
     c = sc.wheels.speed
     if kind is None:
         exc, length = Excitation(), 1.2
     else:
-        flat = WheelFlat(depth=1e-3, kind=kind, position=1.0, speed=c if standing else None)
+        flat = WheelFlat(depth=1e-3, kind=kind, position=s.flat_position, speed=c if s.standing else None)
         exc, length = Excitation(flats=(flat,)), flat.position + flat.flat_length + 0.1
-    sc = sc.replace(excitation=exc, run=RunControl(duration=length / c, end_position=None),
-                    discretisation=dataclasses.replace(sc.discretisation, dt=1 / n, element=element))
-    if standing:
-        sc = sc.replace(wheels=dataclasses.replace(sc.wheels, speed=0.0))
+    d = dataclasses.replace(sc.discretisation, dt=1 / n, element=s.element)
+    if s.per_span is not None:
+        d = dataclasses.replace(d, elements_per_span=s.per_span)
+    wheels = sc.wheels if s.wheel_x is None else dataclasses.replace(sc.wheels, positions=(s.wheel_x,))
+    sc = sc.replace(excitation=exc, run=RunControl(duration=length / c, end_position=None), discretisation=d,
+                    wheels=dataclasses.replace(wheels, speed=0.0) if s.standing else wheels)
     r = Simulation(sc).run(keep="wheels")
     if r.status != "finished":
         raise RuntimeError(f"1/{n} s: {r.status} {r.message}")
-    return {"t": r.time, "u": r.wheel_u[:, 0], "f": r.contact_force[:, 0]}
+    return {"t": r.time, "u": r.wheel_u[:, 0], "f": r.contact_force[:, 0], "d": r.compression[:, 0]}
 
 
 def ratios(values: list[float]) -> str:
@@ -52,16 +77,44 @@ def ratios(values: list[float]) -> str:
     return " ".join(f"{d[i] / d[i + 1]:.2f}" for i in range(len(d) - 1))
 
 
-def peaks(ns: list[int], kind: str, standing: bool, element: str = "tim7-hat") -> None:
+def peaks(ns: list[int], kind: str, setup: Setup) -> None:
     interp, largest = [], []
+    standing, element = setup.standing, setup.element
     for n in ns:
-        r = run(n, kind, standing, element)
+        r = run(n, kind, setup=setup)
         interp.append(interpolated_peak(r["t"], r["f"])[0] / 1e3)
         largest.append(float(r["f"].max()) / 1e3)
     who = "standing" if standing else "rolling"
     print(f"{who} wheel, {kind} flat, {element}: landing peak [kN] at Δt = 1/" + ", 1/".join(map(str, ns)))
     print("  interpolant's:", " ".join(f"{p:.4f}" for p in interp), "  change ratios:", ratios(interp))
     print("  largest sample:", " ".join(f"{p:.4f}" for p in largest), "  change ratios:", ratios(largest))
+
+
+def windows(ns: list[int], kind: str, setup: Setup) -> None:
+    """The landing's largest errors per window (module docstring) at Δt = 1/ns[0] … 1/ns[-2] s against
+    1/ns[-1] s, with the ratio per halving."""
+    ref = run(ns[-1], kind, setup=setup)
+    off = np.nonzero(ref["f"] <= 0.0)[0]
+    t0, t1 = ref["t"][off[0]], ref["t"][off[-1]]
+    spline = {k: CubicSpline(ref["t"], ref[k]) for k in ("u", "d", "f")}
+    wins = {"before the loss (2 ms)": (t0 - 2e-3, t0), "flight": (t0, t1),
+            "after touch-down (1.5 ms)": (t1, t1 + 1.5e-3)}
+    err = {(w, k): [] for w in wins for k in ("u", "d", "f")}
+    for n in ns[:-1]:
+        r = run(n, kind, setup=setup)
+        for w, (a, b) in wins.items():
+            s = (r["t"] >= a) & (r["t"] < b)
+            for k in ("u", "d", "f"):
+                err[w, k].append(float(np.max(np.abs(r[k][s] - spline[k](r["t"][s])))))
+    print(f"{'standing' if setup.standing else 'rolling'} wheel, {kind} flat, {setup}: largest errors at Δt = 1/"
+          + ", 1/".join(map(str, ns[:-1])) + f" against 1/{ns[-1]} s")
+    for (w, k), e in err.items():
+        if w == "flight" and k == "f":
+            continue
+        scale, unit = (1e9, "nm") if k != "f" else (1.0, "N")
+        name = {"u": "wheel", "d": "compression", "f": "force"}[k]
+        print(f"  {w:26s} {name:11s} [{unit}]", " ".join(f"{v * scale:.2f}" for v in e),
+              "  per halving", " ".join(f"{e[i] / e[i + 1]:.2f}" for i in range(len(e) - 1)))
 
 
 def plain(ns: list[int]) -> None:
@@ -82,19 +135,27 @@ def plain(ns: list[int]) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("what", nargs="+", choices=("rolling", "standing", "plain"))
+    ap.add_argument("what", nargs="+", choices=("rolling", "standing", "windows", "plain"))
     ap.add_argument("--kind", default="rounded", choices=("rounded", "new"))
     ap.add_argument("--n-max", type=int, default=512000, help="the finest 1/Δt [1/s] (8000 · 2^k)")
     ap.add_argument("--element", default="tim7-hat", help="the element of the landing's runs (plain: all)")
+    ap.add_argument("--wheel-x", type=float, default=None,
+                    help="the wheel's position at t = 0 [m] (default 2.03: over a sleeper)")
+    ap.add_argument("--flat-position", type=float, default=1.0, help="the flat's first contact, distance rolled [m]")
+    ap.add_argument("--per-span", type=int, default=None, help="elements per span (default: the preset's, 3)")
+    ap.add_argument("--standing", action="store_true", help="windows: the standing wheel (the flat pulled through)")
     a = ap.parse_args()
+    setup = Setup(a.element, a.standing, a.wheel_x, a.flat_position, a.per_span)
     ns = [8000]
     while ns[-1] < a.n_max:
         ns.append(2 * ns[-1])
     for what in a.what:
         if what == "plain":
             plain(ns)
+        elif what == "windows":
+            windows(ns, a.kind, setup)
         else:
-            peaks(ns, a.kind, standing=what == "standing", element=a.element)
+            peaks(ns, a.kind, dataclasses.replace(setup, standing=what == "standing"))
 
 
 if __name__ == "__main__":

@@ -4,13 +4,17 @@ The wheel leaves the rail over a 1 mm rounded flat at 100 km/h and lands 1.7 ms 
 lost and regained inside a step, integrated by the discrete gradient's closed forms (exact for δ
 linear over the step); the landing is not located inside the step otherwise.
 
-The same landing on a standing wheel, the flat pulled through the contact at 100 km/h (its
-moving-irregularity form, ``WheelFlat.speed``), has every contact event of the rolling landing (loss,
-flight, touch-down, the flat's ends) but no moving load: its peak converges at second order. The
-moving load carried a first-order error in Δt, on a plain track too, which the consistent pair (the
-load at the step's middle, the observation at its end; docs/model.md §7) cures there for every
-element. The rolling landing's peak still does not meet the issue's 3.5× (strict xfail): with the
-default ``tim7-hat`` its changes fall 1.9, 8.0, 2.3, 2.7× (docs/model.md §8).
+Where the landing falls on the span decides whether its peak meets the issue's ratio criterion
+(each halving's change at most 1/3.5 of the previous one from 1/8000 s), not the moving load nor the
+inertial hat: the same landing on a standing wheel (the flat pulled through the contact at 100 km/h,
+``WheelFlat.speed``) meets it over a sleeper and fails it at mid-span. Between sleepers the rail's
+deflection under the wheel, and so the compression and the force, converge at an order of about 1.5
+from 1/16000 to 1/128000 s (the wheel's displacement at 2): the landing excites the mesh's
+lightly damped high-frequency modes, whose trapezoidal phase error ((ωΔt)²/12 per radian) only
+falls at second order once Δt resolves them; over a sleeper the pad's damper under the wheel damps
+them. The rolling landing's peak (the wheel 0.08 m before a sleeper at the peak) fails the criterion
+with every element (``tim7`` too: 3.2, 12; docs/model.md §8), a strict xfail; the default element's
+peak is mesh-converged to 0.1 %.
 """
 
 from __future__ import annotations
@@ -27,15 +31,23 @@ from solver.model.params import Excitation
 from solver.model.wheel_flat import WheelFlat
 
 
-def landing_peak(n: int, standing: bool) -> float:
+def landing_peak(n: int, standing: bool, wheel_x: float | None = None, element: str | None = None,
+                 per_span: int | None = None) -> float:
     """The landing's peak (the interpolant's, ``interpolated_peak``) of the 1 mm rounded flat at
-    100 km/h at Δt = 1/n s: the wheel rolling, or standing with the flat pulled through at 100 km/h."""
+    100 km/h at Δt = 1/n s: the wheel rolling, or standing with the flat pulled through at 100 km/h;
+    the wheel at ``wheel_x`` at t = 0 (None: the preset's 2.03 m, over a sleeper), ``element`` and
+    ``per_span`` elements per span (None: the defaults, ``tim7-hat`` and 3)."""
     sc = koro_table2(speed_kmh=100.0)
     c = sc.wheels.speed
+    d = sc.discretisation
+    d = d if element is None else dataclasses.replace(d, element=element)
+    d = d if per_span is None else dataclasses.replace(d, elements_per_span=per_span)
+    if wheel_x is not None:
+        sc = sc.replace(wheels=dataclasses.replace(sc.wheels, positions=(wheel_x,)))
     flat = WheelFlat(depth=1e-3, kind="rounded", position=1.0, speed=c if standing else None)
     duration = (flat.position + flat.flat_length + 0.1) / c
     sc = sc.replace(excitation=Excitation(flats=(flat,)), run=RunControl(duration=duration, end_position=None),
-                    discretisation=dataclasses.replace(sc.discretisation, dt=1 / n))
+                    discretisation=dataclasses.replace(d, dt=1 / n))
     if standing:
         sc = sc.replace(wheels=dataclasses.replace(sc.wheels, speed=0.0))
     r = Simulation(sc).run(keep="wheels")
@@ -44,29 +56,49 @@ def landing_peak(n: int, standing: bool) -> float:
     return interpolated_peak(r.time, r.contact_force[:, 0])[0]
 
 
-def change_ratios(standing: bool) -> list[float]:
+def change_ratios(standing: bool, wheel_x: float | None = None) -> list[float]:
     """The issue's criterion on Δt = 1/8000 … 1/64000 s: each halving's change of the peak over the
     next one's (second order: 4; the issue asks ≥ 3.5)."""
-    p = np.array([landing_peak(n, standing) for n in (8000, 16000, 32000, 64000)])
+    p = np.array([landing_peak(n, standing, wheel_x) for n in (8000, 16000, 32000, 64000)])
     d = np.diff(p)
     return list(d[:-1] / d[1:])
 
 
-def test_standing_flat_landing_peak_converges_at_second_order():
-    """Loss of contact, 1.8 ms of flight, the touch-down and the flat's ends without the moving load:
-    the peak's changes fall by 5.6 and 4.2 per halving (measured; 3.9, 3.3, 3.7, 3.9 further down to
-    1/512000 s, docs/model.md §8)."""
+def test_standing_flat_landing_peak_over_a_sleeper_converges_at_second_order():
+    """Loss of contact, 1.8 ms of flight, the touch-down and the flat's ends without the moving load,
+    the wheel standing over a sleeper: the peak's changes fall by 5.6 and 4.2 per halving (measured;
+    3.9, 3.3, 3.7, 3.9 further down to 1/512000 s, docs/model.md §8)."""
     ratios = change_ratios(standing=True)
     assert min(ratios) >= 3.5, ratios
 
 
-@pytest.mark.xfail(strict=True, reason="the rolling landing's peak changes fall 1.9, 8.0 (tim7-hat; at 1/8000 s "
-                   "the 0.58 ms rise is 4.6 steps), and below 1/64000 s at first order: not attributed, "
-                   "docs/model.md §8")
+@pytest.mark.xfail(strict=True, reason="between sleepers the landing's force converges at order ~1.5 from "
+                   "1/16000 to 1/128000 s (the mesh's lightly damped high modes, no pad damper under the "
+                   "wheel): ratios 1.9, 4.9 at mid-span (docs/model.md §8)")
+def test_standing_flat_landing_peak_between_sleepers_converges_at_second_order():
+    """The same standing landing at mid-span (the wheel at 2.32 m): no moving load, no hat moving, and
+    the criterion still fails, so what the rolling landing misses is not the moving load's."""
+    ratios = change_ratios(standing=True, wheel_x=2.32)
+    assert min(ratios) >= 3.5, ratios
+
+
+@pytest.mark.xfail(strict=True, reason="the rolling landing's peak changes fall 1.9, 8.0 (tim7-hat; tim7 3.2, 12): "
+                   "the landing's force converges at order 1.3-1.7 from 1/16000 to 1/64000 s with every "
+                   "element (docs/model.md §8)")
 def test_rolling_flat_landing_peak_converges_at_second_order():
-    """The issue's criterion on the rolling wheel (issue 28, "Must show"): not met yet."""
+    """The issue's criterion on the rolling wheel (issue 28, "Must show"): not met, with any element."""
     ratios = change_ratios(standing=False)
     assert min(ratios) >= 3.5, ratios
+
+
+def test_rolling_flat_landing_peak_of_the_default_element_is_mesh_converged():
+    """At 1/64000 s the default element's (``tim7-hat``) landing peak at 3 elements per span is within
+    0.15 % of its value at 24 per span (measured 180.19 against 180.05 kN, 0.08 %), while ``tim7``'s at
+    3 per span is more than 0.2 % off (180.70 kN, 0.36 %: its fictitious response, docs/model.md §4): the
+    two elements' different limits at 3 per span are ``tim7``'s mesh error, not a bias of the hat's."""
+    fine = landing_peak(64000, False, per_span=24)
+    assert abs(landing_peak(64000, False) - fine) < 1.5e-3 * fine
+    assert abs(landing_peak(64000, False, element="tim7") - fine) > 2e-3 * fine
 
 
 def rolling_wheel_u(n: int, element: str | None = None) -> np.ndarray:
