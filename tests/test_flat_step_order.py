@@ -12,9 +12,10 @@ deflection under the wheel, and so the compression and the force, converge at an
 from 1/16000 to 1/128000 s (the wheel's displacement at 2): the landing excites the mesh's
 lightly damped high-frequency modes, whose trapezoidal phase error ((ωΔt)²/12 per radian) only
 falls at second order once Δt resolves them; over a sleeper the pad's damper under the wheel damps
-them. The rolling landing's peak (the wheel 0.08 m before a sleeper at the peak) fails the criterion
-with every element (``tim7`` too: 3.2, 12; docs/model.md §8), a strict xfail; the default element's
-peak is mesh-converged to 0.1 %.
+them. Between sleepers whether the peak's ratios pass is then a matter of where the landing falls,
+with every element (docs/model.md §8). The rolling landing's peak of the default flat (the wheel
+0.08 m before a sleeper at the peak) fails the criterion with every element (``tim7`` too: 3.2, 12),
+a strict xfail; the default element's peak is mesh-converged to 0.1 %.
 """
 
 from __future__ import annotations
@@ -58,9 +59,10 @@ def landing_peak(n: int, standing: bool, wheel_x: float | None = None, element: 
 
 def change_ratios(standing: bool, wheel_x: float | None = None) -> list[float]:
     """The issue's criterion on Δt = 1/8000 … 1/64000 s: each halving's change of the peak over the
-    next one's (second order: 4; the issue asks ≥ 3.5)."""
+    next one's, in magnitude (second order: 4; the issue asks ≥ 3.5: "changes by ≤ 1/3.5 of its
+    previous change")."""
     p = np.array([landing_peak(n, standing, wheel_x) for n in (8000, 16000, 32000, 64000)])
-    d = np.diff(p)
+    d = np.abs(np.diff(p))
     return list(d[:-1] / d[1:])
 
 
@@ -83,7 +85,7 @@ def test_standing_flat_landing_peak_between_sleepers_converges_at_second_order()
 
 
 @pytest.mark.xfail(strict=True, reason="the rolling landing's peak changes fall 1.9, 8.0 (tim7-hat; tim7 3.2, 12): "
-                   "the landing's force converges at order 1.3-1.7 from 1/16000 to 1/64000 s with every "
+                   "the landing's force converges at order 1.3-1.8 from 1/16000 to 1/64000 s with every "
                    "element (docs/model.md §8)")
 def test_rolling_flat_landing_peak_converges_at_second_order():
     """The issue's criterion on the rolling wheel (issue 28, "Must show"): not met, with any element."""
