@@ -10,6 +10,9 @@ Prints Δt ladders (1/8000 s halved down to 1/n_max s) of:
   times against the finest run (``--n-max``, interpolated by a cubic spline) over 2 ms before the loss
   of contact, the flight and 1.5 ms after the touch-down: the wheel's displacement, the compression
   and the force (what converges at which order, and where);
+* ``crossing``: the plain track, the wheel rolling over its first sleeper (``--element``): the force's
+  error step by step around the crossing, and its largest over 0.5 ms after it, against the finest run
+  (the inertial hat born on the new segment rings: docs/model.md §6.2);
 * ``plain``: the plain track (no flat) with the wheel rolling at 100 km/h, per element: the largest
   error of the wheel's displacement and of the contact force at the multiples of 1/8000 s against the
   finest Δt (the moving load's error, with no contact event at all).
@@ -17,7 +20,7 @@ Prints Δt ladders (1/8000 s halved down to 1/n_max s) of:
 ``--wheel-x`` puts the wheel elsewhere at t = 0 (the default, 2.03 m, is over a sleeper; 2.32 m is
 mid-span), ``--flat-position`` the flat's first contact (distance rolled, m), ``--per-span`` the mesh.
 
-    PYTHONPATH=$PWD python benchmarks/landing_order.py rolling standing windows plain [--kind new]
+    PYTHONPATH=$PWD python benchmarks/landing_order.py rolling standing windows crossing plain [--kind new]
         [--n-max 512000] [--element tim7] [--wheel-x 2.32] [--flat-position 1.0] [--per-span 3] [--standing]
 """
 
@@ -117,6 +120,24 @@ def windows(ns: list[int], kind: str, setup: Setup) -> None:
               "  per halving", " ".join(f"{e[i] / e[i + 1]:.2f}" for i in range(len(e) - 1)))
 
 
+def crossing(ns: list[int], setup: Setup) -> None:
+    """The force's error around the wheel's first sleeper crossing on the plain track (module docstring)."""
+    ref = run(ns[-1], None, setup=setup)
+    spline = CubicSpline(ref["t"], ref["f"])
+    x0 = setup.wheel_x if setup.wheel_x is not None else koro_table2(speed_kmh=100.0).wheels.positions[0]
+    span, c = koro_table2(speed_kmh=100.0).track.span, 100.0 / 3.6
+    tc = ((np.floor((x0 - span / 2) / span + 1e-9) + 1.5) * span - x0) / c  # the next sleeper (at span/2 + j span)
+    print(f"plain track, {setup.element}: the wheel crosses a sleeper at {tc * 1e3:.3f} ms; force error [N] "
+          f"against 1/{ns[-1]} s")
+    for n in ns[:-1]:
+        r = run(n, None, setup=setup)
+        e = r["f"] - spline(r["t"])
+        k = int(np.ceil(tc * n))
+        after = (r["t"] >= tc) & (r["t"] < tc + 5e-4)
+        print(f"  1/{n}: largest over 0.5 ms after {np.max(np.abs(e[after])):.1f}; steps k-2 … k+8 (k the crossing's):",
+              " ".join(f"{v:.1f}" for v in e[k - 2 : k + 9]))
+
+
 def plain(ns: list[int]) -> None:
     print("plain track, 100 km/h: largest error at the multiples of 1/8000 s against 1/" + str(ns[-1]) + " s")
     for element in ("tim7-hat", "tim7-hat-static", "tim7", "hermite"):
@@ -135,7 +156,7 @@ def plain(ns: list[int]) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("what", nargs="+", choices=("rolling", "standing", "windows", "plain"))
+    ap.add_argument("what", nargs="+", choices=("rolling", "standing", "windows", "crossing", "plain"))
     ap.add_argument("--kind", default="rounded", choices=("rounded", "new"))
     ap.add_argument("--n-max", type=int, default=512000, help="the finest 1/Δt [1/s] (8000 · 2^k)")
     ap.add_argument("--element", default="tim7-hat", help="the element of the landing's runs (plain: all)")
@@ -154,6 +175,8 @@ def main() -> None:
             plain(ns)
         elif what == "windows":
             windows(ns, a.kind, setup)
+        elif what == "crossing":
+            crossing(ns, setup)
         else:
             peaks(ns, a.kind, dataclasses.replace(setup, standing=what == "standing"))
 
