@@ -8,8 +8,9 @@ Prints Δt ladders (1/8000 s halved down to 1/n_max s) of:
   (``WheelFlat.speed``, the moving-irregularity form: the contact events without the moving load);
 * ``windows``: the rolling (``--standing``: standing) landing's largest errors at each run's own step
   times against the finest run (``--n-max``, interpolated by a cubic spline) over 2 ms before the loss
-  of contact, the flight and 1.5 ms after the touch-down: the wheel's displacement, the compression
-  and the force (what converges at which order, and where);
+  of contact, the flight (the first loss to the last regain) and from 1 ms before to 0.5 ms after the
+  peak: the wheel's displacement, the compression and the force (what converges at which order, and
+  where);
 * ``crossing``: the plain track, the wheel rolling over its first sleeper (``--element``): the force's
   error step by step around the crossing, and its largest over 0.5 ms after it, against the finest run
   (the inertial hat born on the new segment rings: docs/model.md §6.2);
@@ -98,10 +99,10 @@ def windows(ns: list[int], kind: str, setup: Setup) -> None:
     1/ns[-1] s, with the ratio per halving."""
     ref = run(ns[-1], kind, setup=setup)
     off = np.nonzero(ref["f"] <= 0.0)[0]
-    t0, t1 = ref["t"][off[0]], ref["t"][off[-1]]
+    t0, t1, tp = ref["t"][off[0]], ref["t"][off[-1]], ref["t"][np.argmax(ref["f"])]
     spline = {k: CubicSpline(ref["t"], ref[k]) for k in ("u", "d", "f")}
-    wins = {"before the loss (2 ms)": (t0 - 2e-3, t0), "flight": (t0, t1),
-            "after touch-down (1.5 ms)": (t1, t1 + 1.5e-3)}
+    wins = {"before the loss (2 ms)": (t0 - 2e-3, t0), "flight (first loss to last regain)": (t0, t1),
+            "peak (−1 ms … +0.5 ms)": (tp - 1e-3, tp + 5e-4)}
     err = {(w, k): [] for w in wins for k in ("u", "d", "f")}
     for n in ns[:-1]:
         r = run(n, kind, setup=setup)
@@ -112,11 +113,11 @@ def windows(ns: list[int], kind: str, setup: Setup) -> None:
     print(f"{'standing' if setup.standing else 'rolling'} wheel, {kind} flat, {setup}: largest errors at Δt = 1/"
           + ", 1/".join(map(str, ns[:-1])) + f" against 1/{ns[-1]} s")
     for (w, k), e in err.items():
-        if w == "flight" and k == "f":
+        if w.startswith("flight") and k == "f":
             continue
         scale, unit = (1e9, "nm") if k != "f" else (1.0, "N")
         name = {"u": "wheel", "d": "compression", "f": "force"}[k]
-        print(f"  {w:26s} {name:11s} [{unit}]", " ".join(f"{v * scale:.2f}" for v in e),
+        print(f"  {w:34s} {name:11s} [{unit}]", " ".join(f"{v * scale:.2f}" for v in e),
               "  per halving", " ".join(f"{e[i] / e[i + 1]:.2f}" for i in range(len(e) - 1)))
 
 

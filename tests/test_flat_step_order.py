@@ -4,18 +4,18 @@ The wheel leaves the rail over a 1 mm rounded flat at 100 km/h and lands 1.7 ms 
 lost and regained inside a step, integrated by the discrete gradient's closed forms (exact for δ
 linear over the step); the landing is not located inside the step otherwise.
 
-Where the landing falls on the span decides whether its peak meets the issue's ratio criterion
-(each halving's change at most 1/3.5 of the previous one from 1/8000 s), not the moving load nor the
-inertial hat: the same landing on a standing wheel (the flat pulled through the contact at 100 km/h,
-``WheelFlat.speed``) meets it over a sleeper and fails it at mid-span. Between sleepers the rail's
-deflection under the wheel, and so the compression and the force, converge at an order of about 1.5
-from 1/16000 to 1/128000 s (the wheel's displacement at 2): the landing excites the mesh's
-lightly damped high-frequency modes, whose trapezoidal phase error ((ωΔt)²/12 per radian) only
-falls at second order once Δt resolves them; over a sleeper the pad's damper under the wheel damps
-them. Between sleepers whether the peak's ratios pass is then a matter of where the landing falls,
-with every element (docs/model.md §8). The rolling landing's peak of the default flat (the wheel
-0.08 m before a sleeper at the peak) fails the criterion with every element (``tim7`` too: 3.2, 12),
-a strict xfail; the default element's peak is mesh-converged to 0.1 %.
+Whether the landing's peak meets the issue's ratio criterion (each halving's change at most 1/3.5 of
+the previous one from 1/8000 s) is not decided by the moving load: the same landing on a standing wheel
+(the flat pulled through the contact at 100 km/h, ``WheelFlat.speed``) meets it over a sleeper and fails
+it at mid-span. The landing excites lightly damped modes that Δt resolves only from about 1/64000 s
+(the trapezoidal rule's phase error, (ωΔt)²/12 per radian, falls at second order only once ωΔt is
+small), so the rail's deflection under the wheel, the compression and the force converge slower than
+Δt² until then (the wheel's displacement at 2). Over a sleeper the pad's damper under the wheel damps
+them; between sleepers the hat couples the contact to more of them (standing at mid-span ``tim7`` is
+second order from 1/32000 s, the hats from 1/128000 s). Whether a peak's ratios pass then depends on
+where the landing falls, with every element (docs/model.md §8). The default flat's rolling landing
+(the wheel 0.08 m before a sleeper at the peak) fails the criterion with every element (``tim7`` too:
+3.2, 12), a strict xfail; the default element's peak is mesh-converged to 0.1 %.
 """
 
 from __future__ import annotations
@@ -74,8 +74,8 @@ def test_standing_flat_landing_peak_over_a_sleeper_converges_at_second_order():
     assert min(ratios) >= 3.5, ratios
 
 
-@pytest.mark.xfail(strict=True, reason="between sleepers the landing's force converges at order ~1.5 from "
-                   "1/16000 to 1/128000 s (the mesh's lightly damped high modes, no pad damper under the "
+@pytest.mark.xfail(strict=True, reason="between sleepers the hat's landing force converges slower than Δt² from "
+                   "1/16000 to 1/128000 s (lightly damped modes not yet resolved, no pad damper under the "
                    "wheel): ratios 1.9, 4.9 at mid-span (docs/model.md §8)")
 def test_standing_flat_landing_peak_between_sleepers_converges_at_second_order():
     """The same standing landing at mid-span (the wheel at 2.32 m): no moving load, no hat moving, and
@@ -85,8 +85,8 @@ def test_standing_flat_landing_peak_between_sleepers_converges_at_second_order()
 
 
 @pytest.mark.xfail(strict=True, reason="the rolling landing's peak changes fall 1.9, 8.0 (tim7-hat; tim7 3.2, 12): "
-                   "the landing's force converges at order 1.3-1.8 from 1/16000 to 1/64000 s with every "
-                   "element (docs/model.md §8)")
+                   "the landing's force falls 2.4x from 1/16000 to 1/32000 s with every element, its modes "
+                   "not yet resolved (docs/model.md §8)")
 def test_rolling_flat_landing_peak_converges_at_second_order():
     """The issue's criterion on the rolling wheel (issue 28, "Must show"): not met, with any element."""
     ratios = change_ratios(standing=False)
