@@ -135,8 +135,13 @@ class _NoEnvCodegen:
         return getattr(self._codegen, name)
 
 
-class OnceOptimisedLibrary(JITCodeLibrary):  # (its hook is numba's internal: see LINK_ONLY)
-    """An ordinary library whose final module is optimised by one ``-O3`` pipeline, not two.
+#: how numba names a function's CPython wrapper (``FunctionDescriptor.llvm_cpython_wrapper_name``)
+CPYTHON_WRAPPER_PREFIX = "_ZN7cpython"
+
+
+class OnceOptimisedLibrary(JITCodeLibrary):  # (its hooks are numba's internals: see LINK_ONLY)
+    """An ordinary library whose final module is optimised by one ``-O3`` pipeline, not two, and
+    whose CPython wrapper is not optimised at all.
 
     numba runs the whole ``-O3`` module pipeline twice on every library: a "cheap" pass first,
     to inline calls so that its reference-count pruning sees them, then the full one. The
@@ -144,7 +149,18 @@ class OnceOptimisedLibrary(JITCodeLibrary):  # (its hook is numba's internal: se
     compiled the same way), so the first pass only doubles the optimiser's time: about half the
     step loop's LLVM time. The reference-count pruning still runs (in the full pipeline), for the
     few functions that do allocate.
+
+    The wrapper (it unboxes the arguments, a few hundred arrays for the step loop, and calls the
+    function) is marked ``optnone``: the step loop's was a fifth of its module, and its optimisation
+    and code generation about 4 s of the compile, for code run once per call of many steps.
     """
+
+    def _optimize_functions(self, ll_module: Any) -> None:
+        for func in ll_module.functions:
+            if func.name.startswith(CPYTHON_WRAPPER_PREFIX) and not func.is_declaration:
+                func.add_function_attribute("noinline")  # (optnone requires it)
+                func.add_function_attribute("optnone")
+        super()._optimize_functions(ll_module)
 
     def _optimize_final_module(self) -> None:
         mpm, mpb = self._codegen._module_pass_manager()
@@ -185,7 +201,8 @@ _CompiledCompiler = _pipeline_into(OnceOptimisedLibrary, cached=True)
 #: the numba internals LinkOnlyLibrary overrides are there (else kernels compile as numba does: slower,
 #: the same machine code)
 LINK_ONLY = all(callable(getattr(JITCodeLibrary, name, None)) for name in (
-    "_optimize_final_module", "_finalize_final_module", "_finalize_dynamic_globals", "_verify_declare_only_symbols")
+    "_optimize_final_module", "_optimize_functions", "_finalize_final_module", "_finalize_dynamic_globals",
+    "_verify_declare_only_symbols")
 ) and callable(getattr(JITCPUCodegen, "_module_pass_manager", None))
 
 

@@ -114,3 +114,12 @@ def test_a_compiled_function_is_optimised_by_one_module_pipeline(monkeypatch):
     assert built == ["full"]  # numba's own library builds a "cheap" -O3 pipeline and runs it first
     assert cres.entry_point(b) == 9.0
     assert _calls_chain.targetoptions["no_cfunc_wrapper"]  # numba's C wrapper: never called, not generated
+    # the CPython wrapper (it unboxes the arguments) is not optimised; the function itself is
+    import llvmlite.binding as llvm
+
+    module = llvm.parse_assembly(cres.library.get_llvm_str())
+    attrs = {f.name: " ".join(a.decode() for a in f.attributes).split() for f in module.functions
+             if not f.is_declaration}
+    wrappers = [n for n in attrs if n.startswith(jit.CPYTHON_WRAPPER_PREFIX)]
+    assert len(wrappers) == 1 and "optnone" in attrs[wrappers[0]]
+    assert cres.fndesc.llvm_func_name in attrs and "optnone" not in attrs[cres.fndesc.llvm_func_name]
