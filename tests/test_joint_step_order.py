@@ -58,9 +58,10 @@ def test_joint_peak_converges_at_second_order_in_dt():
     that much, irregularly in Δt (docs/model.md §8, "The order in Δt"); so changes below 0.1 % of
     the peak pass. Measured −2.22, +0.06, +0.04 kN (with the tilted plane, before issue 28's energy
     fix: −2.22, +0.15, −0.04). The default Δt (1/16000 s) is within 1 % of the finest (0.09 %).
-    The floor is also the size of the moving load's first-order error (docs/model.md §7, §8): on
-    the run-in, before any event of the joint, the force already errs by 0.087 kN at 1/64000 s, and
-    below it the peak keeps moving by 0.01–0.05 kN per halving down to 1/1024000 s."""
+    Below 1/64000 s the peak keeps moving by 0.01–0.05 kN per halving down to 1/1024000 s. That is
+    not the moving load's error: with the consistent pair the run-in's wheel displacement is second
+    order, but the force within ±1.5 ms of the impact errs alike with both steps (docs/model.md §7,
+    §8)."""
     p = [full_peak(n) for n in (8000, 16000, 32000, 64000)]
     d = np.diff(p)
     floor = 1e-3 * p[3]
