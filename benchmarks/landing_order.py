@@ -167,10 +167,19 @@ def main() -> None:
     ap.add_argument("--per-span", type=int, default=None, help="elements per span (default: the preset's, 3)")
     ap.add_argument("--standing", action="store_true", help="windows: the standing wheel (the flat pulled through)")
     a = ap.parse_args()
+    if a.n_max < 32000:
+        ap.error(f"--n-max={a.n_max}: allowed 32000 or more (three steps of the ladder, from 1/8000 s)")
     setup = Setup(a.element, a.standing, a.wheel_x, a.flat_position, a.per_span)
     ns = [8000]
     while ns[-1] < a.n_max:
         ns.append(2 * ns[-1])
+    try:
+        _run(a, ns, setup)
+    except ValueError as e:  # a scenario's own check (solver.validation), naming the parameter and its range
+        ap.error(str(e))
+
+
+def _run(a: argparse.Namespace, ns: list[int], setup: Setup) -> None:
     for what in a.what:
         if what == "plain":
             plain(ns)
