@@ -9,10 +9,11 @@ from __future__ import annotations
 
 from .units import kmh, mm
 
-__all__ = ["MAX_ELEMENTS_PER_SPAN", "MAX_GAP", "MAX_GAP_MM", "MAX_SPEED", "MAX_SPEED_KMH"]
+__all__ = ["MAX_ELEMENTS_PER_SPAN", "MAX_GAP", "MAX_GAP_MM", "MAX_LANDING_SUBSTEPS", "MAX_SPEED", "MAX_SPEED_KMH"]
 
 MAX_SPEED_KMH = 400.0  #: the fastest wheel [km/h]
 MAX_SPEED = kmh(MAX_SPEED_KMH)  #: [m/s]
 MAX_GAP_MM = 50.0  #: the widest rail-joint gap [mm]
 MAX_GAP = mm(MAX_GAP_MM)  #: [m]
 MAX_ELEMENTS_PER_SPAN = 32  #: the finest mesh: elements per sleeper span
+MAX_LANDING_SUBSTEPS = 64  #: the most sub-steps of one step around a landing (docs/model.md §8)

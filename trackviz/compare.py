@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from solver import Discretisation, Result, Scenario, Simulation, kmh
+from solver import Result, Scenario, Simulation, kmh
 from solver.model.static_load import static_wheel_loads
 from solver.units import to_kmh
 
@@ -85,7 +85,7 @@ def plan(
         if reference_mesh is not None and ("tim7-hat", reference_mesh) not in combos:
             combos.append(("tim7-hat", reference_mesh))
         for el, n in combos:
-            d = Discretisation(el, n, base.discretisation.dt)
+            d = dataclasses.replace(base.discretisation, element=el, elements_per_span=n)
             sc = base.replace(discretisation=d, wheels=dataclasses.replace(base.wheels, speed=kmh(v)))
             group.append(sc)
         ref = max(group, key=lambda s: (s.discretisation.elements_per_span, -s.discretisation.dt,

@@ -20,6 +20,7 @@ Every file is written under a unique temporary name, and all are renamed togethe
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -28,7 +29,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from solver import Discretisation, Scenario
+from solver import Scenario
 from solver.analysis.frequency import (
     DecayRate,
     OperatingShape,
@@ -161,7 +162,8 @@ def _base(scenario: ScenarioLike) -> Scenario:
 def with_mesh(scenario: ScenarioLike, element: str, n_e: int) -> ScenarioLike:
     """The scenario with another element formulation and elements per span."""
     b = scenario.base
-    return scenario.with_base(b.replace(discretisation=Discretisation(element, n_e, b.discretisation.dt)))
+    return scenario.with_base(b.replace(discretisation=dataclasses.replace(b.discretisation, element=element,
+                                                                          elements_per_span=n_e)))
 
 
 def shape_list(model: TrackModel, tf: TrackFrequencies) -> list[Shape]:

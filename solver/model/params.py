@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..limits import MAX_ELEMENTS_PER_SPAN, MAX_SPEED
+from ..limits import MAX_ELEMENTS_PER_SPAN, MAX_LANDING_SUBSTEPS, MAX_SPEED
 from ..units import kmh
 from ..validation import (
     check_choice,
@@ -237,11 +237,15 @@ class Discretisation:
     element: str = "tim7-hat"
     elements_per_span: int = 3
     dt: float = 1 / 16000  #: Δt [s]
+    #: sub-steps of Δt from a wheel's loss of contact to one contact-resonance period after its
+    #: landing (docs/model.md §8, "Sub-steps around a landing"); 1: none
+    landing_substeps: int = 16
 
     def __post_init__(self) -> None:
         check_choice("discretisation.element", self.element, ELEMENT_CHOICES)
         check_int("discretisation.elements_per_span", self.elements_per_span, low=1, high=MAX_ELEMENTS_PER_SPAN)
         check_range("discretisation.dt", self.dt, low=0.0, high=1e-2, low_open=True)
+        check_int("discretisation.landing_substeps", self.landing_substeps, low=1, high=MAX_LANDING_SUBSTEPS)
 
     @property
     def base_element(self) -> str:

@@ -20,6 +20,7 @@ Each rail end at a joint is an *edge*: the wheel may touch it (``solver/step/cha
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -125,6 +126,18 @@ class TrackModel:
         self.law_kind = LAW_KINDS[sc.contact.law]
         self.wheel_radius = float(self.joint.wheel_radius) if self.joint is not None else 0.43
         self._grid_setup()
+
+    def with_time_step(self, dt: float) -> TrackModel:
+        """This model stepping at ``dt`` instead: the same matrices, mesh and wheels (shared, not
+        copied), its own step matrix A0 and vehicles' step matrices, factorised for ``dt`` (the
+        sub-steps of a landing, :class:`solver.run.stepper.Stepper`)."""
+        if not (np.isfinite(dt) and dt > 0.0):
+            raise ValueError(f"dt must be a finite time step > 0 s, got {dt!r}")
+        m = copy.copy(self)
+        m.dt = float(dt)
+        m.step_factor = BandedCholesky(step_matrix(self.mass, self.stiffness, self.damping, m.dt))
+        m.fleet = Fleet(self.base.vehicles, self.wheel_mass, self.base.run.gravity, m.dt)
+        return m
 
     # ------------------------------------------------------------------ layout
     def _place_beams(self) -> None:

@@ -194,7 +194,7 @@ class Batch:
             on_done: Callable[[int, Result], object] | None = None) -> list[Result]:
         """Step every case to its end (blocks of steps; a case that is done leaves the batch at
         the end of its block, so that the long cases do not carry the short ones' columns)."""
-        self._t0 = time.perf_counter()
+        self._t0, self._keep = time.perf_counter(), keep
         nb, m0 = len(self.scenarios), self.models[0]
         every = m0.base.run.output_every
         last = np.array([sc.n_steps for sc in self.scenarios], dtype=np.int64)
@@ -291,8 +291,18 @@ class Batch:
             res.status, res.message = "failed", str(kernel_error(int(fail[0]), int(fail[1]), float(fail[2])))
         elif stopped:
             res.status, res.message = stopped, f"{stopped} at step {int(res.step[-1])} of {sc.n_steps}"
+        elif s.substeps > 1 and (s.lifts > 0 or s.in_landing):
+            # a wheel flew: the batch has no sub-steps (its cases share one Δt), so the case runs alone
+            # and takes them around its landings (docs/model.md §8, "Sub-steps around a landing")
+            res = Simulation(sc).run(keep=self._keep)
+            res.extra["batch_size"] = 1
+            self._results[b] = res
+            if on_done is not None:
+                on_done(b, res)
+            return
         res.extra["newton_iterations"] = s.newton_iterations
         res.extra["contact_changes"] = s.contact_changes
+        res.extra["lifts"], res.extra["sub_stepped"] = s.lifts, 0
         res.extra["batch_size"] = len(self.scenarios)
         res.extra["warnings"] = run_warnings(sc, res)
         res.elapsed = (time.perf_counter() - self._t0) / len(self.scenarios)  # (set before on_done sees it)

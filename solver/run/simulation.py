@@ -152,6 +152,8 @@ class Simulation:
         res.elapsed = time.perf_counter() - t0
         res.extra["newton_iterations"] = st.newton_iterations
         res.extra["contact_changes"] = st.contact_changes
+        res.extra["lifts"] = st.lifts  # wheels that lost contact, and the steps taken as sub-steps around them
+        res.extra["sub_stepped"] = st.sub_stepped
         res.extra["warnings"] = run_warnings(self.scenario, res)
         if fields:
             res.extra["warnings"] += row_cost_warnings(m, profile_every)

@@ -9,7 +9,13 @@
 * ``status`` is "running", "finished" (``n_steps`` reached) or "failed" (then ``message`` says
   why and ``step()`` raises the error: :class:`ContactSolveError`, ``FloatingPointError`` or
   ``numpy.linalg.LinAlgError``); the state stays that of the last completed step;
-* counters: ``step_index``, ``newton_iterations``, ``contact_changes``, ``segment_solves``.
+* counters: ``step_index``, ``newton_iterations``, ``contact_changes``, ``lifts``, ``segment_solves``,
+  ``sub_stepped``.
+
+From a wheel's loss of contact to one contact-resonance period after its landing, each step of Δt
+is taken as ``discretisation.landing_substeps`` sub-steps (docs/model.md §8, "Sub-steps around a
+landing"): the same compiled loop on the same state, with the sub-step's own factor of A0 and
+cached columns; the rows stay those of the steps of Δt.
 
 ``engine="reference"`` runs the same loop interpreted (``run_steps.py_func``, calling the
 compiled equation functions), for stepping through it in a debugger.
@@ -19,6 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..analysis.resolution import resolution
 from ..model.track_model import TrackModel
 from ..step import kernel as K
 from ..step.channels import (
@@ -46,7 +53,7 @@ from ..step.hat_state import hat_columns
 from ..step.linalg import TINY, segment_columns
 from ..step.rows import Rows, map_rows, record
 from ..step.statics import static_displacement
-from ..step.step_status import MISS, NEWTON_FAIL, NONFINITE, OK
+from ..step.step_status import LIFT, MISS, NEWTON_FAIL, NONFINITE, OK
 from ..step.track_arrays import band_rows, field_ops, field_widths, track_arrays
 from ..step.woodbury import WINDOW_TOL, local_dot
 from ..validation import check_advance, check_stepper, check_wheel_positions, flag, whole_number
@@ -83,11 +90,12 @@ class Stepper:
         n = m.n_dof
         nb = m.fleet.n_bodies
         self.st = K.State(np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(nw), np.zeros(nw), np.zeros(nw),
-                          np.zeros(2, dtype=np.int64), np.zeros(nb), np.zeros(nb))
+                          np.zeros(3, dtype=np.int64), np.zeros(nb), np.zeros(nb))
         self.ch = empty_channels(self.n_slots, m.width, n if m.transfer_factors is not None else 0)
         self._loop = K.make_loop(self.track, n, 1, self.n_slots, m.width)
         self.field_ops = field_ops(m)
         self.setup_cache()
+        self._landing_setup()
         if (start or m.base.run.start) == "static":
             self._static_start()
         else:
@@ -95,6 +103,8 @@ class Stepper:
         self.st.y_prev[:] = self.st.y
         self.st.counters[:] = 0
         self._state: StepState | None = None
+        if self.substeps > 1 and (start or m.base.run.start) == "rest" and m.base.wheels.initial_lift > 0:
+            self._sub_left = self._after_landing  # the wheels start in flight
 
     # ------------------------------------------------------------------ start
     def _classify_at_start(self) -> Candidates:
@@ -324,31 +334,31 @@ class Stepper:
         block = max(1, min(4096, self.BLOCK_VALUES // max(1, self.n_slots * self.model.width)))
         err = None
         while done < n_steps and err is None:
+            if self._sub_left > 0:  # around a landing: this step as sub-steps
+                due = (self.step_index + 1) % every == 0
+                status, info, value = self._sub_step(map_rows(rows, lambda v, r=n_rows: v[r:]) if due else None)
+                if status != OK:
+                    err = kernel_error(status, info, value)
+                    break
+                done += 1
+                if due:
+                    xs[n_rows] = self.model.wheel_positions(self.time)
+                    n_rows += 1
+                continue
             kk = min(block, n_steps - done)
             steps = np.arange(self.step_index + 1, self.step_index + 1 + kk)
             cand = candidates(self.model, steps, self._cand_store)
-            off = 0
-            while off < kk:
-                part = Candidates(*(v[off:] for v in cand))
-                sub = map_rows(rows, lambda v, r=n_rows: v[r:])
-                k_done, status, got, info, value = self._run(self.track, part, self.ch, self.st, self.cache, sub,
-                                                             kk - off, self.step_index, every, self._loop)
-                if got:
-                    xs[n_rows : n_rows + got] = cand.x[rows.step[n_rows : n_rows + got] - steps[0]]
-                n_rows += got
-                off += k_done
-                self.step_index += k_done
-                done += k_done
-                if k_done:
-                    self._state = None
-                if status == OK:
-                    break
-                if status == MISS:
-                    need = np.concatenate([part.seg[0], self.track.edge_seg])
-                    self.load_segment(int(info), need[need >= 0], part.seg[: self.LOOK_AHEAD])
-                    continue
+            k_done, got, status, info, value = self._run_block(cand, map_rows(rows, lambda v, r=n_rows: v[r:]),
+                                                               self.step_index, every)
+            if got:
+                xs[n_rows : n_rows + got] = cand.x[rows.step[n_rows : n_rows + got] - steps[0]]
+            n_rows += got
+            self.step_index += k_done
+            done += k_done
+            if status == LIFT:
+                self._sub_left = self._after_landing
+            elif status != OK:
                 err = kernel_error(status, info, value)
-                break
         if err is not None:
             self.status, self.message, self.error = "failed", str(err), err
         elif self.step_index >= self.n_steps:
@@ -358,6 +368,106 @@ class Stepper:
         out = map_rows(rows, lambda v: v[:n_rows])
         step_end_forces(self.model, xs[:n_rows], out.delta, out.mode, out.force)
         return Chunk(out, xs[:n_rows], err)
+
+    def _run_block(self, cand: Candidates, rows: Rows, step0: int, every: int) -> tuple[int, int, int, int, float]:
+        """The compiled loop over the steps of ``cand`` (after step ``step0``; the columns a channel
+        misses are solved and the loop goes on): (steps done, rows recorded into ``rows``, status, info,
+        value), stopping at a failure or at ``LIFT``."""
+        kk = cand.x.shape[0]
+        off = n_rows = 0
+        while off < kk:
+            part = Candidates(*(v[off:] for v in cand))
+            sub = map_rows(rows, lambda v, r=n_rows: v[r:])
+            k_done, status, got, info, value = self._run(self.track, part, self.ch, self.st, self.cache, sub,
+                                                         kk - off, step0 + off, every, self._loop)
+            n_rows += got
+            off += k_done
+            if k_done:
+                self._state = None
+            if status == MISS:
+                need = np.concatenate([part.seg[0], self.track.edge_seg])
+                self.load_segment(int(info), need[need >= 0], part.seg[: self.LOOK_AHEAD])
+                continue
+            return off, n_rows, status, info, value
+        return off, n_rows, OK, 0, 0.0
+
+    # ------------------------------------------------------------------ sub-steps around a landing
+    #: what a time step's stepping holds besides the state: the sub-steps have their own (:meth:`_sub_step`)
+    _CLOCK = ("track", "cache", "_slot_seg", "_age", "_tick", "n_cache_slots", "_loop", "_cand_store", "_columns")
+
+    def _landing_setup(self) -> None:
+        """The sub-steps' count, and how many steps of Δt after a landing they go on: one period of the
+        contact resonance (``analysis.resolution``: the wheel mass on the linearised contact spring,
+        the time scale of the landing's force, docs/model.md §8)."""
+        m = self.model
+        self.substeps = int(m.base.discretisation.landing_substeps)
+        f_c = resolution(m.scenario).frequencies["contact resonance"]
+        self._after_landing = max(1, int(np.ceil(1.0 / (f_c * m.dt)))) if f_c > 0 else 1
+        self._loop.lift_stop[0] = self.substeps > 1
+        self._sub_left = 0  #: steps of Δt still to take as sub-steps (0: none)
+        self._sub_clock: dict | None = None  #: the sub-steps' model and stepping, made at the first lift
+        self.sub_stepped = 0  #: steps of Δt taken as sub-steps so far
+
+    def _swap_clock(self, clock: dict) -> dict:
+        """Put ``clock``'s stepping (:data:`_CLOCK`) in place; returns the one it replaces."""
+        old = {k: getattr(self, k) for k in self._CLOCK}
+        for k, v in clock.items():
+            setattr(self, k, v)
+        return old
+
+    def _sub_clock_made(self) -> dict:
+        if self._sub_clock is None:
+            fine = self.model.with_time_step(self.model.dt / self.substeps)
+            coarse = self._swap_clock({"track": track_arrays(fine), "_cand_store": CandidateStore(), "_columns": None})
+            self.setup_cache(coarse["n_cache_slots"])
+            self._loop = K.make_loop(self.track, self.model.n_dof, 1, self.n_slots, self.model.width)
+            self._sub_clock = self._swap_clock(coarse)
+            self._sub_clock.update(model=fine, rows=self._rows(self.substeps, False))  # a row per sub-step
+        return self._sub_clock
+
+    def _sub_step(self, rows: Rows | None) -> tuple[int, int, float]:
+        """The next step of Δt as ``substeps`` sub-steps, then recorded into ``rows``' first row if given;
+        (status, info, value) of the loop. The state's outputs of a step are the step of Δt's: y_prev
+        its start and the wheels' step force its mean (the sub-steps' impulse over Δt). The window
+        ends ``_after_landing`` steps after every wheel is back in contact."""
+        clock = self._sub_clock_made()
+        st, f = self.st, self.substeps
+        y0 = st.y.copy()
+        coarse = self._swap_clock({k: clock[k] for k in self._CLOCK})
+        try:
+            j0 = self.step_index * f
+            cand = candidates(clock["model"], np.arange(j0 + 1, j0 + 1 + f), self._cand_store)
+            done, _, status, info, value = self._run_block(cand, clock["rows"], j0, 1)
+        finally:
+            clock.update(self._swap_clock(coarse))
+        if status != OK or done != f:
+            return status, info // f, value
+        st.step_force[:] = clock["rows"].step_force.mean(axis=0)
+        st.y_prev[:] = y0
+        self.step_index += 1
+        self.sub_stepped += 1
+        self._sub_left = self._after_landing if self._airborne() else self._sub_left - 1
+        if rows is not None:
+            record(self.track, self.ch, st, rows, 0, self.step_index)
+        return OK, 0, 0.0
+
+    def _airborne(self) -> bool:
+        """Some wheel on a rail is compressed on none of its channels."""
+        ch, nr = self.ch, len(self.model.rails)
+        on = ch.active.reshape(-1, nr)
+        pressed = (on & (np.nan_to_num(ch.delta, nan=0.0).reshape(-1, nr) > 0.0)).any(axis=1)
+        return bool(np.any(on.any(axis=1) & ~pressed))
+
+    @property
+    def in_landing(self) -> bool:
+        """The next step is taken as sub-steps (a wheel in flight, or landed less than a contact
+        period ago)."""
+        return self._sub_left > 0
+
+    @property
+    def lifts(self) -> int:
+        """Wheels that lost contact, summed over steps (each starts sub-steps, docs/model.md §8)."""
+        return int(self.st.counters[2])
 
     def release_scratch(self) -> None:
         """Let go of the storage reused from block to block (the channel data, the scratch of the

@@ -33,7 +33,7 @@ from .contact_newton import solve_compressions
 from .hat_state import free_increment, hat_advance, save_hats, transfer_hats
 from .linalg import BandFactor
 from .rows import record
-from .step_status import MISS, NONFINITE, OK, SINGULAR
+from .step_status import LIFT, MISS, NONFINITE, OK, SINGULAR
 from .trapezoid import advance_state, wheel_recursion
 from .woodbury import apply_increment, gram, local_dot, woodbury, woodbury_terms
 from .work import Work, make_work
@@ -91,7 +91,7 @@ class State(NamedTuple):
     u: np.ndarray  #: wheel displacements (down)
     v: np.ndarray
     step_force: np.ndarray  #: total P̄ of each wheel over the last step
-    counters: np.ndarray  #: [Newton iterations, contact changes]
+    counters: np.ndarray  #: [Newton iterations, contact changes, lifts (a wheel's contact lost: :func:`count_lifts`)]
     qb: np.ndarray = _NO_BODIES  #: vehicle body DOFs (frames, car bodies; ``solver.model.vehicle``)
     wb: np.ndarray = _NO_BODIES  #: their velocities
 
@@ -164,6 +164,7 @@ class Loop(NamedTuple):
     on: np.ndarray  #: (B,) bool: the case takes this step
     ms: np.ndarray  #: (B,) int: its active channels
     probe: np.ndarray  #: (B,) scratch of ``advance_state``
+    lift_stop: np.ndarray  #: (1,) bool: ``run_steps`` returns ``LIFT`` after a step in which a wheel lost contact
 
 
 @kernel(allocates=True)
@@ -174,7 +175,7 @@ def make_loop(track, n, nb, nc, width):
                   scratch.tq, scratch.qq, scratch.tz, scratch.sol, scratch.ty, np.empty((nb, nc)), np.empty((nb, nc)),
                   np.empty((nb, track.vdof_wheel.size)), scratch.work, scratch.oq)
     return Loop(scratch, per, np.empty((n, nb)), np.empty((n, nb)), np.ones(nb, dtype=np.bool_),
-                np.zeros(nb, dtype=np.int64), np.zeros(nb))
+                np.zeros(nb, dtype=np.int64), np.zeros(nb), np.zeros(1, dtype=np.bool_))
 
 
 @kernel
@@ -248,10 +249,13 @@ def run_steps(track, cand, ch, st, cache, rows, n_steps, step0, every, lp):
             return k, status, n_rows, step, value
         if advance_state(track, y2, w2, yp2, z2, live, lp.probe) > 0:
             return k, NONFINITE, n_rows, step, 0.0
+        lifts = st.counters[2]
         advance_wheels(track, ch, st, m, scratch)
         if step % every == 0:
             record(track, ch, st, rows, n_rows, step)
             n_rows += 1
+        if lp.lift_stop[0] and st.counters[2] != lifts:
+            return k + 1, LIFT, n_rows, step, 0.0
     return n_steps, OK, n_rows, 0, 0.0
 
 
@@ -325,5 +329,22 @@ def advance_wheels(track, ch, st, m, scratch):
         ch.delta[c] = np.nan
     for a in range(m):
         ch.delta[act[a]] = scratch.delta[a]
+    st.counters[2] += count_lifts(track, act, scratch.old, scratch.delta, m, st.u.size)
+
+
+@kernel(inline=True)
+def count_lifts(track, act, old, delta, m, n_wheels):
+    """The wheels that lost contact over the step: compressed on some channel at its start
+    (``old`` > 0) and on none at its end (``delta``; the ``m`` active channels ``act``)."""
+    lifts = 0
+    for i in range(n_wheels):
+        was = False
+        now = False
+        for a in range(m):
+            if act[a] // track.n_rails == i:
+                was |= old[a] > 0.0
+                now |= delta[a] > 0.0
+        lifts += 1 if (was and not now) else 0
+    return lifts
 
 
