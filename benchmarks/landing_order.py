@@ -19,10 +19,12 @@ Prints Δt ladders (1/8000 s halved down to 1/n_max s) of:
   finest Δt (the moving load's error, with no contact event at all).
 
 ``--wheel-x`` puts the wheel elsewhere at t = 0 (the default, 2.03 m, is over a sleeper; 2.32 m is
-mid-span), ``--flat-position`` the flat's first contact (distance rolled, m), ``--per-span`` the mesh.
+mid-span), ``--flat-position`` the flat's first contact (distance rolled, m), ``--per-span`` the mesh,
+``--substeps`` the sub-steps of a step around a landing (1: none; default 16, docs/model.md §8).
 
     PYTHONPATH=$PWD python benchmarks/landing_order.py rolling standing windows crossing plain [--kind new]
         [--n-max 512000] [--element tim7] [--wheel-x 2.32] [--flat-position 1.0] [--per-span 3] [--standing]
+        [--substeps 1]
 """
 
 from __future__ import annotations
@@ -50,6 +52,7 @@ class Setup:
     wheel_x: float | None = None
     flat_position: float = 1.0
     per_span: int | None = None
+    substeps: int | None = None  #: ``discretisation.landing_substeps`` (None: the default, 16)
 
 
 def run(n: int, kind: str | None, standing: bool = False, element: str = "tim7-hat",
@@ -67,6 +70,8 @@ def run(n: int, kind: str | None, standing: bool = False, element: str = "tim7-h
     d = dataclasses.replace(sc.discretisation, dt=1 / n, element=s.element)
     if s.per_span is not None:
         d = dataclasses.replace(d, elements_per_span=s.per_span)
+    if s.substeps is not None:
+        d = dataclasses.replace(d, landing_substeps=s.substeps)
     wheels = sc.wheels if s.wheel_x is None else dataclasses.replace(sc.wheels, positions=(s.wheel_x,))
     sc = sc.replace(excitation=exc, run=RunControl(duration=length / c, end_position=None), discretisation=d,
                     wheels=dataclasses.replace(wheels, speed=0.0) if s.standing else wheels)
@@ -166,10 +171,12 @@ def main() -> None:
     ap.add_argument("--flat-position", type=float, default=1.0, help="the flat's first contact, distance rolled [m]")
     ap.add_argument("--per-span", type=int, default=None, help="elements per span (default: the preset's, 3)")
     ap.add_argument("--standing", action="store_true", help="windows: the standing wheel (the flat pulled through)")
+    ap.add_argument("--substeps", type=int, default=None,
+                    help="sub-steps of a step around a landing (default: the scenario's, 16; 1: none)")
     a = ap.parse_args()
     if a.n_max < 32000:
         ap.error(f"--n-max={a.n_max}: allowed 32000 or more (three steps of the ladder, from 1/8000 s)")
-    setup = Setup(a.element, a.standing, a.wheel_x, a.flat_position, a.per_span)
+    setup = Setup(a.element, a.standing, a.wheel_x, a.flat_position, a.per_span, a.substeps)
     ns = [8000]
     while ns[-1] < a.n_max:
         ns.append(2 * ns[-1])

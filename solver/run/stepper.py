@@ -436,8 +436,7 @@ class Stepper:
         coarse = self._swap_clock({k: clock[k] for k in self._CLOCK})
         try:
             j0 = self.step_index * f
-            cand = candidates(clock["model"], np.arange(j0 + 1, j0 + 1 + f), self._cand_store)
-            done, _, status, info, value = self._run_block(cand, clock["rows"], j0, 1)
+            done, _, status, info, value = self._run_block(self._sub_candidates(clock, j0), clock["rows"], j0, 1)
         finally:
             clock.update(self._swap_clock(coarse))
         if status != OK or done != f:
@@ -450,6 +449,20 @@ class Stepper:
         if rows is not None:
             record(self.track, self.ch, st, rows, 0, self.step_index)
         return OK, 0, 0.0
+
+    #: steps of Δt whose sub-steps' channel data are computed at once
+    SUB_BLOCK = 32
+
+    def _sub_candidates(self, clock: dict, j0: int) -> Candidates:
+        """The channel data of sub-steps j0 + 1 … j0 + ``substeps``, from a block of :data:`SUB_BLOCK`
+        steps' sub-steps computed at once (``channels.candidates``: the same per step as alone)."""
+        f = self.substeps
+        first, cand = clock.get("cand", (-1, None))
+        if cand is None or not first <= j0 <= first + cand.x.shape[0] - f:
+            n = min(self.SUB_BLOCK, max(1, self.n_steps - self.step_index)) * f
+            cand = candidates(clock["model"], np.arange(j0 + 1, j0 + 1 + n), self._cand_store)
+            clock["cand"] = first, cand = j0, cand
+        return Candidates(*(v[j0 - first : j0 - first + f] for v in cand))
 
     def _airborne(self) -> bool:
         """Some wheel on a rail is compressed on none of its channels."""
