@@ -484,9 +484,11 @@ class Stepper:
 
     def release_scratch(self) -> None:
         """Let go of the storage reused from block to block (the channel data, the scratch of the
-        column solves); a later block allocates it again."""
+        column solves; the sub-steps' too); a later block allocates it again."""
         self._cand_store = CandidateStore()
         self._columns = None
+        if self._sub_clock is not None:
+            self._sub_clock.update(_cand_store=CandidateStore(), _columns=None, cand=(-1, None))
 
     def step(self) -> StepState:
         """One step (slow per step: use :meth:`advance` for many); raises on failure."""
