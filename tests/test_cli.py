@@ -316,3 +316,14 @@ def test_spawn_without_a_display_is_a_usage_error(monkeypatch, capsys, tmp_path)
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "display" in err[0] and "--serve" in err[0]
     assert not (tmp_path / "s.rrd").exists()
+
+
+def test_run_says_how_many_steps_a_landing_took_in_sub_steps(tmp_path, capsys):
+    """A flat makes the wheel fly (docs/model.md §8, "Sub-steps around a landing"): the run says so, and
+    a bad sub-step count is rejected by name with its range."""
+    out = tmp_path / "f.rrd"
+    assert main(["run", "koro-table2", "--speed", "100", "--flat", "1", "--duration", "0.04", "-o", str(out)]) == 0
+    line = next(ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("landings"))
+    assert line.startswith("landings    1 lost contact; ") and "taken as 16 sub-steps each" in line
+    assert main(["run", "--set", "discretisation.landing_substeps=0", "-o", str(tmp_path / "g.rrd")]) == 2
+    assert "discretisation.landing_substeps=0 is out of range: allowed integers 1..64" in capsys.readouterr().err

@@ -364,6 +364,10 @@ def _run_with(a: argparse.Namespace, sc, out: Path, command: str, viewer: Viewer
                 i = int(f.argmax())
                 print(f"  {rail} rail  {to_kn(f[i]):.2f} kN at t = {res.time[i]:.4f} s, "
                       f"{to_mm(res.wheel_x[i, 0] - xj):+.1f} mm from the joint")
+    if res.extra.get("sub_stepped", 0):
+        n_s = sc.base.discretisation.landing_substeps
+        print(f"landings    {res.extra['lifts']} lost contact; {res.extra['sub_stepped']} steps taken as {n_s} "
+              "sub-steps each, from the loss to one contact period after the landing")
     if getattr(a, "check_convergence", False) and res.status == "finished":
         for line in describe_convergence(check_convergence(sc, res, quiet=a.quiet)):
             print(line)
