@@ -247,7 +247,7 @@ class Batch:
             done = []
             for j, c in enumerate(cur):
                 _write(sinks[c], map_rows(rows, lambda v, j=j, r=ctl.n_rows[j]: v[j, :r]), cand.x[j], steps[0])
-                if not ctl.live[j] or step >= last[c]:
+                if not ctl.live[j] or step >= last[c] or self._flies(int(c)):
                     self._finish(int(c), sinks[c], ctl.fail[j] if not ctl.live[j] else None, on_done)
                     done.append(j)
             if done:
@@ -257,6 +257,12 @@ class Batch:
         self._cand_store = CandidateStore()  # the reused channel data and scratch are let go
         self.steppers[0].release_scratch()
         return [self._results[c] for c in range(nb)]
+
+    def _flies(self, b: int) -> bool:
+        """Case b's wheel lost contact, and its scenario takes sub-steps around a landing: it leaves the
+        batch at the end of this block and runs alone (:meth:`_finish`)."""
+        s = self.steppers[b]
+        return s.substeps > 1 and s.lifts > 0
 
     def _candidates(self, cur: np.ndarray, steps: np.ndarray) -> Candidates:
         """The channel data of cases ``cur`` at ``steps``, (B, K, ...): one vectorised call over all
@@ -291,7 +297,7 @@ class Batch:
             res.status, res.message = "failed", str(kernel_error(int(fail[0]), int(fail[1]), float(fail[2])))
         elif stopped:
             res.status, res.message = stopped, f"{stopped} at step {int(res.step[-1])} of {sc.n_steps}"
-        elif s.substeps > 1 and (s.lifts > 0 or s.in_landing):
+        elif self._flies(b) or (s.substeps > 1 and s.in_landing):
             # a wheel flew: the batch has no sub-steps (its cases share one Δt), so the case runs alone
             # and takes them around its landings (docs/model.md §8, "Sub-steps around a landing")
             res = Simulation(sc).run(keep=self._keep)
