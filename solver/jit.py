@@ -21,7 +21,9 @@
   few that make the scratch arrays).
 
 A compiled function's module (the loops' among them) is optimised by one ``-O3`` pipeline
-(:class:`OnceOptimisedLibrary`), not numba's two.
+(:class:`OnceOptimisedLibrary`), not numba's two. numba's comparison of compile flags, which its typing
+makes at every overload it resolves, is replaced by one that gives the same answers faster
+(:func:`_config_eq`).
 
 ``inline=True`` marks a function for LLVM to inline into its compiled callers (a kernel is so
 marked by default); ``inline="ir"`` inlines it at numba's IR level instead, for the helpers of a
@@ -39,6 +41,7 @@ from numba.core.codegen import JITCodeLibrary, JITCPUCodegen
 from numba.core.compiler import CompilerBase, DefaultPassBuilder
 from numba.core.compiler_machinery import LoweringPass, register_pass
 from numba.core.registry import CPUDispatcher
+from numba.core.targetconfig import TargetConfig
 from numba.core.typed_passes import AnnotateTypes
 
 __all__ = ["compiled", "kernel"]
@@ -204,6 +207,35 @@ LINK_ONLY = all(callable(getattr(JITCodeLibrary, name, None)) for name in (
     "_optimize_final_module", "_optimize_functions", "_finalize_final_module", "_finalize_dynamic_globals",
     "_verify_declare_only_symbols")
 ) and callable(getattr(JITCPUCodegen, "_module_pass_manager", None))
+
+
+def _config_eq(self: TargetConfig, other: object) -> bool:
+    """numba's ``TargetConfig.__eq__``, the same answer: every option's value (set, or its default)
+    equal, the same options. numba builds both sides' dicts of values through properties for it, about
+    40 µs, and its typing compares the compile's flags at every lookup of an overload's implementation
+    (``templates._get_impl``, whose cache keys hold them): some 130 000 times, about 5 s of the step
+    loop's compile (issue 30)."""
+    if self is other:
+        return True
+    if not isinstance(other, TargetConfig):
+        return NotImplemented
+    mine, theirs = self.options, other.options
+    if mine.keys() != theirs.keys():
+        return False
+    a, b = self._values, other._values
+    return all(a.get(k, o.default) == b.get(k, theirs[k].default) for k, o in mine.items())
+
+
+def _config_hash(self: TargetConfig) -> int:
+    """numba's ``TargetConfig.__hash__``, the same value (it hashes the sorted option names), without
+    building the dict of values first."""
+    return hash(tuple(sorted(self.options)))
+
+
+#: numba's own, for the tests (``tests/test_jit.py``: the patched ones give the same answers)
+NUMBA_CONFIG_EQ, NUMBA_CONFIG_HASH = TargetConfig.__eq__, TargetConfig.__hash__
+if hasattr(TargetConfig, "options") and hasattr(TargetConfig, "values"):  # the internals they replace
+    TargetConfig.__eq__, TargetConfig.__hash__ = _config_eq, _config_hash
 
 
 def _decorator(cls: type[Compiled], opts: dict[str, Any], fn: Callable | None) -> Any:

@@ -123,3 +123,38 @@ def test_a_compiled_function_is_optimised_by_one_module_pipeline(monkeypatch):
     wrappers = [n for n in attrs if n.startswith(jit.CPYTHON_WRAPPER_PREFIX)]
     assert len(wrappers) == 1 and "optnone" in attrs[wrappers[0]]
     assert cres.fndesc.llvm_func_name in attrs and "optnone" not in attrs[cres.fndesc.llvm_func_name]
+
+
+def test_numbas_flag_comparison_is_replaced_by_one_that_gives_the_same_answers():
+    """numba compares compile flags at every overload its typing resolves; the solver's comparison
+    (``jit._config_eq``, about 10x faster) answers as numba's own does: set and unset options, an
+    option set to its default, other types."""
+    from numba.core.compiler import Flags
+
+    from solver import jit
+
+    def variants():
+        yield Flags()
+        f = Flags()
+        f.nrt = True
+        yield f
+        f = Flags()
+        f.nrt = False  # set, to its default
+        yield f
+        f = Flags()
+        f.nrt, f.no_cpython_wrapper = True, True
+        yield f
+        f = Flags()
+        f.error_model = "numpy"
+        yield f
+
+    flags = list(variants())
+    assert Flags.__eq__ is jit._config_eq and Flags.__hash__ is jit._config_hash
+    answers = set()
+    for a in flags:
+        assert hash(a) == jit.NUMBA_CONFIG_HASH(a)
+        for b in flags:
+            assert (a == b) == jit.NUMBA_CONFIG_EQ(a, b), (a, b)
+            answers.add(a == b)
+        assert jit._config_eq(a, 1) is NotImplemented
+    assert answers == {True, False}  # the variants include equal and unequal pairs
