@@ -16,8 +16,8 @@ from conftest import run_for, short_track
 from solver import Discretisation, Wheels, kmh, koro_table2
 from solver.model.track_model import TrackModel
 from solver.run.stepper import Stepper
-from solver.step.channels import Channels, candidates_at, classify
-from solver.step.hat import hat_overlap
+from solver.step.channels import Channels, candidates, candidates_at, classify, law_positions
+from solver.step.hat import HatArrays, hat_overlap
 from solver.step.hat_state import save_hats, transfer_hats
 from solver.step.work import make_work
 
@@ -66,6 +66,53 @@ def test_hat_mass_coupling_reproduces_the_hat_integrals():
         assert L0 == pytest.approx(sc.track.span, rel=1e-12)
         assert mv @ one[basis] == pytest.approx(rho_a * L0 / 2, rel=1e-12)
         assert mv @ lin[basis] == pytest.approx(rho_a * L0 * (L0 + xc) / 6, rel=1e-12)
+
+
+def test_shape_fill_writes_the_hat_fill_s_n_and_segment():
+    """``HatBuilder.shape_fill`` (N alone, the observation points of the inertial hat) writes what the
+    whole ``hat_fill`` writes for N and the segment: inside spans, on a sleeper, on element nodes, at the
+    rail's ends; the rows of wheels off the rail cleared from whatever they held."""
+    m = TrackModel(koro_table2(elements_per_span=3))
+    hats = m.hats[0]
+    sb = hats.mesh.segment_bounds
+    a = float(sb[5, 0])
+    x = np.array([[a + 0.1, a], [a + 0.58 / 3, float(sb[0, 0])], [float(sb[-1, 1]), a + 0.41234]])
+    on = np.array([[True, True], [True, False], [True, True]])
+    shape, width = (3, 2, 1), m.width
+    full = HatArrays(np.full(shape, 7, dtype=np.int64), *(np.full((*shape, width), 3.0) for _ in range(2)),
+                     *(np.full(shape, 3.0) for _ in range(4)), np.full((*shape, width), 3.0), np.full(shape, 3.0))
+    hats.fill(x, on, 0, 4, full)
+    seg, n_local = np.full(shape, 7, dtype=np.int64), np.full((*shape, width), 3.0)
+    hats.shape_fill(x, on, 0, 4, seg, n_local)
+    np.testing.assert_array_equal(seg, full.seg)
+    np.testing.assert_array_equal(n_local, full.n_local)
+    assert seg[1, 1, 0] == -1 and not n_local[1, 1].any()
+    assert seg[0, 0, 0] == 4 + 5 and n_local[0, 0, 0].sum() > 0.5  # (N sums to 1 on the deflections)
+
+
+def test_the_inertial_hat_s_observation_is_n_and_the_hat_s_shape_at_the_step_s_end():
+    """The candidates of a block of rolling steps on a continuous ``tim7-hat`` track observe at the step's
+    end with N there (``HatBuilder.block``, the whole fill of one point) on the load's segment, and the
+    load's hat's shape w(x_obs) by its closed form: (x - a)/x_c left of the peak, (L - (x - a))/(L - x_c)
+    right of it; a step whose end is in another segment than its middle observes and loads at the end
+    (weight 1). The block crosses a sleeper."""
+    sc = koro_table2().replace(track=short_track(9), wheels=Wheels(positions=(2.3325,), speed=kmh(80)),
+                               discretisation=Discretisation("tim7-hat", 3, 1 / 16000), run=run_for(0.02))
+    m = TrackModel(sc)
+    steps = np.arange(1, 301)
+    cand = candidates(m, steps)
+    x_end = m.wheel_positions(steps * m.dt).reshape(-1)
+    blk = m.hats[0].block(x_end)
+    mid = m.hats[0].block(law_positions(m, steps).reshape(-1))
+    across = blk.segment != mid.segment
+    assert across.sum() == 1  # step 200, whose end is past the sleeper at 2.61 m and its middle before it
+    np.testing.assert_array_equal(cand.x_c[:, 0], np.where(across, blk.x_c, mid.x_c))
+    np.testing.assert_array_equal(cand.n_obs[:, 0], blk.n_local)
+    s = x_end - cand.seg_start[:, 0]
+    xc, span = cand.x_c[:, 0], cand.seg_length[:, 0]
+    w = np.where(s <= xc, s / xc, (span - s) / (span - xc))
+    np.testing.assert_allclose(cand.obs_weight[~across, 0], w[~across], rtol=1e-14)
+    assert cand.obs_weight[across, 0] == 1.0
 
 
 # ============================================================================ the transfer

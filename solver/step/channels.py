@@ -192,35 +192,55 @@ def observation_fill(model: object, rail: int, x_obs: np.ndarray, x_load: np.nda
                      hr: HatArrays, out: tuple[np.ndarray, np.ndarray, np.ndarray], take: object) -> None:
     """N, and a massless hat's k and 1/k_hh, of the observation points ``x_obs`` (K, n_wheels) of the
     wheels over rail ``rail`` (``on``), on the bases of their loads' segments (``hr``, filled at
-    ``x_load``), into ``out`` (the candidates' n_obs, q_obs, obs_compliance) at ``[:, :, rail]``.
+    ``x_load``), into ``out`` (the candidates' n_obs, q_obs, obs_compliance, obs_weight) at ``[:, :, rail]``.
     Where an observation point lies in another segment than its load (a step across a sleeper), the
     load moves to the observation point (both at the step's end, ``hr`` refilled there): an O(Δt²)
-    impulse error of that one step, while its compression stays the end's."""
+    impulse error of that one step, while its compression stays the end's. An inertial hat observed on
+    its own segment needs N alone there (:func:`inertial_observation`); its q_obs and obs_compliance stay
+    the load's, which its step does not use (``hat_terms``)."""
     out[3][:, :, rail] = 1.0
     o = [v[:, :, rail] for v in out[:3]]
     for v, load in zip(o, (hr.n_local, hr.q_local, hr.compliance), strict=True):
         v[...] = load[:, :, rail]
-    moved = on & (x_obs != x_load)
-    if not moved.any():
+    full = on & (x_obs != x_load)  # the observation points that need the whole fill
+    if full.any() and inertial_hat(model, rail):
+        full = inertial_observation(model, rail, x_obs, full, hr, out, take)
+    ki, ii = np.nonzero(full)
+    if ki.size == 0:
         return
-    shape, width = out[0].shape[:3], out[0].shape[3]
+    shape, width = (ki.size, 1, out[0].shape[2]), out[0].shape[3]  # those points alone, as one wheel's
     ho = HatArrays(take("o_seg", shape, np.int64), take("o_n_local", (*shape, width), np.float64),
                    take("o_q_local", (*shape, width), np.float64),
                    *(take(f, shape, np.float64) for f in ("o_compliance", "o_x_c", "o_start", "o_length")),
                    take("o_m_local", (*shape, width), np.float64), take("o_mass", shape, np.float64))
-    model.hats[rail].fill(x_obs, on, rail, int(model.segment_first[rail]), ho)
+    model.hats[rail].fill(x_obs[ki, ii].reshape(-1, 1), np.ones((ki.size, 1), dtype=np.bool_), rail,
+                          int(model.segment_first[rail]), ho)
     for v, obs in zip(o, (ho.n_local, ho.q_local, ho.compliance), strict=True):
-        v[moved] = obs[:, :, rail][moved]
-    if inertial_hat(model, rail):  # its amplitude, a DOF of the load's basis, seen at the observation point
-        weight = np.empty((moved.size, 1))
-        hat_values((x_obs - hr.start[:, :, rail]).reshape(-1, 1), hr.length[:, :, rail].ravel(),
-                   hr.x_c[:, :, rail].ravel(), weight)
-        ok = moved & (ho.seg[:, :, rail] == hr.seg[:, :, rail]) & (hr.compliance[:, :, rail] > 0.0)
-        out[3][:, :, rail][ok] = weight.reshape(moved.shape)[ok]
-    across = moved & (ho.seg[:, :, rail] != hr.seg[:, :, rail])
+        v[ki, ii] = obs[:, 0, rail]
+    across = ho.seg[:, 0, rail] != hr.seg[ki, ii, rail]
     if across.any():
         for load, obs in zip(hr, ho, strict=True):
-            load[:, :, rail][across] = obs[:, :, rail][across]
+            load[ki[across], ii[across], rail] = obs[:, 0, rail][across]
+
+
+def inertial_observation(model: object, rail: int, x_obs: np.ndarray, moved: np.ndarray, hr: HatArrays,
+                         out: tuple[np.ndarray, ...], take: object) -> np.ndarray:
+    """The inertial hat's observation points ``x_obs`` off their loads (``moved``) on rail ``rail``
+    (:func:`observation_fill`): where the load has its hat on the point's own segment, N there
+    (``HatBuilder.shape_fill``, without the hat's terms) into ``out[0]`` and the hat's shape w(x_obs)
+    (its amplitude, a DOF of the load's basis, seen at the observation point) into ``out[3]``; returns
+    the other moved points (a load on a sleeper, without its hat, or in another segment), which need
+    the whole fill."""
+    shape, width = out[0].shape[:3], out[0].shape[3]
+    seg, n_local = take("o_seg", shape, np.int64), take("o_n_local", (*shape, width), np.float64)
+    model.hats[rail].shape_fill(x_obs, moved, rail, int(model.segment_first[rail]), seg, n_local)
+    ok = moved & (seg[:, :, rail] == hr.seg[:, :, rail]) & (hr.compliance[:, :, rail] > 0.0)
+    out[0][:, :, rail][ok] = n_local[:, :, rail][ok]
+    weight = np.empty((moved.size, 1))
+    hat_values((x_obs - hr.start[:, :, rail]).reshape(-1, 1), hr.length[:, :, rail].ravel(),
+               hr.x_c[:, :, rail].ravel(), weight)
+    out[3][:, :, rail][ok] = weight.reshape(moved.shape)[ok]
+    return moved & ~ok
 
 
 def edge_law(model: object, rail: int, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -19,7 +19,8 @@ is carried by the double node).
 
 :func:`hat_load` (compiled, on a rail's :class:`HatData`) builds N and q of one wheel position on
 the DOFs of its segment; :meth:`HatBuilder.block` of many positions at once (the step kernel's
-load data), :meth:`HatBuilder.at` of one as a :class:`PointLoad`. :func:`hat_value` and :func:`hat_slope` are w and w'.
+load data; :func:`shape_fill` N alone, at the observation points), :meth:`HatBuilder.at` of one as a
+:class:`PointLoad`. :func:`hat_value` and :func:`hat_slope` are w and w'.
 """
 
 from __future__ import annotations
@@ -165,20 +166,13 @@ def hat_load(hd, x, nloc, qloc, mloc, w, part):
     1/k_hh, x_c, m_hh). The coupling is the integral of w' B, piecewise: 1/x_c left of the wheel,
     -1/(L0 - x_c) right of it (m: :func:`hat_mass`). ``w`` ((4, 4)), ``part`` ((3, element
     DOFs)): scratch."""
-    e, xi = element_at(hd.node_x, x)
-    he = hd.node_x[e + 1] - hd.node_x[e]
-    j = segment_at(hd.seg_lo, x)
+    j = shape_load(hd, x, nloc, w)
     a = hd.seg_lo[j]
     span = hd.seg_hi[j] - a
     xc = x - a
-    for d in range(nloc.size):
-        nloc[d] = 0.0
+    for d in range(qloc.size):
         qloc[d] = 0.0
         mloc[d] = 0.0
-    k_in = min(max(e - hd.seg_first[j], 0), hd.seg_count[j] - 1)
-    hermite_at(xi, he, w[0], w[1])
-    for d in range(N_U):
-        nloc[hd.elem_local[j, k_in, d]] = w[0, d]
     if not (hd.with_hat and xc > hd.on_sleeper * span and span - xc > hd.on_sleeper * span):
         return j, 0.0, xc, 0.0
     h = hd.seg_h[j]
@@ -207,6 +201,22 @@ def hat_load(hd, x, nloc, qloc, mloc, w, part):
         hat_mass(hd, j, xc, mloc, w)
         lam = hd.rho_a * hat_overlap(span, xc, xc)[0]
     return j, 1.0 / (hd.GAK * (wl - wr)), xc, lam
+
+
+@kernel
+def shape_load(hd, x, nloc, w):
+    """N(x) of a wheel at ``x`` on its segment's basis into ``nloc`` (a row of the basis width, the
+    rest zero); returns the segment. ``w`` ((4, 4)): scratch."""
+    e, xi = element_at(hd.node_x, x)
+    he = hd.node_x[e + 1] - hd.node_x[e]
+    j = segment_at(hd.seg_lo, x)
+    for d in range(nloc.size):
+        nloc[d] = 0.0
+    k_in = min(max(e - hd.seg_first[j], 0), hd.seg_count[j] - 1)
+    hermite_at(xi, he, w[0], w[1])
+    for d in range(N_U):
+        nloc[hd.elem_local[j, k_in, d]] = w[0, d]
+    return j
 
 
 @kernel
@@ -288,6 +298,22 @@ def hat_fill(hd, x, on, rail, seg_first, out, w, part):
                 out.length[k, i, rail] = 0.0
 
 
+@compiled(nrt=False)
+def shape_fill(hd, x, on, rail, seg_first, seg, n_local, w):
+    """N alone (:func:`shape_load`) of the wheels at x (K, n_wheels) over rail ``rail`` (``on``): their
+    global segments into ``seg`` and N on the segment's basis into ``n_local`` ((K, n_wheels, n_rails[,
+    width]), :class:`HatArrays`' ``seg`` and ``n_local``) at ``[:, :, rail]``, as :func:`hat_fill` writes
+    them without the hat's terms; the other wheels' rows are cleared (segment -1, zeros). ``w``: scratch."""
+    for k in range(x.shape[0]):
+        for i in range(x.shape[1]):
+            if on[k, i]:
+                seg[k, i, rail] = shape_load(hd, x[k, i], n_local[k, i, rail], w) + seg_first
+            else:
+                for d in range(n_local.shape[3]):
+                    n_local[k, i, rail, d] = 0.0
+                seg[k, i, rail] = -1
+
+
 class HatBuilder:
     """Hat data on ``mesh``; ``with_hat`` selects a hat (else only N), ``rho_a`` its mass per
     length (``tim7-hat``; 0: the massless hat of ``tim7-hat-static``).
@@ -342,6 +368,11 @@ class HatBuilder:
     def fill(self, x: np.ndarray, on: np.ndarray, rail: int, seg_first: int, out: HatArrays) -> None:
         """:func:`hat_fill`: the rows of the wheels at x (K, n_wheels) over this rail (``on``)."""
         hat_fill(self.data, x, on, rail, seg_first, out, *self.scratch())
+
+    def shape_fill(self, x: np.ndarray, on: np.ndarray, rail: int, seg_first: int, seg: np.ndarray,
+                   n_local: np.ndarray) -> None:
+        """:func:`shape_fill`: the segments and N alone of the wheels at x (K, n_wheels) over this rail (``on``)."""
+        shape_fill(self.data, x, on, rail, seg_first, seg, n_local, self.scratch()[0])
 
     def scratch(self) -> tuple[np.ndarray, np.ndarray]:
         """The scratch of :func:`hat_load`."""
