@@ -32,7 +32,8 @@ def case_channels(ch, b):
                     ch.offset[b], ch.coef[b], ch.alpha[b], ch.seg_start[b], ch.seg_length[b], ch.x_c[b], ch.delta[b],
                     ch.k_local[b], ch.m_local[b], ch.hat_mass[b], ch.hat_stiffness[b], ch.eta[b], ch.eta_v[b],
                     ch.hat_r[b], ch.hat_b[b], ch.zk[b], ch.zm[b], ch.z_win[b], ch.prev_seg[b], ch.prev_xc[b],
-                    ch.prev_mass[b], ch.t_obs[b], ch.obs_compliance[b], ch.obs_weight[b])
+                    ch.prev_mass[b], ch.t_obs[b], ch.obs_compliance[b], ch.obs_weight[b], ch.mcols[b], ch.mcol_seg[b],
+                    ch.mcol_win[b])
 
 
 @kernel(inline="ir")

@@ -16,7 +16,9 @@ start of every step the state is moved from the last step's hats to the new ones
 
   with κ_no = GAK ∫ w_n' w_o' (zero unless both are on one segment), and the same with M, m,
   m_hh and μ_no = rho A ∫ w_n w_o for the velocity. K⁻¹ k and M⁻¹ m of each hat are kept from
-  the step that made it (``Channels.zk``, ``zm``), so a step solves them for the new hats only.
+  the step that made it (``Channels.zk``, ``zm``), so a step solves them for the new hats only:
+  K⁻¹ k by a local banded solve, M⁻¹ m (short) as a sum of the columns M⁻¹e_q of its segment's DOFs,
+  solved once when the hat enters the segment (:func:`hat_columns`).
 
 Then the hat's row of the step (:func:`hat_rhs`) and, after the contact, its update
 (:func:`hat_advance`) are those of any DOF of the trapezoidal rule.
@@ -50,24 +52,59 @@ def save_hats(ch):
 @kernel
 def hat_columns(track, ch, c, r):
     """K⁻¹ k and M⁻¹ m of slot c's hat into ``ch.zk[c]``, ``ch.zm[c]``, and their windows into
-    ``ch.z_win[c]``: local banded solves with the factors of K and M (``TrackArrays.k_factor``,
-    ``m_factor``; ``linalg.band_solve_local``), each zero where it is below ``WINDOW_TOL`` of
-    its peak. M⁻¹ m decays within a few elements; K⁻¹ k over the track's static decay length (tens
-    of metres), so on a long track it too costs its window, not the track. ``r``: (n,) scratch."""
+    ``ch.z_win[c]``: K⁻¹ k by a local banded solve with K's factor (``TrackArrays.k_factor``;
+    ``linalg.band_solve_local``), zero where it is below ``WINDOW_TOL`` of its peak, over the track's
+    static decay length (tens of metres: on a long track its window, not the track); M⁻¹ m, which decays
+    within a few elements, as the sum m_q M⁻¹e_q of the segment's columns (:func:`mass_columns`, solved
+    when the slot's hat enters the segment): a short sum costs less than a substitution. ``r``: (n,) scratch."""
     seg = ch.seg[c]
     d = track.seg_size[seg]
     first, last = track.seg_dofs[seg, 0], track.seg_dofs[seg, d - 1]
-    for which in range(2):
-        out = ch.zk[c] if which == 0 else ch.zm[c]
-        lo0, hi0 = ch.z_win[c, 2 * which], ch.z_win[c, 2 * which + 1]
-        for i in range(lo0, hi0):  # the last column's window: the rest is zero
-            out[i] = 0.0
-        for i in range(first, last + 1):
-            r[i] = 0.0
-        for q in range(d):
-            r[track.seg_dofs[seg, q]] = ch.k_local[c, q] if which == 0 else ch.m_local[c, q]
-        lo, hi = band_solve_local(track.k_factor if which == 0 else track.m_factor, r, out, first, last, WINDOW_TOL)
-        ch.z_win[c, 2 * which], ch.z_win[c, 2 * which + 1] = lo, hi
+    out = ch.zk[c]
+    for i in range(ch.z_win[c, 0], ch.z_win[c, 1]):  # the last column's window: the rest is zero
+        out[i] = 0.0
+    for i in range(first, last + 1):
+        r[i] = 0.0
+    for q in range(d):
+        r[track.seg_dofs[seg, q]] = ch.k_local[c, q]
+    ch.z_win[c, 0], ch.z_win[c, 1] = band_solve_local(track.k_factor, r, out, first, last, WINDOW_TOL)
+    if ch.mcol_seg[c] != seg:
+        mass_columns(track, ch, c, seg, r)
+    out = ch.zm[c]
+    for i in range(ch.z_win[c, 2], ch.z_win[c, 3]):
+        out[i] = 0.0
+    u = np.uint64
+    lo, hi = ch.mcol_win[c, 0], ch.mcol_win[c, 1]
+    for q in range(d):
+        a = ch.m_local[c, q]
+        if a != 0.0:
+            col = ch.mcols[c, q]
+            for i in range(u(lo), u(hi)):
+                out[i] += a * col[i]
+    ch.z_win[c, 2], ch.z_win[c, 3] = lo, hi
+
+
+@kernel
+def mass_columns(track, ch, c, seg, r):
+    """The columns M⁻¹e_q of segment ``seg``'s DOFs q (``TrackArrays.seg_dofs``) into ``ch.mcols[c]``, by
+    local banded solves with M's factor (``TrackArrays.m_factor``; each zero where it is below
+    ``WINDOW_TOL`` of its peak), and the rows they span into ``ch.mcol_win[c]``. ``r``: (n,) scratch."""
+    d = track.seg_size[seg]
+    first, last = track.seg_dofs[seg, 0], track.seg_dofs[seg, d - 1]
+    lo0, hi0 = ch.mcol_win[c, 0], ch.mcol_win[c, 1]
+    lo, hi = r.size, 0
+    for q in range(ch.mcols.shape[1]):
+        col = ch.mcols[c, q]
+        for i in range(lo0, hi0):  # the last segment's columns: the rest is zero
+            col[i] = 0.0
+        if q < d:
+            for i in range(first, last + 1):
+                r[i] = 0.0
+            r[track.seg_dofs[seg, q]] = 1.0
+            a, b = band_solve_local(track.m_factor, r, col, first, last, WINDOW_TOL)
+            lo, hi = min(lo, a), max(hi, b)
+    ch.mcol_seg[c] = seg
+    ch.mcol_win[c, 0], ch.mcol_win[c, 1] = lo, hi
 
 
 @kernel(inline=True)
