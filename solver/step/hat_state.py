@@ -60,8 +60,9 @@ def hat_columns(track, ch, c, r):
     seg = ch.seg[c]
     d = track.seg_size[seg]
     first, last = track.seg_dofs[seg, 0], track.seg_dofs[seg, d - 1]
+    u = np.uint64  # (unsigned indices: the loops are vectorised)
     out = ch.zk[c]
-    for i in range(ch.z_win[c, 0], ch.z_win[c, 1]):  # the last column's window: the rest is zero
+    for i in range(u(ch.z_win[c, 0]), u(ch.z_win[c, 1])):  # the last column's window: the rest is zero
         out[i] = 0.0
     for i in range(first, last + 1):
         r[i] = 0.0
@@ -71,9 +72,8 @@ def hat_columns(track, ch, c, r):
     if ch.mcol_seg[c] != seg:
         mass_columns(track, ch, c, seg, r)
     out = ch.zm[c]
-    for i in range(ch.z_win[c, 2], ch.z_win[c, 3]):
+    for i in range(u(ch.z_win[c, 2]), u(ch.z_win[c, 3])):
         out[i] = 0.0
-    u = np.uint64
     lo, hi = ch.mcol_win[c, 0], ch.mcol_win[c, 1]
     for q in range(d):
         a = ch.m_local[c, q]
@@ -147,7 +147,7 @@ def _project_out(track, ch, pr, old, n_old, new, n_new, b):
         a = amp[o]
         col = cols[o]
         w0 = 0 if stiffness else 2
-        for r in range(ch.z_win[o, w0], ch.z_win[o, w0 + 1]):
+        for r in range(np.uint64(ch.z_win[o, w0]), np.uint64(ch.z_win[o, w0 + 1])):  # (unsigned: vectorised)
             x[r] += col[r] * a
         amp[o] = 0.0
 
@@ -169,7 +169,7 @@ def _project_in(track, ch, pr, new, n_new, b, jac, rhs):
         amp[n] = a
         col = cols[n]
         w0 = 0 if stiffness else 2
-        for r in range(ch.z_win[n, w0], ch.z_win[n, w0 + 1]):
+        for r in range(np.uint64(ch.z_win[n, w0]), np.uint64(ch.z_win[n, w0 + 1])):
             x[r] -= col[r] * a
     return True
 
