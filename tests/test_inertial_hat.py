@@ -18,7 +18,7 @@ from solver.model.track_model import TrackModel
 from solver.run.stepper import Stepper
 from solver.step.channels import Channels, candidates, candidates_at, classify, law_positions
 from solver.step.hat import HatArrays, hat_overlap
-from solver.step.hat_state import save_hats, transfer_hats
+from solver.step.hat_state import hat_columns, save_hats, transfer_hats
 from solver.step.work import make_work
 
 SPAN = 0.58
@@ -150,6 +150,37 @@ def _transfer(st: Stepper, dx: float, seed: int):
     classify(st.track, candidates_at(st.model, np.atleast_2d(x_new)), ch, st2, 0)
     assert transfer_hats(st.track, ch, st2, make_work(ch.active.size, st.model.width), np.zeros(n))
     return c, old, y, w, ch, st2.y, st2.w
+
+
+@pytest.mark.parametrize("rows", [None, 16])  # the slot's mass columns fit its rows / reach beyond them
+def test_hat_columns_are_k_and_m_inverse_times_the_hat_s_couplings(rows):
+    """``hat_columns``' K⁻¹k and M⁻¹m (M⁻¹m from the segment's cached columns M⁻¹e_q, or solved where they
+    do not fit the slot's rows) against sparse direct solves with the model's K and M, in the span and after
+    the hat has moved into the next one; zero outside their windows."""
+    import scipy.sparse.linalg as spla
+
+    st = _stepper()
+    m, tr = st.model, st.track
+    ch = Channels(*(v.copy() for v in st.ch))
+    if rows is not None:
+        ch = ch._replace(mcols=np.zeros((*ch.mcols.shape[:2], rows)), mcol_seg=np.full_like(ch.mcol_seg, -1))
+    c = int(np.nonzero(ch.hat_mass > 0)[0][0])
+    seg0 = ch.seg[c]
+    for dx in (0.0, 0.1, 0.5):
+        save_hats(ch)
+        x = m.wheel_positions(st.time) + dx
+        classify(tr, candidates_at(m, np.atleast_2d(x)), ch, st.st, 0)
+        hat_columns(tr, ch, c, np.zeros(m.n_dof))
+        idx = tr.seg_dofs[ch.seg[c], : tr.seg_size[ch.seg[c]]]
+        for col, mat, vec, w0 in ((ch.zk[c], m.stiffness, ch.k_local[c], 0), (ch.zm[c], m.mass, ch.m_local[c], 2)):
+            load = np.zeros(m.n_dof)
+            load[idx] = vec[: idx.size]
+            exact = spla.spsolve(mat.tocsc(), load)
+            assert np.abs(col - exact).max() <= 1e-11 * np.abs(exact).max()
+            lo, hi = ch.z_win[c, w0], ch.z_win[c, w0 + 1]
+            assert not col[:lo].any() and not col[hi:].any()
+        assert (ch.mcol_win[c, 2] < 0) == (rows is not None)
+    assert ch.seg[c] == seg0 + 1 and ch.mcol_seg[c] == ch.seg[c]
 
 
 @pytest.mark.parametrize("dx", [1e-3, 0.05, 0.2, 0.45])  # in the span, and into the next one

@@ -49,62 +49,82 @@ def save_hats(ch):
             ch.prev_xc[c] = ch.x_c[c]
 
 
+#: the rows a slot keeps of each mass column M⁻¹e_q (``Channels.mcols``; fewer on a smaller model): on the
+#: Table 2 track they fall below ``WINDOW_TOL`` within about 320 rows at 1–8 elements per span; where a
+#: segment's columns reach beyond them, its hats' M⁻¹m is solved by substitution every step (:func:`hat_columns`)
+MASS_ROWS = 1024
+
+
 @kernel
 def hat_columns(track, ch, c, r):
     """K⁻¹ k and M⁻¹ m of slot c's hat into ``ch.zk[c]``, ``ch.zm[c]``, and their windows into
-    ``ch.z_win[c]``: K⁻¹ k by a local banded solve with K's factor (``TrackArrays.k_factor``;
+    ``ch.z_win[c]``. K⁻¹ k by a local banded solve with K's factor (``TrackArrays.k_factor``;
     ``linalg.band_solve_local``), zero where it is below ``WINDOW_TOL`` of its peak, over the track's
-    static decay length (tens of metres: on a long track its window, not the track); M⁻¹ m, which decays
+    static decay length (tens of metres: on a long track its window, not the track). M⁻¹ m, which decays
     within a few elements, as the sum m_q M⁻¹e_q of the segment's columns (:func:`mass_columns`, solved
-    when the slot's hat enters the segment): a short sum costs less than a substitution. ``r``: (n,) scratch."""
+    when the slot's hat enters the segment; the short sum costs less than a substitution), or by a local
+    solve with M's factor where they do not fit the slot's rows. ``r``: (n,) scratch."""
     seg = ch.seg[c]
+    if ch.mcol_seg[c] != seg:
+        mass_columns(track, ch, c, seg, r)
     d = track.seg_size[seg]
     first, last = track.seg_dofs[seg, 0], track.seg_dofs[seg, d - 1]
     u = np.uint64  # (unsigned indices: the loops are vectorised)
-    out = ch.zk[c]
-    for i in range(u(ch.z_win[c, 0]), u(ch.z_win[c, 1])):  # the last column's window: the rest is zero
-        out[i] = 0.0
-    for i in range(first, last + 1):
-        r[i] = 0.0
-    for q in range(d):
-        r[track.seg_dofs[seg, q]] = ch.k_local[c, q]
-    ch.z_win[c, 0], ch.z_win[c, 1] = band_solve_local(track.k_factor, r, out, first, last, WINDOW_TOL)
-    if ch.mcol_seg[c] != seg:
-        mass_columns(track, ch, c, seg, r)
-    out = ch.zm[c]
-    for i in range(u(ch.z_win[c, 2]), u(ch.z_win[c, 3])):
-        out[i] = 0.0
-    lo, hi = ch.mcol_win[c, 0], ch.mcol_win[c, 1]
-    for q in range(d):
-        a = ch.m_local[c, q]
-        if a != 0.0:
-            col = ch.mcols[c, q]
-            for i in range(u(lo), u(hi)):
-                out[i] += a * col[i]
-    ch.z_win[c, 2], ch.z_win[c, 3] = lo, hi
+    for which in range(2):
+        out = ch.zk[c] if which == 0 else ch.zm[c]
+        for i in range(u(ch.z_win[c, 2 * which]), u(ch.z_win[c, 2 * which + 1])):  # the last column's window
+            out[i] = 0.0
+        if which == 1 and ch.mcol_win[c, 2] >= 0:  # the sum of the segment's columns
+            lo, hi, base = ch.mcol_win[c, 0], ch.mcol_win[c, 1], ch.mcol_win[c, 2]
+            for q in range(d):
+                a = ch.m_local[c, q]
+                if a != 0.0:
+                    col = ch.mcols[c, q]
+                    for i in range(u(lo), u(hi)):
+                        out[i] += a * col[i - u(base)]
+        else:
+            for i in range(first, last + 1):
+                r[i] = 0.0
+            for q in range(d):
+                r[track.seg_dofs[seg, q]] = ch.k_local[c, q] if which == 0 else ch.m_local[c, q]
+            lo, hi = band_solve_local(track.k_factor if which == 0 else track.m_factor, r, out, first, last,
+                                      WINDOW_TOL)
+        ch.z_win[c, 2 * which], ch.z_win[c, 2 * which + 1] = lo, hi
 
 
 @kernel
 def mass_columns(track, ch, c, seg, r):
-    """The columns M⁻¹e_q of segment ``seg``'s DOFs q (``TrackArrays.seg_dofs``) into ``ch.mcols[c]``, by
-    local banded solves with M's factor (``TrackArrays.m_factor``; each zero where it is below
-    ``WINDOW_TOL`` of its peak), and the rows they span into ``ch.mcol_win[c]``. ``r``: (n,) scratch."""
+    """The columns M⁻¹e_q of segment ``seg``'s DOFs q (``TrackArrays.seg_dofs``), by local banded solves with
+    M's factor (``TrackArrays.m_factor``; each zero where it is below ``WINDOW_TOL`` of its peak), into
+    ``ch.mcols[c]`` as rows base, base + 1, ... of the model, and the rows they span and the base into
+    ``ch.mcol_win[c]`` (base -1: some column reaches beyond the slot's rows, and the slot solves M⁻¹m).
+    ``ch.zm[c]`` is the solves' scratch: cleared of its window first (``ch.z_win[c, 2:]``, set empty),
+    left zero. ``r``: (n,) scratch."""
+    n_rows = ch.mcols.shape[2]
     d = track.seg_size[seg]
     first, last = track.seg_dofs[seg, 0], track.seg_dofs[seg, d - 1]
-    lo0, hi0 = ch.mcol_win[c, 0], ch.mcol_win[c, 1]
+    base = min(max((first + last) // 2 - n_rows // 2, 0), r.size - n_rows)
+    out = ch.zm[c]
+    for i in range(ch.z_win[c, 2], ch.z_win[c, 3]):
+        out[i] = 0.0
+    ch.z_win[c, 2], ch.z_win[c, 3] = 0, 0
     lo, hi = r.size, 0
     for q in range(ch.mcols.shape[1]):
+        ch.mcols[c, q, :] = 0.0
+    for q in range(d):
+        for i in range(first, last + 1):
+            r[i] = 0.0
+        r[track.seg_dofs[seg, q]] = 1.0
+        a, b = band_solve_local(track.m_factor, r, out, first, last, WINDOW_TOL)
+        lo, hi = min(lo, a), max(hi, b)
         col = ch.mcols[c, q]
-        for i in range(lo0, hi0):  # the last segment's columns: the rest is zero
-            col[i] = 0.0
-        if q < d:
-            for i in range(first, last + 1):
-                r[i] = 0.0
-            r[track.seg_dofs[seg, q]] = 1.0
-            a, b = band_solve_local(track.m_factor, r, col, first, last, WINDOW_TOL)
-            lo, hi = min(lo, a), max(hi, b)
+        for i in range(a, b):
+            if base <= i < base + n_rows:
+                col[i - base] = out[i]
+            out[i] = 0.0
     ch.mcol_seg[c] = seg
-    ch.mcol_win[c, 0], ch.mcol_win[c, 1] = lo, hi
+    fits = base <= lo and hi <= base + n_rows
+    ch.mcol_win[c, 0], ch.mcol_win[c, 1], ch.mcol_win[c, 2] = lo, hi, base if fits else -1
 
 
 @kernel(inline=True)
