@@ -50,8 +50,8 @@ def save_hats(ch):
 
 
 #: the rows a slot keeps of each mass column M⁻¹e_q (``Channels.mcols``; fewer on a smaller model): on the
-#: Table 2 track they fall below ``WINDOW_TOL`` within about 320 rows at 1–8 elements per span; where a
-#: segment's columns reach beyond them, its hats' M⁻¹m is solved by substitution every step (:func:`hat_columns`)
+#: Table 2 track a segment's columns span at most 320 rows above ``WINDOW_TOL`` at 1–8 elements per span; where
+#: they reach beyond these rows, the slot's M⁻¹m is solved by substitution every step (:func:`hat_columns`)
 MASS_ROWS = 1024
 
 
