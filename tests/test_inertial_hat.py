@@ -116,9 +116,9 @@ def test_the_inertial_hat_s_observation_is_n_and_the_hat_s_shape_at_the_step_s_e
 
 
 # ============================================================================ the transfer
-def _stepper(element: str = "tim7-hat", n_e: int = 3, speed: float = 80.0) -> Stepper:
+def _stepper(element: str = "tim7-hat", n_e: int = 3, speed: float = 80.0, n_sleepers: int = 9) -> Stepper:
     sc = koro_table2().replace(
-        track=short_track(9), wheels=Wheels(positions=(2.11,), speed=kmh(speed)),
+        track=short_track(n_sleepers), wheels=Wheels(positions=(2.11,), speed=kmh(speed)),
         discretisation=Discretisation(element, n_e, 1 / 16000), run=run_for(0.02))
     return Stepper(TrackModel(sc), engine="reference")
 
@@ -152,18 +152,19 @@ def _transfer(st: Stepper, dx: float, seed: int):
     return c, old, y, w, ch, st2.y, st2.w
 
 
-@pytest.mark.parametrize("rows", [None, 16])  # the slot's mass columns fit its rows / reach beyond them
-def test_hat_columns_are_k_and_m_inverse_times_the_hat_s_couplings(rows):
-    """``hat_columns``' K⁻¹k and M⁻¹m (M⁻¹m from the segment's cached columns M⁻¹e_q, or solved where they
+@pytest.mark.parametrize("rows", [None, 16])  # the slot's columns fit its rows / reach beyond them
+@pytest.mark.parametrize("long", [False, True])  # a short track (one full solve) / a long one (local solves)
+def test_hat_columns_are_k_and_m_inverse_times_the_hat_s_couplings(rows, long):
+    """``hat_columns``' K⁻¹k and M⁻¹m (from the segment's cached columns K⁻¹e_q, M⁻¹e_q, or solved where they
     do not fit the slot's rows) against sparse direct solves with the model's K and M, in the span and after
     the hat has moved into the next one; zero outside their windows."""
     import scipy.sparse.linalg as spla
 
-    st = _stepper()
+    st = _stepper(n_sleepers=61) if long else _stepper()
     m, tr = st.model, st.track
     ch = Channels(*(v.copy() for v in st.ch))
     if rows is not None:
-        ch = ch._replace(mcols=np.zeros((*ch.mcols.shape[:2], rows)), mcol_seg=np.full_like(ch.mcol_seg, -1))
+        ch = ch._replace(mcols=np.zeros((*ch.mcols.shape[:3], rows)), mcol_seg=np.full_like(ch.mcol_seg, -1))
     c = int(np.nonzero(ch.hat_mass > 0)[0][0])
     seg0 = ch.seg[c]
     for dx in (0.0, 0.1, 0.5):
@@ -179,7 +180,7 @@ def test_hat_columns_are_k_and_m_inverse_times_the_hat_s_couplings(rows):
             assert np.abs(col - exact).max() <= 1e-11 * np.abs(exact).max()
             lo, hi = ch.z_win[c, w0], ch.z_win[c, w0 + 1]
             assert not col[:lo].any() and not col[hi:].any()
-        assert (ch.mcol_win[c, 2] < 0) == (rows is not None)
+        assert ((ch.mcol_win[c, :, 2] < 0) == (rows is not None)).all()
     assert ch.seg[c] == seg0 + 1 and ch.mcol_seg[c] == ch.seg[c]
 
 

@@ -101,10 +101,11 @@ class Channels(NamedTuple):
     #: (= T with an inertial hat; else N − C q at the step's end, load T the middle's: :func:`observation_positions`)
     obs_compliance: np.ndarray  #: the massless hat's series compliance C at the observation point (0 otherwise)
     obs_weight: np.ndarray  #: the inertial hat's shape at the observation point (1 otherwise)
-    mcols: np.ndarray  #: (n_slots, width, rows) M⁻¹e_q of segment ``mcol_seg``'s DOFs q (``hat_state.mass_columns``)
+    mcols: np.ndarray  #: (n_slots, 2, width, rows) K⁻¹e_q, then M⁻¹e_q, of segment ``mcol_seg``'s DOFs q
+    #: (``hat_state.segment_columns``)
     mcol_seg: np.ndarray  #: the segment of the slot's columns ``mcols`` (-1: none yet)
-    mcol_win: np.ndarray  #: (n_slots, 3) int: the rows [lo, hi) of ``mcols`` (zero beyond), the row of
-    #: their first entry (-1: they do not fit, M⁻¹m is solved; ``hat_state.MASS_ROWS``)
+    mcol_win: np.ndarray  #: (n_slots, 2, 3) int: K's, then M's: the rows [lo, hi) of ``mcols`` (zero beyond), the
+    #: row of their first entry (-1: they do not fit, K⁻¹k or M⁻¹m is solved; ``hat_state.MASS_ROWS``)
 
 
 def empty_channels(n_slots: int, width: int, n: int = 0) -> Channels:
@@ -117,8 +118,8 @@ def empty_channels(n_slots: int, width: int, n: int = 0) -> Channels:
                     *z[:8], np.full(n_slots, np.nan), zw[2], zw[3], *z[8:14], np.zeros((n_slots, n)),
                     np.zeros((n_slots, n)), np.zeros((n_slots, 4), dtype=np.int64),
                     np.full(n_slots, -1, dtype=np.int64), z[14], z[15], np.zeros((n_slots, width)),
-                    np.zeros(n_slots), np.ones(n_slots), np.zeros((n_slots, width, min(n, MASS_ROWS))),
-                    np.full(n_slots, -1, dtype=np.int64), np.zeros((n_slots, 3), dtype=np.int64))
+                    np.zeros(n_slots), np.ones(n_slots), np.zeros((n_slots, 2, width, min(n, MASS_ROWS))),
+                    np.full(n_slots, -1, dtype=np.int64), np.zeros((n_slots, 2, 3), dtype=np.int64))
 
 
 class CandidateStore:

@@ -17,8 +17,9 @@ start of every step the state is moved from the last step's hats to the new ones
   with κ_no = GAK ∫ w_n' w_o' (zero unless both are on one segment), and the same with M, m,
   m_hh and μ_no = rho A ∫ w_n w_o for the velocity. K⁻¹ k and M⁻¹ m of each hat are kept from
   the step that made it (``Channels.zk``, ``zm``), so a step solves them for the new hats only:
-  K⁻¹ k by a local banded solve, M⁻¹ m (short) as a sum of the columns M⁻¹e_q of its segment's DOFs,
-  solved once when the hat enters the segment (:func:`hat_columns`).
+  each as a sum of the columns K⁻¹e_q (M⁻¹e_q) of its segment's DOFs, solved once when the hat enters the
+  segment, or by a local banded solve where those columns are too long to keep (K's on a long track;
+  :func:`hat_columns`).
 
 Then the hat's row of the step (:func:`hat_rhs`) and, after the contact, its update
 (:func:`hat_advance`) are those of any DOF of the trapezoidal rule.
@@ -49,82 +50,91 @@ def save_hats(ch):
             ch.prev_xc[c] = ch.x_c[c]
 
 
-#: the rows a slot keeps of each mass column M⁻¹e_q (``Channels.mcols``; fewer on a smaller model): on the
-#: Table 2 track a segment's columns span at most 320 rows above ``WINDOW_TOL`` at 1–8 elements per span; where
-#: they reach beyond these rows, the slot's M⁻¹m is solved by substitution every step (:func:`hat_columns`)
+#: the rows a slot keeps of each column K⁻¹e_q and M⁻¹e_q of its segment's DOFs (``Channels.mcols``; fewer on a
+#: smaller model): on the Table 2 track a segment's mass columns span at most 320 rows above ``WINDOW_TOL`` at 1–8
+#: elements per span; where a factor's columns reach beyond these rows (K's on a long track), the slot's K⁻¹k
+#: (M⁻¹m) is solved by substitution every step (:func:`hat_columns`)
 MASS_ROWS = 1024
 
 
 @kernel
 def hat_columns(track, ch, c, r):
     """K⁻¹ k and M⁻¹ m of slot c's hat into ``ch.zk[c]``, ``ch.zm[c]``, and their windows into
-    ``ch.z_win[c]``. K⁻¹ k by a local banded solve with K's factor (``TrackArrays.k_factor``;
-    ``linalg.band_solve_local``), zero where it is below ``WINDOW_TOL`` of its peak, over the track's
-    static decay length (tens of metres: on a long track its window, not the track). M⁻¹ m, which decays
-    within a few elements, as the sum m_q M⁻¹e_q of the segment's columns (:func:`mass_columns`, solved
-    when the slot's hat enters the segment; the short sum costs less than a substitution), or by a local
-    solve with M's factor where they do not fit the slot's rows. ``r``: (n,) scratch."""
+    ``ch.z_win[c]``: as the sums k_q K⁻¹e_q and m_q M⁻¹e_q of the segment's columns (:func:`segment_columns`,
+    solved when the slot's hat enters the segment; the short sum costs less than a substitution) where they
+    fit the slot's rows, else by a local banded solve with K's (M's) factor (``TrackArrays.k_factor``,
+    ``m_factor``; ``linalg.band_solve_local``), zero where it is below ``WINDOW_TOL`` of its peak: K⁻¹ k decays
+    over the track's static decay length (tens of metres: on a long track its window, not the track), M⁻¹ m
+    within a few elements. ``r``: (n,) scratch."""
     seg = ch.seg[c]
     if ch.mcol_seg[c] != seg:
-        mass_columns(track, ch, c, seg, r)
+        for which in range(2):
+            segment_columns(track, ch, c, seg, which, r)
+        ch.mcol_seg[c] = seg
     d = track.seg_size[seg]
     first, last = track.seg_dofs[seg, 0], track.seg_dofs[seg, d - 1]
     u = np.uint64  # (unsigned indices: the loops are vectorised)
     for which in range(2):
         out = ch.zk[c] if which == 0 else ch.zm[c]
+        vec = ch.k_local[c] if which == 0 else ch.m_local[c]
         for i in range(u(ch.z_win[c, 2 * which]), u(ch.z_win[c, 2 * which + 1])):  # the last column's window
             out[i] = 0.0
-        if which == 1 and ch.mcol_win[c, 2] >= 0:  # the sum of the segment's columns
-            lo, hi, base = ch.mcol_win[c, 0], ch.mcol_win[c, 1], ch.mcol_win[c, 2]
+        lo, hi, base = ch.mcol_win[c, which, 0], ch.mcol_win[c, which, 1], ch.mcol_win[c, which, 2]
+        if base >= 0:  # the sum of the segment's columns
             for q in range(d):
-                a = ch.m_local[c, q]
+                a = vec[q]
                 if a != 0.0:
-                    col = ch.mcols[c, q]
+                    col = ch.mcols[c, which, q]
                     for i in range(u(lo), u(hi)):
                         out[i] += a * col[i - u(base)]
         else:
             for i in range(first, last + 1):
                 r[i] = 0.0
             for q in range(d):
-                r[track.seg_dofs[seg, q]] = ch.k_local[c, q] if which == 0 else ch.m_local[c, q]
+                r[track.seg_dofs[seg, q]] = vec[q]
             lo, hi = band_solve_local(track.k_factor if which == 0 else track.m_factor, r, out, first, last,
                                       WINDOW_TOL)
         ch.z_win[c, 2 * which], ch.z_win[c, 2 * which + 1] = lo, hi
 
 
 @kernel
-def mass_columns(track, ch, c, seg, r):
-    """The columns M⁻¹e_q of segment ``seg``'s DOFs q (``TrackArrays.seg_dofs``), by local banded solves with
-    M's factor (``TrackArrays.m_factor``; each zero where it is below ``WINDOW_TOL`` of its peak), into
-    ``ch.mcols[c]`` as rows base, base + 1, ... of the model, and the rows they span and the base into
-    ``ch.mcol_win[c]`` (base -1: some column reaches beyond the slot's rows, and the slot solves M⁻¹m).
-    ``ch.zm[c]`` is the solves' scratch: cleared of its window first (``ch.z_win[c, 2:]``, set empty),
-    left zero. ``r``: (n,) scratch."""
-    n_rows = ch.mcols.shape[2]
+def segment_columns(track, ch, c, seg, which, r):
+    """The columns K⁻¹e_q (``which`` 0) or M⁻¹e_q (1) of segment ``seg``'s DOFs q (``TrackArrays.seg_dofs``), by
+    local banded solves with K's or M's factor (``TrackArrays.k_factor``, ``m_factor``; each zero where it is
+    below ``WINDOW_TOL`` of its peak), into ``ch.mcols[c, which]`` as rows base, base + 1, ... of the model, and
+    the rows they span and the base into ``ch.mcol_win[c, which]`` (base -1: some column reaches beyond the
+    slot's rows, and the slot solves K⁻¹k or M⁻¹m). K's are not solved (base -1) where the slot's last K⁻¹k
+    (its window ``ch.z_win[c, :2]``) did not fit the rows either. ``ch.zk[c]`` (``zm[c]``) is the solves'
+    scratch: cleared of its window first (``ch.z_win[c]``, set empty), left zero. ``r``: (n,) scratch."""
+    n_rows = ch.mcols.shape[3]
+    out = ch.zk[c] if which == 0 else ch.zm[c]
+    w0 = 2 * which
+    too_long = which == 0 and ch.z_win[c, 1] - ch.z_win[c, 0] > n_rows
+    for i in range(ch.z_win[c, w0], ch.z_win[c, w0 + 1]):
+        out[i] = 0.0
+    ch.z_win[c, w0], ch.z_win[c, w0 + 1] = 0, 0
+    ch.mcol_win[c, which, 2] = -1
+    if too_long:
+        return
     d = track.seg_size[seg]
     first, last = track.seg_dofs[seg, 0], track.seg_dofs[seg, d - 1]
     base = min(max((first + last) // 2 - n_rows // 2, 0), r.size - n_rows)
-    out = ch.zm[c]
-    for i in range(ch.z_win[c, 2], ch.z_win[c, 3]):
-        out[i] = 0.0
-    ch.z_win[c, 2], ch.z_win[c, 3] = 0, 0
     lo, hi = r.size, 0
-    for q in range(ch.mcols.shape[1]):
-        ch.mcols[c, q, :] = 0.0
+    for q in range(ch.mcols.shape[2]):
+        ch.mcols[c, which, q, :] = 0.0
     for q in range(d):
         for i in range(first, last + 1):
             r[i] = 0.0
         r[track.seg_dofs[seg, q]] = 1.0
-        a, b = band_solve_local(track.m_factor, r, out, first, last, WINDOW_TOL)
+        a, b = band_solve_local(track.k_factor if which == 0 else track.m_factor, r, out, first, last, WINDOW_TOL)
         lo, hi = min(lo, a), max(hi, b)
-        col = ch.mcols[c, q]
+        col = ch.mcols[c, which, q]
         for i in range(a, b):
             if base <= i < base + n_rows:
                 col[i - base] = out[i]
             out[i] = 0.0
-    ch.mcol_seg[c] = seg
     fits = base <= lo and hi <= base + n_rows
-    ch.mcol_win[c, 0], ch.mcol_win[c, 1], ch.mcol_win[c, 2] = lo, hi, base if fits else -1
+    ch.mcol_win[c, which, 0], ch.mcol_win[c, which, 1], ch.mcol_win[c, which, 2] = lo, hi, base if fits else -1
 
 
 @kernel(inline=True)
