@@ -212,15 +212,16 @@ class Stepper:
         in a cache slot."""
         seg = whole_number("seg", seg, high=len(self.model.segment_bounds) - 1)
         m = self.model
-        cached = self._slot_seg[self._slot_seg >= 0]
+        busy = np.asarray(busy).ravel().tolist()
         want = [int(seg)]
-        if ahead is not None:
-            ahead = ahead[ahead >= 0]
-            order = ahead[np.sort(np.unique(ahead, return_index=True)[1])]  # in the order they are met
-            extra = order[~np.isin(order, np.concatenate([cached, [seg]]))]
-            room = self.n_cache_slots - np.isin(cached, busy).sum() - 1
-            want += [int(x) for x in extra[: max(0, min(room, 63))]]
-        keep = np.concatenate([np.asarray(busy).ravel(), want])
+        if ahead is not None:  # (small arrays: Python's sets cost less than numpy's set operations)
+            cached = [s for s in self._slot_seg.tolist() if s >= 0]
+            skip = {*cached, int(seg)}
+            extra = [s for s in dict.fromkeys(ahead[ahead >= 0].tolist()) if s not in skip]  # in the order met
+            busy_set = set(busy)
+            room = self.n_cache_slots - sum(s in busy_set for s in cached) - 1
+            want += extra[: max(0, min(room, 63))]
+        keep = set(busy + want)
         if self._columns is None:  # scratch of the column solves, zero between loads
             self._columns = (np.zeros(m.n_dof), np.zeros(m.n_dof), np.zeros((m.n_dof, m.width)))
         r, col, z = self._columns
@@ -231,22 +232,21 @@ class Stepper:
             z[lo:hi] = 0.0
         self.segment_solves += len(want)
 
-    def _store(self, seg: int, basis: np.ndarray, z: np.ndarray, row0: int, busy: np.ndarray) -> None:
+    def _store(self, seg: int, basis: np.ndarray, z: np.ndarray, row0: int, busy: set[int]) -> None:
         """Keep the window of segment ``seg``'s columns ``z`` (rows ``row0``, ``row0 + 1``, ...;
-        zero elsewhere) in a cache slot."""
+        zero elsewhere) in a cache slot (not one of the segments ``busy``)."""
         m, cache = self.model, self.cache
         n = m.n_dof
-        big = np.abs(z).max(axis=0)
-        keep = row0 + np.nonzero(np.any(np.abs(z) > self.WINDOW_TOL * big[None, :], axis=1))[0]
-        lo, hi = int(min(keep[0], basis[0])), int(max(keep[-1], basis[-1])) + 1
-        free = np.nonzero(self._slot_seg < 0)[0]
-        if free.size:
-            slot = int(free[0])
+        az = np.abs(z)
+        keep = np.flatnonzero((az > self.WINDOW_TOL * az.max(axis=0)).any(axis=1))
+        lo, hi = min(row0 + int(keep[0]), int(basis[0])), max(row0 + int(keep[-1]), int(basis[-1])) + 1
+        segs = self._slot_seg.tolist()
+        if min(segs) < 0:
+            slot = next(s for s, g in enumerate(segs) if g < 0)
         else:  # evict the least recently loaded segment no channel needs now
-            busy_set = set(np.asarray(busy).ravel().tolist())
-            slot = min((s for s in range(self.n_cache_slots) if int(self._slot_seg[s]) not in busy_set),
-                       key=lambda s: self._age[s])
-            cache.slot_of[self._slot_seg[slot]] = -1
+            age = self._age.tolist()
+            slot = min((s for s in range(self.n_cache_slots) if segs[s] not in busy), key=lambda s: age[s])
+            cache.slot_of[segs[slot]] = -1
         pool = cache.pool
         if hi - lo > pool.shape[1]:
             grown = np.zeros((self.n_cache_slots, min(n, max(hi - lo, int(1.25 * pool.shape[1]))), m.width))
