@@ -103,14 +103,15 @@ def segment_columns(track, ch, c, seg, which, r):
     local banded solves with K's or M's factor (``TrackArrays.k_factor``, ``m_factor``; each zero where it is
     below ``WINDOW_TOL`` of its peak), into ``ch.mcols[c, which]`` as rows base, base + 1, ... of the model, and
     the rows they span and the base into ``ch.mcol_win[c, which]`` (base -1: some column reaches beyond the
-    slot's rows, and the slot solves K⁻¹k or M⁻¹m). K's are not solved again (base -1) once a segment's did
-    not fit the slot's rows (their windows are alike along the track: on a long one, K⁻¹'s reach further than
-    K⁻¹k's own window). ``ch.zk[c]`` (``zm[c]``) is the solves'
-    scratch: cleared of its window first (``ch.z_win[c]``, set empty), left zero. ``r``: (n,) scratch."""
+    slot's rows, and the slot solves K⁻¹k or M⁻¹m). K's are solved only where the slot's rows hold the whole
+    model (base -1 otherwise): on a longer track they reach further than K⁻¹k's own window (1126 rows against
+    240 on 101 × 3), and solving them for every slot would cost more than it saves. ``ch.zk[c]`` (``zm[c]``)
+    is the solves' scratch: cleared of its window first (``ch.z_win[c]``, set empty), left zero. ``r``: (n,)
+    scratch."""
     n_rows = ch.mcols.shape[3]
     out = ch.zk[c] if which == 0 else ch.zm[c]
     w0 = 2 * which
-    too_long = which == 0 and ch.mcol_seg[c] >= 0 and ch.mcol_win[c, 0, 2] < 0
+    too_long = which == 0 and n_rows < r.size
     for i in range(ch.z_win[c, w0], ch.z_win[c, w0 + 1]):
         out[i] = 0.0
     ch.z_win[c, w0], ch.z_win[c, w0 + 1] = 0, 0
