@@ -102,6 +102,11 @@ class LandingSubSteps:
         pressed = (on & (np.nan_to_num(ch.delta, nan=0.0).reshape(-1, nr) > 0.0)).any(axis=1)
         return bool(np.any(on.any(axis=1) & ~pressed))
 
+    def _release_sub_steps(self) -> None:
+        """Let go of the sub-steps' storage reused from block to block (``Stepper.release_scratch``)."""
+        if self._sub_clock is not None:
+            self._sub_clock.update(_cand_store=CandidateStore(), _columns=None, cand=(-1, None))
+
     @property
     def in_landing(self) -> bool:
         """The next step is taken as sub-steps (a wheel in flight, or landed less than a contact

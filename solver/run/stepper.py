@@ -9,8 +9,7 @@
 * ``status`` is "running", "finished" (``n_steps`` reached) or "failed" (then ``message`` says
   why and ``step()`` raises the error: :class:`ContactSolveError`, ``FloatingPointError`` or
   ``numpy.linalg.LinAlgError``); the state stays that of the last completed step;
-* counters: ``step_index``, ``newton_iterations``, ``contact_changes``, ``lifts``, ``segment_solves``,
-  ``sub_stepped``.
+* counters: ``step_index``, ``newton_iterations``, ``contact_changes``, ``lifts``, ``sub_stepped``, ``segment_solves``.
 
 Around a landing the steps are taken as sub-steps (:class:`~solver.run.landing.LandingSubSteps`).
 
@@ -393,8 +392,7 @@ class Stepper(LandingSubSteps):
         column solves; the sub-steps' too); a later block allocates it again."""
         self._cand_store = CandidateStore()
         self._columns = None
-        if self._sub_clock is not None:
-            self._sub_clock.update(_cand_store=CandidateStore(), _columns=None, cand=(-1, None))
+        self._release_sub_steps()
 
     def step(self) -> StepState:
         """One step (slow per step: use :meth:`advance` for many); raises on failure."""
