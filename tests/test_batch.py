@@ -8,6 +8,7 @@ every field kept, and when one case of the batch fails.
 """
 
 import dataclasses
+import inspect
 import time
 
 import numpy as np
@@ -57,6 +58,13 @@ def test_continuous_speeds_match_single_runs_and_end_at_their_own_steps():
     singles = [Simulation(sc).run(keep="wheels") for sc in cases]
     assert len({s.n_rows for s in singles}) == 5  # different lengths
     assert_same(run_batch(cases), singles)
+    # the cases that ended left the batch, and the loop ran on with the state of C arrays it was compiled
+    # for: numpy's f[:, keep] is F-ordered, and the loop compiled a second time for it (about 45 s)
+    from solver.step.batch_kernel import run_steps_batch
+
+    at = list(inspect.signature(run_steps_batch.py_func).parameters).index("st")
+    layouts = {t.layout for sig in run_steps_batch.signatures for t in sig[at].types[:3]}
+    assert layouts == {"C"}, layouts
 
 
 def test_jointed_speeds_match_single_runs():

@@ -276,9 +276,9 @@ class Batch:
 
     def _compact(self, cur: np.ndarray, keep: np.ndarray) -> np.ndarray:
         """Only the columns ``keep`` of the stacked arrays (the steppers re-pointed); the new ``cur``."""
-        st = self.st
-        self.st = K.State(*(f[:, keep] if f.ndim == 2 and name in ("y", "w", "y_prev") else f[keep]
-                            for name, f in zip(K.State._fields, st, strict=True)))
+        st = self.st  # (numpy's f[:, keep] is F-ordered: kept C, else the loop compiles again for F arrays)
+        self.st = K.State(*(np.ascontiguousarray(f[:, keep]) if f.ndim == 2 and name in ("y", "w", "y_prev")
+                            else f[keep] for name, f in zip(K.State._fields, st, strict=True)))
         self.ch = Channels(*(f[keep] for f in self.ch))
         self.cur = cur = cur[keep]
         for j, c in enumerate(cur):
