@@ -59,6 +59,57 @@ def test_an_output_set_is_replaced_whole_or_not_at_all(tmp_path):
     assert all(f.existed for f in files.files)
 
 
+@pytest.fixture
+def ctrl_c_as_a_temporary_file_is_made(monkeypatch):
+    """A Ctrl-C (SIGINT to this process) the instant ``mkstemp`` has made a temporary file: the moment a
+    signal test's poll first sees the file, and the one that left an interrupted study's partial file once."""
+    import tempfile
+
+    made = tempfile.mkstemp
+
+    def mkstemp(*args, **kwargs):
+        out = made(*args, **kwargs)
+        os.kill(os.getpid(), signal.SIGINT)
+        return out
+
+    monkeypatch.setattr(tempfile, "mkstemp", mkstemp)
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, old)
+
+
+def test_a_signal_as_a_temporary_file_is_made_leaves_none(tmp_path, ctrl_c_as_a_temporary_file_is_made):
+    """The file and the caller's record of it are made with the stop signals held, so the interrupt comes
+    when the caller can discard it: an output set, a single file, a recording (deferred or not)."""
+    from trackviz.atomic import atomic_path
+    from trackviz.recorder import RecordingFile
+
+    def output_set():
+        with OutputSet() as files:
+            files.add(tmp_path / "s.csv")
+
+    def single():
+        with atomic_path(tmp_path / "a.csv"):
+            pass
+
+    def recording():
+        with RecordingFile(tmp_path / "r.rrd", name="r"):
+            pass
+
+    def deferred():
+        files = []
+        try:
+            with RecordingFile(tmp_path / "d.rrd", name="d", deferred=files):
+                pass
+        finally:
+            assert all(f.done for f in files)
+
+    for write in (output_set, single, recording, deferred):
+        with pytest.raises(KeyboardInterrupt):
+            write()
+        assert not list(tmp_path.iterdir()), write.__name__
+
+
 def test_a_signal_while_receptance_writes_leaves_the_earlier_set(tmp_path):
     """SIGTERM the moment the recording exists under its temporary name (the CSV and PNG are complete
     by then): the CSV, PNG and .rrd are the earlier run's, all three, and no temporary file is left."""

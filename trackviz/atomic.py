@@ -14,15 +14,13 @@ not the ``0o600`` of a temporary file.
 from __future__ import annotations
 
 import os
-import signal
 import tempfile
-import threading
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-from .signals import STOP_SIGNALS, check_interrupted
+from .signals import check_interrupted, signals_held
 
 
 def _umask() -> int:
@@ -45,9 +43,10 @@ def check_writable_folder(path: str | Path, what: str) -> Path:
     if not existing.is_dir():  # a file where a folder should be: one clear message
         raise NotADirectoryError(f"{what} {folder}: {existing} is a file, not a folder")
     try:
-        fd, probe = tempfile.mkstemp(prefix=".trackviz-probe.", dir=existing)
-        os.close(fd)
-        os.unlink(probe)
+        with signals_held():  # (a Ctrl-C between the two would leave the probe)
+            fd, probe = tempfile.mkstemp(prefix=".trackviz-probe.", dir=existing)
+            os.close(fd)
+            os.unlink(probe)
     except OSError as err:
         raise OSError(f"{what} {folder}: cannot write there ({err.strerror or err})") from None
     return folder
@@ -105,15 +104,21 @@ class Pending:
     done: bool = False
 
     @classmethod
-    def create(cls, path: str | Path) -> Pending:
+    def create(cls, path: str | Path, into: list[Pending] | None = None) -> Pending:
+        """A new temporary file for ``path``, appended to ``into`` (the caller's files, discarded on an error)
+        with the stop signals held: a Ctrl-C between the file's creation and its record would leave it behind."""
         path = Path(path)
         check_writable_folder(path.parent, "output folder")
         path.parent.mkdir(parents=True, exist_ok=True)
         remove_stale_partials(path.parent)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.{os.getpid()}{PID_MARK}", suffix=f".partial{path.suffix}",
-                                   dir=path.parent)
-        os.close(fd)
-        return cls(path, Path(tmp))
+        with signals_held():
+            fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.{os.getpid()}{PID_MARK}",
+                                       suffix=f".partial{path.suffix}", dir=path.parent)
+            os.close(fd)
+            pending = cls(path, Path(tmp))
+            if into is not None:
+                into.append(pending)
+        return pending
 
     def prepare(self) -> None:
         """Give the complete temporary file its final mode and push its data to the disk (before
@@ -142,11 +147,12 @@ class Pending:
 def atomic_path(path: str | Path) -> Iterator[Pending]:
     """``with atomic_path(p) as f: write(f.tmp)`` replaces ``p`` only if the block completes;
     ``f.existed`` then says whether an earlier file was replaced."""
-    pending = Pending.create(path)
+    files: list[Pending] = []
     try:
+        pending = Pending.create(path, into=files)
         yield pending
     except BaseException:
-        pending.discard()
+        discard_all(files)
         raise
     pending.commit()
 
@@ -158,20 +164,6 @@ def write_atomic(path: str | Path, write: Callable[[Path], object]) -> Path:
     return f.path
 
 
-
-
-@contextmanager
-def signals_held() -> Iterator[None]:
-    """SIGINT, SIGTERM and SIGHUP wait (blocked, not lost) until the block ends: a few renames are
-    never split by a Ctrl-C. Only the main thread receives Python's signal handlers; elsewhere a no-op."""
-    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "pthread_sigmask"):
-        yield
-        return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def commit_all(files: Sequence[Pending]) -> None:
@@ -201,9 +193,7 @@ class OutputSet:
         self.files: list[Pending] = []
 
     def add(self, path: str | Path) -> Pending:
-        f = Pending.create(path)
-        self.files.append(f)
-        return f
+        return Pending.create(path, into=self.files)
 
     def adopt(self, pending: Pending) -> Pending:
         self.files.append(pending)

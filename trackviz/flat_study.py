@@ -148,11 +148,9 @@ def cmd_flat_study(a: argparse.Namespace) -> int:
     a.out_dir.mkdir(parents=True, exist_ok=True)
     files: list[Pending] = []
     try:
-        csv = Pending.create(a.out_dir / f"{a.name}.csv")
-        files.append(csv)
+        csv = Pending.create(a.out_dir / f"{a.name}.csv", into=files)
         to_csv(rows, csv.tmp)
-        png = Pending.create(a.out_dir / f"{a.name}.png")
-        files.append(png)
+        png = Pending.create(a.out_dir / f"{a.name}.png", into=files)
         figure(rows, png.tmp, f"{a.flat_kind} wheel flat, {base.name}", to_kn(TrackModel(base).static_wheel_load[0]))
         commit_all(files)
     except BaseException:

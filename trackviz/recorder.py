@@ -34,7 +34,7 @@ from solver.units import MM_PER_M, N_PER_KN, to_kmh, to_kn, to_mm
 from . import entities as E
 from . import palette as C
 from .argtypes import MAX_EXAGGERATION
-from .atomic import Pending, free_name, signals_held
+from .atomic import Pending, discard_all, free_name, signals_held
 from .events import EventDetector
 from .palette import shade
 from .vehicle_view import VehicleView
@@ -106,13 +106,14 @@ class RecordingFile:
         self.defer = defer or deferred is not None
         self.status = "interrupted"
         self.replaced = False
-        self._pending = Pending.create(self.path)
-        if deferred is not None:  # the caller's set holds it from its creation: discarded with the set on any error
-            deferred.append(self._pending)
-        self.tmp_path = self._pending.tmp
         self._closed = False
+        made: list[Pending] = []
         try:
             with signals_held():  # a half-built stream cannot be closed: a signal waits until it is whole
+                self._pending = Pending.create(self.path, into=made)
+                if deferred is not None:  # the caller's set holds it from its creation: discarded with the set
+                    deferred.append(self._pending)
+                self.tmp_path = self._pending.tmp
                 self.rec = rr.RecordingStream(APPLICATION_ID,
                                               recording_id=recording_id or f"{name}-{secrets.token_hex(4)}")
                 self.rec.set_log_time_enabled(False)
@@ -127,7 +128,7 @@ class RecordingFile:
             if blueprint is not None:
                 self.rec.send_blueprint(blueprint, make_active=True, make_default=True)
         except BaseException:  # an interrupt or an error before the block: no temporary file left behind
-            self._pending.discard()
+            discard_all(made)
             raise
 
     def close(self) -> Path:

@@ -3,6 +3,7 @@
 * :func:`interrupts` turns the three signals into ``KeyboardInterrupt`` in the main thread, so
   every ``finally`` runs (files completed or discarded, viewers and workers stopped). ``trackviz``
   installs it around every command.
+* :func:`signals_held` makes them wait until a block ends (a file and its record made together, renames).
 * :func:`first_signal_cancels` is for a run: the first signal sets an event (the run stops at the
   next kernel call and its file is completed), a second raises ``KeyboardInterrupt``.
 * :func:`die_with_parent` (Linux) makes a child process receive SIGTERM when its parent dies,
@@ -63,6 +64,24 @@ def interrupts() -> Iterator[None]:
     finally:
         _restore(old)
         _RECEIVED.clear()
+
+
+@contextmanager
+def signals_held() -> Iterator[None]:
+    """SIGINT, SIGTERM and SIGHUP wait until the block ends, then act as if they came then (several of
+    one kind: once): a temporary file and its record, or a few renames, are never split by a Ctrl-C.
+
+    They are held by the handlers, which Python runs in the main thread, and not by a signal mask: the
+    kernel gives a process's signal to any of its threads that does not block it (rerun's, Dask's,
+    pytest-xdist's), and a mask holds only its own thread's. Elsewhere than in the main thread a no-op."""
+    held: list[int] = []
+    old = _install(lambda signum, frame: held.append(signum))
+    try:
+        yield
+    finally:
+        _restore(old)
+        for sig in dict.fromkeys(held):
+            signal.raise_signal(sig)
 
 
 @contextmanager

@@ -503,11 +503,9 @@ def write_set(study: StudyResult, a: argparse.Namespace, figure: Callable[[Path]
     files: list[Pending] = []
     recorded = 0.0
     try:
-        csv = Pending.create(a.out_dir / f"{a.name}.csv")
-        files.append(csv)
+        csv = Pending.create(a.out_dir / f"{a.name}.csv", into=files)
         study.to_csv(csv.tmp)
-        png = Pending.create(a.out_dir / f"{a.name}.png")
-        files.append(png)
+        png = Pending.create(a.out_dir / f"{a.name}.png", into=files)
         figure(png.tmp)
         if not a.no_recording:
             t1 = time.perf_counter()
