@@ -64,18 +64,20 @@ def test_linear_contact_table1():
 
 
 def test_several_wheels_irregularity_and_decimation():
-    """Four wheels (two close pairs, one far), a rail-surface bump, every 3rd step recorded."""
-    bump_x = np.linspace(3.0, 3.3, 31)
-    bump = 1e-4 * np.sin(np.pi * (bump_x - 3.0) / 0.3) ** 2
+    """Four wheels (two close pairs, one far), a rail-surface bump that the second wheel rolls over (it was
+    placed where no wheel reached it), every 3rd step recorded."""
+    bump_x = np.linspace(2.0, 2.3, 31)
+    bump = 1e-4 * np.sin(np.pi * (bump_x - 2.0) / 0.3) ** 2
     sc = koro_table2().replace(
         track=short_track(21),
         wheels=Wheels(positions=(1.0, 1.7, 4.0, 4.9), speed=kmh(80), mass=(697.5, 600.0, 697.5, 700.0),
                       load=(56_050.0, 50_000.0, 56_050.0, 40_000.0)),
         contact=Contact(irregularity=(tuple(bump_x), tuple(bump))),
-        run=run_for(0.05, output_every=3),
+        run=run_for(0.03, output_every=3),
     )
     fast, _ = assert_same_history(sc)
     assert fast.n_rows == sc.n_steps // 3 + 1
+    assert fast.wheel_x[0, 1] < bump_x[0] and fast.wheel_x[-1, 1] > bump_x[-1]
 
 
 def test_chunks_and_cancel_follow_the_reference():

@@ -32,11 +32,13 @@ def short(sc: JointScenario, before: float, after: float, **run) -> JointScenari
 
 
 def default() -> JointScenario:
-    return jointed_table2()
+    """The default jointed scenario over the joint's passage (its 2.3 m approach rolls over sleepers as
+    the continuous track does, interpreted at about 10 ms a step)."""
+    return short(jointed_table2(), 0.6, 0.6, start="static")
 
 
 def fast_150_14() -> JointScenario:
-    return jointed_table2(speed_kmh=150.0, gap_mm=14.0)
+    return short(jointed_table2(speed_kmh=150.0, gap_mm=14.0), 0.6, 0.6, start="static")
 
 
 def supported() -> JointScenario:
