@@ -34,16 +34,16 @@ browser_packages() {
 
 python_packages() {  # (errexit does not reach into a function run by `phase`: each step is chained)
   # uv (Astral's installer, from PyPI) downloads in parallel and installs the same packages as pip, about
-  # ten times faster on a fresh machine (the test set with empty caches: 4.5 s against 48 s); pip if uv
-  # cannot be had
+  # ten times faster on a fresh machine (the test set with empty caches: 4.5 s against 48 s). It trusts the
+  # system's certificates, as pip here does; pip does the work if uv cannot be had or fails.
   local what=.
   [ "$TEST" = 1 ] && what=".[test]"
-  if .venv/bin/python -m pip install -q --disable-pip-version-check uv; then
-    .venv/bin/uv pip install -q --python .venv/bin/python -e "$what"
-  else
-    echo "setup: uv could not be installed; installing with pip (slower)" >&2
-    .venv/bin/python -m pip install -q --upgrade pip && .venv/bin/python -m pip install -q -e "$what"
+  if .venv/bin/python -m pip install -q --disable-pip-version-check uv &&
+     .venv/bin/uv pip install -q --system-certs --python .venv/bin/python -e "$what"; then
+    return 0
   fi
+  echo "setup: uv could not install the packages; installing with pip (slower)" >&2
+  .venv/bin/python -m pip install -q --upgrade pip && .venv/bin/python -m pip install -q -e "$what"
 }
 
 if [ "$TEST" = 1 ]; then
