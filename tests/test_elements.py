@@ -329,3 +329,17 @@ def test_assembled_free_rail_has_exactly_two_rigid_modes(name, n_e):
     np.testing.assert_allclose(k @ r, 0, atol=1e-10 * scale * track.length)
     # 1e-10, not 1e-13: assemble_rail groups elements by length rounded to 1e-12 m (relative ~3e-12 here)
     assert t @ m @ t == pytest.approx(RAIL.rhoA * track.length, rel=1e-10)
+
+
+def test_count_at_most_is_numpys_searchsorted_on_the_right():
+    """The mesh's bisection (``mesh.count_at_most``, in the step loop's element and segment lookups)
+    against numpy's ``searchsorted(side="right")``: ties (a node on a sleeper), both ends and beyond them."""
+    from solver.model.mesh import count_at_most
+
+    rng = np.random.default_rng(7)
+    for n in (1, 2, 5, 64):
+        a = np.sort(np.round(rng.uniform(0.0, 3.0, n), 1))  # rounded: repeated values
+        probes = np.concatenate([a, a - 1e-9, a + 1e-9, [-1.0, 0.0, 3.0, 4.0], rng.uniform(-0.5, 3.5, 50)])
+        want = np.searchsorted(a, probes, side="right")
+        assert [count_at_most(a, float(x)) for x in probes] == want.tolist()
+        assert [count_at_most.py_func(a, float(x)) for x in probes] == want.tolist()

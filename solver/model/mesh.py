@@ -64,18 +64,33 @@ class RailMesh:
 
 
 @compiled(inline=True)
+def count_at_most(a, x):
+    """How many of the ascending ``a`` are ≤ x: ``np.searchsorted(a, x, side="right")``, by bisection.
+    numba's own searchsorted is generic and compiled with comparisons of complex numbers and NaNs
+    (about a second of the step loop's compile)."""
+    lo, hi = 0, a.size
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if a[mid] <= x:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@compiled(inline=True)
 def element_at(node_x, x):
     """(element, local coordinate) of x on the nodes ``node_x``, x clipped to the rail."""
     n_el = node_x.size - 1
     xx = min(max(x, node_x[0]), node_x[n_el])
-    e = min(max(np.searchsorted(node_x, xx, side="right") - 1, 0), n_el - 1)
+    e = min(max(count_at_most(node_x, xx) - 1, 0), n_el - 1)
     return e, xx - node_x[e]
 
 
 @compiled(inline=True)
 def segment_at(seg_lo, x):
     """The hat segment holding x, of segments starting at ``seg_lo`` (the last includes its end)."""
-    return min(max(np.searchsorted(seg_lo, x, side="right") - 1, 0), seg_lo.size - 1)
+    return min(max(count_at_most(seg_lo, x) - 1, 0), seg_lo.size - 1)
 
 
 @compiled
