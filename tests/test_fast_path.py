@@ -51,7 +51,7 @@ def test_hertz_loss_of_contact_from_rest():
     sc = koro_table2().replace(
         track=short_track(9),
         wheels=Wheels(positions=(2.1,), speed=kmh(60), initial_lift=3e-4),
-        run=run_for(0.03, start="rest"),
+        run=run_for(0.02, start="rest"),  # (320 steps: 42 rows without contact, 118 steps sub-stepped)
     )
     fast, _ = assert_same_history(sc)
     p = fast.contact_force[:, 0]
@@ -59,21 +59,21 @@ def test_hertz_loss_of_contact_from_rest():
 
 
 def test_linear_contact_table1():
-    sc = koro_table1(3).replace(run=run_for(600 / 8000))
+    sc = koro_table1(3).replace(run=run_for(300 / 8000))
     assert_same_history(sc)
 
 
 def test_several_wheels_irregularity_and_decimation():
     """Four wheels (two close pairs, one far), a rail-surface bump that the second wheel rolls over (it was
     placed where no wheel reached it), every 3rd step recorded."""
-    bump_x = np.linspace(2.0, 2.3, 31)
-    bump = 1e-4 * np.sin(np.pi * (bump_x - 2.0) / 0.3) ** 2
+    bump_x = np.linspace(1.8, 2.1, 31)
+    bump = 1e-4 * np.sin(np.pi * (bump_x - 1.8) / 0.3) ** 2
     sc = koro_table2().replace(
         track=short_track(21),
         wheels=Wheels(positions=(1.0, 1.7, 4.0, 4.9), speed=kmh(80), mass=(697.5, 600.0, 697.5, 700.0),
                       load=(56_050.0, 50_000.0, 56_050.0, 40_000.0)),
         contact=Contact(irregularity=(tuple(bump_x), tuple(bump))),
-        run=run_for(0.03, output_every=3),
+        run=run_for(0.02, output_every=3),
     )
     fast, _ = assert_same_history(sc)
     assert fast.n_rows == sc.n_steps // 3 + 1

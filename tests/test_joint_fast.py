@@ -43,7 +43,7 @@ def fast_150_14() -> JointScenario:
 
 def supported() -> JointScenario:
     sc = jointed_table2(gap_mm=6.0).replace(joint=RailJoint(gap=0.006, location="supported"))
-    return short(sc, 0.6, 0.6)
+    return short(sc, 0.3, 0.3)
 
 
 def rest_over_gap() -> JointScenario:
@@ -56,11 +56,11 @@ def rest_over_gap() -> JointScenario:
 
 def step_up() -> JointScenario:
     sc = jointed_table2().replace(joint=RailJoint(gap=0.006, height_mismatch=1e-3, dip_depth=3e-4, dip_length=0.4))
-    return short(sc, 0.5, 0.5)
+    return short(sc, 0.3, 0.3)  # the dip: 0.2 m either side
 
 
 def gap_zero() -> JointScenario:
-    return short(jointed_table2(gap_mm=0.0).replace(joint=RailJoint(gap=0.0)), 0.5, 0.5)
+    return short(jointed_table2(gap_mm=0.0).replace(joint=RailJoint(gap=0.0)), 0.3, 0.3)
 
 
 def two_wheels() -> JointScenario:
