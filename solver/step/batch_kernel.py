@@ -103,7 +103,7 @@ def run_steps_batch(track, cand, ch, st, cache, rows, span, ctl, lp):
                 stb, chb, scb = case_state(st, b), case_channels(ch, b), case_scratch(scratch, per, b)
                 hat_rhs(track, chb, scb.act, ms[b], stb, z[:, b])
         band_solve_many(track.factor, z)
-        add_velocity_step(track, st.w, z)
+        add_velocity_step(track.dt, st.w, z)
         for b in range(nb):
             if on[b]:
                 status, value = finish_step(track, case_channels(ch, b), case_state(st, b), cache,

@@ -33,7 +33,7 @@ import numpy as np
 
 from ..jit import kernel
 from .hat import hat_overlap
-from .linalg import band_solve, band_solve_local, small_solve
+from .linalg import add_scaled, band_solve, band_solve_local, small_solve
 from .trapezoid import add_velocity_step, free_rhs
 from .woodbury import WINDOW_TOL, local_dot
 
@@ -84,9 +84,7 @@ def hat_columns(track, ch, c, r):
             for q in range(d):
                 a = vec[q]
                 if a != 0.0:
-                    col = ch.mcols[c, which, q]
-                    for i in range(u(lo), u(hi)):
-                        out[i] += a * col[i - u(base)]
+                    add_scaled(out, a, ch.mcols[c, which, q], lo, hi, base)
         else:
             for i in range(first, last + 1):
                 r[i] = 0.0
@@ -302,4 +300,4 @@ def free_increment(track, st, ch, act, m, rhs, z):
     free_rhs(track, st.y.reshape((n, 1)), st.w.reshape((n, 1)), rhs.reshape((n, 1)), z.reshape((n, 1)))
     hat_rhs(track, ch, act, m, st, rhs)
     band_solve(track.factor, rhs, z)
-    add_velocity_step(track, st.w.reshape((n, 1)), z.reshape((n, 1)))
+    add_velocity_step(track.dt, st.w.reshape((n, 1)), z.reshape((n, 1)))

@@ -32,6 +32,40 @@ def flush(x):
     return x if abs(x) >= TINY else 0.0
 
 
+@compiled(inline=True)
+def add_scaled(out, a, col, lo, hi, base):
+    """out[i] += a col[i - base] for lo <= i < hi: a multiple of a column held from row ``base``. Compiled
+    (inlined into its compiled callers), so that the reference engine, which interprets the kernels that
+    call it, does not run the sum element by element in Python."""
+    u = np.uint64  # (unsigned indices: the loop is vectorised)
+    for i in range(u(lo), u(hi)):
+        out[i] += a * col[i - u(base)]
+
+
+@compiled(inline=True)
+def add_multiple(x, c, w, out):
+    """out = x + c w, elementwise, for 1-D or 2-D arrays of one shape (``out`` may be ``x``). Compiled, as
+    :func:`add_scaled`."""
+    if x.ndim == 1:  # (numba compiles the one branch of the arrays' dimension, without a reshape's call)
+        for i in range(x.shape[0]):
+            out[i] = x[i] + c * w[i]
+    else:
+        for i in range(x.shape[0]):
+            for j in range(x.shape[1]):
+                out[i, j] = x[i, j] + c * w[i, j]
+
+
+@compiled(inline=True)
+def subtract_coo_product(row, col, val, x, out):
+    """out -= A x for the columns of (n, B) arrays, A given by its entries (COO: ``row``, ``col``, ``val``).
+    Compiled, as :func:`add_scaled`."""
+    nb = x.shape[1]
+    for p in range(row.size):
+        r, c, a = np.uint64(row[p]), np.uint64(col[p]), val[p]
+        for b in range(nb):
+            out[r, b] -= a * x[c, b]
+
+
 class BandFactor(NamedTuple):
     """A0's Cholesky factor U (A0 = UᵀU) by rows of its envelope, each row scaled by its pivot
     (:func:`band_factor`, :func:`band_solve`).

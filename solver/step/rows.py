@@ -10,7 +10,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..jit import kernel
+from ..jit import compiled, kernel
 from ..model.elements.shapes import N_U
 from .channels import NORMAL, hat_amplitude, rail_deflection
 from .contact import force
@@ -152,12 +152,16 @@ def sleeper_fields(ops, dt, obs, obs_prev, u, pad, support):
             support[s] = pad[s]
 
 
-@kernel(inline=True)
-def _profile_row(ops, i, y):
-    a = 0.0
-    for k in range(PROFILE_WIDTH):
-        a += ops.prof_val[i, k] * y[np.uint64(ops.prof_ind[i, k])]
-    return a
+@compiled(inline=True)
+def _profile_rows(val, ind, row0, y, out):
+    """out[g] = (P y)[row0 + g], P by rows of PROFILE_WIDTH entries (``FieldOps.prof_val``, ``prof_ind``). Compiled,
+    so that the reference engine (which interprets the kernels) does not sum element by element in Python."""
+    for g in range(out.size):
+        i = row0 + g
+        a = 0.0
+        for k in range(PROFILE_WIDTH):
+            a += val[i, k] * y[np.uint64(ind[i, k])]
+        out[g] = a
 
 
 @kernel
@@ -165,11 +169,9 @@ def profile_fields(ops, n_rails, y, amplitude, start, length, x_c, u, psi, bar):
     """The rail's deflection (with the hats: Δu w(x − a) of every slot's hat, on its rail's grid
     points within the segment) and rotation on the grid, and the joint bar's deflection: P y."""
     ng = u.size
-    for g in range(ng):
-        u[g] = _profile_row(ops, g, y)
-        psi[g] = _profile_row(ops, ng + g, y)
-    for g in range(bar.size):
-        bar[g] = _profile_row(ops, 2 * ng + g, y)
+    _profile_rows(ops.prof_val, ops.prof_ind, 0, y, u)
+    _profile_rows(ops.prof_val, ops.prof_ind, ng, y, psi)
+    _profile_rows(ops.prof_val, ops.prof_ind, 2 * ng, y, bar)
     for c in range(amplitude.size):
         a = amplitude[c]
         if a == 0.0:  # no hat

@@ -24,7 +24,7 @@ from typing import TypeVar
 import numpy as np
 
 from ..jit import compiled, kernel
-from .linalg import band_product, flush
+from .linalg import add_multiple, band_product, flush, subtract_coo_product
 
 __all__ = ["add_velocity_step", "advance_state", "free_rhs", "step_matrix", "wheel_recursion"]
 
@@ -45,14 +45,11 @@ def free_rhs(track, y, vel, rhs, v):
     n, nb = y.shape
     kb = track.k_band
     if nb == 1:  # one case: each row's sum in registers
-        v1, y1, w1 = v.reshape(n), y.reshape(n), vel.reshape(n)
-        for r in range(n):
-            v1[r] = y1[r] + 0.5 * dt * w1[r]
+        v1 = v.reshape(n)
+        add_multiple(y.reshape(n), 0.5 * dt, vel.reshape(n), v1)
         band_product(kb, v1, rhs.reshape(n))
     else:  # B cases: each row's sums over the cases at once
-        for r in range(n):
-            for b in range(nb):
-                v[r, b] = y[r, b] + 0.5 * dt * vel[r, b]
+        add_multiple(y, 0.5 * dt, vel, v)
         h = (kb.shape[1] - 1) // 2
         u = np.uint64
         n4 = nb - nb % 4
@@ -75,28 +72,20 @@ def free_rhs(track, y, vel, rhs, v):
                 for k in range(k0, k1):
                     a0 -= kb[ur, u(k)] * v[u(r - h + k), b]
                 rhs[ur, b] = a0
-    for p in range(track.k_row.size):  # K's entries outside its band rows
-        r, c, kv = np.uint64(track.k_row[p]), np.uint64(track.k_col[p]), track.k_half[p]
-        for b in range(nb):
-            rhs[r, b] -= kv * v[c, b]
-    for p in range(track.c_row.size):
-        r, c, cv = np.uint64(track.c_row[p]), np.uint64(track.c_col[p]), track.c_half[p]
-        for b in range(nb):
-            rhs[r, b] -= cv * vel[c, b]
+    subtract_coo_product(track.k_row, track.k_col, track.k_half, v, rhs)  # K's entries outside its band rows
+    subtract_coo_product(track.c_row, track.c_col, track.c_half, vel, rhs)
 
 
-@kernel(inline=True)
-def add_velocity_step(track, vel, z):
+@compiled(inline=True)
+def add_velocity_step(dt, vel, z):
     """z += Δt w (``vel``: the velocities w; columns of (n, B) arrays): the free increment from A0⁻¹ (...)."""
-    n, nb = z.shape
-    for r in range(n):
-        for b in range(nb):
-            z[r, b] += track.dt * vel[r, b]
+    add_multiple(z, dt, vel, z)
 
 
-@kernel(inline=True)
-def _advance_one(track, y, vel, y_prev, z, live):
-    """:func:`advance_state` for one case (contiguous vectors)."""
+@compiled(inline=True)
+def _advance_one(dt, y, vel, y_prev, z, live):
+    """:func:`advance_state` for one case (contiguous vectors). Compiled, so that the reference engine (which
+    interprets the kernels) does not update the state element by element in Python."""
     finite = True
     for r in range(y.size):
         x = y[r] + z[r]
@@ -104,7 +93,6 @@ def _advance_one(track, y, vel, y_prev, z, live):
     if not finite:
         live[0] = False
         return 1
-    dt = track.dt
     for r in range(y.size):
         yn = flush(y[r] + z[r])
         vel[r] = flush(2.0 * (yn - y[r]) / dt - vel[r])
@@ -120,7 +108,7 @@ def advance_state(track, y, vel, y_prev, z, live, probe):
     ``live[b]`` cleared. Returns the number of such columns (``probe``: (B,) scratch)."""
     n, nb = y.shape
     if nb == 1:
-        return (_advance_one(track, y.reshape(n), vel.reshape(n), y_prev.reshape(n), z.reshape(n), live)
+        return (_advance_one(track.dt, y.reshape(n), vel.reshape(n), y_prev.reshape(n), z.reshape(n), live)
                 if live[0] else 0)
     bad = 0
     for b in range(nb):
