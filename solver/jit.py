@@ -20,6 +20,15 @@
   reference-count calls for the arrays it takes out of its bundles (``allocates=True`` for the
   few that make the scratch arrays).
 
+The loops hand their bundles to the kernels by reference (:func:`by_ref`): a pointer, whose fields
+are loaded where they are read. numba passes a named tuple by value, flattened into its arrays'
+fields (``TrackArrays`` alone is 376 LLVM arguments), and every kernel and every call of one
+unpacked and repacked them all. A function called from Python as well (the band solves of a
+``BandFactor``), or a kernel its callers call rather than inline (``call=True``), still takes the
+bundle's value, loaded whole at the call: one version is compiled for Python and the loops alike,
+and a called kernel does not let its caller's bundles escape (LLVM then keeps their fields in
+registers).
+
 A compiled function's module (the loops' among them) is optimised by one ``-O3`` pipeline
 (:class:`OnceOptimisedLibrary`), not numba's two. numba's comparison of compile flags, which its typing
 makes at every overload it resolves, is replaced by one that gives the same answers faster
@@ -28,7 +37,8 @@ makes at every overload it resolves, is replaced by one that gives the same answ
 ``inline=True`` marks a function for LLVM to inline into its compiled callers (a kernel is so
 marked by default); ``inline="ir"`` inlines it at numba's IR level instead, for the helpers of a
 ``fastmath`` function, whose arithmetic must take its caller's flags, and for the few kernels that
-return views of a bundle (``batch_kernel.case_state``, ...).
+return a reference to a view of a bundle (``batch_kernel.case_state``, ...: the view is stored in the
+calling loop's frame).
 """
 
 from __future__ import annotations
@@ -36,15 +46,18 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from numba.core import types
+from numba.core import cgutils, types
 from numba.core.codegen import JITCodeLibrary, JITCPUCodegen
 from numba.core.compiler import CompilerBase, DefaultPassBuilder
 from numba.core.compiler_machinery import LoweringPass, register_pass
+from numba.core.imputils import impl_ret_borrowed, lower_builtin, lower_cast, lower_getattr_generic
 from numba.core.registry import CPUDispatcher
 from numba.core.targetconfig import TargetConfig
 from numba.core.typed_passes import AnnotateTypes
+from numba.core.typing.templates import AttributeTemplate
+from numba.extending import infer_getattr, models, register_model, type_callable
 
-__all__ = ["compiled", "kernel"]
+__all__ = ["by_ref", "compiled", "kernel"]
 
 
 def _options(inline: bool | str, fastmath: bool | set[str]) -> dict[str, Any]:
@@ -74,9 +87,21 @@ class Compiled(CPUDispatcher):
     with a constant argument (``small_solve(a, b, m, 1)``) does not compile a version for the value 1,
     as numba does by default (literal types), but takes the one for int64."""
 
+    #: compiled for references to bundles (:func:`by_ref`) where its callers pass them, else for the bundles
+    takes_refs = False
+
     def get_call_template(self, args: tuple, kws: dict) -> Any:
-        return super().get_call_template(tuple(types.unliteral(a) for a in args),
-                                         {k: types.unliteral(v) for k, v in kws.items()})
+        return super().get_call_template(tuple(self._formal(a) for a in args),
+                                         {k: self._formal(v) for k, v in kws.items()})
+
+    def _formal(self, arg: types.Type) -> types.Type:
+        """The type the function is compiled for, given an argument of type ``arg``. For a reference to a
+        bundle, the bundle itself unless :attr:`takes_refs`: a function called from Python as well (the
+        band solves of a ``BandFactor``) is compiled once, for the bundles Python passes, and a kernel
+        its callers call (``kernel(call=True)``) does not let their bundles' memory escape, which would
+        keep LLVM from holding their fields in registers."""
+        arg = types.unliteral(arg)
+        return arg.dtype if isinstance(arg, BundleRef) and not self.takes_refs else arg
 
 
 class Kernel(Compiled):
@@ -95,9 +120,9 @@ def kernel(fn: Callable | None = None, *, inline: bool | str = False, fastmath: 
     opts.update(nopython=True, no_cpython_wrapper=True, no_cfunc_wrapper=True)
     if not allocates:
         opts["_nrt"] = False
-    if inline != "ir" and not call:
-        opts["forceinline"] = True
-    return _decorator(Kernel, opts, fn)
+    if inline != "ir":
+        opts["forceinline"] = not call  # (set either way: numba's callee inherits its caller's if unset)
+    return _decorator(Kernel, opts, fn, called=call)
 
 
 class LinkOnlyLibrary(JITCodeLibrary):  # (its hooks are numba's internals: see LINK_ONLY)
@@ -122,6 +147,18 @@ class LinkOnlyLibrary(JITCodeLibrary):  # (its hooks are numba's internals: see 
         self._finalize_dynamic_globals()
         self._verify_declare_only_symbols()
         self._finalized = True
+
+
+class CalledLibrary(LinkOnlyLibrary):
+    """A :class:`LinkOnlyLibrary` whose function LLVM does not inline into its callers (``noinline``):
+    a kernel run once per step or per recorded row (``kernel(call=True)``), called, so that its code is
+    optimised once, not once more in every loop that calls it."""
+
+    def _optimize_functions(self, ll_module: Any) -> None:
+        for func in ll_module.functions:
+            if not func.is_declaration and b"alwaysinline" not in list(func.attributes):
+                func.add_function_attribute("noinline")
+        super()._optimize_functions(ll_module)
 
 
 class _NoEnvCodegen:
@@ -198,6 +235,7 @@ def _pipeline_into(library_class: type, cached: bool) -> type:
 
 
 _KernelCompiler = _pipeline_into(LinkOnlyLibrary, cached=False)
+_CalledKernelCompiler = _pipeline_into(CalledLibrary, cached=False)
 _CompiledCompiler = _pipeline_into(OnceOptimisedLibrary, cached=True)
 
 
@@ -238,14 +276,95 @@ if hasattr(TargetConfig, "options") and hasattr(TargetConfig, "values"):  # the 
     TargetConfig.__eq__, TargetConfig.__hash__ = _config_eq, _config_hash
 
 
-def _decorator(cls: type[Compiled], opts: dict[str, Any], fn: Callable | None) -> Any:
+def _decorator(cls: type[Compiled], opts: dict[str, Any], fn: Callable | None, called: bool = False) -> Any:
     def deco(f: Callable) -> Any:
         if cls is Kernel and LINK_ONLY:  # linked into its callers' cached machine code, never cached on its own
-            return cls(py_func=f, locals={}, targetoptions={"nopython": True, **opts},
-                       pipeline_class=_KernelCompiler)
-        extra = {"pipeline_class": _CompiledCompiler} if LINK_ONLY else {}
-        d = cls(py_func=f, locals={}, targetoptions={"nopython": True, **opts}, **extra)
-        d.enable_caching()  # numba's on-disk cache (solver/jit_cache.py keeps it consistent)
+            d = cls(py_func=f, locals={}, targetoptions={"nopython": True, **opts},
+                    pipeline_class=_CalledKernelCompiler if called else _KernelCompiler)
+        else:
+            extra = {"pipeline_class": _CompiledCompiler} if LINK_ONLY else {}
+            d = cls(py_func=f, locals={}, targetoptions={"nopython": True, **opts}, **extra)
+            d.enable_caching()  # numba's on-disk cache (solver/jit_cache.py keeps it consistent)
+        d.takes_refs = cls is Kernel and not called
         return d
 
     return deco(fn) if fn is not None else deco
+
+
+def by_ref(bundle: Any) -> Any:
+    """``bundle`` (a named tuple), passed by reference to the compiled functions it is handed on to.
+
+    In Python it is ``bundle`` itself. In compiled code it is a pointer to the bundle, stored once in
+    the caller's frame, whose fields are loaded where they are read (a field that is a bundle is
+    again a reference to it). numba passes a named tuple by value, flattened: the step loop's
+    ``TrackArrays`` alone is 376 LLVM arguments, and every kernel and every call of one unpacked and
+    repacked all of them, most of the step loop's compile for functions whose work is a few loops
+    (issue 30). A reference is one argument. The bundles' arrays are written in place, never the
+    bundles, so a reference sees what the value would.
+    """
+    return bundle
+
+
+class BundleRef(types.Type):
+    """The numba type of ``by_ref(bundle)``: a pointer to a named tuple's data (``dtype``)."""
+
+    def __init__(self, dtype: types.BaseNamedTuple) -> None:
+        self.dtype = dtype
+        super().__init__(name=f"ref[{dtype}]")
+
+    def can_convert_to(self, typingctx: Any, other: types.Type) -> Any:
+        """To the bundle's value (loaded whole), for a function compiled for it (``Compiled._formal``)."""
+        return types.Conversion.safe if other == self.dtype else None
+
+
+register_model(BundleRef)(models.PointerModel)
+
+
+@type_callable(by_ref)
+def _type_by_ref(context: Any) -> Callable:
+    def typer(bundle: types.Type) -> types.Type | None:
+        if isinstance(bundle, types.BaseNamedTuple):
+            return BundleRef(bundle)
+        return bundle if isinstance(bundle, BundleRef) else None
+
+    return typer
+
+
+@lower_builtin(by_ref, types.BaseNamedTuple)
+def _store_bundle(context: Any, builder: Any, sig: Any, args: tuple) -> Any:
+    model = context.data_model_manager[sig.args[0]]
+    slot = cgutils.alloca_once(builder, model.get_data_type())  # in the function's entry block
+    builder.store(model.as_data(builder, args[0]), slot)
+    return slot
+
+
+@lower_builtin(by_ref, BundleRef)
+def _same_ref(context: Any, builder: Any, sig: Any, args: tuple) -> Any:
+    return args[0]
+
+
+@infer_getattr
+class _BundleRefAttributes(AttributeTemplate):
+    key = BundleRef
+
+    def generic_resolve(self, ref: BundleRef, attr: str) -> types.Type | None:
+        fields = ref.dtype.fields
+        if attr not in fields:
+            return None
+        t = ref.dtype.types[fields.index(attr)]
+        return BundleRef(t) if isinstance(t, types.BaseNamedTuple) else t
+
+
+@lower_getattr_generic(BundleRef)
+def _load_field(context: Any, builder: Any, ref: BundleRef, value: Any, attr: str) -> Any:
+    i = ref.dtype.fields.index(attr)
+    ptr = cgutils.gep_inbounds(builder, value, 0, i)
+    t = ref.dtype.types[i]
+    if isinstance(t, types.BaseNamedTuple):
+        return ptr
+    return impl_ret_borrowed(context, builder, t, context.data_model_manager[t].load_from_data_pointer(builder, ptr))
+
+
+@lower_cast(BundleRef, types.BaseNamedTuple)
+def _load_bundle(context: Any, builder: Any, fromty: BundleRef, toty: types.Type, value: Any) -> Any:
+    return context.data_model_manager[toty].load_from_data_pointer(builder, value)

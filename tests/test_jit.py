@@ -1,10 +1,12 @@
 """solver/jit.py: the two ways a solver function is compiled (docs/model.md §11, "How the loop is compiled")."""
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import typeof, types
 
 from solver import jit
-from solver.jit import Kernel, compiled
+from solver.jit import Kernel, by_ref, compiled
 from solver.jit import kernel as kernel_deco
 from solver.step import contact_newton, kernel, linalg, rows, woodbury
 
@@ -123,6 +125,92 @@ def test_a_compiled_function_is_optimised_by_one_module_pipeline(monkeypatch):
     wrappers = [n for n in attrs if n.startswith(jit.CPYTHON_WRAPPER_PREFIX)]
     assert len(wrappers) == 1 and "optnone" in attrs[wrappers[0]]
     assert cres.fndesc.llvm_func_name in attrs and "optnone" not in attrs[cres.fndesc.llvm_func_name]
+
+
+class _Inner(NamedTuple):
+    v: np.ndarray
+    scale: float
+
+
+class _Outer(NamedTuple):
+    n: int
+    a: np.ndarray
+    flags: np.ndarray
+    inner: _Inner
+
+
+@compiled
+def _inner_sum(inner):
+    return inner.scale * inner.v.sum()
+
+
+@kernel_deco
+def _ref_leaf(outer, i):
+    outer.a[i] += outer.inner.scale  # written through the array: seen by the caller
+    return outer.a[i] * outer.inner.v[i % 2] + (1.0 if outer.flags[i] else 0.0)
+
+
+@kernel_deco
+def _ref_mid(outer, inner):
+    s = 0.0
+    for i in range(outer.n):
+        s += _ref_leaf(outer, i)
+    return s + _inner_sum(inner)  # a compiled function of the bundle: given the bundle's value
+
+
+@compiled
+def _ref_top(outer):
+    ref = by_ref(outer)
+    return _ref_mid(ref, ref.inner)
+
+
+@kernel_deco(call=True)
+def _ref_called(outer):
+    return outer.a.sum()
+
+
+@compiled
+def _ref_calls(outer):
+    return _ref_called(by_ref(outer))
+
+
+def _ref_case():
+    return _Outer(3, np.array([1.0, 2.0, 3.0]), np.array([True, False, True]), _Inner(np.array([2.0, -1.0]), 0.5))
+
+
+def test_a_bundle_by_reference_reads_its_fields_and_writes_through_its_arrays():
+    """``by_ref``: the kernels read the fields (scalars, arrays, a nested bundle) where they are
+    used, and write into the arrays in place, as with the bundle's value; in Python it is the bundle."""
+    b = _ref_case()
+    assert by_ref(b) is b
+    expected = _ref_top.py_func(b)  # the same source, interpreted (numpy arrays: the same writes)
+    a_after = b.a.copy()
+    assert expected == 1.5 * 2 + 1 + 2.5 * -1 + 3.5 * 2 + 1 + 0.5 * 1.0  # 10
+    c = _ref_case()
+    assert _ref_top(c) == expected
+    np.testing.assert_array_equal(c.a, a_after)
+    # the kernels are compiled for references, the compiled function for the bundle Python passes
+    # (what the compiled caller asks for: compiled now, or loaded from numba's cache with its caller)
+    refs = (jit.BundleRef(typeof(c)), jit.BundleRef(typeof(c.inner)))
+    _ref_mid.get_call_template(refs, {})
+    assert _ref_mid.signatures == [refs]
+    assert _inner_sum.signatures == [(typeof(c.inner),)]
+
+
+def test_a_called_kernel_takes_the_bundle_by_value_and_is_not_inlined():
+    b = _ref_case()
+    assert _ref_calls(b) == 6.0
+    _ref_called.get_call_template((jit.BundleRef(typeof(b)),), {})  # what its compiled caller asks for
+    assert _ref_called.signatures == [(typeof(b),)]  # (a reference would let the caller's bundle escape)
+    assert not _ref_called.targetoptions["forceinline"]  # set, so not inherited from an inlined caller
+    lib = _ref_called.overloads[_ref_called.signatures[0]].library
+    if jit.LINK_ONLY:
+        import llvmlite.binding as llvm
+
+        assert isinstance(lib, jit.CalledLibrary)
+        fn = llvm.parse_assembly(lib.get_llvm_str()).get_function(
+            _ref_called.overloads[_ref_called.signatures[0]].fndesc.llvm_func_name)
+        assert b"noinline" in list(fn.attributes)
 
 
 def test_numbas_flag_comparison_is_replaced_by_one_that_gives_the_same_answers():

@@ -9,7 +9,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..jit import compiled, kernel
+from ..jit import by_ref, compiled, kernel
 from .channels import Candidates, Channels
 from .hat_state import hat_rhs
 from .kernel import Scratch, State, advance_wheels, begin_step, finish_step, missing_segment
@@ -22,42 +22,47 @@ from .trapezoid import add_velocity_step, advance_state, free_rhs
 @kernel(inline="ir")
 def case_state(st, b):
     """Case b's :class:`State` in a batch's: its columns of the (n, B) arrays, its rows of the others."""
-    return State(st.y[:, b], st.w[:, b], st.y_prev[:, b], st.u[b], st.v[b], st.step_force[b], st.counters[b],
+    view = State(st.y[:, b], st.w[:, b], st.y_prev[:, b], st.u[b], st.v[b], st.step_force[b], st.counters[b],
                  st.qb[b], st.wb[b])
+    return by_ref(view)
 
 
 @kernel(inline="ir")
 def case_channels(ch, b):
-    return Channels(ch.active[b], ch.mode[b], ch.seg[b], ch.t_local[b], ch.q_local[b], ch.compliance[b], ch.dx2[b],
+    view = Channels(ch.active[b], ch.mode[b], ch.seg[b], ch.t_local[b], ch.q_local[b], ch.compliance[b], ch.dx2[b],
                     ch.offset[b], ch.coef[b], ch.alpha[b], ch.seg_start[b], ch.seg_length[b], ch.x_c[b], ch.delta[b],
                     ch.k_local[b], ch.m_local[b], ch.hat_mass[b], ch.hat_stiffness[b], ch.eta[b], ch.eta_v[b],
                     ch.hat_r[b], ch.hat_b[b], ch.zk[b], ch.zm[b], ch.z_win[b], ch.prev_seg[b], ch.prev_xc[b],
                     ch.prev_mass[b], ch.t_obs[b], ch.obs_compliance[b], ch.obs_weight[b], ch.mcols[b], ch.mcol_seg[b],
                     ch.mcol_win[b])
+    return by_ref(view)
 
 
 @kernel(inline="ir")
 def case_candidates(cand, b):
-    return Candidates(cand.x[b], cand.valid[b], cand.edge_distance[b], cand.coef[b], cand.alpha[b], cand.seg[b],
+    view = Candidates(cand.x[b], cand.valid[b], cand.edge_distance[b], cand.coef[b], cand.alpha[b], cand.seg[b],
                       cand.n_local[b], cand.q_local[b], cand.compliance[b], cand.seg_start[b], cand.seg_length[b],
                       cand.x_c[b], cand.offset[b], cand.m_local[b], cand.mass[b], cand.n_obs[b], cand.q_obs[b],
                       cand.obs_compliance[b], cand.obs_weight[b])
+    return by_ref(view)
 
 
 @kernel(inline="ir")
 def case_rows(rows, b):
-    return Rows(rows.step[b], rows.wheel_u[b], rows.wheel_v[b], rows.step_force[b], rows.rail_u_under_wheel[b],
+    view = Rows(rows.step[b], rows.wheel_u[b], rows.wheel_v[b], rows.step_force[b], rows.rail_u_under_wheel[b],
                 rows.force[b], rows.delta[b], rows.mode[b], rows.hat_amplitude[b], rows.seg_start[b],
                 rows.seg_length[b], rows.x_c[b], rows.y[b], rows.y_prev[b], rows.body_u[b], rows.body_v[b],
                 rows.obs[b], rows.obs_prev[b], rows.state_steps[b], rows.sleeper_u[b], rows.pad_force[b],
                 rows.support_force[b], rows.rail_u[b], rows.rail_psi[b], rows.bar_u[b], rows.ops)
+    return by_ref(view)
 
 
 @kernel(inline="ir")
 def case_scratch(scratch, per, b):
     """The shared ``scratch`` with case b's own act, old, delta, pbar and dq (``per``: their (B, ...) stacks)."""
-    return Scratch(per.act[b], per.old[b], scratch.rhs, scratch.dy, scratch.tt, scratch.tq, scratch.qq, scratch.tz,
+    view = Scratch(per.act[b], per.old[b], scratch.rhs, scratch.dy, scratch.tt, scratch.tq, scratch.qq, scratch.tz,
                    scratch.sol, scratch.ty, per.delta[b], per.pbar[b], per.dq[b], scratch.work, scratch.oq)
+    return by_ref(view)
 
 
 @compiled(nrt=False)
@@ -74,6 +79,8 @@ def run_steps_batch(track, cand, ch, st, cache, rows, span, ctl, lp):
     case, info): ``MISS`` with the case and the segment whose columns it needs, before any case
     took that step, else ``OK``. ``lp``: a :class:`Loop` of B cases. ``span`` (:class:`BlockSpan`):
     the block's rows and steps to take."""
+    track, cand, ch, st, cache, rows, ctl, lp = (by_ref(track), by_ref(cand), by_ref(ch), by_ref(st), by_ref(cache),
+                                                 by_ref(rows), by_ref(ctl), by_ref(lp))
     k0, n_steps, step0, every = span.k0, span.n_steps, span.step0, span.every
     nb = st.y.shape[1]
     scratch, per, ms, z, v, on = lp.scratch, lp.per, lp.ms, lp.z, lp.v, lp.on

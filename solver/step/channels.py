@@ -383,7 +383,7 @@ def edge_slope(track, ch, st, r):
     return th
 
 
-@kernel(call=True)
+@kernel
 def classify(track, cand, ch, st, k):
     """Set the channels of step k of the block ``cand`` (their kinds from the wheels' positions, the
     start-of-step state for the rest); returns the number of slots whose channel appeared,

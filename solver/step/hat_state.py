@@ -204,12 +204,11 @@ def _project_in(track, ch, pr, new, n_new, b, jac, rhs):
     return True
 
 
-@kernel(call=True)
+@kernel
 def transfer_hats(track, ch, st, work, scratch):
     """Move the state (y, w, η, η̇) from the last step's hats to this step's (module docstring).
     Nothing moves for hats that stand still; returns False if a projection's matrix is singular.
-    ``scratch``: (n,). Not inlined into the step loops (it runs once a step, and inlining it would
-    only lengthen their compile)."""
+    ``scratch``: (n,)."""
     old, new = work.cnt, work.hats
     n_old = 0
     n_new = 0

@@ -26,7 +26,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..jit import compiled, kernel
+from ..jit import by_ref, compiled, kernel
 from ..model.vehicle import vehicle_advance, vehicle_free_increment
 from .channels import classify, kinematic_compression
 from .contact_newton import solve_compressions
@@ -227,6 +227,8 @@ def finish_step(track, ch, st, cache, m, z, scratch):
 def run_steps(track, cand, ch, st, cache, rows, n_steps, step0, every, lp):
     """Advance up to ``n_steps`` steps; returns (steps done, status, rows recorded, info, value).
     ``lp``: a one-case :class:`Loop` (``make_loop(track, n, 1, ...)``)."""
+    track, cand, ch, st, cache, rows, lp = (by_ref(track), by_ref(cand), by_ref(ch), by_ref(st), by_ref(cache),
+                                            by_ref(rows), by_ref(lp))
     n = st.y.size
     scratch = lp.scratch
     z2 = lp.z
