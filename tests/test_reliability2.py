@@ -10,6 +10,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -335,6 +336,42 @@ def test_serve_beyond_loopback_warns_and_prints_a_token_and_exits_130(extra):
 
 
 # --- 4. signals ------------------------------------------------------------------------------------------------------
+_OTHER_THREAD_GETS_SIGINT = """
+import signal, sys, threading, time
+from trackviz.signals import interrupts, wait_for_stop
+
+def other():  # the kernel may give a process's signal to any thread: here, one that is not the main one
+    time.sleep(0.3)
+    signal.pthread_kill(threading.get_ident(), signal.SIGINT)
+
+try:
+    with interrupts():
+        threading.Thread(target=other, daemon=True).start()
+        wait_for_stop()
+except KeyboardInterrupt:
+    print("stopped")
+    sys.exit(130)
+"""
+
+
+def test_the_main_thread_waiting_for_a_stop_notices_a_signal_another_thread_received():
+    """``trackviz serve`` slept an hour at a time in its main thread: a Ctrl-C that the kernel gave to
+    viser's or a worker's thread only set Python's flag, and the server ran on (once in a busy suite).
+    ``wait_for_stop`` wakes and raises it (a one-hour sleep in the same script never returns)."""
+    out = subprocess.run([sys.executable, "-c", _OTHER_THREAD_GETS_SIGINT], capture_output=True, text=True,
+                         env=ENV, timeout=STOP_TIMEOUT_S)
+    assert out.returncode == 130 and out.stdout.strip() == "stopped", out.stderr
+
+
+def test_waiting_for_a_stop_ends_when_its_condition_holds():
+    from trackviz.signals import wait_for_stop
+
+    ended = threading.Event()
+    threading.Timer(0.1, ended.set).start()
+    wait_for_stop(ended.is_set)  # (a viewer process that exits: ``Viewer.wait``)
+    assert ended.is_set()
+
+
 def _dead_pid() -> int:
     p = subprocess.Popen([sys.executable, "-c", "pass"])
     p.wait()

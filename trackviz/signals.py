@@ -3,6 +3,7 @@
 * :func:`interrupts` turns the three signals into ``KeyboardInterrupt`` in the main thread, so
   every ``finally`` runs (files completed or discarded, viewers and workers stopped). ``trackviz``
   installs it around every command.
+* :func:`wait_for_stop` is how the main thread waits for one (a server until Ctrl-C).
 * :func:`signals_held` makes them wait until a block ends (a file and its record made together, renames).
 * :func:`first_signal_cancels` is for a run: the first signal sets an event (the run stops at the
   next kernel call and its file is completed), a second raises ``KeyboardInterrupt``.
@@ -18,6 +19,7 @@ import ctypes.util
 import signal
 import sys
 import threading
+import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
@@ -64,6 +66,23 @@ def interrupts() -> Iterator[None]:
     finally:
         _restore(old)
         _RECEIVED.clear()
+
+
+#: how often a main thread waiting for a stop signal wakes [s] (:func:`wait_for_stop`)
+STOP_POLL_S = 0.2
+
+
+def wait_for_stop(done: Callable[[], bool] | None = None) -> None:
+    """Block the main thread until a stop signal raises ``KeyboardInterrupt`` (inside :func:`interrupts`),
+    or until ``done()`` is true, waking every :data:`STOP_POLL_S`.
+
+    Not one long sleep or wait: the kernel gives a process's signal to any of its threads (viser's
+    event loop, the panel's workers, rerun's), and Python's handler then runs only when the main
+    thread next runs Python code. A main thread asleep for an hour, or blocked in ``waitpid``, did not
+    notice a Ctrl-C that another thread received: ``trackviz serve`` on a busy machine once ignored it.
+    """
+    while done is None or not done():
+        time.sleep(STOP_POLL_S)
 
 
 @contextmanager

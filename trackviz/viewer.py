@@ -34,7 +34,7 @@ import time
 from pathlib import Path
 from urllib.parse import quote, unquote
 
-from .signals import die_with_parent
+from .signals import die_with_parent, wait_for_stop
 
 
 class ViewerError(RuntimeError):
@@ -228,7 +228,7 @@ class Viewer:
         if self.proc is None:
             return
         try:
-            self.proc.wait()
+            wait_for_stop(lambda: self.proc.poll() is not None)
         except KeyboardInterrupt:
             pass
 

@@ -29,7 +29,7 @@ import viser
 from solver.model.params import CONTACT_LAWS, ELEMENT_CHOICES
 
 from ..atomic import atomic_path
-from ..signals import interrupts
+from ..signals import interrupts, wait_for_stop
 from ..viewer import Viewer
 from . import chart, feed
 from .blas import limit_blas_threads
@@ -548,8 +548,7 @@ def serve(
             print(f"rerun web viewer:   {v.web_url}", file=sys.stderr)
         print("Ctrl-C to stop", file=sys.stderr, flush=True)
         with interrupts():  # SIGINT, SIGTERM and SIGHUP
-            while True:
-                time.sleep(3600)
+            wait_for_stop()
     except KeyboardInterrupt:
         print("trackviz: panel stopped", file=sys.stderr)
         return EXIT_INTERRUPTED
