@@ -151,8 +151,8 @@ class LinkOnlyLibrary(JITCodeLibrary):  # (its hooks are numba's internals: see 
 
 class CalledLibrary(LinkOnlyLibrary):
     """A :class:`LinkOnlyLibrary` whose function LLVM does not inline into its callers (``noinline``):
-    a kernel run once per step or per recorded row (``kernel(call=True)``), called, so that its code is
-    optimised once, not once more in every loop that calls it."""
+    a kernel run once per recorded row (``kernel(call=True)``), called, so that its code is optimised
+    once, not once more in every loop that calls it."""
 
     def _optimize_functions(self, ll_module: Any) -> None:
         for func in ll_module.functions:
@@ -298,9 +298,9 @@ def by_ref(bundle: Any) -> Any:
     the caller's frame, whose fields are loaded where they are read (a field that is a bundle is
     again a reference to it). numba passes a named tuple by value, flattened: the step loop's
     ``TrackArrays`` alone is 376 LLVM arguments, and every kernel and every call of one unpacked and
-    repacked all of them, most of the step loop's compile for functions whose work is a few loops
-    (issue 30). A reference is one argument. The bundles' arrays are written in place, never the
-    bundles, so a reference sees what the value would.
+    repacked all of them (issue 30). A reference is one argument: the step loop compiled about 7 %
+    faster, and its one-wheel step was about 10 % faster (docs/verification.md). The bundles' arrays
+    are written in place, never the bundles, so a reference sees what the value would.
     """
     return bundle
 
