@@ -46,14 +46,17 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+import llvmlite.binding as llvm
 from numba.core import cgutils, types
 from numba.core.codegen import JITCodeLibrary, JITCPUCodegen
 from numba.core.compiler import CompilerBase, DefaultPassBuilder
 from numba.core.compiler_machinery import LoweringPass, register_pass
 from numba.core.imputils import impl_ret_borrowed, lower_builtin, lower_cast, lower_getattr_generic
 from numba.core.registry import CPUDispatcher
+from numba.core.target_extension import get_local_target
 from numba.core.targetconfig import TargetConfig
 from numba.core.typed_passes import AnnotateTypes
+from numba.core.types.functions import BaseFunction
 from numba.core.typing.templates import AttributeTemplate
 from numba.extending import infer_getattr, models, register_model, type_callable
 
@@ -208,6 +211,23 @@ class OnceOptimisedLibrary(JITCodeLibrary):  # (its hooks are numba's internals:
             mpm.run(self._final_module, mpb)
 
 
+#: LLVM's options for the process's compiles (``llvmlite.binding.set_option``), the loop optimiser's
+#: two that only multiplied the code (docs/model.md §11, "How the loop is compiled"):
+#:
+#: * ``-unroll-runtime=false``: x86's defaults let the ``-O3`` loop unroller unroll every loop whose
+#:   trip count is known only at run time, four to eight times, with a remainder loop after it;
+#:   the step loop has some hundred such loops, over a band's width, a wheel's channels, the
+#:   sleepers, and each is run a few times per step. Off, the step loop's LLVM time went 16.8 →
+#:   9.4 s, and its one-wheel step was 10–15 % faster (a smaller loop, fewer branches);
+#: * ``-force-vector-interleave=1``: a vectorised loop runs one vector per iteration, not two to
+#:   four side by side (9.4 → 7.0 s; the step as fast).
+#:
+#: Loops of a constant count are still unrolled in full, and loops still vectorised.
+LLVM_OPTIONS = ("-unroll-runtime=false", "-force-vector-interleave=1")
+for _option in LLVM_OPTIONS:
+    llvm.set_option("trackviz", _option)
+
+
 def _pipeline_into(library_class: type, cached: bool) -> type:
     """numba's nopython pipeline (a compiler class), lowering into a library of ``library_class``."""
 
@@ -251,16 +271,19 @@ def _config_eq(self: TargetConfig, other: object) -> bool:
     """numba's ``TargetConfig.__eq__``, the same answer: every option's value (set, or its default)
     equal, the same options. numba builds both sides' dicts of values through properties for it, about
     40 µs, and its typing compares the compile's flags at every lookup of an overload's implementation
-    (``templates._get_impl``, whose cache keys hold them): some 130 000 times, about 5 s of the step
-    loop's compile (issue 30)."""
+    (``templates._get_impl``, whose cache keys hold them): some 120 000 times, about 5 s of the step
+    loop's compile (issue 30). Two configurations of one class differ only in the options one of them
+    sets (an option neither sets is its default in both)."""
     if self is other:
         return True
     if not isinstance(other, TargetConfig):
         return NotImplemented
     mine, theirs = self.options, other.options
+    a, b = self._values, other._values
+    if mine is theirs:
+        return a == b or all(a.get(k, mine[k].default) == b.get(k, mine[k].default) for k in a.keys() | b.keys())
     if mine.keys() != theirs.keys():
         return False
-    a, b = self._values, other._values
     return all(a.get(k, o.default) == b.get(k, theirs[k].default) for k, o in mine.items())
 
 
@@ -274,6 +297,36 @@ def _config_hash(self: TargetConfig) -> int:
 NUMBA_CONFIG_EQ, NUMBA_CONFIG_HASH = TargetConfig.__eq__, TargetConfig.__hash__
 if hasattr(TargetConfig, "options") and hasattr(TargetConfig, "values"):  # the internals they replace
     TargetConfig.__eq__, TargetConfig.__hash__ = _config_eq, _config_hash
+
+
+def _remembered_call_type(self: BaseFunction, context: Any, args: tuple, kws: dict) -> Any:
+    """numba's ``BaseFunction.get_call_type``, the same answer, remembered where it depends only on
+    its arguments' types: a builtin typed by numba's own templates (an array's ``getitem`` and
+    ``setitem``, arithmetic, ``bool``), whose implementation is looked up by the builtin itself.
+
+    numba resolves a call by trying the function's templates in turn (``operator.getitem`` has a
+    dozen), each an overload that compiles, fails and records why, at every call site and at every
+    pass of its type propagation: the step loop's typing resolved ``getitem`` 2 300 times for some 40
+    distinct argument types, about 5 s in all with the arithmetic (issue 30). A call resolved by an
+    overload (``max``, a numpy function) is not remembered: its implementation is compiled for the
+    compile's flags."""
+    try:
+        key = (context, get_local_target(context), tuple(args), tuple(kws.items()))
+        memo = self.__dict__.setdefault("_trackviz_call_types", {})
+        sig = memo.get(key)
+    except TypeError:  # an unhashable argument type: not remembered
+        return NUMBA_GET_CALL_TYPE(self, context, args, kws)
+    if sig is None:
+        sig = NUMBA_GET_CALL_TYPE(self, context, args, kws)
+        if sig is not None and self._impl_keys.get(sig.args) is self.typing_key:
+            memo[key] = sig
+    return sig
+
+
+#: numba's own, for the tests (``tests/test_jit.py``: the remembered answers are numba's)
+NUMBA_GET_CALL_TYPE = BaseFunction.get_call_type
+if "_impl_keys" in BaseFunction.__init__.__code__.co_names:  # the internal it reads
+    BaseFunction.get_call_type = _remembered_call_type
 
 
 def _decorator(cls: type[Compiled], opts: dict[str, Any], fn: Callable | None, called: bool = False) -> Any:

@@ -3,7 +3,9 @@
 from typing import NamedTuple
 
 import numpy as np
+import pytest
 from numba import typeof, types
+from numba.core import errors
 
 from solver import jit
 from solver.jit import Kernel, by_ref, compiled
@@ -246,3 +248,75 @@ def test_numbas_flag_comparison_is_replaced_by_one_that_gives_the_same_answers()
             answers.add(a == b)
         assert jit._config_eq(a, 1) is NotImplemented
     assert answers == {True, False}  # the variants include equal and unequal pairs
+
+
+def test_a_builtins_call_type_is_remembered_only_where_numbas_own_templates_type_it():
+    """numba's typing resolves every call by trying the function's templates in turn; the solver
+    remembers the answer (``jit._remembered_call_type``) for a builtin typed by numba's own
+    templates, and gives numba's answer: array items read and written, arithmetic, ``bool``. A call
+    an overload resolves (``max``) is compiled for the compile's flags, and is not remembered."""
+    import operator
+
+    from numba.core.registry import cpu_target
+
+    ctx = cpu_target.typing_context
+    ctx.refresh()
+    a1, a2 = types.float64[::1], types.float64[:, ::1]
+    i, ij = types.intp, types.UniTuple(types.intp, 2)
+    cases = [(operator.getitem, (a1, i), True), (operator.getitem, (a2, ij), True),
+             (operator.getitem, (a1, types.slice2_type), True), (operator.getitem, (a2, i), True),
+             (operator.setitem, (a1, i, types.float64), True), (operator.setitem, (a2, ij, types.int64), True),
+             (operator.mul, (types.float64, types.int64), True), (operator.add, (i, i), True),
+             (operator.sub, (a1, a1), True), (bool, (types.int64,), True),
+             (max, (types.float64, types.float64), False), (min, (i, i), False)]
+    for fn, args, remembered in cases:
+        fnty = ctx.resolve_value_type(fn)
+        first, again = fnty.get_call_type(ctx, args, {}), fnty.get_call_type(ctx, args, {})
+        numbas = jit.NUMBA_GET_CALL_TYPE(fnty, ctx, args, {})
+        assert first == again == numbas and numbas is not None, (fn, args, first, numbas)
+        memo = getattr(fnty, "_trackviz_call_types", {})
+        assert any(k[2] == args for k in memo) is remembered, (fn, args)
+    with pytest.raises(errors.TypingError):  # no template types it: an error, as numba's own gives
+        ctx.resolve_value_type(operator.getitem).get_call_type(ctx, (types.float64, i), {})
+
+
+RECURRENCE = """
+import numpy as np
+from solver.jit import compiled
+import llvmlite.binding as llvm
+for option in {options!r}:
+    llvm.set_option("test", option)
+
+@compiled
+def recurrence(a, b):  # a loop of a run-time count that cannot be vectorised (a float recurrence)
+    x = 0.0
+    for i in range(a.size):
+        x = x * a[i] + b[i]
+    return x
+
+recurrence(np.ones(3), np.ones(3))
+print(recurrence.inspect_llvm(recurrence.signatures[0]))
+"""
+
+
+def test_llvm_does_not_unroll_loops_of_a_run_time_count(tmp_path):
+    """``jit.LLVM_OPTIONS``: the loop unroller leaves a loop whose count is known only at run time
+    as it is (x86's default unrolls it and adds a remainder loop, LLVM's ``.epil`` blocks)."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+
+    def llvm_ir(options: tuple[str, ...]) -> str:
+        script = tmp_path / "recurrence.py"  # (numba caches a function of a file)
+        script.write_text(RECURRENCE.format(options=options))
+        env = dict(os.environ, PYTHONPATH=str(root), NUMBA_CACHE_DIR=str(tmp_path / f"cache{len(options)}"))
+        p = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=300, env=env)
+        assert p.returncode == 0, p.stderr[-2000:]
+        return p.stdout
+
+    assert "-unroll-runtime=false" in jit.LLVM_OPTIONS
+    assert ".epil" not in llvm_ir(())
+    assert ".epil" in llvm_ir(("-unroll-runtime=true",))  # numba's default, set back: unrolled
