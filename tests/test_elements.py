@@ -331,10 +331,11 @@ def test_assembled_free_rail_has_exactly_two_rigid_modes(name, n_e):
     assert t @ m @ t == pytest.approx(RAIL.rhoA * track.length, rel=1e-10)
 
 
-def test_count_at_most_is_numpys_searchsorted_on_the_right():
-    """The mesh's bisection (``mesh.count_at_most``, in the step loop's element and segment lookups)
-    against numpy's ``searchsorted(side="right")``: ties (a node on a sleeper), both ends and beyond them."""
-    from solver.model.mesh import count_at_most
+def test_count_at_most_and_below_are_numpys_searchsorted_on_the_right_and_left():
+    """The mesh's bisections (``mesh.count_at_most``, in the step loop's element and segment lookups;
+    ``mesh.count_below``, in the recorded profile's hats) against numpy's ``searchsorted`` on the right and
+    on the left: ties (a node on a sleeper), both ends and beyond them."""
+    from solver.model.mesh import count_at_most, count_below
 
     rng = np.random.default_rng(7)
     for n in (1, 2, 5, 64):
@@ -343,3 +344,6 @@ def test_count_at_most_is_numpys_searchsorted_on_the_right():
         want = np.searchsorted(a, probes, side="right")
         assert [count_at_most(a, float(x)) for x in probes] == want.tolist()
         assert [count_at_most.py_func(a, float(x)) for x in probes] == want.tolist()
+        want = np.searchsorted(a, probes, side="left")
+        assert [count_below(a, float(x)) for x in probes] == want.tolist()
+        assert [count_below.py_func(a, float(x)) for x in probes] == want.tolist()

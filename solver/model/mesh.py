@@ -68,10 +68,22 @@ def count_at_most(a, x):
     """How many of the ascending ``a`` are ≤ x: ``np.searchsorted(a, x, side="right")``, by bisection.
     numba's own searchsorted is generic and compiled with comparisons of complex numbers and NaNs
     (about a second of the step loop's compile)."""
+    return _bisect(a, x, True)
+
+
+@compiled(inline=True)
+def count_below(a, x):
+    """How many of the ascending ``a`` are < x: ``np.searchsorted(a, x)`` (``side="left"``), by bisection."""
+    return _bisect(a, x, False)
+
+
+@compiled(inline=True)
+def _bisect(a, x, inclusive):
+    """The first index of the ascending ``a`` past every value < x (and = x if ``inclusive``)."""
     lo, hi = 0, a.size
     while lo < hi:
         mid = (lo + hi) // 2
-        if a[mid] <= x:
+        if a[mid] < x or (inclusive and a[mid] == x):
             lo = mid + 1
         else:
             hi = mid

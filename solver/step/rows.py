@@ -12,6 +12,7 @@ import numpy as np
 
 from ..jit import compiled, kernel
 from ..model.elements.shapes import N_U
+from ..model.mesh import count_below
 from .channels import NORMAL, hat_amplitude, rail_deflection
 from .contact import force
 from .hat import hat_value, series_compliance
@@ -178,7 +179,7 @@ def profile_fields(ops, n_rails, y, amplitude, start, length, x_c, u, psi, bar):
             continue
         r = c % n_rails
         lo, hi = ops.rail_ptr[r], ops.rail_ptr[r + 1]
-        k = lo + np.searchsorted(ops.rail_x[lo:hi], start[c])  # the first point with x - a >= 0
+        k = lo + count_below(ops.rail_x[lo:hi], start[c])  # the first point with x - a >= 0
         while k < hi:
             s = ops.rail_x[k] - start[c]
             if s > length[c]:
