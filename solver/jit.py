@@ -218,7 +218,7 @@ class OnceOptimisedLibrary(JITCodeLibrary):  # (its hooks are numba's internals:
 #:   trip count is known only at run time, four to eight times, with a remainder loop after it;
 #:   the step loop has some hundred such loops, over a band's width, a wheel's channels, the
 #:   sleepers, and each is run a few times per step. Off, the step loop's LLVM time went 16.8 →
-#:   9.4 s, and its one-wheel step was 10–15 % faster (a smaller loop, fewer branches);
+#:   9.4 s, and its one-wheel step was 6–15 % faster (a smaller loop, fewer branches);
 #: * ``-force-vector-interleave=1``: a vectorised loop runs one vector per iteration, not two to
 #:   four side by side (9.4 → 7.0 s; the step as fast).
 #:
