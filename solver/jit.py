@@ -43,13 +43,16 @@ calling loop's frame).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import gc
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import llvmlite.binding as llvm
 from numba.core import cgutils, types
 from numba.core.codegen import JITCodeLibrary, JITCPUCodegen
 from numba.core.compiler import CompilerBase, DefaultPassBuilder
+from numba.core.compiler_lock import global_compiler_lock
 from numba.core.compiler_machinery import LoweringPass, register_pass
 from numba.core.imputils import impl_ret_borrowed, lower_builtin, lower_cast, lower_getattr_generic
 from numba.core.registry import CPUDispatcher
@@ -92,6 +95,10 @@ class Compiled(CPUDispatcher):
 
     #: compiled for references to bundles (:func:`by_ref`) where its callers pass them, else for the bundles
     takes_refs = False
+
+    def compile(self, sig: Any) -> Any:
+        with global_compiler_lock, collecting_rarely():  # (numba's lock is re-entrant: it orders the depth count)
+            return super().compile(sig)
 
     def get_call_template(self, args: tuple, kws: dict) -> Any:
         return super().get_call_template(tuple(self._formal(a) for a in args),
@@ -226,6 +233,36 @@ class OnceOptimisedLibrary(JITCodeLibrary):  # (its hooks are numba's internals:
 LLVM_OPTIONS = ("-unroll-runtime=false", "-force-vector-interleave=1")
 for _option in LLVM_OPTIONS:
     llvm.set_option("trackviz", _option)
+
+
+#: Python's garbage-collector thresholds while a compile runs (:func:`collecting_rarely`); its defaults are
+#: (700, 10, 10)
+COMPILE_GC_THRESHOLDS = (20_000, 20, 20)
+_compile_depth = 0
+
+
+@contextmanager
+def collecting_rarely() -> Iterator[None]:
+    """Python's cyclic garbage collector run rarely while numba compiles (:data:`COMPILE_GC_THRESHOLDS`),
+    the process's thresholds restored when the outermost compile ends.
+
+    numba's compile allocates millions of small objects (its IR, llvmlite's IR, types), most of them
+    alive until the compile ends: at Python's default threshold (a collection every 700 net
+    allocations) the collector ran thousands of times over them, a tenth of the step loop's cold
+    compile (issue 30, docs/verification.md). A collection every 20 000 costs some 15 MB more at
+    the peak. Called under numba's compiler lock (compiles are nested: a function's callees compile
+    while it is typed)."""
+    global _compile_depth
+    saved = gc.get_threshold() if _compile_depth == 0 else None
+    if saved is not None:
+        gc.set_threshold(*COMPILE_GC_THRESHOLDS)
+    _compile_depth += 1
+    try:
+        yield
+    finally:
+        _compile_depth -= 1
+        if saved is not None:
+            gc.set_threshold(*saved)
 
 
 def _pipeline_into(library_class: type, cached: bool) -> type:

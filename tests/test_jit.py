@@ -320,3 +320,42 @@ def test_llvm_does_not_unroll_loops_of_a_run_time_count(tmp_path):
     assert "-unroll-runtime=false" in jit.LLVM_OPTIONS
     assert ".epil" not in llvm_ir(())
     assert ".epil" in llvm_ir(("-unroll-runtime=true",))  # numba's default, set back: unrolled
+
+
+def test_a_compile_collects_garbage_rarely_and_restores_the_thresholds():
+    import gc
+
+    from numba.core import event
+
+    seen = []
+
+    class Listener(event.Listener):
+        def on_start(self, ev):
+            seen.append(gc.get_threshold())
+
+        def on_end(self, ev):
+            pass
+
+    def add_one(x):
+        return x + 1.0
+
+    def bad(x):
+        return x.no_such_attribute
+
+    before = gc.get_threshold()
+    assert before != jit.COMPILE_GC_THRESHOLDS
+    # (dispatchers of the module's kind without numba's disk cache: each compiles here, not loads)
+    fresh = jit.Compiled(py_func=add_one, locals={}, targetoptions={"nopython": True})
+    with event.install_listener("numba:compile", Listener()):
+        assert fresh(1.0) == 2.0
+    assert seen == [jit.COMPILE_GC_THRESHOLDS] and gc.get_threshold() == before
+    failing = jit.Compiled(py_func=bad, locals={}, targetoptions={"nopython": True})
+    with pytest.raises(errors.TypingError):
+        failing(1.0)
+    assert gc.get_threshold() == before
+    with jit.collecting_rarely():  # nested, as a function's callees compile while it is typed
+        with jit.collecting_rarely():
+            assert gc.get_threshold() == jit.COMPILE_GC_THRESHOLDS
+        assert gc.get_threshold() == jit.COMPILE_GC_THRESHOLDS
+    assert gc.get_threshold() == before
+
