@@ -359,3 +359,25 @@ def test_a_compile_collects_garbage_rarely_and_restores_the_thresholds():
         assert gc.get_threshold() == jit.COMPILE_GC_THRESHOLDS
     assert gc.get_threshold() == before
 
+
+def test_the_row_writer_hands_its_bundles_on_by_reference():
+    """``rows.record`` (a called kernel: its bundles come by value) hands them on by reference, so that
+    the kernels it shares with the loop (the rail's deflection under a wheel, the hat's compliance,
+    the dot product over a segment) are compiled once, for references, as the loop calls them, not
+    a second time for values (issue 30: each a few tenths of a second of the cold compile)."""
+    from solver import koro_table2
+    from solver.model.track_model import TrackModel
+    from solver.run.stepper import Stepper
+    from solver.step import channels, hat
+
+    s = Stepper(TrackModel(koro_table2()))
+    bundles = (typeof(s.track), typeof(s.ch), typeof(s.st))
+    # what the loop asks for (its references), compiled here: a kernel is never cached on its own
+    refs = tuple(jit.BundleRef(b) for b in bundles)
+    rows.record.get_call_template((*refs, typeof(s._rows(2, True)), types.int64, types.int64), {})
+    assert rows.record.signatures[0][:3] == bundles  # (a called kernel takes values)
+    for f in (channels.rail_deflection, hat.series_compliance, woodbury.local_dot):
+        assert f.signatures, f
+        for sig in f.signatures:
+            assert not any(isinstance(t, types.BaseNamedTuple) for t in sig), (f, sig)
+            assert any(isinstance(t, jit.BundleRef) for t in sig), (f, sig)

@@ -10,7 +10,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..jit import compiled, kernel
+from ..jit import by_ref, compiled, kernel
 from ..model.elements.shapes import N_U
 from ..model.mesh import count_below
 from .channels import NORMAL, hat_amplitude, rail_deflection
@@ -81,6 +81,7 @@ def map_rows(rows: Rows, f) -> Rows:
 @kernel(call=True)
 def record(track, ch, st, rows, row, step):
     """Write the state after ``step`` into row ``row``."""
+    track, ch, st = by_ref(track), by_ref(ch), by_ref(st)  # (the loop's own versions of the kernels below)
     rows.step[row] = step
     nr = track.n_rails
     for i in range(st.u.size):
