@@ -32,7 +32,8 @@ registers).
 A compiled function's module (the loops' among them) is optimised by one ``-O3`` pipeline
 (:class:`OnceOptimisedLibrary`), not numba's two. numba's comparison of compile flags, which its typing
 makes at every overload it resolves, is replaced by one that gives the same answers faster
-(:func:`_config_eq`).
+(:func:`_config_eq`). While numba compiles, Python's garbage collector runs rarely
+(:func:`collecting_rarely`).
 
 ``inline=True`` marks a function for LLVM to inline into its compiled callers (a kernel is so
 marked by default); ``inline="ir"`` inlines it at numba's IR level instead, for the helpers of a
