@@ -28,10 +28,9 @@ http://hosenwiki.com/index.php?title=50kgNレール; the same 300 mm crown as UI
 from __future__ import annotations
 
 import math
+import sys
 from typing import NamedTuple
 
-from scipy.optimize import brentq
-from scipy.special import ellipe, ellipk
 
 from ..validation import check_positive, check_range
 
@@ -76,16 +75,46 @@ class HertzEllipse(NamedTuple):
     load: float
 
 
+def complete_elliptic(m: float) -> tuple[float, float]:
+    """K(m) and E(m), the complete elliptic integrals of the first and second kind of parameter
+    m = e² in [0, 1), by the arithmetic–geometric mean (Abramowitz & Stegun 17.6): with a₀ = 1,
+    b₀ = √(1 − m), c₀ = √m and a, b, c → (a + b)/2, √(ab), (a − b)/2, K = π/(2 a_∞) and
+    E = K (1 − Σₙ 2ⁿ⁻¹ cₙ²). It converges quadratically (some ten steps at m = 1 − 10⁻¹⁵).
+
+    (Here rather than scipy.special's, with scipy.optimize's root finder: the solver computes
+    :data:`HERTZ_K_TABLE2` when it is imported, and those two packages were about a second of every
+    import of it.)"""
+    a, b = 1.0, math.sqrt(1.0 - m)
+    total, weight = 0.5 * m, 0.5
+    for _ in range(64):  # (converged in at most some ten: a − b then stays within a few ulp of a)
+        if a - b <= 4.0 * sys.float_info.epsilon * a:
+            break
+        a, b, c = 0.5 * (a + b), math.sqrt(a * b), 0.5 * (a - b)
+        weight *= 2.0
+        total += weight * c * c
+    k = math.pi / (2.0 * a)
+    return k, k * (1.0 - total)
+
+
 def _eccentricity_squared(ratio: float) -> float:
-    """e² of the ellipse for the curvature ratio B/A >= 1 (module docstring)."""
+    """e² of the ellipse for the curvature ratio B/A >= 1 (module docstring): B/A grows with e², so
+    bisection on (0, 1) to the last bit of the double."""
     if ratio <= 1.0 + 1e-12:
         return 0.0
 
     def f(m: float) -> float:
-        k, e = ellipk(m), ellipe(m)
+        k, e = complete_elliptic(m)
         return (e / (1.0 - m) - k) / (k - e) - ratio
 
-    return brentq(f, 1e-14, 1.0 - 1e-15, xtol=1e-16, rtol=1e-14)
+    lo, hi = 1e-14, 1.0 - 1e-15
+    while True:
+        mid = 0.5 * (lo + hi)
+        if mid <= lo or mid >= hi:
+            return mid
+        if f(mid) < 0.0:
+            lo = mid
+        else:
+            hi = mid
 
 
 def hertz_ellipse(load: float, wheel_radius: float, crown_radius: float, materials: Materials = STEEL) -> HertzEllipse:
@@ -101,7 +130,7 @@ def hertz_ellipse(load: float, wheel_radius: float, crown_radius: float, materia
     if m == 0.0:  # circular: a³ = 3 P R'/(4 E*) with R' = 1/(2A)
         a = (3 * load / (8 * e_star * lo)) ** (1 / 3)
         return HertzEllipse(a, a, 3 * load / (2 * math.pi * a * a), 3 * load / (4 * a * e_star), load)
-    k, e = float(ellipk(m)), float(ellipe(m))
+    k, e = complete_elliptic(m)
     major = (3 * load * (k - e) / (2 * math.pi * e_star * m * lo)) ** (1 / 3)
     minor = major * math.sqrt(1.0 - m)
     delta = 3 * load * k / (2 * math.pi * major * e_star)
