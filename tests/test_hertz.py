@@ -46,7 +46,7 @@ def test_the_ellipse_fits_its_curvature_ratio_and_the_circle():
 
 
 def test_importing_the_solver_loads_neither_scipy_special_nor_optimize():
-    code = ("import sys, solver, solver.joint, solver.model.presets; "
-            "print(sorted({m.split('.')[1] for m in sys.modules if m.startswith(('scipy.special', 'scipy.optimize'))}))")
+    code = ("import sys, solver, solver.joint, solver.model.presets; print(sorted({m.split('.')[1] "
+            "for m in sys.modules if m.startswith(('scipy.special', 'scipy.optimize'))}))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"

@@ -31,7 +31,6 @@ import math
 import sys
 from typing import NamedTuple
 
-
 from ..validation import check_positive, check_range
 
 #: the crown radius of a JIS 50 kg N rail head [m] (module docstring)
