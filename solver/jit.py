@@ -136,7 +136,21 @@ def kernel(fn: Callable | None = None, *, inline: bool | str = False, fastmath: 
     return _decorator(Kernel, opts, fn, called=call)
 
 
-class LinkOnlyLibrary(JITCodeLibrary):  # (its hooks are numba's internals: see LINK_ONLY)
+class SolverLibrary(JITCodeLibrary):  # (its hooks are numba's internals: see LINK_ONLY)
+    """numba's library, whose per-function passes build their pipeline once per module, not once per
+    function, and run it on the functions the module defines only (numba builds a pass builder and
+    its pipeline for every function, declarations included: some 13 % of those passes' time)."""
+
+    def _optimize_functions(self, ll_module: Any) -> None:
+        ll_module.data_layout = self._codegen._data_layout
+        fpm, pb = self._codegen._function_pass_manager()
+        for func in ll_module.functions:
+            if not func.is_declaration:
+                with self._recorded_timings.record(f"Function passes on {func.name!r}", pb):
+                    fpm.run(func, pb)
+
+
+class LinkOnlyLibrary(SolverLibrary):
     """A kernel's LLVM module, kept only to be linked into its compiled callers.
 
     numba optimises every function's module at ``-O3`` with its callees linked in, and generates its
@@ -190,7 +204,7 @@ class _NoEnvCodegen:
 CPYTHON_WRAPPER_PREFIX = "_ZN7cpython"
 
 
-class OnceOptimisedLibrary(JITCodeLibrary):  # (its hooks are numba's internals: see LINK_ONLY)
+class OnceOptimisedLibrary(SolverLibrary):
     """An ordinary library whose final module is optimised by one ``-O3`` pipeline, not two, and
     whose CPython wrapper is not optimised at all.
 
@@ -302,7 +316,7 @@ _CompiledCompiler = _pipeline_into(OnceOptimisedLibrary, cached=True)
 LINK_ONLY = all(callable(getattr(JITCodeLibrary, name, None)) for name in (
     "_optimize_final_module", "_optimize_functions", "_finalize_final_module", "_finalize_dynamic_globals",
     "_verify_declare_only_symbols")
-) and callable(getattr(JITCPUCodegen, "_module_pass_manager", None))
+) and all(callable(getattr(JITCPUCodegen, name, None)) for name in ("_module_pass_manager", "_function_pass_manager"))
 
 
 def _config_eq(self: TargetConfig, other: object) -> bool:

@@ -2,6 +2,7 @@
 
 from typing import NamedTuple
 
+import llvmlite.binding as llvm
 import numpy as np
 import pytest
 from numba import typeof, types
@@ -119,14 +120,37 @@ def test_a_compiled_function_is_optimised_by_one_module_pipeline(monkeypatch):
     assert cres.entry_point(b) == 9.0
     assert _calls_chain.targetoptions["no_cfunc_wrapper"]  # numba's C wrapper: never called, not generated
     # the CPython wrapper (it unboxes the arguments) is not optimised; the function itself is
-    import llvmlite.binding as llvm
-
     module = llvm.parse_assembly(cres.library.get_llvm_str())
     attrs = {f.name: " ".join(a.decode() for a in f.attributes).split() for f in module.functions
              if not f.is_declaration}
     wrappers = [n for n in attrs if n.startswith(jit.CPYTHON_WRAPPER_PREFIX)]
     assert len(wrappers) == 1 and "optnone" in attrs[wrappers[0]]
     assert cres.fndesc.llvm_func_name in attrs and "optnone" not in attrs[cres.fndesc.llvm_func_name]
+
+
+def test_the_function_passes_build_one_pipeline_per_module_and_skip_declarations(monkeypatch):
+    from numba.core.codegen import JITCPUCodegen
+
+    built, ran = [], []
+    make = JITCPUCodegen._function_pass_manager
+
+    def counted(self, **kwargs):
+        fpm, pb = make(self, **kwargs)
+        built.append(1)
+        run = fpm.run
+        fpm.run = lambda func, pb: (ran.append(func.is_declaration), run(func, pb))[1]
+        return fpm, pb
+
+    monkeypatch.setattr(JITCPUCodegen, "_function_pass_manager", counted)
+    module = llvm.parse_assembly("""
+        declare double @ext(double)
+        define double @f(double %x) { %y = call double @ext(double %x)  ret double %y }
+        define double @g(double %x) { %y = fadd double %x, 1.0  ret double %y }""")
+    from numba.core.registry import cpu_target
+
+    lib = jit.LinkOnlyLibrary(cpu_target.target_context.codegen(), "probe")
+    lib._optimize_functions(module)
+    assert built == [1] and ran == [False, False]  # numba's: a pipeline per function, declarations too
 
 
 class _Inner(NamedTuple):
