@@ -8,7 +8,9 @@ B cases stepped together) or a load on a few rows, on the rows its response reac
 (:func:`band_solve_local`; the cached columns A0⁻¹ E_s of a segment, :func:`segment_columns`).
 :func:`band_product` is the product with K in band rows (the free step's right-hand side);
 :func:`small_solve` (Gaussian elimination, dense or banded) and :func:`band_cholesky` /
-:func:`cholesky_solve` are the small systems of the contact (Newton's Jacobian, the hats' capacitance).
+:func:`cholesky_solve` are the small systems of the contact (Newton's Jacobian, the hats' capacitance); the
+Cholesky pair are kernels (``solver.jit.kernel``): only the step's kernels call them, so they are compiled
+only to be linked into the loop, once per argument type (a strided column of the scratch, or a vector).
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.linalg import lapack
 
-from ..jit import compiled
+from ..jit import compiled, kernel
 
 #: state values below this magnitude are flushed to zero: far from the wheels on a long track the
 #: solution decays into subnormal numbers, whose arithmetic is ~100x slower on x86
@@ -414,7 +416,7 @@ def small_solve(a, b, m, k, p=-1):
     return True
 
 
-@compiled(inline=True)
+@kernel
 def band_cholesky(a, n, p):
     """a[:n, :n] = L Lᵀ in place for a symmetric a of bandwidth p: its lower band read, L written
     there with its diagonal inverted (the solves multiply by it). False unless a is positive definite."""
@@ -434,7 +436,7 @@ def band_cholesky(a, n, p):
     return True
 
 
-@compiled(inline=True)
+@kernel
 def _cholesky_forward(l, p, x, i):
     """Row i of L y = x in place (rows i - p .. i - 1 of y already in x)."""
     t = x[i]
@@ -443,7 +445,7 @@ def _cholesky_forward(l, p, x, i):
     x[i] = t * l[i, i]
 
 
-@compiled(inline=True)
+@kernel
 def _cholesky_backward(l, p, x, i, end):
     """Row i of Lᵀ u = y in place (rows i + 1 .. i + p of u already in x; rows from ``end`` zero)."""
     t = x[i]
@@ -452,7 +454,7 @@ def _cholesky_backward(l, p, x, i, end):
     x[i] = t * l[i, i]
 
 
-@compiled(inline=True)
+@kernel
 def cholesky_solve(l, p, n, x):
     """x := (L Lᵀ)⁻¹ x for the factor of :func:`band_cholesky`."""
     for i in range(n):
