@@ -31,6 +31,12 @@ def test_complete_elliptic_integrals_limits():
     assert k == pytest.approx(math.log(4 / math.sqrt(1 - m)), rel=1e-12)
 
 
+@pytest.mark.parametrize("m", [-0.1, 1.0, 2.0, math.nan, "0.5", None])
+def test_complete_elliptic_refuses_a_parameter_outside_0_1(m):
+    with pytest.raises((ValueError, TypeError), match="m"):
+        complete_elliptic(m)
+
+
 def test_the_ellipse_fits_its_curvature_ratio_and_the_circle():
     """The eccentricity solves B/A = ((a/b)² E − K)/(K − E) (Johnson §4.2) for the Table 2 wheel on
     the 300 mm crown; equal radii give the circle of a³ = 3PR/(4E*) with R the relative radius."""

@@ -83,6 +83,7 @@ def complete_elliptic(m: float) -> tuple[float, float]:
     (Here rather than scipy.special's, with scipy.optimize's root finder: the solver computes
     :data:`HERTZ_K_TABLE2` when it is imported, and those two packages were about a second of every
     import of it.)"""
+    m = check_range("m", m, low=0.0, high=1.0, high_open=True)
     a, b = 1.0, math.sqrt(1.0 - m)
     total, weight = 0.5 * m, 0.5
     for _ in range(64):  # (converged in at most some ten: a − b then stays within a few ulp of a)
