@@ -81,8 +81,8 @@ def complete_elliptic(m: float) -> tuple[float, float]:
     E = K (1 − Σₙ 2ⁿ⁻¹ cₙ²). It converges quadratically (some ten steps at m = 1 − 10⁻¹⁵).
 
     (Here rather than scipy.special's, with scipy.optimize's root finder: the solver computes
-    :data:`HERTZ_K_TABLE2` when it is imported, and those two packages were about a second of every
-    import of it.)"""
+    :data:`HERTZ_K_TABLE2` when it is imported, and those two packages were 170 modules and some
+    0.6 s of every import of it.)"""
     m = check_range("m", m, low=0.0, high=1.0, high_open=True)
     a, b = 1.0, math.sqrt(1.0 - m)
     total, weight = 0.5 * m, 0.5
