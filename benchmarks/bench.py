@@ -11,7 +11,7 @@ For every case, on the same model (``solver.model.track_model.TrackModel``) in t
   steps per second: the least of three runs, each from a fresh stepper (the floor below is also
   the least of three);
 * ``ref``    — the reference engine, ``Stepper(model, engine="reference")``: since the one-model
-  rewrite this is the *same* step loop run interpreted (``run_steps.py_func``, calling the
+  rewrite this is the *same* step loop run interpreted (``step_loop.py_func``, calling the
   compiled equation functions), no longer a separate numpy stepper; timed on a short run
   (200 steps, 50 with ``--quick``) after one warm-up step;
 * ``naive``  — a naive stepper written here (:class:`NaiveStepper`): every step it assembles the

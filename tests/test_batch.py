@@ -60,10 +60,10 @@ def test_continuous_speeds_match_single_runs_and_end_at_their_own_steps():
     assert_same(run_batch(cases), singles)
     # the cases that ended left the batch, and the loop ran on with the state of C arrays it was compiled
     # for: numpy's f[:, keep] is F-ordered, and the loop compiled a second time for it (about 45 s)
-    from solver.step.batch_kernel import run_steps_batch
+    from solver.step.batch_kernel import _run_steps_batch_at, batch_loop
 
-    at = list(inspect.signature(run_steps_batch.py_func).parameters).index("st")
-    layouts = {t.layout for sig in run_steps_batch.signatures for t in sig[at].types[:3]}
+    at = list(inspect.signature(batch_loop.py_func).parameters).index("st")
+    layouts = {t.layout for sig in _run_steps_batch_at.signatures for t in sig[1].instance_type[at].types[:3]}
     assert layouts == {"C"}, layouts
 
 

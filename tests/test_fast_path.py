@@ -1,5 +1,5 @@
 """The compiled step loop (``engine="fast"``) gives the same histories as the same loop interpreted
-(``engine="reference"``, ``run_steps.py_func``): what numba compiles is what the Python source says.
+(``engine="reference"``, ``step_loop.py_func``): what numba compiles is what the Python source says.
 
 Every test runs both engines on the same scenario in the same test and compares the full
 recorded time histories, field by field. No timing is asserted here (``benchmarks/bench.py``).

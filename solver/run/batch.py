@@ -16,6 +16,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from ..jit_frame import Frames
 from ..model.scenario import ScenarioLike
 from ..model.track_model import TrackModel
 from ..step import kernel as K
@@ -209,6 +210,7 @@ class Batch:
         field_values = sum(field_widths(m0))  # per row
         step, cur = 0, self.cur
         loop = None
+        frames = Frames()  # (the bundles that stay are written once)
         self._results: dict[int, Result] = {}
         stopped = "failed"
         while cur.size:
@@ -233,8 +235,8 @@ class Batch:
             off = 0
             while off < kk:
                 span = BlockSpan(int(off), int(kk - off), int(step), int(every))
-                k_done, status, _case, info = run_steps_batch(self.track, cand, self.ch, self.st, self.cache, rows,
-                                                               span, ctl, loop)
+                k_done, status, _case, info = run_steps_batch(frames(self.track, cand, self.ch, self.st, self.cache,
+                                                                     rows, span, ctl, loop))
                 off += k_done
                 step += k_done
                 if status == MISS:  # the running cases' segments are kept, and what they need next loaded

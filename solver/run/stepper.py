@@ -13,7 +13,7 @@
 
 Around a landing the steps are taken as sub-steps (:class:`~solver.run.landing.LandingSubSteps`).
 
-``engine="reference"`` runs the same loop interpreted (``run_steps.py_func``, calling the
+``engine="reference"`` runs the same loop interpreted (``step_loop.py_func``, calling the
 compiled equation functions), for stepping through it in a debugger.
 """
 
@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..jit_frame import Frames
 from ..model.track_model import TrackModel
 from ..step import kernel as K
 from ..step.channels import (
@@ -72,7 +73,8 @@ class Stepper(LandingSubSteps):
         check_stepper(model, start, engine, ENGINES)
         self.model = m = model
         self.engine = engine
-        self._run = K.run_steps if engine == "fast" else K.run_steps.py_func
+        self._run = K.run_steps if engine == "fast" else K.run_steps_reference
+        self._frames = Frames()  # (the bundles that stay are written once, jit_frame)
         self.track = track_arrays(model)
         nw, nr = len(m.wheel_x0), len(m.rails)
         self.n_slots = nw * nr
@@ -374,8 +376,8 @@ class Stepper(LandingSubSteps):
         while off < kk:
             part = Candidates(*(v[off:] for v in cand))
             sub = map_rows(rows, lambda v, r=n_rows: v[r:])
-            k_done, status, got, info, value = self._run(self.track, part, self.ch, self.st, self.cache, sub,
-                                                         kk - off, step0 + off, every, self._loop)
+            frame = self._frames(self.track, self.ch, self.st, self.cache, self._loop)
+            k_done, status, got, info, value = self._run(frame, part, sub, kk - off, step0 + off, every)
             n_rows += got
             off += k_done
             if k_done:

@@ -1,6 +1,6 @@
 """The step loop of B cases of one model stepped together (docs/model.md §11; ``solver.run.batch``):
-:func:`run_steps_batch`, the step functions of :mod:`solver.step.kernel` applied to each case's view
-(``case_state``, ``case_channels``, ... : its columns or rows of the stacked bundles), with every
+:func:`run_steps_batch` (:func:`batch_loop`), the step functions of :mod:`solver.step.kernel` applied to each
+case's view (``case_state``, ``case_channels``, ... : its columns or rows of the stacked bundles), with every
 step's free increments one multi-right-hand-side banded solve (``linalg.band_solve_many``)."""
 
 from __future__ import annotations
@@ -10,6 +10,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..jit import by_ref, compiled, kernel
+from ..jit_frame import bundle_refs
 from .channels import Candidates, Channels
 from .hat_state import hat_rhs
 from .kernel import Scratch, State, advance_wheels, begin_step, finish_step, missing_segment
@@ -65,8 +66,19 @@ def case_scratch(scratch, per, b):
     return by_ref(view)
 
 
+def run_steps_batch(frame):
+    """:func:`batch_loop`, compiled: ``frame``, a :class:`~solver.jit_frame.Frame` of its bundles (track, cand,
+    ch, st, cache, rows, span, ctl, lp), handed by address."""
+    return _run_steps_batch_at(frame.addresses, frame)
+
+
 @compiled(nrt=False)
-def run_steps_batch(track, cand, ch, st, cache, rows, span, ctl, lp):
+def _run_steps_batch_at(addresses, frame):
+    return batch_loop(*bundle_refs(addresses, frame))
+
+
+@kernel
+def batch_loop(track, cand, ch, st, cache, rows, span, ctl, lp):
     """:func:`run_steps` for B cases of one model at once (``solver.run.batch``): the bundles hold the
     cases stacked (the state's vectors as columns of (n, B) arrays), and every step's free
     increments are one multi-right-hand-side banded solve (``linalg.band_solve_many``).
@@ -79,8 +91,8 @@ def run_steps_batch(track, cand, ch, st, cache, rows, span, ctl, lp):
     case, info): ``MISS`` with the case and the segment whose columns it needs, before any case
     took that step, else ``OK``. ``lp``: a :class:`Loop` of B cases. ``span`` (:class:`BlockSpan`):
     the block's rows and steps to take."""
-    track, cand, ch, st, cache, rows, ctl, lp = (by_ref(track), by_ref(cand), by_ref(ch), by_ref(st), by_ref(cache),
-                                                 by_ref(rows), by_ref(ctl), by_ref(lp))
+    track, cand, ch, st, cache = by_ref(track), by_ref(cand), by_ref(ch), by_ref(st), by_ref(cache)
+    rows, span, ctl, lp = by_ref(rows), by_ref(span), by_ref(ctl), by_ref(lp)
     k0, n_steps, step0, every = span.k0, span.n_steps, span.step0, span.every
     nb = st.y.shape[1]
     scratch, per, ms, z, v, on = lp.scratch, lp.per, lp.ms, lp.z, lp.v, lp.on

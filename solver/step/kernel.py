@@ -16,7 +16,7 @@ The data come as typed bundles (named tuples): :class:`TrackArrays` (constant),
 :class:`State` (the state, updated in place), :class:`SpanCache` and ``rows.Rows``, and the
 loop's scratch :class:`Loop`. The loops allocate nothing and are compiled without reference
 counting (``_nrt=False``): the step functions they inline are free of its atomic calls.
-The reference engine runs this same function interpreted (``run_steps.py_func``). The loop of
+The reference engine runs this same loop interpreted (``step_loop.py_func``). The loop of
 B cases stepped together is ``batch_kernel.run_steps_batch``.
 """
 
@@ -27,6 +27,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..jit import by_ref, compiled, kernel
+from ..jit_frame import bundle_refs
 from ..model.vehicle import vehicle_advance, vehicle_free_increment
 from .channels import classify, kinematic_compression
 from .contact_newton import solve_compressions
@@ -223,10 +224,30 @@ def finish_step(track, ch, st, cache, m, z, scratch):
     return OK, 0.0
 
 
-@compiled(nrt=False)
-def run_steps(track, cand, ch, st, cache, rows, n_steps, step0, every, lp):
+def run_steps(frame, cand, rows, n_steps, step0, every):
     """Advance up to ``n_steps`` steps; returns (steps done, status, rows recorded, info, value).
-    ``lp``: a one-case :class:`Loop` (``make_loop(track, n, 1, ...)``)."""
+    ``frame``: a :class:`~solver.jit_frame.Frame` of the bundles that stay from call to call, the track,
+    channels, state, span cache and loop scratch (a one-case :class:`Loop`, ``make_loop(track, n, 1,
+    ...)``), handed to the compiled :func:`step_loop` by address; the block's ``cand`` and ``rows``, new
+    at every call, by value."""
+    return _run_steps_at(frame.addresses, frame, cand, rows, n_steps, step0, every)
+
+
+def run_steps_reference(frame, cand, rows, n_steps, step0, every):
+    """:func:`run_steps` interpreted (``step_loop`` as Python, calling the compiled equation functions)."""
+    track, ch, st, cache, lp = frame.bundles
+    return step_loop.py_func(track, cand, ch, st, cache, rows, n_steps, step0, every, lp)
+
+
+@compiled(nrt=False)
+def _run_steps_at(addresses, frame, cand, rows, n_steps, step0, every):
+    track, ch, st, cache, lp = bundle_refs(addresses, frame)
+    return step_loop(track, cand, ch, st, cache, rows, n_steps, step0, every, lp)
+
+
+@kernel
+def step_loop(track, cand, ch, st, cache, rows, n_steps, step0, every, lp):
+    """The loop of :func:`run_steps`, compiled into it (and run as Python by :func:`run_steps_reference`)."""
     track, cand, ch, st, cache, rows, lp = (by_ref(track), by_ref(cand), by_ref(ch), by_ref(st), by_ref(cache),
                                             by_ref(rows), by_ref(lp))
     n = st.y.size
