@@ -405,3 +405,23 @@ def test_the_row_writer_hands_its_bundles_on_by_reference():
         for sig in f.signatures:
             assert not any(isinstance(t, types.BaseNamedTuple) for t in sig), (f, sig)
             assert any(isinstance(t, jit.BundleRef) for t in sig), (f, sig)
+
+
+@compiled
+def _column_and_flat(v, c):
+    a, b = jit.column(v), jit.flat(c)
+    a[2, 0] += 1.0  # views: the caller's arrays change
+    b[1] += 10.0
+    return a.shape[0], a.shape[1], a.strides[0], a.strides[1], b.shape[0], b.strides[0], a.sum() + 2.0 * b.sum()
+
+
+def test_column_and_flat_are_numpys_views_of_the_callers_data():
+    """The loops' in-place views (``jit.column``, ``jit.flat``) against numpy's reshape, in Python and compiled."""
+    for f in (_column_and_flat, _column_and_flat.py_func):
+        v, c = np.arange(5.0), np.arange(6.0).reshape(3, 2)
+        col, fl = v.reshape(5, 1), c.reshape(6)
+        want = (*col.shape, *col.strides, *fl.shape, *fl.strides, col.sum() + 1.0 + 2.0 * (fl.sum() + 10.0))
+        assert tuple(float(x) for x in f(v, c)) == tuple(float(x) for x in want)
+        assert v[2] == 3.0 and c[0, 1] == 11.0
+    with pytest.raises(errors.TypingError):
+        _column_and_flat(np.arange(10.0)[::2], np.zeros((3, 2)))  # not C order: no view of that shape

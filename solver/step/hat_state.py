@@ -31,7 +31,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..jit import kernel
+from ..jit import column, kernel
 from .hat import hat_overlap
 from .linalg import add_scaled, band_solve, band_solve_local, small_solve
 from .trapezoid import add_velocity_step, free_rhs
@@ -295,8 +295,7 @@ def free_increment(track, st, ch, act, m, rhs, z):
     """z = A0⁻¹ (Δt M w - Δt²/2 K y + the hats' part), written (A0 = M + Δt²/4 K + Δt/2 C) as
     z = Δt w + A0⁻¹ (-Δt²/2 K (y + Δt/2 w) - Δt²/2 C w + the hats' part) (one case; the hats'
     Woodbury correction follows in ``woodbury.woodbury``)."""
-    n = st.y.size
-    free_rhs(track, st.y.reshape((n, 1)), st.w.reshape((n, 1)), rhs.reshape((n, 1)), z.reshape((n, 1)))
+    free_rhs(track, column(st.y), column(st.w), column(rhs), column(z))
     hat_rhs(track, ch, act, m, st, rhs)
     band_solve(track.factor, rhs, z)
-    add_velocity_step(track.dt, st.w.reshape((n, 1)), z.reshape((n, 1)))
+    add_velocity_step(track.dt, column(st.w), column(z))

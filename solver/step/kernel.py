@@ -26,7 +26,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..jit import by_ref, compiled, kernel
+from ..jit import by_ref, column, compiled, flat, kernel
 from ..jit_frame import bundle_refs
 from ..model.vehicle import vehicle_advance, vehicle_free_increment
 from .channels import classify, kinematic_compression
@@ -250,11 +250,10 @@ def step_loop(track, cand, ch, st, cache, rows, n_steps, step0, every, lp):
     """The loop of :func:`run_steps`, compiled into it (and run as Python by :func:`run_steps_reference`)."""
     track, cand, ch, st, cache, rows, lp = (by_ref(track), by_ref(cand), by_ref(ch), by_ref(st), by_ref(cache),
                                             by_ref(rows), by_ref(lp))
-    n = st.y.size
     scratch = lp.scratch
     z2 = lp.z
-    z = z2.reshape(n)
-    y2, w2, yp2 = st.y.reshape((n, 1)), st.w.reshape((n, 1)), st.y_prev.reshape((n, 1))
+    z = flat(z2)
+    y2, w2, yp2 = column(st.y), column(st.w), column(st.y_prev)
     live = lp.on
     live[0] = True
     n_rows = 0

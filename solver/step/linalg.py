@@ -22,7 +22,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.linalg import lapack
 
-from ..jit import compiled, kernel
+from ..jit import compiled, flat, kernel
 
 #: state values below this magnitude are flushed to zero: far from the wheels on a long track the
 #: solution decays into subnormal numbers, whose arithmetic is ~100x slower on x86
@@ -336,7 +336,7 @@ def band_solve_many(f, rhs):
     the B substitutions interleaved row by row, four columns at a time with their sums in registers."""
     n, nb = rhs.shape
     if nb == 1:
-        col = rhs.reshape(n)  # (contiguous; rhs[:, 0] would be compiled for any layout)
+        col = flat(rhs)  # (contiguous; rhs[:, 0] would be compiled for any layout)
         band_solve(f, col, col)
         return
     u = np.uint64

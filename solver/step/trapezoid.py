@@ -23,7 +23,7 @@ from typing import TypeVar
 
 import numpy as np
 
-from ..jit import compiled, kernel
+from ..jit import compiled, flat, kernel
 from .linalg import add_multiple, band_product, flush, subtract_coo_product
 
 __all__ = ["add_velocity_step", "advance_state", "free_rhs", "step_matrix", "wheel_recursion"]
@@ -45,9 +45,9 @@ def free_rhs(track, y, vel, rhs, v):
     n, nb = y.shape
     kb = track.k_band
     if nb == 1:  # one case: each row's sum in registers
-        v1 = v.reshape(n)
-        add_multiple(y.reshape(n), 0.5 * dt, vel.reshape(n), v1)
-        band_product(kb, v1, rhs.reshape(n))
+        v1 = flat(v)
+        add_multiple(flat(y), 0.5 * dt, flat(vel), v1)
+        band_product(kb, v1, flat(rhs))
     else:  # B cases: each row's sums over the cases at once
         add_multiple(y, 0.5 * dt, vel, v)
         h = (kb.shape[1] - 1) // 2
@@ -108,7 +108,7 @@ def advance_state(track, y, vel, y_prev, z, live, probe):
     ``live[b]`` cleared. Returns the number of such columns (``probe``: (B,) scratch)."""
     n, nb = y.shape
     if nb == 1:
-        return (_advance_one(track.dt, y.reshape(n), vel.reshape(n), y_prev.reshape(n), z.reshape(n), live)
+        return (_advance_one(track.dt, flat(y), flat(vel), flat(y_prev), flat(z), live)
                 if live[0] else 0)
     bad = 0
     for b in range(nb):
