@@ -440,8 +440,22 @@ def _type_by_ref(context: Any) -> Callable:
 def _store_bundle(context: Any, builder: Any, sig: Any, args: tuple) -> Any:
     model = context.data_model_manager[sig.args[0]]
     slot = cgutils.alloca_once(builder, model.get_data_type())  # in the function's entry block
-    builder.store(model.as_data(builder, args[0]), slot)
+    builder.store(_as_data(model, builder, args[0]), slot)
     return slot
+
+
+def _as_data(model: Any, builder: Any, value: Any) -> Any:
+    """numba's ``model.as_data``, the value itself where it is its data (a bundle of arrays and 8-byte numbers:
+    numba would take it apart and put it together again, member by member, some 400 instructions of IR
+    built in Python for a ``TrackArrays``)."""
+    return value if model.get_value_type() == model.get_data_type() else model.as_data(builder, value)
+
+
+def _load_data(model: Any, builder: Any, ptr: Any) -> Any:
+    """numba's ``model.load_from_data_pointer``, one load where the value is its data (:func:`_as_data`)."""
+    if model.get_value_type() == model.get_data_type():
+        return builder.load(ptr)
+    return model.load_from_data_pointer(builder, ptr)
 
 
 @lower_builtin(by_ref, BundleRef)
@@ -468,12 +482,12 @@ def _load_field(context: Any, builder: Any, ref: BundleRef, value: Any, attr: st
     t = ref.dtype.types[i]
     if isinstance(t, types.BaseNamedTuple):
         return ptr
-    return impl_ret_borrowed(context, builder, t, context.data_model_manager[t].load_from_data_pointer(builder, ptr))
+    return impl_ret_borrowed(context, builder, t, _load_data(context.data_model_manager[t], builder, ptr))
 
 
 @lower_cast(BundleRef, types.BaseNamedTuple)
 def _load_bundle(context: Any, builder: Any, fromty: BundleRef, toty: types.Type, value: Any) -> Any:
-    return context.data_model_manager[toty].load_from_data_pointer(builder, value)
+    return _load_data(context.data_model_manager[toty], builder, value)
 
 
 def column(v: Any) -> Any:
