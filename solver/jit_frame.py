@@ -10,9 +10,10 @@ form a kernel reads through a reference (``jit.by_ref``). The loop takes the buf
 into the references.
 
 The buffer holds the arrays' data pointers, shapes and strides, not their reference counts (the
-loops count none: they are compiled with ``nrt=False``): the caller keeps the bundles, and so the
-arrays, alive for the call. A bundle met lately (the same object, holding the same arrays) is not
-written again.
+loops count none: they are compiled with ``nrt=False``): a :class:`Frame` keeps the bundles, and so
+the arrays, alive, and the caller keeps the frame for the call. A caller's :class:`Frames` writes a
+bundle again only when it is a new object (a bundle's arrays are written in place, never replaced or
+reshaped: a named tuple's fields cannot be reassigned).
 """
 
 from __future__ import annotations
@@ -40,7 +41,7 @@ class _Leaf(NamedTuple):
 
 #: numba's in-memory representation of a number: (numpy type, size = alignment [bytes])
 _NUMBERS = {types.int64: "q", types.float64: "d", types.int32: "i", types.float32: "f", types.boolean: "?",
-            types.uint64: "Q", types.intp: "q"}
+            types.uint64: "Q"}
 #: an array's members before its shape and strides: meminfo, parent, nitems, itemsize, data
 _ARRAY_HEAD = 5
 _WORD = 8
@@ -200,7 +201,8 @@ class Frame:
 
 class Frames:
     """The frames of one caller's calls (a stepper's): each made with the last (``Frame(last=...)``), so
-    that the bundles it passes call after call are written once. It keeps the last frame's bundles."""
+    that the bundles it passes call after call are written once. It keeps the last frame's bundles (its
+    caller's own, held as long as the caller)."""
 
     def __init__(self) -> None:
         self._last: Frame | None = None
