@@ -14,10 +14,10 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 #: the modules whose numba functions call each other
-SOURCES = ("jit.py", "jit_frame.py", "model/elements/shapes.py", "model/mesh.py", "step/contact.py", "step/hat.py",
-           "step/linalg.py", "step/work.py", "step/woodbury.py", "step/channels.py", "step/trapezoid.py",
-           "step/contact_newton.py", "step/hat_state.py", "model/vehicle.py", "step/voigt.py", "step/rows.py",
-           "step/kernel.py", "step/batch_kernel.py")
+SOURCES = ("jit.py", "jit_frame.py", "jit_views.py", "model/elements/shapes.py", "model/mesh.py", "step/contact.py",
+           "step/hat.py", "step/linalg.py", "step/work.py", "step/woodbury.py", "step/channels.py",
+           "step/trapezoid.py", "step/contact_newton.py", "step/hat_state.py", "model/vehicle.py", "step/voigt.py",
+           "step/rows.py", "step/kernel.py", "step/batch_kernel.py")
 STAMP = HERE / "__pycache__" / "jit-sources.sha256"
 
 

@@ -11,6 +11,7 @@ from numba.core import errors
 from solver import jit
 from solver.jit import Kernel, by_ref, compiled
 from solver.jit import kernel as kernel_deco
+from solver.jit_views import column, flat
 from solver.step import contact_newton, kernel, linalg, rows, woodbury
 
 
@@ -409,14 +410,15 @@ def test_the_row_writer_hands_its_bundles_on_by_reference():
 
 @compiled
 def _column_and_flat(v, c):
-    a, b = jit.column(v), jit.flat(c)
+    a, b = column(v), flat(c)
     a[2, 0] += 1.0  # views: the caller's arrays change
     b[1] += 10.0
     return a.shape[0], a.shape[1], a.strides[0], a.strides[1], b.shape[0], b.strides[0], a.sum() + 2.0 * b.sum()
 
 
 def test_column_and_flat_are_numpys_views_of_the_callers_data():
-    """The loops' in-place views (``jit.column``, ``jit.flat``) against numpy's reshape, in Python and compiled."""
+    """The loops' in-place views (``jit_views.column``, ``jit_views.flat``) against numpy's reshape, in Python
+    and compiled."""
     for f in (_column_and_flat, _column_and_flat.py_func):
         v, c = np.arange(5.0), np.arange(6.0).reshape(3, 2)
         col, fl = v.reshape(5, 1), c.reshape(6)

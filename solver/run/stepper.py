@@ -489,10 +489,8 @@ class Stepper(LandingSubSteps):
 def kernel_error(status: int, step: int, value: float) -> Exception:
     """The exception of a failure status of the step kernel."""
     if status == NEWTON_FAIL:
-        return ContactSolveError(
-            f"contact Newton iteration did not converge at step {step} "
-            f"(residual {value:.3g} m); try a smaller discretisation.dt"
-        )
+        return ContactSolveError(f"contact Newton iteration did not converge at step {step} (residual {value:.3g} m); "
+                                 "try a smaller discretisation.dt")
     if status == NONFINITE:
         return FloatingPointError(f"non-finite state at step {step}")
     return np.linalg.LinAlgError(f"singular matrix at step {step}")

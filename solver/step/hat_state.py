@@ -31,7 +31,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..jit import column, kernel
+from ..jit import kernel
+from ..jit_views import column
 from .hat import hat_overlap
 from .linalg import add_scaled, band_solve, band_solve_local, small_solve
 from .trapezoid import add_velocity_step, free_rhs

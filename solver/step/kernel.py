@@ -26,8 +26,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..jit import by_ref, column, compiled, flat, kernel
+from ..jit import by_ref, compiled, kernel
 from ..jit_frame import bundle_refs
+from ..jit_views import column, flat
 from ..model.vehicle import vehicle_advance, vehicle_free_increment
 from .channels import classify, kinematic_compression
 from .contact_newton import solve_compressions

@@ -22,7 +22,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.linalg import lapack
 
-from ..jit import compiled, flat, kernel
+from ..jit import compiled, kernel
+from ..jit_views import flat
 
 #: state values below this magnitude are flushed to zero: far from the wheels on a long track the
 #: solution decays into subnormal numbers, whose arithmetic is ~100x slower on x86

@@ -23,7 +23,8 @@ from typing import TypeVar
 
 import numpy as np
 
-from ..jit import compiled, flat, kernel
+from ..jit import compiled, kernel
+from ..jit_views import flat
 from .linalg import add_multiple, band_product, flush, subtract_coo_product
 
 __all__ = ["add_velocity_step", "advance_state", "free_rhs", "step_matrix", "wheel_recursion"]
