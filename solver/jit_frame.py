@@ -62,9 +62,9 @@ def _lay_out(t: types.Type, path: tuple[int, ...], offset: int, leaves: list[_Le
     if isinstance(t, types.BaseTuple):
         at, align = 0, 1
         for i, m in enumerate(t.types):
-            _, a = _lay_out(m, (), 0, [])  # (its alignment first)
+            a = _alignment(m)
             at = -(-at // a) * a
-            size, a = _lay_out(m, (*path, i), offset + at, leaves)
+            size, _ = _lay_out(m, (*path, i), offset + at, leaves)
             at += size
             align = max(align, a)
         return -(-at // align) * align, align
@@ -74,6 +74,13 @@ def _lay_out(t: types.Type, path: tuple[int, ...], offset: int, leaves: list[_Le
         return size, size
     raise TypeError(f"jit_frame: a bundle's field of type {t} cannot be handed by address "
                     "(arrays, int64/int32/uint64, float64/float32, bool and tuples of them can)")
+
+
+def _alignment(t: types.Type) -> int:
+    """[bytes] of a value of numba type ``t`` in a structure: an array's 8, a number's size, a tuple's largest."""
+    if isinstance(t, types.BaseTuple):
+        return max((_alignment(m) for m in t.types), default=1)
+    return np.dtype(_NUMBERS[t]).itemsize if t in _NUMBERS else _WORD
 
 
 _LAYOUTS: dict[types.Type, _Layout] = {}
